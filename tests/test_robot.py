@@ -1,0 +1,58 @@
+"""The drawn URDF reproduces the DH model exactly."""
+
+import numpy as np
+
+from app import kinematics as kin
+from app import robot
+
+
+def test_committed_urdf_is_generated_from_the_kinematics():
+    assert robot.URDF_PATH.read_text() == robot.build_urdf()
+
+
+def test_urdf_joint_order_and_limits():
+    urdf = robot.load_urdf()
+    assert list(urdf.actuated_joint_names) == list(kin.JOINT_NAMES) + ["jaw"]
+    assert urdf.base_link == "psm_base_link"
+    for i, name in enumerate(kin.JOINT_NAMES):
+        limit = urdf.joint_map[name].limit
+        assert (limit.lower, limit.upper) == (kin.Q_MIN[i], kin.Q_MAX[i])
+    assert urdf.joint_map["outer_insertion"].type == "prismatic"
+    assert (urdf.joint_map["jaw"].limit.lower, urdf.joint_map["jaw"].limit.upper) == kin.JAW_LIMITS
+    mimics = {j.name: j.mimic.joint for j in urdf.robot.joints if j.mimic is not None}
+    assert mimics == {"outer_pitch_back": "outer_pitch", "outer_pitch_top": "outer_pitch",
+                      "jaw_mimic_1": "jaw", "jaw_mimic_2": "jaw"}
+
+
+def test_urdf_tool_point_equals_fk():
+    urdf = robot.load_urdf()
+    rng = np.random.default_rng(0)
+    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(300, 6))
+    T_fk = kin.fk(q)
+    for qi, Ti in zip(q, T_fk):
+        urdf.update_cfg(np.r_[qi, 0.5])
+        T_urdf = urdf.get_transform("tool_point_link", "psm_base_link")
+        assert np.abs(T_urdf[:3, 3] - Ti[:3, 3]).max() < 1e-9
+        # rotation angle of the relative rotation
+        dR = T_urdf[:3, :3].T @ Ti[:3, :3]
+        assert np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)) < 1e-7  # arccos is coarse
+        assert np.abs(T_urdf[:3, :3] - Ti[:3, :3]).max() < 1e-9
+
+
+def test_urdf_chain_links_are_dh_frames():
+    urdf = robot.load_urdf()
+    q = np.array([0.3, -0.4, 0.12, 1.0, 0.5, -0.7])
+    urdf.update_cfg(np.r_[q, 0.0])
+    frames = kin.fk_frames(q)[0]
+    for i, (_, link) in enumerate(robot.CHAIN):
+        np.testing.assert_allclose(urdf.get_transform(link, "psm_base_link"), frames[i], atol=1e-12)
+
+
+def test_parallelogram_top_link_stays_parallel_to_yaw_axis():
+    urdf = robot.load_urdf()
+    for pitch in (-0.8, 0.0, 0.6):
+        urdf.update_cfg(np.array([0.2, pitch, 0.1, 0, 0, 0, 0]))
+        R_top = urdf.get_transform("pitch_top_link", "outer_yaw_link")[:3, :3]
+        urdf.update_cfg(np.array([0.2, 0.0, 0.1, 0, 0, 0, 0]))
+        R_ref = urdf.get_transform("pitch_top_link", "outer_yaw_link")[:3, :3]
+        np.testing.assert_allclose(R_top, R_ref, atol=1e-12)

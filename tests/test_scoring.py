@@ -1,0 +1,179 @@
+"""Exact scores: a hand-checked case, a per-pose loop reference, α, invariance, validation."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from app import kinematics as kin
+from app import scoring
+
+BACKENDS = ["numpy"] + (["numba"] if scoring.HAVE_NUMBA else [])
+
+
+def _T_world_base(x, y, theta, z):
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", theta).as_matrix()
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def _scene(n_poses=120, n_bases=60, seed=0):
+    """Poses reachable from a nominal base; bases scattered around it."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(n_poses, 6))
+    q[:, 2] = rng.uniform(0.07, 0.2, n_poses)
+    T_world = _T_world_base(0.05, -0.02, 0.3, 0.15) @ kin.fk(q)
+    bases = np.column_stack([
+        0.05 + rng.uniform(-0.08, 0.08, n_bases),
+        -0.02 + rng.uniform(-0.08, 0.08, n_bases),
+        0.3 + rng.uniform(-0.6, 0.6, n_bases),
+    ])
+    visited = rng.random(n_poses) < 0.6
+    return bases, T_world[:, :3, 3], T_world[:, :3, :3], visited
+
+
+def _loop_reference(bases, positions, rotations, visited, alpha, base_z):
+    """One base and one pose at a time through the public ik/jacobian."""
+    out = []
+    for X, Y, theta in bases:
+        T_base_world = np.linalg.inv(_T_world_base(X, Y, theta, base_z))
+        total = 0.0
+        for p, R, v in zip(positions, rotations, visited):
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, p
+            q, ok = kin.ik(T_base_world @ T)
+            if not ok[0]:
+                continue
+            J = kin.jacobian(q)[0]
+            lin = np.linalg.eigvalsh(J[:3] @ J[:3].T)
+            ang = np.linalg.eigvalsh(J[3:] @ J[3:].T)
+            jm = np.mean(1 - np.abs(q[0] - kin.Q_MID) / kin.Q_HALF_RANGE)
+            s = jm + np.sqrt(lin[0] / lin[-1]) + np.sqrt(ang[0] / ang[-1])
+            total += (1.0 if v else alpha) * s
+        out.append(total)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_hand_checked_case(backend):
+    # q at the middle of every range: joint margin 1. Shaft straight down, tool point
+    # 0.1135 m below the RCM: J_v J_vᵀ = diag(0.1135², 0.1135² + 0.0091², 1) and
+    # J_ω J_ωᵀ = diag(2, 2, 1), so LM = 0.1135 and AM = 1/√2.
+    T = _T_world_base(0.1, -0.2, 0.5, 0.3) @ kin.fk(kin.Q_MID)
+    expected = 1.0 + 0.1135 + np.sqrt(0.5)
+    base = [[0.1, -0.2, 0.5]]
+    args = (T[:, :3, 3], T[:, :3, :3])
+    s = scoring.score_bases(base, *args, np.array([True]), 0.4, 0.3, backend=backend)
+    assert s[0] == pytest.approx(expected, abs=1e-12)
+    s = scoring.score_bases(base, *args, np.array([False]), 0.4, 0.3, backend=backend)
+    assert s[0] == pytest.approx(0.4 * expected, abs=1e-12)
+    parts = scoring.score_poses(base[0], *args, 0.3, backend=backend)
+    assert parts.reachable[0]
+    assert parts.joint_margin[0] == pytest.approx(1.0, abs=1e-12)
+    assert parts.lm[0] == pytest.approx(0.1135, abs=1e-12)
+    assert parts.am[0] == pytest.approx(np.sqrt(0.5), abs=1e-12)
+    np.testing.assert_allclose(parts.q[0], kin.Q_MID, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_matches_per_pose_loop(backend):
+    bases, p, R, visited = _scene(n_poses=60, n_bases=25)
+    ref = _loop_reference(bases, p, R, visited, 0.35, 0.15)
+    got = scoring.score_bases(bases, p, R, visited, 0.35, 0.15, backend=backend)
+    assert np.abs(got - ref).max() < 1e-9
+    assert ref.min() < ref.max()  # the scene really varies
+
+
+def test_backends_agree_on_a_larger_scene():
+    if not scoring.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    bases, p, R, visited = _scene(n_poses=400, n_bases=400, seed=3)
+    a = scoring.score_bases(bases, p, R, visited, 0.2, 0.15, backend="numba")
+    b = scoring.score_bases(bases, p, R, visited, 0.2, 0.15, backend="numpy")
+    assert np.abs(a - b).max() < 1e-9
+    pa = scoring.score_poses(bases[7], p, R, 0.15, backend="numba")
+    pb = scoring.score_poses(bases[7], p, R, 0.15, backend="numpy")
+    np.testing.assert_array_equal(pa.reachable, pb.reachable)
+    for name in ("joint_margin", "lm", "am"):
+        assert np.abs(getattr(pa, name) - getattr(pb, name)).max() < 1e-12
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_alpha_zero_and_one(backend):
+    bases, p, R, visited = _scene(seed=4)
+    per_pose = np.stack([scoring.score_poses(b, p, R, 0.15, backend=backend).total for b in bases])
+    s0 = scoring.score_bases(bases, p, R, visited, 0.0, 0.15, backend=backend)
+    s1 = scoring.score_bases(bases, p, R, visited, 1.0, 0.15, backend=backend)
+    np.testing.assert_allclose(s0, per_pose[:, visited].sum(axis=1), atol=1e-9)
+    np.testing.assert_allclose(s1, per_pose.sum(axis=1), atol=1e-9)
+    assert np.all(s1 >= s0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_invariant_under_a_common_yaw_of_scene_and_base(backend):
+    bases, p, R, visited = _scene(seed=5)
+    phi = 0.83
+    Rz = Rotation.from_euler("z", phi).as_matrix()
+    bases_rot = bases.copy()
+    bases_rot[:, :2] = bases[:, :2] @ Rz[:2, :2].T
+    bases_rot[:, 2] += phi
+    a = scoring.score_bases(bases, p, R, visited, 0.5, 0.15, backend=backend)
+    b = scoring.score_bases(bases_rot, p @ Rz.T, Rz @ R, visited, 0.5, 0.15, backend=backend)
+    assert np.abs(a - b).max() < 1e-9
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_chunking_progress_and_cancel(backend, monkeypatch):
+    bases, p, R, visited = _scene(n_bases=50, seed=6)
+    full = scoring.score_bases(bases, p, R, visited, 0.5, 0.15, backend=backend)
+    monkeypatch.setattr(scoring, "_NUMBA_CHUNK_BASES", 7)
+    monkeypatch.setattr(scoring, "_NUMPY_CHUNK_EVALS", 7 * len(p))
+    seen = []
+    chunked = scoring.score_bases(bases, p, R, visited, 0.5, 0.15, backend=backend, progress=seen.append)
+    np.testing.assert_allclose(chunked, full, rtol=0, atol=1e-12)
+    assert seen == sorted(seen) and seen[-1] == 1.0 and len(seen) == 8
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 2
+
+    with pytest.raises(scoring.Cancelled):
+        scoring.score_bases(bases, p, R, visited, 0.5, 0.15, backend=backend, cancel=cancel)
+
+
+def test_joint_weights_change_the_margin():
+    bases, p, R, visited = _scene(seed=7)
+    w = np.array([1, 1, 0, 0, 0, 0.0])
+    parts = scoring.score_poses(bases[0], p, R, 0.15, joint_weights=w)
+    q = parts.q[parts.reachable]
+    expected = 1 - np.abs(q[:, :2] - kin.Q_MID[:2]) / kin.Q_HALF_RANGE[:2]
+    np.testing.assert_allclose(parts.joint_margin[parts.reachable], expected.mean(axis=1), atol=1e-12)
+
+
+def test_empty_inputs():
+    out = scoring.score_bases(np.zeros((4, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, bool), 0.5, 0.1)
+    np.testing.assert_array_equal(out, np.zeros(4))
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda a: a.update(bases=np.zeros((3, 2))), "bases must have shape"),
+        (lambda a: a["bases"].__setitem__((1, 0), np.nan), "bases: row 1 is not finite"),
+        (lambda a: a["positions"].__setitem__((2, 1), np.inf), "position 2 is not finite"),
+        (lambda a: a.update(rotations=a["rotations"][:-1]), "rotations must have shape"),
+        (lambda a: a["rotations"].__setitem__((3, 0, 0), 1.5), "rotation 3 is not orthonormal"),
+        (lambda a: a["rotations"].__setitem__(4, -a["rotations"][4]), "rotation 4 is a reflection"),
+        (lambda a: a.update(visited=np.ones(len(a["positions"]))), "visited must be a bool array"),
+        (lambda a: a.update(alpha=1.5), r"alpha must be in \[0, 1\]"),
+        (lambda a: a.update(alpha=np.nan), r"alpha must be in \[0, 1\]"),
+        (lambda a: a.update(base_z=np.inf), "base_z must be finite"),
+    ],
+)
+def test_validation_messages(mutate, message):
+    bases, p, R, visited = _scene(n_poses=10, n_bases=3)
+    args = dict(bases=bases, positions=p, rotations=R, visited=visited, alpha=0.5, base_z=0.15)
+    mutate(args)
+    with pytest.raises(ValueError, match=message):
+        scoring.score_bases(**args)
