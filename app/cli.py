@@ -49,6 +49,91 @@ def _pattern_for_scoring(args):
     return T[:, :3, 3], T[:, :3, :3], rng.random(200) < 0.6, "built-in demonstration poses"
 
 
+def _workspace(args):
+    from app.pattern import Workspace
+
+    return Workspace(tuple(args.workspace_center), tuple(args.workspace_size), args.voxel)
+
+
+def _add_log_options(p) -> None:
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="position units of the logs")
+    p.add_argument("--format", choices=("baseplace", "dvrk", "jigsaws"), default=None, help="skip detection")
+    p.add_argument("--drop-bad-rows", action="store_true", help="drop rows with bad values instead of failing")
+    p.add_argument("--arm-map", action="append", default=[], metavar="PREFIX=ARM",
+                   help="dVRK column prefix to arm, e.g. PSM1=right (repeatable)")
+
+
+def _add_workspace_options(p) -> None:
+    p.add_argument("--workspace-center", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"))
+    p.add_argument("--workspace-size", type=float, nargs=3, default=(0.2, 0.1, 0.1), metavar=("SX", "SY", "SZ"))
+    p.add_argument("--voxel", type=float, default=0.02, help="voxel edge [m]")
+
+
+def _load_logs(paths, args, transform=None):
+    """Recordings of all paths, in one world frame: the first one's unless transform is given."""
+    from app import logs
+
+    arm_map = None
+    if args.arm_map:
+        arm_map = {}
+        for item in args.arm_map:
+            prefix, _, arm = item.partition("=")
+            if not prefix or arm not in logs.ARMS:
+                raise CliError(f"--arm-map expects PREFIX=left or PREFIX=right, got {item!r}")
+            arm_map[prefix] = arm
+    recs = []
+    for path in paths:
+        rec = logs.load(path, format=args.format, units=args.units, transform=transform,
+                        workspace_center=tuple(args.workspace_center),
+                        on_bad_row="drop" if args.drop_bad_rows else "error", arm_map=arm_map)
+        transform = rec.transform if transform is None else transform
+        recs.append(rec)
+    return recs
+
+
+def _arms(args) -> tuple[str, ...]:
+    return ("left", "right") if args.arm == "both" else (args.arm,)
+
+
+def _stack(recs, arm):
+    """All poses of one arm over several recordings: positions (n, 3), rotations (n, 3, 3)."""
+    have = [r.arm(arm) for r in recs if arm in r.arms]
+    if not have:
+        raise CliError(f"no recording has a {arm} arm (use --arm to pick another)")
+    return np.concatenate([t.positions for t in have]), np.concatenate([t.rotations for t in have])
+
+
+def _cmd_analyze(args) -> None:
+    import json
+
+    from app import pattern
+
+    ws = _workspace(args)
+    recs = _load_logs(args.logs, args)
+    for r in recs:
+        print(r.summary())
+    out = {}
+    for arm in _arms(args):
+        p, R = _stack(recs, arm)
+        wp = pattern.analyze(p, R, ws)
+        print(f"\n[{arm} arm]\n{wp.summary()}")
+        out[arm] = wp.to_dict()
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"sources": [r.source for r in recs], "arms": out}, indent=1))
+        print(f"\nwrote {args.json}")
+
+
+def _cmd_simulate(args) -> None:
+    from app import simulate
+
+    ops = simulate.SAMPLE_OPERATORS if not args.operator else [simulate.operator_by_name(n) for n in args.operator]
+    for op in ops:
+        paths = simulate.write_operator(op, args.out, duration_s=args.duration)
+        size = sum(p.stat().st_size for p in paths) / 1e6
+        print(f"{op.name}: {len(paths)} recordings, {size:.2f} MB in {args.out / op.name}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="baseplace", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -64,6 +149,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--base-z", type=float, default=0.15, help="RCM height [m]")
     p.add_argument("--alpha", type=float, default=0.5, help="weight of unvisited voxels, 0…1")
     p.set_defaults(func=_cmd_score)
+
+    p = sub.add_parser("analyze", help="working pattern of recorded logs: voxel visits and orientation clusters")
+    p.add_argument("logs", nargs="+", type=_path, help="recording files or folders")
+    p.add_argument("--arm", choices=("left", "right", "both"), default="both")
+    p.add_argument("--json", type=_path, default=None, help="write the full pattern as JSON")
+    _add_workspace_options(p)
+    _add_log_options(p)
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser("simulate", help="write synthetic operator recordings (the sample logs)")
+    p.add_argument("--out", type=_path, default=_path("sample_logs"))
+    p.add_argument("--operator", action="append", default=[], help="operator name (repeatable; default all)")
+    p.add_argument("--duration", type=float, default=70.0, help="seconds per recording")
+    p.set_defaults(func=_cmd_simulate)
     return ap
 
 

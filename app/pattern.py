@@ -1,0 +1,291 @@
+"""Working-pattern analysis (paper §III-A, DESIGN.md §2, §4).
+
+Voxelise the workspace box, count visits per voxel, and cluster the tool orientations of
+each visited voxel with mean-shift (bandwidth by silhouette score). Each cluster's mean
+rotation at its voxel centre is one representative pose; unvisited voxels get the arm's
+global representative orientations. The flattened ``rep_*`` arrays feed
+:func:`app.scoring.score_bases`.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import sklearn
+from scipy.spatial.transform import Rotation
+from sklearn.cluster import MeanShift
+from sklearn.metrics import silhouette_score
+
+MAX_VOXELS = 100_000
+DEFAULT_BANDWIDTHS = (0.2, 0.35, 0.6)  # rad, in the local rotation-vector chart
+MIN_SILHOUETTE = 0.25  # below this, several clusters are not better than one
+MIN_CLUSTER_FRACTION = 0.05  # smaller clusters are folded into their nearest neighbour
+MAX_CLUSTER_SAMPLES = 120  # per voxel; the rest are assigned to the nearest cluster
+MAX_GLOBAL_SAMPLES = 600
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Axis-aligned box in the world frame, divided into cubic voxels.
+
+    center (3,) [m], size (3,) [m], voxel edge [m]. Voxel ids run x fastest, then y, then z.
+    """
+
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    size: tuple[float, float, float] = (0.2, 0.1, 0.1)
+    voxel: float = 0.02
+
+    def __post_init__(self):
+        c = np.asarray(self.center, dtype=float)
+        s = np.asarray(self.size, dtype=float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"workspace centre must be 3 finite numbers [m], got {self.center}")
+        if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise ValueError(f"workspace size must be 3 positive numbers [m], got {self.size}")
+        if not math.isfinite(self.voxel) or self.voxel <= 0:
+            raise ValueError(f"voxel size must be a positive number [m], got {self.voxel}")
+        if np.any(s < self.voxel * (1 - 1e-9)):
+            raise ValueError(f"voxel size {self.voxel} m is larger than the workspace size {tuple(s)} m: no voxel fits")
+        n = self._counts(s)
+        if int(np.prod(n)) > MAX_VOXELS:
+            raise ValueError(
+                f"workspace {tuple(s)} m with {self.voxel} m voxels has {int(np.prod(n))} voxels; "
+                f"the maximum is {MAX_VOXELS}: use larger voxels or a smaller box"
+            )
+        object.__setattr__(self, "center", tuple(float(v) for v in c))
+        object.__setattr__(self, "size", tuple(float(v) for v in s))
+        object.__setattr__(self, "voxel", float(self.voxel))
+
+    def _counts(self, size) -> np.ndarray:
+        ratio = np.asarray(size) / self.voxel
+        # 0.1 / 0.02 is 5.000000000000001 in floating point: round near-integers.
+        return np.where(np.abs(ratio - np.round(ratio)) < 1e-6, np.round(ratio), np.ceil(ratio)).astype(int)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(int(v) for v in self._counts(self.size))
+
+    @property
+    def n_voxels(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Corner of the voxel grid [m]; the grid is centred on ``center``."""
+        return np.asarray(self.center) - 0.5 * self.voxel * np.asarray(self.shape)
+
+    def voxel_centers(self) -> np.ndarray:
+        nx, ny, nz = self.shape
+        iz, iy, ix = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+        idx = np.column_stack([ix.ravel(), iy.ravel(), iz.ravel()])
+        return self.lower + (idx + 0.5) * self.voxel
+
+    def voxel_ids(self, points: np.ndarray) -> np.ndarray:
+        """Voxel id of each point (n,), -1 outside the box."""
+        ijk = np.floor((np.asarray(points) - self.lower) / self.voxel).astype(np.int64)
+        shape = np.array(self.shape)
+        inside = np.all((ijk >= 0) & (ijk < shape), axis=1)
+        ids = ijk[:, 0] + shape[0] * (ijk[:, 1] + shape[1] * ijk[:, 2])
+        return np.where(inside, ids, -1)
+
+    def to_dict(self) -> dict:
+        return {"center": list(self.center), "size": list(self.size), "voxel": self.voxel}
+
+
+@dataclass
+class VoxelClusters:
+    """Orientation clusters of one visited voxel: rotations (k, 3, 3), sizes (k,)."""
+
+    voxel: int
+    rotations: np.ndarray
+    sizes: np.ndarray
+    bandwidth: float | None  # None: one cluster by default (too few samples or no structure)
+
+
+@dataclass
+class WorkingPattern:
+    workspace: Workspace
+    voxel_centers: np.ndarray  # (V, 3)
+    visit_counts: np.ndarray  # (V,)
+    n_samples: int
+    n_outside: int
+    clusters: list[VoxelClusters]  # one per visited voxel, in voxel order
+    global_rotations: np.ndarray  # (G, 3, 3)
+    global_sizes: np.ndarray  # (G,)
+    rep_positions: np.ndarray  # (N, 3)
+    rep_rotations: np.ndarray  # (N, 3, 3)
+    rep_visited: np.ndarray  # (N,) bool
+    rep_voxel: np.ndarray  # (N,) int
+    rep_count: np.ndarray  # (N,) int, samples in the cluster; 0 for unvisited voxels
+
+    @property
+    def visited_voxels(self) -> np.ndarray:
+        return np.flatnonzero(self.visit_counts)
+
+    def top_voxels(self, k: int = 5) -> list[tuple[int, int]]:
+        order = np.argsort(-self.visit_counts, kind="stable")[:k]
+        return [(int(i), int(self.visit_counts[i])) for i in order if self.visit_counts[i] > 0]
+
+    def summary(self) -> str:
+        n_vis = len(self.visited_voxels)
+        n_clusters = sum(len(c.sizes) for c in self.clusters)
+        lines = [
+            f"samples: {self.n_samples}, in box: {self.n_samples - self.n_outside}, outside: {self.n_outside}",
+            f"voxels: {self.workspace.n_voxels} ({'×'.join(map(str, self.workspace.shape))} of "
+            f"{self.workspace.voxel * 100:.1f} cm), visited: {n_vis}",
+            f"orientation clusters in visited voxels: {n_clusters}; global orientations: {len(self.global_sizes)}",
+            f"representative poses: {len(self.rep_visited)} ({int(self.rep_visited.sum())} visited)",
+            "top voxels by visits: " + ", ".join(f"#{i}: {n}" for i, n in self.top_voxels()),
+        ]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        def rv(R):
+            return Rotation.from_matrix(R).as_rotvec().round(6).tolist()
+
+        return {
+            "workspace": self.workspace.to_dict(),
+            "n_samples": self.n_samples,
+            "n_outside": self.n_outside,
+            "visit_counts": self.visit_counts.tolist(),
+            "voxels": [
+                {
+                    "id": c.voxel,
+                    "center": self.voxel_centers[c.voxel].round(6).tolist(),
+                    "visits": int(self.visit_counts[c.voxel]),
+                    "bandwidth": c.bandwidth,
+                    "clusters": [{"rotvec": r, "size": int(n)} for r, n in zip(rv(c.rotations), c.sizes)],
+                }
+                for c in self.clusters
+            ],
+            "global_orientations": [{"rotvec": r, "size": int(n)} for r, n in zip(rv(self.global_rotations), self.global_sizes)],
+        }
+
+
+def cluster_orientations(
+    rotations: np.ndarray,
+    bandwidths=DEFAULT_BANDWIDTHS,
+    max_samples: int = MAX_CLUSTER_SAMPLES,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray, float | None]:
+    """Mean-shift clusters of rotations (n, 3, 3) → (means (k, 3, 3), sizes (k,), bandwidth).
+
+    Rotation vectors wrap at |ω| = π, so the rotations are first expressed relative to
+    their mean (a chart where the data sits near the origin). The bandwidth with the best
+    silhouette score wins; with fewer than 3 samples, or no candidate reaching
+    ``MIN_SILHOUETTE``, the result is one cluster. Cluster means are proper rotation
+    means (scipy's quaternion mean), not averaged vectors. Deterministic for a given seed.
+    """
+    rots = Rotation.from_matrix(rotations)
+    n = len(rots)
+    center = rots.mean()
+    local = (center.inv() * rots).as_rotvec()
+    if n < 3:
+        return center.as_matrix()[None], np.array([n]), None
+    rng = np.random.default_rng(seed)
+    fit_idx = np.sort(rng.choice(n, max_samples, replace=False)) if n > max_samples else np.arange(n)
+    X = local[fit_idx]
+    best = None
+    for bw in bandwidths:
+        # min_bin_freq drops lone seeds; validation is skipped (X is checked already), which
+        # halves the time of MeanShift's per-seed neighbour queries.
+        with sklearn.config_context(assume_finite=True, skip_parameter_validation=True):
+            try:
+                labels = MeanShift(bandwidth=bw, bin_seeding=True, min_bin_freq=3, cluster_all=True).fit(X).labels_
+            except ValueError:  # no seed bin reached min_bin_freq: no structure at this bandwidth
+                continue
+        k = len(np.unique(labels))
+        if k < 2 or k >= len(X):
+            continue
+        score = silhouette_score(X, labels)
+        if score >= MIN_SILHOUETTE and (best is None or score > best[0]):
+            best = (score, bw, labels)
+    if best is None:
+        return center.as_matrix()[None], np.array([n]), None
+    _, bw, labels = best
+    centroids = np.stack([X[labels == k].mean(axis=0) for k in np.unique(labels)])
+    # Fold small clusters into their nearest neighbour, then assign every sample.
+    sizes = np.bincount(_nearest(X, centroids), minlength=len(centroids))
+    big = sizes >= max(2, MIN_CLUSTER_FRACTION * len(X))
+    if big.sum() < 2:
+        return center.as_matrix()[None], np.array([n]), None
+    centroids = centroids[big]
+    assign = _nearest(local, centroids)
+    means, counts = [], []
+    for k in range(len(centroids)):
+        members = rots[np.flatnonzero(assign == k)]
+        if len(members):
+            means.append(members.mean().as_matrix())
+            counts.append(len(members))
+    order = np.argsort(-np.array(counts), kind="stable")
+    return np.stack(means)[order], np.array(counts)[order], float(bw)
+
+
+def _nearest(X: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+    return np.argmin(((X[:, None, :] - centroids[None]) ** 2).sum(axis=2), axis=1)
+
+
+def analyze(
+    positions,
+    rotations,
+    workspace: Workspace | None = None,
+    *,
+    bandwidths=DEFAULT_BANDWIDTHS,
+    seed: int = 0,
+) -> WorkingPattern:
+    """Working pattern of one arm's tool poses: positions (n, 3) [m], rotations (n, 3, 3)."""
+    from app.scoring import validate_poses
+
+    workspace = workspace or Workspace()
+    positions, rotations = validate_poses(positions, rotations, name="recorded poses")
+    if len(positions) == 0:
+        raise ValueError("recorded poses: no samples to analyse")
+    ids = workspace.voxel_ids(positions)
+    inside = ids >= 0
+    counts = np.bincount(ids[inside], minlength=workspace.n_voxels)
+    centers = workspace.voxel_centers()
+
+    with warnings.catch_warnings():  # scipy warns on nearly antipodal quaternion means only
+        warnings.simplefilter("ignore", UserWarning)
+        g_idx = np.arange(len(rotations))
+        if len(g_idx) > MAX_GLOBAL_SAMPLES * 4:
+            g_idx = np.sort(np.random.default_rng(seed).choice(len(g_idx), MAX_GLOBAL_SAMPLES * 4, replace=False))
+        g_rot, g_sizes, _ = cluster_orientations(rotations[g_idx], bandwidths, MAX_GLOBAL_SAMPLES, seed)
+        order = np.argsort(ids[inside], kind="stable")
+        sorted_ids = ids[inside][order]
+        sorted_rots = rotations[inside][order]
+        bounds = np.searchsorted(sorted_ids, np.arange(workspace.n_voxels + 1))
+        clusters = []
+        for v in np.flatnonzero(counts):
+            R_v = sorted_rots[bounds[v] : bounds[v + 1]]
+            means, sizes, bw = cluster_orientations(R_v, bandwidths, MAX_CLUSTER_SAMPLES, seed + int(v))
+            clusters.append(VoxelClusters(int(v), means, sizes, bw))
+
+    rep_p, rep_R, rep_vis, rep_vox, rep_cnt = [], [], [], [], []
+    by_voxel = {c.voxel: c for c in clusters}
+    for v in range(workspace.n_voxels):
+        c = by_voxel.get(v)
+        R = c.rotations if c else g_rot
+        rep_p.append(np.repeat(centers[v][None], len(R), axis=0))
+        rep_R.append(R)
+        rep_vis.append(np.full(len(R), c is not None))
+        rep_vox.append(np.full(len(R), v))
+        rep_cnt.append(c.sizes if c else np.zeros(len(R), dtype=int))
+    return WorkingPattern(
+        workspace=workspace,
+        voxel_centers=centers,
+        visit_counts=counts,
+        n_samples=len(positions),
+        n_outside=int((~inside).sum()),
+        clusters=clusters,
+        global_rotations=g_rot,
+        global_sizes=g_sizes,
+        rep_positions=np.concatenate(rep_p),
+        rep_rotations=np.concatenate(rep_R),
+        rep_visited=np.concatenate(rep_vis),
+        rep_voxel=np.concatenate(rep_vox),
+        rep_count=np.concatenate(rep_cnt).astype(int),
+    )

@@ -1,0 +1,134 @@
+"""Working pattern: voxels, visit counts, orientation clusters (with the π wrap)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from app import logs, pattern, simulate
+from app.pattern import Workspace
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_workspace_grid_and_ids():
+    ws = Workspace()
+    assert ws.shape == (10, 5, 5) and ws.n_voxels == 250
+    c = ws.voxel_centers()
+    np.testing.assert_allclose(c[0], [-0.09, -0.04, -0.04])
+    np.testing.assert_allclose(c[1], [-0.07, -0.04, -0.04])  # x fastest
+    np.testing.assert_allclose(c[10], [-0.09, -0.02, -0.04])  # then y
+    np.testing.assert_allclose(c[50], [-0.09, -0.04, -0.02])  # then z
+    np.testing.assert_array_equal(ws.voxel_ids(c), np.arange(250))
+    assert ws.voxel_ids(np.array([[0.2, 0, 0], [0, 0, -0.051]])).tolist() == [-1, -1]
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(size=(0.2, -0.1, 0.1)), "positive"),
+        (dict(size=(0.2, 0.1, np.nan)), "positive"),
+        (dict(voxel=0.0), "voxel size"),
+        (dict(voxel=0.5), "no voxel fits"),
+        (dict(size=(2.0, 2.0, 2.0), voxel=0.01), "maximum is 100000"),
+        (dict(center=(0, 0)), "centre"),
+    ],
+)
+def test_workspace_validation(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        Workspace(**kwargs)
+
+
+def _around(R0, n, spread, seed):
+    rng = np.random.default_rng(seed)
+    return (Rotation.from_matrix(R0) * Rotation.from_rotvec(rng.normal(0, spread, (n, 3)))).as_matrix()
+
+
+def test_two_orientation_clusters_are_found_with_proper_means():
+    A = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix()
+    B = Rotation.from_rotvec([1.4, 0.7, -1.1]).as_matrix()
+    R = np.concatenate([_around(A, 150, 0.05, 1), _around(B, 90, 0.05, 2)])
+    means, sizes, bw = pattern.cluster_orientations(R)
+    assert sizes.tolist() == [150, 90] and bw is not None
+    for M, ref in zip(means, (A, B)):
+        assert Rotation.from_matrix(M.T @ ref).magnitude() < 0.02
+
+
+def test_cluster_straddling_the_rotation_vector_wrap_stays_one_cluster():
+    # Rotations of nearly π about z: their rotation vectors flip between +π z and -π z.
+    R0 = Rotation.from_rotvec([0, 0, np.pi]).as_matrix()
+    R = _around(R0, 200, 0.04, 3)
+    rv = Rotation.from_matrix(R).as_rotvec()
+    assert (rv[:, 2] > 0).any() and (rv[:, 2] < 0).any()  # the data really straddles the wrap
+    means, sizes, _ = pattern.cluster_orientations(R)
+    assert sizes.tolist() == [200]
+    assert Rotation.from_matrix(means[0].T @ R0).magnitude() < 0.01
+    naive = Rotation.from_rotvec(rv.mean(axis=0))  # what averaging vectors would give
+    assert Rotation.from_matrix(naive.as_matrix().T @ R0).magnitude() > 1.0
+
+
+def test_few_samples_fall_back_to_one_cluster_deterministically():
+    R = Rotation.random(2, random_state=0).as_matrix()
+    means, sizes, bw = pattern.cluster_orientations(R)
+    assert sizes.tolist() == [2] and bw is None
+    assert np.allclose(means, pattern.cluster_orientations(R)[0])
+
+
+def test_analyze_counts_clusters_and_flat_representatives():
+    ws = Workspace()
+    rng = np.random.default_rng(0)
+    p = np.concatenate([rng.normal([0.01, 0.0, 0.0], 0.002, (300, 3)), [[0.5, 0, 0]]])
+    R = np.concatenate([_around(np.eye(3), 200, 0.05, 1), _around(Rotation.from_rotvec([0, 1.5, 0]).as_matrix(), 101, 0.05, 2)])
+    wp = pattern.analyze(p, R, ws)
+    assert wp.n_samples == 301 and wp.n_outside == 1
+    assert wp.visit_counts.sum() == 300
+    v = ws.voxel_ids(np.array([[0.01, 0.0, 0.0]]))[0]
+    assert wp.visit_counts[v] >= 250
+    assert len(wp.rep_positions) == len(wp.rep_rotations) == len(wp.rep_visited) == len(wp.rep_voxel)
+    vis = wp.rep_visited
+    assert set(wp.rep_voxel[vis]) == set(np.flatnonzero(wp.visit_counts))
+    assert wp.rep_count[vis].sum() == 300 and np.all(wp.rep_count[~vis] == 0)
+    # unvisited voxels carry the global orientations at their centres
+    n_global = len(wp.global_sizes)
+    assert (~vis).sum() == n_global * (ws.n_voxels - len(wp.visited_voxels))
+    np.testing.assert_allclose(wp.rep_positions, wp.voxel_centers[wp.rep_voxel])
+    assert wp.to_dict()["voxels"][0]["clusters"]
+
+
+def test_analyze_is_deterministic_and_rejects_bad_rotations():
+    rec = logs.load(ROOT / "sample_logs" / "operator_c" / "test")
+    tr = rec.arm("left")
+    a = pattern.analyze(tr.positions[:3000], tr.rotations[:3000])
+    b = pattern.analyze(tr.positions[:3000], tr.rotations[:3000])
+    np.testing.assert_array_equal(a.rep_rotations, b.rep_rotations)
+    bad = tr.rotations[:10].copy()
+    bad[3] *= -1
+    with pytest.raises(ValueError, match="rotation 3 is a reflection"):
+        pattern.analyze(tr.positions[:10], bad)
+
+
+def _pattern(op, split, arm="left"):
+    tr = logs.load(ROOT / "sample_logs" / op / split).arm(arm)
+    return pattern.analyze(tr.positions, tr.rotations)
+
+
+def test_sample_operators_differ_and_train_test_agree():
+    names = [op.name for op in simulate.SAMPLE_OPERATORS]
+    train = {n: _pattern(n, "train") for n in names}
+    test = {n: _pattern(n, "test") for n in names}
+
+    def tv(a, b):  # total-variation distance of the visit distributions
+        return 0.5 * np.abs(a.visit_counts / a.visit_counts.sum() - b.visit_counts / b.visit_counts.sum()).sum()
+
+    def orient(a, b):  # geodesic distance of the dominant global orientations [rad]
+        return Rotation.from_matrix(a.global_rotations[0].T @ b.global_rotations[0]).magnitude()
+
+    for n in names:
+        same = tv(train[n], test[n])
+        others = [tv(train[m], test[n]) for m in names if m != n]
+        assert same < min(others), (n, same, others)
+        for m in names:
+            if m != n:
+                assert tv(train[n], train[m]) > 0.3
+                assert orient(train[n], train[m]) > 0.1
