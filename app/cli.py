@@ -84,7 +84,7 @@ def _load_logs(paths, args, transform=None):
     recs = []
     for path in paths:
         rec = logs.load(path, format=args.format, units=args.units, transform=transform,
-                        workspace_center=tuple(args.workspace_center),
+                        workspace_center=tuple(args.workspace_center or (0.0, 0.0, 0.0)),
                         on_bad_row="drop" if args.drop_bad_rows else "error", arm_map=arm_map)
         transform = rec.transform if transform is None else transform
         recs.append(rec)
@@ -134,6 +134,142 @@ def _cmd_simulate(args) -> None:
         print(f"{op.name}: {len(paths)} recordings, {size:.2f} MB in {args.out / op.name}")
 
 
+class _ProgressBar:
+    """One text progress bar per stage on stderr."""
+
+    def __init__(self, stream=sys.stderr, width: int = 30):
+        self.stream, self.width, self.stage = stream, width, None
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        if stage != self.stage:
+            if self.stage is not None:
+                self.stream.write("\n")
+            self.stage = stage
+        filled = int(round(self.width * fraction))
+        self.stream.write(f"\r{stage:<32} [{'#' * filled}{'.' * (self.width - filled)}] {fraction:4.0%}")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.stage is not None:
+            self.stream.write("\n")
+            self.stage = None
+
+
+def _settings_from_args(args):
+    from app.settings import Settings
+
+    base = Settings.load(args.settings) if args.settings else Settings()
+    changes = {}
+    for key in ("alpha", "samples", "grid", "seed", "base_z", "voxel"):
+        v = getattr(args, key, None)
+        if v is not None:
+            changes[key] = v
+    if args.epochs is not None:
+        changes["mlp_epochs"] = args.epochs
+    if args.workspace_center is not None:
+        changes["workspace_center"] = args.workspace_center
+    if args.workspace_size is not None:
+        changes["workspace_size"] = args.workspace_size
+    return base.replace(**changes) if changes else base
+
+
+def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None):
+    """Patterns from the logs, then optimize_arm per arm. Returns (results, sources)."""
+    from app import optimize, pattern
+
+    recs = _load_logs(train_paths, args)
+    test_recs = _load_logs(test_paths, args, transform=recs[0].transform) if test_paths else []
+    results = {}
+    for arm in arms:
+        p, R = _stack(recs, arm)
+        wp = pattern.analyze(p, R, settings.workspace)
+        wpt = None
+        if test_recs:
+            tp, tR = _stack(test_recs, arm)
+            wpt = pattern.analyze(tp, tR, settings.workspace)
+        results[arm] = optimize.optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=cancel)
+    sources = {"train": [r.source for r in recs], "test": [r.source for r in test_recs]}
+    return results, sources
+
+
+def _print_result(arm, r) -> None:
+    o, f, g = r.optimum, r.refined, r.grid_exact_best
+    print(f"[{arm} arm] best model: {r.best_model}; " + ", ".join(
+        f"{k} RMSE {v['rmse']:.2f}" for k, v in r.regressors.items()))
+    print(f"  surrogate optimum X {o['x'] * 100:.1f} cm, Y {o['y'] * 100:.1f} cm, Θ {o['theta_deg']:.1f}°: "
+          f"predicted {o['predicted']:.2f}, exact {o['exact']:.2f}")
+    print(f"  refined           X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: exact {f['exact']:.2f}"
+          f" (reachability {r.reachability:.0%})")
+    print(f"  best exact on grid X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°: exact {g['exact']:.2f}")
+    if r.random:
+        q = r.random
+        print(f"  test tasks: optimum {q['optimum_exact']:.2f} vs random {q['mean']:.2f} ± {q['sd']:.2f} "
+              f"(n = {q['n']}), percentile {q['optimum_percentile']:.1f}, improvement {q['improvement_pct']:+.1f} %")
+
+
+def _cmd_optimize(args) -> None:
+    from app import report
+
+    settings = _settings_from_args(args)
+    bar = _ProgressBar()
+    try:
+        results, sources = run_optimization(args.logs, args.test, _arms(args), settings, args, progress=bar)
+    finally:
+        bar.close()
+    for arm, r in results.items():
+        _print_result(arm, r)
+    paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)), sources=sources)
+    print(f"wrote {', '.join(str(p) for p in paths.values())}")
+
+
+def _cmd_compare(args) -> None:
+    import json
+
+    settings = _settings_from_args(args)
+    rows = {}
+    bar = _ProgressBar()
+    try:
+        for d in args.operators:
+            train, test = d / "train", d / "test"
+            if not train.is_dir():
+                raise CliError(f"{d}: expected a train/ folder (and test/) inside")
+            results, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args, progress=bar)
+            rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
+    finally:
+        bar.close()
+    header = f"{'operator':<14}{'arm':<7}{'X [cm]':>8}{'Y [cm]':>8}{'Θ [°]':>8}{'exact':>10}{'test opt':>10}{'random':>18}{'improv.':>9}"
+    lines = [header, "-" * len(header)]
+    for op, arms in rows.items():
+        for arm, r in arms.items():
+            f, q = r["refined"], r.get("random")
+            rand = f"{q['mean']:.1f} ± {q['sd']:.1f}" if q else "—"
+            lines.append(f"{op:<14}{arm:<7}{f['x'] * 100:>8.1f}{f['y'] * 100:>8.1f}{f['theta_deg']:>8.1f}{f['exact']:>10.1f}"
+                         f"{(q['optimum_exact'] if q else float('nan')):>10.1f}{rand:>18}"
+                         f"{(q['improvement_pct'] if q else float('nan')):>+8.1f}%")
+    table = "\n".join(lines)
+    print(table)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "compare.txt").write_text(table + "\n")
+    (args.out / "compare.json").write_text(json.dumps({"settings": settings.to_dict(), "operators": rows}, indent=1))
+    print(f"wrote {args.out / 'compare.txt'}, {args.out / 'compare.json'}")
+
+
+def _add_optimize_options(p) -> None:
+    p.add_argument("--arm", choices=("left", "right", "both"), default="both")
+    p.add_argument("--alpha", type=float, default=None, help="weight of unvisited voxels (default 0.5)")
+    p.add_argument("--samples", type=int, default=None, help="random bases scored for the dataset (default 20000)")
+    p.add_argument("--grid", type=int, default=None, help="grid points per axis (default 80: 512,000 bases)")
+    p.add_argument("--epochs", type=int, default=None, help="MLP epochs")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--base-z", type=float, default=None, help="RCM height [m]")
+    p.add_argument("--voxel", type=float, default=None, help="voxel edge [m]")
+    p.add_argument("--workspace-center", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"))
+    p.add_argument("--workspace-size", type=float, nargs=3, default=None, metavar=("SX", "SY", "SZ"))
+    p.add_argument("--settings", type=_path, default=None, help="settings JSON (or a result.json) to start from")
+    p.add_argument("--out", type=_path, default=_path("out"))
+    _add_log_options(p)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="baseplace", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -163,6 +299,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--operator", action="append", default=[], help="operator name (repeatable; default all)")
     p.add_argument("--duration", type=float, default=70.0, help="seconds per recording")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("optimize", help="optimal base pose per arm: sampling, regressors, grid optimum, validation")
+    p.add_argument("logs", nargs="+", type=_path, help="training recordings (files or folders)")
+    p.add_argument("--test", nargs="+", type=_path, default=[], help="held-out test recordings")
+    _add_optimize_options(p)
+    p.set_defaults(func=_cmd_optimize)
+
+    p = sub.add_parser("compare", help="optimise several operators (folders with train/ and test/) side by side")
+    p.add_argument("operators", nargs="+", type=_path)
+    _add_optimize_options(p)
+    p.set_defaults(func=_cmd_compare)
     return ap
 
 

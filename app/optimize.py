@@ -1,0 +1,364 @@
+"""Score sampling, regressors and the optimal base pose (paper §III-C, §V; DESIGN.md §5).
+
+For one arm: sample M base poses uniformly in the arm's range and score them exactly;
+fit LASSO, SVR (RBF) and an MLP to score(X, Y, Θ) on inputs normalised to [-1, 1]; take the
+maximum of the best model on a grid³ of bases; score it exactly and refine it locally with
+the exact scorer; and, because exact scoring is fast, also score the whole grid exactly so
+the user sees how far the surrogate was from the truth. Validation on held-out test
+recordings compares the optimum with random placements (paper Table II).
+
+Progress goes through ``progress(stage, fraction)``; ``cancel()`` returning True stops the
+work between chunks with :class:`app.scoring.Cancelled`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from sklearn.linear_model import Lasso
+from sklearn.svm import SVR
+
+from app import scoring
+from app.pattern import WorkingPattern
+from app.scoring import Cancelled
+from app.settings import BaseRange, Settings
+
+GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
+
+
+def normalise(bases: np.ndarray, rng_: BaseRange) -> np.ndarray:
+    """(M, 3) bases (X [m], Y [m], Θ [rad]) → [-1, 1]³ over the range."""
+    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
+    return 2.0 * (bases - lo) / (hi - lo) - 1.0
+
+
+def denormalise(u: np.ndarray, rng_: BaseRange) -> np.ndarray:
+    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
+    return lo + (np.asarray(u) + 1.0) * 0.5 * (hi - lo)
+
+
+def uniform_bases(n: int, rng_: BaseRange, rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(rng_.lower, rng_.upper, size=(n, 3))
+
+
+def grid_axes(rng_: BaseRange, n: int) -> list[np.ndarray]:
+    return [np.linspace(lo, hi, n) for lo, hi in zip(rng_.lower, rng_.upper)]
+
+
+def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
+    """Regular n³ grid of bases, (n³, 3), X slowest and Θ fastest."""
+    ax = grid_axes(rng_, n)
+    return np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- regressors
+
+
+class _Standardised:
+    """Shared target scaling: models learn (score - mean) / sd."""
+
+    def _fit_scale(self, y):
+        self.y_mean_, self.y_sd_ = float(np.mean(y)), float(np.std(y) or 1.0)
+        return (y - self.y_mean_) / self.y_sd_
+
+    def _unscale(self, z):
+        return z * self.y_sd_ + self.y_mean_
+
+
+class LassoRegressor(_Standardised):
+    """LASSO on the normalised base pose (paper: α = 0.5 on the raw scores)."""
+
+    def __init__(self, alpha: float = 0.5):
+        self.alpha = alpha
+
+    def fit(self, X, y):
+        self.model_ = Lasso(alpha=self.alpha, max_iter=10_000).fit(X, y)
+        return self
+
+    def predict(self, X):
+        return self.model_.predict(X)
+
+
+class SVRRegressor(_Standardised):
+    """RBF-kernel SVR (scikit-learn) on a random subset of at most max_train samples."""
+
+    def __init__(self, C=100.0, epsilon=0.01, max_train=3_000, seed=0):
+        self.C, self.epsilon, self.max_train, self.seed = C, epsilon, max_train, seed
+
+    def fit(self, X, y):
+        if len(X) > self.max_train:
+            idx = np.random.default_rng(self.seed).choice(len(X), self.max_train, replace=False)
+            X, y = X[idx], y[idx]
+        self.model_ = SVR(kernel="rbf", C=self.C, epsilon=self.epsilon, gamma="scale").fit(X, self._fit_scale(y))
+        return self
+
+    def predict(self, X):
+        return self._unscale(self.model_.predict(X))
+
+
+class MLPRegressor(_Standardised):
+    """Torch MLP (paper: hidden 48, 96, 192; MSE; Adam).
+
+    The paper trains 5,000 full-batch epochs at lr 1e-4; we use mini-batches of 256 with
+    a one-cycle cosine lr peaking at 5e-3 (300 epochs), which reaches a lower held-out error in a fraction of
+    the time (Table I in the README). SiLU activations keep the surrogate smooth for the
+    grid search. Deterministic for a given seed.
+    """
+
+    def __init__(self, hidden=(48, 96, 192), lr=5e-3, epochs=300, batch=256, seed=0):
+        self.hidden, self.lr, self.epochs, self.batch, self.seed = tuple(hidden), lr, epochs, batch, seed
+
+    def fit(self, X, y, progress=None, cancel=None):
+        torch.manual_seed(self.seed)
+        layers, width = [], 3
+        for h in self.hidden:
+            layers += [torch.nn.Linear(width, h), torch.nn.SiLU()]
+            width = h
+        layers.append(torch.nn.Linear(width, 1))
+        net = torch.nn.Sequential(*layers).float()
+        Xt = torch.as_tensor(X, dtype=torch.float32)
+        yt = torch.as_tensor(self._fit_scale(y), dtype=torch.float32)[:, None]
+        opt = torch.optim.Adam(net.parameters(), lr=self.lr)
+        steps_per_epoch = max(1, int(np.ceil(len(X) / self.batch)))
+        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=self.lr, total_steps=self.epochs * steps_per_epoch,
+                                                    pct_start=0.1, anneal_strategy="cos")
+        gen = torch.Generator().manual_seed(self.seed)
+        loss_fn = torch.nn.MSELoss()
+        for epoch in range(self.epochs):
+            if cancel is not None and cancel():
+                raise Cancelled("training cancelled")
+            perm = torch.randperm(len(X), generator=gen)
+            for start in range(0, len(X), self.batch):
+                idx = perm[start : start + self.batch]
+                opt.zero_grad()
+                loss = loss_fn(net(Xt[idx]), yt[idx])
+                loss.backward()
+                opt.step()
+                sched.step()
+            if progress is not None and (epoch % 10 == 9 or epoch == self.epochs - 1):
+                progress((epoch + 1) / self.epochs)
+        self.net_ = net.eval()
+        return self
+
+    def predict(self, X):
+        out = np.empty(len(X))
+        with torch.no_grad():
+            for start in range(0, len(X), GRID_CHUNK):
+                xb = torch.as_tensor(X[start : start + GRID_CHUNK], dtype=torch.float32)
+                out[start : start + GRID_CHUNK] = self.net_(xb)[:, 0].numpy()
+        return self._unscale(out)
+
+
+# --------------------------------------------------------------------------- results
+
+
+def _pose(b, **extra) -> dict:
+    return {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])), **extra}
+
+
+@dataclass
+class ArmResult:
+    arm: str
+    optimum: dict  # surrogate optimum: x, y, theta_deg, predicted, exact
+    refined: dict
+    grid_exact_best: dict
+    regressors: dict  # name → {rmse, sd}
+    best_model: str
+    reachability: float  # at the refined optimum, training pattern
+    contour: dict  # theta_deg, x (R,), y (R,), exact (R, R), predicted (R, R)
+    random: dict | None = None
+    timings_s: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        d = {
+            "optimum": self.optimum,
+            "refined": self.refined,
+            "grid_exact_best": self.grid_exact_best,
+            "regressors": self.regressors,
+            "best_model": self.best_model,
+            "reachability": self.reachability,
+        }
+        if self.random is not None:
+            d["random"] = self.random
+        return d
+
+
+class _Scorer:
+    """The exact score for one arm's pattern under the settings."""
+
+    def __init__(self, pattern: WorkingPattern, settings: Settings):
+        self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
+        self.settings = settings
+
+    def __call__(self, bases, progress=None, cancel=None):
+        s = self.settings
+        return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z,
+                                   min_shaft_distance=s.min_shaft_distance, progress=progress, cancel=cancel)
+
+    def reachability(self, base) -> float:
+        s = self.settings
+        return scoring.reachability(base, self.p, self.R, s.base_z, min_shaft_distance=s.min_shaft_distance)
+
+
+def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4, points: int = 9):
+    """Local exact refinement: a points³ grid around the best pose, shrinking each round.
+
+    Starts at one grid step of the global grid; never leaves the range; never returns a
+    pose worse than ``start``.
+    """
+    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
+    step = (hi - lo) / (grid - 1)
+    best = np.asarray(start, float)
+    best_score = float(score(best[None])[0])
+    for _ in range(rounds):
+        axes = [np.clip(np.linspace(b - s, b + s, points), l, h) for b, s, l, h in zip(best, step, lo, hi)]
+        cand = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        sc = score(cand)
+        i = int(np.argmax(sc))
+        if sc[i] > best_score:
+            best, best_score = cand[i], float(sc[i])
+        step = step * 2.0 / (points - 1)
+    return best, best_score
+
+
+def optimize_arm(
+    arm: str,
+    pattern: WorkingPattern,
+    settings: Settings,
+    test_pattern: WorkingPattern | None = None,
+    progress=None,
+    cancel=None,
+) -> ArmResult:
+    """The whole optimisation for one arm; see the module docstring."""
+    if arm not in settings.ranges:
+        raise ValueError(f"no base range for arm {arm!r}")
+    if len(pattern.rep_positions) == 0:
+        raise ValueError(f"{arm} arm: the working pattern has no representative poses")
+    rng_ = settings.ranges[arm]
+    rng = np.random.default_rng(settings.seed)
+    score = _Scorer(pattern, settings)
+    timings = {}
+
+    def stage(name):
+        def report(fraction):
+            if progress is not None:
+                progress(f"{arm}: {name}", float(fraction))
+        return report
+
+    def check():
+        if cancel is not None and cancel():
+            raise Cancelled("optimisation cancelled")
+
+    # 1. Dataset D.
+    t0 = time.perf_counter()
+    bases = uniform_bases(settings.samples, rng_, rng)
+    y = score(bases, progress=stage("sampling scores"), cancel=cancel)
+    X = normalise(bases, rng_)
+    n_hold = max(1, int(round(settings.holdout_fraction * len(X))))
+    perm = rng.permutation(len(X))
+    hold, train = perm[:n_hold], perm[n_hold:]
+    timings["sampling"] = time.perf_counter() - t0
+
+    # 2. Regressors, Table I.
+    models = {
+        "lasso": LassoRegressor(settings.lasso_alpha),
+        "svr": SVRRegressor(settings.svr_c, settings.svr_epsilon, settings.svr_max_train, settings.seed),
+        "mlp": MLPRegressor(settings.mlp_hidden, settings.mlp_lr, settings.mlp_epochs, settings.mlp_batch, settings.seed),
+    }
+    table = {}
+    for name, model in models.items():
+        check()
+        t0 = time.perf_counter()
+        stage(f"fitting {name}")(0.0)
+        if name == "mlp":
+            model.fit(X[train], y[train], progress=stage("fitting mlp"), cancel=cancel)
+        else:
+            model.fit(X[train], y[train])
+        stage(f"fitting {name}")(1.0)
+        resid = model.predict(X[hold]) - y[hold]
+        table[name] = {"rmse": float(np.sqrt(np.mean(resid**2))), "sd": float(np.std(resid))}
+        timings[f"fit_{name}"] = time.perf_counter() - t0
+    best_name = min(table, key=lambda k: table[k]["rmse"])
+    best_model = models[best_name]
+
+    # 3. Surrogate optimum on the grid, then exact checks.
+    t0 = time.perf_counter()
+    grid = grid_bases(rng_, settings.grid)
+    pred = np.empty(len(grid))
+    report = stage("surrogate grid search")
+    for start in range(0, len(grid), GRID_CHUNK):
+        check()
+        pred[start : start + GRID_CHUNK] = best_model.predict(normalise(grid[start : start + GRID_CHUNK], rng_))
+        report(min(1.0, (start + GRID_CHUNK) / len(grid)))
+    i_opt = int(np.argmax(pred))
+    b_opt = grid[i_opt]
+    exact_opt = float(score(b_opt[None])[0])
+    timings["grid_surrogate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    check()
+    b_ref, exact_ref = refine(score, b_opt, rng_, settings.grid)
+    timings["refine"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    exact_grid = score(grid, progress=stage("exact grid"), cancel=cancel)
+    i_best = int(np.argmax(exact_grid))
+    timings["grid_exact"] = time.perf_counter() - t0
+
+    # 4. Contour data at the optimum's Θ.
+    t0 = time.perf_counter()
+    contour = contour_data(score, best_model, rng_, b_ref[2], settings.contour_resolution)
+    timings["contour"] = time.perf_counter() - t0
+
+    result = ArmResult(
+        arm=arm,
+        optimum=_pose(b_opt, predicted=float(pred[i_opt]), exact=exact_opt),
+        refined=_pose(b_ref, exact=exact_ref),
+        grid_exact_best=_pose(grid[i_best], exact=float(exact_grid[i_best])),
+        regressors=table,
+        best_model=best_name,
+        reachability=score.reachability(b_ref),
+        contour=contour,
+        timings_s=timings,
+    )
+
+    # 5. Validation on unseen test tasks, Table II.
+    if test_pattern is not None:
+        t0 = time.perf_counter()
+        check()
+        result.random = validate(b_ref, test_pattern, settings, arm, rng)
+        timings["validation"] = time.perf_counter() - t0
+    stage("done")(1.0)
+    return result
+
+
+def validate(base, test_pattern: WorkingPattern, settings: Settings, arm: str, rng) -> dict:
+    """Exact test-pattern score at ``base`` against uniform random placements in the range."""
+    score = _Scorer(test_pattern, settings)
+    random_bases = uniform_bases(settings.n_random, settings.ranges[arm], rng)
+    rand = score(random_bases)
+    at_opt = float(score(np.asarray(base)[None])[0])
+    mean = float(rand.mean())
+    return {
+        "n": int(settings.n_random),
+        "mean": mean,
+        "sd": float(rand.std()),
+        "optimum_exact": at_opt,
+        "optimum_percentile": float(100.0 * np.mean(rand < at_opt)),
+        "improvement_pct": float(100.0 * (at_opt - mean) / mean) if mean > 0 else float("nan"),
+        "reachability": score.reachability(base),
+    }
+
+
+def contour_data(score, model, rng_: BaseRange, theta: float, resolution: int) -> dict:
+    """Exact and predicted scores over an X–Y grid at fixed Θ [rad]."""
+    xs = np.linspace(*rng_.x, resolution)
+    ys = np.linspace(*rng_.y, resolution)
+    XX, YY = np.meshgrid(xs, ys, indexing="xy")  # rows follow y
+    bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
+    exact = score(bases).reshape(XX.shape)
+    predicted = model.predict(normalise(bases, rng_)).reshape(XX.shape) if model is not None else None
+    return {"theta_deg": float(np.degrees(theta)), "x": xs, "y": ys, "exact": exact, "predicted": predicted}

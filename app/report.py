@@ -1,0 +1,129 @@
+"""Writing an optimisation's results: result.json, contour PNGs and report.html."""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import json
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from string import Template
+
+import numpy as np
+
+from app.optimize import ArmResult
+from app.settings import Settings
+
+STATIC = Path(__file__).resolve().parent.parent / "static"
+
+
+def result_dict(settings: Settings, results: dict[str, ArmResult], sources: dict | None = None) -> dict:
+    timings = {f"{arm}.{k}": round(v, 3) for arm, r in results.items() for k, v in r.timings_s.items()}
+    timings["total"] = round(sum(timings.values()), 3)
+    return {
+        "settings": settings.to_dict(),
+        "arms": {arm: r.to_dict() for arm, r in results.items()},
+        "timings_s": timings,
+        **({"sources": sources} if sources else {}),
+    }
+
+
+def contour_png(result: ArmResult) -> bytes:
+    """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = result.contour
+    fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
+    cs = ax.contourf(c["x"], c["y"], c["exact"], levels=20, cmap="viridis")
+    fig.colorbar(cs, ax=ax, label="exact score")
+    ax.plot(result.refined["x"], result.refined["y"], marker="*", color="#ff4d4d", markersize=14,
+            markeredgecolor="white", linestyle="none", label="optimum")
+    ax.set_xlabel("X [m]")
+    ax.set_ylabel("Y [m]")
+    ax.set_title(f"{result.arm} arm, Θ = {c['theta_deg']:.1f}°")
+    ax.set_aspect("equal")
+    ax.legend(loc="upper right", fontsize=8)
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _table(rows: list[list[str]], header: list[str]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _placement(r: ArmResult) -> str:
+    ref = r.refined
+    return (
+        f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
+        f"X = {ref['x'] * 100:.1f} cm, Y = {ref['y'] * 100:.1f} cm and turn the arm to "
+        f"Θ = {ref['theta_deg']:.1f}°. Exact score {ref['exact']:.1f}; "
+        f"{r.reachability:.0%} of the working-pattern poses are reachable there.</div>"
+    )
+
+
+def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str) -> str:
+    t1 = [[f"{arm} arm", name, f"{v['rmse']:.2f}", f"{v['sd']:.2f}"]
+          for arm, r in results.items() for name, v in r.regressors.items()]
+    t2 = []
+    for arm, r in results.items():
+        t2.append([f"{arm} arm", f"{r.optimum['predicted']:.1f}", f"{r.optimum['exact']:.1f}", f"{r.refined['exact']:.1f}",
+                   f"{r.grid_exact_best['exact']:.1f}",
+                   f"{r.random['optimum_exact']:.1f}" if r.random else "—",
+                   f"{r.random['mean']:.1f} ± {r.random['sd']:.1f}" if r.random else "—",
+                   f"{r.random['improvement_pct']:+.1f} %" if r.random else "—"])
+    figures = "".join(
+        f"<img alt='{arm} contour' src='data:image/png;base64,{base64.b64encode(png).decode()}'>" for arm, png in pngs.items()
+    )
+    try:
+        ver = version("baseplace")
+    except PackageNotFoundError:
+        ver = "dev"
+    return Template((STATIC / "report_template.html").read_text()).substitute(
+        title=html.escape(title),
+        css=(STATIC / "report.css").read_text(),
+        generated=_dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
+        version=ver,
+        placements="".join(_placement(r) for r in results.values()),
+        table1=_table(t1, ["arm", "model", "RMSE", "SD of residuals"]),
+        table2=_table(t2, ["arm", "surrogate prediction", "exact at surrogate optimum", "refined exact",
+                           "best exact on grid", "test score at optimum", "random placement (mean ± SD)",
+                           "improvement"]),
+        figures=figures,
+        settings=html.escape(json.dumps(settings.to_dict(), indent=1)),
+    )
+
+
+def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], title: str = "", sources=None) -> dict:
+    """Write result.json, contour_<arm>.png and report.html into out_dir; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    data = result_dict(settings, results, sources)
+    paths["result"] = out / "result.json"
+    paths["result"].write_text(json.dumps(data, indent=1, default=_json_default))
+    pngs = {}
+    for arm, r in results.items():
+        pngs[arm] = contour_png(r)
+        paths[f"contour_{arm}"] = out / f"contour_{arm}.png"
+        paths[f"contour_{arm}"].write_bytes(pngs[arm])
+    paths["report"] = out / "report.html"
+    paths["report"].write_text(report_html(settings, results, pngs, title or str(out)))
+    return paths
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

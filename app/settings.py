@@ -1,0 +1,176 @@
+"""All settings of an optimisation, shared by the CLI and the dashboard, as JSON.
+
+Default base ranges, in our world frame (z up, workspace box centred at the origin, x
+along the table, the left arm on the +y side). The base pose (X, Y) is the RCM, i.e. the
+port, at base_z = 0.13 m above the workspace centre. Each range is 16 cm × 16 cm × 60° (the
+paper's Θ span) and was placed, by a coarse exact scan of the sample operators, so that
+their optima fall inside it: the left arm works best with the port a few cm left of the
+midline and the arm body turned 20–40° towards the table end, Θ ∈ [-60°, 0°]. At the centre
+of the range 98–100 % of the representative poses are reachable; towards the corners the
+shaft no longer reaches the far voxels with the wrist inside ±80° and the reachable fraction
+falls to 50–85 % (measured on the sample operators), while joint margins and manipulability
+vary throughout, so the landscape is neither flat nor mostly zero. At Θ = 0 the left arm's body
+points along +y. The right range mirrors the left about y = 0 (Θ → 180° − Θ).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from app.pattern import Workspace
+
+
+def _pair(name: str, v) -> tuple[float, float]:
+    try:
+        lo, hi = (float(x) for x in v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be two numbers [low, high], got {v!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+        raise ValueError(f"{name} must be finite with low < high, got [{lo}, {hi}]")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class BaseRange:
+    """Box of base poses: x, y [m], theta_deg [deg]."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    theta_deg: tuple[float, float]
+
+    def __post_init__(self):
+        object.__setattr__(self, "x", _pair("base range x", self.x))
+        object.__setattr__(self, "y", _pair("base range y", self.y))
+        object.__setattr__(self, "theta_deg", _pair("base range theta_deg", self.theta_deg))
+
+    @property
+    def lower(self):
+        return (self.x[0], self.y[0], math.radians(self.theta_deg[0]))
+
+    @property
+    def upper(self):
+        return (self.x[1], self.y[1], math.radians(self.theta_deg[1]))
+
+    @property
+    def center(self):
+        return tuple(0.5 * (a + b) for a, b in zip(self.lower, self.upper))
+
+
+DEFAULT_RANGES = {
+    "left": BaseRange(x=(-0.10, 0.06), y=(-0.05, 0.11), theta_deg=(-60.0, 0.0)),
+    "right": BaseRange(x=(-0.10, 0.06), y=(-0.11, 0.05), theta_deg=(180.0, 240.0)),
+}
+
+
+@dataclass(frozen=True)
+class Settings:
+    ranges: dict = field(default_factory=lambda: dict(DEFAULT_RANGES))
+    base_z: float = 0.13  # RCM height above the world origin [m]
+    alpha: float = 0.5
+    workspace_center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    workspace_size: tuple[float, float, float] = (0.2, 0.1, 0.1)
+    voxel: float = 0.02
+    min_shaft_distance: float = 0.045
+    samples: int = 20_000
+    holdout_fraction: float = 0.2
+    grid: int = 80  # grid points per axis: grid³ candidate bases
+    lasso_alpha: float = 0.5
+    svr_c: float = 100.0
+    svr_epsilon: float = 0.01  # on standardised scores
+    svr_max_train: int = 3_000  # SVR training cost is quadratic; it sees a random subset
+    mlp_hidden: tuple[int, ...] = (48, 96, 192)
+    mlp_lr: float = 5e-3
+    mlp_epochs: int = 300
+    mlp_batch: int = 256
+    n_random: int = 1_000
+    contour_resolution: int = 100
+    seed: int = 0
+
+    def __post_init__(self):
+        ranges = {}
+        for arm, r in dict(self.ranges).items():
+            if arm not in ("left", "right"):
+                raise ValueError(f"ranges: unknown arm {arm!r} (expected left, right)")
+            ranges[arm] = r if isinstance(r, BaseRange) else BaseRange(**r)
+        object.__setattr__(self, "ranges", ranges)
+        for name in ("base_z", "alpha", "voxel", "min_shaft_distance", "holdout_fraction", "lasso_alpha",
+                     "svr_c", "svr_epsilon", "mlp_lr"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        if not 0.0 <= self.alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
+        if not 0.05 <= self.holdout_fraction <= 0.5:
+            raise ValueError(f"holdout_fraction must be in [0.05, 0.5], got {self.holdout_fraction}")
+        for name, lo in (("samples", 50), ("grid", 2), ("svr_max_train", 10), ("mlp_epochs", 1),
+                         ("mlp_batch", 1), ("n_random", 1), ("contour_resolution", 10)):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+                raise ValueError(f"{name} must be an integer ≥ {lo}, got {v!r}")
+        if self.grid > 200:
+            raise ValueError(f"grid must be at most 200 points per axis (8,000,000 bases), got {self.grid}")
+        if self.lasso_alpha < 0 or self.svr_c <= 0 or self.svr_epsilon < 0 or self.mlp_lr <= 0 or self.min_shaft_distance < 0:
+            raise ValueError("lasso_alpha, svr_epsilon, min_shaft_distance must be ≥ 0; svr_c, mlp_lr > 0")
+        hidden = tuple(self.mlp_hidden)
+        if not hidden or any(not isinstance(h, int) or h < 1 for h in hidden):
+            raise ValueError(f"mlp_hidden must be positive integers, got {self.mlp_hidden!r}")
+        object.__setattr__(self, "mlp_hidden", hidden)
+        object.__setattr__(self, "workspace_center", tuple(float(v) for v in self.workspace_center))
+        object.__setattr__(self, "workspace_size", tuple(float(v) for v in self.workspace_size))
+        self.workspace  # validates the box
+
+    @property
+    def workspace(self) -> Workspace:
+        return Workspace(self.workspace_center, self.workspace_size, self.voxel)
+
+    def replace(self, **changes) -> "Settings":
+        d = self.to_dict()
+        d.update(changes)
+        return Settings.from_dict(d)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["ranges"] = {arm: asdict(r) for arm, r in self.ranges.items()}
+        return json.loads(json.dumps(d))  # tuples → lists, plain JSON types
+
+    @classmethod
+    def from_dict(cls, d) -> "Settings":
+        if not isinstance(d, dict):
+            raise ValueError(f"settings must be a JSON object, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"settings: unknown key(s) {', '.join(unknown)}")
+        d = dict(d)
+        if "ranges" in d:
+            if not isinstance(d["ranges"], dict):
+                raise ValueError("settings: ranges must be an object {arm: {x, y, theta_deg}}")
+            try:
+                d["ranges"] = {arm: BaseRange(**r) for arm, r in d["ranges"].items()}
+            except TypeError as exc:
+                raise ValueError(f"settings: bad base range ({exc})") from None
+        try:
+            return cls(**d)
+        except TypeError as exc:
+            raise ValueError(f"settings: {exc}") from None
+
+    @classmethod
+    def load(cls, path) -> "Settings":
+        """Settings from a JSON file: a settings object or a result.json holding one."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except OSError as exc:
+            raise ValueError(f"{path}: cannot read settings ({exc.strerror or exc})") from None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        if isinstance(data, dict) and "settings" in data and "arms" in data:
+            data = data["settings"]
+        try:
+            return cls.from_dict(data)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None

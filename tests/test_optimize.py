@@ -1,0 +1,128 @@
+"""Optimisation on small, fast configurations that still assert real things."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app import cli, logs, optimize, pattern
+from app.settings import BaseRange, Settings
+
+ROOT = Path(__file__).resolve().parent.parent
+SMALL = dict(samples=600, grid=12, mlp_epochs=15, svr_max_train=300, n_random=60, contour_resolution=12)
+
+
+@pytest.fixture(scope="module")
+def patterns():
+    rec = logs.load(ROOT / "sample_logs" / "operator_b" / "train")
+    test = logs.load(ROOT / "sample_logs" / "operator_b" / "test", transform=rec.transform)
+    tr, te = rec.arm("left"), test.arm("left")
+    return pattern.analyze(tr.positions, tr.rotations), pattern.analyze(te.positions, te.rotations)
+
+
+def test_optimum_refinement_ranges_and_validation(patterns):
+    wp, wpt = patterns
+    s = Settings(**SMALL)
+    stages = []
+    r = optimize.optimize_arm("left", wp, s, wpt, progress=lambda st, f: stages.append((st, f)))
+    rng_ = s.ranges["left"]
+    for pose in (r.optimum, r.refined, r.grid_exact_best):
+        assert rng_.x[0] <= pose["x"] <= rng_.x[1]
+        assert rng_.y[0] <= pose["y"] <= rng_.y[1]
+        assert rng_.theta_deg[0] - 1e-9 <= pose["theta_deg"] <= rng_.theta_deg[1] + 1e-9
+    assert r.refined["exact"] >= r.optimum["exact"]
+    # the exact score at the reported optimum is what the scorer says
+    again = optimize._Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
+    assert again[0] == pytest.approx(r.refined["exact"], rel=1e-12)
+    assert set(r.regressors) == {"lasso", "svr", "mlp"}
+    assert r.regressors["lasso"]["rmse"] > r.regressors[r.best_model]["rmse"]
+    assert r.random["n"] == 60 and r.random["optimum_exact"] > r.random["mean"]
+    assert 0 <= r.random["optimum_percentile"] <= 100
+    assert r.contour["exact"].shape == (12, 12)
+    assert stages[-1] == ("left: done", 1.0)
+    assert any(st == "left: sampling scores" for st, _ in stages)
+
+
+def test_reproducible_with_a_seed(patterns):
+    wp, _ = patterns
+    s = Settings(**SMALL, seed=3)
+    a = optimize.optimize_arm("left", wp, s)
+    b = optimize.optimize_arm("left", wp, s)
+    assert a.to_dict() == b.to_dict()
+
+
+def test_cancel_stops_the_work(patterns):
+    wp, _ = patterns
+    from app.scoring import Cancelled
+
+    with pytest.raises(Cancelled):
+        optimize.optimize_arm("left", wp, Settings(**SMALL), cancel=lambda: True)
+
+
+def test_refine_never_gets_worse_and_stays_inside():
+    r = BaseRange(x=(0, 1), y=(0, 1), theta_deg=(0, 90))
+
+    def score(b):  # peak just outside the range corner
+        return -np.sum((b - np.array([1.2, 0.5, 0.3])) ** 2, axis=1)
+
+    start = np.array([0.9, 0.4, 0.2])
+    best, val = optimize.refine(score, start, r, grid=10)
+    assert val >= score(start[None])[0]
+    assert best[0] <= 1.0 and best[0] == pytest.approx(1.0)
+
+
+def test_cli_optimize_writes_results_that_round_trip(tmp_path):
+    out = tmp_path / "out"
+    settings = tmp_path / "small.json"
+    settings.write_text(json.dumps(Settings(**SMALL).to_dict()))
+    rc = cli.main(["optimize", str(ROOT / "sample_logs" / "operator_a" / "train"), "--test",
+                   str(ROOT / "sample_logs" / "operator_a" / "test"), "--arm", "both", "--settings", str(settings),
+                   "--alpha", "0.3", "--out", str(out)])
+    assert rc == 0
+    data = json.loads((out / "result.json").read_text())
+    for arm in ("left", "right"):
+        a = data["arms"][arm]
+        assert set(a["optimum"]) >= {"x", "y", "theta_deg", "predicted", "exact"}
+        assert set(a["refined"]) >= {"x", "y", "theta_deg", "exact"}
+        assert set(a["random"]) >= {"n", "mean", "sd", "optimum_percentile", "improvement_pct"}
+        assert set(a["regressors"]) == {"lasso", "svr", "mlp"} and "reachability" in a
+        assert (out / f"contour_{arm}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert data["timings_s"]["total"] > 0
+    s = Settings.load(out / "result.json")
+    assert s.alpha == 0.3 and s == Settings(**SMALL).replace(alpha=0.3)
+    html = (out / "report.html").read_text()
+    assert "Left arm:" in html and "data:image/png;base64" in html and "Table II" in html
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{not json", "not valid JSON"),
+        (json.dumps({"alpha": 2.0}), r"alpha must be in \[0, 1\]"),
+        (json.dumps({"alhpa": 0.2}), "unknown key"),
+        (json.dumps({"ranges": {"left": {"x": [0.1, 0.0], "y": [0, 1], "theta_deg": [0, 1]}}}), "low < high"),
+        (json.dumps({"ranges": {"middle": {"x": [0, 1], "y": [0, 1], "theta_deg": [0, 1]}}}), "unknown arm"),
+        (json.dumps({"samples": "many"}), "samples must be an integer"),
+        (json.dumps([1, 2]), "JSON object"),
+    ],
+)
+def test_bad_settings_files(tmp_path, content, message):
+    f = tmp_path / "s.json"
+    f.write_text(content)
+    with pytest.raises(ValueError, match=message):
+        Settings.load(f)
+    assert cli.main(["optimize", str(ROOT / "sample_logs" / "operator_a" / "test"), "--settings", str(f),
+                     "--out", str(tmp_path / "o")]) == 2
+
+
+def test_default_ranges_mirror_and_reach_the_workspace_at_the_centre(patterns):
+    s = Settings()
+    L, R = s.ranges["left"], s.ranges["right"]
+    assert L.x == R.x and L.y == (-R.y[1], -R.y[0])
+    assert (180 - L.theta_deg[1], 180 - L.theta_deg[0]) == R.theta_deg
+    assert L.theta_deg[1] - L.theta_deg[0] == 60
+    wp, _ = patterns
+    from app import scoring
+
+    assert scoring.reachability(L.center, wp.rep_positions, wp.rep_rotations, s.base_z) > 0.97
