@@ -177,3 +177,29 @@ def test_validation_messages(mutate, message):
     mutate(args)
     with pytest.raises(ValueError, match=message):
         scoring.score_bases(**args)
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+def test_kernel_atan2_matches_numpy():
+    from app import _kernels
+
+    rng = np.random.default_rng(8)
+    y = rng.normal(size=2000) * rng.choice([1e-6, 1.0, 1e6], 2000)
+    x = rng.normal(size=2000)
+    got = np.array([_kernels._atan2(a, b) for a, b in zip(y, x)])
+    assert np.abs(got - np.arctan2(y, x)).max() < 1e-15
+    for a, b in [(0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 0.0), (1.0, 1.0)]:
+        assert _kernels._atan2(a, b) == pytest.approx(np.arctan2(a, b), abs=1e-16)
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("eigs", [(1.0, 2e-3, 2e-3 + 1e-10), (1.0, 1.0, 1e-4), (1.0, 1.0 - 1e-9, 0.3),
+                                  (1.0, 1.0, 1.0), (2.0, 0.5, 0.1), (1.0, 1e-14, 0.0), (5.0, 5.0, 0.0)])
+def test_kernel_inverse_condition_is_accurate_near_repeated_eigenvalues(eigs):
+    from app import _kernels
+
+    for seed in range(20):
+        Q = Rotation.random(random_state=seed).as_matrix()
+        A = Q @ np.diag(eigs) @ Q.T
+        got = _kernels._inv_cond(A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2])
+        assert got == pytest.approx(np.sqrt(min(eigs) / max(eigs)), abs=1e-7 if min(eigs) < 1e-12 else 1e-12)
