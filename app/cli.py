@@ -270,6 +270,12 @@ def _add_optimize_options(p) -> None:
     _add_log_options(p)
 
 
+def _cmd_serve(args) -> None:
+    from app.dashboard.server import main as serve
+
+    serve(args.logs, args.test, host=args.host, port=args.port)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="baseplace", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -310,6 +316,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("operators", nargs="+", type=_path)
     _add_optimize_options(p)
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("serve", help="the dashboard in a browser (default: the bundled sample operators)")
+    p.add_argument("logs", nargs="*", type=_path, help="training recordings; each becomes a selectable recording")
+    p.add_argument("--test", nargs="*", type=_path, default=[], help="held-out test recordings, one per training one")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.set_defaults(func=_cmd_serve)
     return ap
 
 

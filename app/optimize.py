@@ -103,7 +103,7 @@ class MLPRegressor(_Standardised):
     """Torch MLP (paper: hidden 48, 96, 192; MSE; Adam).
 
     The paper trains 5,000 full-batch epochs at lr 1e-4; we use mini-batches of 256 with
-    a one-cycle cosine lr peaking at 5e-3 (300 epochs), which reaches a lower held-out error in a fraction of
+    a warmed-up cosine-decayed lr from 5e-3 (300 epochs), which reaches a lower held-out error in a fraction of
     the time (Table I in the README). SiLU activations keep the surrogate smooth for the
     grid search. Deterministic for a given seed.
     """
@@ -122,9 +122,11 @@ class MLPRegressor(_Standardised):
         Xt = torch.as_tensor(X, dtype=torch.float32)
         yt = torch.as_tensor(self._fit_scale(y), dtype=torch.float32)[:, None]
         opt = torch.optim.Adam(net.parameters(), lr=self.lr)
-        steps_per_epoch = max(1, int(np.ceil(len(X) / self.batch)))
-        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=self.lr, total_steps=self.epochs * steps_per_epoch,
-                                                    pct_start=0.1, anneal_strategy="cos")
+        total = self.epochs * max(1, int(np.ceil(len(X) / self.batch)))
+        warm = max(1, total // 20)
+        # Linear warm-up over 5 % of the steps, then cosine decay to zero.
+        sched = torch.optim.lr_scheduler.LambdaLR(
+            opt, lambda k: min(1.0, (k + 1) / warm) * 0.5 * (1.0 + np.cos(np.pi * min(k, total) / total)))
         gen = torch.Generator().manual_seed(self.seed)
         loss_fn = torch.nn.MSELoss()
         for epoch in range(self.epochs):

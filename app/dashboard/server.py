@@ -1,0 +1,434 @@
+"""The Viser dashboard: the working pattern in 3D, live controls, score maps, ghost robots.
+
+``main()`` builds the scene and the GUI; GUI callbacks only read the controls into a new
+:class:`~app.dashboard.state.View` and submit it to a background worker. Workers draw their
+results on the shared scene, so every connected browser sees the same state, and a browser
+that connects later gets the current scene.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import numpy as np
+import viser
+from viser.extras import ViserUrdf
+
+from app import kinematics as kin
+from app import logs, robot, scoring
+from app.dashboard.state import BUDGETS, OptimumResult, Session, View, ViewResult, default_view, export_zip
+from app.dashboard.worker import Worker
+from app.settings import Settings
+
+log = logging.getLogger("baseplace.dashboard")
+
+ARM_COLOURS = {"left": (60, 130, 230), "right": (240, 140, 40)}
+GHOST_RGBA = {"left": (0.35, 0.65, 1.0, 0.35), "right": (1.0, 0.65, 0.3, 0.35)}
+TABLE_Z = -0.08  # floor grid under the workspace [m]
+
+
+def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
+    h = edge / 2
+    v = np.array([[x, y, z] for z in (-h, h) for y in (-h, h) for x in (-h, h)])
+    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+    return v, f
+
+
+def heat_colours(counts: np.ndarray) -> np.ndarray:
+    """Visit counts → RGB (uint8) on a perceptual ramp (log scale: visits are heavy-tailed)."""
+    import matplotlib
+
+    c = np.log1p(counts.astype(float))
+    t = c / c.max() if c.max() > 0 else c
+    return (np.asarray(matplotlib.colormaps["inferno"](0.15 + 0.8 * t))[:, :3] * 255).astype(np.uint8)
+
+
+def contour_image(av, optimum=None, title: str = "") -> np.ndarray:
+    """A score map as an RGB array: exact contours, the current base and the optimum."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.0, 3.3), dpi=90)
+    cs = ax.contourf(av.contour_x, av.contour_y, av.contour, levels=18, cmap="viridis")
+    fig.colorbar(cs, ax=ax, fraction=0.05)
+    ax.plot(av.base[0], av.base[1], "o", color="white", markeredgecolor="black", markersize=7, label="current base")
+    if optimum is not None:
+        ax.plot(optimum["x"], optimum["y"], "*", color="#ff4d4d", markeredgecolor="white", markersize=13,
+                label=f"optimum (Θ {optimum['theta_deg']:.0f}°)")
+    ax.set_xlabel("X [m]", fontsize=8)
+    ax.set_ylabel("Y [m]", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=6, loc="upper right")
+    fig.tight_layout()
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
+    plt.close(fig)
+    return img
+
+
+def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
+    return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
+
+
+class Dashboard:
+    """Scene, GUI and workers of one server. Handles live here; callbacks only submit work."""
+
+    def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080):
+        self.session = session
+        self.server = viser.ViserServer(host=host, port=port, label="baseplace")
+        self.view: View = default_view(session)
+        self.last_result: ViewResult | None = None
+        self.optimum: OptimumResult | None = None
+        self._draw_lock = threading.Lock()
+        self._drawn_pattern_ids: tuple = ()
+        self._settings = Settings()
+        self._build_scene()
+        self._build_gui()
+        self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
+        self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
+                          self._on_opt_progress, self._on_opt_cancelled)
+        self.server.on_client_connect(self._on_connect)
+        self.submit_view()
+
+    # ------------------------------------------------------------------ scene
+
+    def _build_scene(self) -> None:
+        sc = self.server.scene
+        sc.set_up_direction("+z")
+        sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
+        self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=self.view.workspace_size,
+                                        wireframe=True, position=self.view.workspace_center)
+        self.heat = None
+        self.unvisited = None
+        self.arrows = None
+        self.reach_points: dict = {}
+        self.robots: dict[str, ViserUrdf] = {}
+        self.robot_frames: dict = {}
+        self.ghosts: dict[str, ViserUrdf] = {}
+        self.ghost_frames: dict = {}
+        for arm in logs.ARMS:
+            self.robot_frames[arm] = sc.add_frame(f"/robots/{arm}", show_axes=False)
+            self.robots[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/robots/{arm}")
+            self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
+            self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
+                                         mesh_color_override=GHOST_RGBA[arm])
+
+    def _place(self, frame, base_xy_theta_deg, base_z) -> None:
+        x, y, t = base_xy_theta_deg
+        frame.position = (x, y, base_z)
+        frame.wxyz = _wxyz_z(np.radians(t))
+
+    # ------------------------------------------------------------------ GUI
+
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        gui.configure_theme(control_width="large")
+        s = self._settings
+        with gui.add_folder("Data"):
+            self.g_recording = gui.add_dropdown("Recording", options=self.session.names(), initial_value=self.view.recording)
+            self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
+            self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
+                                                  f"up to {20} MB")
+            self.g_status = gui.add_markdown("Starting…")
+            self.g_scene = gui.add_markdown("")
+            self.g_progress = gui.add_progress_bar(0.0, animated=False)
+        with gui.add_folder("Working pattern"):
+            self.g_alpha = gui.add_slider("α (unvisited weight)", 0.0, 1.0, 0.01, self.view.alpha)
+            self.g_size = [gui.add_slider(f"Workspace {a} [m]", 0.02, 0.4, 0.01, v)
+                           for a, v in zip("xyz", self.view.workspace_size)]
+            self.g_voxel = gui.add_slider("Voxel [m]", 0.005, 0.05, 0.005, self.view.voxel)
+            self.g_center = gui.add_vector3("Workspace centre [m]", self.view.workspace_center, step=0.005)
+            self.g_show_unvisited = gui.add_checkbox("Show unvisited voxels", False)
+            self.g_show_arrows = gui.add_checkbox("Show orientation arrows", True)
+            self.g_pose_rank = gui.add_slider("Robot pose (rank by visits)", 0, 50, 1, 0)
+            self.g_legend = gui.add_html("")
+        with gui.add_folder("Placement"):
+            self.g_base_z = gui.add_slider("Base height [m]", 0.05, 0.30, 0.005, self.view.base_z)
+            self.g_base = {}
+            self.g_theta_slice = {}
+            for arm in logs.ARMS:
+                r = s.ranges[arm]
+                x, y, t = self.view.bases[arm]
+                self.g_base[arm] = (
+                    gui.add_slider(f"{arm} X [m]", r.x[0], r.x[1], 0.001, x),
+                    gui.add_slider(f"{arm} Y [m]", r.y[0], r.y[1], 0.001, y),
+                    gui.add_slider(f"{arm} Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t),
+                )
+                self.g_theta_slice[arm] = gui.add_slider(f"{arm} map Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t)
+            self.g_scores = gui.add_markdown("")
+        with gui.add_folder("Optimise"):
+            self.g_budget = gui.add_dropdown("Budget", options=tuple(BUDGETS), initial_value=tuple(BUDGETS)[0])
+            self.g_optimise = gui.add_button("Optimise", icon=viser.Icon.PLAYER_PLAY)
+            self.g_cancel = gui.add_button("Cancel", disabled=True, color="red")
+            self.g_export = gui.add_button("Export result", disabled=True, icon=viser.Icon.DOWNLOAD)
+            self.g_reset = gui.add_button("Reset view")
+            self.g_optimum = gui.add_markdown("No optimisation yet.")
+        with gui.add_folder("Score maps"):
+            blank = np.full((10, 10, 3), 255, np.uint8)
+            self.g_maps = {arm: gui.add_image(blank, label=f"{arm} arm") for arm in logs.ARMS}
+
+        live_controls = [self.g_recording, self.g_arm, self.g_alpha, *self.g_size, self.g_voxel, self.g_center,
+                         self.g_base_z, *self.g_theta_slice.values(), *(h for hs in self.g_base.values() for h in hs)]
+        for h in live_controls:
+            h.on_update(lambda _: self.submit_view())
+        for h in (self.g_show_unvisited, self.g_show_arrows, self.g_pose_rank):
+            h.on_update(lambda _: self._redraw())
+        self.g_upload.on_upload(self._on_upload)
+        self.g_optimise.on_click(lambda _: self.submit_optimum())
+        self.g_cancel.on_click(lambda _: self.opt.cancel())
+        self.g_export.on_click(self._on_export)
+        self.g_reset.on_click(lambda _: [self._reset_camera(c) for c in self.server.get_clients().values()])
+
+    # ------------------------------------------------------------------ callbacks: state only
+
+    def read_view(self) -> View:
+        arm = self.g_arm.value
+        available = self.session.available_arms(self.g_recording.value)
+        arms = tuple(a for a in (("left", "right") if arm == "both" else (arm,)) if a in available)
+        return View(
+            recording=self.g_recording.value,
+            arms=arms,
+            alpha=float(self.g_alpha.value),
+            workspace_center=tuple(float(v) for v in self.g_center.value),
+            workspace_size=tuple(float(h.value) for h in self.g_size),
+            voxel=float(self.g_voxel.value),
+            base_z=float(self.g_base_z.value),
+            bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
+            contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
+        )
+
+    def submit_view(self) -> int:
+        self.view = self.read_view()
+        if not self.view.arms:
+            self._notify("Nothing to show", f"{self.view.recording} has no {self.g_arm.value} arm.", error=True)
+            return self.live.generation
+        return self.live.submit(self.view)
+
+    def submit_optimum(self) -> int:
+        view = self.read_view()
+        self.g_cancel.disabled = False
+        self.g_optimise.disabled = True
+        self.g_status.content = f"Optimising {', '.join(view.arms)} ({self.g_budget.value})…"
+        return self.opt.submit((view, self.g_budget.value))
+
+    def _on_upload(self, event) -> None:
+        f = self.g_upload.value
+        try:
+            name = self.session.add_upload(f.name, f.content)
+        except (logs.LogFormatError, ValueError) as exc:
+            self._notify("Could not read the recording", str(exc), error=True, client=event.client)
+            return
+        self.g_recording.options = self.session.names()
+        self.g_recording.value = name  # triggers submit_view through on_update
+        self._notify("Recording loaded", self.session.recording(name)[0].summary(), client=event.client)
+
+    def _on_export(self, event) -> None:
+        if self.optimum is None:
+            return
+        try:
+            data = export_zip(self.optimum)
+        except Exception as exc:
+            log.exception("export failed")
+            self._notify("Export failed", str(exc), error=True, client=event.client)
+            return
+        event.client.send_file_download("baseplace_result.zip", data)
+
+    def _on_connect(self, client) -> None:
+        self._reset_camera(client)
+
+    def _reset_camera(self, client) -> None:
+        c = np.asarray(self.view.workspace_center)
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        client.camera.position = tuple(c + np.array([-0.9, 0.0, 0.55]))
+        client.camera.look_at = tuple(c + np.array([0.0, 0.0, 0.05]))
+
+    # ------------------------------------------------------------------ worker results (worker threads)
+
+    def _notify(self, title: str, body: str, error: bool = False, client=None) -> None:
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for c in clients:
+            c.add_notification(title, body, color="red" if error else "blue", auto_close_seconds=None if error else 6.0)
+
+    def _on_error(self, generation, request, exc) -> None:
+        msg = str(exc) or type(exc).__name__
+        self._notify("Could not update" if isinstance(request, View) else "Optimisation failed", msg, error=True)
+        self.g_status.content = f"⚠ {msg}  \nShowing the last good result."
+        self.g_progress.value = 0.0
+        if not isinstance(request, View):
+            self.g_cancel.disabled, self.g_optimise.disabled = True, False
+
+    def _on_live_progress(self, generation, stage, fraction) -> None:
+        if not self.opt.busy:
+            self.g_progress.value = 100.0 * fraction
+            self.g_status.content = f"Updating: {stage}"
+
+    def _on_opt_progress(self, generation, stage, fraction) -> None:
+        self.g_progress.value = 100.0 * fraction
+        self.g_status.content = f"Optimising: {stage} ({fraction:.0%})"
+
+    def _on_opt_cancelled(self, generation, request) -> None:
+        self.g_status.content = "Optimisation cancelled; the previous result stays."
+        self.g_progress.value = 0.0
+        self.g_cancel.disabled, self.g_optimise.disabled = True, False
+
+    def _on_view(self, generation, view: View, result: ViewResult) -> None:
+        self.last_result = result
+        self._redraw()
+        if not self.opt.busy:
+            self.g_progress.value = 100.0
+            self.g_status.content = f"Up to date ({result.seconds:.2f} s): {result.view.recording}"
+
+    def _on_optimum(self, generation, request, result: OptimumResult) -> None:
+        self.optimum = result
+        lines = []
+        for arm, r in result.arms.items():
+            f, o = r.refined, r.optimum
+            lines.append(f"**{arm} arm**: X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°  \n"
+                         f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
+                         f"grid best {r.grid_exact_best['exact']:.1f}  \n"
+                         + (f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
+                            f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
+                         + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
+        self.g_optimum.content = "\n\n".join(lines)
+        self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
+        self.g_progress.value = 100.0
+        self.g_status.content = f"Optimum found for {result.recording}."
+        self._redraw()
+
+    # ------------------------------------------------------------------ drawing
+
+    def _redraw(self) -> None:
+        with self._draw_lock:
+            res = self.last_result
+            if res is None:
+                return
+            sc = self.server.scene
+            view = res.view
+            self.workspace_box.dimensions = view.workspace_size
+            self.workspace_box.position = view.workspace_center
+            pids = tuple(id(av.pattern) for av in res.arms.values())
+            if pids != self._drawn_pattern_ids:
+                self._draw_pattern(res)
+                self._drawn_pattern_ids = pids
+            if self.unvisited is not None:
+                self.unvisited.visible = bool(self.g_show_unvisited.value)
+            if self.arrows is not None:
+                self.arrows.visible = bool(self.g_show_arrows.value)
+            scores = []
+            opt = self.optimum if (self.optimum and self.optimum.recording == view.recording) else None
+            for arm in logs.ARMS:
+                av = res.arms.get(arm)
+                shown = av is not None
+                self.robot_frames[arm].visible = shown
+                if arm in self.reach_points:
+                    self.reach_points[arm].visible = shown
+                ghost = opt.arms.get(arm) if opt else None
+                self.ghost_frames[arm].visible = bool(shown and ghost)
+                if not shown:
+                    continue
+                self._place(self.robot_frames[arm], av.base, view.base_z)
+                q, note = self._pose_for(av.pattern, av.parts)
+                self.robots[arm].update_cfg(np.r_[q, 0.35])
+                colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
+                self.reach_points[arm] = sc.add_point_cloud(f"/reach/{arm}", av.pattern.rep_positions, colours,
+                                                            point_size=0.003, point_shape="circle")
+                if ghost:
+                    g = ghost.refined
+                    self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), view.base_z)
+                    self.ghosts[arm].update_cfg(np.r_[self._ghost_pose(av.pattern, g, view.base_z), 0.35])
+                reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
+                scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
+                              f"{len(av.parts.reachable)} ({reach:.0%}){note}")
+                self.g_maps[arm].image = contour_image(av, ghost.refined if ghost else None,
+                                                       f"{arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
+            self.g_scores.content = "  \n".join(scores)
+            ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
+            n_heat = int(sum(av.pattern.visit_counts for av in res.arms.values()).astype(bool).sum())
+            n_arrows = int(sum(av.pattern.rep_visited.sum() for av in res.arms.values()))
+            self.g_scene.content = (f"Scene: robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
+                                    f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
+
+    def _ranked_pose(self, wp) -> int:
+        """Index of the representative pose the slider picks: rank 0 = the largest cluster."""
+        vis = np.flatnonzero(wp.rep_visited)
+        if len(vis) == 0:
+            return 0
+        order = vis[np.argsort(-wp.rep_count[vis], kind="stable")]
+        return int(order[min(int(self.g_pose_rank.value), len(order) - 1)])
+
+    def _pose_for(self, wp, parts) -> tuple[np.ndarray, str]:
+        i = self._ranked_pose(wp)
+        if parts.reachable[i]:
+            return parts.q[i], ""
+        return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
+
+    def _ghost_pose(self, wp, g: dict, base_z: float) -> np.ndarray:
+        base = np.array([g["x"], g["y"], np.radians(g["theta_deg"])])
+        return self._pose_for(wp, scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z))[0]
+
+    def _draw_pattern(self, res: ViewResult) -> None:
+        sc = self.server.scene
+        first = next(iter(res.arms.values()))
+        wp = first.pattern
+        counts = sum(av.pattern.visit_counts for av in res.arms.values())
+        centres = wp.voxel_centers
+        vis = counts > 0
+        v, f = _cube(wp.workspace.voxel * 0.92)
+        ident = np.tile([1.0, 0.0, 0.0, 0.0], (max(vis.sum(), 1), 1))
+        if vis.any():
+            self.heat = sc.add_batched_meshes_simple("/pattern/heat", v, f, batched_wxyzs=ident[: vis.sum()],
+                                                     batched_positions=centres[vis], batched_colors=heat_colours(counts[vis]),
+                                                     opacity=0.55, cast_shadow=False, receive_shadow=False)
+        n_un = int((~vis).sum())
+        if n_un:
+            self.unvisited = sc.add_batched_meshes_simple("/pattern/unvisited", v, f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
+                                                          batched_positions=centres[~vis], batched_colors=(170, 180, 190),
+                                                          opacity=0.08, cast_shadow=False, receive_shadow=False,
+                                                          visible=bool(self.g_show_unvisited.value))
+        segs, cols = [], []
+        for arm, av in res.arms.items():
+            p = av.pattern
+            sel = p.rep_visited
+            if not sel.any():
+                continue
+            size = p.rep_count[sel].astype(float)
+            length = p.workspace.voxel * (0.35 + 0.65 * np.sqrt(size / size.max()))
+            tool_z = p.rep_rotations[sel][:, :, 2]  # the tool axis, down the jaws
+            start = p.rep_positions[sel]
+            segs.append(np.stack([start, start + length[:, None] * tool_z], axis=1))
+            cols.append(np.tile(ARM_COLOURS[arm], (sel.sum(), 1)))
+        if segs:
+            self.arrows = sc.add_arrows("/pattern/arrows", np.concatenate(segs), np.concatenate(cols).astype(np.uint8),
+                                        shaft_radius=0.0006, head_radius=0.0016, head_length=0.003,
+                                        visible=bool(self.g_show_arrows.value))
+        top = int(counts.max()) if counts.size else 0
+        self.g_legend.content = (
+            "<div style='font-size:0.8em'>Visits per voxel (log scale)"
+            "<div style='height:10px;background:linear-gradient(to right,#1f0c48,#9c2964,#f57d15,#fcffa4)'></div>"
+            f"<div style='display:flex;justify-content:space-between'><span>1</span><span>{top}</span></div>"
+            + "".join(f"<span style='color:rgb{ARM_COLOURS[a]}'>▶ {a} arm orientations </span>" for a in res.arms)
+            + "</div>"
+        )
+
+
+def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 8080) -> None:
+    """Serve the dashboard until interrupted."""
+    import time
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    session = Session(train_paths, test_paths)
+    dash = Dashboard(session, host, port)
+    print(f"baseplace dashboard: http://{host}:{dash.server.get_port()}", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        dash.live.stop()
+        dash.opt.stop()
+        dash.server.stop()

@@ -1,0 +1,122 @@
+"""Real-browser tests: `baseplace serve` on a free port, driven by Playwright in Debian's Chromium.
+
+Screenshots go to test-artifacts/. Without /usr/bin/chromium the tests skip, except in CI
+(CI=true), where .ci/run installs it and a missing browser is a failure.
+"""
+
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ARTIFACTS = ROOT / "test-artifacts"
+CHROMIUM = Path("/usr/bin/chromium")
+
+if not CHROMIUM.exists():
+    if os.environ.get("CI") == "true":
+        raise RuntimeError("CI needs Debian's chromium at /usr/bin/chromium (apt-get install -y chromium)")
+    pytest.skip("Debian's chromium is not installed", allow_module_level=True)
+
+playwright = pytest.importorskip("playwright.sync_api")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server_url():
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    url = None
+    deadline = time.time() + 120
+    lines = []
+    while time.time() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            if proc.poll() is not None:
+                break
+            continue
+        lines.append(line)
+        m = re.search(r"baseplace dashboard: (http://\S+)", line)
+        if m:
+            url = m.group(1)
+            break
+    if url is None:
+        proc.kill()
+        pytest.fail("server did not start:\n" + "".join(lines))
+    yield url
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+@pytest.fixture(scope="module")
+def page(server_url):
+    ARTIFACTS.mkdir(exist_ok=True)
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(
+            executable_path=str(CHROMIUM),
+            args=["--no-sandbox", "--enable-unsafe-swiftshader", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run"],
+        )
+        pg = browser.new_page(viewport={"width": 1500, "height": 950})
+        pg.goto(server_url)
+        yield pg
+        browser.close()
+
+
+def _wait_text(page, pattern: str, timeout_s: float = 90):
+    page.get_by_text(re.compile(pattern)).first.wait_for(timeout=timeout_s * 1000)
+
+
+def _map_src(page, arm: str) -> str:
+    """The blob URL of an arm's score-map image: it changes whenever the image does."""
+    label = page.locator("p", has_text=re.compile(f"^{arm} arm$")).first
+    return label.locator("xpath=following-sibling::div//img").first.get_attribute("src") or ""
+
+
+def test_scene_has_robots_heat_map_and_arrows(page):
+    _wait_text(page, r"Up to date")
+    text = page.get_by_text(re.compile(r"Scene: robots")).first.inner_text()
+    m = re.search(r"robots left, right · heat map (\d+) voxels · (\d+) orientation arrows", text)
+    assert m and int(m.group(1)) > 20 and int(m.group(2)) > int(m.group(1))
+    assert _map_src(page, "left") and _map_src(page, "right")
+    page.screenshot(path=str(ARTIFACTS / "dashboard_loaded.png"))
+
+
+def test_alpha_slider_changes_the_score_map(page):
+    _wait_text(page, r"Up to date")
+    before = _map_src(page, "left")
+    row = page.get_by_text("α (unvisited weight)").first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    thumb = row.get_by_role("slider")
+    thumb.focus()
+    thumb.press("Home")  # drag to the extreme: α = 0
+    assert thumb.get_attribute("aria-valuenow") == "0"
+    deadline = time.time() + 60
+    while time.time() < deadline and _map_src(page, "left") == before:
+        time.sleep(0.3)
+    assert _map_src(page, "left") != before, "the contour map did not change after moving α"
+    _wait_text(page, r"Up to date")
+    page.screenshot(path=str(ARTIFACTS / "dashboard_alpha.png"))
+
+
+def test_optimise_shows_ghost_robots_and_fills_the_panel(page):
+    _wait_text(page, r"Up to date")
+    page.get_by_role("button", name="Optimise").click()
+    _wait_text(page, r"Optimum found", timeout_s=240)
+    panel = page.get_by_text(re.compile(r"left arm.*X -?\d+\.\d cm")).first.inner_text()
+    assert "cm" in panel and "°" in panel
+    _wait_text(page, r"ghosts left, right", timeout_s=30)
+    page.screenshot(path=str(ARTIFACTS / "dashboard_optimum.png"))

@@ -1,0 +1,182 @@
+"""The background worker and the dashboard state, without a browser."""
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.dashboard import state
+from app.dashboard.worker import Worker
+from app.scoring import Cancelled
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Recorder:
+    def __init__(self):
+        self.results, self.errors, self.cancelled, self.progress = [], [], [], []
+        self.lock = threading.Lock()
+
+    def result(self, gen, req, res):
+        with self.lock:
+            self.results.append((gen, req, res))
+
+    def error(self, gen, req, exc):
+        with self.lock:
+            self.errors.append((gen, req, exc))
+
+
+def _slow_square(request, cancel, progress):
+    for k in range(20):  # "chunks"
+        if cancel():
+            raise Cancelled("superseded")
+        progress("squaring", k / 20)
+        time.sleep(0.005)
+    if request == "boom":
+        raise ValueError("bad request boom")
+    return request * request
+
+
+def test_newest_request_supersedes_and_no_backlog():
+    rec = Recorder()
+    calls = []
+
+    def compute(req, cancel, progress):
+        calls.append(req)
+        return _slow_square(req, cancel, progress)
+
+    w = Worker("t", compute, rec.result, rec.error)
+    try:
+        for i in range(50):  # a slider dragged continuously
+            w.submit(i)
+            time.sleep(0.001)
+        assert w.wait_idle(10)
+        assert rec.results[-1][1:] == (49, 49 * 49)
+        gens = [g for g, _, _ in rec.results]
+        assert gens == sorted(gens)  # never an older result after a newer one
+        assert len(calls) < 25  # most intermediate values were skipped, not queued
+        assert not rec.errors
+    finally:
+        w.stop()
+
+
+def test_stale_result_is_not_published():
+    rec = Recorder()
+    release = threading.Event()
+
+    def compute(req, cancel, progress):
+        if req == "first":
+            release.wait(5)  # ignores cancel: finishes after a newer request arrived
+        return req
+
+    w = Worker("t", compute, rec.result, rec.error)
+    try:
+        w.submit("first")
+        time.sleep(0.05)
+        w.submit("second")
+        release.set()
+        assert w.wait_idle(5)
+        assert [r[1] for r in rec.results] == ["second"]
+    finally:
+        w.stop()
+
+
+def test_cancel_stops_running_work():
+    rec = Recorder()
+    cancelled = []
+    w = Worker("t", lambda r, c, p: _slow_square(r, c, p) if r != "long" else _long(c), rec.result, rec.error,
+               on_cancelled=lambda g, r: cancelled.append(r))
+    try:
+        w.submit("long")
+        time.sleep(0.05)
+        w.cancel()
+        assert w.wait_idle(5)
+        assert cancelled == ["long"] and not rec.results
+        w.submit(3)  # the worker still works afterwards
+        assert w.wait_idle(5)
+        assert rec.results[-1][2] == 9
+    finally:
+        w.stop()
+
+
+def _long(cancel):
+    for _ in range(1000):
+        if cancel():
+            raise Cancelled("cancelled")
+        time.sleep(0.01)
+    return "finished"
+
+
+def test_errors_are_reported_and_the_worker_survives():
+    rec = Recorder()
+    w = Worker("t", _slow_square, rec.result, rec.error)
+    try:
+        w.submit(2)
+        assert w.wait_idle(5)
+        w.submit("boom")
+        assert w.wait_idle(5)
+        assert len(rec.errors) == 1 and "boom" in str(rec.errors[0][2])
+        w.submit(4)
+        assert w.wait_idle(5)
+        assert [r[2] for r in rec.results] == [4, 16]
+    finally:
+        w.stop()
+
+
+@pytest.fixture(scope="module")
+def session():
+    return state.Session()
+
+
+def test_session_lists_sample_operators_and_computes_a_view(session):
+    assert session.names() == ["operator_a", "operator_b", "operator_c", "operator_d"]
+    view = state.default_view(session)
+    res = session.compute_view(view, lambda: False, lambda s, f: None)
+    assert set(res.arms) == {"left", "right"}
+    av = res.arms["left"]
+    assert av.contour.shape == (state.CONTOUR_RESOLUTION, state.CONTOUR_RESOLUTION)
+    assert np.isfinite(av.contour).all() and av.contour.max() > av.contour.min()
+    assert av.parts.reachable.mean() > 0.9  # the default base is the middle of the range
+    # the α slider changes the map
+    res2 = session.compute_view(state.View(**{**view.__dict__, "alpha": 0.0}), lambda: False, lambda s, f: None)
+    assert not np.allclose(res2.arms["left"].contour, av.contour)
+
+
+def test_bad_workspace_gives_a_clear_error(session):
+    view = state.default_view(session)
+    bad = state.View(**{**view.__dict__, "voxel": 0.005, "workspace_size": (0.4, 0.4, 0.4)})
+    with pytest.raises(ValueError, match="maximum is 100000"):
+        session.compute_view(bad, lambda: False, lambda s, f: None)
+
+
+def test_upload_accepts_good_and_rejects_bad_files(session):
+    good = (ROOT / "sample_logs" / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    name = session.add_upload("peg.csv.gz", good)
+    assert name in session.names() and session.available_arms(name) == ("left", "right")
+    from app.logs import LogFormatError
+
+    with pytest.raises(LogFormatError, match="bad.csv"):
+        session.add_upload("bad.csv", b"t,arm,x,y,z,qx,qy,qz,qw\n0,left,1,2,oops,0,0,0,1\n")
+    with pytest.raises(LogFormatError, match="upload limit"):
+        session.add_upload("huge.csv", b"0" * (state.MAX_UPLOAD_BYTES + 1))
+
+
+def test_quick_optimisation_and_export(session):
+    import io
+    import json
+    import zipfile
+
+    view = state.default_view(session, "operator_d")
+    view = state.View(**{**view.__dict__, "arms": ("left",)})
+    tiny = "tiny"
+    state.BUDGETS[tiny] = dict(samples=400, grid=10, mlp_epochs=5, svr_max_train=200, n_random=50, contour_resolution=10)
+    try:
+        opt = session.compute_optimum((view, tiny), lambda: False, lambda s, f: None)
+    finally:
+        del state.BUDGETS[tiny]
+    assert set(opt.arms) == {"left"} and opt.arms["left"].random is not None
+    z = zipfile.ZipFile(io.BytesIO(state.export_zip(opt)))
+    assert set(z.namelist()) == {"result.json", "contour_left.png", "report.html"}
+    assert json.loads(z.read("result.json"))["settings"]["samples"] == 400
