@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
+
+
+SAMPLE_LOGS = Path(__file__).resolve().parent.parent / "sample_logs"
 
 
 class CliError(Exception):
@@ -20,33 +24,26 @@ def _cmd_urdf(args) -> None:
 
 
 def _cmd_score(args) -> None:
-    from app import scoring
+    from app import pattern, scoring
+    from app.settings import Settings
 
-    positions, rotations, visited, source = _pattern_for_scoring(args)
+    settings = Settings(base_z=args.base_z, alpha=args.alpha)
+    recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args)
     base = np.array([args.x, args.y, np.radians(args.theta_deg)])
-    parts = scoring.score_poses(base, positions, rotations, args.base_z)
-    total = scoring.score_bases(base[None], positions, rotations, visited, args.alpha, args.base_z)[0]
-    print(f"pattern: {source}, {len(positions)} representative poses ({int(visited.sum())} visited)")
-    print(f"base: X = {args.x:.3f} m, Y = {args.y:.3f} m, Θ = {args.theta_deg:.1f}°, base height {args.base_z:.3f} m")
-    print(f"reachable: {parts.reachable.sum()} / {len(positions)} ({parts.reachable.mean():.0%})")
-    r = parts.reachable
-    if r.any():
-        print(f"mean over reachable poses: joint margin {parts.joint_margin[r].mean():.3f}, "
-              f"LM {parts.lm[r].mean():.3f}, AM {parts.am[r].mean():.3f}")
-    print(f"score (α = {args.alpha}): {total:.3f}")
-
-
-def _pattern_for_scoring(args):
-    """A demonstration pattern: poses the PSM reaches from a base above the origin."""
-    from app import kinematics as kin
-
-    rng = np.random.default_rng(0)
-    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(200, 6))
-    q[:, 2] = rng.uniform(0.07, 0.2, 200)
-    T_world_base = np.eye(4)
-    T_world_base[2, 3] = args.base_z
-    T = T_world_base @ kin.fk(q)
-    return T[:, :3, 3], T[:, :3, :3], rng.random(200) < 0.6, "built-in demonstration poses"
+    for arm in _arms(args):
+        p, R = _stack(recs, arm)
+        wp = pattern.analyze(p, R, _workspace(args))
+        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z)
+        total = scoring.score_bases(base[None], wp.rep_positions, wp.rep_rotations, wp.rep_visited,
+                                    settings.alpha, settings.base_z)[0]
+        r = parts.reachable
+        print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
+        print(f"  base X = {args.x:.3f} m, Y = {args.y:.3f} m, Θ = {args.theta_deg:.1f}°, height {settings.base_z:.3f} m")
+        print(f"  reachable: {r.sum()} / {len(r)} ({r.mean():.0%})")
+        if r.any():
+            print(f"  mean over reachable poses: joint margin {parts.joint_margin[r].mean():.3f}, "
+                  f"LM {parts.lm[r].mean():.3f}, AM {parts.am[r].mean():.3f}")
+        print(f"  score (α = {settings.alpha}): {total:.3f}")
 
 
 def _workspace(args):
@@ -285,10 +282,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("score", help="exact score and reachability of one base placement")
+    p.add_argument("logs", nargs="*", type=_path, help="recordings (default: sample operator_a, training logs)")
+    p.add_argument("--arm", choices=("left", "right", "both"), default="left")
+    _add_workspace_options(p)
+    _add_log_options(p)
     p.add_argument("--x", type=float, default=0.0, help="base X [m]")
     p.add_argument("--y", type=float, default=0.0, help="base Y [m]")
     p.add_argument("--theta-deg", type=float, default=0.0, help="base yaw Θ [deg]")
-    p.add_argument("--base-z", type=float, default=0.15, help="RCM height [m]")
+    p.add_argument("--base-z", type=float, default=0.13, help="RCM height [m]")
     p.add_argument("--alpha", type=float, default=0.5, help="weight of unvisited voxels, 0…1")
     p.set_defaults(func=_cmd_score)
 
@@ -326,9 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _path(text: str):
-    from pathlib import Path
-
+def _path(text: str) -> Path:
     return Path(text)
 
 

@@ -47,12 +47,13 @@ class Workspace:
             raise ValueError(f"workspace size must be 3 positive numbers [m], got {self.size}")
         if not math.isfinite(self.voxel) or self.voxel <= 0:
             raise ValueError(f"voxel size must be a positive number [m], got {self.voxel}")
+        size_text = " × ".join(f"{v:g}" for v in s)
         if np.any(s < self.voxel * (1 - 1e-9)):
-            raise ValueError(f"voxel size {self.voxel} m is larger than the workspace size {tuple(s)} m: no voxel fits")
+            raise ValueError(f"voxel size {self.voxel:g} m is larger than the workspace ({size_text} m): no voxel fits")
         n = self._counts(s)
         if int(np.prod(n)) > MAX_VOXELS:
             raise ValueError(
-                f"workspace {tuple(s)} m with {self.voxel} m voxels has {int(np.prod(n))} voxels; "
+                f"workspace {size_text} m with {self.voxel:g} m voxels has {int(np.prod(n))} voxels; "
                 f"the maximum is {MAX_VOXELS}: use larger voxels or a smaller box"
             )
         object.__setattr__(self, "center", tuple(float(v) for v in c))
