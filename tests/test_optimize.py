@@ -126,3 +126,18 @@ def test_default_ranges_mirror_and_reach_the_workspace_at_the_centre(patterns):
     from app import scoring
 
     assert scoring.reachability(L.center, wp.rep_positions, wp.rep_rotations, s.base_z) > 0.97
+
+
+def test_every_sample_operator_and_arm_beats_random_placement():
+    from app import simulate
+
+    s = Settings(**{**SMALL, "n_random": 200})
+    for op in simulate.SAMPLE_OPERATORS:
+        train = logs.load(ROOT / "sample_logs" / op.name / "train")
+        test = logs.load(ROOT / "sample_logs" / op.name / "test", transform=train.transform)
+        for arm in ("left", "right"):
+            tr, te = train.arm(arm), test.arm(arm)
+            wp = pattern.analyze(tr.positions, tr.rotations)
+            wpt = pattern.analyze(te.positions, te.rotations)
+            r = optimize.optimize_arm(arm, wp, s, wpt)
+            assert r.random["optimum_exact"] > r.random["mean"], (op.name, arm, r.random)

@@ -45,15 +45,23 @@ def heat_colours(counts: np.ndarray) -> np.ndarray:
 
 
 def contour_image(av, optimum=None, title: str = "") -> np.ndarray:
-    """A score map as an RGB array: exact contours, the current base and the optimum."""
-    import matplotlib
+    """A score map as an RGB array: exact scores with contour lines, the current base and the optimum.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn with a bare matplotlib Figure (no pyplot, fixed layout, an image rather than filled
+    contours): about 0.1 s, so a slider change redraws within the live-update budget.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots(figsize=(4.0, 3.3), dpi=90)
-    cs = ax.contourf(av.contour_x, av.contour_y, av.contour, levels=18, cmap="viridis")
-    fig.colorbar(cs, ax=ax, fraction=0.05)
+    fig = Figure(figsize=(4.0, 3.3), dpi=90)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0.16, 0.14, 0.62, 0.76))
+    cax = fig.add_axes((0.82, 0.14, 0.04, 0.76))
+    extent = (av.contour_x[0], av.contour_x[-1], av.contour_y[0], av.contour_y[-1])
+    im = ax.imshow(av.contour, origin="lower", extent=extent, aspect="auto", cmap="viridis", interpolation="bilinear")
+    ax.contour(av.contour_x, av.contour_y, av.contour, levels=10, colors="k", linewidths=0.4, alpha=0.5)
+    fig.colorbar(im, cax=cax)
+    cax.tick_params(labelsize=7)
     ax.plot(av.base[0], av.base[1], "o", color="white", markeredgecolor="black", markersize=7, label="current base")
     if optimum is not None:
         ax.plot(optimum["x"], optimum["y"], "*", color="#ff4d4d", markeredgecolor="white", markersize=13,
@@ -63,11 +71,8 @@ def contour_image(av, optimum=None, title: str = "") -> np.ndarray:
     ax.tick_params(labelsize=7)
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=6, loc="upper right")
-    fig.tight_layout()
     fig.canvas.draw()
-    img = np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
-    plt.close(fig)
-    return img
+    return np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
 
 
 def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
@@ -116,6 +121,7 @@ class Dashboard:
             self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
             self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
                                          mesh_color_override=GHOST_RGBA[arm])
+            self._place(self.robot_frames[arm], self.view.bases[arm], self.view.base_z)
 
     def _place(self, frame, base_xy_theta_deg, base_z) -> None:
         x, y, t = base_xy_theta_deg
@@ -243,8 +249,8 @@ class Dashboard:
     def _reset_camera(self, client) -> None:
         c = np.asarray(self.view.workspace_center)
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        client.camera.position = tuple(c + np.array([-0.9, 0.0, 0.55]))
-        client.camera.look_at = tuple(c + np.array([0.0, 0.0, 0.05]))
+        client.camera.position = tuple(c + np.array([-1.05, -0.15, 0.75]))
+        client.camera.look_at = tuple(c + np.array([0.0, 0.0, 0.12]))
 
     # ------------------------------------------------------------------ worker results (worker threads)
 
@@ -293,7 +299,7 @@ class Dashboard:
                          + (f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
                             f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
                          + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
-        self.g_optimum.content = "\n\n".join(lines)
+        self.g_optimum.content = f"Optimum for **{result.recording}**:\n\n" + "\n\n".join(lines)
         self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
         self.g_progress.value = 100.0
         self.g_status.content = f"Optimum found for {result.recording}."
