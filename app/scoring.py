@@ -5,8 +5,9 @@ Every representative tool pose (given in the world frame) is solved with the clo
 IK; a reachable pose scores ``joint_margin + lm + am`` (0 … 3), an unreachable one 0.
 The final score sums pose scores with weight 1 for visited voxels and α for unvisited ones.
 
-Two backends compute the same numbers: a fused numba kernel (default when numba imports)
-and a pure-numpy path built on :mod:`app.kinematics` (``backend="numpy"``).
+Two backends compute the same numbers: a fused, vectorised numba kernel
+(:mod:`app._kernels`, the default when numba imports) and a pure-numpy path built on
+:mod:`app.kinematics` (``backend="numpy"``).
 """
 
 from __future__ import annotations
@@ -140,6 +141,7 @@ def _pose_terms_numpy(T_base_tool, min_shaft_distance, w):
 
 
 # --------------------------------------------------------------------------- numba backend
+
 
 def _columns(positions, rotations):
     """Poses as columns for the kernel: (3, N) positions, (9, N) row-major rotations."""

@@ -35,31 +35,29 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def server_url():
     port = _free_port()
+    ARTIFACTS.mkdir(exist_ok=True)
+    log_path = ARTIFACTS / "server.log"
+    log_file = open(log_path, "w")  # a file, not a pipe: a full pipe would block the server
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=log_file, stderr=subprocess.STDOUT, text=True)
     url = None
     deadline = time.time() + 120
-    lines = []
-    while time.time() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            if proc.poll() is not None:
-                break
-            continue
-        lines.append(line)
-        m = re.search(r"baseplace dashboard: (http://\S+)", line)
+    while time.time() < deadline and proc.poll() is None:
+        m = re.search(r"baseplace dashboard: (http://\S+)", log_path.read_text())
         if m:
             url = m.group(1)
             break
+        time.sleep(0.2)
     if url is None:
         proc.kill()
-        pytest.fail("server did not start:\n" + "".join(lines))
+        pytest.fail("server did not start:\n" + log_path.read_text())
     yield url
     proc.terminate()
     try:
         proc.wait(timeout=10)
     except subprocess.TimeoutExpired:
         proc.kill()
+    log_file.close()
 
 
 @pytest.fixture(scope="module")
@@ -120,3 +118,27 @@ def test_optimise_shows_ghost_robots_and_fills_the_panel(page):
     assert "cm" in panel and "°" in panel
     _wait_text(page, r"ghosts left, right", timeout_s=30)
     page.screenshot(path=str(ARTIFACTS / "dashboard_optimum.png"))
+
+
+def test_export_downloads_the_result(page, tmp_path):
+    import zipfile
+
+    _wait_text(page, r"Optimum found", timeout_s=240)
+    with page.expect_download(timeout=60_000) as info:
+        page.get_by_role("button", name="Export result").click()
+    path = tmp_path / "result.zip"
+    info.value.save_as(path)
+    names = set(zipfile.ZipFile(path).namelist())
+    assert {"result.json", "report.html", "contour_left.png", "contour_right.png"} <= names
+
+
+def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
+    ctx = page.context.browser.new_context(viewport={"width": 1500, "height": 950})
+    late = ctx.new_page()
+    late.goto(server_url)
+    _wait_text(late, r"ghosts left, right", timeout_s=60)
+    _wait_text(late, r"Optimum for")
+    first = page.get_by_text(re.compile(r"Scene: robots")).first.inner_text()
+    assert late.get_by_text(re.compile(r"Scene: robots")).first.inner_text() == first
+    late.screenshot(path=str(ARTIFACTS / "dashboard_second_client.png"))
+    ctx.close()

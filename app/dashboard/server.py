@@ -241,7 +241,7 @@ class Dashboard:
             log.exception("export failed")
             self._notify("Export failed", str(exc), error=True, client=event.client)
             return
-        event.client.send_file_download("baseplace_result.zip", data)
+        event.client.send_file_download("baseplace_result.zip", data, save_immediately=True)
 
     def _on_connect(self, client) -> None:
         self._reset_camera(client)
