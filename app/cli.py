@@ -196,7 +196,7 @@ def _print_result(arm, r) -> None:
     print(f"  surrogate optimum X {o['x'] * 100:.1f} cm, Y {o['y'] * 100:.1f} cm, Θ {o['theta_deg']:.1f}°: "
           f"predicted {o['predicted']:.2f}, exact {o['exact']:.2f}")
     print(f"  refined           X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: exact {f['exact']:.2f}"
-          f" (reachability {r.reachability:.0%})")
+          f" (from the {f['start']}; reachability {r.reachability:.0%})")
     print(f"  best exact on grid X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°: exact {g['exact']:.2f}")
     if r.random:
         q = r.random

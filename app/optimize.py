@@ -301,14 +301,18 @@ def optimize_arm(
     timings["grid_surrogate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    check()
-    b_ref, exact_ref = refine(score, b_opt, rng_, settings.grid)
-    timings["refine"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
     exact_grid = score(grid, progress=stage("exact grid"), cancel=cancel)
     i_best = int(np.argmax(exact_grid))
     timings["grid_exact"] = time.perf_counter() - t0
+
+    # Refine from the surrogate's optimum and from the exact grid's best; keep the better.
+    t0 = time.perf_counter()
+    check()
+    starts = {"surrogate optimum": b_opt, "exact grid best": grid[i_best]}
+    refined = {name: refine(score, b, rng_, settings.grid) for name, b in starts.items()}
+    refined_from = max(refined, key=lambda k: refined[k][1])
+    b_ref, exact_ref = refined[refined_from]
+    timings["refine"] = time.perf_counter() - t0
 
     # 4. Contour data at the optimum's Θ.
     t0 = time.perf_counter()
@@ -318,7 +322,7 @@ def optimize_arm(
     result = ArmResult(
         arm=arm,
         optimum=_pose(b_opt, predicted=float(pred[i_opt]), exact=exact_opt),
-        refined=_pose(b_ref, exact=exact_ref),
+        refined=_pose(b_ref, exact=exact_ref, start=refined_from),
         grid_exact_best=_pose(grid[i_best], exact=float(exact_grid[i_best])),
         regressors=table,
         best_model=best_name,

@@ -5,6 +5,7 @@ Run: python bench/bench_scoring.py [--poses 300] [--grid-bases 512000]
 """
 
 import argparse
+import resource
 import time
 import tracemalloc
 
@@ -59,7 +60,9 @@ def main() -> None:
     dt = time.perf_counter() - t0
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    print(f"{args.grid_bases} bases x {args.poses} poses: {dt:.2f} s wall, peak traced memory {peak / 2**20:.0f} MiB")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+    print(f"{args.grid_bases} bases x {args.poses} poses: {dt:.2f} s wall, peak traced memory {peak / 2**20:.0f} MiB, "
+          f"process peak RSS so far {rss:.0f} MiB")
 
     tracemalloc.start()
     scoring.score_bases(grid[:20_000], *scene(500, 1, seed=2)[1:], 0.5, 0.15, backend="numpy")

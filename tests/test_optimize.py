@@ -32,6 +32,7 @@ def test_optimum_refinement_ranges_and_validation(patterns):
         assert rng_.y[0] <= pose["y"] <= rng_.y[1]
         assert rng_.theta_deg[0] - 1e-9 <= pose["theta_deg"] <= rng_.theta_deg[1] + 1e-9
     assert r.refined["exact"] >= r.optimum["exact"]
+    assert r.refined["exact"] >= r.grid_exact_best["exact"]  # refinement also starts from the exact grid best
     # the exact score at the reported optimum is what the scorer says
     again = optimize._Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
     assert again[0] == pytest.approx(r.refined["exact"], rel=1e-12)
