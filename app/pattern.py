@@ -95,6 +95,25 @@ class Workspace:
     def to_dict(self) -> dict:
         return {"center": list(self.center), "size": list(self.size), "voxel": self.voxel}
 
+    def first_hit(self, origin, direction, voxel_ids) -> int | None:
+        """The first of ``voxel_ids`` that the ray origin + t·direction (t ≥ 0) enters, or None."""
+        ids = np.asarray(voxel_ids, dtype=int)
+        if ids.size == 0:
+            return None
+        d = np.asarray(direction, dtype=float)
+        d = d / np.linalg.norm(d)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(d != 0.0, 1.0 / d, np.inf)
+        c = self.voxel_centers()[ids]
+        lo = (c - 0.5 * self.voxel - origin) * inv
+        hi = (c + 0.5 * self.voxel - origin) * inv
+        t_in = np.nanmax(np.minimum(lo, hi), axis=1)
+        t_out = np.nanmin(np.maximum(lo, hi), axis=1)
+        hit = (t_out >= np.maximum(t_in, 0.0))
+        if not hit.any():
+            return None
+        return int(ids[hit][np.argmin(t_in[hit])])
+
 
 @dataclass
 class VoxelClusters:

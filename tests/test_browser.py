@@ -94,6 +94,21 @@ def test_scene_has_robots_heat_map_and_arrows(page):
     page.screenshot(path=str(ARTIFACTS / "dashboard_loaded.png"))
 
 
+def test_clicking_a_voxel_shows_its_clusters(page):
+    _wait_text(page, r"Up to date")
+    # The default camera looks at the workspace from the same place every time.
+    for x, y in [(750, 530), (745, 515), (755, 545), (760, 525), (740, 535)]:
+        page.mouse.click(x, y)
+        try:
+            _wait_text(page, r"^Voxel \d+ at", timeout_s=3)
+            break
+        except playwright.Error:
+            continue
+    text = page.get_by_text(re.compile(r"^Voxel \d+ at")).first.evaluate("e => e.closest('div').innerText")
+    assert re.search(r"left arm: \d+ visits, \d+ clusters", text)
+    assert re.search(r"\d+ samples, rotvec .*(JM \d\.\d\d|unreachable)", text)
+
+
 def test_alpha_slider_changes_the_score_map(page):
     _wait_text(page, r"Up to date")
     before = _map_src(page, "left")

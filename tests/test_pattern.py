@@ -132,3 +132,17 @@ def test_sample_operators_differ_and_train_test_agree():
             if m != n:
                 assert tv(train[n], train[m]) > 0.3
                 assert orient(train[n], train[m]) > 0.1
+
+
+def test_ray_picks_the_first_voxel_it_enters():
+    ws = Workspace()
+    ids = np.arange(ws.n_voxels)
+    c = ws.voxel_centers()
+    # A ray along +x through the row of voxels at y = 0, z = 0 enters the left-most one first.
+    row = np.flatnonzero((np.abs(c[:, 1]) < 1e-9) & (np.abs(c[:, 2]) < 1e-9))
+    first = row[np.argmin(c[row, 0])]
+    assert ws.first_hit(np.array([-1.0, 0.0, 0.0]), np.array([1.0, 0, 0]), ids) == first
+    # restricted to a subset, the first of that subset along the ray
+    assert ws.first_hit(np.array([-1.0, 0.0, 0.0]), np.array([1.0, 0, 0]), row[3:]) == row[3]
+    assert ws.first_hit(np.array([-1.0, 0.0, 0.0]), np.array([-1.0, 0, 0]), ids) is None  # pointing away
+    assert ws.first_hit(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0]), []) is None

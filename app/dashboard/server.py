@@ -12,6 +12,7 @@ import logging
 import threading
 import numpy as np
 import viser
+from scipy.spatial.transform import Rotation
 from viser.extras import ViserUrdf
 
 from app import kinematics as kin
@@ -152,6 +153,7 @@ class Dashboard:
             self.g_show_arrows = gui.add_checkbox("Show orientation arrows", True)
             self.g_pose_rank = gui.add_slider("Robot pose (rank by visits)", 0, 50, 1, 0)
             self.g_legend = gui.add_html("")
+            self.g_voxel_info = gui.add_markdown("Click a voxel of the heat map for its visits, clusters and scores.")
         with gui.add_folder("Placement"):
             self.g_base_z = gui.add_slider("Base height [m]", 0.05, 0.30, 0.005, self.view.base_z)
             self.g_base = {}
@@ -242,6 +244,31 @@ class Dashboard:
             self._notify("Export failed", str(exc), error=True, client=event.client)
             return
         event.client.send_file_download("baseplace_result.zip", data, save_immediately=True)
+
+    def _on_voxel_click(self, event) -> None:
+        res = self.last_result
+        if res is None:
+            return
+        ws = next(iter(res.arms.values())).pattern.workspace
+        visited = np.flatnonzero(sum(av.pattern.visit_counts for av in res.arms.values()))
+        v = ws.first_hit(np.asarray(event.ray_origin), np.asarray(event.ray_direction), visited)
+        if v is None:
+            return
+        lines = [f"**Voxel {v}** at ({', '.join(f'{c * 100:.0f}' for c in ws.voxel_centers()[v])}) cm"]
+        for arm, av in res.arms.items():
+            wp = av.pattern
+            sel = np.flatnonzero(wp.rep_voxel == v)
+            lines.append(f"*{arm} arm*: {int(wp.visit_counts[v])} visits, "
+                         f"{int(wp.rep_visited[sel].sum()) if wp.visit_counts[v] else 0} clusters")
+            if not wp.visit_counts[v]:
+                continue
+            for i in sel:
+                rv = Rotation.from_matrix(wp.rep_rotations[i]).as_rotvec()
+                p = av.parts
+                state_text = (f"JM {p.joint_margin[i]:.2f} · LM {p.lm[i]:.2f} · AM {p.am[i]:.2f}" if p.reachable[i]
+                              else "unreachable from the current base")
+                lines.append(f"- {int(wp.rep_count[i])} samples, rotvec ({', '.join(f'{x:.2f}' for x in rv)}): {state_text}")
+        self.g_voxel_info.content = "  \n".join(lines)
 
     def _on_connect(self, client) -> None:
         self._reset_camera(client)
@@ -389,6 +416,7 @@ class Dashboard:
             self.heat = sc.add_batched_meshes_simple("/pattern/heat", v, f, batched_wxyzs=ident[: vis.sum()],
                                                      batched_positions=centres[vis], batched_colors=heat_colours(counts[vis]),
                                                      opacity=0.55, cast_shadow=False, receive_shadow=False)
+            self.heat.on_click(self._on_voxel_click)
         n_un = int((~vis).sum())
         if n_un:
             self.unvisited = sc.add_batched_meshes_simple("/pattern/unvisited", v, f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
