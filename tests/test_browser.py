@@ -157,3 +157,24 @@ def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     assert late.get_by_text(re.compile(r"Scene: robots")).first.inner_text() == first
     late.screenshot(path=str(ARTIFACTS / "dashboard_second_client.png"))
     ctx.close()
+
+
+def _slider(page, label: str):
+    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    return row.get_by_role("slider")
+
+
+def test_impossible_workspace_gives_a_message_and_the_server_keeps_going(page):
+    _wait_text(page, r"Up to date|Optimum found")
+    for label, key in (("Voxel [m]", "Home"), ("Workspace x [m]", "End"), ("Workspace y [m]", "End")):
+        thumb = _slider(page, label)
+        thumb.focus()
+        thumb.press(key)
+    _wait_text(page, r"maximum is 100000", timeout_s=120)  # the notification and the status line
+    assert page.get_by_text(re.compile(r"Showing the last good result")).count() >= 1
+    assert "Traceback" not in page.content()
+    page.screenshot(path=str(ARTIFACTS / "dashboard_error.png"))
+    thumb = _slider(page, "Voxel [m]")
+    thumb.focus()
+    thumb.press("End")  # 5 cm voxels: a valid grid again
+    _wait_text(page, r"Up to date", timeout_s=120)
