@@ -68,7 +68,7 @@ class _Standardised:
         return z * self.y_sd_ + self.y_mean_
 
 
-class LassoRegressor(_Standardised):
+class LassoRegressor:
     """LASSO on the normalised base pose (paper: α = 0.5 on the raw scores)."""
 
     def __init__(self, alpha: float = 0.5):

@@ -133,7 +133,7 @@ def _inverse_condition(JJt: np.ndarray) -> np.ndarray:
 def _pose_terms_numpy(T_base_tool, min_shaft_distance, w):
     q, ok = kin.ik(T_base_tool, min_shaft_distance)
     J = kin.jacobian(q)
-    jm = (1.0 - np.abs(q - kin.Q_MID) / kin.Q_HALF_RANGE) @ w
+    jm = kin.joint_margin(q, w)
     Jv, Jw = J[:, :3], J[:, 3:]
     lm = _inverse_condition(Jv @ Jv.transpose(0, 2, 1))
     am = _inverse_condition(Jw @ Jw.transpose(0, 2, 1))

@@ -90,7 +90,7 @@ class Dashboard:
         self.last_result: ViewResult | None = None
         self.optimum: OptimumResult | None = None
         self._draw_lock = threading.Lock()
-        self._drawn_pattern_ids: tuple = ()
+        self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         self._settings = Settings()
         self._build_scene()
         self._build_gui()
@@ -343,10 +343,10 @@ class Dashboard:
             view = res.view
             self.workspace_box.dimensions = view.workspace_size
             self.workspace_box.position = view.workspace_center
-            pids = tuple(id(av.pattern) for av in res.arms.values())
-            if pids != self._drawn_pattern_ids:
+            patterns = tuple(av.pattern for av in res.arms.values())
+            if len(patterns) != len(self._drawn_patterns) or any(a is not b for a, b in zip(patterns, self._drawn_patterns)):
                 self._draw_pattern(res)
-                self._drawn_pattern_ids = pids
+                self._drawn_patterns = patterns
             if self.unvisited is not None:
                 self.unvisited.visible = bool(self.g_show_unvisited.value)
             if self.arrows is not None:

@@ -47,8 +47,9 @@ class View:
     bases: dict  # arm → (x, y, theta_deg), the "what if" placement
     contour_theta_deg: dict  # arm → Θ of the contour slice
 
-    def settings(self, base: Settings | None = None, **changes) -> Settings:
-        return (base or Settings()).replace(
+    def settings(self, **changes) -> Settings:
+        """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
+        return Settings().replace(
             alpha=self.alpha, workspace_center=list(self.workspace_center), workspace_size=list(self.workspace_size),
             voxel=self.voxel, base_z=self.base_z, **changes,
         )
