@@ -56,3 +56,29 @@ def test_parallelogram_top_link_stays_parallel_to_yaw_axis():
         urdf.update_cfg(np.array([0.2, 0.0, 0.1, 0, 0, 0, 0]))
         R_ref = urdf.get_transform("pitch_top_link", "outer_yaw_link")[:3, :3]
         np.testing.assert_allclose(R_top, R_ref, atol=1e-12)
+
+
+def test_drawn_robot_reaches_the_scored_poses():
+    """What the dashboard draws: the URDF at the base pose, posed with the scorer's joint values,
+    puts its tool point exactly on the representative pose that was scored."""
+    from pathlib import Path
+
+    from scipy.spatial.transform import Rotation
+
+    from app import logs, pattern, scoring
+
+    root = Path(__file__).resolve().parent.parent
+    tr = logs.load(root / "sample_logs" / "operator_a" / "test").arm("left")
+    wp = pattern.analyze(tr.positions[:4000], tr.rotations[:4000])
+    base, base_z = np.array([-0.02, 0.03, np.radians(-30.0)]), 0.13
+    parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z)
+    assert parts.reachable.sum() > 50
+    T_world_base = np.eye(4)
+    T_world_base[:3, :3] = Rotation.from_euler("z", base[2]).as_matrix()
+    T_world_base[:3, 3] = [base[0], base[1], base_z]
+    urdf = robot.load_urdf()
+    for i in np.flatnonzero(parts.reachable)[:60]:
+        urdf.update_cfg(np.r_[parts.q[i], 0.0])
+        T = T_world_base @ urdf.get_transform("tool_point_link", "psm_base_link")
+        assert np.abs(T[:3, 3] - wp.rep_positions[i]).max() < 1e-9
+        assert np.abs(T[:3, :3] - wp.rep_rotations[i]).max() < 1e-9
