@@ -104,7 +104,7 @@ class MLPRegressor(_Standardised):
 
     The paper trains 5,000 full-batch epochs at lr 1e-4; we use mini-batches of 256 with
     a warmed-up cosine-decayed lr from 5e-3 (300 epochs), which reaches a lower held-out error in a fraction of
-    the time (Table I in the README). SiLU activations keep the surrogate smooth for the
+    the time (the README's Table I). SiLU activations keep the surrogate smooth for the
     grid search. Deterministic for a given seed.
     """
 
