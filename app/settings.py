@@ -82,7 +82,7 @@ class Settings:
     svr_epsilon: float = 0.01  # on standardised scores
     svr_max_train: int = 3_000  # SVR training cost is quadratic; it sees a random subset
     mlp_hidden: tuple[int, ...] = (48, 96, 192)
-    mlp_lr: float = 5e-3
+    mlp_lr: float = 1e-2
     mlp_epochs: int = 300
     mlp_batch: int = 256
     n_random: int = 1_000
