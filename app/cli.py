@@ -34,8 +34,7 @@ def _cmd_score(args) -> None:
         p, R = _stack(recs, arm)
         wp = pattern.analyze(p, R, _workspace(args))
         parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z)
-        total = scoring.score_bases(base[None], wp.rep_positions, wp.rep_rotations, wp.rep_visited,
-                                    settings.alpha, settings.base_z)[0]
+        total = parts.final(wp.rep_visited, settings.alpha)
         r = parts.reachable
         print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
         print(f"  base X = {args.x:.3f} m, Y = {args.y:.3f} m, Θ = {args.theta_deg:.1f}°, height {settings.base_z:.3f} m")

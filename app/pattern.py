@@ -19,6 +19,8 @@ from scipy.spatial.transform import Rotation
 from sklearn.cluster import MeanShift
 from sklearn.metrics import silhouette_score
 
+from app.scoring import validate_poses
+
 MAX_VOXELS = 100_000
 DEFAULT_BANDWIDTHS = (0.2, 0.35, 0.6)  # rad, in the local rotation-vector chart
 MIN_SILHOUETTE = 0.25  # below this, several clusters are not better than one
@@ -257,8 +259,6 @@ def analyze(
     seed: int = 0,
 ) -> WorkingPattern:
     """Working pattern of one arm's tool poses: positions (n, 3) [m], rotations (n, 3, 3)."""
-    from app.scoring import validate_poses
-
     workspace = workspace or Workspace()
     positions, rotations = validate_poses(positions, rotations, name="recorded poses")
     if len(positions) == 0:

@@ -46,6 +46,10 @@ class PoseScores:
         """score_JM + score_M per pose, 0 where unreachable."""
         return np.where(self.reachable, self.joint_margin + self.lm + self.am, 0.0)
 
+    def final(self, visited: np.ndarray, alpha: float) -> float:
+        """The final score of this base: weight 1 for visited poses, α for the others."""
+        return float(np.where(visited, 1.0, alpha) @ self.total)
+
 
 class Cancelled(Exception):
     """Raised by a scoring or optimisation loop when its cancel callback returned True."""

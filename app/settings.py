@@ -121,7 +121,7 @@ class Settings:
         object.__setattr__(self, "mlp_hidden", hidden)
         object.__setattr__(self, "workspace_center", tuple(float(v) for v in self.workspace_center))
         object.__setattr__(self, "workspace_size", tuple(float(v) for v in self.workspace_size))
-        self.workspace  # validates the box
+        Workspace(self.workspace_center, self.workspace_size, self.voxel)  # raises on an impossible box
 
     @property
     def workspace(self) -> Workspace:

@@ -203,3 +203,10 @@ def test_kernel_inverse_condition_is_accurate_near_repeated_eigenvalues(eigs):
         A = Q @ np.diag(eigs) @ Q.T
         got = _kernels._inv_cond(A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2])
         assert got == pytest.approx(np.sqrt(min(eigs) / max(eigs)), abs=1e-7 if min(eigs) < 1e-12 else 1e-12)
+
+
+def test_pose_parts_sum_to_the_final_score():
+    bases, p, R, visited = _scene(seed=9)
+    s = scoring.score_bases(bases[:5], p, R, visited, 0.4, 0.15)
+    for b, expected in zip(bases[:5], s):
+        assert scoring.score_poses(b, p, R, 0.15).final(visited, 0.4) == pytest.approx(expected, abs=1e-9)

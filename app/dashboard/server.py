@@ -411,9 +411,8 @@ class Dashboard:
         centres = wp.voxel_centers
         vis = counts > 0
         v, f = _cube(wp.workspace.voxel * 0.92)
-        ident = np.tile([1.0, 0.0, 0.0, 0.0], (max(vis.sum(), 1), 1))
         if vis.any():
-            self.heat = sc.add_batched_meshes_simple("/pattern/heat", v, f, batched_wxyzs=ident[: vis.sum()],
+            self.heat = sc.add_batched_meshes_simple("/pattern/heat", v, f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (int(vis.sum()), 1)),
                                                      batched_positions=centres[vis], batched_colors=heat_colours(counts[vis]),
                                                      opacity=0.55, cast_shadow=False, receive_shadow=False)
             self.heat.on_click(self._on_voxel_click)

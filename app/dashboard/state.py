@@ -175,11 +175,9 @@ class Session:
                                        settings.base_z, min_shaft_distance=settings.min_shaft_distance, cancel=cancel)
             bx, by, bt = view.bases[arm]
             base = np.array([bx, by, np.radians(bt)])
-            score = float(scoring.score_bases(base[None], wp.rep_positions, wp.rep_rotations, wp.rep_visited,
-                                              settings.alpha, settings.base_z,
-                                              min_shaft_distance=settings.min_shaft_distance)[0])
             parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z,
                                         min_shaft_distance=settings.min_shaft_distance)
+            score = parts.final(wp.rep_visited, settings.alpha)
             out[arm] = ArmView(wp, xs, ys, grid.reshape(XX.shape), float(view.contour_theta_deg[arm]),
                                (bx, by, bt), score, parts)
         progress("done", 1.0)
