@@ -27,8 +27,10 @@ HAVE_NUMBA = _kernels is not None
 ROTATION_TOLERANCE = 1e-6
 # Evaluations per numpy chunk: about 3 kB of temporaries each, so ~150 MB per chunk.
 _NUMPY_CHUNK_EVALS = 50_000
-# Bases per numba chunk: only the (M,) output is allocated, chunks exist for progress/cancel.
+# Numba chunks: only the (M,) output is allocated; chunks exist for progress and cancel, so
+# they are capped by evaluations too (about 0.5 s of work), whatever the pose count.
 _NUMBA_CHUNK_BASES = 16_384
+_NUMBA_CHUNK_EVALS = 15_000_000
 
 
 @dataclass(frozen=True)
@@ -200,7 +202,7 @@ def score_bases(
     if N == 0 or M == 0:
         return out
     if backend == "numba":
-        step = _NUMBA_CHUNK_BASES
+        step = max(1, min(_NUMBA_CHUNK_BASES, _NUMBA_CHUNK_EVALS // N))
         P_cols, R_cols = _columns(positions, rotations)
     else:
         step = max(1, _NUMPY_CHUNK_EVALS // N)

@@ -170,6 +170,7 @@ def test_impossible_workspace_gives_a_message_and_the_server_keeps_going(page):
         thumb = _slider(page, label)
         thumb.focus()
         thumb.press(key)
+        time.sleep(1.5)  # let each heavy intermediate view start: newer ones must cancel it
     _wait_text(page, r"maximum is 100000", timeout_s=120)  # the notification and the status line
     assert page.get_by_text(re.compile(r"Showing the last good result")).count() >= 1
     assert "Traceback" not in page.content()

@@ -210,3 +210,12 @@ def test_pose_parts_sum_to_the_final_score():
     s = scoring.score_bases(bases[:5], p, R, visited, 0.4, 0.15)
     for b, expected in zip(bases[:5], s):
         assert scoring.score_poses(b, p, R, 0.15).final(visited, 0.4) == pytest.approx(expected, abs=1e-9)
+
+
+def test_chunks_are_bounded_by_evaluations_so_cancel_is_prompt(monkeypatch):
+    bases, p, R, visited = _scene(n_poses=50, n_bases=40, seed=10)
+    monkeypatch.setattr(scoring, "_NUMBA_CHUNK_EVALS", 10 * len(p))
+    monkeypatch.setattr(scoring, "_NUMPY_CHUNK_EVALS", 10 * len(p))
+    seen = []
+    scoring.score_bases(bases, p, R, visited, 0.5, 0.15, progress=seen.append)
+    assert len(seen) == 4  # 40 bases in chunks of 10, whatever the base cap
