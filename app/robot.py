@@ -46,11 +46,25 @@ PITCH_PIVOT = np.array([0.0, 0.33, 0.0])  # back pivot on the yaw link
 PARALLELOGRAM_HEIGHT = 0.53  # back link length, m
 
 
+# The file must be byte-identical on every machine, but the last bits of computed floats
+# differ between BLAS kernels and CPUs: write 12 significant digits, and 0 below 1e-12.
+_DIGITS = 12
+_ZERO = 1e-12
+
+
+def _num(v) -> str:
+    v = float(v)
+    return "0" if abs(v) < _ZERO else f"{v:.{_DIGITS}g}"
+
+
 def _fmt(x) -> str:
-    return " ".join(repr(float(v)) for v in np.atleast_1d(x))
+    return " ".join(_num(v) for v in np.atleast_1d(x))
 
 
 def _origin(parent: ET.Element, T: np.ndarray) -> None:
+    # Round the matrix before the Euler split too: near gimbal lock, last-bit noise would
+    # otherwise move angle between roll and yaw (same rotation, different text).
+    T = np.round(T, _DIGITS) + 0.0
     with warnings.catch_warnings():  # gimbal lock still gives a valid rpy for the matrix
         warnings.simplefilter("ignore", UserWarning)
         rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")
@@ -94,9 +108,9 @@ class _Builder:
         if axis is not None:
             ET.SubElement(j, "axis", xyz=_fmt(axis))
         if limits is not None:
-            ET.SubElement(j, "limit", lower=repr(float(limits[0])), upper=repr(float(limits[1])), effort="100", velocity="2")
+            ET.SubElement(j, "limit", lower=_num(limits[0]), upper=_num(limits[1]), effort="100", velocity="2")
         if mimic is not None:
-            ET.SubElement(j, "mimic", joint=mimic[0], multiplier=repr(float(mimic[1])), offset="0")
+            ET.SubElement(j, "mimic", joint=mimic[0], multiplier=_num(mimic[1]), offset="0")
 
     def box(self, link: ET.Element, a, b, size_xy, material: str) -> None:
         """A box between base-frame points a and b (at q = 0) of cross-section size_xy."""
@@ -105,7 +119,7 @@ class _Builder:
 
     def cylinder(self, link: ET.Element, a, b, radius: float, material: str) -> None:
         self._shape(link, a, b, material, lambda g, length: ET.SubElement(
-            g, "cylinder", radius=repr(float(radius)), length=repr(float(length))))
+            g, "cylinder", radius=_num(radius), length=_num(length)))
 
     def _shape(self, link, a, b, material, make) -> None:
         a, b = np.asarray(a, float), np.asarray(b, float)

@@ -50,7 +50,20 @@ def test_reproducible_with_a_seed(patterns):
     s = Settings(**SMALL, seed=3)
     a = optimize.optimize_arm("left", wp, s)
     b = optimize.optimize_arm("left", wp, s)
-    assert a.to_dict() == b.to_dict()
+    flat_a, flat_b = _flat(a.to_dict()), _flat(b.to_dict())
+    assert flat_a.keys() == flat_b.keys()
+    for key, va in flat_a.items():  # computed floats: equal to rounding, never bit for bit
+        assert flat_b[key] == (pytest.approx(va, rel=1e-9, abs=1e-12) if isinstance(va, float) else va), key
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
 
 
 def test_cancel_stops_the_work(patterns):

@@ -101,7 +101,7 @@ def test_analyze_is_deterministic_and_rejects_bad_rotations():
     tr = rec.arm("left")
     a = pattern.analyze(tr.positions[:3000], tr.rotations[:3000])
     b = pattern.analyze(tr.positions[:3000], tr.rotations[:3000])
-    np.testing.assert_array_equal(a.rep_rotations, b.rep_rotations)
+    np.testing.assert_allclose(a.rep_rotations, b.rep_rotations, rtol=0, atol=1e-12)
     bad = tr.rotations[:10].copy()
     bad[3] *= -1
     with pytest.raises(ValueError, match="rotation 3 is a reflection"):

@@ -1,6 +1,7 @@
 """The drawn URDF reproduces the DH model exactly."""
 
 import numpy as np
+import pytest
 
 from app import kinematics as kin
 from app import robot
@@ -10,15 +11,27 @@ def test_committed_urdf_is_generated_from_the_kinematics():
     assert robot.URDF_PATH.read_text() == robot.build_urdf()
 
 
+def test_urdf_text_does_not_depend_on_the_last_bits_of_the_kinematics(monkeypatch):
+    """Another BLAS kernel or CPU changes computed floats in their last bits; the generated
+    file must not change with them (it is committed and compared as text)."""
+    reference = robot.build_urdf()
+    for scale in (1 + 4e-16, 1 - 4e-16):
+        dh, frames = kin.dh_transforms, kin.fk_frames
+        monkeypatch.setattr(kin, "dh_transforms", lambda q, dh=dh, k=scale: dh(q) * k)
+        monkeypatch.setattr(kin, "fk_frames", lambda q, fr=frames, k=scale: fr(q) * k + 1e-17)
+        assert robot.build_urdf() == reference
+        monkeypatch.undo()
+
+
 def test_urdf_joint_order_and_limits():
     urdf = robot.load_urdf()
     assert list(urdf.actuated_joint_names) == list(kin.JOINT_NAMES) + ["jaw"]
     assert urdf.base_link == "psm_base_link"
     for i, name in enumerate(kin.JOINT_NAMES):
         limit = urdf.joint_map[name].limit
-        assert (limit.lower, limit.upper) == (kin.Q_MIN[i], kin.Q_MAX[i])
+        assert (limit.lower, limit.upper) == pytest.approx((kin.Q_MIN[i], kin.Q_MAX[i]), abs=1e-12)
     assert urdf.joint_map["outer_insertion"].type == "prismatic"
-    assert (urdf.joint_map["jaw"].limit.lower, urdf.joint_map["jaw"].limit.upper) == kin.JAW_LIMITS
+    assert (urdf.joint_map["jaw"].limit.lower, urdf.joint_map["jaw"].limit.upper) == pytest.approx(kin.JAW_LIMITS, abs=1e-12)
     mimics = {j.name: j.mimic.joint for j in urdf.robot.joints if j.mimic is not None}
     assert mimics == {"outer_pitch_back": "outer_pitch", "outer_pitch_top": "outer_pitch",
                       "jaw_mimic_1": "jaw", "jaw_mimic_2": "jaw"}
@@ -45,7 +58,8 @@ def test_urdf_chain_links_are_dh_frames():
     urdf.update_cfg(np.r_[q, 0.0])
     frames = kin.fk_frames(q)[0]
     for i, (_, link) in enumerate(robot.CHAIN):
-        np.testing.assert_allclose(urdf.get_transform(link, "psm_base_link"), frames[i], atol=1e-12)
+        # The file holds 12 significant digits, so frames agree to ~1e-11, not to the last bit.
+        np.testing.assert_allclose(urdf.get_transform(link, "psm_base_link"), frames[i], rtol=0, atol=1e-9)
 
 
 def test_parallelogram_top_link_stays_parallel_to_yaw_axis():

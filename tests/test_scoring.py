@@ -189,7 +189,8 @@ def test_kernel_atan2_matches_numpy():
     got = np.array([_kernels._atan2(a, b) for a, b in zip(y, x)])
     assert np.abs(got - np.arctan2(y, x)).max() < 1e-15
     for a, b in [(0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 0.0), (1.0, 1.0)]:
-        assert _kernels._atan2(a, b) == pytest.approx(np.arctan2(a, b), abs=1e-16)
+        # a few ulps: with or without FMA the last bit may differ from libm's
+        assert _kernels._atan2(a, b) == pytest.approx(np.arctan2(a, b), abs=1e-15)
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
