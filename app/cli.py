@@ -9,9 +9,6 @@ from pathlib import Path
 import numpy as np
 
 
-SAMPLE_LOGS = Path(__file__).resolve().parent.parent / "sample_logs"
-
-
 class CliError(Exception):
     """A user-facing failure: printed as one line, exit status 2."""
 
@@ -25,6 +22,7 @@ def _cmd_urdf(args) -> None:
 
 def _cmd_score(args) -> None:
     from app import pattern, scoring
+    from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
     settings = Settings(base_z=args.base_z, alpha=args.alpha)

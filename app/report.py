@@ -14,9 +14,8 @@ from string import Template
 import numpy as np
 
 from app.optimize import ArmResult
+from app.resources import STATIC
 from app.settings import Settings
-
-STATIC = Path(__file__).resolve().parent.parent / "static"
 
 
 def result_dict(settings: Settings, results: dict[str, ArmResult], sources: dict | None = None) -> dict:

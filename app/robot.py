@@ -18,9 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
-
-ROOT = Path(__file__).resolve().parent.parent
-URDF_PATH = ROOT / "robots" / "psm.urdf"
+from app.resources import URDF_PATH
 
 # Link that each DH frame 1…6 becomes, with the actuated joint that moves it.
 CHAIN = (

@@ -5,12 +5,10 @@ Run: python bench/bench_optimize.py [operator_a]
 
 import sys
 import time
-from pathlib import Path
 
 from app import logs, optimize, pattern
+from app.resources import SAMPLE_LOGS
 from app.settings import Settings
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:
@@ -18,8 +16,8 @@ def main() -> None:
     settings = Settings()
     t_all = time.perf_counter()
     t0 = time.perf_counter()
-    train = logs.load(ROOT / "sample_logs" / op / "train")
-    test = logs.load(ROOT / "sample_logs" / op / "test", transform=train.transform)
+    train = logs.load(SAMPLE_LOGS / op / "train")
+    test = logs.load(SAMPLE_LOGS / op / "test", transform=train.transform)
     print(f"load logs: {time.perf_counter() - t0:.2f} s")
     for arm in ("left", "right"):
         t0 = time.perf_counter()

@@ -4,16 +4,14 @@ Run: python bench/bench_pattern.py
 """
 
 import time
-from pathlib import Path
 
 from app import logs, pattern
-
-ROOT = Path(__file__).resolve().parent.parent
+from app.resources import SAMPLE_LOGS
 
 
 def main() -> None:
     t0 = time.perf_counter()
-    rec = logs.load(ROOT / "sample_logs" / "operator_a" / "train")
+    rec = logs.load(SAMPLE_LOGS / "operator_a" / "train")
     print(f"load: {time.perf_counter() - t0:.2f} s ({rec.rows_read} rows)")
     for arm in ("left", "right"):
         tr = rec.arm(arm)

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+from app.resources import SAMPLE_LOGS
+
 ARTIFACTS = ROOT / "test-artifacts"
 CHROMIUM = Path("/usr/bin/chromium")
 
@@ -186,7 +188,7 @@ def test_upload_of_a_bad_file_notifies_and_a_good_one_is_selected(page, tmp_path
     bad.write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,0,0,0,0,1\n0.1,left,0,0,zero,0,0,0,1\n")
     page.set_input_files("input[type=file]", str(bad))
     _wait_text(page, r"broken\.csv: line 3: non-numeric value in column 'z'", timeout_s=30)
-    good = ROOT / "sample_logs" / "operator_b" / "test" / "needle_threading_layout3.csv.gz"
+    good = SAMPLE_LOGS / "operator_b" / "test" / "needle_threading_layout3.csv.gz"
     page.set_input_files("input[type=file]", str(good))
     _wait_text(page, r"Recording loaded", timeout_s=60)
     _wait_text(page, r"Up to date .*upload: needle_threading_layout3\.csv\.gz", timeout_s=120)

@@ -1,12 +1,11 @@
 """Command line: readable output, one-line errors with exit status 2, no tracebacks."""
 
 import json
-from pathlib import Path
 
 from app import cli
+from app.resources import SAMPLE_LOGS
 
-ROOT = Path(__file__).resolve().parent.parent
-TEST_LOGS = str(ROOT / "sample_logs" / "operator_b" / "test")
+TEST_LOGS = str(SAMPLE_LOGS / "operator_b" / "test")
 
 
 def test_analyze_prints_summary_and_writes_json(tmp_path, capsys):

@@ -1,7 +1,6 @@
 """Log readers: the three formats, units, frames, and every kind of bad input."""
 
 import gzip
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from app import logs
 from app.logs import LogFormatError
-
-ROOT = Path(__file__).resolve().parent.parent
+from app.resources import SAMPLE_LOGS
 
 
 def _poses(n=50, seed=0):
@@ -116,7 +114,7 @@ def test_jigsaws(tmp_path):
 
 
 def test_folder_concatenates_and_sample_logs_are_world_frame():
-    rec = logs.load(ROOT / "sample_logs" / "operator_a" / "train")
+    rec = logs.load(SAMPLE_LOGS / "operator_a" / "train")
     assert rec.transform_note.startswith("identity")
     assert len(rec.arm("left")) == 18900 and len(rec.arm("right")) == 18900
     assert np.all(np.diff(rec.arm("left").t) > 0)

@@ -1,22 +1,21 @@
 """Optimisation on small, fast configurations that still assert real things."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app import cli, logs, optimize, pattern
+from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
-ROOT = Path(__file__).resolve().parent.parent
 SMALL = dict(samples=600, grid=12, mlp_epochs=15, svr_max_train=300, n_random=60, contour_resolution=12)
 
 
 @pytest.fixture(scope="module")
 def patterns():
-    rec = logs.load(ROOT / "sample_logs" / "operator_b" / "train")
-    test = logs.load(ROOT / "sample_logs" / "operator_b" / "test", transform=rec.transform)
+    rec = logs.load(SAMPLE_LOGS / "operator_b" / "train")
+    test = logs.load(SAMPLE_LOGS / "operator_b" / "test", transform=rec.transform)
     tr, te = rec.arm("left"), test.arm("left")
     return pattern.analyze(tr.positions, tr.rotations), pattern.analyze(te.positions, te.rotations)
 
@@ -90,8 +89,8 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
     out = tmp_path / "out"
     settings = tmp_path / "small.json"
     settings.write_text(json.dumps(Settings(**SMALL).to_dict()))
-    rc = cli.main(["optimize", str(ROOT / "sample_logs" / "operator_a" / "train"), "--test",
-                   str(ROOT / "sample_logs" / "operator_a" / "test"), "--arm", "both", "--settings", str(settings),
+    rc = cli.main(["optimize", str(SAMPLE_LOGS / "operator_a" / "train"), "--test",
+                   str(SAMPLE_LOGS / "operator_a" / "test"), "--arm", "both", "--settings", str(settings),
                    "--alpha", "0.3", "--out", str(out)])
     assert rc == 0
     data = json.loads((out / "result.json").read_text())
@@ -126,7 +125,7 @@ def test_bad_settings_files(tmp_path, content, message):
     f.write_text(content)
     with pytest.raises(ValueError, match=message):
         Settings.load(f)
-    assert cli.main(["optimize", str(ROOT / "sample_logs" / "operator_a" / "test"), "--settings", str(f),
+    assert cli.main(["optimize", str(SAMPLE_LOGS / "operator_a" / "test"), "--settings", str(f),
                      "--out", str(tmp_path / "o")]) == 2
 
 
@@ -147,8 +146,8 @@ def test_every_sample_operator_and_arm_beats_random_placement():
 
     s = Settings(**{**SMALL, "n_random": 200})
     for op in simulate.SAMPLE_OPERATORS:
-        train = logs.load(ROOT / "sample_logs" / op.name / "train")
-        test = logs.load(ROOT / "sample_logs" / op.name / "test", transform=train.transform)
+        train = logs.load(SAMPLE_LOGS / op.name / "train")
+        test = logs.load(SAMPLE_LOGS / op.name / "test", transform=train.transform)
         for arm in ("left", "right"):
             tr, te = train.arm(arm), test.arm(arm)
             wp = pattern.analyze(tr.positions, tr.rotations)

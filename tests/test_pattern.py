@@ -1,6 +1,5 @@
 """Working pattern: voxels, visit counts, orientation clusters (with the π wrap)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,8 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from app import logs, pattern, simulate
 from app.pattern import Workspace
-
-ROOT = Path(__file__).resolve().parent.parent
+from app.resources import SAMPLE_LOGS
 
 
 def test_workspace_grid_and_ids():
@@ -97,7 +95,7 @@ def test_analyze_counts_clusters_and_flat_representatives():
 
 
 def test_analyze_is_deterministic_and_rejects_bad_rotations():
-    rec = logs.load(ROOT / "sample_logs" / "operator_c" / "test")
+    rec = logs.load(SAMPLE_LOGS / "operator_c" / "test")
     tr = rec.arm("left")
     a = pattern.analyze(tr.positions[:3000], tr.rotations[:3000])
     b = pattern.analyze(tr.positions[:3000], tr.rotations[:3000])
@@ -109,7 +107,7 @@ def test_analyze_is_deterministic_and_rejects_bad_rotations():
 
 
 def _pattern(op, split, arm="left"):
-    tr = logs.load(ROOT / "sample_logs" / op / split).arm(arm)
+    tr = logs.load(SAMPLE_LOGS / op / split).arm(arm)
     return pattern.analyze(tr.positions, tr.rotations)
 
 

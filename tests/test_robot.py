@@ -75,14 +75,12 @@ def test_parallelogram_top_link_stays_parallel_to_yaw_axis():
 def test_drawn_robot_reaches_the_scored_poses():
     """What the dashboard draws: the URDF at the base pose, posed with the scorer's joint values,
     puts its tool point exactly on the representative pose that was scored."""
-    from pathlib import Path
-
     from scipy.spatial.transform import Rotation
 
     from app import logs, pattern, scoring
+    from app.resources import SAMPLE_LOGS
 
-    root = Path(__file__).resolve().parent.parent
-    tr = logs.load(root / "sample_logs" / "operator_a" / "test").arm("left")
+    tr = logs.load(SAMPLE_LOGS / "operator_a" / "test").arm("left")
     wp = pattern.analyze(tr.positions[:4000], tr.rotations[:4000])
     base, base_z = np.array([-0.02, 0.03, np.radians(-30.0)]), 0.13
     parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z)

@@ -2,16 +2,14 @@
 
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app.dashboard import state
 from app.dashboard.worker import Worker
+from app.resources import SAMPLE_LOGS
 from app.scoring import Cancelled
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 class Recorder:
@@ -152,7 +150,7 @@ def test_bad_workspace_gives_a_clear_error(session):
 
 
 def test_upload_accepts_good_and_rejects_bad_files(session):
-    good = (ROOT / "sample_logs" / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    good = (SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
     name = session.add_upload("peg.csv.gz", good)
     assert name in session.names() and session.available_arms(name) == ("left", "right")
     from app.logs import LogFormatError

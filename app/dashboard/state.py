@@ -19,10 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from app import logs, optimize, pattern, report, scoring
+from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
-ROOT = Path(__file__).resolve().parent.parent.parent
-SAMPLE_LOGS = ROOT / "sample_logs"
 MAX_UPLOAD_BYTES = 20 * 2**20
 CONTOUR_RESOLUTION = 100
 

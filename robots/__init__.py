@@ -1,0 +1,1 @@
+"""Data folder shipped inside the baseplace package as app.robots (see app/resources.py)."""

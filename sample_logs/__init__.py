@@ -1,0 +1,1 @@
+"""Data folder shipped inside the baseplace package as app.sample_logs (see app/resources.py)."""

@@ -1,0 +1,1 @@
+"""Data folder shipped inside the baseplace package as app.static (see app/resources.py)."""
