@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from app.files import write_atomic
+
 
 class CliError(Exception):
     """A user-facing failure: printed as one line, exit status 2."""
@@ -113,8 +115,7 @@ def _cmd_analyze(args) -> None:
         print(f"\n[{arm} arm]\n{wp.summary()}")
         out[arm] = wp.to_dict()
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"sources": [r.source for r in recs], "arms": out}, indent=1))
+        write_atomic(args.json, json.dumps({"sources": [r.source for r in recs], "arms": out}, indent=1))
         print(f"\nwrote {args.json}")
 
 
@@ -242,9 +243,8 @@ def _cmd_compare(args) -> None:
                          f"{(q['improvement_pct'] if q else float('nan')):>+8.1f}%")
     table = "\n".join(lines)
     print(table)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "compare.txt").write_text(table + "\n")
-    (args.out / "compare.json").write_text(json.dumps({"settings": settings.to_dict(), "operators": rows}, indent=1))
+    write_atomic(args.out / "compare.txt", table + "\n")
+    write_atomic(args.out / "compare.json", json.dumps({"settings": settings.to_dict(), "operators": rows}, indent=1))
     print(f"wrote {args.out / 'compare.txt'}, {args.out / 'compare.json'}")
 
 

@@ -25,6 +25,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from app.files import write_atomic
+
 ARMS = ("left", "right")
 FORMATS = ("baseplace", "dvrk", "jigsaws")
 QUATERNION_TOLERANCE = 0.01  # |‖q‖ - 1| above this is an error; below, normalised
@@ -442,7 +444,6 @@ def write_baseplace_csv(path, arms: dict[str, Trajectory], decimals: int = 5, co
 
     comments: lines written first as ``# …``; ``"frame: world"`` marks world-frame poses.
     """
-    path = Path(path)
     frames = []
     for name, traj in arms.items():
         q = Rotation.from_matrix(traj.rotations).as_quat()
@@ -453,11 +454,8 @@ def write_baseplace_csv(path, arms: dict[str, Trajectory], decimals: int = 5, co
             "qx": q[:, 0], "qy": q[:, 1], "qz": q[:, 2], "qw": q[:, 3],
         }))
     df = pd.concat(frames).sort_values(["t", "arm"], kind="stable")
-    path.parent.mkdir(parents=True, exist_ok=True)
     text = "".join(f"# {c}\n" for c in comments)
     text += df.to_csv(index=False, float_format=f"%.{decimals}f", lineterminator="\n")
-    if path.name.endswith(".gz"):
-        path.write_bytes(gzip.compress(text.encode(), compresslevel=9, mtime=0))
-    else:
-        path.write_text(text)
-    return path
+    if str(path).endswith(".gz"):
+        return write_atomic(path, gzip.compress(text.encode(), compresslevel=9, mtime=0))
+    return write_atomic(path, text)

@@ -13,6 +13,7 @@ from string import Template
 
 import numpy as np
 
+from app.files import write_atomic
 from app.optimize import ArmResult
 from app.resources import STATIC
 from app.settings import Settings
@@ -30,14 +31,16 @@ def result_dict(settings: Settings, results: dict[str, ArmResult], sources: dict
 
 
 def contour_png(result: ArmResult) -> bytes:
-    """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6)."""
-    import matplotlib
+    """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Drawn on a bare :class:`~matplotlib.figure.Figure`, never pyplot: pyplot keeps global
+    state and is not safe from the dashboard's worker threads.
+    """
+    from matplotlib.figure import Figure
 
     c = result.contour
-    fig, ax = plt.subplots(figsize=(5.2, 4.4), dpi=110)
+    fig = Figure(figsize=(5.2, 4.4), dpi=110)
+    ax = fig.subplots()
     cs = ax.contourf(c["x"], c["y"], c["exact"], levels=20, cmap="viridis")
     fig.colorbar(cs, ax=ax, label="exact score")
     ax.plot(result.refined["x"], result.refined["y"], marker="*", color="#ff4d4d", markersize=14,
@@ -50,7 +53,6 @@ def contour_png(result: ArmResult) -> bytes:
     buf = io.BytesIO()
     fig.tight_layout()
     fig.savefig(buf, format="png")
-    plt.close(fig)
     return buf.getvalue()
 
 
@@ -103,20 +105,18 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
 
 
 def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], title: str = "", sources=None) -> dict:
-    """Write result.json, contour_<arm>.png and report.html into out_dir; returns the paths."""
+    """Write contour_<arm>.png, report.html and result.json into out_dir; returns the paths.
+
+    Each file is written atomically, and result.json last: a result.json on disk always
+    comes with the figures and the report of the same run.
+    """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {}
-    data = result_dict(settings, results, sources)
-    paths["result"] = out / "result.json"
-    paths["result"].write_text(json.dumps(data, indent=1, default=_json_default))
-    pngs = {}
-    for arm, r in results.items():
-        pngs[arm] = contour_png(r)
-        paths[f"contour_{arm}"] = out / f"contour_{arm}.png"
-        paths[f"contour_{arm}"].write_bytes(pngs[arm])
-    paths["report"] = out / "report.html"
-    paths["report"].write_text(report_html(settings, results, pngs, title or str(out)))
+    data = json.dumps(result_dict(settings, results, sources), indent=1, default=_json_default)
+    pngs = {arm: contour_png(r) for arm, r in results.items()}
+    page = report_html(settings, results, pngs, title or str(out))
+    paths = {f"contour_{arm}": write_atomic(out / f"contour_{arm}.png", png) for arm, png in pngs.items()}
+    paths["report"] = write_atomic(out / "report.html", page)
+    paths["result"] = write_atomic(out / "result.json", data)
     return paths
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
+from app.files import write_atomic
 from app.resources import URDF_PATH
 
 # Link that each DH frame 1…6 becomes, with the actuated joint that moves it.
@@ -224,9 +225,7 @@ def _add_parallelogram(b: _Builder) -> None:
 
 
 def write_urdf(path: Path = URDF_PATH) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(build_urdf())
-    return path
+    return write_atomic(path, build_urdf())
 
 
 def load_urdf(path: Path = URDF_PATH):
