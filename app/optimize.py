@@ -108,12 +108,19 @@ class MLPRegressor(_Standardised):
     The paper trains 5,000 full-batch epochs at lr 1e-4 (held-out RMSE 1.52 on the same
     data, 106 s); we use 300 epochs of mini-batches of 256 with a warmed-up,
     cosine-decayed lr from 1e-2 (0.86, 24 s). Deterministic for a given seed.
+
+    n_threads: torch's intra-op threads, set (process-wide) when fitting. Batches of 256
+    through layers of ≤ 192 units gain nothing from more threads (1 and 2 threads train
+    equally fast here), and the numba scoring kernels running beside the training
+    already use every core, so the default 1 keeps the two from oversubscribing them.
     """
 
-    def __init__(self, hidden=(48, 96, 192), lr=1e-2, epochs=300, batch=256, seed=0):
+    def __init__(self, hidden=(48, 96, 192), lr=1e-2, epochs=300, batch=256, seed=0, n_threads=1):
         self.hidden, self.lr, self.epochs, self.batch, self.seed = tuple(hidden), lr, epochs, batch, seed
+        self.n_threads = n_threads
 
     def fit(self, X, y, progress=None, cancel=None):
+        torch.set_num_threads(self.n_threads)
         torch.manual_seed(self.seed)
         layers, width = [], 3
         for h in self.hidden:

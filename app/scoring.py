@@ -12,6 +12,7 @@ Two backends compute the same numbers: a fused, vectorised numba kernel
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,11 @@ _NUMPY_CHUNK_EVALS = 50_000
 # they are capped by evaluations too (about 0.5 s of work), whatever the pose count.
 _NUMBA_CHUNK_BASES = 16_384
 _NUMBA_CHUNK_EVALS = 15_000_000
+# One parallel kernel at a time in the process. Where neither OpenMP nor TBB is present
+# numba falls back to its workqueue layer, which aborts the process when two threads (the
+# dashboard's live and optimisation workers) launch parallel kernels at once. Each launch
+# already uses every core, so serialising chunks (≤ ~0.5 s each) costs no throughput.
+_KERNEL_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -211,8 +217,9 @@ def score_bases(
             raise Cancelled("scoring cancelled")
         chunk = bases[start : start + step]
         if backend == "numba":
-            _kernels.score_many(chunk, float(base_z), P_cols, R_cols, weight, float(min_shaft_distance), w,
-                                out[start : start + step])
+            with _KERNEL_LOCK:
+                _kernels.score_many(chunk, float(base_z), P_cols, R_cols, weight, float(min_shaft_distance), w,
+                                    out[start : start + step])
         else:
             T = _world_to_base(chunk, positions, rotations, base_z)
             _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)

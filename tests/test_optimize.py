@@ -154,3 +154,13 @@ def test_every_sample_operator_and_arm_beats_random_placement():
             wpt = pattern.analyze(te.positions, te.rotations)
             r = optimize.optimize_arm(arm, wp, s, wpt)
             assert r.random["optimum_exact"] > r.random["mean"], (op.name, arm, r.random)
+
+
+def test_mlp_training_caps_torch_threads():
+    """torch beside the numba kernels must not oversubscribe the cores."""
+    import torch
+
+    torch.set_num_threads(4)
+    X = np.random.default_rng(0).uniform(-1, 1, (300, 3))
+    optimize.MLPRegressor(hidden=(8,), epochs=2).fit(X, X.sum(axis=1))
+    assert torch.get_num_threads() == 1

@@ -220,3 +220,34 @@ def test_chunks_are_bounded_by_evaluations_so_cancel_is_prompt(monkeypatch):
     seen = []
     scoring.score_bases(bases, p, R, visited, 0.5, 0.15, progress=seen.append)
     assert len(seen) == 4  # 40 bases in chunks of 10, whatever the base cap
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+def test_two_threads_score_at_once_under_the_workqueue_layer():
+    """numba's workqueue layer (where neither OpenMP nor TBB is present) aborts the process
+    on concurrent parallel launches; the dashboard's two workers score at the same time."""
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import threading, numpy as np, numba
+from tests.test_scoring import _scene
+from app import scoring
+bases, p, R, visited = _scene(n_poses=120, n_bases=6000, seed=4)
+ref = scoring.score_bases(bases, p, R, visited, 0.5, 0.15)
+scoring._NUMBA_CHUNK_BASES = 50  # many short launches: the two threads' launches overlap
+assert numba.threading_layer() == "workqueue", numba.threading_layer()
+results = []
+def run():
+    for _ in range(4):
+        results.append(scoring.score_bases(bases, p, R, visited, 0.5, 0.15))
+threads = [threading.Thread(target=run) for _ in range(2)]
+[t.start() for t in threads]; [t.join() for t in threads]
+assert len(results) == 8 and all(np.abs(r - ref).max() < 1e-12 for r in results)
+print("ok")
+"""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "NUMBA_THREADING_LAYER": "workqueue"})
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
