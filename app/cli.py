@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from app.files import write_atomic
 
@@ -80,7 +83,6 @@ def _load_logs(paths, args, transform=None):
     recs = []
     for path in paths:
         rec = logs.load(path, format=args.format, units=args.units, transform=transform,
-                        workspace_center=tuple(args.workspace_center or (0.0, 0.0, 0.0)),
                         on_bad_row="drop" if args.drop_bad_rows else "error", arm_map=arm_map)
         transform = rec.transform if transform is None else transform
         recs.append(rec)
@@ -129,25 +131,47 @@ def _cmd_simulate(args) -> None:
         print(f"{op.name}: {len(paths)} recordings, {size:.2f} MB in {args.out / op.name}")
 
 
-class _ProgressBar:
-    """One text progress bar per stage on stderr."""
+class _Progress:
+    """Progress of the pipeline's stages on stderr, as ``progress(stage, fraction)``.
 
-    def __init__(self, stream=sys.stderr, width: int = 30):
-        self.stream, self.width, self.stage = stream, width, None
+    On a terminal, a live tqdm bar per stage with its rate and ETA; otherwise (a log file, a
+    pipe, CI) one line per finished stage with its time, so logs get no ``\\r`` frames. A
+    stage named ``…: done`` ends the current one and shows nothing itself.
+    """
+
+    def __init__(self, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.live = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.stage, self.fraction, self.bar, self.t0 = None, 0.0, None, 0.0
 
     def __call__(self, stage: str, fraction: float) -> None:
         if stage != self.stage:
-            if self.stage is not None:
-                self.stream.write("\n")
-            self.stage = stage
-        filled = int(round(self.width * fraction))
-        self.stream.write(f"\r{stage:<32} [{'#' * filled}{'.' * (self.width - filled)}] {fraction:4.0%}")
-        self.stream.flush()
+            self.close()
+            if stage.endswith(": done"):
+                return
+            self.stage, self.t0 = stage, time.perf_counter()
+            if self.live:
+                # tqdm asks the terminal for its size and hides every bar when a pty reports
+                # 0 rows; shutil falls back to 80 × 24 there.
+                size = shutil.get_terminal_size()
+                self.bar = tqdm(total=100, desc=f"{stage:<32}", file=self.stream, mininterval=0.2, leave=True,
+                                ncols=size.columns, nrows=size.lines,
+                                bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining} {rate_fmt}",
+                                unit="%")
+        self.fraction = min(max(float(fraction), 0.0), 1.0)
+        if self.bar is not None:
+            self.bar.update(round(100 * self.fraction) - self.bar.n)
 
     def close(self) -> None:
-        if self.stage is not None:
-            self.stream.write("\n")
-            self.stage = None
+        if self.stage is None:
+            return
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        else:
+            self.stream.write(f"{self.stage}: {self.fraction:.0%} in {time.perf_counter() - self.t0:.1f} s\n")
+            self.stream.flush()
+        self.stage = None
 
 
 def _settings_from_args(args):
@@ -176,12 +200,16 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     test_recs = _load_logs(test_paths, args, transform=recs[0].transform) if test_paths else []
     results = {}
     for arm in arms:
+        if progress is not None:
+            progress(f"{arm}: working pattern", 0.0)
         p, R = _stack(recs, arm)
         wp = pattern.analyze(p, R, settings.workspace)
         wpt = None
         if test_recs:
             tp, tR = _stack(test_recs, arm)
             wpt = pattern.analyze(tp, tR, settings.workspace)
+        if progress is not None:
+            progress(f"{arm}: working pattern", 1.0)
         results[arm] = optimize.optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=cancel)
     sources = {"train": [r.source for r in recs], "test": [r.source for r in test_recs]}
     return results, sources
@@ -206,7 +234,7 @@ def _cmd_optimize(args) -> None:
     from app import report
 
     settings = _settings_from_args(args)
-    bar = _ProgressBar()
+    bar = _Progress()
     try:
         results, sources = run_optimization(args.logs, args.test, _arms(args), settings, args, progress=bar)
     finally:
@@ -222,13 +250,14 @@ def _cmd_compare(args) -> None:
 
     settings = _settings_from_args(args)
     rows = {}
-    bar = _ProgressBar()
+    bar = _Progress()
     try:
         for d in args.operators:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args, progress=bar)
+            results, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args,
+                                          progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f))
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
     finally:
         bar.close()
@@ -267,7 +296,24 @@ def _add_optimize_options(p) -> None:
 def _cmd_serve(args) -> None:
     from app.dashboard.server import main as serve
 
+    if not _is_loopback(args.host):
+        print(f"baseplace serve: warning: listening on {args.host}:{args.port}, beyond this machine. The dashboard "
+              "has no authentication: anyone who can reach this port can view the recordings, upload files and "
+              "start optimisations. On a shared (e.g. hospital) network, keep the default 127.0.0.1 and put an "
+              "authenticating reverse proxy in front (README: \"Serving beyond this machine\").",
+              file=sys.stderr, flush=True)
     serve(args.logs, args.test, host=args.host, port=args.port)
+
+
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name: it may resolve to anything
+        return False
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -318,7 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="the dashboard in a browser (default: the bundled sample operators)")
     p.add_argument("logs", nargs="*", type=_path, help="training recordings; each becomes a selectable recording")
     p.add_argument("--test", nargs="*", type=_path, default=[], help="held-out test recordings, one per training one")
-    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default: this machine only; the dashboard has no authentication)")
     p.add_argument("--port", type=int, default=8080)
     p.set_defaults(func=_cmd_serve)
     return ap

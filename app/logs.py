@@ -93,16 +93,17 @@ def load(
     format: str | None = None,
     units: str = "m",
     transform=None,
-    workspace_center=(0.0, 0.0, 0.0),
     on_bad_row: str = "error",
     arm_map: dict[str, str] | None = None,
 ) -> Recording:
     """Read a recording (a file, or a folder whose recordings are concatenated).
 
     format: one of ``FORMATS`` or None to detect. units: ``"m"`` or ``"mm"``.
-    transform: None to translate the data centre (mean position) onto
-    ``workspace_center``; ``"identity"`` to keep the log frame; or a (4, 4) rigid
-    transform log → world. on_bad_row: ``"error"`` (default) or ``"drop"`` rows with
+    transform: None to translate the data centre (mean position) onto the world origin
+    (files marked ``# frame: world`` are kept as they are); ``"identity"`` to keep the log
+    frame; or a (4, 4) rigid transform log → world. The transform never depends on the
+    workspace: moving the workspace box moves the analysed window, not the data, so a
+    result's settings reproduce it. on_bad_row: ``"error"`` (default) or ``"drop"`` rows with
     isolated bad values (counted in the result). arm_map: prefix → arm for dVRK
     exports, default ``{"PSML": "left", "PSMR": "right"}``.
     """
@@ -145,7 +146,7 @@ def load(
     _check_extent(merged, source)
     if transform is None and all(p["world_frame"] for p in parts):
         transform = "identity"
-    T, note = _resolve_transform(transform, merged, workspace_center, source)
+    T, note = _resolve_transform(transform, merged, source)
     for traj in merged.values():
         traj.positions = traj.positions @ T[:3, :3].T + T[:3, 3]
         traj.rotations = T[:3, :3] @ traj.rotations
@@ -192,13 +193,12 @@ def _check_extent(arms: dict[str, Trajectory], source: str) -> None:
         )
 
 
-def _resolve_transform(transform, arms, workspace_center, source):
+def _resolve_transform(transform, arms, source):
     if transform is None:
-        center = np.asarray(workspace_center, dtype=float)
         data_center = np.concatenate([a.positions for a in arms.values()]).mean(axis=0)
         T = np.eye(4)
-        T[:3, 3] = center - data_center
-        return T, "translated by ({:+.4f}, {:+.4f}, {:+.4f}) m so the data centre sits at the workspace centre".format(*T[:3, 3])
+        T[:3, 3] = -data_center
+        return T, "translated by ({:+.4f}, {:+.4f}, {:+.4f}) m so the data centre sits at the world origin".format(*T[:3, 3])
     if isinstance(transform, str):
         if transform != "identity":
             raise LogFormatError(f"transform must be None, 'identity' or a 4x4 matrix, got {transform!r}")

@@ -1,9 +1,17 @@
 """Command line: readable output, one-line errors with exit status 2, no tracebacks."""
 
+import io
 import json
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
 
 from app import cli
 from app.resources import SAMPLE_LOGS
+from app.settings import Settings
 
 TEST_LOGS = str(SAMPLE_LOGS / "operator_b" / "test")
 
@@ -40,3 +48,82 @@ def test_errors_are_one_line(tmp_path, capsys):
         assert err.count("\n") == 1
     assert cli.main(["analyze", str(bad)]) == 2
     assert "line 2" in capsys.readouterr().err
+
+
+# A tiny budget: these tests check what the CLI does with settings and output, not accuracy.
+TINY = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=20, contour_resolution=10)
+
+
+def _unmarked_copy(tmp_path, shift=(0.31, -0.22, 0.05)) -> Path:
+    """A recording without '# frame: world' (like a user's own log), away from the origin."""
+    from app import logs
+
+    rec = logs.load(SAMPLE_LOGS / "operator_b" / "test" / "peg_board_layout3.csv.gz")
+    for traj in rec.arms.values():
+        traj.positions = traj.positions + np.asarray(shift)
+    return logs.write_baseplace_csv(tmp_path / "user_log.csv", rec.arms)
+
+
+def test_settings_from_a_result_reproduce_a_run_with_a_workspace_centre(tmp_path):
+    log = _unmarked_copy(tmp_path)
+    tiny = tmp_path / "tiny.json"
+    tiny.write_text(json.dumps(Settings(**TINY).to_dict()))
+    assert cli.main(["optimize", str(log), "--arm", "left", "--settings", str(tiny), "--workspace-center",
+                     "0.02", "0.01", "0", "--out", str(tmp_path / "first")]) == 0
+    assert cli.main(["optimize", str(log), "--arm", "left", "--settings", str(tmp_path / "first" / "result.json"),
+                     "--out", str(tmp_path / "again")]) == 0
+    first, again = (json.loads((tmp_path / d / "result.json").read_text()) for d in ("first", "again"))
+    assert again["settings"]["workspace_center"] == pytest.approx([0.02, 0.01, 0.0])
+    for key in ("x", "y", "theta_deg", "exact"):
+        assert again["arms"]["left"]["refined"][key] == pytest.approx(first["arms"]["left"]["refined"][key], rel=1e-9)
+    assert again["arms"]["left"]["reachability"] == pytest.approx(first["arms"]["left"]["reachability"])
+
+
+def test_the_workspace_centre_moves_the_box_not_the_data(tmp_path, capsys):
+    """One rule for the CLI and the dashboard: the recording's frame fixes the data."""
+    log = str(_unmarked_copy(tmp_path))
+    assert cli.main(["analyze", log, "--arm", "left"]) == 0
+    inside = int(re.search(r"in box: (\d+)", capsys.readouterr().out).group(1))
+    assert inside > 1000
+    assert cli.main(["analyze", log, "--arm", "left", "--workspace-center", "0.3", "0", "0"]) == 0
+    assert re.search(r"in box: 0,", capsys.readouterr().out)
+
+
+def test_progress_in_a_log_is_a_line_per_stage(tmp_path, capsys):
+    tiny = tmp_path / "tiny.json"
+    tiny.write_text(json.dumps(Settings(**TINY).to_dict()))
+    assert cli.main(["compare", str(SAMPLE_LOGS / "operator_a"), "--arm", "left", "--settings", str(tiny),
+                     "--out", str(tmp_path / "cmp")]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    lines = err.splitlines()
+    assert "operator_a left: exact grid: 100% in" in err
+    assert len(lines) == len(set(lines)) and len(lines) < 20 and len(err) < 2000
+
+
+def test_progress_on_a_terminal_is_a_live_bar_with_eta():
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    term = Terminal()
+    bar = cli._Progress(term)
+    for k in range(11):
+        bar("left: exact grid", k / 10)
+        time.sleep(0.02)
+    bar.close()
+    text = term.getvalue()
+    assert "left: exact grid" in text and "100%" in text and re.search(r"\d\d:\d\d<\d\d:\d\d", text)
+
+
+def test_serve_beyond_localhost_warns_that_there_is_no_authentication(monkeypatch, capsys):
+    import app.dashboard.server as server
+
+    started = []
+    monkeypatch.setattr(server, "main", lambda *a, **k: started.append(k))
+    assert cli.main(["serve", "--host", "127.0.0.1"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert cli.main(["serve", "--host", "0.0.0.0", "--port", "8090"]) == 0
+    err = capsys.readouterr().err
+    assert "0.0.0.0:8090" in err and "no authentication" in err and "reverse proxy" in err
+    assert [k["host"] for k in started] == ["127.0.0.1", "0.0.0.0"]

@@ -47,10 +47,10 @@ def test_gzip_and_default_centering(tmp_path):
     text, p, _ = _baseplace_text()
     f = tmp_path / "rec.csv.gz"
     f.write_bytes(gzip.compress(text.encode()))
-    rec = logs.load(f, workspace_center=(0.1, 0.0, -0.2))
+    rec = logs.load(f)
     allp = np.concatenate([a.positions for a in rec.arms.values()])
-    np.testing.assert_allclose(allp.mean(axis=0), [0.1, 0.0, -0.2], atol=1e-12)
-    np.testing.assert_allclose(rec.transform[:3, 3], np.array([0.1, 0, -0.2]) - p.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(allp.mean(axis=0), [0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rec.transform[:3, 3], -p.mean(axis=0), atol=1e-12)
     assert "translated by" in rec.transform_note
 
 
