@@ -27,6 +27,11 @@ from app.scoring import Cancelled
 from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
+#: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
+#: share of its time at the default settings (bench/bench_optimize.py), so that a caller
+#: can show one overall progress bar.
+STAGE_WEIGHTS = {"sampling scores": 1.0, "fitting lasso": 0.2, "fitting svr": 6.0, "fitting mlp": 22.0,
+                 "surrogate grid search": 0.5, "exact grid": 10.0, "done": 0.0}
 
 
 def normalise(bases: np.ndarray, rng_: BaseRange) -> np.ndarray:

@@ -35,12 +35,13 @@ def _free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def server_url():
+def server_url(tmp_path_factory):
     port = _free_port()
     ARTIFACTS.mkdir(exist_ok=True)
     log_path = ARTIFACTS / "server.log"
     log_file = open(log_path, "w")  # a file, not a pipe: a full pipe would block the server
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
+                            cwd=tmp_path_factory.mktemp("elsewhere"),  # data comes from the package, not the cwd
                             stdout=log_file, stderr=subprocess.STDOUT, text=True)
     url = None
     deadline = time.time() + 120
@@ -62,8 +63,55 @@ def server_url():
     log_file.close()
 
 
+class SceneWatcher:
+    """The scene as the browser receives it: viser's websocket frames, decoded.
+
+    Frames are [8 bytes: msgpack size][8 bytes: zstd size][zstd msgpack][raw binary buffers];
+    each message names the node it creates (it has props) or removes. ``nodes`` maps a
+    node name to (message type, instance count for batched meshes and arrows).
+    """
+
+    def __init__(self):
+        self.nodes: dict[str, tuple[str, int | None]] = {}
+
+    def attach(self, page) -> None:
+        page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
+
+    def _on_frame(self, payload) -> None:
+        import msgspec
+        import zstandard
+
+        if isinstance(payload, str):
+            return
+        n_inner, n_zstd = int.from_bytes(payload[:8], "little"), int.from_bytes(payload[8:16], "little")
+        data = msgspec.msgpack.decode(zstandard.ZstdDecompressor().decompress(payload[16:16 + n_zstd],
+                                                                               max_output_size=n_inner))
+        lengths = data["binaryBufferLengths"]
+        for m in data["messages"]:
+            if m["type"] == "RemoveSceneNodeMessage":
+                self.nodes.pop(m["name"], None)
+            elif "name" in m and isinstance(m.get("props"), dict) and "virtual" in m:
+                self.nodes[m["name"]] = (m["type"], self._instances(m["props"], lengths))
+
+    @staticmethod
+    def _instances(props: dict, lengths) -> int | None:
+        for key, nbytes in (("batched_positions", 12), ("points", 24)):  # float32 (n, 3) / (n, 2, 3)
+            ref = props.get(key)
+            if isinstance(ref, dict) and "__binary_index" in ref:
+                return lengths[ref["__binary_index"]] // nbytes
+        return None
+
+    def count(self, name: str) -> int | None:
+        return self.nodes[name][1] if name in self.nodes else None
+
+
 @pytest.fixture(scope="module")
-def page(server_url):
+def scene_watcher():
+    return SceneWatcher()
+
+
+@pytest.fixture(scope="module")
+def page(server_url, scene_watcher):
     ARTIFACTS.mkdir(exist_ok=True)
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(
@@ -72,9 +120,24 @@ def page(server_url):
                   "--disable-component-update", "--disable-sync", "--no-first-run"],
         )
         pg = browser.new_page(viewport={"width": 1500, "height": 950})
+        scene_watcher.attach(pg)  # before the page opens its websocket
         pg.goto(server_url)
         yield pg
         browser.close()
+
+
+def _until(page, condition, timeout_s: float = 30) -> bool:
+    """Poll condition while Playwright delivers events (websocket frames) to the watcher."""
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        if condition():
+            return True
+        page.wait_for_timeout(200)
+    return condition()
+
+
+def _scene_line(page) -> str:
+    return page.get_by_text(re.compile(r"^Scene: ")).first.inner_text()
 
 
 def _wait_text(page, pattern: str, timeout_s: float = 90):
@@ -89,7 +152,7 @@ def _map_src(page, arm: str) -> str:
 
 def test_scene_has_robots_heat_map_and_arrows(page):
     _wait_text(page, r"Up to date")
-    text = page.get_by_text(re.compile(r"Scene: robots")).first.inner_text()
+    text = _scene_line(page)
     m = re.search(r"robots left, right · heat map (\d+) voxels · (\d+) orientation arrows", text)
     assert m and int(m.group(1)) > 20 and int(m.group(2)) > int(m.group(1))
     assert _map_src(page, "left") and _map_src(page, "right")
@@ -127,6 +190,30 @@ def test_alpha_slider_changes_the_score_map(page):
     page.screenshot(path=str(ARTIFACTS / "dashboard_alpha.png"))
 
 
+def _vector_input(page, label: str, index: int):
+    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    return row.locator("input").nth(index)
+
+
+def test_an_empty_workspace_leaves_no_stale_heat_map_in_the_browser(page, scene_watcher):
+    _wait_text(page, r"Up to date")
+    n_heat = int(re.search(r"heat map (\d+) voxels", _scene_line(page)).group(1))
+    assert _until(page, lambda: scene_watcher.count("/pattern/heat") == n_heat > 20)
+    assert scene_watcher.count("/pattern/arrows") > n_heat
+    box = _vector_input(page, "Workspace centre [m]", 0)
+    box.fill("0.3")  # no recorded pose inside the box
+    box.press("Enter")
+    _wait_text(page, r"heat map 0 voxels · 0 orientation arrows", timeout_s=60)
+    assert _until(page, lambda: "/pattern/heat" not in scene_watcher.nodes and "/pattern/arrows" not in scene_watcher.nodes), \
+        sorted(n for n in scene_watcher.nodes if n.startswith("/pattern"))
+    _wait_text(page, r"No recorded pose lies inside the workspace box")
+    page.screenshot(path=str(ARTIFACTS / "dashboard_empty_workspace.png"))
+    box.fill("0")
+    box.press("Enter")
+    assert _until(page, lambda: scene_watcher.count("/pattern/heat") == n_heat, timeout_s=60)
+    _wait_text(page, r"Up to date")
+
+
 def test_optimise_shows_ghost_robots_and_fills_the_panel(page):
     _wait_text(page, r"Up to date")
     page.get_by_role("button", name="Optimise").click()
@@ -155,8 +242,8 @@ def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     late.goto(server_url)
     _wait_text(late, r"ghosts left, right", timeout_s=60)
     _wait_text(late, r"Optimum for")
-    first = page.get_by_text(re.compile(r"Scene: robots")).first.inner_text()
-    assert late.get_by_text(re.compile(r"Scene: robots")).first.inner_text() == first
+    first = _scene_line(page)
+    assert _scene_line(late) == first
     late.screenshot(path=str(ARTIFACTS / "dashboard_second_client.png"))
     ctx.close()
 
@@ -193,3 +280,26 @@ def test_upload_of_a_bad_file_notifies_and_a_good_one_is_selected(page, tmp_path
     _wait_text(page, r"Recording loaded", timeout_s=60)
     _wait_text(page, r"Up to date .*upload: needle_threading_layout3\.csv\.gz", timeout_s=120)
     page.screenshot(path=str(ARTIFACTS / "dashboard_upload.png"))
+
+
+def test_a_second_upload_under_the_same_name_is_shown_at_once(page, scene_watcher, tmp_path):
+    from app import logs
+
+    first = logs.load(SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz")
+    few = {arm: logs.Trajectory(t.t[:150], t.positions[:150], t.rotations[:150]) for arm, t in first.arms.items()}
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    logs.write_baseplace_csv(tmp_path / "a" / "probe.csv", first.arms, comments=("frame: world",))
+    logs.write_baseplace_csv(tmp_path / "b" / "probe.csv", few, comments=("frame: world",))
+    page.set_input_files("input[type=file]", str(tmp_path / "a" / "probe.csv"))
+    _wait_text(page, r"^Scene: upload: probe\.csv · ", timeout_s=120)
+    _wait_text(page, r"Up to date .*: upload: probe\.csv$", timeout_s=60)
+    n_first = int(re.search(r"heat map (\d+) voxels", _scene_line(page)).group(1))
+    assert _until(page, lambda: scene_watcher.count("/pattern/heat") == n_first)
+    page.set_input_files("input[type=file]", str(tmp_path / "b" / "probe.csv"))  # same name, other data
+    _wait_text(page, r"^Scene: upload: probe\.csv \(2\) · ", timeout_s=120)
+    _wait_text(page, r"Up to date .*: upload: probe\.csv \(2\)$", timeout_s=60)
+    n_second = int(re.search(r"heat map (\d+) voxels", _scene_line(page)).group(1))
+    assert n_second < n_first  # 150 samples visit fewer voxels than the whole recording
+    assert _until(page, lambda: scene_watcher.count("/pattern/heat") == n_second)
+    page.screenshot(path=str(ARTIFACTS / "dashboard_second_upload.png"))

@@ -151,7 +151,8 @@ def test_bad_workspace_gives_a_clear_error(session):
 
 def test_upload_accepts_good_and_rejects_bad_files(session):
     good = (SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
-    name = session.add_upload("peg.csv.gz", good)
+    name, dropped = session.add_upload("peg.csv.gz", good)
+    assert not dropped
     assert name in session.names() and session.available_arms(name) == ("left", "right")
     from app.logs import LogFormatError
 
@@ -159,6 +160,27 @@ def test_upload_accepts_good_and_rejects_bad_files(session):
         session.add_upload("bad.csv", b"t,arm,x,y,z,qx,qy,qz,qw\n0,left,1,2,oops,0,0,0,1\n")
     with pytest.raises(LogFormatError, match="upload limit"):
         session.add_upload("huge.csv", b"0" * (state.MAX_UPLOAD_BYTES + 1))
+
+
+def test_each_test_recording_is_in_its_own_training_recordings_frame(tmp_path):
+    """Recordings without a frame mark are centred on the origin by their own data centre; a
+    test recording must take its own training recording's transform, not the first one's."""
+    from app import logs
+
+    paths = {}
+    for name, shift in (("a", (0.0, 0.0, 0.0)), ("b", (0.4, -0.3, 0.2))):
+        for split, src in (("train", "peg_board_layout0.csv.gz"), ("test", "peg_board_layout3.csv.gz")):
+            rec = logs.load(SAMPLE_LOGS / "operator_a" / split / src)
+            for traj in rec.arms.values():
+                traj.positions = traj.positions + np.asarray(shift)
+            paths[name, split] = logs.write_baseplace_csv(tmp_path / f"{name}_{split}.csv", rec.arms)
+    session = state.Session([paths["a", "train"], paths["b", "train"]], [paths["a", "test"], paths["b", "test"]])
+    for name in ("a_train.csv", "b_train.csv"):
+        train, test = session.recording(name)
+        np.testing.assert_allclose(test.transform, train.transform, atol=1e-12)
+        # same operator, same place: the test poses sit where the training poses are
+        dist = np.linalg.norm(test.arm("left").positions.mean(axis=0) - train.arm("left").positions.mean(axis=0))
+        assert dist < 0.02, (name, dist)
 
 
 def test_quick_optimisation_and_export(session):

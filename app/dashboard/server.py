@@ -10,14 +10,28 @@ from __future__ import annotations
 
 import logging
 import threading
+
 import numpy as np
 import viser
 from scipy.spatial.transform import Rotation
+from viser._messages import FileTransferStartUpload
 from viser.extras import ViserUrdf
 
 from app import kinematics as kin
 from app import logs, robot, scoring
-from app.dashboard.state import BUDGETS, OptimumResult, Session, View, ViewResult, default_view, export_zip
+from app.dashboard.state import (
+    BUDGETS,
+    MAX_UPLOAD_BYTES,
+    MAX_UPLOADS,
+    OptimumResult,
+    Session,
+    View,
+    ViewResult,
+    default_view,
+    display_name,
+    export_filename,
+    export_zip,
+)
 from app.dashboard.worker import Worker
 from app.settings import Settings
 
@@ -64,9 +78,11 @@ def contour_image(av, optimum=None, title: str = "") -> np.ndarray:
     fig.colorbar(im, cax=cax)
     cax.tick_params(labelsize=7)
     ax.plot(av.base[0], av.base[1], "o", color="white", markeredgecolor="black", markersize=7, label="current base")
-    if optimum is not None:
-        ax.plot(optimum["x"], optimum["y"], "*", color="#ff4d4d", markeredgecolor="white", markersize=13,
-                label=f"optimum (Θ {optimum['theta_deg']:.0f}°)")
+    if optimum is not None:  # optimum["stale"]: computed with other settings than this map's
+        stale = optimum.get("stale", False)
+        ax.plot(optimum["x"], optimum["y"], "*", color="none" if stale else "#ff4d4d",
+                markeredgecolor="#ff4d4d" if stale else "white", markersize=13,
+                label=f"optimum (Θ {optimum['theta_deg']:.0f}°)" + (", other settings" if stale else ""))
     ax.set_xlabel("X [m]", fontsize=8)
     ax.set_ylabel("Y [m]", fontsize=8)
     ax.tick_params(labelsize=7)
@@ -81,7 +97,12 @@ def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
 
 
 class Dashboard:
-    """Scene, GUI and workers of one server. Handles live here; callbacks only submit work."""
+    """Scene, GUI and workers of one server. Handles live here; callbacks only submit work.
+
+    Every drawing is made from a result and the settings it was computed with, and each
+    redraw replaces or removes every node it owns inside ``server.atomic()``, so what a
+    browser shows is always one consistent, current state.
+    """
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080):
         self.session = session
@@ -90,6 +111,9 @@ class Dashboard:
         self.last_result: ViewResult | None = None
         self.optimum: OptimumResult | None = None
         self._draw_lock = threading.Lock()
+        self._submit_lock = threading.Lock()  # read the controls and submit as one step
+        self._status_lock = threading.Lock()  # the status line and the progress bar change together
+        self._optimising: View | None = None  # the view of the optimisation in flight
         self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         self._settings = Settings()
         self._build_scene()
@@ -98,6 +122,10 @@ class Dashboard:
         self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
                           self._on_opt_progress, self._on_opt_cancelled)
         self.server.on_client_connect(self._on_connect)
+        # viser buffers a whole upload before on_upload fires; refuse an oversized one as soon as
+        # the browser announces its size. (viser has no public hook for this: the handler sits
+        # beside viser's own on the websocket, and drops the transfer viser just registered.)
+        self.server._websock_server.register_handler(FileTransferStartUpload, self._refuse_oversized_upload)
         self.submit_view()
 
     # ------------------------------------------------------------------ scene
@@ -139,7 +167,7 @@ class Dashboard:
             self.g_recording = gui.add_dropdown("Recording", options=self.session.names(), initial_value=self.view.recording)
             self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
             self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
-                                                  f"up to {20} MB")
+                                                  f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
             self.g_status = gui.add_markdown("Starting…")
             self.g_scene = gui.add_markdown("")
             self.g_progress = gui.add_progress_bar(0.0, animated=False)
@@ -210,40 +238,63 @@ class Dashboard:
         )
 
     def submit_view(self) -> int:
-        self.view = self.read_view()
-        if not self.view.arms:
-            self._notify("Nothing to show", f"{self.view.recording} has no {self.g_arm.value} arm.", error=True)
-            return self.live.generation
-        return self.live.submit(self.view)
+        # viser runs callbacks on many threads: reading the controls and submitting is one
+        # step, so the view submitted last is always the one read last.
+        with self._submit_lock:
+            self.view = self.read_view()
+            if not self.view.arms:
+                self._notify("Nothing to show", f"{self.view.recording} has no {self.g_arm.value} arm.", error=True)
+                return self.live.generation
+            return self.live.submit(self.view)
 
     def submit_optimum(self) -> int:
-        view = self.read_view()
-        self.g_cancel.disabled = False
-        self.g_optimise.disabled = True
-        self.g_status.content = f"Optimising {', '.join(view.arms)} ({self.g_budget.value})…"
-        return self.opt.submit((view, self.g_budget.value))
+        with self._submit_lock:
+            view = self.read_view()
+            budget = self.g_budget.value
+            with self._status_lock:
+                self._optimising = view
+                self.g_cancel.disabled = False
+                self.g_optimise.disabled = True
+                self._show_status(f"Optimising {view.recording} ({', '.join(view.arms)}; {budget}) — 0 %", 0.0)
+            return self.opt.submit((view, budget))
 
     def _on_upload(self, event) -> None:
         f = self.g_upload.value
         try:
-            name = self.session.add_upload(f.name, f.content)
+            name, dropped = self.session.add_upload(f.name, f.content)
         except (logs.LogFormatError, ValueError) as exc:
             self._notify("Could not read the recording", str(exc), error=True, client=event.client)
             return
         self.g_recording.options = self.session.names()
-        self.g_recording.value = name  # triggers submit_view through on_update
-        self._notify("Recording loaded", self.session.recording(name)[0].summary(), client=event.client)
+        self.g_recording.value = name  # a new, unique name: triggers submit_view through on_update
+        self._notify("Recording loaded", f"{name}: " + self.session.recording(name)[0].summary(), client=event.client)
+        if dropped:
+            self._notify("Older uploads dropped", f"At most {MAX_UPLOADS} uploads are kept; dropped: "
+                         + ", ".join(dropped), client=event.client)
+
+    def _refuse_oversized_upload(self, client_id, message: FileTransferStartUpload) -> None:
+        if message.size_bytes <= MAX_UPLOAD_BYTES:
+            return
+        getattr(self.server.gui, "_current_file_upload_states", {}).pop(message.transfer_uuid, None)
+        client = self.server.get_clients().get(client_id)
+        if client is not None:
+            self._notify("Could not read the recording",
+                         f"{display_name(message.filename)}: {message.size_bytes / 2**20:.1f} MB is over the "
+                         f"{MAX_UPLOAD_BYTES // 2**20} MB upload limit; nothing of it was kept.",
+                         error=True, client=client)
 
     def _on_export(self, event) -> None:
-        if self.optimum is None:
+        opt = self.optimum
+        if opt is None:
             return
         try:
-            data = export_zip(self.optimum)
+            data = export_zip(opt)
         except Exception as exc:
             log.exception("export failed")
             self._notify("Export failed", str(exc), error=True, client=event.client)
             return
-        event.client.send_file_download("baseplace_result.zip", data, save_immediately=True)
+        event.client.send_file_download(export_filename(opt), data, save_immediately=True)
+        self._notify("Exported", f"{export_filename(opt)}: the optimum for {opt.recording}.", client=event.client)
 
     def _on_voxel_click(self, event) -> None:
         res = self.last_result
@@ -286,39 +337,60 @@ class Dashboard:
         for c in clients:
             c.add_notification(title, body, color="red" if error else "blue", auto_close_seconds=None if error else 6.0)
 
+    def _show_status(self, text: str, fraction: float) -> None:
+        """Status line and progress bar, always together (call with _status_lock held)."""
+        with self.server.atomic():
+            self.g_progress.value = 100.0 * fraction
+            self.g_status.content = text
+
     def _on_error(self, generation, request, exc) -> None:
         msg = str(exc) or type(exc).__name__
-        self._notify("Could not update" if isinstance(request, View) else "Optimisation failed", msg, error=True)
-        self.g_status.content = f"⚠ {msg}  \nShowing the last good result."
-        self.g_progress.value = 0.0
-        if not isinstance(request, View):
-            self.g_cancel.disabled, self.g_optimise.disabled = True, False
+        live = isinstance(request, View)
+        self._notify("Could not update" if live else "Optimisation failed", msg, error=True)
+        with self._status_lock:
+            if not live:
+                self._optimising = None
+                self.g_cancel.disabled, self.g_optimise.disabled = True, False
+            if self._optimising is None:
+                self._show_status(f"⚠ {msg}  \nShowing the last good result.", 0.0)
 
     def _on_live_progress(self, generation, stage, fraction) -> None:
-        if not self.opt.busy:
-            self.g_progress.value = 100.0 * fraction
-            self.g_status.content = f"Updating: {stage}"
+        with self._status_lock:
+            if self._optimising is None:  # an optimisation owns the bar while it runs
+                self._show_status(f"Updating {self.view.recording}: {stage} — {100 * fraction:.0f} %", fraction)
 
-    def _on_opt_progress(self, generation, stage, fraction) -> None:
-        self.g_progress.value = 100.0 * fraction
-        self.g_status.content = f"Optimising: {stage} ({fraction:.0%})"
+    def _on_opt_progress(self, generation, label, overall) -> None:
+        with self._status_lock:
+            if self._optimising is not None:
+                self._show_status(f"Optimising {self._optimising.recording}: {label} — {100 * overall:.0f} %", overall)
 
     def _on_opt_cancelled(self, generation, request) -> None:
-        self.g_status.content = "Optimisation cancelled; the previous result stays."
-        self.g_progress.value = 0.0
-        self.g_cancel.disabled, self.g_optimise.disabled = True, False
+        with self._status_lock:
+            self._optimising = None
+            self.g_cancel.disabled, self.g_optimise.disabled = True, False
+            self._show_status("Optimisation cancelled; the previous result stays.", 0.0)
 
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
         self._redraw()
-        if not self.opt.busy:
-            self.g_progress.value = 100.0
-            self.g_status.content = f"Up to date ({result.seconds:.2f} s): {result.view.recording}"
+        with self._status_lock:
+            if self._optimising is None:
+                self._show_status(f"Up to date ({result.seconds:.2f} s): {result.view.recording}", 1.0)
 
     def _on_optimum(self, generation, request, result: OptimumResult) -> None:
         self.optimum = result
+        with self._status_lock:
+            self._optimising = None
+            self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
+            self.g_export.label = f"Export result ({result.recording})"
+            self._show_status(f"Optimum found for {result.recording}.", 1.0)
+        self._redraw()
+
+    # ------------------------------------------------------------------ drawing
+
+    def _optimum_text(self, opt: OptimumResult, view: View) -> str:
         lines = []
-        for arm, r in result.arms.items():
+        for arm, r in opt.arms.items():
             f, o = r.refined, r.optimum
             lines.append(f"**{arm} arm**: X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°  \n"
                          f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
@@ -326,20 +398,19 @@ class Dashboard:
                          + (f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
                             f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
                          + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
-        self.g_optimum.content = f"Optimum for **{result.recording}**:\n\n" + "\n\n".join(lines)
-        self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
-        self.g_progress.value = 100.0
-        self.g_status.content = f"Optimum found for {result.recording}."
-        self._redraw()
-
-    # ------------------------------------------------------------------ drawing
+        head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
+        diff = opt.differences(view)
+        if diff:
+            where = ("not the recording on screen: no ghosts drawn" if view.recording != opt.recording
+                     else "the ghosts show that optimum, not one for the settings on screen")
+            head += "  \n⚠ Computed with " + "; ".join(diff) + f" — {where}. Optimise again for the current view."
+        return head + "\n\n" + "\n\n".join(lines)
 
     def _redraw(self) -> None:
-        with self._draw_lock:
+        with self._draw_lock, self.server.atomic():
             res = self.last_result
             if res is None:
                 return
-            sc = self.server.scene
             view = res.view
             self.workspace_box.dimensions = view.workspace_size
             self.workspace_box.position = view.workspace_center
@@ -351,39 +422,51 @@ class Dashboard:
                 self.unvisited.visible = bool(self.g_show_unvisited.value)
             if self.arrows is not None:
                 self.arrows.visible = bool(self.g_show_arrows.value)
-            scores = []
             opt = self.optimum if (self.optimum and self.optimum.recording == view.recording) else None
+            stale = bool(opt and opt.differences(view))
+            scores = []
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
-                shown = av is not None
-                self.robot_frames[arm].visible = shown
-                if arm in self.reach_points:
-                    self.reach_points[arm].visible = shown
-                ghost = opt.arms.get(arm) if opt else None
-                self.ghost_frames[arm].visible = bool(shown and ghost)
-                if not shown:
+                self.robot_frames[arm].visible = av is not None
+                self.g_maps[arm].visible = av is not None
+                ghost = opt.arms.get(arm) if (opt and av is not None) else None
+                self.ghost_frames[arm].visible = ghost is not None
+                if av is None or not len(av.pattern.rep_positions):
+                    if arm in self.reach_points:
+                        self.reach_points.pop(arm).remove()
+                if av is None:
                     continue
                 self._place(self.robot_frames[arm], av.base, view.base_z)
                 q, note = self._pose_for(av.pattern, av.parts)
                 self.robots[arm].update_cfg(np.r_[q, 0.35])
-                colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
-                self.reach_points[arm] = sc.add_point_cloud(f"/reach/{arm}", av.pattern.rep_positions, colours,
-                                                            point_size=0.003, point_shape="circle")
-                if ghost:
-                    g = ghost.refined
-                    self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), view.base_z)
-                    self.ghosts[arm].update_cfg(np.r_[self._ghost_pose(av.pattern, g, view.base_z), 0.35])
+                if len(av.pattern.rep_positions):
+                    colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
+                    self.reach_points[arm] = self.server.scene.add_point_cloud(
+                        f"/reach/{arm}", av.pattern.rep_positions, colours, point_size=0.003, point_shape="circle")
+                if ghost is not None:
+                    # The optimum's own pattern and base height, not the view's: the ghost is
+                    # the placement that was optimised, posed as it was scored.
+                    g, base_z = ghost.refined, opt.settings.base_z
+                    self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
+                    self.ghosts[arm].update_cfg(np.r_[self._ghost_pose(opt.patterns[arm], g, base_z), 0.35])
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
                               f"{len(av.parts.reachable)} ({reach:.0%}){note}")
-                self.g_maps[arm].image = contour_image(av, ghost.refined if ghost else None,
-                                                       f"{arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
+                marker = dict(ghost.refined, stale=stale) if ghost is not None else None
+                self.g_maps[arm].image = contour_image(av, marker, f"{view.recording}: {arm} arm, "
+                                                       f"Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
             self.g_scores.content = "  \n".join(scores)
-            ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
-            n_heat = int(sum(av.pattern.visit_counts for av in res.arms.values()).astype(bool).sum())
-            n_arrows = int(sum(av.pattern.rep_visited.sum() for av in res.arms.values()))
-            self.g_scene.content = (f"Scene: robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
-                                    f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
+            if self.optimum is not None:
+                self.g_optimum.content = self._optimum_text(self.optimum, view)
+            self.g_scene.content = self._scene_text(res)
+
+    def _scene_text(self, res: ViewResult) -> str:
+        """What is drawn, read off the scene's own nodes."""
+        n_heat = len(self.heat.batched_positions) if self.heat is not None else 0
+        n_arrows = len(self.arrows.points) if self.arrows is not None else 0
+        ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
+        return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
+                f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
 
     def _ranked_pose(self, wp) -> int:
         """Index of the representative pose the slider picks: rank 0 = the largest cluster."""
@@ -395,7 +478,7 @@ class Dashboard:
 
     def _pose_for(self, wp, parts) -> tuple[np.ndarray, str]:
         i = self._ranked_pose(wp)
-        if parts.reachable[i]:
+        if len(parts.reachable) and parts.reachable[i]:
             return parts.q[i], ""
         return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
 
@@ -404,9 +487,9 @@ class Dashboard:
         return self._pose_for(wp, scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z))[0]
 
     def _draw_pattern(self, res: ViewResult) -> None:
+        """Heat map, unvisited voxels, arrows and legend: each re-added under its name, or removed."""
         sc = self.server.scene
-        first = next(iter(res.arms.values()))
-        wp = first.pattern
+        wp = next(iter(res.arms.values())).pattern
         counts = sum(av.pattern.visit_counts for av in res.arms.values())
         centres = wp.voxel_centers
         vis = counts > 0
@@ -416,12 +499,18 @@ class Dashboard:
                                                      batched_positions=centres[vis], batched_colors=heat_colours(counts[vis]),
                                                      opacity=0.55, cast_shadow=False, receive_shadow=False)
             self.heat.on_click(self._on_voxel_click)
+        elif self.heat is not None:
+            self.heat.remove()
+            self.heat = None
         n_un = int((~vis).sum())
         if n_un:
             self.unvisited = sc.add_batched_meshes_simple("/pattern/unvisited", v, f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
                                                           batched_positions=centres[~vis], batched_colors=(170, 180, 190),
                                                           opacity=0.08, cast_shadow=False, receive_shadow=False,
                                                           visible=bool(self.g_show_unvisited.value))
+        elif self.unvisited is not None:
+            self.unvisited.remove()
+            self.unvisited = None
         segs, cols = [], []
         for arm, av in res.arms.items():
             p = av.pattern
@@ -438,7 +527,15 @@ class Dashboard:
             self.arrows = sc.add_arrows("/pattern/arrows", np.concatenate(segs), np.concatenate(cols).astype(np.uint8),
                                         shaft_radius=0.0006, head_radius=0.0016, head_length=0.003,
                                         visible=bool(self.g_show_arrows.value))
+        elif self.arrows is not None:
+            self.arrows.remove()
+            self.arrows = None
         top = int(counts.max()) if counts.size else 0
+        if top == 0:
+            outside = max(av.pattern.n_outside for av in res.arms.values())
+            self.g_legend.content = (f"<div style='font-size:0.8em'>No recorded pose lies inside the workspace box "
+                                     f"({outside} outside): nothing to draw. Move or enlarge the box.</div>")
+            return
         self.g_legend.content = (
             "<div style='font-size:0.8em'>Visits per voxel (log scale)"
             "<div style='height:10px;background:linear-gradient(to right,#1f0c48,#9c2964,#f57d15,#fcffa4)'></div>"

@@ -8,13 +8,16 @@ the live worker runs :meth:`Session.compute_view`, the optimisation worker
 
 from __future__ import annotations
 
+import hashlib
 import io
+import re
 import tempfile
 import threading
+import time
 import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
@@ -23,6 +26,7 @@ from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
 MAX_UPLOAD_BYTES = 20 * 2**20
+MAX_UPLOADS = 8  # uploads kept in memory; the oldest is dropped (with a notification)
 CONTOUR_RESOLUTION = 100
 
 #: Optimisation budgets offered in the GUI: "quick" for a live demonstration, "paper" = defaults.
@@ -77,9 +81,90 @@ class ViewResult:
 
 @dataclass
 class OptimumResult:
-    recording: str
+    """An optimisation and what it was computed from, so it is never shown as another's."""
+
+    view: View  # the view the optimisation started from (recording, α, workspace, base height)
     settings: Settings
     arms: dict[str, optimize.ArmResult] = field(default_factory=dict)
+    patterns: dict[str, pattern.WorkingPattern] = field(default_factory=dict)  # training patterns used
+
+    @property
+    def recording(self) -> str:
+        return self.view.recording
+
+    def differences(self, view: View) -> list[str]:
+        """How ``view`` differs from the settings this optimum was computed with (empty: it does not)."""
+        mine, out = self.view, []
+        if view.recording != mine.recording:
+            out.append(f"recording {mine.recording} (on screen: {view.recording})")
+        if not np.isclose(view.alpha, mine.alpha):
+            out.append(f"α = {mine.alpha:.2f} (on screen: {view.alpha:.2f})")
+        if not np.isclose(view.base_z, mine.base_z):
+            out.append(f"base height {mine.base_z:.3f} m (on screen: {view.base_z:.3f} m)")
+        if not np.isclose(view.voxel, mine.voxel):
+            out.append(f"voxel {mine.voxel * 100:.1f} cm (on screen: {view.voxel * 100:.1f} cm)")
+        if not np.allclose(view.workspace_size, mine.workspace_size):
+            out.append("workspace size {} m (on screen: {} m)".format(
+                " × ".join(f"{v:g}" for v in mine.workspace_size), " × ".join(f"{v:g}" for v in view.workspace_size)))
+        if not np.allclose(view.workspace_center, mine.workspace_center):
+            out.append("workspace centre ({}) m (on screen: ({}) m)".format(
+                ", ".join(f"{v:g}" for v in mine.workspace_center), ", ".join(f"{v:g}" for v in view.workspace_center)))
+        return out
+
+
+class OptimisationProgress:
+    """One overall fraction for a whole optimisation of several arms.
+
+    ``optimize_arm`` reports each stage's own fraction; the dashboard shows one bar and one
+    percentage, so they are mapped here onto the arm's share of the run, stage by stage
+    (weights: :data:`app.optimize.STAGE_WEIGHTS`, plus the working pattern). The result
+    never goes backwards. ``report(label, overall)`` receives e.g. ``("left arm: exact grid", 0.63)``.
+    """
+
+    PATTERN_WEIGHT = 3.0
+
+    def __init__(self, arms, report):
+        self.arms, self.report = tuple(arms), report
+        weights = {"working pattern": self.PATTERN_WEIGHT, **optimize.STAGE_WEIGHTS}
+        total = sum(weights.values())
+        offsets = np.cumsum([0.0, *weights.values()])[:-1]
+        self._span = {k: (o / total, w / total) for (k, w), o in zip(weights.items(), offsets)}
+        self.overall = 0.0
+
+    def __call__(self, arm: str, stage: str, fraction: float) -> None:
+        start, width = self._span.get(stage, (None, 0.0))
+        if start is not None:
+            within = start + width * min(max(float(fraction), 0.0), 1.0)
+            self.overall = max(self.overall, (self.arms.index(arm) + within) / len(self.arms))
+        self.report(f"{arm} arm: {stage}", self.overall)
+
+
+@dataclass(frozen=True)
+class _Entry:
+    train: logs.Recording
+    test: logs.Recording | None
+    digest: str  # of the poses themselves: caches are keyed by content, never by name
+
+
+def _digest(*recordings) -> str:
+    h = hashlib.sha256()
+    for rec in recordings:
+        if rec is None:
+            h.update(b"-")
+            continue
+        for arm in sorted(rec.arms):
+            traj = rec.arms[arm]
+            h.update(arm.encode())
+            h.update(np.ascontiguousarray(traj.positions).tobytes())
+            h.update(np.ascontiguousarray(traj.rotations).tobytes())
+    return h.hexdigest()
+
+
+def display_name(filename: str) -> str:
+    """The file's base name only, printable, at most 80 characters: never a path from the browser."""
+    base = PureWindowsPath(str(filename)).name  # splits on both / and \\
+    base = "".join(ch for ch in base if ch.isprintable()).strip()
+    return base[:80] if base not in ("", ".", "..") else "upload"
 
 
 class Session:
@@ -87,26 +172,48 @@ class Session:
 
     def __init__(self, train_paths=(), test_paths=(), sample_dir: Path = SAMPLE_LOGS):
         self._lock = threading.Lock()
-        self.recordings: dict[str, tuple[logs.Recording, logs.Recording | None]] = {}
+        self._entries: OrderedDict[str, _Entry] = OrderedDict()
+        self._uploads: list[str] = []  # upload names, oldest first
+        self._used_names: set[str] = set()
         self._patterns: OrderedDict = OrderedDict()
         if train_paths:
-            train = [logs.load(p) for p in train_paths]
-            test = [logs.load(p, transform=train[0].transform) for p in test_paths]
-            for i, rec in enumerate(train):
-                self.recordings[Path(rec.source).name or f"recording {i + 1}"] = (rec, test[i] if i < len(test) else None)
+            for i, path in enumerate(train_paths):
+                rec = logs.load(path)
+                # Each test recording goes into its own training recording's frame.
+                test = logs.load(test_paths[i], transform=rec.transform) if i < len(test_paths) else None
+                self._add(self._unique(Path(rec.source).name or f"recording {i + 1}"), rec, test)
         else:
             for d in sorted(p for p in Path(sample_dir).iterdir() if (p / "train").is_dir()):
                 rec = logs.load(d / "train")
                 test = logs.load(d / "test", transform=rec.transform) if (d / "test").is_dir() else None
-                self.recordings[d.name] = (rec, test)
-        if not self.recordings:
+                self._add(d.name, rec, test)
+        if not self._entries:
             raise ValueError("no recordings to show")
 
-    def add_upload(self, filename: str, content: bytes) -> str:
-        """Read an uploaded recording; returns its name. Raises LogFormatError on bad files."""
+    def _add(self, name: str, train, test) -> None:
+        self._entries[name] = _Entry(train, test, _digest(train, test))
+        self._used_names.add(name)
+
+    def _unique(self, name: str) -> str:
+        """``name``, or ``name (k)``: never a name used before, even by a dropped upload."""
+        if name not in self._used_names:
+            return name
+        k = 2
+        while f"{name} ({k})" in self._used_names:
+            k += 1
+        return f"{name} ({k})"
+
+    def add_upload(self, filename: str, content: bytes) -> tuple[str, list[str]]:
+        """Read an uploaded recording. Returns (its display name, names of uploads dropped to
+        stay within MAX_UPLOADS). Raises LogFormatError on bad or oversized files.
+
+        Every upload gets a name of its own (``upload: probe.csv (2)`` for a second
+        ``probe.csv``), so a new file is never mistaken for an older one.
+        """
+        safe = display_name(filename)
         if len(content) > MAX_UPLOAD_BYTES:
-            raise logs.LogFormatError(f"{filename}: {len(content) / 2**20:.1f} MB is over the {MAX_UPLOAD_BYTES // 2**20} MB upload limit")
-        safe = Path(filename).name or "upload.csv"  # never a path from the browser
+            raise logs.LogFormatError(f"{safe}: {len(content) / 2**20:.1f} MB is over the "
+                                      f"{MAX_UPLOAD_BYTES // 2**20} MB upload limit")
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / safe
             path.write_bytes(content)
@@ -115,32 +222,43 @@ class Session:
             except logs.LogFormatError as exc:  # name the file as the user knows it
                 raise logs.LogFormatError(str(exc).replace(str(path), safe)) from None
         rec.source = safe
-        name = f"upload: {filename}"
         with self._lock:
-            self.recordings[name] = (rec, None)
-        return name
+            name = self._unique(f"upload: {safe}")
+            self._add(name, rec, None)
+            self._uploads.append(name)
+            dropped = self._uploads[:-MAX_UPLOADS] if len(self._uploads) > MAX_UPLOADS else []
+            for old in dropped:
+                self._uploads.remove(old)
+                del self._entries[old]
+        return name, dropped
 
     def names(self) -> list[str]:
         with self._lock:
-            return list(self.recordings)
+            return list(self._entries)
+
+    def _entry(self, name: str) -> _Entry:
+        with self._lock:
+            if name not in self._entries:
+                raise ValueError(f"unknown recording {name!r} (uploads beyond the last {MAX_UPLOADS} are dropped)")
+            return self._entries[name]
 
     def recording(self, name: str) -> tuple[logs.Recording, logs.Recording | None]:
-        with self._lock:
-            if name not in self.recordings:
-                raise ValueError(f"unknown recording {name!r}")
-            return self.recordings[name]
+        e = self._entry(name)
+        return e.train, e.test
 
     def available_arms(self, name: str) -> tuple[str, ...]:
-        return tuple(a for a in logs.ARMS if a in self.recording(name)[0].arms)
+        return tuple(a for a in logs.ARMS if a in self._entry(name).train.arms)
 
     def pattern(self, name: str, arm: str, ws: pattern.Workspace, test: bool = False) -> pattern.WorkingPattern:
-        key = (name, arm, ws, test)
+        e = self._entry(name)
+        key = (e.digest, arm, ws, test)
         with self._lock:
             if key in self._patterns:
                 self._patterns.move_to_end(key)
                 return self._patterns[key]
-        train_rec, test_rec = self.recording(name)
-        rec = test_rec if test else train_rec
+        rec = e.test if test else e.train
+        if rec is None:
+            raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
         wp = pattern.analyze(traj.positions, traj.rotations, ws)
         with self._lock:
@@ -152,8 +270,6 @@ class Session:
     # -------------------------------------------------------------- worker entry points
 
     def compute_view(self, view: View, cancel, progress) -> ViewResult:
-        import time
-
         t0 = time.perf_counter()
         settings = view.settings()
         ws = settings.workspace
@@ -183,17 +299,23 @@ class Session:
         return ViewResult(view, out, time.perf_counter() - t0)
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress) -> OptimumResult:
+        """``progress(label, overall_fraction)`` with one fraction for the whole run."""
         view, budget = request
         settings = view.settings(**BUDGETS[budget])
-        result = OptimumResult(view.recording, settings)
+        result = OptimumResult(view, settings)
         _, test_rec = self.recording(view.recording)
+        track = OptimisationProgress(view.arms, progress)
         for arm in view.arms:
-            progress(f"{arm}: working pattern", 0.0)
+            track(arm, "working pattern", 0.0)
             wp = self.pattern(view.recording, arm, settings.workspace)
             wpt = None
             if test_rec is not None and arm in test_rec.arms:
                 wpt = self.pattern(view.recording, arm, settings.workspace, test=True)
-            result.arms[arm] = optimize.optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=cancel)
+            track(arm, "working pattern", 1.0)
+            result.patterns[arm] = wp
+            result.arms[arm] = optimize.optimize_arm(
+                arm, wp, settings, wpt, cancel=cancel,
+                progress=lambda label, f, arm=arm: track(arm, label.split(": ", 1)[-1], f))
         return result
 
 
@@ -207,6 +329,12 @@ def export_zip(opt: OptimumResult) -> bytes:
             for p in paths.values():
                 z.write(p, arcname=Path(p).name)
     return buf.getvalue()
+
+
+def export_filename(opt: OptimumResult) -> str:
+    """The download's name says whose result it is: ``baseplace_operator_a.zip``."""
+    slug = re.sub(r"[^A-Za-z0-9._-]+", "_", opt.recording).strip("._") or "recording"
+    return f"baseplace_{slug}.zip"
 
 
 def default_view(session: Session, name: str | None = None) -> View:

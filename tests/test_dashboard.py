@@ -1,0 +1,222 @@
+"""The dashboard in-process, without a browser: what it draws is the current state.
+
+A real Viser server runs on a free port; the scene is read off viser's own node registry
+(the nodes every browser receives) and the GUI off its handles.
+"""
+
+import asyncio
+import re
+import socket
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from app.dashboard import server, state
+
+TINY = "tiny (tests)"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def session():
+    return state.Session()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def tiny_budget():
+    state.BUDGETS[TINY] = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=20,
+                               contour_resolution=10)
+    yield
+    del state.BUDGETS[TINY]
+
+
+@pytest.fixture
+def dash(session):
+    d = server.Dashboard(session, port=_free_port())
+    assert d.live.wait_idle(120)
+    yield d
+    d.live.stop()
+    d.opt.stop()
+    d.server.stop()
+
+
+def _nodes(d, prefix: str) -> set[str]:
+    return {n for n in d.server.scene._handle_from_node_name if n.startswith(prefix)}
+
+
+def _optimise(d, budget=TINY):
+    d.g_budget.value = budget
+    d.submit_optimum()
+    assert d.opt.wait_idle(120)
+    assert d.optimum is not None, d.g_status.content
+
+
+def test_an_empty_workspace_removes_the_heat_map_and_the_arrows(dash):
+    assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(dash, "/pattern")
+    assert "<span>1</span>" in dash.g_legend.content
+    dash.g_center.value = (0.3, 0.0, 0.0)  # no recorded pose inside the box
+    assert dash.live.wait_idle(60)
+    assert not {"/pattern/heat", "/pattern/arrows"} & _nodes(dash, "/pattern")
+    assert "heat map 0 voxels · 0 orientation arrows" in dash.g_scene.content
+    assert "No recorded pose lies inside the workspace box" in dash.g_legend.content
+    dash.g_center.value = (0.0, 0.0, 0.0)  # and back: drawn again
+    assert dash.live.wait_idle(60)
+    heat = dash.server.scene._handle_from_node_name["/pattern/heat"]
+    assert len(heat.batched_positions) == int(re.search(r"heat map (\d+) voxels", dash.g_scene.content).group(1)) > 20
+
+
+def test_an_arm_that_is_not_shown_leaves_no_points_and_no_map(dash):
+    dash.g_arm.value = "left"
+    assert dash.live.wait_idle(60)
+    assert _nodes(dash, "/reach/") == {"/reach/left"}
+    assert dash.g_maps["left"].visible and not dash.g_maps["right"].visible
+    assert not dash.robot_frames["right"].visible
+
+
+def test_reading_the_controls_and_submitting_is_one_step(dash):
+    """Two callbacks on two threads: the view submitted last must be the controls' last state."""
+    submitted = []
+
+    class FakeWorker:
+        generation = 0
+
+        def submit(self, view):
+            submitted.append(view)
+            return len(submitted)
+
+    real_live, real_read = dash.live, dash.read_view
+    dash.live = FakeWorker()
+    first_read = threading.Event()
+
+    def slow_read():
+        view = real_read()
+        if not first_read.is_set():  # the first reader is preempted after reading
+            first_read.set()
+            time.sleep(0.3)
+        return view
+
+    dash.read_view = slow_read
+    try:
+        dash.g_alpha._impl.value = 0.2  # as viser sets it before running the callback
+        a = threading.Thread(target=dash.submit_view)
+        a.start()
+        assert first_read.wait(5)
+        dash.g_alpha._impl.value = 0.9  # a second client moves the slider meanwhile
+        b = threading.Thread(target=dash.submit_view)
+        b.start()
+        a.join()
+        b.join()
+    finally:
+        dash.live, dash.read_view = real_live, real_read
+    assert len(submitted) == 2
+    assert submitted[-1].alpha == pytest.approx(0.9), [v.alpha for v in submitted]
+
+
+def test_the_optimisation_owns_the_progress_bar_and_says_the_same_percentage(dash):
+    class Idle:
+        generation = 0
+        busy = False
+
+        def submit(self, request):
+            return 1
+
+    real = dash.opt
+    dash.opt = Idle()  # an optimisation in flight, whose worker has not started yet
+    try:
+        dash.submit_optimum()
+        dash._on_opt_progress(1, "left arm: exact grid", 0.63)
+        dash._on_live_progress(7, "left: score map", 0.25)  # the live worker reports meanwhile
+        dash._on_view(7, dash.last_result.view, dash.last_result)
+        assert dash.g_progress.value == pytest.approx(63.0)
+        assert "exact grid — 63 %" in dash.g_status.content
+    finally:
+        dash.opt = real
+        dash._optimising = None
+
+
+def test_overall_progress_of_a_real_optimisation_is_one_rising_number(session):
+    seen = []
+    view = replace(state.default_view(session), arms=("left", "right"))
+    session.compute_optimum((view, TINY), lambda: False, lambda label, f: seen.append((label, f)))
+    fractions = [f for _, f in seen]
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == pytest.approx(1.0)
+    assert any(label.startswith("right arm: exact grid") for label, _ in seen)
+    assert 0.4 < dict(seen)["right arm: working pattern"] < 0.6  # the second arm starts half way
+
+
+def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_differs(dash):
+    _optimise(dash)
+    opt = dash.optimum
+    assert opt.recording == "operator_a" and "Optimum found for operator_a" in dash.g_status.content
+    assert dash.ghost_frames["left"].visible
+    z_opt = opt.settings.base_z
+    assert dash.ghost_frames["left"].position[2] == pytest.approx(z_opt)
+    dash.g_base_z.value = 0.2
+    assert dash.live.wait_idle(60)
+    assert dash.robot_frames["left"].position[2] == pytest.approx(0.2)
+    assert dash.ghost_frames["left"].position[2] == pytest.approx(z_opt)  # not the view's height
+    assert "Computed with base height 0.130 m (on screen: 0.200 m)" in dash.g_optimum.content
+    assert "ghosts show that optimum" in dash.g_optimum.content
+
+
+def test_a_result_is_never_shown_as_another_recordings(dash):
+    _optimise(dash)
+    dash.g_recording.value = "operator_b"
+    assert dash.live.wait_idle(60)
+    assert "Up to date" in dash.g_status.content and "operator_b" in dash.g_status.content
+    assert not dash.ghost_frames["left"].visible and not dash.ghost_frames["right"].visible
+    assert "Optimum for **operator_a**" in dash.g_optimum.content
+    assert "not the recording on screen" in dash.g_optimum.content
+    assert dash.g_export.label == "Export result (operator_a)"
+    assert state.export_filename(dash.optimum) == "baseplace_operator_a.zip"
+    assert "Scene: operator_b" in dash.g_scene.content
+
+
+def test_an_oversized_upload_is_refused_when_announced(dash):
+    from viser._messages import FileTransferStartUpload
+
+    uuid = dash.g_upload._impl.uuid
+    msg = FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid="t-big", filename="../../big.csv",
+                                  mime_type="text/csv", part_count=25, size_bytes=25 * 2**20)
+    ok = FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid="t-ok", filename="fine.csv",
+                                 mime_type="text/csv", part_count=1, size_bytes=1000)
+    ws = dash.server._websock_server
+    for m in (msg, ok):  # through viser's own dispatch: its handler, then ours
+        asyncio.run_coroutine_threadsafe(ws._handle_incoming_message(0, m), dash.server.get_event_loop()).result(5)
+    transfers = dash.server.gui._current_file_upload_states
+    assert "t-big" not in transfers  # nothing of it will be buffered
+    assert "t-ok" in transfers
+    transfers.pop("t-ok")
+
+
+def test_uploads_are_named_by_file_and_bounded(session):
+    good = (state.SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    other = (state.SAMPLE_LOGS / "operator_c" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    a, _ = session.add_upload("probe.csv.gz", good)
+    b, _ = session.add_upload("probe.csv.gz", other)  # same name, different content
+    assert a == "upload: probe.csv.gz" and b == "upload: probe.csv.gz (2)"
+    ws = state.default_view(session).settings().workspace
+    pa, pb = session.pattern(a, "left", ws), session.pattern(b, "left", ws)
+    assert pa is not pb and not np.array_equal(pa.visit_counts, pb.visit_counts)
+    c, _ = session.add_upload("../../etc/passwd.csv.gz", good)
+    assert c == "upload: passwd.csv.gz"
+    assert session.add_upload("C:\\Users\\me\\trial.csv.gz", good)[0] == "upload: trial.csv.gz"
+    assert session.pattern(c, "left", ws) is pa  # the same content shares one cached pattern
+    dropped = []
+    for k in range(state.MAX_UPLOADS):
+        dropped += session.add_upload(f"more{k}.csv.gz", good)[1]
+    assert dropped[:2] == [a, b]
+    uploads = [n for n in session.names() if n.startswith("upload:")]
+    assert len(uploads) == state.MAX_UPLOADS and a not in uploads
+    with pytest.raises(ValueError, match="uploads beyond the last"):
+        session.recording(a)
+    # a name once used is never given to other content
+    assert session.add_upload("probe.csv.gz", good)[0] == "upload: probe.csv.gz (3)"
