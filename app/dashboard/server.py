@@ -241,7 +241,11 @@ class Dashboard:
         # viser runs callbacks on many threads: reading the controls and submitting is one
         # step, so the view submitted last is always the one read last.
         with self._submit_lock:
-            self.view = self.read_view()
+            try:
+                self.view = self.read_view()
+            except ValueError as exc:  # e.g. a recording dropped between two callbacks
+                self._notify("Nothing to show", str(exc), error=True)
+                return self.live.generation
             if not self.view.arms:
                 self._notify("Nothing to show", f"{self.view.recording} has no {self.g_arm.value} arm.", error=True)
                 return self.live.generation
