@@ -31,16 +31,24 @@ def _cmd_score(args) -> None:
     from app.settings import Settings
 
     settings = Settings(base_z=args.base_z, alpha=args.alpha)
-    recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args)
-    base = np.array([args.x, args.y, np.radians(args.theta_deg)])
+    recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, _frame_options(args))
     for arm in _arms(args):
+        rng_ = settings.ranges[arm]
+        # Each arm's own range centre unless given: one Θ does not suit both arms' ranges.
+        centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
+        x, y, theta_deg = (c if v is None else v for v, c in zip((args.x, args.y, args.theta_deg), centre))
+        for name, v, (lo, hi), unit in (("X", x, rng_.x, "m"), ("Y", y, rng_.y, "m"),
+                                        ("Θ", theta_deg, rng_.theta_deg, "°")):
+            if not lo <= v <= hi:
+                _warn(args, f"{arm} arm: base {name} = {v:g} {unit} is outside the arm's range {lo:g} … {hi:g} {unit}")
+        base = np.array([x, y, np.radians(theta_deg)])
         p, R = _stack(recs, arm)
         wp = pattern.analyze(p, R, _workspace(args))
         parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z)
         total = parts.final(wp.rep_visited, settings.alpha)
         r = parts.reachable
         print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
-        print(f"  base X = {args.x:.3f} m, Y = {args.y:.3f} m, Θ = {args.theta_deg:.1f}°, height {settings.base_z:.3f} m")
+        print(f"  base X = {x:.3f} m, Y = {y:.3f} m, Θ = {theta_deg:.1f}°, height {settings.base_z:.3f} m")
         print(f"  reachable: {r.sum()} / {len(r)} ({r.mean():.0%})")
         if r.any():
             print(f"  mean over reachable poses: joint margin {parts.joint_margin[r].mean():.3f}, "
@@ -60,6 +68,41 @@ def _add_log_options(p) -> None:
     p.add_argument("--drop-bad-rows", action="store_true", help="drop rows with bad values instead of failing")
     p.add_argument("--arm-map", action="append", default=[], metavar="PREFIX=ARM",
                    help="dVRK column prefix to arm, e.g. PSM1=right (repeatable)")
+    p.add_argument("--allow-masters", action="store_true",
+                   help="accept master console (MTM) column groups as arms (they are the surgeon's hands, not PSMs)")
+    g = p.add_argument_group("recording frame (give at most one; default: world for files marked "
+                             "'# frame: world', else auto)")
+    g.add_argument("--frame", choices=("world", "camera", "auto"), default=None,
+                   help="world: as logged; camera: endoscope frame (up = -z); auto: estimated from the tool axes")
+    g.add_argument("--rotate", default=None, metavar="AXIS=DEG,...",
+                   help="rotations about world axes in the order written, e.g. x=-90,z=90")
+    g.add_argument("--transform", type=_path, default=None, metavar="FILE",
+                   help="JSON file with a 4x4 log-to-world matrix (translations in metres)")
+    p.add_argument("--tool-point", default=None, metavar="dvrk|jaw-tip|OFFSET",
+                   help="the logged point: dvrk (measured_cp, default), jaw-tip, or an offset [m] along tool z")
+
+
+def _frame_options(args) -> dict:
+    """logs.load keyword arguments of the frame options on the command line."""
+    from app import frames
+
+    given = [f"--{k}" for k in ("frame", "rotate", "transform") if getattr(args, k) is not None]
+    if len(given) > 1:
+        raise CliError(f"give one of --frame, --rotate, --transform, not {' and '.join(given)}")
+    return {"frame": args.frame, "rotate": args.rotate,
+            "transform": frames.read_transform(args.transform) if args.transform else None,
+            "tool_point": _tool_point(args.tool_point) if args.tool_point is not None else "dvrk"}
+
+
+def _tool_point(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text  # a convention name, checked by the reader
+
+
+def _warn(args, text: str) -> None:
+    print(f"baseplace {args.command}: warning: {text}", file=sys.stderr, flush=True)
 
 
 def _add_workspace_options(p) -> None:
@@ -68,8 +111,8 @@ def _add_workspace_options(p) -> None:
     p.add_argument("--voxel", type=float, default=0.02, help="voxel edge [m]")
 
 
-def _load_logs(paths, args, transform=None):
-    """Recordings of all paths, in one world frame: the first one's unless transform is given."""
+def _read_options(args, tool_point) -> dict:
+    """logs.read keyword arguments of the reading options on the command line."""
     from app import logs
 
     arm_map = None
@@ -80,11 +123,24 @@ def _load_logs(paths, args, transform=None):
             if not prefix or arm not in logs.ARMS:
                 raise CliError(f"--arm-map expects PREFIX=left or PREFIX=right, got {item!r}")
             arm_map[prefix] = arm
+    return {"format": args.format, "units": args.units, "tool_point": tool_point, "arm_map": arm_map,
+            "on_bad_row": "drop" if args.drop_bad_rows else "error", "allow_masters": args.allow_masters}
+
+
+def _load_logs(paths, args, options: dict, frame_of=None):
+    """Recordings of all paths in one world frame: the first one placed by ``options`` (or
+    into ``frame_of``'s frame), the others into the first one's. Warnings go to stderr."""
+    from app import logs
+
+    read = _read_options(args, options["tool_point"])
     recs = []
     for path in paths:
-        rec = logs.load(path, format=args.format, units=args.units, transform=transform,
-                        on_bad_row="drop" if args.drop_bad_rows else "error", arm_map=arm_map)
-        transform = rec.transform if transform is None else transform
+        place = {"frame_of": frame_of} if frame_of is not None else {k: options[k] for k in ("frame", "rotate",
+                                                                                            "transform")}
+        rec = logs.load(path, **read, **place)
+        for w in rec.warnings:
+            _warn(args, w)
+        frame_of = frame_of or rec
         recs.append(rec)
     return recs
 
@@ -107,7 +163,7 @@ def _cmd_analyze(args) -> None:
     from app import pattern
 
     ws = _workspace(args)
-    recs = _load_logs(args.logs, args)
+    recs = _load_logs(args.logs, args, _frame_options(args))
     for r in recs:
         print(r.summary())
     out = {}
@@ -189,15 +245,22 @@ def _settings_from_args(args):
         changes["workspace_center"] = args.workspace_center
     if args.workspace_size is not None:
         changes["workspace_size"] = args.workspace_size
+    frame = _frame_options(args)
+    if any(frame[k] is not None for k in ("frame", "rotate", "transform")):  # the command line wins
+        changes.update(frame=frame["frame"], rotate=frame["rotate"],
+                       transform=None if frame["transform"] is None else frame["transform"].tolist())
+    if args.tool_point is not None:
+        changes["tool_point"] = frame["tool_point"]
     return base.replace(**changes) if changes else base
 
 
 def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None):
-    """Patterns from the logs, then optimize_arm per arm. Returns (results, sources)."""
+    """Patterns from the logs, then optimize_arm per arm. Returns (results, provenance):
+    provenance holds the sources, each recording's frame and the recordings' warnings."""
     from app import optimize, pattern
 
-    recs = _load_logs(train_paths, args)
-    test_recs = _load_logs(test_paths, args, transform=recs[0].transform) if test_paths else []
+    recs = _load_logs(train_paths, args, settings.frame_options())
+    test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
     results = {}
     for arm in arms:
         if progress is not None:
@@ -211,8 +274,12 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
         if progress is not None:
             progress(f"{arm}: working pattern", 1.0)
         results[arm] = optimize.optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=cancel)
-    sources = {"train": [r.source for r in recs], "test": [r.source for r in test_recs]}
-    return results, sources
+    provenance = {
+        "sources": {"train": [r.source for r in recs], "test": [r.source for r in test_recs]},
+        "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},
+        "warnings": [w for r in recs + test_recs for w in r.warnings],
+    }
+    return results, provenance
 
 
 def _print_result(arm, r) -> None:
@@ -227,7 +294,8 @@ def _print_result(arm, r) -> None:
     if r.random:
         q = r.random
         print(f"  test tasks: optimum {q['optimum_exact']:.2f} vs random {q['mean']:.2f} ± {q['sd']:.2f} "
-              f"(n = {q['n']}), percentile {q['optimum_percentile']:.1f}, improvement {q['improvement_pct']:+.1f} %")
+              f"(n = {q['n']}), percentile {q['optimum_percentile']:.1f}, improvement {q['improvement_pct']:+.1f} %; "
+              f"reachability at the optimum {q['reachability']:.0%}")
 
 
 def _cmd_optimize(args) -> None:
@@ -236,12 +304,15 @@ def _cmd_optimize(args) -> None:
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, sources = run_optimization(args.logs, args.test, _arms(args), settings, args, progress=bar)
+        results, provenance = run_optimization(args.logs, args.test, _arms(args), settings, args, progress=bar)
     finally:
         bar.close()
     for arm, r in results.items():
         _print_result(arm, r)
-    paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)), sources=sources)
+        for w in r.warnings:
+            _warn(args, w)
+    paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)),
+                                 provenance=provenance)
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
 
 
@@ -259,6 +330,9 @@ def _cmd_compare(args) -> None:
             results, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args,
                                           progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f))
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
+            for r in results.values():
+                for w in r.warnings:
+                    _warn(args, f"{d.name}: {w}")
     finally:
         bar.close()
     header = f"{'operator':<14}{'arm':<7}{'X [cm]':>8}{'Y [cm]':>8}{'Θ [°]':>8}{'exact':>10}{'test opt':>10}{'random':>18}{'improv.':>9}"
@@ -302,7 +376,9 @@ def _cmd_serve(args) -> None:
               "start optimisations. On a shared (e.g. hospital) network, keep the default 127.0.0.1 and put an "
               "authenticating reverse proxy in front (README: \"Serving beyond this machine\").",
               file=sys.stderr, flush=True)
-    serve(args.logs, args.test, host=args.host, port=args.port)
+    frame = _frame_options(args)
+    serve(args.logs, args.test, host=args.host, port=args.port, read_options=_read_options(args, frame.pop("tool_point")),
+          frame_options=frame)
 
 
 def _is_loopback(host: str) -> bool:
@@ -326,12 +402,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("score", help="exact score and reachability of one base placement")
     p.add_argument("logs", nargs="*", type=_path, help="recordings (default: sample operator_a, training logs)")
-    p.add_argument("--arm", choices=("left", "right", "both"), default="left")
+    p.add_argument("--arm", choices=("left", "right", "both"), default="both")
     _add_workspace_options(p)
     _add_log_options(p)
-    p.add_argument("--x", type=float, default=0.0, help="base X [m]")
-    p.add_argument("--y", type=float, default=0.0, help="base Y [m]")
-    p.add_argument("--theta-deg", type=float, default=0.0, help="base yaw Θ [deg]")
+    p.add_argument("--x", type=float, default=None, help="base X [m] (default: the middle of each arm's range)")
+    p.add_argument("--y", type=float, default=None, help="base Y [m] (default: the middle of each arm's range)")
+    p.add_argument("--theta-deg", type=float, default=None,
+                   help="base yaw Θ [deg] (default: the middle of each arm's range)")
     p.add_argument("--base-z", type=float, default=0.13, help="RCM height [m]")
     p.add_argument("--alpha", type=float, default=0.5, help="weight of unvisited voxels, 0…1")
     p.set_defaults(func=_cmd_score)
@@ -367,6 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default: this machine only; the dashboard has no authentication)")
     p.add_argument("--port", type=int, default=8080)
+    _add_log_options(p)
     p.set_defaults(func=_cmd_serve)
     return ap
 

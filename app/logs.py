@@ -2,7 +2,10 @@
 
 ``load(path)`` reads one file or a folder of files (concatenated, sorted by name) into a
 :class:`Recording`: per arm (``"left"``, ``"right"``) the times, tool-point positions [m]
-and rotation matrices, in the world frame. Three formats are detected from content:
+and rotation matrices, in the world frame. It is ``place(read(path))``: ``read`` gives the
+log's own frame, ``place`` the world frame (:mod:`app.frames`: world, camera, auto, a
+rotation or a 4 × 4 transform), and both record what they found (``notes``, ``warnings``).
+Three formats are detected from content:
 
 - ``baseplace``: CSV (optionally .gz) with columns ``t, arm, x, y, z`` and the orientation as
   ``qx, qy, qz, qw`` or ``r11 … r33`` (row-major) or ``rx, ry, rz`` (rotation vector, rad).
@@ -12,19 +15,27 @@ and rotation matrices, in the world frame. Three formats are detected from conte
 
 Every problem raises :class:`LogFormatError` naming the file and, where it applies, the
 line and column.
+
+Tool points: baseplace models the dVRK ``measured_cp`` point (on the wrist-yaw axis). The
+baseplace CSV and dVRK exports log that point; JIGSAWS logs the da Vinci API's tool tip,
+whose offset from the wrist JIGSAWS does not document, so it is taken as the dVRK point
+too. Logs of the jaw tip (AMBF-based simulators, some planners) need ``tool_point="jaw-tip"``.
 """
 
 from __future__ import annotations
 
+import functools
 import gzip
 import io
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from app import checks, frames
+from app import kinematics as kin
 from app.files import write_atomic
 
 ARMS = ("left", "right")
@@ -56,8 +67,24 @@ class Trajectory:
         return len(self.t)
 
 
+#: Tool-point conventions: how far along the tool z axis [m] the logged point lies beyond the
+#: dVRK ``measured_cp`` point, which is on the wrist-yaw axis and is what baseplace models
+#: (LARGE_NEEDLE_DRIVER_400006: its tooltip offset is a pure rotation). AMBF-based
+#: simulators and some planners log the jaw tip instead, 10.2 mm further along tool z.
+TOOL_POINTS = {"dvrk": 0.0, "jaw-tip": kin.JAW_LENGTH}
+MIN_EXTENT_M = 0.005  # a recording smaller than this (after units) is not in those units
+
+
 @dataclass
 class Recording:
+    """Poses of one or more log files, per arm, in the frame that ``frame`` names.
+
+    ``read`` gives the log's own frame (``frame == "log"``); ``place`` (and ``load``) the
+    world frame, with ``transform`` (4 × 4, log → world) as applied and ``transform_note``
+    saying how it was chosen. ``notes`` are facts about the reading (e.g. times assumed);
+    ``warnings`` plausibility problems (:func:`app.checks.recording_warnings`).
+    """
+
     arms: dict[str, Trajectory]
     source: str
     format: str
@@ -66,6 +93,12 @@ class Recording:
     rows_read: int
     rows_dropped: int = 0
     drop_reasons: dict[str, int] = field(default_factory=dict)
+    frame: str = "log"  # log, world, camera, auto, custom, transform, or "frame of <source>"
+    marked_world: bool = False  # every file starts with '# frame: world'
+    estimate: frames.FrameEstimate | None = None
+    tool_point: str | float = "dvrk"
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     def arm(self, name: str) -> Trajectory:
         if name not in ARMS:
@@ -81,10 +114,18 @@ class Recording:
         if self.rows_dropped:
             why = ", ".join(f"{n} {r}" for r, n in self.drop_reasons.items())
             dropped = f"; dropped {self.rows_dropped} rows ({why})"
-        return f"{self.source} [{self.format}]: {self.rows_read} rows read, {arms}{dropped}; frame: {self.transform_note}"
+        notes = "".join(f"; {n}" for n in self.notes)
+        return (f"{self.source} [{self.format}]: {self.rows_read} rows read, {arms}{dropped}{notes}; "
+                f"frame: {self.transform_note}")
+
+    def frame_info(self) -> dict:
+        """What result.json records of the frame: enough to see and redo what was done."""
+        return {"source": self.source, "frame": self.frame, "note": self.transform_note,
+                "T_world_log": np.round(self.transform, 9).tolist(), "tool_point": self.tool_point,
+                "estimate": self.estimate.to_dict() if self.estimate is not None else None}
 
 
-# --------------------------------------------------------------------------- entry point
+# --------------------------------------------------------------------------- entry points
 
 
 def load(
@@ -92,20 +133,41 @@ def load(
     *,
     format: str | None = None,
     units: str = "m",
+    frame: str | None = None,
+    rotate=None,
     transform=None,
+    frame_of: Recording | None = None,
+    tool_point: str | float = "dvrk",
     on_bad_row: str = "error",
     arm_map: dict[str, str] | None = None,
+    allow_masters: bool = False,
 ) -> Recording:
-    """Read a recording (a file, or a folder whose recordings are concatenated).
+    """Read a recording (a file, or a folder whose recordings are concatenated) into the
+    world frame: :func:`read`, then :func:`place`. See those for the options."""
+    rec = read(path, format=format, units=units, tool_point=tool_point, on_bad_row=on_bad_row, arm_map=arm_map,
+               allow_masters=allow_masters)
+    return place(rec, frame=frame, rotate=rotate, transform=transform, frame_of=frame_of)
+
+
+def read(
+    path,
+    *,
+    format: str | None = None,
+    units: str = "m",
+    tool_point: str | float = "dvrk",
+    on_bad_row: str = "error",
+    arm_map: dict[str, str] | None = None,
+    allow_masters: bool = False,
+) -> Recording:
+    """Read a recording in its own (log) frame.
 
     format: one of ``FORMATS`` or None to detect. units: ``"m"`` or ``"mm"``.
-    transform: None to translate the data centre (mean position) onto the world origin
-    (files marked ``# frame: world`` are kept as they are); ``"identity"`` to keep the log
-    frame; or a (4, 4) rigid transform log → world. The transform never depends on the
-    workspace: moving the workspace box moves the analysed window, not the data, so a
-    result's settings reproduce it. on_bad_row: ``"error"`` (default) or ``"drop"`` rows with
-    isolated bad values (counted in the result). arm_map: prefix → arm for dVRK
-    exports, default ``{"PSML": "left", "PSMR": "right"}``.
+    tool_point: the logged point's convention, ``"dvrk"`` (``measured_cp``, the default),
+    ``"jaw-tip"``, or an offset [m] along tool z beyond the dVRK point; poses are converted
+    to the dVRK point. on_bad_row: ``"error"`` (default) or ``"drop"`` rows with isolated
+    bad values (counted in the result). arm_map: prefix → arm for dVRK exports, default
+    ``{"PSML": "left", "PSMR": "right"}``; master (MTM) groups are refused as arms unless
+    ``allow_masters``.
     """
     if format is not None and format not in FORMATS:
         raise LogFormatError(f"unknown format {format!r}; expected one of {', '.join(FORMATS)}")
@@ -113,6 +175,7 @@ def load(
         raise LogFormatError(f"units must be 'm' or 'mm', got {units!r}")
     if on_bad_row not in ("error", "drop"):
         raise LogFormatError(f"on_bad_row must be 'error' or 'drop', got {on_bad_row!r}")
+    offset = tool_point_offset(tool_point)
     path = Path(path)
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.is_file() and _looks_like_log(p))
@@ -124,7 +187,7 @@ def load(
     else:
         raise LogFormatError(f"{path}: no such file or folder")
 
-    parts = [_read_file(f, format, on_bad_row, arm_map) for f in files]
+    parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters) for f in files]
     arms: dict[str, list] = {}
     for part in parts:
         for name, traj in part["arms"].items():
@@ -142,28 +205,100 @@ def load(
         raise LogFormatError(f"{source}: no poses left to read")
     scale = 1e-3 if units == "mm" else 1.0
     for traj in merged.values():
-        traj.positions = traj.positions * scale
-    _check_extent(merged, source)
-    if transform is None and all(p["world_frame"] for p in parts):
-        transform = "identity"
-    T, note = _resolve_transform(transform, merged, source)
-    for traj in merged.values():
-        traj.positions = traj.positions @ T[:3, :3].T + T[:3, 3]
-        traj.rotations = T[:3, :3] @ traj.rotations
+        # Positions onto the dVRK tool point, which the kinematics model.
+        traj.positions = traj.positions * scale - offset * traj.rotations[:, :, 2]
+    warnings = _check_extent(merged, source, units)
     drop_reasons: dict[str, int] = {}
     for part in parts:
         for reason, n in part["drop_reasons"].items():
             drop_reasons[reason] = drop_reasons.get(reason, 0) + n
+    notes = list(dict.fromkeys(n for p in parts for n in p.get("notes", ())))
     return Recording(
         arms=merged,
         source=source,
         format=parts[0]["format"] if len({p["format"] for p in parts}) == 1 else "mixed",
-        transform=T,
-        transform_note=note,
+        transform=np.eye(4),
+        transform_note="the log's own frame",
         rows_read=sum(p["rows_read"] for p in parts),
         rows_dropped=sum(drop_reasons.values()),
         drop_reasons=drop_reasons,
+        marked_world=all(p["world_frame"] for p in parts),
+        tool_point=tool_point,
+        notes=notes,
+        warnings=warnings,
     )
+
+
+def tool_point_offset(tool_point) -> float:
+    """The offset [m] along tool z of a tool-point convention (see ``TOOL_POINTS``)."""
+    if isinstance(tool_point, str):
+        if tool_point not in TOOL_POINTS:
+            raise LogFormatError(f"tool_point must be one of {', '.join(TOOL_POINTS)} or an offset in metres, "
+                                 f"got {tool_point!r}")
+        return TOOL_POINTS[tool_point]
+    if isinstance(tool_point, bool) or not isinstance(tool_point, (int, float)) or not abs(tool_point) <= 0.05:
+        raise LogFormatError(f"tool_point offset must be a number of metres within ±0.05, got {tool_point!r}")
+    return float(tool_point)
+
+
+def place(rec: Recording, *, frame: str | None = None, rotate=None, transform=None,
+          frame_of: Recording | None = None) -> Recording:
+    """The recording moved into the world frame (a new Recording; ``rec`` is unchanged).
+
+    Give at most one of:
+    - frame: ``"world"``, ``"camera"`` or ``"auto"`` (:mod:`app.frames`); None (default):
+      ``"world"`` if every file is marked ``# frame: world``, else ``"auto"``;
+    - rotate: rotations about named world axes (``"x=-90,z=90"``) or a (3, 3) rotation,
+      about the data centre;
+    - transform: a (4, 4) rigid transform log → world, used as it is;
+    - frame_of: another (placed) recording whose transform to use, e.g. a training
+      recording for its held-out test recording.
+    Except for ``"world"``, a transform and frame_of, the data centre lands on the world
+    origin. The transform never depends on the workspace.
+    """
+    if rec.frame != "log":
+        raise ValueError(f"{rec.source} is already placed ({rec.frame}); place the recording read()")
+    given = [k for k, v in (("frame", frame), ("rotate", rotate), ("transform", transform), ("frame_of", frame_of))
+             if v is not None]
+    if len(given) > 1:
+        raise LogFormatError(f"give one of frame, rotate, transform, frame_of, not {' and '.join(given)}")
+    estimate = None
+    try:
+        if frame_of is not None:
+            T, mode = frame_of.transform, f"frame of {frame_of.source}"
+            note = f"the frame of {frame_of.source} ({frame_of.frame})"
+        elif transform is not None:
+            T, mode, note = frames.check_rigid(transform), "transform", "the given 4x4 transform (log → world)"
+        elif rotate is not None:
+            R = frames.parse_rotations(rotate) if isinstance(rotate, str) else np.asarray(rotate, dtype=float)
+            frames.check_rigid(np.block([[R, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]), "rotate")
+            T, mode = frames.centred(R, rec.arms), "custom"
+            what = rotate if isinstance(rotate, str) else "the given rotation"
+            note = f"rotated by {what} about the data centre, which sits at the world origin"
+        else:
+            mode = frame or ("world" if rec.marked_world else "auto")
+            if mode not in frames.FRAMES:
+                raise LogFormatError(f"frame must be one of {', '.join(frames.FRAMES)}, got {mode!r}")
+            if mode == "world":
+                T = np.eye(4)
+                note = ("world frame as marked in the file ('# frame: world')" if rec.marked_world
+                        else "taken as the world frame (frame='world'), unmoved")
+            else:
+                estimate = frames.estimate(rec.arms) if mode == "auto" else frames.camera(rec.arms)
+                if mode == "auto" and estimate.ambiguous:  # keep the orientation: never invent one
+                    T = frames.centred(np.eye(3), rec.arms)
+                else:
+                    T = frames.centred(estimate.R_world_log, rec.arms)
+                head = "auto: " if mode == "auto" else "camera convention (world up = −z_camera): "
+                note = head + estimate.note() + "; the data centre sits at the world origin"
+    except frames.FrameError as exc:
+        raise LogFormatError(f"{rec.source}: {exc}") from None
+    arms = {name: Trajectory(t.t, t.positions @ T[:3, :3].T + T[:3, 3], T[:3, :3] @ t.rotations)
+            for name, t in rec.arms.items()}
+    placed = replace(rec, arms=arms, transform=np.asarray(T, dtype=float), transform_note=note, frame=mode,
+                     estimate=estimate, warnings=list(rec.warnings))
+    placed.warnings += checks.recording_warnings(placed)
+    return placed
 
 
 def _looks_like_log(p: Path) -> bool:
@@ -183,7 +318,8 @@ def _concat_times(ts: list[np.ndarray]) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def _check_extent(arms: dict[str, Trajectory], source: str) -> None:
+def _check_extent(arms: dict[str, Trajectory], source: str, units: str) -> list[str]:
+    """An error for a recording too large for metres; a warning for one too small for its units."""
     allp = np.concatenate([a.positions for a in arms.values()])
     extent = float(np.max(allp.max(axis=0) - allp.min(axis=0)))
     if extent > MAX_EXTENT_M:
@@ -191,25 +327,12 @@ def _check_extent(arms: dict[str, Trajectory], source: str) -> None:
             f"{source}: positions span {extent:.1f} units, implausible for metres; "
             "if the log is in millimetres, pass units='mm' (CLI: --units mm)"
         )
-
-
-def _resolve_transform(transform, arms, source):
-    if transform is None:
-        data_center = np.concatenate([a.positions for a in arms.values()]).mean(axis=0)
-        T = np.eye(4)
-        T[:3, 3] = -data_center
-        return T, "translated by ({:+.4f}, {:+.4f}, {:+.4f}) m so the data centre sits at the world origin".format(*T[:3, 3])
-    if isinstance(transform, str):
-        if transform != "identity":
-            raise LogFormatError(f"transform must be None, 'identity' or a 4x4 matrix, got {transform!r}")
-        return np.eye(4), "identity (the log is in the world frame)"
-    T = np.asarray(transform, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise LogFormatError(f"{source}: transform must be a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0 or np.any(T[3] != [0, 0, 0, 1]):
-        raise LogFormatError(f"{source}: transform is not a rigid transform (rotation + translation)")
-    return T, "given 4x4 transform log → world"
+    if extent < MIN_EXTENT_M:
+        hint = ("if the log is in metres, drop units='mm' (CLI: --units mm)" if units == "mm"
+                else "every pose lands in one voxel")
+        return [f"{source}: the positions span only {extent * 1000:.2f} mm, implausibly small for a surgical "
+                f"recording in {'millimetres' if units == 'mm' else 'metres'}: {hint}"]
+    return []
 
 
 # --------------------------------------------------------------------------- one file
@@ -257,13 +380,14 @@ def _is_number(s: str) -> bool:
     return True
 
 
-def _read_file(path: Path, format, on_bad_row, arm_map) -> dict:
+def _read_file(path: Path, format, on_bad_row, arm_map, allow_masters) -> dict:
     text = _read_text(path)
     fmt = format or _detect(path, text)
     if not text.strip():
         raise LogFormatError(f"{path}: empty file")
-    reader = {"baseplace": _read_baseplace, "dvrk": _read_dvrk, "jigsaws": _read_jigsaws}[fmt]
-    result = reader(path, text, on_bad_row, arm_map)
+    reader = {"baseplace": _read_baseplace, "jigsaws": _read_jigsaws,
+              "dvrk": functools.partial(_read_dvrk, arm_map=arm_map, allow_masters=allow_masters)}[fmt]
+    result = reader(path, text, on_bad_row)
     result["format"] = fmt
     result["world_frame"] = _declares_world_frame(text)
     return result
@@ -352,7 +476,7 @@ def _rotations(rows: _Rows, kind: str, values: np.ndarray, columns: list[str]) -
     return Rotation.from_rotvec(values).as_matrix()
 
 
-def _read_baseplace(path: Path, text: str, on_bad_row, arm_map) -> dict:
+def _read_baseplace(path: Path, text: str, on_bad_row) -> dict:
     frame, first = _csv_frame(path, text)
     cols = {c.lower(): c for c in frame.columns}
     missing = [c for c in ("t", "arm", "x", "y", "z") if c not in cols]
@@ -377,22 +501,41 @@ def _read_baseplace(path: Path, text: str, on_bad_row, arm_map) -> dict:
     return {"arms": arms, "rows_read": len(frame), "drop_reasons": rows.drop_reasons}
 
 
-def _read_dvrk(path: Path, text: str, on_bad_row, arm_map) -> dict:
+def _read_dvrk(path: Path, text: str, on_bad_row, arm_map, allow_masters) -> dict:
     frame, first = _csv_frame(path, text)
     arm_map = arm_map or {"PSML": "left", "PSMR": "right"}
     for prefix, arm in arm_map.items():
         if arm not in ARMS:
             raise LogFormatError(f"arm_map: {prefix} maps to {arm!r}, expected 'left' or 'right'")
     prefixes = sorted({c[: -len("_position_x")] for c in frame.columns if c.endswith("_position_x")})
+    if not prefixes:
+        raise LogFormatError(f"{path}: the columns are not the dVRK export layout (no <ARM>_position_x … "
+                             "<ARM>_orientation_w column groups); drop the format to detect it from the content")
+    masters = [p for p in prefixes if p in arm_map and p.upper().startswith("MTM")]
+    if masters and not allow_masters:
+        raise LogFormatError(
+            f"{path}: {', '.join(masters)} {'is a' if len(masters) == 1 else 'are'} master console (MTM) column "
+            "group(s): the surgeon's hands, not a patient-side arm; baseplace places PSMs. Map the PSM groups "
+            f"({', '.join(p for p in prefixes if p.upper().startswith('PSM')) or 'none in this file'}); to analyse "
+            "master poses anyway, pass allow_masters=True (CLI: --allow-masters)")
     unmapped = [p for p in prefixes if p not in arm_map]
     if unmapped and not any(p in arm_map for p in prefixes):
+        psm = [p for p in unmapped if p.upper().startswith("PSM")]
+        if not psm:
+            raise LogFormatError(f"{path}: no patient-side (PSM) column groups, only {', '.join(unmapped)}; "
+                                 "baseplace places PSMs")
         raise LogFormatError(
-            f"{path}: column groups {', '.join(unmapped)} are not mapped to arms; "
-            f"pass arm_map, e.g. {{'{unmapped[0]}': 'left'}} (CLI: --arm-map {unmapped[0]}=left)"
+            f"{path}: column groups {', '.join(psm)} are not mapped to arms; pass arm_map, e.g. "
+            f"{{'{psm[0]}': 'left'}} (CLI: --arm-map {psm[0]}=left{f' --arm-map {psm[1]}=right' if len(psm) > 1 else ''})"
         )
     rows = _Rows(path, frame, first + np.arange(len(frame)), on_bad_row)
     time_col = next((c for c in frame.columns if c.lower() in ("time", "timestamp", "t")), None)
-    t = rows.numbers([time_col])[:, 0] if time_col else np.arange(len(frame)) / JIGSAWS_RATE_HZ
+    notes = []
+    if time_col:
+        t = rows.numbers([time_col])[:, 0]
+    else:
+        t = np.arange(len(frame)) / JIGSAWS_RATE_HZ
+        notes.append(f"no time column: samples taken as {JIGSAWS_RATE_HZ:g} Hz")
     found = {}
     for prefix in prefixes:
         if prefix not in arm_map:
@@ -405,10 +548,10 @@ def _read_dvrk(path: Path, text: str, on_bad_row, arm_map) -> dict:
         found[arm_map[prefix]] = (rows.numbers(pcols), _rotations(rows, "quaternion", rows.numbers(qcols), qcols))
     keep = rows.keep
     arms = {name: Trajectory(t[keep], p[keep], R[keep]) for name, (p, R) in found.items()}
-    return {"arms": arms, "rows_read": len(frame), "drop_reasons": rows.drop_reasons}
+    return {"arms": arms, "rows_read": len(frame), "drop_reasons": rows.drop_reasons, "notes": notes}
 
 
-def _read_jigsaws(path: Path, text: str, on_bad_row, arm_map) -> dict:
+def _read_jigsaws(path: Path, text: str, on_bad_row) -> dict:
     lines = [(i + 1, ln.split()) for i, ln in enumerate(text.splitlines()) if ln.strip()]
     for lineno, fields in lines:
         if len(fields) != 76:

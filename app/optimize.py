@@ -21,7 +21,7 @@ import torch
 from sklearn.linear_model import Lasso
 from sklearn.svm import SVR
 
-from app import scoring
+from app import checks, scoring
 from app.pattern import WorkingPattern
 from app.scoring import Cancelled
 from app.settings import BaseRange, Settings
@@ -187,6 +187,7 @@ class ArmResult:
     contour: dict  # theta_deg, x (R,), y (R,), exact (R, R), predicted (R, R)
     random: dict | None = None
     timings_s: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)  # app.checks.result_warnings
 
     def to_dict(self) -> dict:
         d = {
@@ -196,6 +197,7 @@ class ArmResult:
             "regressors": self.regressors,
             "best_model": self.best_model,
             "reachability": self.reachability,
+            "warnings": self.warnings,
         }
         if self.random is not None:
             d["random"] = self.random
@@ -351,6 +353,7 @@ def optimize_arm(
         check()
         result.random = validate(b_ref, test_pattern, settings, arm, rng)
         timings["validation"] = time.perf_counter() - t0
+    result.warnings = checks.result_warnings(arm, result, settings)
     stage("done")(1.0)
     return result
 

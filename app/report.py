@@ -19,24 +19,44 @@ from app.resources import STATIC
 from app.settings import Settings
 
 
-def result_dict(settings: Settings, results: dict[str, ArmResult], sources: dict | None = None) -> dict:
+def all_warnings(results: dict[str, ArmResult], provenance: dict | None = None) -> list[str]:
+    """The recordings' warnings, then each arm's: what report.html and result.json list first."""
+    return list((provenance or {}).get("warnings", [])) + [w for r in results.values() for w in r.warnings]
+
+
+def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: dict | None = None) -> dict:
+    """result.json: settings, per-arm results, warnings, timings, and where the data came from.
+
+    provenance: ``sources`` (the recordings), ``frames`` (each one's frame_info) and
+    ``warnings`` (the recordings' own), as :func:`app.cli.run_optimization` gives them.
+    """
     timings = {f"{arm}.{k}": round(v, 3) for arm, r in results.items() for k, v in r.timings_s.items()}
     timings["total"] = round(sum(timings.values()), 3)
+    provenance = provenance or {}
     return {
         "settings": settings.to_dict(),
+        "warnings": all_warnings(results, provenance),
         "arms": {arm: r.to_dict() for arm, r in results.items()},
         "timings_s": timings,
-        **({"sources": sources} if sources else {}),
+        **{k: provenance[k] for k in ("sources", "frames") if k in provenance},
     }
 
 
 def contour_png(result: ArmResult) -> bytes:
+    """The score map of :func:`contour_figure` as PNG bytes."""
+    buf = io.BytesIO()
+    contour_figure(result).savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def contour_figure(result: ArmResult):
     """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6).
 
     Drawn on a bare :class:`~matplotlib.figure.Figure`, never pyplot: pyplot keeps global
     state and is not safe from the dashboard's worker threads.
     """
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
     c = result.contour
     fig = Figure(figsize=(5.2, 4.4), dpi=110)
@@ -47,13 +67,15 @@ def contour_png(result: ArmResult) -> bytes:
             markeredgecolor="white", linestyle="none", label="optimum")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
+    # At most 5 ticks, short labels: on narrow ranges matplotlib's defaults run together.
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(MaxNLocator(nbins=5))
+        axis.set_major_formatter(FormatStrFormatter("%.3g"))
     ax.set_title(f"{result.arm} arm, Θ = {c['theta_deg']:.1f}°")
     ax.set_aspect("equal")
     ax.legend(loc="upper right", fontsize=8)
-    buf = io.BytesIO()
     fig.tight_layout()
-    fig.savefig(buf, format="png")
-    return buf.getvalue()
+    return fig
 
 
 def _table(rows: list[list[str]], header: list[str]) -> str:
@@ -72,7 +94,23 @@ def _placement(r: ArmResult) -> str:
     )
 
 
-def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str) -> str:
+def _warnings_box(warnings: list[str]) -> str:
+    if not warnings:
+        return ""
+    items = "".join(f"<li>{html.escape(w)}</li>" for w in warnings)
+    return (f"<div class='warnings'><h2>Warnings: read these before the placement</h2><ul>{items}</ul></div>")
+
+
+def _frames_html(provenance: dict | None) -> str:
+    rows = [[split, f["source"], f["frame"], f["note"]] for split, fs in ((provenance or {}).get("frames") or {}).items()
+            for f in fs]
+    if not rows:
+        return "<p class='note'>Not recorded.</p>"
+    return _table(rows, ["recording", "file", "frame", "how the poses were put into the world frame"])
+
+
+def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str,
+                provenance: dict | None = None) -> str:
     t1 = [[f"{arm} arm", name, f"{v['rmse']:.2f}", f"{v['sd']:.2f}"]
           for arm, r in results.items() for name, v in r.regressors.items()]
     t2 = []
@@ -91,6 +129,8 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         ver = "dev"
     return Template((STATIC / "report_template.html").read_text()).substitute(
         title=html.escape(title),
+        warnings=_warnings_box(all_warnings(results, provenance)),
+        frames=_frames_html(provenance),
         css=(STATIC / "report.css").read_text(),
         generated=_dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
         version=ver,
@@ -104,16 +144,17 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
     )
 
 
-def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], title: str = "", sources=None) -> dict:
+def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], title: str = "",
+                  provenance: dict | None = None) -> dict:
     """Write contour_<arm>.png, report.html and result.json into out_dir; returns the paths.
 
     Each file is written atomically, and result.json last: a result.json on disk always
     comes with the figures and the report of the same run.
     """
     out = Path(out_dir)
-    data = json.dumps(result_dict(settings, results, sources), indent=1, default=_json_default)
+    data = json.dumps(result_dict(settings, results, provenance), indent=1, default=_json_default)
     pngs = {arm: contour_png(r) for arm, r in results.items()}
-    page = report_html(settings, results, pngs, title or str(out))
+    page = report_html(settings, results, pngs, title or str(out), provenance)
     paths = {f"contour_{arm}": write_atomic(out / f"contour_{arm}.png", png) for arm, png in pngs.items()}
     paths["report"] = write_atomic(out / "report.html", page)
     paths["result"] = write_atomic(out / "result.json", data)

@@ -88,6 +88,13 @@ class Settings:
     n_random: int = 1_000
     contour_resolution: int = 100
     seed: int = 0
+    # How the recordings are put into the world frame (app.frames, logs.load); at most one
+    # of frame, rotate, transform. frame None: "world" for files marked '# frame: world',
+    # else "auto".
+    frame: str | None = None
+    rotate: str | None = None  # rotations about world axes, e.g. "x=-90,z=90"
+    transform: tuple | None = None  # a 4 × 4 log → world matrix (rows)
+    tool_point: str | float = "dvrk"  # the logged point: "dvrk" (measured_cp), "jaw-tip", or an offset [m]
 
     def __post_init__(self):
         ranges = {}
@@ -122,6 +129,26 @@ class Settings:
         object.__setattr__(self, "workspace_center", tuple(float(v) for v in self.workspace_center))
         object.__setattr__(self, "workspace_size", tuple(float(v) for v in self.workspace_size))
         Workspace(self.workspace_center, self.workspace_size, self.voxel)  # raises on an impossible box
+        self._check_frame()
+
+    def _check_frame(self) -> None:
+        from app import frames, logs
+
+        given = [k for k in ("frame", "rotate", "transform") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"settings: give one of frame, rotate, transform, not {' and '.join(given)}")
+        if self.frame is not None and self.frame not in frames.FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(frames.FRAMES)} (or null), got {self.frame!r}")
+        if self.rotate is not None:
+            frames.parse_rotations(self.rotate)
+        if self.transform is not None:
+            T = frames.check_rigid(self.transform, "settings transform")
+            object.__setattr__(self, "transform", tuple(tuple(float(v) for v in row) for row in T))
+        logs.tool_point_offset(self.tool_point)
+
+    def frame_options(self) -> dict:
+        """The keyword arguments of :func:`app.logs.load` that put recordings into the world frame."""
+        return {"frame": self.frame, "rotate": self.rotate, "transform": self.transform, "tool_point": self.tool_point}
 
     @property
     def workspace(self) -> Workspace:

@@ -17,7 +17,7 @@ def main() -> None:
     t_all = time.perf_counter()
     t0 = time.perf_counter()
     train = logs.load(SAMPLE_LOGS / op / "train")
-    test = logs.load(SAMPLE_LOGS / op / "test", transform=train.transform)
+    test = logs.load(SAMPLE_LOGS / op / "test", frame_of=train)
     print(f"load logs: {time.perf_counter() - t0:.2f} s")
     for arm in ("left", "right"):
         t0 = time.perf_counter()

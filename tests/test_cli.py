@@ -127,3 +127,45 @@ def test_serve_beyond_localhost_warns_that_there_is_no_authentication(monkeypatc
     err = capsys.readouterr().err
     assert "0.0.0.0:8090" in err and "no authentication" in err and "reverse proxy" in err
     assert [k["host"] for k in started] == ["127.0.0.1", "0.0.0.0"]
+
+
+def test_score_defaults_to_both_arms_at_their_own_range_centres(capsys):
+    assert cli.main(["score", TEST_LOGS]) == 0
+    captured = capsys.readouterr()
+    assert "[left arm]" in captured.out and "[right arm]" in captured.out
+    assert "Θ = -30.0°" in captured.out and "Θ = 210.0°" in captured.out and "warning" not in captured.err
+    assert cli.main(["score", TEST_LOGS, "--theta-deg", "-30"]) == 0  # one Θ does not suit the right arm
+    err = capsys.readouterr().err
+    assert "right arm: base Θ = -30 ° is outside the arm's range 180 … 240 °" in err and "left arm" not in err
+
+
+def test_several_logs_share_the_first_ones_frame(capsys):
+    a, b = (str(SAMPLE_LOGS / op / "test") for op in ("operator_a", "operator_b"))
+    assert cli.main(["analyze", a, b, "--arm", "left", "--frame", "auto"]) == 0
+    out = capsys.readouterr().out
+    assert "frame: auto: estimated from the tool approach axes" in out
+    assert f"frame: the frame of {a} (auto)" in out and "given 4x4" not in out
+
+
+def test_frame_options_are_recorded_and_reproduced_by_settings(tmp_path, capsys):
+    tiny = tmp_path / "tiny.json"
+    tiny.write_text(json.dumps(Settings(**TINY).to_dict()))
+    log = str(SAMPLE_LOGS / "operator_c" / "test")
+    assert cli.main(["optimize", log, "--arm", "right", "--settings", str(tiny), "--rotate", "z=15",
+                     "--tool-point", "jaw-tip", "--out", str(tmp_path / "first")]) == 0
+    first = json.loads((tmp_path / "first" / "result.json").read_text())
+    assert first["settings"]["rotate"] == "z=15" and first["settings"]["tool_point"] == "jaw-tip"
+    assert first["frames"]["train"][0]["frame"] == "custom"
+    assert "Recording frame" in (tmp_path / "first" / "report.html").read_text()
+    assert cli.main(["optimize", log, "--arm", "right", "--settings", str(tmp_path / "first" / "result.json"),
+                     "--out", str(tmp_path / "again")]) == 0
+    again = json.loads((tmp_path / "again" / "result.json").read_text())
+    np.testing.assert_allclose(again["frames"]["train"][0]["T_world_log"], first["frames"]["train"][0]["T_world_log"])
+    assert again["arms"]["right"]["refined"]["exact"] == pytest.approx(first["arms"]["right"]["refined"]["exact"])
+    T = np.array(first["frames"]["train"][0]["T_world_log"])
+    (tmp_path / "T.json").write_text(json.dumps({"T_world_log": T.tolist()}))
+    assert cli.main(["analyze", log, "--arm", "right", "--transform", str(tmp_path / "T.json"),
+                     "--tool-point", "jaw-tip"]) == 0
+    assert "frame: the given 4x4 transform" in capsys.readouterr().out
+    assert cli.main(["analyze", log, "--frame", "auto", "--rotate", "z=1"]) == 2
+    assert "give one of --frame, --rotate, --transform" in capsys.readouterr().err

@@ -99,3 +99,19 @@ def test_contour_png_is_drawn_without_pyplot_and_from_threads():
     for t in threads:
         t.join()
     assert not errors and len(pngs) == 4 and all(p[:4] == b"\x89PNG" for p in pngs)
+
+
+def test_contour_tick_labels_never_run_together_on_a_narrow_range():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    r = _arm_result()
+    r.contour["x"] = np.linspace(0.01234, 0.01301, 12)  # < 1 mm wide
+    r.contour["y"] = np.linspace(-0.0412, -0.0405, 12)
+    r.refined.update(x=0.0127, y=-0.0409)
+    fig = report.contour_figure(r)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    fig.draw(renderer)
+    for axis in (fig.axes[0].xaxis, fig.axes[0].yaxis):
+        boxes = [t.get_window_extent(renderer) for t in axis.get_ticklabels() if t.get_text()]
+        assert 2 <= len(boxes) <= 6
+        assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])

@@ -36,7 +36,7 @@ def test_baseplace_csv_orientation_forms(tmp_path, kind):
     text, p, R = _baseplace_text(kind)
     f = tmp_path / "rec.csv"
     f.write_text(text)
-    rec = logs.load(f, transform="identity")
+    rec = logs.load(f, frame="world")
     assert rec.format == "baseplace" and rec.rows_read == 20
     left = rec.arm("left")
     np.testing.assert_allclose(left.positions, p[1::2], atol=1e-12)
@@ -51,7 +51,11 @@ def test_gzip_and_default_centering(tmp_path):
     allp = np.concatenate([a.positions for a in rec.arms.values()])
     np.testing.assert_allclose(allp.mean(axis=0), [0.0, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(rec.transform[:3, 3], -p.mean(axis=0), atol=1e-12)
-    assert "translated by" in rec.transform_note
+    # random orientations: no "tools come from above", so auto keeps the log's orientation and says so
+    assert rec.frame == "auto" and rec.estimate.ambiguous
+    np.testing.assert_allclose(rec.transform[:3, :3], np.eye(3), atol=1e-12)
+    assert "the data centre sits at the world origin" in rec.transform_note
+    assert any("could not be estimated" in w for w in rec.warnings)
 
 
 def test_explicit_transform_and_mm(tmp_path):
@@ -85,7 +89,7 @@ def test_dvrk_wide_export(tmp_path):
     f.write_text("\n".join(lines) + "\n")
     with pytest.raises(LogFormatError, match="arm_map"):
         logs.load(f)
-    rec = logs.load(f, arm_map={"PSM1": "right", "PSM2": "left"}, transform="identity")
+    rec = logs.load(f, arm_map={"PSM1": "right", "PSM2": "left"}, frame="world")
     assert rec.format == "dvrk"
     np.testing.assert_allclose(rec.arm("right").positions, p, atol=1e-12)
     np.testing.assert_allclose(rec.arm("left").positions, p + 0.01, atol=1e-12)
@@ -101,7 +105,7 @@ def test_jigsaws(tmp_path):
         rows.append(" ".join(f"{v:.10e}" for v in block(1.0) + block(2.0) + block(0.0) + block(0.02)))
     f = tmp_path / "Suturing_B001.txt"
     f.write_text("\n".join(rows) + "\n")
-    rec = logs.load(f, transform="identity")
+    rec = logs.load(f, frame="world")
     assert rec.format == "jigsaws"
     np.testing.assert_allclose(rec.arm("left").positions, p, atol=1e-9)
     np.testing.assert_allclose(rec.arm("right").positions, p + 0.02, atol=1e-9)
@@ -115,7 +119,7 @@ def test_jigsaws(tmp_path):
 
 def test_folder_concatenates_and_sample_logs_are_world_frame():
     rec = logs.load(SAMPLE_LOGS / "operator_a" / "train")
-    assert rec.transform_note.startswith("identity")
+    assert rec.frame == "world" and rec.transform_note.startswith("world frame as marked") and not rec.warnings
     assert len(rec.arm("left")) == 18900 and len(rec.arm("right")) == 18900
     assert np.all(np.diff(rec.arm("left").t) > 0)
 
@@ -223,3 +227,83 @@ def test_corrupted_files_raise_only_log_format_errors(tmp_path, edits, drop):
     for traj in rec.arms.values():
         assert np.all(np.isfinite(traj.positions))
         np.testing.assert_allclose(traj.rotations @ traj.rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), traj.rotations.shape), atol=1e-9)
+
+
+def _dvrk_file(tmp_path, prefixes=("PSM1", "PSM2", "MTML"), time=True, n=30):
+    p, R = _poses(n)
+    q = R.as_quat()
+    cols = ["time"] if time else []
+    for pre in prefixes:
+        cols += [f"{pre}_position_{a}" for a in "xyz"] + [f"{pre}_orientation_{a}" for a in "xyzw"]
+    lines = [",".join(cols)]
+    for i in range(n):
+        vals = ([i / 30] if time else []) + [v for _ in prefixes for v in (*p[i], *q[i])]
+        lines.append(",".join(repr(float(v)) for v in vals))
+    f = tmp_path / "dvrk.csv"
+    f.write_text("\n".join(lines) + "\n")
+    return f
+
+
+def test_dvrk_hints_name_psm_groups_and_masters_are_refused_unless_asked(tmp_path):
+    f = _dvrk_file(tmp_path)
+    with pytest.raises(LogFormatError) as exc:
+        logs.load(f)
+    assert "PSM1, PSM2 are not mapped" in str(exc.value) and "MTML" not in str(exc.value)
+    assert "--arm-map PSM1=left --arm-map PSM2=right" in str(exc.value)
+    with pytest.raises(LogFormatError, match=r"MTML is a master console \(MTM\) column group"):
+        logs.load(f, arm_map={"MTML": "left"})
+    rec = logs.load(f, arm_map={"MTML": "left"}, allow_masters=True, frame="world")
+    assert list(rec.arms) == ["left"]
+    only_masters = _dvrk_file(tmp_path, prefixes=("MTML", "MTMR"))
+    with pytest.raises(LogFormatError, match=r"no patient-side \(PSM\) column groups"):
+        logs.load(only_masters)
+
+
+def test_dvrk_without_time_column_says_how_times_were_made(tmp_path):
+    rec = logs.load(_dvrk_file(tmp_path, prefixes=("PSML", "PSMR"), time=False), frame="world")
+    assert "no time column: samples taken as 30 Hz" in rec.summary()
+    np.testing.assert_allclose(rec.arm("left").t[:3], [0, 1 / 30, 2 / 30])
+    assert "no time column" not in logs.load(_dvrk_file(tmp_path, prefixes=("PSML",)), frame="world").summary()
+
+
+def test_forcing_the_dvrk_format_on_another_layout_says_so(tmp_path):
+    text, _, _ = _baseplace_text()
+    f = tmp_path / "rec.csv"
+    f.write_text(text)
+    with pytest.raises(LogFormatError, match="not the dVRK export layout"):
+        logs.load(f, format="dvrk")
+
+
+def test_units_too_small_for_millimetres_warn(tmp_path):
+    text, _, _ = _baseplace_text()
+    f = tmp_path / "rec.csv"
+    f.write_text(text)  # metres
+    rec = logs.load(f, units="mm", frame="world")
+    assert any("implausibly small" in w and "drop units='mm'" in w for w in rec.warnings), rec.warnings
+    assert not any("implausibly small" in w for w in logs.load(f, frame="world").warnings)
+
+
+def test_tool_point_conventions(tmp_path):
+    text, p, R = _baseplace_text()
+    f = tmp_path / "rec.csv"
+    f.write_text(text)
+    dvrk = logs.load(f, frame="world")
+    jaw = logs.load(f, frame="world", tool_point="jaw-tip")
+    z = dvrk.arm("left").rotations[:, :, 2]
+    np.testing.assert_allclose(dvrk.arm("left").positions - jaw.arm("left").positions, 0.0102 * z, atol=1e-12)
+    assert jaw.frame_info()["tool_point"] == "jaw-tip"
+    np.testing.assert_allclose(logs.load(f, frame="world", tool_point=0.005).arm("left").positions,
+                               dvrk.arm("left").positions - 0.005 * z, atol=1e-12)
+    with pytest.raises(LogFormatError, match="tool_point"):
+        logs.load(f, tool_point="tip")
+
+
+def test_frame_options_exclude_each_other_and_test_logs_take_the_training_frame(tmp_path):
+    a = logs.load(SAMPLE_LOGS / "operator_a" / "train", frame="auto")
+    b = logs.load(SAMPLE_LOGS / "operator_a" / "test", frame_of=a)
+    assert b.frame == f"frame of {a.source}" and b.transform_note.startswith(f"the frame of {a.source} (auto)")
+    np.testing.assert_allclose(b.transform, a.transform)
+    with pytest.raises(LogFormatError, match="give one of"):
+        logs.load(SAMPLE_LOGS / "operator_a" / "test", frame="auto", rotate="z=90")
+    r = logs.load(SAMPLE_LOGS / "operator_a" / "test", rotate="z=90")
+    assert r.frame == "custom" and "rotated by z=90" in r.transform_note

@@ -15,7 +15,7 @@ SMALL = dict(samples=600, grid=12, mlp_epochs=15, svr_max_train=300, n_random=60
 @pytest.fixture(scope="module")
 def patterns():
     rec = logs.load(SAMPLE_LOGS / "operator_b" / "train")
-    test = logs.load(SAMPLE_LOGS / "operator_b" / "test", transform=rec.transform)
+    test = logs.load(SAMPLE_LOGS / "operator_b" / "test", frame_of=rec)
     tr, te = rec.arm("left"), test.arm("left")
     return pattern.analyze(tr.positions, tr.rotations), pattern.analyze(te.positions, te.rotations)
 
@@ -147,7 +147,7 @@ def test_every_sample_operator_and_arm_beats_random_placement():
     s = Settings(**{**SMALL, "n_random": 200})
     for op in simulate.SAMPLE_OPERATORS:
         train = logs.load(SAMPLE_LOGS / op.name / "train")
-        test = logs.load(SAMPLE_LOGS / op.name / "test", transform=train.transform)
+        test = logs.load(SAMPLE_LOGS / op.name / "test", frame_of=train)
         for arm in ("left", "right"):
             tr, te = train.arm(arm), test.arm(arm)
             wp = pattern.analyze(tr.positions, tr.rotations)
