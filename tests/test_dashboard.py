@@ -220,3 +220,32 @@ def test_uploads_are_named_by_file_and_bounded(session):
         session.recording(a)
     # a name once used is never given to other content
     assert session.add_upload("probe.csv.gz", good)[0] == "upload: probe.csv.gz (3)"
+
+
+def test_the_recording_frame_control_places_the_data_and_says_how(dash):
+    assert dash.g_frame_note.content.startswith("Frame: world frame as marked")
+    assert dash.server.scene._handle_from_node_name["/frame/approach"] is not None
+    dash.g_frame.value = "camera"  # wrong for these world-frame files: up = −z flips them over
+    assert dash.live.wait_idle(60)
+    assert "camera convention" in dash.g_frame_note.content
+    res = dash.last_result
+    assert any("point upward" in w for w in res.warnings)
+    assert any(key[1] == "camera" and "point upward" in key[2] for key in dash._warned)  # notified once
+    tip, axis = res.approach["left"]
+    assert axis[2] > 0  # the drawn mean approach arrow points up: visibly wrong
+    assert dash.g_up_axis.disabled
+    dash.g_frame.value = "custom"
+    assert not dash.g_up_axis.disabled
+    dash.g_up_axis.value = "-z"
+    assert dash.live.wait_idle(60)
+    assert dash.view.frame == "rotate:x=180,z=0" and "rotated by x=180,z=0" in dash.g_frame_note.content
+    dash.g_frame.value = "auto"
+    assert dash.live.wait_idle(60)
+    assert "auto: estimated from the tool approach axes" in dash.g_frame_note.content
+    assert not dash.last_result.warnings
+    _optimise(dash)
+    assert dash.optimum.settings.frame == "auto"
+    assert dash.optimum.provenance["frames"]["train"][0]["frame"] == "auto"
+    dash.g_frame.value = "as loaded"
+    assert dash.live.wait_idle(60)
+    assert "recording frame auto (on screen: as loaded)" in dash.g_optimum.content

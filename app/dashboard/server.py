@@ -20,6 +20,7 @@ from viser.extras import ViserUrdf
 from app import kinematics as kin
 from app import logs, robot, scoring
 from app.dashboard.state import (
+    AS_LOADED,
     BUDGETS,
     MAX_UPLOAD_BYTES,
     MAX_UPLOADS,
@@ -40,6 +41,10 @@ log = logging.getLogger("baseplace.dashboard")
 ARM_COLOURS = {"left": (60, 130, 230), "right": (240, 140, 40)}
 GHOST_RGBA = {"left": (0.35, 0.65, 1.0, 0.35), "right": (1.0, 0.65, 0.3, 0.35)}
 TABLE_Z = -0.08  # floor grid under the workspace [m]
+APPROACH_ARROW_M = 0.12  # length of the mean-approach arrows [m]
+FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
+#: Custom frame: the rotation that brings the chosen log axis up (rotation spec, app.frames).
+UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,", "-y": "x=-90,"}
 
 
 def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
@@ -115,6 +120,7 @@ class Dashboard:
         self._status_lock = threading.Lock()  # the status line and the progress bar change together
         self._optimising: View | None = None  # the view of the optimisation in flight
         self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
+        self._warned: set = set()  # (recording, frame, warning) already notified
         self._settings = Settings()
         self._build_scene()
         self._build_gui()
@@ -139,6 +145,7 @@ class Dashboard:
         self.heat = None
         self.unvisited = None
         self.arrows = None
+        self.approach_arrows = None
         self.reach_points: dict = {}
         self.robots: dict[str, ViserUrdf] = {}
         self.robot_frames: dict = {}
@@ -168,6 +175,13 @@ class Dashboard:
             self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
             self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
                                                   f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
+            self.g_frame = gui.add_dropdown("Recording frame", options=FRAME_CHOICES, initial_value=AS_LOADED,
+                                            hint="as loaded: the file's mark (world) or auto; camera: endoscope "
+                                                 "frame, up = −z; custom: the log axis that points up, then a yaw")
+            self.g_up_axis = gui.add_dropdown("Custom: log axis pointing up", options=tuple(UP_AXES),
+                                              initial_value="+z", disabled=True)
+            self.g_yaw = gui.add_slider("Custom: yaw about up [°]", -180.0, 180.0, 0.5, 0.0, disabled=True)
+            self.g_frame_note = gui.add_markdown("")
             self.g_status = gui.add_markdown("Starting…")
             self.g_scene = gui.add_markdown("")
             self.g_progress = gui.add_progress_bar(0.0, animated=False)
@@ -207,10 +221,12 @@ class Dashboard:
             blank = np.full((10, 10, 3), 255, np.uint8)
             self.g_maps = {arm: gui.add_image(blank, label=f"{arm} arm") for arm in logs.ARMS}
 
-        live_controls = [self.g_recording, self.g_arm, self.g_alpha, *self.g_size, self.g_voxel, self.g_center,
+        live_controls = [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha,
+                         *self.g_size, self.g_voxel, self.g_center,
                          self.g_base_z, *self.g_theta_slice.values(), *(h for hs in self.g_base.values() for h in hs)]
         for h in live_controls:
             h.on_update(lambda _: self.submit_view())
+        self.g_frame.on_update(lambda _: self._enable_custom_frame())
         for h in (self.g_show_unvisited, self.g_show_arrows, self.g_pose_rank):
             h.on_update(lambda _: self._redraw())
         self.g_upload.on_upload(self._on_upload)
@@ -225,6 +241,8 @@ class Dashboard:
         arm = self.g_arm.value
         available = self.session.available_arms(self.g_recording.value)
         arms = tuple(a for a in (("left", "right") if arm == "both" else (arm,)) if a in available)
+        frame = (f"rotate:{UP_AXES[self.g_up_axis.value]}z={float(self.g_yaw.value):g}"
+                 if self.g_frame.value == "custom" else self.g_frame.value)
         return View(
             recording=self.g_recording.value,
             arms=arms,
@@ -235,6 +253,7 @@ class Dashboard:
             base_z=float(self.g_base_z.value),
             bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
             contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
+            frame=frame,
         )
 
     def submit_view(self) -> int:
@@ -261,6 +280,9 @@ class Dashboard:
                 self.g_optimise.disabled = True
                 self._show_status(f"Optimising {view.recording} ({', '.join(view.arms)}; {budget}) — 0 %", 0.0)
             return self.opt.submit((view, budget))
+
+    def _enable_custom_frame(self) -> None:
+        self.g_up_axis.disabled = self.g_yaw.disabled = self.g_frame.value != "custom"
 
     def _on_upload(self, event) -> None:
         f = self.g_upload.value
@@ -377,6 +399,10 @@ class Dashboard:
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
         self._redraw()
+        fresh = [w for w in result.warnings if (view.recording, view.frame, w) not in self._warned]
+        if fresh:  # once per recording and frame, not on every slider move
+            self._warned.update((view.recording, view.frame, w) for w in fresh)
+            self._notify(f"Check the recording {view.recording}", "\n\n".join(fresh), error=True)
         with self._status_lock:
             if self._optimising is None:
                 self._show_status(f"Up to date ({result.seconds:.2f} s): {result.view.recording}", 1.0)
@@ -389,6 +415,9 @@ class Dashboard:
             self.g_export.label = f"Export result ({result.recording})"
             self._show_status(f"Optimum found for {result.recording}.", 1.0)
         self._redraw()
+        warnings = [w for r in result.arms.values() for w in r.warnings]
+        if warnings:
+            self._notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
 
     # ------------------------------------------------------------------ drawing
 
@@ -403,6 +432,9 @@ class Dashboard:
                             f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
                          + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
         head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
+        warnings = [w for r in opt.arms.values() for w in r.warnings]
+        if warnings:
+            head += "  \n" + "  \n".join(f"⚠ {w}" for w in warnings)
         diff = opt.differences(view)
         if diff:
             where = ("not the recording on screen: no ghosts drawn" if view.recording != opt.recording
@@ -460,9 +492,24 @@ class Dashboard:
                 self.g_maps[arm].image = contour_image(av, marker, f"{view.recording}: {arm} arm, "
                                                        f"Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
             self.g_scores.content = "  \n".join(scores)
+            self.g_frame_note.content = f"Frame: {res.frame_note}"
+            self._draw_approach(res)
             if self.optimum is not None:
                 self.g_optimum.content = self._optimum_text(self.optimum, view)
             self.g_scene.content = self._scene_text(res)
+
+    def _draw_approach(self, res: ViewResult) -> None:
+        """One long arrow per arm along its mean tool approach axis, ending at the mean tip: a
+        recording in the wrong frame shows shafts that do not come from above."""
+        if not res.approach:
+            if self.approach_arrows is not None:
+                self.approach_arrows.remove()
+                self.approach_arrows = None
+            return
+        segs = np.array([[tip - APPROACH_ARROW_M * axis, tip] for tip, axis in res.approach.values()])
+        cols = np.array([ARM_COLOURS[a] for a in res.approach], dtype=np.uint8)
+        self.approach_arrows = self.server.scene.add_arrows("/frame/approach", segs, cols, shaft_radius=0.002,
+                                                            head_radius=0.006, head_length=0.015)
 
     def _scene_text(self, res: ViewResult) -> str:
         """What is drawn, read off the scene's own nodes."""
@@ -545,16 +592,17 @@ class Dashboard:
             "<div style='height:10px;background:linear-gradient(to right,#1f0c48,#9c2964,#f57d15,#fcffa4)'></div>"
             f"<div style='display:flex;justify-content:space-between'><span>1</span><span>{top}</span></div>"
             + "".join(f"<span style='color:rgb{ARM_COLOURS[a]}'>▶ {a} arm orientations </span>" for a in res.arms)
-            + "</div>"
+            + "<br>Long arrows: each arm's mean tool approach axis (should come from above)</div>"
         )
 
 
-def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 8080) -> None:
-    """Serve the dashboard until interrupted."""
+def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 8080, read_options=None,
+         frame_options=None) -> None:
+    """Serve the dashboard until interrupted (options: see :class:`~app.dashboard.state.Session`)."""
     import time
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    session = Session(train_paths, test_paths)
+    session = Session(train_paths, test_paths, read_options=read_options, frame_options=frame_options)
     dash = Dashboard(session, host, port)
     print(f"baseplace dashboard: http://{host}:{dash.server.get_port()}", flush=True)
     try:

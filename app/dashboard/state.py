@@ -21,10 +21,11 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import logs, optimize, pattern, report, scoring
+from app import frames, logs, optimize, pattern, report, scoring
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
+AS_LOADED = "as loaded"  # the frame the recording was opened with (file mark, or the CLI's options)
 MAX_UPLOAD_BYTES = 20 * 2**20
 MAX_UPLOADS = 8  # uploads kept in memory; the oldest is dropped (with a notification)
 CONTOUR_RESOLUTION = 100
@@ -49,6 +50,7 @@ class View:
     base_z: float
     bases: dict  # arm → (x, y, theta_deg), the "what if" placement
     contour_theta_deg: dict  # arm → Θ of the contour slice
+    frame: str = AS_LOADED  # the recording frame: AS_LOADED, world, camera, auto, or "rotate:<spec>"
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
@@ -77,6 +79,9 @@ class ViewResult:
     view: View
     arms: dict[str, ArmView]
     seconds: float = 0.0
+    frame_note: str = ""  # how the recording was put into the world frame
+    approach: dict = field(default_factory=dict)  # arm → (mean tip (3,), mean approach axis (3,)) [m], world
+    warnings: tuple[str, ...] = ()  # the placed recordings' plausibility warnings
 
 
 @dataclass
@@ -87,6 +92,7 @@ class OptimumResult:
     settings: Settings
     arms: dict[str, optimize.ArmResult] = field(default_factory=dict)
     patterns: dict[str, pattern.WorkingPattern] = field(default_factory=dict)  # training patterns used
+    provenance: dict = field(default_factory=dict)  # sources, frames, recording warnings (report.result_dict)
 
     @property
     def recording(self) -> str:
@@ -97,6 +103,8 @@ class OptimumResult:
         mine, out = self.view, []
         if view.recording != mine.recording:
             out.append(f"recording {mine.recording} (on screen: {view.recording})")
+        if view.frame != mine.frame:
+            out.append(f"recording frame {mine.frame} (on screen: {view.frame})")
         if not np.isclose(view.alpha, mine.alpha):
             out.append(f"α = {mine.alpha:.2f} (on screen: {view.alpha:.2f})")
         if not np.isclose(view.base_z, mine.base_z):
@@ -141,9 +149,49 @@ class OptimisationProgress:
 
 @dataclass(frozen=True)
 class _Entry:
+    train: logs.Recording  # in the log's own frame (logs.read)
+    test: logs.Recording | None
+    place: dict  # how AS_LOADED places it: logs.place keyword arguments
+
+
+@dataclass(frozen=True)
+class Placed:
+    """A recording in the world frame for one frame choice."""
+
     train: logs.Recording
     test: logs.Recording | None
-    digest: str  # of the poses themselves: caches are keyed by content, never by name
+    digest: str  # of the placed poses themselves: caches are keyed by content, never by name
+    approach: dict  # arm → (mean tip (3,), mean approach axis (3,))
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        return tuple(self.train.warnings) + (tuple(self.test.warnings) if self.test is not None else ())
+
+    def provenance(self, name: str) -> dict:
+        """What report.result_dict records of where the data came from."""
+        recs = {"train": [self.train], "test": [self.test] if self.test is not None else []}
+        return {"sources": {"recording": name, **{k: [r.source for r in v] for k, v in recs.items()}},
+                "frames": {k: [r.frame_info() for r in v] for k, v in recs.items()},
+                "warnings": list(self.warnings)}
+
+
+def frame_options(frame: str, as_loaded: dict) -> dict:
+    """logs.place keyword arguments for a frame choice of the dashboard."""
+    if frame == AS_LOADED:
+        return dict(as_loaded)
+    if frame.startswith("rotate:"):
+        return {"rotate": frame[len("rotate:"):]}
+    if frame not in frames.FRAMES:
+        raise ValueError(f"unknown recording frame {frame!r}")
+    return {"frame": frame}
+
+
+def _place(entry: _Entry, frame: str) -> Placed:
+    train = logs.place(entry.train, **frame_options(frame, entry.place))
+    test = logs.place(entry.test, frame_of=train) if entry.test is not None else None
+    approach = {arm: (t.positions.mean(axis=0), a.mean)
+                for (arm, t), a in zip(train.arms.items(), frames.approach(train.arms).values())}
+    return Placed(train, test, _digest(train, test), approach)
 
 
 def _digest(*recordings) -> str:
@@ -170,28 +218,35 @@ def display_name(filename: str) -> str:
 class Session:
     """Recordings available to the dashboard and cached working patterns."""
 
-    def __init__(self, train_paths=(), test_paths=(), sample_dir: Path = SAMPLE_LOGS):
+    def __init__(self, train_paths=(), test_paths=(), sample_dir: Path = SAMPLE_LOGS, read_options=None,
+                 frame_options=None):
+        """read_options: logs.read keyword arguments; frame_options: logs.place keyword
+        arguments for the given recordings' AS_LOADED frame (default: each file's own)."""
         self._lock = threading.Lock()
         self._entries: OrderedDict[str, _Entry] = OrderedDict()
+        self._placed: OrderedDict[tuple, Placed] = OrderedDict()
         self._uploads: list[str] = []  # upload names, oldest first
         self._used_names: set[str] = set()
         self._patterns: OrderedDict = OrderedDict()
+        read = read_options or {}
+        place = {k: v for k, v in (frame_options or {}).items() if v is not None}
         if train_paths:
             for i, path in enumerate(train_paths):
-                rec = logs.load(path)
-                # Each test recording goes into its own training recording's frame.
-                test = logs.load(test_paths[i], transform=rec.transform) if i < len(test_paths) else None
-                self._add(self._unique(Path(rec.source).name or f"recording {i + 1}"), rec, test)
+                rec = logs.read(path, **read)
+                # Each test recording goes into its own training recording's frame (see _place).
+                test = logs.read(test_paths[i], **read) if i < len(test_paths) else None
+                self._add(self._unique(Path(rec.source).name or f"recording {i + 1}"), rec, test, place)
         else:
             for d in sorted(p for p in Path(sample_dir).iterdir() if (p / "train").is_dir()):
-                rec = logs.load(d / "train")
-                test = logs.load(d / "test", transform=rec.transform) if (d / "test").is_dir() else None
-                self._add(d.name, rec, test)
+                test = logs.read(d / "test") if (d / "test").is_dir() else None
+                self._add(d.name, logs.read(d / "train"), test, {})
         if not self._entries:
             raise ValueError("no recordings to show")
+        for name in self._entries:  # bad frame options fail at start, not in the first view
+            self.placed(name)
 
-    def _add(self, name: str, train, test) -> None:
-        self._entries[name] = _Entry(train, test, _digest(train, test))
+    def _add(self, name: str, train, test, place: dict) -> None:
+        self._entries[name] = _Entry(train, test, place)
         self._used_names.add(name)
 
     def _unique(self, name: str) -> str:
@@ -218,13 +273,14 @@ class Session:
             path = Path(tmp) / safe
             path.write_bytes(content)
             try:
-                rec = logs.load(path)
+                rec = logs.read(path)
+                _place(_Entry(rec, None, {}), AS_LOADED)  # a frame problem shows now, not in the first view
             except logs.LogFormatError as exc:  # name the file as the user knows it
                 raise logs.LogFormatError(str(exc).replace(str(path), safe)) from None
         rec.source = safe
         with self._lock:
             name = self._unique(f"upload: {safe}")
-            self._add(name, rec, None)
+            self._add(name, rec, None, {})
             self._uploads.append(name)
             dropped = self._uploads[:-MAX_UPLOADS] if len(self._uploads) > MAX_UPLOADS else []
             for old in dropped:
@@ -242,21 +298,44 @@ class Session:
                 raise ValueError(f"unknown recording {name!r} (uploads beyond the last {MAX_UPLOADS} are dropped)")
             return self._entries[name]
 
-    def recording(self, name: str) -> tuple[logs.Recording, logs.Recording | None]:
+    def placed(self, name: str, frame: str = AS_LOADED) -> Placed:
+        """The recording in the world frame for a frame choice (cached)."""
         e = self._entry(name)
-        return e.train, e.test
+        key = (name, frame)
+        with self._lock:
+            if key in self._placed:
+                self._placed.move_to_end(key)
+                return self._placed[key]
+        p = _place(e, frame)
+        with self._lock:
+            self._placed[key] = p
+            while len(self._placed) > 32:
+                self._placed.popitem(last=False)
+        return p
+
+    def recording(self, name: str, frame: str = AS_LOADED) -> tuple[logs.Recording, logs.Recording | None]:
+        p = self.placed(name, frame)
+        return p.train, p.test
+
+    def frame_settings(self, name: str, frame: str) -> dict:
+        """Settings fields (frame, rotate, transform) that reproduce a frame choice with the CLI."""
+        opts = frame_options(frame, self._entry(name).place)
+        T = opts.get("transform")
+        return {"frame": opts.get("frame"), "rotate": opts.get("rotate"),
+                "transform": None if T is None else np.asarray(T).tolist()}
 
     def available_arms(self, name: str) -> tuple[str, ...]:
         return tuple(a for a in logs.ARMS if a in self._entry(name).train.arms)
 
-    def pattern(self, name: str, arm: str, ws: pattern.Workspace, test: bool = False) -> pattern.WorkingPattern:
-        e = self._entry(name)
-        key = (e.digest, arm, ws, test)
+    def pattern(self, name: str, arm: str, ws: pattern.Workspace, test: bool = False,
+                frame: str = AS_LOADED) -> pattern.WorkingPattern:
+        p = self.placed(name, frame)
+        key = (p.digest, arm, ws, test)
         with self._lock:
             if key in self._patterns:
                 self._patterns.move_to_end(key)
                 return self._patterns[key]
-        rec = e.test if test else e.train
+        rec = p.test if test else p.train
         if rec is None:
             raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
@@ -274,9 +353,10 @@ class Session:
         settings = view.settings()
         ws = settings.workspace
         out = {}
+        placed = self.placed(view.recording, view.frame)
         for k, arm in enumerate(view.arms):
             progress(f"{arm}: working pattern", k / len(view.arms))
-            wp = self.pattern(view.recording, arm, ws)
+            wp = self.pattern(view.recording, arm, ws, frame=view.frame)
             if cancel():
                 raise scoring.Cancelled("superseded")
             rng_ = settings.ranges[arm]
@@ -296,21 +376,22 @@ class Session:
             out[arm] = ArmView(wp, xs, ys, grid.reshape(XX.shape), float(view.contour_theta_deg[arm]),
                                (bx, by, bt), score, parts)
         progress("done", 1.0)
-        return ViewResult(view, out, time.perf_counter() - t0)
+        return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
+                          {a: placed.approach[a] for a in view.arms}, placed.warnings)
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress) -> OptimumResult:
         """``progress(label, overall_fraction)`` with one fraction for the whole run."""
         view, budget = request
-        settings = view.settings(**BUDGETS[budget])
-        result = OptimumResult(view, settings)
-        _, test_rec = self.recording(view.recording)
+        settings = view.settings(**BUDGETS[budget], **self.frame_settings(view.recording, view.frame))
+        placed = self.placed(view.recording, view.frame)
+        result = OptimumResult(view, settings, provenance=placed.provenance(view.recording))
         track = OptimisationProgress(view.arms, progress)
         for arm in view.arms:
             track(arm, "working pattern", 0.0)
-            wp = self.pattern(view.recording, arm, settings.workspace)
+            wp = self.pattern(view.recording, arm, settings.workspace, frame=view.frame)
             wpt = None
-            if test_rec is not None and arm in test_rec.arms:
-                wpt = self.pattern(view.recording, arm, settings.workspace, test=True)
+            if placed.test is not None and arm in placed.test.arms:
+                wpt = self.pattern(view.recording, arm, settings.workspace, test=True, frame=view.frame)
             track(arm, "working pattern", 1.0)
             result.patterns[arm] = wp
             result.arms[arm] = optimize.optimize_arm(
@@ -323,8 +404,7 @@ def export_zip(opt: OptimumResult) -> bytes:
     """result.json, contour PNGs and report.html of an optimisation, zipped for download."""
     buf = io.BytesIO()
     with tempfile.TemporaryDirectory() as tmp:
-        paths = report.write_outputs(tmp, opt.settings, opt.arms, title=opt.recording,
-                                     sources={"recording": opt.recording})
+        paths = report.write_outputs(tmp, opt.settings, opt.arms, title=opt.recording, provenance=opt.provenance)
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             for p in paths.values():
                 z.write(p, arcname=Path(p).name)
