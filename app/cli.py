@@ -185,6 +185,9 @@ def _cmd_simulate(args) -> None:
         paths = simulate.write_operator(op, args.out, duration_s=args.duration)
         size = sum(p.stat().st_size for p in paths) / 1e6
         print(f"{op.name}: {len(paths)} recordings, {size:.2f} MB in {args.out / op.name}")
+    if not args.operator:
+        path = simulate.write_camera_example(args.out / "camera_frame" / "dvrk_export.csv.gz")
+        print(f"camera-frame dVRK example: {path}")
 
 
 class _Progress:

@@ -524,10 +524,13 @@ def _read_dvrk(path: Path, text: str, on_bad_row, arm_map, allow_masters) -> dic
         if not psm:
             raise LogFormatError(f"{path}: no patient-side (PSM) column groups, only {', '.join(unmapped)}; "
                                  "baseplace places PSMs")
-        raise LogFormatError(
-            f"{path}: column groups {', '.join(psm)} are not mapped to arms; pass arm_map, e.g. "
-            f"{{'{psm[0]}': 'left'}} (CLI: --arm-map {psm[0]}=left{f' --arm-map {psm[1]}=right' if len(psm) > 1 else ''})"
-        )
+        if {"PSM1", "PSM2"} <= set(psm):
+            example, why = {"PSM1": "right", "PSM2": "left"}, "the dVRK's usual assignment; check yours"
+        else:
+            example, why = dict(zip(psm, ("left", "right"))), "check which arm is which"
+        cli = " ".join(f"--arm-map {k}={v}" for k, v in example.items())
+        raise LogFormatError(f"{path}: column groups {', '.join(psm)} are not mapped to arms; pass arm_map, e.g. "
+                             f"{example} (CLI: {cli}; {why})")
     rows = _Rows(path, frame, first + np.arange(len(frame)), on_bad_row)
     time_col = next((c for c in frame.columns if c.lower() in ("time", "timestamp", "t")), None)
     notes = []

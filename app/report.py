@@ -78,10 +78,10 @@ def contour_figure(result: ArmResult):
     return fig
 
 
-def _table(rows: list[list[str]], header: list[str]) -> str:
+def _table(rows: list[list[str]], header: list[str], cls: str = "") -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return f"<table class='{cls}'><tr>{head}</tr>{body}</table>" if cls else f"<table><tr>{head}</tr>{body}</table>"
 
 
 def _placement(r: ArmResult) -> str:
@@ -90,7 +90,8 @@ def _placement(r: ArmResult) -> str:
         f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
         f"X = {ref['x'] * 100:.1f} cm, Y = {ref['y'] * 100:.1f} cm and turn the arm to "
         f"Θ = {ref['theta_deg']:.1f}°. Exact score {ref['exact']:.1f}; "
-        f"{r.reachability:.0%} of the working-pattern poses are reachable there.</div>"
+        f"{r.reachability:.0%} of the working-pattern poses are reachable there."
+        + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
     )
 
 
@@ -106,7 +107,7 @@ def _frames_html(provenance: dict | None) -> str:
             for f in fs]
     if not rows:
         return "<p class='note'>Not recorded.</p>"
-    return _table(rows, ["recording", "file", "frame", "how the poses were put into the world frame"])
+    return _table(rows, ["recording", "file", "frame", "how the poses were put into the world frame"], cls="text")
 
 
 def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str,

@@ -12,12 +12,15 @@ PSM reaches from a sensible base.
 
 from __future__ import annotations
 
+import gzip
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from app.files import write_atomic
 from app.logs import Trajectory, write_baseplace_csv
 
 RATE_HZ = 30.0
@@ -145,6 +148,35 @@ def write_operator(op: Operator, out_dir, train_layouts=(0, 1, 2), test_layouts=
                             f"(baseplace simulate, seed {op.seed})")
                 written.append(write_baseplace_csv(path, arms, comments=comments))
     return written
+
+
+#: The camera-frame example: an endoscope 35° from the vertical, yawed 120°, 25 cm above.
+CAMERA_EXAMPLE_POSE = {"tilt_deg": 35.0, "yaw_deg": 120.0, "origin_m": (0.03, -0.02, 0.25)}
+
+
+def write_camera_example(path, op: Operator | None = None) -> Path:
+    """One recording as a dVRK user's export would give it: a wide CSV (``PSM1_*`` = right
+    arm, ``PSM2_*`` = left arm, as the dVRK names them), positions in millimetres, poses in
+    the endoscope frame (z into the scene), no frame mark. README: "Your own recordings"."""
+    op = op or SAMPLE_OPERATORS[1]
+    arms = simulate_task(op, "pick_place", 3, 40.0)
+    pose = CAMERA_EXAMPLE_POSE
+    R_world_cam = (Rotation.from_euler("z", pose["yaw_deg"], degrees=True)
+                   * Rotation.from_euler("x", 180.0 - pose["tilt_deg"], degrees=True)).as_matrix()
+    R_cam_world = R_world_cam.T
+    origin = np.asarray(pose["origin_m"])
+    columns = {"time": np.round(arms["left"].t, 4)}
+    for prefix, arm in (("PSM1", "right"), ("PSM2", "left")):
+        traj = arms[arm]
+        p_mm = 1000.0 * (traj.positions - origin) @ R_cam_world.T
+        q = Rotation.from_matrix(R_cam_world @ traj.rotations).as_quat()
+        q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
+        for k, a in enumerate("xyz"):
+            columns[f"{prefix}_position_{a}"] = np.round(p_mm[:, k], 3)
+        for k, a in enumerate("xyzw"):
+            columns[f"{prefix}_orientation_{a}"] = np.round(q[:, k], 6)
+    text = pd.DataFrame(columns).to_csv(index=False, lineterminator="\n")
+    return write_atomic(path, gzip.compress(text.encode(), compresslevel=9, mtime=0))
 
 
 def operator_by_name(name: str) -> Operator:

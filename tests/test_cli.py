@@ -169,3 +169,18 @@ def test_frame_options_are_recorded_and_reproduced_by_settings(tmp_path, capsys)
     assert "frame: the given 4x4 transform" in capsys.readouterr().out
     assert cli.main(["analyze", log, "--frame", "auto", "--rotate", "z=1"]) == 2
     assert "give one of --frame, --rotate, --transform" in capsys.readouterr().err
+
+
+def test_the_camera_frame_dvrk_example_walks_through_units_arms_and_frames(capsys):
+    example = str(SAMPLE_LOGS / "camera_frame" / "dvrk_export.csv.gz")
+    assert cli.main(["analyze", example]) == 2
+    assert "--arm-map PSM1=right --arm-map PSM2=left" in capsys.readouterr().err
+    arms = ["--arm-map", "PSM1=right", "--arm-map", "PSM2=left"]
+    assert cli.main(["analyze", example, *arms]) == 2
+    assert "--units mm" in capsys.readouterr().err
+    assert cli.main(["analyze", example, *arms, "--units", "mm", "--frame", "world"]) == 0
+    assert "looks like a camera-frame log: try --frame auto" in capsys.readouterr().err
+    assert cli.main(["analyze", example, *arms, "--units", "mm"]) == 0
+    captured = capsys.readouterr()
+    assert "warning" not in captured.err and "frame: auto: estimated from the tool approach axes" in captured.out
+    assert "outside: 0" in captured.out

@@ -249,7 +249,7 @@ def test_dvrk_hints_name_psm_groups_and_masters_are_refused_unless_asked(tmp_pat
     with pytest.raises(LogFormatError) as exc:
         logs.load(f)
     assert "PSM1, PSM2 are not mapped" in str(exc.value) and "MTML" not in str(exc.value)
-    assert "--arm-map PSM1=left --arm-map PSM2=right" in str(exc.value)
+    assert "--arm-map PSM1=right --arm-map PSM2=left; the dVRK's usual assignment" in str(exc.value)
     with pytest.raises(LogFormatError, match=r"MTML is a master console \(MTM\) column group"):
         logs.load(f, arm_map={"MTML": "left"})
     rec = logs.load(f, arm_map={"MTML": "left"}, allow_masters=True, frame="world")
