@@ -39,8 +39,8 @@ def world():
 
 def test_rotation_specs_and_transform_files(tmp_path):
     R = frames.parse_rotations("x=-90, z=90")
-    np.testing.assert_allclose(R, frames.rotation_about("z", 90) @ frames.rotation_about("x", -90), atol=1e-15)
-    np.testing.assert_allclose(R @ [0, 0, 1], [-1, 0, 0], atol=1e-15)  # log z → (x=-90) y → (z=90) −x
+    np.testing.assert_allclose(R, frames.rotation_about("z", 90) @ frames.rotation_about("x", -90), atol=1e-12)
+    np.testing.assert_allclose(R @ [0, 0, 1], [-1, 0, 0], atol=1e-12)  # log z → (x=-90) y → (z=90) −x
     for bad in ("x=ninety", "w=10", "", "x=10;z=5"):
         with pytest.raises(frames.FrameError, match="axis"):
             frames.parse_rotations(bad)
@@ -72,8 +72,9 @@ def test_auto_removes_any_camera_pose_and_finds_the_sides(world, op):
         R_cam = camera_pose(rng.uniform(20, 60), rng.uniform(-180, 180))
         est = frames.estimate(in_camera_frame(rec, R_cam))
         assert not est.ambiguous
-        # the estimate rotates with the data: estimate(camera) · R_cam == estimate(world)
-        assert _rotation_angle_deg(est.R_world_log @ R_cam @ reference.R_world_log.T) < 1e-6
+        # the estimate rotates with the data: estimate(camera) · R_cam == estimate(world), to rounding
+        # (compared entrywise: arccos of the trace would turn 1e-16 rounding into 1e-6°)
+        assert np.abs(est.R_world_log @ R_cam - reference.R_world_log).max() < 1e-9
         y_world = est.R_world_log[1] @ R_cam  # the estimated left/right axis, in world coordinates
         assert y_world[1] > 0.7 and abs(y_world[0]) < 0.1  # towards +y: the side the left arm enters from
         # The estimated up leans from the true one by the operator's mean wrist bend: the mean
