@@ -196,20 +196,27 @@ def _evaluate(c, s, bx, by, bz, P, R, i, r_min, w):
 
 
 @numba.njit(parallel=True, **_OPTS)
-def score_many(bases, base_z, P, R, weight, r_min, w, out):
-    """out[m] = Σ_i weight[i] · score of pose i from base m (0 where unreachable).
+def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
+    """out[m, 0] = Σ score of poses 0 … n_first − 1 from base m, out[m, 1] = that of the rest
+    (0 for an unreachable pose). The caller puts the visited poses first, so one pass gives
+    both parts of S(α) = S_visited + α · S_unvisited and no α ever needs a rescoring.
 
     P (3, N) and R (9, N) (row-major rotation entries) hold the poses in the world frame,
-    one pose per column so that the vectorised loop reads contiguous lanes.
+    one pose per column so that the vectorised loops read contiguous lanes.
     """
     for m in numba.prange(bases.shape[0]):
         c, s = np.cos(bases[m, 2]), np.sin(bases[m, 2])
         bx, by = bases[m, 0], bases[m, 1]
-        total = 0.0
-        for i in range(P.shape[1]):
+        first = 0.0
+        for i in range(n_first):
             ok, jm, lm, am, _, _, _, _, _, _ = _evaluate(c, s, bx, by, base_z, P, R, i, r_min, w)
-            total += weight[i] * (jm + lm + am) if ok else 0.0
-        out[m] = total
+            first += (jm + lm + am) if ok else 0.0
+        rest = 0.0
+        for i in range(n_first, P.shape[1]):
+            ok, jm, lm, am, _, _, _, _, _, _ = _evaluate(c, s, bx, by, base_z, P, R, i, r_min, w)
+            rest += (jm + lm + am) if ok else 0.0
+        out[m, 0] = first
+        out[m, 1] = rest
 
 
 @numba.njit(**_OPTS)

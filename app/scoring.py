@@ -184,16 +184,19 @@ def score_bases(
     min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE,
     joint_weights=None,
     backend: str = "auto",
+    parts: bool = False,
     progress=None,
     cancel=None,
 ) -> np.ndarray:
-    """Final score of each base pose.
+    """Final score of each base pose, or both of its parts.
 
     bases: (M, 3) rows (X [m], Y [m], Θ [rad]); positions (N, 3) [m] and rotations
     (N, 3, 3) of the representative tool poses in the world frame; visited (N,) bool;
     alpha in [0, 1], the weight of poses in unvisited voxels; base_z [m], height of
-    the base frame (RCM) in the world. progress(fraction) is called between chunks;
-    cancel() returning True raises :class:`Cancelled`. Returns (M,) float64.
+    the base frame (RCM) in the world. Returns (M,) float64 S = S_visited + α · S_unvisited,
+    or with ``parts=True`` (M, 2): [S_visited, S_unvisited], one pass for every α (the
+    score is linear in α; see :func:`combine`). progress(fraction) is called between
+    chunks; cancel() returning True raises :class:`Cancelled`.
     """
     bases = validate_bases(bases)
     positions, rotations = validate_poses(positions, rotations)
@@ -201,33 +204,41 @@ def score_bases(
     if visited.shape != (len(positions),) or visited.dtype != bool:
         raise ValueError(f"visited must be a bool array of shape ({len(positions)},), got {visited.dtype} {visited.shape}")
     w = _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights)
-    weight = np.where(visited, 1.0, float(alpha))
     backend = _pick_backend(backend)
     M, N = len(bases), len(positions)
-    out = np.zeros(M)
-    if N == 0 or M == 0:
-        return out
-    if backend == "numba":
-        step = max(1, min(_NUMBA_CHUNK_BASES, _NUMBA_CHUNK_EVALS // N))
-        P_cols, R_cols = _columns(positions, rotations)
-    else:
-        step = max(1, _NUMPY_CHUNK_EVALS // N)
-    for start in range(0, M, step):
-        if cancel is not None and cancel():
-            raise Cancelled("scoring cancelled")
-        chunk = bases[start : start + step]
+    out = np.zeros((M, 2))
+    if N and M:
+        # Visited poses first: the kernel sums them and the rest separately.
+        order = np.argsort(~visited, kind="stable")
+        positions, rotations, n_visited = positions[order], rotations[order], int(visited.sum())
         if backend == "numba":
-            with _KERNEL_LOCK:
-                _kernels.score_many(chunk, float(base_z), P_cols, R_cols, weight, float(min_shaft_distance), w,
-                                    out[start : start + step])
+            step = max(1, min(_NUMBA_CHUNK_BASES, _NUMBA_CHUNK_EVALS // N))
+            P_cols, R_cols = _columns(positions, rotations)
         else:
-            T = _world_to_base(chunk, positions, rotations, base_z)
-            _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)
-            per_pose = np.where(ok, jm + lm + am, 0.0).reshape(len(chunk), N)
-            out[start : start + step] = per_pose @ weight
-        if progress is not None:
-            progress(min(1.0, (start + len(chunk)) / M))
-    return out
+            step = max(1, _NUMPY_CHUNK_EVALS // N)
+            split = np.zeros((N, 2))
+            split[:n_visited, 0] = split[n_visited:, 1] = 1.0
+        for start in range(0, M, step):
+            if cancel is not None and cancel():
+                raise Cancelled("scoring cancelled")
+            chunk = bases[start : start + step]
+            if backend == "numba":
+                with _KERNEL_LOCK:
+                    _kernels.score_parts(chunk, float(base_z), P_cols, R_cols, n_visited, float(min_shaft_distance),
+                                         w, out[start : start + step])
+            else:
+                T = _world_to_base(chunk, positions, rotations, base_z)
+                _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)
+                out[start : start + step] = np.where(ok, jm + lm + am, 0.0).reshape(len(chunk), N) @ split
+            if progress is not None:
+                progress(min(1.0, (start + len(chunk)) / M))
+    return out if parts else combine(out, alpha)
+
+
+def combine(parts: np.ndarray, alpha: float) -> np.ndarray:
+    """S = S_visited + α · S_unvisited from (…, 2) parts (score_bases(..., parts=True))."""
+    parts = np.asarray(parts)
+    return parts[..., 0] + float(alpha) * parts[..., 1]
 
 
 def score_poses(

@@ -187,7 +187,7 @@ def test_kernel_atan2_matches_numpy():
     y = rng.normal(size=2000) * rng.choice([1e-6, 1.0, 1e6], 2000)
     x = rng.normal(size=2000)
     got = np.array([_kernels._atan2(a, b) for a, b in zip(y, x)])
-    assert np.abs(got - np.arctan2(y, x)).max() < 1e-15
+    assert np.abs(got - np.arctan2(y, x)).max() < 2e-15  # a few ulps: FMA or not
     for a, b in [(0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 0.0), (1.0, 1.0)]:
         # a few ulps: with or without FMA the last bit may differ from libm's
         assert _kernels._atan2(a, b) == pytest.approx(np.arctan2(a, b), abs=1e-15)
@@ -251,3 +251,18 @@ print("ok")
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300,
                          env={**os.environ, "NUMBA_THREADING_LAYER": "workqueue"})
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_parts_serve_every_alpha_from_one_pass(backend):
+    if backend == "numba" and not scoring.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    bases, p, R, visited = _scene(n_poses=80, n_bases=30, seed=12)
+    parts = scoring.score_bases(bases, p, R, visited, 0.0, 0.15, parts=True, backend=backend)
+    assert parts.shape == (30, 2)
+    for alpha in (0.0, 0.3, 1.0):
+        ref = _loop_reference(bases, p, R, visited, alpha, 0.15)
+        assert np.abs(scoring.combine(parts, alpha) - ref).max() < 1e-9
+        assert np.abs(scoring.score_bases(bases, p, R, visited, alpha, 0.15, backend=backend) - ref).max() < 1e-9
+    only_visited = _loop_reference(bases, p, R, visited, 0.0, 0.15)
+    assert np.abs(parts[:, 0] - only_visited).max() < 1e-9 and parts[:, 1].max() > 0
