@@ -62,25 +62,36 @@ def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
 # --------------------------------------------------------------------------- regressors
 
 
+# The regressors map normalised bases X (M, 3) to targets Y (M, K): the K = 2 parts of
+# the score (S_visited, S_unvisited), so one fitted model serves every α
+# (scoring.combine); a 1-D y works too and predicts 1-D.
+
+
 class _Standardised:
-    """Shared target scaling: models learn (score - mean) / sd."""
+    """Shared target scaling: models learn (Y - mean) / sd, per target column."""
 
-    def _fit_scale(self, y):
-        self.y_mean_, self.y_sd_ = float(np.mean(y)), float(np.std(y) or 1.0)
-        return (y - self.y_mean_) / self.y_sd_
+    def _fit_scale(self, Y):
+        Y = np.asarray(Y, dtype=float)
+        self.one_target_ = Y.ndim == 1
+        Y = Y[:, None] if self.one_target_ else Y
+        self.y_mean_ = Y.mean(axis=0)
+        sd = Y.std(axis=0)
+        self.y_sd_ = np.where(sd > 0, sd, 1.0)
+        return (Y - self.y_mean_) / self.y_sd_
 
-    def _unscale(self, z):
-        return z * self.y_sd_ + self.y_mean_
+    def _unscale(self, Z):
+        Y = np.asarray(Z).reshape(len(Z), -1) * self.y_sd_ + self.y_mean_
+        return Y[:, 0] if self.one_target_ else Y
 
 
 class LassoRegressor:
-    """LASSO on the normalised base pose (paper: α = 0.5 on the raw scores)."""
+    """LASSO on the normalised base pose (paper: α = 0.5 on the raw scores), per target."""
 
     def __init__(self, alpha: float = 0.5):
         self.alpha = alpha
 
-    def fit(self, X, y):
-        self.model_ = Lasso(alpha=self.alpha, max_iter=10_000).fit(X, y)
+    def fit(self, X, Y):
+        self.model_ = Lasso(alpha=self.alpha, max_iter=10_000).fit(X, Y)
         return self
 
     def predict(self, X):
@@ -88,20 +99,23 @@ class LassoRegressor:
 
 
 class SVRRegressor(_Standardised):
-    """RBF-kernel SVR (scikit-learn) on a random subset of at most max_train samples."""
+    """RBF-kernel SVR (scikit-learn), one per target, on a random subset of at most
+    max_train samples (its training cost is quadratic in them)."""
 
     def __init__(self, C=100.0, epsilon=0.01, max_train=3_000, seed=0):
         self.C, self.epsilon, self.max_train, self.seed = C, epsilon, max_train, seed
 
-    def fit(self, X, y):
+    def fit(self, X, Y):
         if len(X) > self.max_train:
             idx = np.random.default_rng(self.seed).choice(len(X), self.max_train, replace=False)
-            X, y = X[idx], y[idx]
-        self.model_ = SVR(kernel="rbf", C=self.C, epsilon=self.epsilon, gamma="scale").fit(X, self._fit_scale(y))
+            X, Y = X[idx], np.asarray(Y)[idx]
+        Z = self._fit_scale(Y)
+        self.models_ = [SVR(kernel="rbf", C=self.C, epsilon=self.epsilon, gamma="scale", cache_size=500).fit(X, z)
+                        for z in Z.T]
         return self
 
     def predict(self, X):
-        return self._unscale(self.model_.predict(X))
+        return self._unscale(np.column_stack([m.predict(X) for m in self.models_]))
 
 
 class MLPRegressor(_Standardised):
@@ -131,10 +145,11 @@ class MLPRegressor(_Standardised):
         for h in self.hidden:
             layers += [torch.nn.Linear(width, h), torch.nn.ReLU()]
             width = h
-        layers.append(torch.nn.Linear(width, 1))
+        Z = self._fit_scale(y)
+        layers.append(torch.nn.Linear(width, Z.shape[1]))  # one output per target (both score parts)
         net = torch.nn.Sequential(*layers).float()
         Xt = torch.as_tensor(X, dtype=torch.float32)
-        yt = torch.as_tensor(self._fit_scale(y), dtype=torch.float32)[:, None]
+        yt = torch.as_tensor(Z, dtype=torch.float32)
         opt = torch.optim.Adam(net.parameters(), lr=self.lr)
         total = self.epochs * max(1, int(np.ceil(len(X) / self.batch)))
         warm = max(1, total // 20)
@@ -160,11 +175,11 @@ class MLPRegressor(_Standardised):
         return self
 
     def predict(self, X):
-        out = np.empty(len(X))
+        out = np.empty((len(X), len(self.y_mean_)))
         with torch.no_grad():
             for start in range(0, len(X), GRID_CHUNK):
                 xb = torch.as_tensor(X[start : start + GRID_CHUNK], dtype=torch.float32)
-                out[start : start + GRID_CHUNK] = self.net_(xb)[:, 0].numpy()
+                out[start : start + GRID_CHUNK] = self.net_(xb).numpy()
         return self._unscale(out)
 
 
@@ -188,6 +203,22 @@ class ArmResult:
     random: dict | None = None
     timings_s: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # app.checks.result_warnings
+    alpha: float = 0.5  # the α of the optimum, Table I and the contour
+    # Both score parts of every exact-grid base (grid³, 2), X slowest and Θ fastest, so the
+    # exact grid optimum at any α is one argmax away (grid_optimum); not written to JSON.
+    grid_parts: np.ndarray | None = field(default=None, repr=False)
+    grid_range: BaseRange | None = None
+    grid: int = 0
+
+    def grid_optimum(self, alpha: float) -> dict:
+        """The exact grid's best base at weight ``alpha``: x, y, theta_deg, exact, alpha."""
+        if self.grid_parts is None:
+            raise ValueError(f"{self.arm} arm: the result holds no exact grid")
+        total = scoring.combine(self.grid_parts, alpha)
+        i = int(np.argmax(total))
+        axes = grid_axes(self.grid_range, self.grid)
+        b = [ax[k] for ax, k in zip(axes, np.unravel_index(i, (self.grid,) * 3))]
+        return _pose(b, exact=float(total[i]), alpha=float(alpha))
 
     def to_dict(self) -> dict:
         d = {
@@ -205,16 +236,20 @@ class ArmResult:
 
 
 class _Scorer:
-    """The exact score for one arm's pattern under the settings."""
+    """The exact score for one arm's pattern under the settings: at their α (call), or both
+    parts (``parts``)."""
 
     def __init__(self, pattern: WorkingPattern, settings: Settings):
         self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
         self.settings = settings
 
-    def __call__(self, bases, progress=None, cancel=None):
+    def parts(self, bases, progress=None, cancel=None):
         s = self.settings
-        return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z,
+        return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
                                    min_shaft_distance=s.min_shaft_distance, progress=progress, cancel=cancel)
+
+    def __call__(self, bases, progress=None, cancel=None):
+        return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)
 
     def reachability(self, base) -> float:
         s = self.settings
@@ -270,10 +305,13 @@ def optimize_arm(
         if cancel is not None and cancel():
             raise Cancelled("optimisation cancelled")
 
-    # 1. Dataset D.
+    alpha = settings.alpha
+
+    # 1. Dataset D: both parts of the score, so the surrogates serve every α.
     t0 = time.perf_counter()
     bases = uniform_bases(settings.samples, rng_, rng)
-    y = score(bases, progress=stage("sampling scores"), cancel=cancel)
+    Y = score.parts(bases, progress=stage("sampling scores"), cancel=cancel)
+    y = scoring.combine(Y, alpha)
     X = normalise(bases, rng_)
     n_hold = max(1, int(round(settings.holdout_fraction * len(X))))
     perm = rng.permutation(len(X))
@@ -292,11 +330,11 @@ def optimize_arm(
         t0 = time.perf_counter()
         stage(f"fitting {name}")(0.0)
         if name == "mlp":
-            model.fit(X[train], y[train], progress=stage("fitting mlp"), cancel=cancel)
+            model.fit(X[train], Y[train], progress=stage("fitting mlp"), cancel=cancel)
         else:
-            model.fit(X[train], y[train])
+            model.fit(X[train], Y[train])
         stage(f"fitting {name}")(1.0)
-        resid = model.predict(X[hold]) - y[hold]
+        resid = scoring.combine(model.predict(X[hold]), alpha) - y[hold]  # Table I at the chosen α
         table[name] = {"rmse": float(np.sqrt(np.mean(resid**2))), "sd": float(np.std(resid))}
         timings[f"fit_{name}"] = time.perf_counter() - t0
     best_name = min(table, key=lambda k: table[k]["rmse"])
@@ -309,7 +347,8 @@ def optimize_arm(
     report = stage("surrogate grid search")
     for start in range(0, len(grid), GRID_CHUNK):
         check()
-        pred[start : start + GRID_CHUNK] = best_model.predict(normalise(grid[start : start + GRID_CHUNK], rng_))
+        pred[start : start + GRID_CHUNK] = scoring.combine(
+            best_model.predict(normalise(grid[start : start + GRID_CHUNK], rng_)), alpha)
         report(min(1.0, (start + GRID_CHUNK) / len(grid)))
     i_opt = int(np.argmax(pred))
     b_opt = grid[i_opt]
@@ -317,7 +356,8 @@ def optimize_arm(
     timings["grid_surrogate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    exact_grid = score(grid, progress=stage("exact grid"), cancel=cancel)
+    grid_parts = score.parts(grid, progress=stage("exact grid"), cancel=cancel)
+    exact_grid = scoring.combine(grid_parts, alpha)
     i_best = int(np.argmax(exact_grid))
     timings["grid_exact"] = time.perf_counter() - t0
 
@@ -345,6 +385,10 @@ def optimize_arm(
         reachability=score.reachability(b_ref),
         contour=contour,
         timings_s=timings,
+        alpha=alpha,
+        grid_parts=grid_parts,
+        grid_range=rng_,
+        grid=settings.grid,
     )
 
     # 5. Validation on unseen test tasks, Table II.
@@ -383,5 +427,7 @@ def contour_data(score, model, rng_: BaseRange, theta: float, resolution: int) -
     XX, YY = np.meshgrid(xs, ys, indexing="xy")  # rows follow y
     bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
     exact = score(bases).reshape(XX.shape)
-    predicted = model.predict(normalise(bases, rng_)).reshape(XX.shape) if model is not None else None
+    predicted = None
+    if model is not None:
+        predicted = scoring.combine(model.predict(normalise(bases, rng_)), score.settings.alpha).reshape(XX.shape)
     return {"theta_deg": float(np.degrees(theta)), "x": xs, "y": ys, "exact": exact, "predicted": predicted}

@@ -1,29 +1,51 @@
-"""Live-update latency of the dashboard: what follows a slider change, without a browser.
+"""Live-update latency of the dashboard: what follows each kind of control change, no browser.
 
-Prints the time of a view computation (two arms, exact 100 × 100 score maps) with the working
-patterns cached, as after an α or Θ change, and of drawing one score-map image.
+Prints the time of the live view computation (both arms, exact 100 × 100 score maps and the
+current scores) after an α change, a "what if" base change of one arm and a workspace change,
+with the caches as the dashboard has them, and the time to draw one score-map image.
 Run: python bench/bench_dashboard.py
 """
 
 import time
 from dataclasses import replace
 
+from app import scoring
 from app.dashboard import server, state
+
+
+def timed(session, view, label: str):
+    calls = {"score_bases": 0, "score_poses": 0}
+    wrapped = {name: getattr(scoring, name) for name in calls}
+
+    def counting(name):
+        def call(*args, **kwargs):
+            calls[name] += 1
+            return wrapped[name](*args, **kwargs)
+        return call
+
+    for name in calls:
+        setattr(scoring, name, counting(name))
+    try:
+        t0 = time.perf_counter()
+        res = session.compute_view(view, lambda: False, lambda s, f: None)
+        dt = time.perf_counter() - t0
+    finally:
+        for name, fn in wrapped.items():
+            setattr(scoring, name, fn)
+    print(f"{label}: {dt:.3f} s ({calls['score_bases']} map scorings, {calls['score_poses']} base scorings)")
+    return res
 
 
 def main() -> None:
     session = state.Session()
     view = state.default_view(session)
-    t0 = time.perf_counter()
-    res = session.compute_view(view, lambda: False, lambda s, f: None)
-    print(f"first view (working patterns of both arms + maps): {time.perf_counter() - t0:.2f} s")
-    for alpha in (0.2, 0.8):
-        for arms in (("left",), ("left", "right")):
-            v = replace(view, alpha=alpha, arms=arms)
-            t0 = time.perf_counter()
-            res = session.compute_view(v, lambda: False, lambda s, f: None)
-            dt = time.perf_counter() - t0
-            print(f"α = {alpha}, arms {'+'.join(arms)}: exact 100 x 100 map(s) + current score: {dt:.3f} s")
+    timed(session, view, "first view (working patterns of both arms + maps)")
+    timed(session, replace(view, alpha=0.2), "alpha change (both arms)")
+    x, y, t = view.bases["left"]
+    timed(session, replace(view, alpha=0.2, bases={**view.bases, "left": (x + 0.01, y, t)}), "base change (one arm)")
+    ws = replace(view, alpha=0.2, workspace_size=(0.22, 0.1, 0.1))
+    res = timed(session, ws, "workspace change (both arms)")
+    timed(session, replace(ws, voxel=0.005, workspace_size=(0.2, 0.1, 0.1)), "voxel 5 mm (both arms)")
     server.contour_image(res.arms["left"], None, "left")  # first use loads fonts
     t0 = time.perf_counter()
     for _ in range(5):

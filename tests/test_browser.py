@@ -73,6 +73,8 @@ class SceneWatcher:
 
     def __init__(self):
         self.nodes: dict[str, tuple[str, int | None]] = {}
+        self.positions: dict[str, tuple] = {}  # node name → last position / wxyz the browser was sent
+        self.orientations: dict[str, tuple] = {}
 
     def attach(self, page) -> None:
         page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
@@ -90,6 +92,10 @@ class SceneWatcher:
         for m in data["messages"]:
             if m["type"] == "RemoveSceneNodeMessage":
                 self.nodes.pop(m["name"], None)
+            elif m["type"] == "SetPositionMessage":
+                self.positions[m["name"]] = tuple(m["position"])
+            elif m["type"] == "SetOrientationMessage":
+                self.orientations[m["name"]] = tuple(m["wxyz"])
             elif "name" in m and isinstance(m.get("props"), dict) and "virtual" in m:
                 self.nodes[m["name"]] = (m["type"], self._instances(m["props"], lengths))
 
@@ -246,6 +252,50 @@ def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     assert _scene_line(late) == first
     late.screenshot(path=str(ARTIFACTS / "dashboard_second_client.png"))
     ctx.close()
+
+
+def _grid_optimum(arm: str, alpha: float, grid: int):
+    """The exact grid optimum of sample operator_a at α, computed here, independently of the server."""
+    import numpy as np
+
+    from app import logs, optimize, pattern, scoring
+    from app.settings import Settings
+
+    s = Settings()
+    traj = logs.load(SAMPLE_LOGS / "operator_a" / "train").arm(arm)
+    wp = pattern.analyze(traj.positions, traj.rotations, s.workspace)
+    bases = optimize.grid_bases(s.ranges[arm], grid)
+    total = scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, alpha, s.base_z)
+    return bases[int(np.argmax(total))]
+
+
+def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_watcher):
+    import numpy as np
+
+    from app.dashboard.state import BUDGETS
+
+    _wait_text(page, r"Optimum for operator_a \(α = 0\.00,")  # optimised at α = 0 (the α test's)
+    grid = BUDGETS[next(iter(BUDGETS))]["grid"]  # the quick budget the optimise test used
+    thumb = _slider(page, "α (unvisited weight)")
+    thumb.focus()
+    seen = {}
+    # The optimisation ran at α = 0 (the α test left it there): α = 1 and 0.1 are other α.
+    for keys, alpha in ((["End"], 1.0), (["Home"] + ["ArrowRight"] * 10, 0.1)):
+        for key in keys:
+            thumb.press(key)
+        assert thumb.get_attribute("aria-valuenow") == f"{alpha:g}"
+        _wait_text(page, rf"exact grid optimum at α = {alpha:.2f}", timeout_s=60)
+        x, y, theta = _grid_optimum("left", alpha, grid)
+
+        def at_optimum():
+            pos, wxyz = scene_watcher.positions.get("/ghosts/left"), scene_watcher.orientations.get("/ghosts/left")
+            return (pos is not None and wxyz is not None and abs(pos[0] - x) < 1e-6 and abs(pos[1] - y) < 1e-6
+                    and abs(2 * np.arctan2(wxyz[3], wxyz[0]) - theta) < 1e-6)
+
+        assert _until(page, at_optimum, timeout_s=30), (scene_watcher.positions.get("/ghosts/left"), (x, y, theta))
+        seen[alpha] = scene_watcher.positions["/ghosts/left"]
+    assert seen[1.0] != seen[0.1]
+    page.screenshot(path=str(ARTIFACTS / "dashboard_alpha_ghosts.png"))
 
 
 def _slider(page, label: str):

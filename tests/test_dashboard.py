@@ -249,3 +249,24 @@ def test_the_recording_frame_control_places_the_data_and_says_how(dash):
     dash.g_frame.value = "as loaded"
     assert dash.live.wait_idle(60)
     assert "recording frame auto (on screen: as loaded)" in dash.g_optimum.content
+
+
+def test_ghosts_follow_the_alpha_slider_to_the_exact_grid_optimum(dash):
+    _optimise(dash)
+    opt = dash.optimum.arms["left"]
+    assert opt.alpha == pytest.approx(0.5)
+    at = {}
+    for alpha in (1.0, 0.2):
+        dash.g_alpha.value = alpha
+        assert dash.live.wait_idle(60)
+        g = opt.grid_optimum(alpha)
+        pos, wxyz = dash.ghost_frames["left"].position, dash.ghost_frames["left"].wxyz
+        assert pos[:2] == pytest.approx((g["x"], g["y"]), abs=1e-9)
+        assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g["theta_deg"], abs=1e-6)
+        assert f"exact grid optimum at α = {alpha:.2f}" in dash.g_optimum.content
+        at[alpha] = tuple(pos)
+    assert at[1.0] != at[0.2]
+    dash.g_alpha.value = 0.5  # the optimisation's own α: the refined optimum
+    assert dash.live.wait_idle(60)
+    assert dash.ghost_frames["left"].position[:2] == pytest.approx((opt.refined["x"], opt.refined["y"]), abs=1e-9)
+    assert "follow the α slider" not in dash.g_optimum.content

@@ -164,3 +164,20 @@ def test_mlp_training_caps_torch_threads():
     X = np.random.default_rng(0).uniform(-1, 1, (300, 3))
     optimize.MLPRegressor(hidden=(8,), epochs=2).fit(X, X.sum(axis=1))
     assert torch.get_num_threads() == 1
+
+
+def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
+    wp, _ = patterns
+    s = Settings(**SMALL)
+    r = optimize.optimize_arm("left", wp, s)
+    assert r.grid_parts.shape == (s.grid**3, 2)
+    at_own = r.grid_optimum(s.alpha)
+    for key in ("x", "y", "theta_deg", "exact"):
+        assert at_own[key] == pytest.approx(r.grid_exact_best[key], rel=1e-12, abs=1e-12)
+    grid = optimize.grid_bases(s.ranges["left"], s.grid)
+    for alpha in (0.0, 1.0):
+        exact = optimize._Scorer(wp, s.replace(alpha=alpha))(grid)
+        best = grid[int(np.argmax(exact))]
+        got = r.grid_optimum(alpha)
+        assert (got["x"], got["y"], np.radians(got["theta_deg"])) == pytest.approx(tuple(best), abs=1e-12)
+        assert got["exact"] == pytest.approx(exact.max(), rel=1e-9) and got["alpha"] == alpha

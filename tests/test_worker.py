@@ -200,3 +200,26 @@ def test_quick_optimisation_and_export(session):
     z = zipfile.ZipFile(io.BytesIO(state.export_zip(opt)))
     assert set(z.namelist()) == {"result.json", "contour_left.png", "report.html"}
     assert json.loads(z.read("result.json"))["settings"]["samples"] == 400
+
+
+def test_an_alpha_change_never_rescores_and_a_base_change_scores_only_the_base(session, monkeypatch):
+    from dataclasses import replace
+
+    from app import scoring
+
+    view = state.default_view(session, "operator_c")
+    first = session.compute_view(view, lambda: False, lambda s, f: None)
+    calls = []
+    for name in ("score_bases", "score_poses"):
+        real = getattr(scoring, name)
+        monkeypatch.setattr(scoring, name, lambda *a, real=real, name=name, **k: calls.append(name) or real(*a, **k))
+    moved = session.compute_view(replace(view, alpha=0.9), lambda: False, lambda s, f: None)
+    assert calls == []
+    for arm, av in moved.arms.items():  # the same numbers a fresh scoring at α = 0.9 gives
+        wp, fresh = av.pattern, first.arms[arm]
+        np.testing.assert_allclose(av.contour, fresh.contour_parts[..., 0] + 0.9 * fresh.contour_parts[..., 1])
+        assert av.score == pytest.approx(fresh.parts.final(wp.rep_visited, 0.9))
+    x, y, t = view.bases["right"]
+    session.compute_view(replace(view, alpha=0.9, bases={**view.bases, "right": (x, y + 0.01, t)}),
+                         lambda: False, lambda s, f: None)
+    assert calls == ["score_poses"]

@@ -121,6 +121,7 @@ class Dashboard:
         self._optimising: View | None = None  # the view of the optimisation in flight
         self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         self._warned: set = set()  # (recording, frame, warning) already notified
+        self._drawn: dict = {}  # what each map image and point cloud was drawn from
         self._settings = Settings()
         self._build_scene()
         self._build_gui()
@@ -432,6 +433,13 @@ class Dashboard:
                             f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
                          + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
         head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
+        if view.recording == opt.recording and not np.isclose(view.alpha, opt.view.alpha):
+            shown = "; ".join(f"{arm} X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°, "
+                              f"exact {g['exact']:.1f}"
+                              for arm, g in ((a, r.grid_optimum(view.alpha)) for a, r in opt.arms.items()))
+            head += (f"  \nThe ghosts follow the α slider: they show the exact grid optimum at α = {view.alpha:.2f} "
+                     f"({shown}). The surrogates serve every α; Table I and the refined optimum below are at "
+                     f"α = {opt.view.alpha:.2f}.")
         warnings = [w for r in opt.arms.values() for w in r.warnings]
         if warnings:
             head += "  \n" + "  \n".join(f"⚠ {w}" for w in warnings)
@@ -475,22 +483,32 @@ class Dashboard:
                 self._place(self.robot_frames[arm], av.base, view.base_z)
                 q, note = self._pose_for(av.pattern, av.parts)
                 self.robots[arm].update_cfg(np.r_[q, 0.35])
-                if len(av.pattern.rep_positions):
+                drawn = self._drawn.get(("reach", arm))
+                if len(av.pattern.rep_positions) and not (drawn and drawn[0] is av.pattern and drawn[1] is av.parts):
                     colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
                     self.reach_points[arm] = self.server.scene.add_point_cloud(
                         f"/reach/{arm}", av.pattern.rep_positions, colours, point_size=0.003, point_shape="circle")
+                    self._drawn[("reach", arm)] = (av.pattern, av.parts)
+                g = None
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
-                    # the placement that was optimised, posed as it was scored.
-                    g, base_z = ghost.refined, opt.settings.base_z
+                    # the placement that was optimised, posed as it was scored. At another α
+                    # it is the exact grid optimum at that α (both parts were kept).
+                    g = ghost.refined if np.isclose(view.alpha, ghost.alpha) else ghost.grid_optimum(view.alpha)
+                    base_z = opt.settings.base_z
                     self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
                     self.ghosts[arm].update_cfg(np.r_[self._ghost_pose(opt.patterns[arm], g, base_z), 0.35])
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
                               f"{len(av.parts.reachable)} ({reach:.0%}){note}")
-                marker = dict(ghost.refined, stale=stale) if ghost is not None else None
-                self.g_maps[arm].image = contour_image(av, marker, f"{view.recording}: {arm} arm, "
-                                                       f"Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
+                marker = None if g is None else (g["x"], g["y"], g["theta_deg"], stale)
+                key = (view.recording, view.alpha, av.base, av.theta_deg, marker)
+                drawn = self._drawn.get(("map", arm))
+                if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
+                    self.g_maps[arm].image = contour_image(
+                        av, None if g is None else dict(g, stale=stale),
+                        f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
+                    self._drawn[("map", arm)] = (av.contour_parts, key)
             self.g_scores.content = "  \n".join(scores)
             self.g_frame_note.content = f"Frame: {res.frame_note}"
             self._draw_approach(res)

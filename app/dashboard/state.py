@@ -67,7 +67,8 @@ class ArmView:
     pattern: pattern.WorkingPattern
     contour_x: np.ndarray
     contour_y: np.ndarray
-    contour: np.ndarray  # (R, R) exact scores, rows along y
+    contour: np.ndarray  # (R, R) exact scores at the view's α, rows along y
+    contour_parts: np.ndarray  # (R, R, 2) both parts: what is cached, and recombined for a new α
     theta_deg: float
     base: tuple[float, float, float]  # x, y, theta_deg
     score: float
@@ -99,14 +100,13 @@ class OptimumResult:
         return self.view.recording
 
     def differences(self, view: View) -> list[str]:
-        """How ``view`` differs from the settings this optimum was computed with (empty: it does not)."""
+        """How ``view`` differs from the settings this optimum was computed with (empty: it does
+        not). α is not among them: the exact grid's two parts give the optimum at any α."""
         mine, out = self.view, []
         if view.recording != mine.recording:
             out.append(f"recording {mine.recording} (on screen: {view.recording})")
         if view.frame != mine.frame:
             out.append(f"recording frame {mine.frame} (on screen: {view.frame})")
-        if not np.isclose(view.alpha, mine.alpha):
-            out.append(f"α = {mine.alpha:.2f} (on screen: {view.alpha:.2f})")
         if not np.isclose(view.base_z, mine.base_z):
             out.append(f"base height {mine.base_z:.3f} m (on screen: {view.base_z:.3f} m)")
         if not np.isclose(view.voxel, mine.voxel):
@@ -228,6 +228,8 @@ class Session:
         self._uploads: list[str] = []  # upload names, oldest first
         self._used_names: set[str] = set()
         self._patterns: OrderedDict = OrderedDict()
+        self._maps: OrderedDict = OrderedDict()  # live score maps' parts
+        self._poses: OrderedDict = OrderedDict()  # per-pose scores at a "what if" base
         read = read_options or {}
         place = {k: v for k, v in (frame_options or {}).items() if v is not None}
         if train_paths:
@@ -301,17 +303,7 @@ class Session:
     def placed(self, name: str, frame: str = AS_LOADED) -> Placed:
         """The recording in the world frame for a frame choice (cached)."""
         e = self._entry(name)
-        key = (name, frame)
-        with self._lock:
-            if key in self._placed:
-                self._placed.move_to_end(key)
-                return self._placed[key]
-        p = _place(e, frame)
-        with self._lock:
-            self._placed[key] = p
-            while len(self._placed) > 32:
-                self._placed.popitem(last=False)
-        return p
+        return self._cached(self._placed, (name, frame), lambda: _place(e, frame), limit=32)
 
     def recording(self, name: str, frame: str = AS_LOADED) -> tuple[logs.Recording, logs.Recording | None]:
         p = self.placed(name, frame)
@@ -330,28 +322,36 @@ class Session:
     def pattern(self, name: str, arm: str, ws: pattern.Workspace, test: bool = False,
                 frame: str = AS_LOADED) -> pattern.WorkingPattern:
         p = self.placed(name, frame)
-        key = (p.digest, arm, ws, test)
-        with self._lock:
-            if key in self._patterns:
-                self._patterns.move_to_end(key)
-                return self._patterns[key]
         rec = p.test if test else p.train
         if rec is None:
             raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
-        wp = pattern.analyze(traj.positions, traj.rotations, ws)
-        with self._lock:
-            self._patterns[key] = wp
-            while len(self._patterns) > 16:
-                self._patterns.popitem(last=False)
-        return wp
+        return self._cached(self._patterns, (p.digest, arm, ws, test),
+                            lambda: pattern.analyze(traj.positions, traj.rotations, ws), limit=16)
 
     # -------------------------------------------------------------- worker entry points
 
+    def _cached(self, cache: OrderedDict, key, compute, limit: int = 64):
+        """cache[key], computed once (outside the lock: other views go on meanwhile)."""
+        with self._lock:
+            if key in cache:
+                cache.move_to_end(key)
+                return cache[key]
+        value = compute()
+        with self._lock:
+            cache[key] = value
+            while len(cache) > limit:
+                cache.popitem(last=False)
+        return value
+
     def compute_view(self, view: View, cancel, progress) -> ViewResult:
+        """The live view. Each piece is cached by what it depends on, so a control recomputes
+        only its own: the pattern by (content, workspace), a map's two score parts by
+        (pattern, Θ, base height, safety distance), the per-pose scores by (pattern, base,
+        base height). α only recombines parts: it never rescores."""
         t0 = time.perf_counter()
         settings = view.settings()
-        ws = settings.workspace
+        ws, z, r_min = settings.workspace, settings.base_z, settings.min_shaft_distance
         out = {}
         placed = self.placed(view.recording, view.frame)
         for k, arm in enumerate(view.arms):
@@ -360,21 +360,26 @@ class Session:
             if cancel():
                 raise scoring.Cancelled("superseded")
             rng_ = settings.ranges[arm]
-            theta = np.radians(view.contour_theta_deg[arm])
+            theta_deg = float(view.contour_theta_deg[arm])
             progress(f"{arm}: score map", (k + 0.5) / len(view.arms))
             xs = np.linspace(*rng_.x, CONTOUR_RESOLUTION)
             ys = np.linspace(*rng_.y, CONTOUR_RESOLUTION)
-            XX, YY = np.meshgrid(xs, ys, indexing="xy")
-            bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
-            grid = scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, settings.alpha,
-                                       settings.base_z, min_shaft_distance=settings.min_shaft_distance, cancel=cancel)
+
+            def score_map(wp=wp, xs=xs, ys=ys, theta=np.radians(theta_deg)):
+                XX, YY = np.meshgrid(xs, ys, indexing="xy")
+                bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
+                return scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, 0.0, z,
+                                           min_shaft_distance=r_min, parts=True, cancel=cancel).reshape(
+                                               len(ys), len(xs), 2)
+
+            key = (placed.digest, arm, ws)
+            map_parts = self._cached(self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y)), score_map)
             bx, by, bt = view.bases[arm]
-            base = np.array([bx, by, np.radians(bt)])
-            parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z,
-                                        min_shaft_distance=settings.min_shaft_distance)
-            score = parts.final(wp.rep_visited, settings.alpha)
-            out[arm] = ArmView(wp, xs, ys, grid.reshape(XX.shape), float(view.contour_theta_deg[arm]),
-                               (bx, by, bt), score, parts)
+            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda wp=wp, b=(bx, by, bt): (
+                scoring.score_poses(np.array([b[0], b[1], np.radians(b[2])]), wp.rep_positions, wp.rep_rotations, z,
+                                    min_shaft_distance=r_min)))
+            out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
+                               (bx, by, bt), parts.final(wp.rep_visited, view.alpha), parts)
         progress("done", 1.0)
         return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
                           {a: placed.approach[a] for a in view.arms}, placed.warnings)
