@@ -144,3 +144,46 @@ def test_ray_picks_the_first_voxel_it_enters():
     assert ws.first_hit(np.array([-1.0, 0.0, 0.0]), np.array([1.0, 0, 0]), row[3:]) == row[3]
     assert ws.first_hit(np.array([-1.0, 0.0, 0.0]), np.array([-1.0, 0, 0]), ids) is None  # pointing away
     assert ws.first_hit(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0]), []) is None
+
+
+def _sklearn_mean_shift(X, bw):
+    import sklearn
+    from sklearn.cluster import MeanShift
+
+    with sklearn.config_context(assume_finite=True, skip_parameter_validation=True):
+        try:
+            return MeanShift(bandwidth=bw, bin_seeding=True, min_bin_freq=3, cluster_all=True).fit(X).labels_
+        except ValueError:  # no seed bin with min_bin_freq points
+            return None
+
+
+def _local_chart(R):
+    rots = Rotation.from_matrix(R)
+    return (rots.mean().inv() * rots).as_rotvec()
+
+
+@pytest.mark.parametrize("case", range(12))
+def test_vectorised_mean_shift_matches_scikit_learn(case):
+    """The reference stays scikit-learn's MeanShift: same labels, same silhouette."""
+    from sklearn.metrics import silhouette_score
+
+    rng = np.random.default_rng(case)
+    if case < 4:  # random blobs of rotation vectors, 3 to 120 samples
+        k = rng.integers(1, 4)
+        X = np.concatenate([rng.normal(rng.normal(0, 0.6, 3), rng.uniform(0.03, 0.2), (rng.integers(2, 40), 3))
+                            for _ in range(k)])
+    elif case < 8:  # uniform clutter
+        X = rng.uniform(-1, 1, (rng.integers(3, 120), 3))
+    else:  # clusters straddling the |ω| = π wrap, in the chart cluster_orientations uses
+        R0 = Rotation.from_rotvec([0, 0, np.pi]).as_matrix()
+        R1 = Rotation.from_rotvec([np.pi * 0.7, 0.4, 0]).as_matrix()
+        X = _local_chart(np.concatenate([_around(R0, 60, 0.05, case), _around(R1, 30, 0.08, case + 50)]))
+    D = pattern.euclidean_distances(X)
+    for bw in pattern.DEFAULT_BANDWIDTHS:
+        ref, got = _sklearn_mean_shift(X, bw), pattern.mean_shift(X, bw)
+        assert (ref is None) == (got is None)
+        if ref is None:
+            continue
+        np.testing.assert_array_equal(got, ref)
+        if 1 < len(np.unique(ref)) < len(X):
+            assert pattern.silhouette(D, got) == pytest.approx(silhouette_score(X, ref), abs=1e-12)

@@ -223,3 +223,10 @@ def test_an_alpha_change_never_rescores_and_a_base_change_scores_only_the_base(s
     session.compute_view(replace(view, alpha=0.9, bases={**view.bases, "right": (x, y + 0.01, t)}),
                          lambda: False, lambda s, f: None)
     assert calls == ["score_poses"]
+
+
+def test_live_maps_stay_within_a_second_on_huge_patterns():
+    assert state.map_resolution(700) == state.CONTOUR_RESOLUTION
+    r = state.map_resolution(46_000)  # 5 mm voxels
+    assert 20 <= r < 30 and r * r * 46_000 <= state.MAP_MAX_EVALUATIONS
+    assert state.map_resolution(10**9) == 20

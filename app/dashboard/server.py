@@ -22,6 +22,7 @@ from app import logs, robot, scoring
 from app.dashboard.state import (
     AS_LOADED,
     BUDGETS,
+    CONTOUR_RESOLUTION,
     MAX_UPLOAD_BYTES,
     MAX_UPLOADS,
     OptimumResult,
@@ -507,7 +508,8 @@ class Dashboard:
                 if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
                     self.g_maps[arm].image = contour_image(
                         av, None if g is None else dict(g, stale=stale),
-                        f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}")
+                        f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
+                        + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""))
                     self._drawn[("map", arm)] = (av.contour_parts, key)
             self.g_scores.content = "  \n".join(scores)
             self.g_frame_note.content = f"Frame: {res.frame_note}"

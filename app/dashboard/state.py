@@ -28,7 +28,14 @@ from app.settings import Settings
 AS_LOADED = "as loaded"  # the frame the recording was opened with (file mark, or the CLI's options)
 MAX_UPLOAD_BYTES = 20 * 2**20
 MAX_UPLOADS = 8  # uploads kept in memory; the oldest is dropped (with a notification)
-CONTOUR_RESOLUTION = 100
+CONTOUR_RESOLUTION = 100  # live score maps: 100 × 100 bases …
+MAP_MAX_EVALUATIONS = 30_000_000  # … fewer where the pattern is huge (5 mm voxels): ~1 s a map
+
+
+def map_resolution(n_poses: int) -> int:
+    """Live map resolution for a pattern of n_poses: 100, or less (not under 20) so that
+    a map stays within MAP_MAX_EVALUATIONS and the view within a second or so."""
+    return int(np.clip(np.sqrt(MAP_MAX_EVALUATIONS / max(n_poses, 1)), 20, CONTOUR_RESOLUTION))
 
 #: Optimisation budgets offered in the GUI: "quick" for a live demonstration, "paper" = defaults.
 BUDGETS = {
@@ -362,8 +369,9 @@ class Session:
             rng_ = settings.ranges[arm]
             theta_deg = float(view.contour_theta_deg[arm])
             progress(f"{arm}: score map", (k + 0.5) / len(view.arms))
-            xs = np.linspace(*rng_.x, CONTOUR_RESOLUTION)
-            ys = np.linspace(*rng_.y, CONTOUR_RESOLUTION)
+            res = map_resolution(len(wp.rep_positions))
+            xs = np.linspace(*rng_.x, res)
+            ys = np.linspace(*rng_.y, res)
 
             def score_map(wp=wp, xs=xs, ys=ys, theta=np.radians(theta_deg)):
                 XX, YY = np.meshgrid(xs, ys, indexing="xy")
