@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -191,46 +192,62 @@ def _cmd_simulate(args) -> None:
 
 
 class _Progress:
-    """Progress of the pipeline's stages on stderr, as ``progress(stage, fraction)``.
+    """Progress of the pipeline's stages on stderr, as ``progress("<task>: <stage>", fraction)``.
 
-    On a terminal, a live tqdm bar per stage with its rate and ETA; otherwise (a log file, a
-    pipe, CI) one line per finished stage with its time, so logs get no ``\\r`` frames. A
-    stage named ``…: done`` ends the current one and shows nothing itself.
+    Tasks (e.g. the two arms, which run at the same time) each get their own line. On a
+    terminal, a live tqdm bar per task whose stage, rate and ETA follow the work; otherwise
+    (a log file, a pipe, CI) one line per finished stage with its time, so logs get no
+    ``\\r`` frames. A stage ``done`` ends the task's current one and shows nothing itself.
+    Thread-safe.
     """
 
     def __init__(self, stream=None):
         self.stream = stream if stream is not None else sys.stderr
         self.live = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.stage, self.fraction, self.bar, self.t0 = None, 0.0, None, 0.0
+        self._tasks: dict[str, list] = {}  # task → [stage, fraction, t0, bar]
+        self._lock = threading.Lock()
 
-    def __call__(self, stage: str, fraction: float) -> None:
-        if stage != self.stage:
-            self.close()
-            if stage.endswith(": done"):
-                return
-            self.stage, self.t0 = stage, time.perf_counter()
-            if self.live:
-                # tqdm asks the terminal for its size and hides every bar when a pty reports
-                # 0 rows; shutil falls back to 80 × 24 there.
-                size = shutil.get_terminal_size()
-                self.bar = tqdm(total=100, desc=f"{stage:<32}", file=self.stream, mininterval=0.2, leave=True,
-                                ncols=size.columns, nrows=size.lines,
-                                bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining} {rate_fmt}",
-                                unit="%")
-        self.fraction = min(max(float(fraction), 0.0), 1.0)
-        if self.bar is not None:
-            self.bar.update(round(100 * self.fraction) - self.bar.n)
+    def __call__(self, label: str, fraction: float) -> None:
+        task, _, stage = label.rpartition(": ")
+        with self._lock:
+            cur = self._tasks.get(task)
+            if cur is None or cur[0] != stage:
+                if cur is not None:
+                    self._finish(task, cur)
+                if stage == "done":
+                    if cur is not None and cur[3] is not None:
+                        cur[3].close()
+                    self._tasks.pop(task, None)
+                    return
+                bar = cur[3] if cur is not None else None
+                if self.live and bar is None:
+                    # tqdm asks the terminal for its size and hides every bar when a pty reports
+                    # 0 rows; shutil falls back to 80 × 24 there.
+                    size = shutil.get_terminal_size()
+                    bar = tqdm(total=100, file=self.stream, mininterval=0.2, leave=True, ncols=size.columns,
+                               nrows=size.lines, position=len(self._tasks), unit="%",
+                               bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining} {rate_fmt}")
+                if bar is not None:
+                    bar.reset(total=100)
+                    bar.set_description_str(f"{label:<32}", refresh=False)
+                cur = self._tasks[task] = [stage, 0.0, time.perf_counter(), bar]
+            cur[1] = min(max(float(fraction), 0.0), 1.0)
+            if cur[3] is not None:
+                cur[3].update(round(100 * cur[1]) - cur[3].n)
+
+    def _finish(self, task: str, cur: list) -> None:
+        if cur[3] is None:
+            prefix = f"{task}: " if task else ""
+            self.stream.write(f"{prefix}{cur[0]}: {cur[1]:.0%} in {time.perf_counter() - cur[2]:.1f} s\n")
+            self.stream.flush()
 
     def close(self) -> None:
-        if self.stage is None:
-            return
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-        else:
-            self.stream.write(f"{self.stage}: {self.fraction:.0%} in {time.perf_counter() - self.t0:.1f} s\n")
-            self.stream.flush()
-        self.stage = None
+        with self._lock:
+            for task, cur in self._tasks.items():
+                self._finish(task, cur)
+                if cur[3] is not None:
+                    cur[3].close()
+            self._tasks.clear()
 
 
 def _settings_from_args(args):
@@ -264,7 +281,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
 
     recs = _load_logs(train_paths, args, settings.frame_options())
     test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
-    results = {}
+    patterns = {}
     for arm in arms:
         if progress is not None:
             progress(f"{arm}: working pattern", 0.0)
@@ -276,7 +293,8 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
             wpt = pattern.analyze(tp, tR, settings.workspace)
         if progress is not None:
             progress(f"{arm}: working pattern", 1.0)
-        results[arm] = optimize.optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=cancel)
+        patterns[arm] = (wp, wpt)
+    results = optimize.optimize_arms(patterns, settings, progress=progress, cancel=cancel)
     provenance = {
         "sources": {"train": [r.source for r in recs], "test": [r.source for r in test_recs]},
         "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},

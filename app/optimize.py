@@ -13,7 +13,11 @@ work between chunks with :class:`app.scoring.Cancelled`.
 
 from __future__ import annotations
 
+import multiprocessing
+import queue
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +31,7 @@ from app.scoring import Cancelled
 from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
+MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLPs train in child processes
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
 #: share of its time at the default settings (bench/bench_optimize.py), so that a caller
 #: can show one overall progress bar.
@@ -119,35 +124,47 @@ class SVRRegressor(_Standardised):
 
 
 class MLPRegressor(_Standardised):
-    """Torch MLP (paper: hidden 48, 96, 192; MSE; Adam) with ReLU activations.
+    """Torch MLP (paper: hidden 48, 96, 192; MSE; Adam) with ReLU activations, one output
+    per target (both parts of the score).
 
     The exact score steps wherever a representative pose crosses a joint limit; ReLU
     networks, being piecewise linear, follow those steps far better than smooth
     activations (held-out RMSE 0.86 against 1.60 with SiLU on operator_a's left arm).
     The paper trains 5,000 full-batch epochs at lr 1e-4 (held-out RMSE 1.52 on the same
-    data, 106 s); we use 300 epochs of mini-batches of 256 with a warmed-up,
-    cosine-decayed lr from 1e-2 (0.86, 24 s). Deterministic for a given seed.
+    data, 106 s); we use mini-batches of 256 with a warmed-up, cosine-decayed lr from 1e-2:
+    250 epochs of the two-output net reach 0.85 (left) and 1.19 (right) on operator_a, where
+    300 epochs of a one-output net on the combined score reached 0.91 and 1.14.
+    Deterministic for a given seed.
 
     n_threads: torch's intra-op threads, set (process-wide) when fitting. Batches of 256
     through layers of ≤ 192 units gain nothing from more threads (1 and 2 threads train
     equally fast here), and the numba scoring kernels running beside the training
     already use every core, so the default 1 keeps the two from oversubscribing them.
+    subprocess: train in a child process (spawned). Two arms' MLPs in two threads of one
+    process hold each other up on the GIL (the training loop is many small calls, measured
+    no faster than one after the other); in two processes they run in parallel.
     """
 
-    def __init__(self, hidden=(48, 96, 192), lr=1e-2, epochs=300, batch=256, seed=0, n_threads=1):
+    def __init__(self, hidden=(48, 96, 192), lr=1e-2, epochs=300, batch=256, seed=0, n_threads=1,
+                 subprocess=False):
         self.hidden, self.lr, self.epochs, self.batch, self.seed = tuple(hidden), lr, epochs, batch, seed
-        self.n_threads = n_threads
+        self.n_threads, self.subprocess = n_threads, subprocess
 
-    def fit(self, X, y, progress=None, cancel=None):
-        torch.set_num_threads(self.n_threads)
-        torch.manual_seed(self.seed)
+    def _net(self, n_out: int):
         layers, width = [], 3
         for h in self.hidden:
             layers += [torch.nn.Linear(width, h), torch.nn.ReLU()]
             width = h
+        layers.append(torch.nn.Linear(width, n_out))
+        return torch.nn.Sequential(*layers).float()
+
+    def fit(self, X, y, progress=None, cancel=None):
+        if self.subprocess:
+            return self._fit_in_child(X, y, progress, cancel)
+        torch.set_num_threads(self.n_threads)
+        torch.manual_seed(self.seed)
         Z = self._fit_scale(y)
-        layers.append(torch.nn.Linear(width, Z.shape[1]))  # one output per target (both score parts)
-        net = torch.nn.Sequential(*layers).float()
+        net = self._net(Z.shape[1])
         Xt = torch.as_tensor(X, dtype=torch.float32)
         yt = torch.as_tensor(Z, dtype=torch.float32)
         opt = torch.optim.Adam(net.parameters(), lr=self.lr)
@@ -174,6 +191,39 @@ class MLPRegressor(_Standardised):
         self.net_ = net.eval()
         return self
 
+    def _fit_in_child(self, X, y, progress, cancel):
+        ctx = multiprocessing.get_context("spawn")  # no fork of a process with running threads
+        stop, out = ctx.Event(), ctx.Queue()
+        params = {k: getattr(self, k) for k in ("hidden", "lr", "epochs", "batch", "seed", "n_threads")}
+        child = ctx.Process(target=_fit_mlp_child, args=(params, np.asarray(X), np.asarray(y), stop, out), daemon=True)
+        child.start()
+        try:
+            while True:
+                try:
+                    kind, value = out.get(timeout=0.1)
+                except queue.Empty:
+                    if cancel is not None and cancel():
+                        stop.set()
+                    if not child.is_alive() and out.empty():
+                        raise RuntimeError(f"MLP training process ended without a result (exit code {child.exitcode})")
+                    continue
+                if kind == "progress":
+                    if progress is not None:
+                        progress(value)
+                elif kind == "cancelled":
+                    raise Cancelled("training cancelled")
+                elif kind == "error":
+                    raise RuntimeError(f"MLP training failed: {value}")
+                else:
+                    self.one_target_, self.y_mean_, self.y_sd_, state = value
+                    net = self._net(len(self.y_mean_))
+                    net.load_state_dict({k: torch.as_tensor(v) for k, v in state.items()})
+                    self.net_ = net.eval()
+                    return self
+        finally:
+            stop.set()
+            child.join(timeout=5)
+
     def predict(self, X):
         out = np.empty((len(X), len(self.y_mean_)))
         with torch.no_grad():
@@ -181,6 +231,18 @@ class MLPRegressor(_Standardised):
                 xb = torch.as_tensor(X[start : start + GRID_CHUNK], dtype=torch.float32)
                 out[start : start + GRID_CHUNK] = self.net_(xb).numpy()
         return self._unscale(out)
+
+
+def _fit_mlp_child(params, X, y, stop, out) -> None:
+    """MLPRegressor.fit in a spawned process: progress, the fitted state, or why not, on ``out``."""
+    try:
+        m = MLPRegressor(**params).fit(X, y, progress=lambda f: out.put(("progress", f)), cancel=stop.is_set)
+        state = {k: v.detach().numpy() for k, v in m.net_.state_dict().items()}
+        out.put(("done", (m.one_target_, m.y_mean_, m.y_sd_, state)))
+    except Cancelled:
+        out.put(("cancelled", None))
+    except BaseException as exc:  # reported to the parent, which raises it
+        out.put(("error", f"{type(exc).__name__}: {exc}"))
 
 
 # --------------------------------------------------------------------------- results
@@ -204,21 +266,18 @@ class ArmResult:
     timings_s: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # app.checks.result_warnings
     alpha: float = 0.5  # the α of the optimum, Table I and the contour
-    # Both score parts of every exact-grid base (grid³, 2), X slowest and Θ fastest, so the
-    # exact grid optimum at any α is one argmax away (grid_optimum); not written to JSON.
-    grid_parts: np.ndarray | None = field(default=None, repr=False)
-    grid_range: BaseRange | None = None
-    grid: int = 0
+    # The exactly scored grid bases (see exact_candidates) with both parts of their score,
+    # so the exact grid optimum at any α is one argmax away (grid_optimum); not in JSON.
+    candidates: np.ndarray | None = field(default=None, repr=False)  # (K, 3)
+    candidate_parts: np.ndarray | None = field(default=None, repr=False)  # (K, 2)
 
     def grid_optimum(self, alpha: float) -> dict:
         """The exact grid's best base at weight ``alpha``: x, y, theta_deg, exact, alpha."""
-        if self.grid_parts is None:
+        if self.candidates is None:
             raise ValueError(f"{self.arm} arm: the result holds no exact grid")
-        total = scoring.combine(self.grid_parts, alpha)
+        total = scoring.combine(self.candidate_parts, alpha)
         i = int(np.argmax(total))
-        axes = grid_axes(self.grid_range, self.grid)
-        b = [ax[k] for ax, k in zip(axes, np.unravel_index(i, (self.grid,) * 3))]
-        return _pose(b, exact=float(total[i]), alpha=float(alpha))
+        return _pose(self.candidates[i], exact=float(total[i]), alpha=float(alpha))
 
     def to_dict(self) -> dict:
         d = {
@@ -256,6 +315,37 @@ class _Scorer:
         return scoring.reachability(base, self.p, self.R, s.base_z, min_shaft_distance=s.min_shaft_distance)
 
 
+#: Up to this many grid bases, the exact grid is the whole grid.
+EXACT_FULL_GRID = 65_536
+#: Beyond it: for each of these α, the surrogate's best bases …
+EXACT_ALPHAS = np.linspace(0.0, 1.0, 11)
+EXACT_TOP = 4_096
+#: … plus every k-th grid point along each axis, so that a surrogate wrong somewhere
+#: cannot hide a region from the exact check.
+EXACT_COARSE = 20
+
+
+def exact_candidates(pred_parts: np.ndarray, grid: int, i_opt: int) -> np.ndarray:
+    """Indices (sorted) of the grid bases that get an exact score.
+
+    A small grid (≤ EXACT_FULL_GRID bases) is scored whole. On a larger one (80³ = 512,000
+    by default) exact scores go to the bases the surrogate ranks in its EXACT_TOP at any of
+    EXACT_ALPHAS (the score is linear in α, so these cover the optimum at every α), a
+    coarse EXACT_COARSE³ sub-grid, and the surrogate optimum: ~20,000 bases, a tenth of the
+    scoring, with the same optimum (bench/bench_optimize.py checks it against the whole grid).
+    """
+    n = len(pred_parts)
+    if n <= EXACT_FULL_GRID:
+        return np.arange(n)
+    picks = [np.argpartition(-scoring.combine(pred_parts, a), EXACT_TOP)[:EXACT_TOP] for a in EXACT_ALPHAS]
+    step = max(1, int(np.ceil(grid / EXACT_COARSE)))
+    ax = np.arange(0, grid, step)
+    ix, iy, it = np.meshgrid(ax, ax, ax, indexing="ij")
+    picks.append(np.ravel_multi_index((ix.ravel(), iy.ravel(), it.ravel()), (grid,) * 3))
+    picks.append(np.array([i_opt]))
+    return np.unique(np.concatenate(picks))
+
+
 def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4, points: int = 9):
     """Local exact refinement: a points³ grid around the best pose, shrinking each round.
 
@@ -284,8 +374,10 @@ def optimize_arm(
     test_pattern: WorkingPattern | None = None,
     progress=None,
     cancel=None,
+    mlp_subprocess: bool = False,
 ) -> ArmResult:
-    """The whole optimisation for one arm; see the module docstring."""
+    """The whole optimisation for one arm; see the module docstring. mlp_subprocess: train
+    the MLP in a child process (what optimize_arms does when arms run side by side)."""
     if arm not in settings.ranges:
         raise ValueError(f"no base range for arm {arm!r}")
     if len(pattern.rep_positions) == 0:
@@ -322,7 +414,8 @@ def optimize_arm(
     models = {
         "lasso": LassoRegressor(settings.lasso_alpha),
         "svr": SVRRegressor(settings.svr_c, settings.svr_epsilon, settings.svr_max_train, settings.seed),
-        "mlp": MLPRegressor(settings.mlp_hidden, settings.mlp_lr, settings.mlp_epochs, settings.mlp_batch, settings.seed),
+        "mlp": MLPRegressor(settings.mlp_hidden, settings.mlp_lr, settings.mlp_epochs, settings.mlp_batch, settings.seed,
+                            subprocess=mlp_subprocess),
     }
     table = {}
     for name, model in models.items():
@@ -340,25 +433,26 @@ def optimize_arm(
     best_name = min(table, key=lambda k: table[k]["rmse"])
     best_model = models[best_name]
 
-    # 3. Surrogate optimum on the grid, then exact checks.
+    # 3. Surrogate optimum on the grid (both parts predicted, so any α), then exact checks.
     t0 = time.perf_counter()
     grid = grid_bases(rng_, settings.grid)
-    pred = np.empty(len(grid))
+    pred_parts = np.empty((len(grid), 2))
     report = stage("surrogate grid search")
     for start in range(0, len(grid), GRID_CHUNK):
         check()
-        pred[start : start + GRID_CHUNK] = scoring.combine(
-            best_model.predict(normalise(grid[start : start + GRID_CHUNK], rng_)), alpha)
+        pred_parts[start : start + GRID_CHUNK] = best_model.predict(normalise(grid[start : start + GRID_CHUNK], rng_))
         report(min(1.0, (start + GRID_CHUNK) / len(grid)))
+    pred = scoring.combine(pred_parts, alpha)
     i_opt = int(np.argmax(pred))
     b_opt = grid[i_opt]
     exact_opt = float(score(b_opt[None])[0])
     timings["grid_surrogate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    grid_parts = score.parts(grid, progress=stage("exact grid"), cancel=cancel)
-    exact_grid = scoring.combine(grid_parts, alpha)
-    i_best = int(np.argmax(exact_grid))
+    cand = exact_candidates(pred_parts, settings.grid, i_opt)
+    cand_parts = score.parts(grid[cand], progress=stage("exact grid"), cancel=cancel)
+    exact_grid = scoring.combine(cand_parts, alpha)
+    i_best = int(cand[int(np.argmax(exact_grid))])
     timings["grid_exact"] = time.perf_counter() - t0
 
     # Refine from the surrogate's optimum and from the exact grid's best; keep the better.
@@ -379,16 +473,15 @@ def optimize_arm(
         arm=arm,
         optimum=_pose(b_opt, predicted=float(pred[i_opt]), exact=exact_opt),
         refined=_pose(b_ref, exact=exact_ref, start=refined_from),
-        grid_exact_best=_pose(grid[i_best], exact=float(exact_grid[i_best])),
+        grid_exact_best=_pose(grid[i_best], exact=float(exact_grid.max()), checked=int(len(cand))),
         regressors=table,
         best_model=best_name,
         reachability=score.reachability(b_ref),
         contour=contour,
         timings_s=timings,
         alpha=alpha,
-        grid_parts=grid_parts,
-        grid_range=rng_,
-        grid=settings.grid,
+        candidates=grid[cand],
+        candidate_parts=cand_parts,
     )
 
     # 5. Validation on unseen test tasks, Table II.
@@ -400,6 +493,51 @@ def optimize_arm(
     result.warnings = checks.result_warnings(arm, result, settings)
     stage("done")(1.0)
     return result
+
+
+def optimize_arms(
+    patterns: dict,
+    settings: Settings,
+    progress=None,
+    cancel=None,
+    workers: int = 2,
+) -> dict[str, ArmResult]:
+    """:func:`optimize_arm` for several arms at once: ``patterns`` maps arm → (training
+    pattern, test pattern or None); returns arm → ArmResult, in the order given.
+
+    The arms run in ``workers`` threads. Their single-threaded stages (the SVR in
+    scikit-learn's libsvm, which releases the GIL; the MLP, in a child process each) then
+    use a core each, while the scoring kernels, which use every core, take turns (see
+    ``scoring._KERNEL_LOCK``). ``progress`` is called from the worker threads and must be
+    thread-safe. A failure in one arm cancels the others and is raised.
+    """
+    failed = threading.Event()
+
+    def stop() -> bool:
+        return failed.is_set() or (cancel is not None and cancel())
+
+    def run(arm):
+        wp, wpt = patterns[arm]
+        try:
+            return optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=stop,
+                                mlp_subprocess=side_by_side_mlp)
+        except BaseException:
+            failed.set()
+            raise
+
+    side_by_side = workers > 1 and len(patterns) > 1
+    # A child process costs ~2 s to start (torch, numba): worth it for long trainings only.
+    side_by_side_mlp = side_by_side and settings.mlp_epochs * settings.samples >= MLP_SUBPROCESS_WORK
+    if not side_by_side:
+        return {arm: run(arm) for arm in patterns}
+    with ThreadPoolExecutor(max_workers=min(workers, len(patterns)), thread_name_prefix="baseplace-arm") as pool:
+        futures = {arm: pool.submit(run, arm) for arm in patterns}
+        wait(futures.values())
+    errors = [f.exception() for f in futures.values() if f.exception() is not None]
+    real = [e for e in errors if not isinstance(e, Cancelled)]
+    if real or errors:
+        raise (real or errors)[0]
+    return {arm: f.result() for arm, f in futures.items()}
 
 
 def validate(base, test_pattern: WorkingPattern, settings: Settings, arm: str, rng) -> dict:

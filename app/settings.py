@@ -80,10 +80,10 @@ class Settings:
     lasso_alpha: float = 0.5
     svr_c: float = 100.0
     svr_epsilon: float = 0.01  # on standardised scores
-    svr_max_train: int = 3_000  # SVR training cost is quadratic; it sees a random subset
+    svr_max_train: int = 2_000  # SVR training cost is quadratic; it sees a random subset (two models: both parts)
     mlp_hidden: tuple[int, ...] = (48, 96, 192)
     mlp_lr: float = 1e-2
-    mlp_epochs: int = 300
+    mlp_epochs: int = 250
     mlp_batch: int = 256
     n_random: int = 1_000
     contour_resolution: int = 100

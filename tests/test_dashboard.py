@@ -148,8 +148,9 @@ def test_overall_progress_of_a_real_optimisation_is_one_rising_number(session):
     session.compute_optimum((view, TINY), lambda: False, lambda label, f: seen.append((label, f)))
     fractions = [f for _, f in seen]
     assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == pytest.approx(1.0)
-    assert any(label.startswith("right arm: exact grid") for label, _ in seen)
-    assert 0.4 < dict(seen)["right arm: working pattern"] < 0.6  # the second arm starts half way
+    for arm in ("left", "right"):  # the arms run at the same time; each arm's stages all reported
+        stages = [label for label, _ in seen if label.startswith(f"{arm} arm: ")]
+        assert f"{arm} arm: exact grid" in stages and stages[-1] == f"{arm} arm: done"
 
 
 def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_differs(dash):

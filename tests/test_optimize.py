@@ -170,7 +170,7 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
     wp, _ = patterns
     s = Settings(**SMALL)
     r = optimize.optimize_arm("left", wp, s)
-    assert r.grid_parts.shape == (s.grid**3, 2)
+    assert r.candidates.shape == (s.grid**3, 3)  # a small grid is scored whole
     at_own = r.grid_optimum(s.alpha)
     for key in ("x", "y", "theta_deg", "exact"):
         assert at_own[key] == pytest.approx(r.grid_exact_best[key], rel=1e-12, abs=1e-12)
@@ -181,3 +181,48 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
         got = r.grid_optimum(alpha)
         assert (got["x"], got["y"], np.radians(got["theta_deg"])) == pytest.approx(tuple(best), abs=1e-12)
         assert got["exact"] == pytest.approx(exact.max(), rel=1e-9) and got["alpha"] == alpha
+
+
+def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_grid_optimum(patterns):
+    """Beyond EXACT_FULL_GRID bases only the surrogate's candidates are scored exactly; with a
+    deliberately weak surrogate (600 samples) they still hold the whole grid's optimum."""
+    wp, _ = patterns
+    s = Settings(**{**SMALL, "grid": 45})  # 91,125 bases
+    r = optimize.optimize_arm("left", wp, s)
+    assert len(r.candidates) < 0.5 * s.grid**3 and r.grid_exact_best["checked"] == len(r.candidates)
+    grid = optimize.grid_bases(s.ranges["left"], s.grid)
+    full = optimize._Scorer(wp, s).parts(grid)
+    for alpha in (0.0, 0.5, 1.0):
+        total = full[:, 0] + alpha * full[:, 1]
+        assert r.grid_optimum(alpha)["exact"] == pytest.approx(total.max(), rel=1e-12), alpha
+    at_settings = full[:, 0] + s.alpha * full[:, 1]
+    assert r.refined["exact"] >= at_settings.max() - 1e-9  # refined from the whole grid's best
+
+
+def test_the_mlp_trains_the_same_in_a_child_process_and_can_be_cancelled_there():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1, 1, (400, 3))
+    Y = np.column_stack([np.sin(3 * X).sum(axis=1), X[:, 0] * X[:, 1]])
+    here = optimize.MLPRegressor(hidden=(8, 8), epochs=20, seed=4).fit(X, Y)
+    seen = []
+    there = optimize.MLPRegressor(hidden=(8, 8), epochs=20, seed=4, subprocess=True).fit(X, Y, progress=seen.append)
+    np.testing.assert_allclose(there.predict(X), here.predict(X), rtol=0, atol=1e-5)
+    assert seen and seen[-1] == 1.0
+    from app.scoring import Cancelled
+
+    with pytest.raises(Cancelled):
+        optimize.MLPRegressor(hidden=(8,), epochs=10_000, subprocess=True).fit(X, Y, cancel=lambda: True)
+
+
+def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
+    wp, wpt = patterns
+    s = Settings(**SMALL)
+    alone = optimize.optimize_arm("left", wp, s, wpt)
+    both = optimize.optimize_arms({"left": (wp, wpt), "right": (wp, None)}, s)
+    assert list(both) == ["left", "right"]
+    for key in ("x", "y", "theta_deg", "exact"):
+        assert both["left"].refined[key] == pytest.approx(alone.refined[key], rel=1e-9, abs=1e-12)
+    from app.scoring import Cancelled
+
+    with pytest.raises(Cancelled):
+        optimize.optimize_arms({"left": (wp, wpt), "right": (wp, None)}, s, cancel=lambda: True)

@@ -131,27 +131,32 @@ class OptimisationProgress:
     """One overall fraction for a whole optimisation of several arms.
 
     ``optimize_arm`` reports each stage's own fraction; the dashboard shows one bar and one
-    percentage, so they are mapped here onto the arm's share of the run, stage by stage
-    (weights: :data:`app.optimize.STAGE_WEIGHTS`, plus the working pattern). The result
-    never goes backwards. ``report(label, overall)`` receives e.g. ``("left arm: exact grid", 0.63)``.
+    percentage, so each arm's stages are mapped onto its progress (weights:
+    :data:`app.optimize.STAGE_WEIGHTS`, plus the working pattern) and the overall fraction
+    is the mean over the arms, which run at the same time. It never goes backwards.
+    Thread-safe: ``report(label, overall)`` receives e.g. ``("left arm: exact grid", 0.63)``.
     """
 
     PATTERN_WEIGHT = 3.0
 
     def __init__(self, arms, report):
-        self.arms, self.report = tuple(arms), report
+        self.report = report
         weights = {"working pattern": self.PATTERN_WEIGHT, **optimize.STAGE_WEIGHTS}
         total = sum(weights.values())
         offsets = np.cumsum([0.0, *weights.values()])[:-1]
         self._span = {k: (o / total, w / total) for (k, w), o in zip(weights.items(), offsets)}
+        self._done = {arm: 0.0 for arm in arms}
+        self._lock = threading.Lock()
         self.overall = 0.0
 
     def __call__(self, arm: str, stage: str, fraction: float) -> None:
         start, width = self._span.get(stage, (None, 0.0))
-        if start is not None:
-            within = start + width * min(max(float(fraction), 0.0), 1.0)
-            self.overall = max(self.overall, (self.arms.index(arm) + within) / len(self.arms))
-        self.report(f"{arm} arm: {stage}", self.overall)
+        with self._lock:
+            if start is not None:
+                within = start + width * min(max(float(fraction), 0.0), 1.0)
+                self._done[arm] = max(self._done[arm], within)
+                self.overall = sum(self._done.values()) / len(self._done)
+            self.report(f"{arm} arm: {stage}", self.overall)
 
 
 @dataclass(frozen=True)
@@ -399,6 +404,7 @@ class Session:
         placed = self.placed(view.recording, view.frame)
         result = OptimumResult(view, settings, provenance=placed.provenance(view.recording))
         track = OptimisationProgress(view.arms, progress)
+        patterns = {}
         for arm in view.arms:
             track(arm, "working pattern", 0.0)
             wp = self.pattern(view.recording, arm, settings.workspace, frame=view.frame)
@@ -406,10 +412,11 @@ class Session:
             if placed.test is not None and arm in placed.test.arms:
                 wpt = self.pattern(view.recording, arm, settings.workspace, test=True, frame=view.frame)
             track(arm, "working pattern", 1.0)
+            patterns[arm] = (wp, wpt)
             result.patterns[arm] = wp
-            result.arms[arm] = optimize.optimize_arm(
-                arm, wp, settings, wpt, cancel=cancel,
-                progress=lambda label, f, arm=arm: track(arm, label.split(": ", 1)[-1], f))
+        result.arms = optimize.optimize_arms(
+            patterns, settings, cancel=cancel,
+            progress=lambda label, f: track(*label.split(": ", 1), f))  # "left: exact grid" → arm, stage
         return result
 
 
