@@ -1,4 +1,5 @@
-"""Writing output files so that a crash never leaves a truncated file that looks complete.
+"""The product's own files: written so that a crash never leaves a truncated file that
+looks complete, and JSON read with errors that say where.
 
 Every file the product writes (result.json, PNGs, report.html, CSVs, the URDF) goes through
 :func:`write_atomic`: the data goes to a temporary file in the same folder, is flushed to
@@ -8,6 +9,7 @@ Readers see the old file or the new one, never half of one.
 
 from __future__ import annotations
 
+import json
 import os
 import uuid
 from pathlib import Path
@@ -31,3 +33,14 @@ def write_atomic(path, data: bytes | str) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def read_json(path, what: str):
+    """The JSON in ``path``, or a ValueError naming the file, and the line and column."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None

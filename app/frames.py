@@ -22,12 +22,13 @@ translated onto the world origin. Pure functions of arrays: ``arms`` maps ``"lef
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from app.files import read_json
 
 FRAMES = ("world", "camera", "auto")
 #: The approach axes of a recording spread over more than this around their mean [deg]:
@@ -87,11 +88,9 @@ def read_transform(path) -> np.ndarray:
     ``"T_world_log"`` (or ``"matrix"``) holding one. Translations in metres."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise FrameError(f"{path}: cannot read the transform ({exc.strerror or exc})") from None
-    except json.JSONDecodeError as exc:
-        raise FrameError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        data = read_json(path, "the transform")
+    except ValueError as exc:
+        raise FrameError(str(exc)) from None
     if isinstance(data, dict):
         key = next((k for k in ("T_world_log", "matrix") if k in data), None)
         if key is None:

@@ -20,6 +20,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from app.files import read_json
 from app.pattern import Workspace
 
 
@@ -189,12 +190,7 @@ class Settings:
     def load(cls, path) -> "Settings":
         """Settings from a JSON file: a settings object or a result.json holding one."""
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read settings ({exc.strerror or exc})") from None
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        data = read_json(path, "settings")
         if isinstance(data, dict) and "settings" in data and "arms" in data:
             data = data["settings"]
         try:
