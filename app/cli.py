@@ -275,8 +275,10 @@ def _settings_from_args(args):
 
 
 def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None):
-    """Patterns from the logs, then optimize_arm per arm. Returns (results, provenance):
-    provenance holds the sources, each recording's frame and the recordings' warnings."""
+    """Patterns from the logs, then optimize_arms. Returns (results, provenance, replays):
+    provenance holds the sources, each recording's frame and the recordings' warnings;
+    replays maps each arm to the training motion replayed at the middle of its range and at
+    the optimum (app.replay.Replay, Replay)."""
     from app import optimize, pattern
 
     recs = _load_logs(train_paths, args, settings.frame_options())
@@ -300,7 +302,20 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
         "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},
         "warnings": [w for r in recs + test_recs for w in r.warnings],
     }
-    return results, provenance
+    replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
+                     _replay(recs, arm, settings, _refined_base(r))) for arm, r in results.items()}
+    return results, provenance, replays
+
+
+def _replay(recs, arm, settings, base):
+    from app import logs, replay
+
+    traj = logs.concatenate([r.arm(arm) for r in recs if arm in r.arms])
+    return replay.replay(traj, base, settings.base_z, min_shaft_distance=settings.min_shaft_distance)
+
+
+def _refined_base(arm_result) -> tuple[float, float, float]:
+    return _refined_base_dict(arm_result.refined)
 
 
 def _print_result(arm, r) -> None:
@@ -325,7 +340,8 @@ def _cmd_optimize(args) -> None:
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, provenance = run_optimization(args.logs, args.test, _arms(args), settings, args, progress=bar)
+        results, provenance, replays = run_optimization(args.logs, args.test, _arms(args), settings, args,
+                                                        progress=bar)
     finally:
         bar.close()
     for arm, r in results.items():
@@ -333,7 +349,7 @@ def _cmd_optimize(args) -> None:
         for w in r.warnings:
             _warn(args, w)
     paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)),
-                                 provenance=provenance)
+                                 provenance=provenance, replays=replays)
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
 
 
@@ -348,7 +364,7 @@ def _cmd_compare(args) -> None:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args,
+            results, _, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args,
                                           progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f))
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
             for r in results.values():
@@ -386,6 +402,52 @@ def _add_optimize_options(p) -> None:
     p.add_argument("--settings", type=_path, default=None, help="settings JSON (or a result.json) to start from")
     p.add_argument("--out", type=_path, default=_path("out"))
     _add_log_options(p)
+
+
+def _cmd_replay(args) -> None:
+    from app import replay
+    from app.resources import SAMPLE_LOGS
+    from app.settings import Settings
+
+    result = None
+    if args.result:
+        from app.files import read_json
+
+        result = read_json(args.result, "the result")
+        if not isinstance(result, dict) or "arms" not in result:
+            raise CliError(f"{args.result}: not a baseplace result.json (no 'arms')")
+    settings = Settings.load(args.result) if args.result else Settings()
+    if args.base_z is not None:
+        settings = settings.replace(base_z=args.base_z)
+    options = _frame_options(args)
+    if not any(options[k] is not None for k in ("frame", "rotate", "transform")):
+        options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
+    recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options)
+    for arm in _arms(args):
+        rng_ = settings.ranges[arm]
+        given = (args.x, args.y, args.theta_deg)
+        centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
+        x, y, t = (c if v is None else v for v, c in zip(given, centre))
+        name = "range centre" if given == (None, None, None) else "given base"
+        here = _replay(recs, arm, settings, (x, y, np.radians(t)))
+        if result is not None and arm in result["arms"]:
+            comparison = replay.compare_replays(here, _replay(recs, arm, settings, _refined_base_dict(
+                result["arms"][arm]["refined"])), names=(name, "optimum"))
+        else:
+            comparison = {name: here.summary()}
+        rows = replay.comparison_rows(comparison)
+        widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
+        print(f"[{arm} arm] {here.t[-1] - here.t[0]:.1f} s, {len(here.t)} samples, base height {settings.base_z:.3f} m")
+        for r in rows:
+            print("  " + "  ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(r, widths))))
+        for label, s in comparison.items():
+            worst = "; ".join(f"{m['t_s']:.1f} s ({m['joint']}, margin {m['min_margin']:.2f}"
+                              f"{'' if m['reachable'] else ', unreachable'})" for m in s["worst_moments"])
+            print(f"  worst moments at the {label}: {worst}")
+
+
+def _refined_base_dict(refined: dict) -> tuple[float, float, float]:
+    return refined["x"], refined["y"], float(np.radians(refined["theta_deg"]))
 
 
 def _cmd_serve(args) -> None:
@@ -458,6 +520,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("operators", nargs="+", type=_path)
     _add_optimize_options(p)
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("replay", help="the recorded motion replayed on the PSM at a base (and at an optimum)")
+    p.add_argument("logs", nargs="*", type=_path, help="recordings (default: sample operator_a, training logs)")
+    p.add_argument("--arm", choices=("left", "right", "both"), default="both")
+    p.add_argument("--x", type=float, default=None, help="base X [m] (default: the middle of each arm's range)")
+    p.add_argument("--y", type=float, default=None, help="base Y [m] (default: the middle of each arm's range)")
+    p.add_argument("--theta-deg", type=float, default=None, help="base yaw Θ [deg] (default: the middle of the range)")
+    p.add_argument("--base-z", type=float, default=None, help="RCM height [m] (default: the result's, or 0.13)")
+    p.add_argument("--result", type=_path, default=None,
+                   help="a result.json: replay at its optimum too, side by side, with its settings and frame")
+    _add_log_options(p)
+    p.set_defaults(func=_cmd_replay)
 
     p = sub.add_parser("serve", help="the dashboard in a browser (default: the bundled sample operators)")
     p.add_argument("logs", nargs="*", type=_path, help="training recordings; each becomes a selectable recording")

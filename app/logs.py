@@ -57,11 +57,16 @@ class LogFormatError(ValueError):
 
 @dataclass
 class Trajectory:
-    """One arm's tool-point poses: t (n,) [s], positions (n, 3) [m], rotations (n, 3, 3)."""
+    """One arm's tool-point poses: t (n,) [s], positions (n, 3) [m], rotations (n, 3, 3).
+
+    breaks: indices of the samples where a new recording starts (recordings of a folder are
+    laid end to end in time): the motion is not continuous across them.
+    """
 
     t: np.ndarray
     positions: np.ndarray
     rotations: np.ndarray
+    breaks: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     def __len__(self) -> int:
         return len(self.t)
@@ -192,14 +197,7 @@ def read(
     for part in parts:
         for name, traj in part["arms"].items():
             arms.setdefault(name, []).append(traj)
-    merged = {
-        name: Trajectory(
-            t=_concat_times([tr.t for tr in trs]),
-            positions=np.concatenate([tr.positions for tr in trs]),
-            rotations=np.concatenate([tr.rotations for tr in trs]),
-        )
-        for name, trs in arms.items()
-    }
+    merged = {name: concatenate(trs) for name, trs in arms.items()}
     merged = {k: merged[k] for k in ARMS if k in merged and len(merged[k])}
     if not merged:
         raise LogFormatError(f"{source}: no poses left to read")
@@ -293,7 +291,7 @@ def place(rec: Recording, *, frame: str | None = None, rotate=None, transform=No
                 note = head + estimate.note() + "; the data centre sits at the world origin"
     except frames.FrameError as exc:
         raise LogFormatError(f"{rec.source}: {exc}") from None
-    arms = {name: Trajectory(t.t, t.positions @ T[:3, :3].T + T[:3, 3], T[:3, :3] @ t.rotations)
+    arms = {name: Trajectory(t.t, t.positions @ T[:3, :3].T + T[:3, 3], T[:3, :3] @ t.rotations, t.breaks)
             for name, t in rec.arms.items()}
     placed = replace(rec, arms=arms, transform=np.asarray(T, dtype=float), transform_note=note, frame=mode,
                      estimate=estimate, warnings=list(rec.warnings))
@@ -306,16 +304,26 @@ def _looks_like_log(p: Path) -> bool:
     return name.endswith((".csv", ".csv.gz", ".txt"))
 
 
-def _concat_times(ts: list[np.ndarray]) -> np.ndarray:
-    """Times of consecutive recordings laid end to end, so t stays increasing."""
-    out, offset = [], 0.0
-    for t in ts:
+def concatenate(trajectories) -> Trajectory:
+    """Trajectories laid end to end in time (t stays increasing, one sample interval between
+    them), with a break where each one starts."""
+    ts, offset = [], 0.0
+    for tr in trajectories:
+        t = np.asarray(tr.t, dtype=float)
         if len(t) == 0:
+            ts.append(t)
             continue
         shifted = t - t[0] + offset
-        out.append(shifted)
+        ts.append(shifted)
         offset = shifted[-1] + (np.median(np.diff(t)) if len(t) > 1 else 1 / JIGSAWS_RATE_HZ)
-    return np.concatenate(out) if out else np.zeros(0)
+    lengths = [len(tr.t) for tr in trajectories]
+    starts = np.cumsum([0] + lengths[:-1])
+    inner = [np.asarray(tr.breaks, dtype=int) + s for tr, s in zip(trajectories, starts)]
+    breaks = np.unique(np.concatenate([*inner, starts[1:]]).astype(int))
+    return Trajectory(t=np.concatenate(ts) if ts else np.zeros(0),
+                      positions=np.concatenate([tr.positions for tr in trajectories]),
+                      rotations=np.concatenate([tr.rotations for tr in trajectories]),
+                      breaks=breaks[(breaks > 0) & (breaks < sum(lengths))])
 
 
 def _check_extent(arms: dict[str, Trajectory], source: str, units: str) -> list[str]:

@@ -13,6 +13,7 @@ from string import Template
 
 import numpy as np
 
+from app import replay
 from app.files import write_atomic
 from app.optimize import ArmResult
 from app.resources import STATIC
@@ -24,11 +25,16 @@ def all_warnings(results: dict[str, ArmResult], provenance: dict | None = None) 
     return list((provenance or {}).get("warnings", [])) + [w for r in results.values() for w in r.warnings]
 
 
-def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: dict | None = None) -> dict:
+REPLAY_NAMES = ("range centre", "optimum")
+
+
+def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: dict | None = None,
+                replays: dict | None = None) -> dict:
     """result.json: settings, per-arm results, warnings, timings, and where the data came from.
 
     provenance: ``sources`` (the recordings), ``frames`` (each one's frame_info) and
-    ``warnings`` (the recordings' own), as :func:`app.cli.run_optimization` gives them.
+    ``warnings`` (the recordings' own), as :func:`app.cli.run_optimization` gives them;
+    replays: arm → (Replay at the middle of the range, Replay at the optimum).
     """
     timings = {f"{arm}.{k}": round(v, 3) for arm, r in results.items() for k, v in r.timings_s.items()}
     timings["total"] = round(sum(timings.values()), 3)
@@ -39,14 +45,60 @@ def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: d
         "arms": {arm: r.to_dict() for arm, r in results.items()},
         "timings_s": timings,
         **{k: provenance[k] for k in ("sources", "frames") if k in provenance},
+        **({"replay": {arm: replay.compare_replays(*pair, names=REPLAY_NAMES) for arm, pair in replays.items()}}
+           if replays else {}),
     }
 
 
 def contour_png(result: ArmResult) -> bytes:
     """The score map of :func:`contour_figure` as PNG bytes."""
+    return _png(contour_figure(result))
+
+
+def _png(fig) -> bytes:
     buf = io.BytesIO()
-    contour_figure(result).savefig(buf, format="png")
+    fig.savefig(buf, format="png")
     return buf.getvalue()
+
+
+def replay_figure(arm: str, replays):
+    """The recorded motion's score over time at each placement, stretches near a joint limit
+    shaded: a matplotlib Figure, one row per placement (``replays``: Replays in REPLAY_NAMES order)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 1.2 + 1.4 * len(replays)), dpi=100)
+    axes = fig.subplots(len(replays), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, name, r in zip(axes, REPLAY_NAMES, replays):
+        # At most ~1,500 points: a 10-minute recording drawn sample by sample is just ink.
+        step = max(1, len(r.t) // 1500)
+        n = len(r.t) // step * step
+        t = r.t[:n].reshape(-1, step).mean(axis=1)
+        ax.plot(t, r.total[:n].reshape(-1, step).mean(axis=1), lw=0.8, color="#336bbf", label="JM + LM + AM")
+        near = r.near_limit.any(axis=1)[:n].reshape(-1, step).any(axis=1)
+        ax.fill_between(t, 0, 3, where=near, step="mid", color="#d9822b", alpha=0.35, lw=0,
+                        label="a joint within 10 % of a limit")
+        ax.set_ylim(0, 3)
+        ax.set_ylabel(name, fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].set_title(f"{arm} arm: the recorded motion replayed", fontsize=9)
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[-1].set_xlabel("time [s]", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def _replay_html(replays: dict | None, pngs: dict[str, bytes]) -> str:
+    if not replays:
+        return "<p class='note'>Not computed for this result.</p>"
+    parts = []
+    for arm, pair in replays.items():
+        rows = replay.comparison_rows(replay.compare_replays(*pair, names=REPLAY_NAMES))
+        parts.append(f"<h3>{arm.capitalize()} arm</h3>" + _table([list(r) for r in rows[1:]], list(rows[0]))
+                     + f"<img class='wide' alt='{arm} replay' src='data:image/png;base64,"
+                       f"{base64.b64encode(pngs[arm]).decode()}'>")
+    return ("<p class='note'>The recorded motion (training recording) replayed on the arm, sample by sample, at "
+            "the middle of the arm's base range and at the optimum. LM / AM thresholds: the 10th percentile at "
+            "the optimum. Velocity limits: the dVRK's own PSM trajectory limits.</p>" + "".join(parts))
 
 
 def contour_figure(result: ArmResult):
@@ -111,7 +163,8 @@ def _frames_html(provenance: dict | None) -> str:
 
 
 def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str,
-                provenance: dict | None = None) -> str:
+                provenance: dict | None = None, replays: dict | None = None,
+                replay_pngs: dict[str, bytes] | None = None) -> str:
     t1 = [[f"{arm} arm", name, f"{v['rmse']:.2f}", f"{v['sd']:.2f}"]
           for arm, r in results.items() for name, v in r.regressors.items()]
     t2 = []
@@ -141,21 +194,23 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
                            "best exact on grid", "test score at optimum", "random placement (mean ± SD)",
                            "improvement"]),
         figures=figures,
+        replay=_replay_html(replays, replay_pngs or {}),
         settings=html.escape(json.dumps(settings.to_dict(), indent=1)),
     )
 
 
 def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], title: str = "",
-                  provenance: dict | None = None) -> dict:
+                  provenance: dict | None = None, replays: dict | None = None) -> dict:
     """Write contour_<arm>.png, report.html and result.json into out_dir; returns the paths.
 
     Each file is written atomically, and result.json last: a result.json on disk always
     comes with the figures and the report of the same run.
     """
     out = Path(out_dir)
-    data = json.dumps(result_dict(settings, results, provenance), indent=1, default=_json_default)
+    data = json.dumps(result_dict(settings, results, provenance, replays), indent=1, default=_json_default)
     pngs = {arm: contour_png(r) for arm, r in results.items()}
-    page = report_html(settings, results, pngs, title or str(out), provenance)
+    replay_pngs = {arm: _png(replay_figure(arm, pair)) for arm, pair in (replays or {}).items()}
+    page = report_html(settings, results, pngs, title or str(out), provenance, replays, replay_pngs)
     paths = {f"contour_{arm}": write_atomic(out / f"contour_{arm}.png", png) for arm, png in pngs.items()}
     paths["report"] = write_atomic(out / "report.html", page)
     paths["result"] = write_atomic(out / "result.json", data)

@@ -106,6 +106,12 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
     assert s.alpha == 0.3 and s == Settings(**SMALL).replace(alpha=0.3)
     html = (out / "report.html").read_text()
     assert "Left arm:" in html and "data:image/png;base64" in html and "Table II" in html
+    assert "Replay of the recorded motion" in html and "alt='right replay'" in html
+    for arm in ("left", "right"):
+        rep = data["replay"][arm]
+        assert set(rep) == {"range centre", "optimum"}
+        assert rep["optimum"]["base"]["x"] == pytest.approx(data["arms"][arm]["refined"]["x"])
+        assert 0 <= rep["optimum"]["near_limit_share"] <= 1 and rep["optimum"]["samples"] == 18900
 
 
 @pytest.mark.parametrize(
