@@ -298,6 +298,30 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_w
     page.screenshot(path=str(ARTIFACTS / "dashboard_alpha_ghosts.png"))
 
 
+def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
+    _wait_text(page, r"Optimum for")
+    page.get_by_text("Replay", exact=True).first.click()  # the folder starts collapsed
+    page.get_by_role("button", name="Play").click()
+    time_slider = _slider(page, "Time [s]")
+    link = "/robots/left/"
+
+    def joint_frames():
+        return {n: w for n, w in scene_watcher.orientations.items() if n.startswith(link)}
+
+    assert _until(page, lambda: float(time_slider.get_attribute("aria-valuenow")) > 1.0, timeout_s=30)
+    first = joint_frames()
+    page.wait_for_timeout(600)
+    assert _until(page, lambda: any(joint_frames().get(n) != w for n, w in first.items()), timeout_s=10), \
+        "the robot's joints did not move while playing"
+    assert page.locator(".uplot").count() >= 1  # the timeline plot
+    page.screenshot(path=str(ARTIFACTS / "dashboard_replay.png"))
+    page.get_by_role("button", name="Pause").click()
+    page.wait_for_timeout(500)
+    paused = time_slider.get_attribute("aria-valuenow")
+    page.wait_for_timeout(1000)
+    assert time_slider.get_attribute("aria-valuenow") == paused
+
+
 def _slider(page, label: str):
     row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
     return row.get_by_role("slider")

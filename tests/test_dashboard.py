@@ -271,3 +271,32 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_grid_optimum(dash):
     assert dash.live.wait_idle(60)
     assert dash.ghost_frames["left"].position[:2] == pytest.approx((opt.refined["x"], opt.refined["y"]), abs=1e-9)
     assert "follow the α slider" not in dash.g_optimum.content
+
+
+def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
+    r = dash.replay
+    _optimise(dash)
+    r.toggle()
+    deadline = time.time() + 20
+    while time.time() < deadline and r.time < 1.5:
+        time.sleep(0.05)
+    cur, opt = r.replays["left"]
+    assert opt is not None  # the ghost follows the optimum's replay
+    i = int(np.searchsorted(cur.t, r.time))
+    before = (dash.robots["left"]._urdf.cfg.copy(), dash.ghosts["left"]._urdf.cfg.copy())
+    time.sleep(0.5)
+    after = (dash.robots["left"]._urdf.cfg.copy(), dash.ghosts["left"]._urdf.cfg.copy())
+    assert not np.allclose(before[0], after[0]) and not np.allclose(before[1], after[1])
+    assert r.fps >= 20 and r.g_time.value > 1.5
+    assert i < len(cur.t)
+    r.toggle()  # pause
+    paused_at = r.time
+    time.sleep(0.4)
+    assert r.time == paused_at and r.g_play.label == "Play"
+    j = min(int(np.searchsorted(cur.t, paused_at)), len(cur.t) - 1)
+    np.testing.assert_allclose(dash.robots["left"]._urdf.cfg[:6], cur.q[j] if cur.reachable[j] else
+                               dash.robots["left"]._urdf.cfg[:6], atol=1e-12)
+    assert {"/replay/path/left", "/replay/path/right"} <= _nodes(dash, "/replay/path/")
+    r.jump_to_worst()
+    worst = min((m["score"], m["t_s"]) for c, _ in r.replays.values() for m in c.worst_moments(k=1))
+    assert r.time == pytest.approx(worst[1]) and "worst moment" in r.g_status.content

@@ -19,6 +19,7 @@ from viser.extras import ViserUrdf
 
 from app import kinematics as kin
 from app import logs, robot, scoring
+from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.state import (
     AS_LOADED,
     BUDGETS,
@@ -123,9 +124,11 @@ class Dashboard:
         self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         self._warned: set = set()  # (recording, frame, warning) already notified
         self._drawn: dict = {}  # what each map image and point cloud was drawn from
+        self.ghost_bases: dict = {}  # arm → (x, y, theta_deg, base_z) the ghost is drawn at
         self._settings = Settings()
         self._build_scene()
         self._build_gui()
+        self.replay = ReplayPanel(self)
         self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
                           self._on_opt_progress, self._on_opt_cancelled)
@@ -491,6 +494,7 @@ class Dashboard:
                         f"/reach/{arm}", av.pattern.rep_positions, colours, point_size=0.003, point_shape="circle")
                     self._drawn[("reach", arm)] = (av.pattern, av.parts)
                 g = None
+                self.ghost_bases.pop(arm, None)
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
                     # the placement that was optimised, posed as it was scored. At another α
@@ -498,6 +502,7 @@ class Dashboard:
                     g = ghost.refined if np.isclose(view.alpha, ghost.alpha) else ghost.grid_optimum(view.alpha)
                     base_z = opt.settings.base_z
                     self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
+                    self.ghost_bases[arm] = (g["x"], g["y"], g["theta_deg"], base_z)
                     self.ghosts[arm].update_cfg(np.r_[self._ghost_pose(opt.patterns[arm], g, base_z), 0.35])
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
@@ -631,6 +636,7 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
     except KeyboardInterrupt:
         pass
     finally:
+        dash.replay.stop()
         dash.live.stop()
         dash.opt.stop()
         dash.server.stop()

@@ -1,0 +1,277 @@
+"""The dashboard's Replay panel: the surgeon's recorded motion played on the arms.
+
+The PSM at the current base and the ghost at the optimum both follow the recording, the tool
+path so far is drawn coloured by the current placement's per-sample score, and a timeline
+shows the score of both placements over time with the stretches near a joint limit. The
+replays themselves come from :mod:`app.replay` (pure functions); this module only plays them.
+Playback runs on its own thread at up to PLAY_FPS and drops frames rather than fall behind.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import viser
+
+from app import kinematics as kin
+from app import logs, replay
+
+PLAY_FPS = 30.0
+SLOW_UPDATE_S = 0.3  # the tool path and the timeline cursor: a few times a second is enough
+PATH_SEGMENTS = 1500  # the drawn path is subsampled to at most this many segments
+TIMELINE_POINTS = 600
+SPEEDS = {"0.5×": 0.5, "1×": 1.0, "2×": 2.0, "4×": 4.0, "8×": 8.0}
+SOURCES = ("training recording", "test recording")
+JAW = 0.35  # jaw opening drawn while replaying [rad]
+
+
+class ReplayPanel:
+    """GUI folder "Replay" and its playback thread, for one Dashboard."""
+
+    def __init__(self, dash):
+        self.dash = dash
+        gui = dash.server.gui
+        with gui.add_folder("Replay", expand_by_default=False):
+            self.g_source = gui.add_dropdown("Motion", options=SOURCES, initial_value=SOURCES[0])
+            self.g_play = gui.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
+            self.g_time = gui.add_slider("Time [s]", 0.0, 1.0, 1 / 30, 0.0)
+            self.g_speed = gui.add_dropdown("Speed", options=tuple(SPEEDS), initial_value="1×")
+            self.g_loop = gui.add_checkbox("Loop", True)
+            self.g_worst = gui.add_button("Jump to the worst moment")
+            self.g_status = gui.add_markdown("Press Play to replay the recorded motion on the arms.")
+            self.g_timeline = gui.add_uplot((np.zeros(2), np.zeros(2)), ({"label": "time [s]"}, {"label": "score"}),
+                                            title="Score over time (JM + LM + AM)", aspect=2.0)
+        self._lock = threading.Lock()
+        self._playing = threading.Event()
+        self._stop = threading.Event()
+        self._key = None  # what the prepared replays were made from
+        self.replays: dict = {}  # arm → (Replay at the current base, Replay at the optimum or None)
+        self.time = 0.0
+        self._setting_time = False
+        self._slow_at = 0.0  # when the path and the play hint were last drawn
+        self.fps = 0.0
+        self.g_play.on_click(lambda _: self.toggle())
+        self.g_time.on_update(lambda _: None if self._setting_time else self.seek(float(self.g_time.value)))
+        self.g_worst.on_click(lambda _: self.jump_to_worst())
+        self._thread = threading.Thread(target=self._run, name="baseplace-replay", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ controls
+
+    def toggle(self) -> None:
+        if self._playing.is_set():
+            self._playing.clear()
+            self.g_play.label, self.g_play.icon = "Play", viser.Icon.PLAYER_PLAY
+            self.g_status.content = f"Paused at {self.time:.1f} s."
+            return
+        if not self._prepare():
+            return
+        if self.time >= self._end() - 1e-9:
+            self.time = self._start()
+        self.g_play.label, self.g_play.icon = "Pause", viser.Icon.PLAYER_PAUSE
+        self._playing.set()
+
+    def seek(self, t: float) -> None:
+        if self._prepare():
+            self.time = min(max(t, self._start()), self._end())
+            self._show(force=True)
+
+    def jump_to_worst(self) -> None:
+        if not self._prepare():
+            return
+        moments = [(m["score"], m["t_s"], arm) for arm, (cur, _) in self.replays.items()
+                   for m in cur.worst_moments(k=1)]
+        score, t, arm = min(moments)
+        self.seek(t)
+        self.g_status.content = f"The worst moment of the current placement: {arm} arm at {t:.1f} s (score {score:.2f})."
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._playing.set()  # wake the thread so it sees the stop
+        self._thread.join(timeout=2)
+
+    # ------------------------------------------------------------------ the replays
+
+    def _wanted(self):
+        """The view and optimum the replays must come from, as a hashable key."""
+        d = self.dash
+        view = d.view
+        ghosts = tuple(sorted(d.ghost_bases.items()))
+        return (view.recording, view.frame, view.arms, tuple(view.bases[a] for a in view.arms), view.base_z,
+                self.g_source.value, ghosts)
+
+    def _prepare(self) -> bool:
+        """(Re)compute the replays if the view or the optimum changed; False if impossible."""
+        key = self._wanted()
+        if key == self._key:
+            return True
+        recording, frame, arms, bases, base_z, source, ghosts = key
+        try:
+            placed = self.dash.session.placed(recording, frame)
+        except ValueError as exc:
+            self.g_status.content = f"⚠ {exc}"
+            return False
+        rec = placed.test if source == SOURCES[1] else placed.train
+        if rec is None:
+            self.g_status.content = f"⚠ {recording} has no test recording."
+            return False
+        ghost = dict(ghosts)
+        out = {}
+        for arm, (x, y, t) in zip(arms, bases):
+            traj = rec.arms.get(arm)
+            if traj is None or not len(traj):
+                continue
+            cur = replay.replay(traj, (x, y, np.radians(t)), base_z)
+            g = ghost.get(arm)
+            opt = replay.replay(traj, (g[0], g[1], np.radians(g[2])), g[3]) if g else None
+            out[arm] = (cur, opt)
+        if not out:
+            self.g_status.content = "⚠ No arm of this recording to replay."
+            return False
+        with self._lock:
+            self.replays, self._key = out, key
+        self._show_summary()
+        self._draw_timeline()
+        start, end = self._start(), self._end()
+        self._setting_time = True
+        try:
+            self.g_time.min, self.g_time.max = start, max(end, start + 1 / 30)
+        finally:
+            self._setting_time = False
+        self.time = min(max(self.time, start), end)
+        return True
+
+    def _start(self) -> float:
+        return min(float(cur.t[0]) for cur, _ in self.replays.values())
+
+    def _end(self) -> float:
+        return max(float(cur.t[-1]) for cur, _ in self.replays.values())
+
+    def _show_summary(self) -> None:
+        lines = []
+        for arm, (cur, opt) in self.replays.items():
+            if opt is None:
+                s = cur.summary()
+                lines.append(f"**{arm}**: near a limit {s['near_limit_share']:.1%} of the time, unreachable "
+                             f"{s['unreachable_share']:.1%} (no optimum to compare)")
+                continue
+            c = replay.compare_replays(cur, opt)
+            lines.append(f"**{arm}**: near a limit {c['current']['near_limit_share']:.1%} of the time here, "
+                         f"{c['optimum']['near_limit_share']:.1%} at the optimum; unreachable "
+                         f"{c['current']['unreachable_share']:.1%} / {c['optimum']['unreachable_share']:.1%}; "
+                         f"over the dVRK's velocity limits {c['current']['over_velocity_share']:.1%} / "
+                         f"{c['optimum']['over_velocity_share']:.1%}")
+        self.g_status.content = "  \n".join(lines) + "  \nTimeline: the first arm; current base and optimum."
+
+    def _draw_timeline(self) -> None:
+        cur, opt = next(iter(self.replays.values()))
+        t, total = _bins(cur.t, cur.total)
+        near = _bins(cur.t, cur.near_limit.any(axis=1).astype(float))[1] > 0
+        data = [t, total]
+        series = [{"label": "time [s]"}, {"label": "current base", "stroke": "#336bbf", "width": 1}]
+        if opt is not None:
+            data.append(_bins(opt.t, opt.total)[1])
+            series.append({"label": "optimum", "stroke": "#d9822b", "width": 1})
+        data.append(np.where(near, 3.0, np.nan))
+        series.append({"label": "near a limit (current)", "stroke": "rgba(217,130,43,0.0)",
+                       "fill": "rgba(217,130,43,0.25)"})
+        self.g_timeline.data = tuple(np.asarray(d, dtype=np.float64) for d in data)
+        self.g_timeline.series = tuple(series)
+
+    # ------------------------------------------------------------------ playback
+
+    def _run(self) -> None:
+        last = time.monotonic()
+        frames, fps_since = 0, last
+        while not self._stop.is_set():
+            if not self._playing.wait(timeout=0.5):
+                last = time.monotonic()
+                continue
+            if self._stop.is_set():
+                return
+            now = time.monotonic()
+            self.time += (now - last) * SPEEDS[self.g_speed.value]
+            last = now
+            if self.time > self._end():
+                if self.g_loop.value:
+                    self.time = self._start()
+                else:
+                    self.time = self._end()
+                    self.toggle()
+            if self._prepare() and self._show():
+                frames += 1
+            if now - fps_since >= 1.0:
+                self.fps, frames, fps_since = frames / (now - fps_since), 0, now
+            time.sleep(max(0.0, 1.0 / PLAY_FPS - (time.monotonic() - now)))
+
+    def _show(self, force: bool = False) -> bool:
+        """Pose the arms at the replay time; False when the frame was dropped (drawing busy)."""
+        d = self.dash
+        if not d._draw_lock.acquire(blocking=force):
+            return False
+        try:
+            with self._lock:
+                replays = dict(self.replays)
+            slow = force or time.monotonic() - self._slow_at >= SLOW_UPDATE_S
+            with d.server.atomic():
+                for arm, (cur, opt) in replays.items():
+                    i = min(int(np.searchsorted(cur.t, self.time)), len(cur.t) - 1)
+                    d.robots[arm].update_cfg(np.r_[_pose(cur, i), JAW])
+                    if opt is not None and d.ghost_frames[arm].visible:
+                        d.ghosts[arm].update_cfg(np.r_[_pose(opt, i), JAW])
+                    if slow:
+                        self._draw_path(arm, cur, i)
+                self._setting_time = True
+                try:
+                    self.g_time.value = round(self.time, 3)
+                finally:
+                    self._setting_time = False
+            if slow:
+                self._slow_at = time.monotonic()
+                state = "playing" if self._playing.is_set() else "paused"
+                self.g_play.hint = f"{state} at {self.time:.1f} s, {self.fps:.0f} frames/s"
+            return True
+        finally:
+            d._draw_lock.release()
+
+    def _draw_path(self, arm: str, cur: replay.Replay, i: int) -> None:
+        """The tool path up to sample i, coloured by the current placement's score there."""
+        traj = self._trajectory(arm)
+        if traj is None or i < 2:
+            return
+        step = max(1, i // PATH_SEGMENTS)
+        idx = np.arange(0, i + 1, step)
+        p = traj.positions[idx]
+        seg = np.stack([p[:-1], p[1:]], axis=1)
+        c = _score_colours(cur.total[idx[1:]])
+        self.dash.server.scene.add_line_segments(f"/replay/path/{arm}", seg, np.stack([c, c], axis=1),
+                                                 thickness=2.0, thickness_units="screen")
+
+    def _trajectory(self, arm: str) -> logs.Trajectory | None:
+        recording, frame, _, _, _, source, _ = self._key
+        placed = self.dash.session.placed(recording, frame)
+        rec = placed.test if source == SOURCES[1] else placed.train
+        return rec.arms.get(arm) if rec is not None else None
+
+
+def _pose(r: replay.Replay, i: int) -> np.ndarray:
+    """Joint values at sample i; mid-range where the pose cannot be reached (parked)."""
+    return r.q[i] if r.reachable[i] else kin.Q_MID.copy()
+
+
+def _bins(t: np.ndarray, v: np.ndarray, n: int = TIMELINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Means of v over n equal runs of samples: a timeline of any length in n points."""
+    step = max(1, len(t) // n)
+    m = len(t) // step * step
+    return t[:m].reshape(-1, step).mean(axis=1), v[:m].reshape(-1, step).mean(axis=1)
+
+
+def _score_colours(score: np.ndarray) -> np.ndarray:
+    """Per-sample score 0 … 3 → RGB uint8 (viridis); unreachable (0) samples red."""
+    import matplotlib
+
+    rgb = (np.asarray(matplotlib.colormaps["viridis"](np.clip(score / 3.0, 0, 1)))[:, :3] * 255).astype(np.uint8)
+    rgb[score <= 0] = (220, 40, 40)
+    return rgb
