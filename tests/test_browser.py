@@ -299,7 +299,7 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_w
 
 
 def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
-    _wait_text(page, r"Optimum for")
+    _wait_text(page, r"Up to date|Optimum found")  # replay needs no optimum: the test runs alone too
     page.get_by_text("Replay", exact=True).first.click()  # the folder starts collapsed
     page.get_by_role("button", name="Play").click()
     time_slider = _slider(page, "Time [s]")

@@ -42,7 +42,10 @@ class ReplayPanel:
             self.g_worst = gui.add_button("Jump to the worst moment")
             self.g_status = gui.add_markdown("Press Play to replay the recorded motion on the arms.")
             self.g_timeline = gui.add_uplot((np.zeros(2), np.zeros(2)), ({"label": "time [s]"}, {"label": "score"}),
-                                            title="Score over time (JM + LM + AM)", aspect=2.0)
+                                            title="Joint margin, LM and AM over time", aspect=1.6,
+                                            scales={"y": {"auto": False, "range": [0.0, 1.05]}})
+        self._timeline_t = np.zeros(2)
+        self._timeline: list = []
         self._lock = threading.Lock()
         self._playing = threading.Event()
         self._stop = threading.Event()
@@ -163,22 +166,40 @@ class ReplayPanel:
                          f"{c['current']['unreachable_share']:.1%} / {c['optimum']['unreachable_share']:.1%}; "
                          f"over the dVRK's velocity limits {c['current']['over_velocity_share']:.1%} / "
                          f"{c['optimum']['over_velocity_share']:.1%}")
-        self.g_status.content = "  \n".join(lines) + "  \nTimeline: the first arm; current base and optimum."
+        self.g_status.content = ("  \n".join(lines) + f"  \nTimeline: the {next(iter(self.replays))} arm; solid: "
+                                 "here, dashed: the optimum; shaded: a joint near a limit here; red: now.")
 
     def _draw_timeline(self) -> None:
+        """JM, LM and AM over time at the current base (solid) and the optimum (dashed), the
+        stretches near a limit at the current base shaded, and a marker at the replay time."""
         cur, opt = next(iter(self.replays.values()))
-        t, total = _bins(cur.t, cur.total)
+        t = _bins(cur.t, cur.total)[0]
+        data, series = [t], [{"label": "time [s]"}]
+        for name, r, dash in (("here", cur, None), ("optimum", opt, [5, 4])):
+            if r is None:
+                continue
+            for part, colour in (("JM", "#336bbf"), ("LM", "#3a9a5b"), ("AM", "#8b5bb8")):
+                v = {"JM": r.joint_margin, "LM": r.lm, "AM": r.am}[part]
+                data.append(_bins(r.t, np.where(r.reachable, v, 0.0))[1])
+                series.append({"label": f"{part} {name}", "stroke": colour, "width": 1,
+                               **({"dash": dash} if dash else {})})
         near = _bins(cur.t, cur.near_limit.any(axis=1).astype(float))[1] > 0
-        data = [t, total]
-        series = [{"label": "time [s]"}, {"label": "current base", "stroke": "#336bbf", "width": 1}]
-        if opt is not None:
-            data.append(_bins(opt.t, opt.total)[1])
-            series.append({"label": "optimum", "stroke": "#d9822b", "width": 1})
-        data.append(np.where(near, 3.0, np.nan))
-        series.append({"label": "near a limit (current)", "stroke": "rgba(217,130,43,0.0)",
+        data.append(np.where(near, 1.0, np.nan))
+        series.append({"label": "near a limit (here)", "stroke": "rgba(217,130,43,0.0)",
                        "fill": "rgba(217,130,43,0.25)"})
-        self.g_timeline.data = tuple(np.asarray(d, dtype=np.float64) for d in data)
+        data.append(np.full(len(t), np.nan))  # the replay time, moved by _show
+        series.append({"label": "now", "stroke": "rgba(0,0,0,0)", "points": {"show": True, "size": 9,
+                                                                              "fill": "#d62728"}})
+        self._timeline_t = t
+        self._timeline = [np.asarray(d, dtype=np.float64) for d in data]
         self.g_timeline.series = tuple(series)
+        self.g_timeline.data = tuple(self._timeline)
+
+    def _move_timeline_marker(self) -> None:
+        marker = np.full(len(self._timeline_t), np.nan)
+        marker[min(int(np.searchsorted(self._timeline_t, self.time)), len(marker) - 1)] = 1.0
+        self._timeline[-1] = marker
+        self.g_timeline.data = tuple(self._timeline)
 
     # ------------------------------------------------------------------ playback
 
@@ -230,6 +251,7 @@ class ReplayPanel:
                     self._setting_time = False
             if slow:
                 self._slow_at = time.monotonic()
+                self._move_timeline_marker()
                 state = "playing" if self._playing.is_set() else "paused"
                 self.g_play.hint = f"{state} at {self.time:.1f} s, {self.fps:.0f} frames/s"
             return True
