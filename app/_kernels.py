@@ -1,4 +1,5 @@
-"""Compiled scoring kernel (numba), used by :mod:`app.scoring` when numba imports.
+"""Compiled kernels (numba): the scoring kernel, used by :mod:`app.scoring` when numba
+imports, and the arm-pair clearance kernel of :mod:`app.clearance`.
 
 The per-pose evaluation (closed-form IK, Jacobian columns, joint margin, inverse
 condition numbers) is written branch-free on scalars, with its own atan2 and cosine
@@ -227,3 +228,100 @@ def pose_terms(base, base_z, P, R, r_min, w, q, ok, jm, lm, am):
         res = _evaluate(c, s, base[0], base[1], base_z, P, R, i, r_min, w)
         ok[i], jm[i], lm[i], am[i] = res[0], res[1], res[2], res[3]
         q[i, 0], q[i, 1], q[i, 2], q[i, 3], q[i, 4], q[i, 5] = res[4], res[5], res[6], res[7], res[8], res[9]
+
+
+# --------------------------------------------------------------------------- clearance
+
+
+@numba.njit(inline="always", **_OPTS)
+def _segment_distance(p, q, u, v):
+    """Distance between segments p–q and u–v (3-vectors), as clearance.segment_distance."""
+    d1x, d1y, d1z = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+    d2x, d2y, d2z = v[0] - u[0], v[1] - u[1], v[2] - u[2]
+    rx, ry, rz = p[0] - u[0], p[1] - u[1], p[2] - u[2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    eps = 1e-18
+    denom = a * e - b * b
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > eps * max(a * e, eps) else 0.0
+    t = (b * s + f) / e if e > eps else 0.0
+    if t < 0.0:
+        t = 0.0
+        s = min(max(-c / a, 0.0), 1.0) if a > eps else 0.0
+    elif t > 1.0:
+        t = 1.0
+        s = min(max((b - c) / a, 0.0), 1.0) if a > eps else 0.0
+    if a <= eps:
+        s = 0.0
+    elif e <= eps:
+        s = min(max(-c / a, 0.0), 1.0)
+    dx = rx + s * d1x - t * d2x
+    dy = ry + s * d1y - t * d2y
+    dz = rz + s * d1z - t * d2z
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@numba.njit(parallel=True, **_OPTS)
+def pair_clearance(L, R, r_left, r_right, pairs, stop_below, out):
+    """out[p] = min over samples and capsule pairs of (segment distance − radii) between
+    left candidate pairs[p, 0] and right candidate pairs[p, 1].
+
+    L (K1, T, C, 7) and R (K2, T, D, 7): per candidate, sample and capsule the segment ends
+    (a, b) and a keep flag (0: nothing of the capsule is measured at that sample). A pair
+    stops at the first value below ``stop_below`` (it is infeasible; out is then some value
+    below it). Capsule pairs whose bounding spheres cannot beat the pair's minimum so far
+    are skipped.
+    """
+    T, C, D = L.shape[1], L.shape[2], R.shape[2]
+    for k in numba.prange(pairs.shape[0]):
+        i, j = pairs[k, 0], pairs[k, 1]
+        best = np.inf
+        for t in range(T):
+            for c in range(C):
+                sl = L[i, t, c]
+                if sl[6] == 0.0:
+                    continue
+                cx, cy, cz = 0.5 * (sl[0] + sl[3]), 0.5 * (sl[1] + sl[4]), 0.5 * (sl[2] + sl[5])
+                hl = 0.5 * np.sqrt((sl[3] - sl[0]) ** 2 + (sl[4] - sl[1]) ** 2 + (sl[5] - sl[2]) ** 2) + r_left[c]
+                for d in range(D):
+                    sr = R[j, t, d]
+                    if sr[6] == 0.0:
+                        continue
+                    ex, ey, ez = 0.5 * (sr[0] + sr[3]) - cx, 0.5 * (sr[1] + sr[4]) - cy, 0.5 * (sr[2] + sr[5]) - cz
+                    hr = 0.5 * np.sqrt((sr[3] - sr[0]) ** 2 + (sr[4] - sr[1]) ** 2 + (sr[5] - sr[2]) ** 2) + r_right[d]
+                    if np.sqrt(ex * ex + ey * ey + ez * ez) - hl - hr >= best:
+                        continue
+                    dist = _segment_distance(sl[0:3], sl[3:6], sr[0:3], sr[3:6]) - r_left[c] - r_right[d]
+                    if dist < best:
+                        best = dist
+            if best < stop_below:
+                break
+        out[k] = best
+
+
+@numba.njit(parallel=True, **_OPTS)
+def sample_clearance(L, R, r_left, r_right, out, arg):
+    """Per sample t: out[t] = min over capsule pairs of (segment distance − radii) between
+    L[t] (C, 7) and R[t] (D, 7) (layout as pair_clearance), arg[t] = c · D + d of that pair
+    (−1, out = inf, where nothing is measured)."""
+    T, C, D = L.shape[0], L.shape[1], R.shape[1]
+    for t in numba.prange(T):
+        best = np.inf
+        where = -1
+        for c in range(C):
+            sl = L[t, c]
+            if sl[6] == 0.0:
+                continue
+            for d in range(D):
+                sr = R[t, d]
+                if sr[6] == 0.0:
+                    continue
+                dist = _segment_distance(sl[0:3], sl[3:6], sr[0:3], sr[3:6]) - r_left[c] - r_right[d]
+                if dist < best:
+                    best = dist
+                    where = c * D + d
+        out[t] = best
+        arg[t] = where

@@ -261,6 +261,12 @@ def _settings_from_args(args):
             changes[key] = v
     if args.epochs is not None:
         changes["mlp_epochs"] = args.epochs
+    if getattr(args, "pair", None) is not None:
+        changes["pair"] = args.pair
+    if getattr(args, "clearance", None) is not None:
+        changes["clearance"] = None if args.clearance == "off" else args.clearance
+    if getattr(args, "port_separation", None) is not None:
+        changes["port_separation"] = args.port_separation
     if args.workspace_center is not None:
         changes["workspace_center"] = args.workspace_center
     if args.workspace_size is not None:
@@ -275,11 +281,12 @@ def _settings_from_args(args):
 
 
 def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None):
-    """Patterns from the logs, then optimize_arms. Returns (results, provenance, replays):
-    provenance holds the sources, each recording's frame and the recordings' warnings;
-    replays maps each arm to the training motion replayed at the middle of its range and at
-    the optimum (app.replay.Replay, Replay)."""
-    from app import optimize, pattern
+    """Patterns from the logs, then optimize_arms, then (both arms, settings.pair) the pair.
+    Returns (results, provenance, replays, pair): provenance holds the sources, each
+    recording's frame and the recordings' warnings; replays maps each arm to the training
+    motion replayed at the middle of its range and at the optimum (app.replay.Replay,
+    Replay); pair is the app.pair.PairResult, or None."""
+    from app import optimize, pair, pattern
 
     recs = _load_logs(train_paths, args, settings.frame_options())
     test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
@@ -304,14 +311,23 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     }
     replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
                      _replay(recs, arm, settings, _refined_base(r))) for arm, r in results.items()}
-    return results, provenance, replays
+    both = None
+    if settings.pair and set(results) == {"left", "right"}:
+        both = pair.optimize_pair(results, {arm: p[0] for arm, p in patterns.items()},
+                                  {arm: _trajectory(recs, arm) for arm in results}, settings, progress, cancel)
+    return results, provenance, replays, both
+
+
+def _trajectory(recs, arm):
+    from app import logs
+
+    return logs.concatenate([r.arm(arm) for r in recs if arm in r.arms])
 
 
 def _replay(recs, arm, settings, base):
-    from app import logs, replay
+    from app import replay
 
-    traj = logs.concatenate([r.arm(arm) for r in recs if arm in r.arms])
-    return replay.replay(traj, base, settings.base_z, min_shaft_distance=settings.min_shaft_distance)
+    return replay.replay(_trajectory(recs, arm), base, settings.base_z, min_shaft_distance=settings.min_shaft_distance)
 
 
 def _refined_base(arm_result) -> tuple[float, float, float]:
@@ -334,22 +350,39 @@ def _print_result(arm, r) -> None:
               f"reachability at the optimum {q['reachability']:.0%}")
 
 
+def _print_pair(both) -> None:
+    d = both.to_dict()
+    print(f"[both arms] {d['message']}")
+    for arm, b in d["bases"].items():
+        print(f"  {arm:<5} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°: exact {b['exact']:.2f}")
+    c = d["clearance"]
+    print(f"  summed {d['total']:.2f} (alone {d['unconstrained']['total']:.2f}, given up {d['score_lost']:.2f}, "
+          f"{d['score_lost_pct']:.2f} %); ports {d['port_separation_m'] * 100:.1f} cm apart; "
+          f"minimum clearance {c['min_clearance_m'] * 100:.2f} cm at {c['min_clearance_at_s']:.1f} s "
+          f"({c['closest_links'][0]} / {c['closest_links'][1]}), closer than {c['threshold_m'] * 100:.1f} cm "
+          f"{100 * c['below_threshold_share']:.1f} % of the time")
+
+
 def _cmd_optimize(args) -> None:
     from app import report
 
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, provenance, replays = run_optimization(args.logs, args.test, _arms(args), settings, args,
-                                                        progress=bar)
+        results, provenance, replays, both = run_optimization(args.logs, args.test, _arms(args), settings, args,
+                                                              progress=bar)
     finally:
         bar.close()
     for arm, r in results.items():
         _print_result(arm, r)
         for w in r.warnings:
             _warn(args, w)
+    if both is not None:
+        _print_pair(both)
+        for w in both.warnings():
+            _warn(args, w)
     paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)),
-                                 provenance=provenance, replays=replays)
+                                 provenance=provenance, replays=replays, pair=both)
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
 
 
@@ -357,16 +390,18 @@ def _cmd_compare(args) -> None:
     import json
 
     settings = _settings_from_args(args)
-    rows = {}
+    rows, pairs = {}, {}
     bar = _Progress()
     try:
         for d in args.operators:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _, _ = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings, args,
-                                          progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f))
+            results, _, _, both = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings,
+                                                   args, progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f))
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
+            if both is not None:
+                pairs[d.name] = both.to_dict()
             for r in results.values():
                 for w in r.warnings:
                     _warn(args, f"{d.name}: {w}")
@@ -381,10 +416,20 @@ def _cmd_compare(args) -> None:
             lines.append(f"{op:<14}{arm:<7}{f['x'] * 100:>8.1f}{f['y'] * 100:>8.1f}{f['theta_deg']:>8.1f}{f['exact']:>10.1f}"
                          f"{(q['optimum_exact'] if q else float('nan')):>10.1f}{rand:>18}"
                          f"{(q['improvement_pct'] if q else float('nan')):>+8.1f}%")
+    if pairs:
+        head = f"{'operator':<14}{'left X, Y, Θ':>20}{'right X, Y, Θ':>22}{'sep [cm]':>10}{'clear [cm]':>12}{'given up':>10}"
+        lines += ["", "Both arms together (clearance, port separation, regions):", head, "-" * len(head)]
+        for op, p in pairs.items():
+            b = p["bases"]
+            fmt = lambda x: f"{x['x'] * 100:.1f}, {x['y'] * 100:.1f}, {x['theta_deg']:.1f}"  # noqa: E731
+            lines.append(f"{op:<14}{fmt(b['left']):>20}{fmt(b['right']):>22}{p['port_separation_m'] * 100:>10.1f}"
+                         f"{p['clearance']['min_clearance_m'] * 100:>12.2f}{p['score_lost_pct']:>9.2f}%"
+                         + ("" if p["feasible"] else "  infeasible"))
     table = "\n".join(lines)
     print(table)
     write_atomic(args.out / "compare.txt", table + "\n")
-    write_atomic(args.out / "compare.json", json.dumps({"settings": settings.to_dict(), "operators": rows}, indent=1))
+    write_atomic(args.out / "compare.json", json.dumps({"settings": settings.to_dict(), "operators": rows,
+                                                        **({"pairs": pairs} if pairs else {})}, indent=1))
     print(f"wrote {args.out / 'compare.txt'}, {args.out / 'compare.json'}")
 
 
@@ -400,8 +445,24 @@ def _add_optimize_options(p) -> None:
     p.add_argument("--workspace-center", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"))
     p.add_argument("--workspace-size", type=float, nargs=3, default=None, metavar=("SX", "SY", "SZ"))
     p.add_argument("--settings", type=_path, default=None, help="settings JSON (or a result.json) to start from")
+    p.add_argument("--pair", action=argparse.BooleanOptionalAction, default=None,
+                   help="place both arms together under the clearance and port constraints (default: on when "
+                        "both arms are optimised)")
+    p.add_argument("--clearance", type=_clearance, default=None, metavar="M",
+                   help="minimum clearance between the arms outside the patient [m] (default 0.01; 'off')")
+    p.add_argument("--port-separation", type=float, default=None, metavar="M",
+                   help="minimum distance between the two ports [m] (default 0.08; 0: off)")
     p.add_argument("--out", type=_path, default=_path("out"))
     _add_log_options(p)
+
+
+def _clearance(text: str):
+    if text.strip().lower() in ("off", "none"):
+        return "off"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres or 'off', got {text!r}") from None
 
 
 def _cmd_replay(args) -> None:

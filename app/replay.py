@@ -75,7 +75,7 @@ class Replay:
         The LM / AM thresholds default to the LOW_PERCENTILE of this replay's own reachable
         samples; compare_replays passes the optimum's, so both placements use the same ones.
         """
-        w = _sample_weights(self.t)
+        w = sample_weights(self.t)
         total_time = float(w.sum())
 
         def share(mask) -> float:
@@ -86,7 +86,7 @@ class Replay:
         am_thr = float(_percentile(self.am[ok]) if am_threshold is None else am_threshold)
         near = self.near_limit
         any_near = near.any(axis=1)
-        run, length = _longest_run(any_near, w)
+        run, length = longest_run(any_near, w)
         valid = ~np.isnan(self.velocity).any(axis=1)
         over = np.abs(np.nan_to_num(self.velocity)) > VELOCITY_LIMITS
         n_valid = int(valid.sum())
@@ -118,13 +118,7 @@ class Replay:
     def worst_moments(self, k: int = WORST_MOMENTS, apart_s: float = WORST_MOMENTS_APART_S) -> list[dict]:
         """The k samples with the lowest score (unreachable first, then the smallest joint
         margin), at least ``apart_s`` apart, in order of badness."""
-        order = np.lexsort((self.min_margin, self.total))  # by total, ties by margin
-        picked = []
-        for i in order:
-            if all(abs(self.t[i] - self.t[j]) >= apart_s for j in picked):
-                picked.append(int(i))
-                if len(picked) == k:
-                    break
+        picked = lowest_apart(self.t, np.lexsort((self.min_margin, self.total)), k, apart_s)  # by total, ties by margin
         return [{"t_s": float(self.t[i]), "score": float(self.total[i]), "reachable": bool(self.reachable[i]),
                  "min_margin": float(self.min_margin[i]), "joint": kin.JOINT_NAMES[int(self.min_joint[i])]}
                 for i in picked]
@@ -192,12 +186,24 @@ def comparison_rows(comparison: dict) -> list[tuple[str, ...]]:
     return [("", *names)] + rows
 
 
-def _sample_weights(t: np.ndarray) -> np.ndarray:
+def sample_weights(t: np.ndarray) -> np.ndarray:
     """Time each sample stands for: half of each neighbouring interval [s]."""
     if len(t) < 2:
         return np.ones(len(t))
     d = np.diff(t)
     return np.concatenate([[d[0] / 2], (d[:-1] + d[1:]) / 2, [d[-1] / 2]])
+
+
+def lowest_apart(t: np.ndarray, order: np.ndarray, k: int = WORST_MOMENTS,
+                 apart_s: float = WORST_MOMENTS_APART_S) -> list[int]:
+    """The first k samples of ``order`` (worst first) that lie at least ``apart_s`` apart."""
+    picked: list[int] = []
+    for i in order:
+        if all(abs(t[i] - t[j]) >= apart_s for j in picked):
+            picked.append(int(i))
+            if len(picked) == k:
+                break
+    return picked
 
 
 def _percentile(values: np.ndarray) -> float:
@@ -210,7 +216,7 @@ def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
-def _longest_run(mask: np.ndarray, w: np.ndarray) -> tuple[slice, float]:
+def longest_run(mask: np.ndarray, w: np.ndarray) -> tuple[slice, float]:
     """The longest run of True by time (sample weights w): its slice and duration [s]."""
     starts, ends = _runs(mask)
     if len(starts) == 0:

@@ -20,33 +20,37 @@ from app.resources import STATIC
 from app.settings import Settings
 
 
-def all_warnings(results: dict[str, ArmResult], provenance: dict | None = None) -> list[str]:
-    """The recordings' warnings, then each arm's: what report.html and result.json list first."""
-    return list((provenance or {}).get("warnings", [])) + [w for r in results.values() for w in r.warnings]
+def all_warnings(results: dict[str, ArmResult], provenance: dict | None = None, pair=None) -> list[str]:
+    """The recordings' warnings, then each arm's, then the pair's: what report.html and
+    result.json list first."""
+    return (list((provenance or {}).get("warnings", [])) + [w for r in results.values() for w in r.warnings]
+            + (pair.warnings() if pair is not None else []))
 
 
 REPLAY_NAMES = ("range centre", "optimum")
 
 
 def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: dict | None = None,
-                replays: dict | None = None) -> dict:
+                replays: dict | None = None, pair=None) -> dict:
     """result.json: settings, per-arm results, warnings, timings, and where the data came from.
 
     provenance: ``sources`` (the recordings), ``frames`` (each one's frame_info) and
     ``warnings`` (the recordings' own), as :func:`app.cli.run_optimization` gives them;
-    replays: arm → (Replay at the middle of the range, Replay at the optimum).
+    replays: arm → (Replay at the middle of the range, Replay at the optimum); pair: the
+    app.pair.PairResult of both arms together, if computed.
     """
     timings = {f"{arm}.{k}": round(v, 3) for arm, r in results.items() for k, v in r.timings_s.items()}
     timings["total"] = round(sum(timings.values()), 3)
     provenance = provenance or {}
     return {
         "settings": settings.to_dict(),
-        "warnings": all_warnings(results, provenance),
+        "warnings": all_warnings(results, provenance, pair),
         "arms": {arm: r.to_dict() for arm, r in results.items()},
         "timings_s": timings,
         **{k: provenance[k] for k in ("sources", "frames") if k in provenance},
-        **({"replay": {arm: replay.compare_replays(*pair, names=REPLAY_NAMES) for arm, pair in replays.items()}}
+        **({"replay": {arm: replay.compare_replays(*both, names=REPLAY_NAMES) for arm, both in replays.items()}}
            if replays else {}),
+        **({"pair": pair.to_dict()} if pair is not None else {}),
     }
 
 
@@ -101,6 +105,101 @@ def _replay_html(replays: dict | None, pngs: dict[str, bytes]) -> str:
             "the optimum. Velocity limits: the dVRK's own PSM trajectory limits.</p>" + "".join(parts))
 
 
+ARM_COLOURS = {"left": "#336bbf", "right": "#d9822b"}
+
+
+def placement_figure(settings: Settings, pair):
+    """Top-down view of the two-arm placement (app.pair.PairResult): on the left the whole
+    arms (their footprint over the recording, faint, and at its first moment, solid), on the
+    right a close-up of the ports with the workspace box, the port regions, the minimum
+    separation around each port, the separation and the clearance."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    fig = Figure(figsize=(10.0, 4.8), dpi=100)
+    wide, close = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1.0]})
+    ws_c, ws_s = np.array(settings.workspace_center), np.array(settings.workspace_size)
+    d = pair.to_dict()
+    for ax in (wide, close):
+        ax.add_patch(Rectangle(ws_c[:2] - ws_s[:2] / 2, ws_s[0], ws_s[1], fill=False, lw=1.2, ls="-", color="#555",
+                               label="workspace box"))
+    for arm, seg in pair.footprints.items():
+        colour = ARM_COLOURS[arm]
+        for k in range(len(seg)):
+            wide.plot(seg[k, :, :, 0].T, seg[k, :, :, 1].T, color=colour, alpha=0.06, lw=3, solid_capstyle="round")
+        wide.plot(seg[0, :, :, 0].T, seg[0, :, :, 1].T, color=colour, lw=2, solid_capstyle="round")
+        b = d["bases"][arm]
+        for ax in (wide, close):
+            ax.plot(b["x"], b["y"], "o", color=colour, markersize=7, markeredgecolor="black", zorder=5,
+                    label=f"{arm} port")
+        theta = np.radians(b["theta_deg"])
+        body = np.array([-np.sin(theta), np.cos(theta)])  # the arm's body direction at its Θ
+        close.annotate("", xy=(b["x"] + 0.035 * body[0], b["y"] + 0.035 * body[1]), xytext=(b["x"], b["y"]),
+                       arrowprops=dict(arrowstyle="->", color=colour, lw=1.5))
+        close.text(b["x"] + 0.04 * body[0], b["y"] + 0.04 * body[1],
+                   f"{arm}: X {b['x'] * 100:.1f}, Y {b['y'] * 100:.1f} cm\nΘ {b['theta_deg']:.1f}°",
+                   fontsize=7, color=colour, ha="center", va="center")
+        region = np.array(d["constraints"]["port_regions"][arm])
+        close.add_patch(Polygon(region, closed=True, fill=False, ls="--", lw=1, color=colour))
+        if settings.port_separation > 0:
+            close.add_patch(Circle((b["x"], b["y"]), settings.port_separation, fill=False, ls=":", lw=1, color=colour))
+    bl, br = d["bases"]["left"], d["bases"]["right"]
+    close.plot([bl["x"], br["x"]], [bl["y"], br["y"]], color="black", lw=0.8)
+    close.text((bl["x"] + br["x"]) / 2, (bl["y"] + br["y"]) / 2, f" {d['port_separation_m'] * 100:.1f} cm",
+               fontsize=8, va="center")
+    c = d["clearance"]
+    clear = (f"the arms never closer than {c['min_clearance_m'] * 100:.1f} cm outside the patient over the recording"
+             if c else "clearance not checked")
+    fig.suptitle(f"Ports {d['port_separation_m'] * 100:.1f} cm apart; {clear}"
+                 + ("" if d["feasible"] else " (NO FEASIBLE PAIR: the single-arm optima)"), fontsize=10)
+    wide.set_title("Both arms from above (faint: over the recording)", fontsize=9)
+    close.set_title("Ports (dashed: allowed regions, dotted: minimum separation)", fontsize=9)
+    wide.set_aspect("equal")
+    close.set_aspect("equal")
+    pts = np.array([[bl["x"], bl["y"]], [br["x"], br["y"]]])
+    regions = np.vstack([np.array(v) for v in d["constraints"]["port_regions"].values()])
+    lo = np.minimum(np.minimum(pts.min(axis=0), regions.min(axis=0)), ws_c[:2] - ws_s[:2] / 2) - 0.04
+    hi = np.maximum(np.maximum(pts.max(axis=0), regions.max(axis=0)), ws_c[:2] + ws_s[:2] / 2) + 0.04
+    close.set_xlim(lo[0], hi[0])
+    close.set_ylim(lo[1], hi[1])
+    for ax in (wide, close):
+        ax.set_xlabel("X [m]", fontsize=8)
+        ax.set_ylabel("Y [m]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.2)
+    handles, labels = close.get_legend_handles_labels()
+    close.legend(handles[:3], labels[:3], fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def _pair_html(pair, png: bytes | None) -> str:
+    """The opening section of the report when both arms were placed together."""
+    d = pair.to_dict()
+    c = d["clearance"]
+    rows = [["summed score", f"{d['total']:.1f}", f"{d['unconstrained']['total']:.1f}"]]
+    for arm in ("left", "right"):
+        b, u = d["bases"][arm], d["unconstrained"]["bases"][arm]
+        rows.append([f"{arm} port X, Y [cm], Θ [°]", f"{b['x'] * 100:.1f}, {b['y'] * 100:.1f}, {b['theta_deg']:.1f}",
+                     f"{u['x'] * 100:.1f}, {u['y'] * 100:.1f}, {u['theta_deg']:.1f}"])
+    rows.append(["port separation", f"{d['port_separation_m'] * 100:.1f} cm", ""])
+    if c:
+        rows.append(["minimum clearance (outside the patient)", f"{c['min_clearance_m'] * 100:.2f} cm "
+                     f"at {c['min_clearance_at_s']:.1f} s ({c['closest_links'][0]} / {c['closest_links'][1]})", ""])
+        rows.append([f"time closer than {c['threshold_m'] * 100:.1f} cm", f"{100 * c['below_threshold_share']:.1f} %", ""])
+    cons = d["constraints"]
+    note = (f"Constraints: clearance ≥ {cons['clearance_m'] * 100:.1f} cm between the arms' capsules over the whole "
+            "training recording" if cons["clearance_m"] is not None else "Constraints: clearance not checked")
+    note += (f"; ports ≥ {cons['port_separation_m'] * 100:.1f} cm apart" if cons["port_separation_m"] > 0 else "")
+    note += "; each port inside its region (dashed). Score given up to the constraints: "
+    note += f"{d['score_lost']:.1f} ({d['score_lost_pct']:.1f} %)."
+    img = (f"<img class='wide' alt='placement from above' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
+           if png else "")
+    status = "" if d["feasible"] else "<p class='warn'><b>⚠ No placement of both arms meets the constraints.</b></p>"
+    return (img + status + f"<p>{html.escape(d['message'])}</p>"
+            + _table(rows, ["", "both arms together", "each arm alone"]) + f"<p class='note'>{html.escape(note)}</p>")
+
+
 def contour_figure(result: ArmResult):
     """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6).
 
@@ -136,8 +235,17 @@ def _table(rows: list[list[str]], header: list[str], cls: str = "") -> str:
     return f"<table class='{cls}'><tr>{head}</tr>{body}</table>" if cls else f"<table><tr>{head}</tr>{body}</table>"
 
 
-def _placement(r: ArmResult) -> str:
+def _placement(r: ArmResult, pair=None) -> str:
     ref = r.refined
+    if pair is not None and pair.feasible:
+        b = pair.to_dict()["bases"][r.arm]
+        return (
+            f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
+            f"X = {b['x'] * 100:.1f} cm, Y = {b['y'] * 100:.1f} cm and turn the arm to Θ = {b['theta_deg']:.1f}°. "
+            f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref['exact']:.1f} at X = {ref['x'] * 100:.1f} cm, "
+            f"Y = {ref['y'] * 100:.1f} cm, Θ = {ref['theta_deg']:.1f}°)."
+            + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
+        )
     return (
         f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
         f"X = {ref['x'] * 100:.1f} cm, Y = {ref['y'] * 100:.1f} cm and turn the arm to "
@@ -164,7 +272,7 @@ def _frames_html(provenance: dict | None) -> str:
 
 def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str,
                 provenance: dict | None = None, replays: dict | None = None,
-                replay_pngs: dict[str, bytes] | None = None) -> str:
+                replay_pngs: dict[str, bytes] | None = None, pair=None, pair_png: bytes | None = None) -> str:
     t1 = [[f"{arm} arm", name, f"{v['rmse']:.2f}", f"{v['sd']:.2f}"]
           for arm, r in results.items() for name, v in r.regressors.items()]
     t2 = []
@@ -183,12 +291,13 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         ver = "dev"
     return Template((STATIC / "report_template.html").read_text()).substitute(
         title=html.escape(title),
-        warnings=_warnings_box(all_warnings(results, provenance)),
+        warnings=_warnings_box(all_warnings(results, provenance, pair)),
         frames=_frames_html(provenance),
         css=(STATIC / "report.css").read_text(),
         generated=_dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
         version=ver,
-        placements="".join(_placement(r) for r in results.values()),
+        pair=_pair_html(pair, pair_png) if pair is not None else "",
+        placements="".join(_placement(r, pair) for r in results.values()),
         table1=_table(t1, ["arm", "model", "RMSE", "SD of residuals"]),
         table2=_table(t2, ["arm", "surrogate prediction", "exact at surrogate optimum", "refined exact",
                            "best exact on grid", "test score at optimum", "random placement (mean ± SD)",
@@ -200,18 +309,21 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
 
 
 def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], title: str = "",
-                  provenance: dict | None = None, replays: dict | None = None) -> dict:
+                  provenance: dict | None = None, replays: dict | None = None, pair=None) -> dict:
     """Write contour_<arm>.png, report.html and result.json into out_dir; returns the paths.
 
     Each file is written atomically, and result.json last: a result.json on disk always
     comes with the figures and the report of the same run.
     """
     out = Path(out_dir)
-    data = json.dumps(result_dict(settings, results, provenance, replays), indent=1, default=_json_default)
+    data = json.dumps(result_dict(settings, results, provenance, replays, pair), indent=1, default=_json_default)
     pngs = {arm: contour_png(r) for arm, r in results.items()}
-    replay_pngs = {arm: _png(replay_figure(arm, pair)) for arm, pair in (replays or {}).items()}
-    page = report_html(settings, results, pngs, title or str(out), provenance, replays, replay_pngs)
+    replay_pngs = {arm: _png(replay_figure(arm, both)) for arm, both in (replays or {}).items()}
+    pair_png = _png(placement_figure(settings, pair)) if pair is not None else None
+    page = report_html(settings, results, pngs, title or str(out), provenance, replays, replay_pngs, pair, pair_png)
     paths = {f"contour_{arm}": write_atomic(out / f"contour_{arm}.png", png) for arm, png in pngs.items()}
+    if pair_png is not None:
+        paths["placement"] = write_atomic(out / "placement.png", pair_png)
     paths["report"] = write_atomic(out / "report.html", page)
     paths["result"] = write_atomic(out / "result.json", data)
     return paths

@@ -20,6 +20,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from app.clearance import CLEARANCE, PORT_SEPARATION, PortRegion
 from app.files import read_json
 from app.pattern import Workspace
 
@@ -96,6 +97,17 @@ class Settings:
     rotate: str | None = None  # rotations about world axes, e.g. "x=-90,z=90"
     transform: tuple | None = None  # a 4 × 4 log → world matrix (rows)
     tool_point: str | float = "dvrk"  # the logged point: "dvrk" (measured_cp), "jaw-tip", or an offset [m]
+    # Both arms together (app.pair, README "Two arms"): optimise the pair when both arms are
+    # present, with at least `clearance` [m] between the arms outside the patient over the
+    # recording (null: not checked), ports at least `port_separation` [m] apart (0: not
+    # checked) and each port inside its polygon of port_regions (arm → [[x, y], …] [m];
+    # an arm without one: its base range). clearance_inside: measure the arms below the
+    # port plane too (app.clearance).
+    pair: bool = True
+    clearance: float | None = CLEARANCE
+    clearance_inside: bool = False
+    port_separation: float = PORT_SEPARATION
+    port_regions: dict = field(default_factory=dict)
 
     def __post_init__(self):
         ranges = {}
@@ -110,6 +122,19 @@ class Settings:
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
             object.__setattr__(self, name, float(v))
+        if self.clearance is not None:
+            if isinstance(self.clearance, bool) or not isinstance(self.clearance, (int, float)) \
+                    or not math.isfinite(self.clearance) or not -0.5 <= self.clearance <= 0.5:
+                raise ValueError(f"clearance must be a number of metres in [-0.5, 0.5] or null, got {self.clearance!r}")
+            object.__setattr__(self, "clearance", float(self.clearance))
+        for name in ("pair", "clearance_inside"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if isinstance(self.port_separation, bool) or not isinstance(self.port_separation, (int, float)) \
+                or not 0.0 <= self.port_separation <= 1.0:
+            raise ValueError(f"port_separation must be a number of metres in [0, 1], got {self.port_separation!r}")
+        object.__setattr__(self, "port_separation", float(self.port_separation))
+        self._check_port_regions()
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
         if not 0.05 <= self.holdout_fraction <= 0.5:
@@ -146,6 +171,24 @@ class Settings:
             T = frames.check_rigid(self.transform, "settings transform")
             object.__setattr__(self, "transform", tuple(tuple(float(v) for v in row) for row in T))
         logs.tool_point_offset(self.tool_point)
+
+    def _check_port_regions(self) -> None:
+        if not isinstance(self.port_regions, dict):
+            raise ValueError("port_regions must be an object {arm: [[x, y], …]}")
+        regions = {}
+        for arm, vertices in self.port_regions.items():
+            if arm not in ("left", "right"):
+                raise ValueError(f"port_regions: unknown arm {arm!r} (expected left, right)")
+            try:
+                regions[arm] = tuple(tuple(v) for v in PortRegion(vertices).to_list())
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"port_regions.{arm}: {exc}") from None
+        object.__setattr__(self, "port_regions", regions)
+
+    def port_region(self, arm: str):
+        """The arm's allowed port region (app.clearance.PortRegion): as set, else its base range."""
+        v = self.port_regions.get(arm)
+        return PortRegion(v) if v is not None else PortRegion.from_range(self.ranges[arm])
 
     def frame_options(self) -> dict:
         """The keyword arguments of :func:`app.logs.load` that put recordings into the world frame."""

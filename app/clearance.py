@@ -1,0 +1,426 @@
+"""Arm–arm clearance of the two PSMs and the port constraints (pure functions, no dashboard).
+
+The arm is modelled as capsules (a segment and a radius), one around each visual primitive
+of robots/psm.urdf, read from the file itself so that the model is what the browser draws:
+a box becomes a capsule along its longest side with half its cross-section's diagonal as the
+radius, a cylinder the capsule of its axis and radius (``tests/test_clearance.py`` checks
+that every primitive lies inside its capsule). Link poses come from the URDF's own joint
+tree, batched over samples, so the parallelogram's mimic links move as drawn.
+
+Frames: ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)`` as in :mod:`app.scoring`; the base
+origin is the arm's remote centre of motion (RCM), i.e. its port. Lengths in metres.
+
+By default the clearance is that of the arms outside the patient: every capsule is cut at
+the plane of the ports (z = base_z, both ports lie on it), and what lies below is left out.
+Inside, the recording itself puts the instrument tips where they are, and surgeons bring
+them together on purpose (a needle handover: the sample operators' tips come within 2 mm),
+so no placement changes how close the shafts' ends get; outside, the housings, spars and
+parallelograms are what a placement moves into each other (the external collisions
+port-placement planners avoid). ``inside=True`` measures the whole arms, tips included.
+"""
+
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from app import kinematics as kin
+from app.resources import URDF_PATH
+
+#: Default minimum clearance between the two arms' capsules over the recording [m].
+CLEARANCE = 0.01
+#: Default minimum distance between the two ports (RCMs) [m]: Intuitive Surgical's port
+#: placement guidance for the da Vinci S / Si puts robotic ports 8–10 cm apart (a hand's
+#: breadth) to avoid external arm collisions; we take the lower end. See README "Two arms".
+PORT_SEPARATION = 0.08
+#: The joints ``q`` columns drive, in kinematics order, and the jaw.
+ACTUATED = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "outer_wrist_pitch", "outer_wrist_yaw")
+JAW = "jaw"
+
+
+def _vec(text: str | None, default=(0.0, 0.0, 0.0)) -> np.ndarray:
+    return np.array([float(v) for v in text.split()]) if text else np.array(default, dtype=float)
+
+
+def _origin(el: ET.Element | None) -> np.ndarray:
+    T = np.eye(4)
+    if el is not None:
+        T[:3, :3] = Rotation.from_euler("xyz", _vec(el.get("rpy"))).as_matrix()
+        T[:3, 3] = _vec(el.get("xyz"))
+    return T
+
+
+@dataclass(frozen=True)
+class _Joint:
+    name: str
+    kind: str  # revolute, prismatic, fixed
+    parent: str
+    child: str
+    T_parent_joint: np.ndarray  # (4, 4)
+    axis: np.ndarray  # (3,) unit
+    mimic: tuple[str, float, float] | None  # (joint, multiplier, offset)
+
+
+@dataclass(frozen=True)
+class CapsuleModel:
+    """The PSM as capsules: ``a``, ``b`` (C, 3) segment ends in their link's frame, ``radius``
+    (C,), ``links`` (C,) the link each belongs to; ``joints`` the URDF joint tree, parents first."""
+
+    links: tuple[str, ...]
+    a: np.ndarray
+    b: np.ndarray
+    radius: np.ndarray
+    joints: tuple[_Joint, ...]
+    root: str
+
+    @classmethod
+    def from_urdf(cls, path: Path = URDF_PATH) -> "CapsuleModel":
+        robot = ET.parse(path).getroot()
+        links, a, b, radius = [], [], [], []
+        for link in robot.iter("link"):
+            for visual in link.iter("visual"):
+                T = _origin(visual.find("origin"))
+                geom = visual.find("geometry")
+                box, cyl = geom.find("box"), geom.find("cylinder")
+                if box is not None:
+                    size = _vec(box.get("size"))
+                    k = int(np.argmax(size))  # along the longest side
+                    half = 0.5 * size[k]
+                    r = 0.5 * float(np.hypot(*np.delete(size, k)))
+                elif cyl is not None:
+                    k, half, r = 2, 0.5 * float(cyl.get("length")), float(cyl.get("radius"))
+                else:
+                    raise ValueError(f"{path}: link {link.get('name')}: only boxes and cylinders are modelled")
+                end = np.zeros(3)
+                end[k] = half
+                links.append(link.get("name"))
+                a.append(T[:3, :3] @ -end + T[:3, 3])
+                b.append(T[:3, :3] @ end + T[:3, 3])
+                radius.append(r)
+        joints = []
+        for j in robot.iter("joint"):
+            m = j.find("mimic")
+            mimic = None if m is None else (m.get("joint"), float(m.get("multiplier", 1.0)), float(m.get("offset", 0.0)))
+            axis_el = j.find("axis")
+            axis = _vec(axis_el.get("xyz") if axis_el is not None else None, (1.0, 0.0, 0.0))
+            joints.append(_Joint(j.get("name"), j.get("type"), j.find("parent").get("link"), j.find("child").get("link"),
+                                 _origin(j.find("origin")), axis / np.linalg.norm(axis), mimic))
+        children = {j.child for j in joints}
+        roots = [ln.get("name") for ln in robot.iter("link") if ln.get("name") not in children]
+        if len(roots) != 1:
+            raise ValueError(f"{path}: expected one root link, found {roots}")
+        ordered, known = [], {roots[0]}
+        while len(ordered) < len(joints):  # parents before children
+            ready = [j for j in joints if j.parent in known and j.child not in known]
+            if not ready:
+                raise ValueError(f"{path}: the joints do not form a tree from {roots[0]}")
+            ordered += ready
+            known |= {j.child for j in ready}
+        return cls(tuple(links), np.array(a), np.array(b), np.array(radius), tuple(ordered), roots[0])
+
+    def link_poses(self, q: np.ndarray, jaw: float = 0.0) -> dict[str, np.ndarray]:
+        """``T_base_link`` (n, 4, 4) of every link for joint values q (n, 6) and a jaw opening [rad]."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = len(q)
+        values = {name: q[:, i] for i, name in enumerate(ACTUATED)}
+        values[JAW] = np.full(n, float(jaw))
+        poses = {self.root: np.broadcast_to(np.eye(4), (n, 4, 4))}
+        for j in self.joints:
+            T = poses[j.parent] @ j.T_parent_joint
+            if j.kind != "fixed":
+                if j.mimic is not None:
+                    v = values[j.mimic[0]] * j.mimic[1] + j.mimic[2]
+                else:
+                    v = values[j.name]
+                M = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+                if j.kind == "prismatic":
+                    M[:, :3, 3] = v[:, None] * j.axis
+                else:
+                    M[:, :3, :3] = Rotation.from_rotvec(v[:, None] * j.axis).as_matrix()
+                T = T @ M
+            poses[j.child] = T
+        return poses
+
+    def segments(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0) -> np.ndarray:
+        """World-frame capsule segments (n, C, 2, 3) for joint values q (n, 6) at ``base``
+        (X [m], Y [m], Θ [rad]; one (3,) or one per sample (n, 3)) and height base_z [m]."""
+        poses = self.link_poses(q, jaw)
+        T_world_base = base_transform(base, base_z)
+        out = np.empty((len(np.atleast_2d(q)), len(self.links), 2, 3))
+        for name in dict.fromkeys(self.links):
+            idx = [i for i, ln in enumerate(self.links) if ln == name]
+            T = T_world_base @ poses[name]  # (n, 4, 4)
+            for end, pts in ((0, self.a[idx]), (1, self.b[idx])):
+                out[:, idx, end] = np.einsum("nij,cj->nci", T[:, :3, :3], pts) + T[:, None, :3, 3]
+        return out
+
+
+@functools.lru_cache(maxsize=4)
+def model(path: Path = URDF_PATH) -> CapsuleModel:
+    """The capsule model of robots/psm.urdf (cached)."""
+    return CapsuleModel.from_urdf(path)
+
+
+def outside(segments: np.ndarray, base_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """Segments (…, 2, 3) cut at the port plane z = base_z, keeping the part above it, and
+    (…) bool: whether anything is left."""
+    a, b = segments[..., 0, :], segments[..., 1, :]
+    za, zb = a[..., 2] - base_z, b[..., 2] - base_z
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = a + (za / (za - zb))[..., None] * (b - a)  # where the segment meets the plane
+    a2 = np.where((za < 0)[..., None], cross, a)
+    b2 = np.where((zb < 0)[..., None], cross, b)
+    keep = (za >= 0) | (zb >= 0)
+    return np.stack([np.where(keep[..., None], a2, a), np.where(keep[..., None], b2, b)], axis=-2), keep
+
+
+def base_transform(base, base_z: float) -> np.ndarray:
+    """``T_world_base`` for a base (X [m], Y [m], Θ [rad]) at height base_z [m]: (4, 4) for
+    one base (3,), (n, 4, 4) for bases (n, 3)."""
+    b = np.asarray(base, dtype=float)
+    flat = b.reshape(-1, 3)
+    T = np.zeros((len(flat), 4, 4))
+    c, s = np.cos(flat[:, 2]), np.sin(flat[:, 2])
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, :3, 3] = np.column_stack([flat[:, :2], np.full(len(flat), float(base_z))])
+    return T[0] if b.ndim == 1 else T
+
+
+def segment_distance(p1, q1, p2, q2, with_points: bool = False):
+    """Exact distance between segments p1–q1 and p2–q2, broadcast over leading axes (…, 3).
+
+    Closed form (Ericson, Real-Time Collision Detection, §5.1.9), safe for parallel and
+    zero-length segments. Returns (…) distances, or (distances, closest point on the first
+    (…, 3), closest point on the second) with ``with_points``.
+    """
+    p1, q1, p2, q2 = (np.asarray(v, dtype=float) for v in (p1, q1, p2, q2))
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    eps = 1e-18
+    denom = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > eps * np.maximum(a * e, eps), np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        t = np.where(e > eps, (b * s + f) / e, 0.0)
+        # t outside [0, 1]: clamp it and recompute s for the clamped t.
+        s = np.where(t < 0.0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / a, 0.0, 1.0), s))
+        t = np.clip(t, 0.0, 1.0)
+        s = np.where(a > eps, s, 0.0)
+        s = np.where((a > eps) & (e <= eps), np.clip(-c / a, 0.0, 1.0), s)
+    c1 = p1 + s[..., None] * d1
+    c2 = p2 + t[..., None] * d2
+    dist = np.linalg.norm(c1 - c2, axis=-1)
+    return (dist, c1, c2) if with_points else dist
+
+
+@dataclass(frozen=True)
+class ArmDistance:
+    """Per sample: the smallest capsule distance between the two arms [m] (negative: the
+    capsules overlap), the links that attain it and the closest points (n, 3), world frame."""
+
+    distance: np.ndarray
+    left_link: np.ndarray
+    right_link: np.ndarray
+    left_point: np.ndarray
+    right_point: np.ndarray
+
+
+def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, inside: bool = False,
+                 capsules: CapsuleModel | None = None, chunk: int = 2048) -> ArmDistance:
+    """Minimum distance between the two arms' capsules, sample by sample.
+
+    q_left, q_right: (n, 6) joint values; base_left, base_right: (X [m], Y [m], Θ [rad]);
+    base_z: the ports' height [m]; inside: also the parts below the port plane (see the
+    module docstring). Vectorised over samples and capsule pairs (chunks of ``chunk``
+    samples bound the memory).
+    """
+    m = capsules or model()
+    q_left, q_right = np.atleast_2d(q_left), np.atleast_2d(q_right)
+    if q_left.shape != q_right.shape or q_left.shape[1:] != (6,):
+        raise ValueError(f"q_left and q_right must both be (n, 6), got {q_left.shape} and {q_right.shape}")
+    n, C = len(q_left), len(m.links)
+    dist, k = np.empty(n), np.empty(n, dtype=np.int64)
+    L, R = np.empty((n, C, 2, 3)), np.empty((n, C, 2, 3))
+    for s in range(0, n, chunk):
+        sl = slice(s, s + chunk)
+        seg_l, keep_l = flagged(m, q_left[sl], base_left, base_z, inside)
+        seg_r, keep_r = flagged(m, q_right[sl], base_right, base_z, inside)
+        L[sl], R[sl] = seg_l, seg_r
+        dist[sl], k[sl] = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius)
+    found = k >= 0
+    il, ir = np.where(found, k // C, 0), np.where(found, k % C, 0)
+    rows = np.arange(n)
+    _, pl, pr = segment_distance(L[rows, il, 0], L[rows, il, 1], R[rows, ir, 0], R[rows, ir, 1], with_points=True)
+    names = np.array(m.links + ("",))
+    return ArmDistance(dist, names[np.where(found, il, C)], names[np.where(found, ir, C)],
+                       np.where(found[:, None], pl, np.nan), np.where(found[:, None], pr, np.nan))
+
+
+def flagged(m: CapsuleModel, q, base, base_z: float, inside: bool) -> tuple[np.ndarray, np.ndarray]:
+    """World segments (n, C, 2, 3) and (n, C) bool: measured (all, or what is above the ports)."""
+    seg = m.segments(q, base, base_z)
+    if inside:
+        return seg, np.ones(seg.shape[:2], dtype=bool)
+    return outside(seg, base_z)
+
+
+def packed(seg: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """(…, C, 7) rows [a, b, keep] for the compiled kernels."""
+    return np.ascontiguousarray(np.concatenate([seg.reshape(seg.shape[:-2] + (6,)), keep[..., None]], axis=-1))
+
+
+def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample the smallest capsule distance and the index c · C + d of its pair (−1: none)."""
+    from app import scoring
+
+    n, C = seg_l.shape[:2]
+    if scoring.HAVE_NUMBA:
+        from app import _kernels
+
+        out, arg = np.empty(n), np.empty(n, dtype=np.int64)
+        with scoring._KERNEL_LOCK:
+            _kernels.sample_clearance(packed(seg_l, keep_l), packed(seg_r, keep_r), radius, radius, out, arg)
+        return out, arg
+    d = segment_distance(seg_l[:, :, None, 0], seg_l[:, :, None, 1], seg_r[:, None, :, 0], seg_r[:, None, :, 1])
+    d = np.where(keep_l[:, :, None] & keep_r[:, None, :], d - radius[:, None] - radius[None, :], np.inf)
+    flat = d.reshape(n, -1)
+    arg = np.argmin(flat, axis=1)
+    out = flat[np.arange(n), arg]
+    return out, np.where(np.isfinite(out), arg, -1)
+
+
+def port_separation(base_left, base_right) -> float:
+    """Distance between the two ports [m] (both at the base height, so in the X–Y plane)."""
+    bl, br = np.asarray(base_left, dtype=float), np.asarray(base_right, dtype=float)
+    return float(np.hypot(bl[0] - br[0], bl[1] - br[1]))
+
+
+class PortRegion:
+    """An allowed port region: a simple polygon (k ≥ 3 vertices, X–Y [m]) at base height."""
+
+    def __init__(self, vertices):
+        v = np.asarray(vertices, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
+            raise ValueError(f"a port region needs at least 3 finite (x, y) vertices, got {np.shape(vertices)}")
+        area = 0.5 * np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1])
+        if abs(area) < 1e-8:
+            raise ValueError("a port region must enclose an area (its vertices are collinear)")
+        self.vertices = v
+
+    @classmethod
+    def from_range(cls, rng_) -> "PortRegion":
+        """The X–Y rectangle of a base range (app.settings.BaseRange)."""
+        (x0, x1), (y0, y1) = rng_.x, rng_.y
+        return cls([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+
+    def contains(self, xy, tol: float = 1e-9) -> np.ndarray:
+        """(n,) bool: points (n, 2) inside or on the boundary (within ``tol`` m)."""
+        from matplotlib.path import Path as MplPath
+
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))[:, :2]
+        inside = MplPath(self.vertices, closed=False).contains_points(xy)
+        # On an edge counts as inside: matplotlib leaves boundary points to rounding.
+        ends = np.c_[self.vertices, np.zeros(len(self.vertices))]
+        p = np.c_[xy, np.zeros(len(xy))][:, None]
+        edge = segment_distance(p, p, ends[None], np.roll(ends, -1, axis=0)[None]).min(axis=1)
+        return inside | (edge <= tol)
+
+    def to_list(self) -> list[list[float]]:
+        return self.vertices.tolist()
+
+
+# --------------------------------------------------------------------------- along a recording
+
+#: Two arms' samples further apart in time than this are not "at the same moment".
+ALIGN_TOLERANCE_S = 0.05
+
+
+def align(t_left: np.ndarray, t_right: np.ndarray, tolerance_s: float = ALIGN_TOLERANCE_S):
+    """Pair the two arms' samples in time: (index into left (k,), index into right (k,)).
+
+    Identical time columns (one recording of both arms) pair sample by sample; otherwise
+    each left sample inside the common time span takes the right sample nearest in time,
+    and pairs more than ``tolerance_s`` apart are dropped. Raises ValueError when nothing
+    overlaps.
+    """
+    t_left, t_right = np.asarray(t_left, dtype=float), np.asarray(t_right, dtype=float)
+    if len(t_left) == len(t_right) and np.allclose(t_left, t_right, rtol=0.0, atol=1e-9):
+        return np.arange(len(t_left)), np.arange(len(t_right))
+    if len(t_left) == 0 or len(t_right) == 0:
+        raise ValueError("align: an arm has no samples")
+    j = np.clip(np.searchsorted(t_right, t_left), 1, len(t_right) - 1) if len(t_right) > 1 else np.zeros(len(t_left), int)
+    if len(t_right) > 1:
+        j = np.where(np.abs(t_right[j - 1] - t_left) <= np.abs(t_right[j] - t_left), j - 1, j)
+    keep = np.abs(t_right[j] - t_left) <= tolerance_s
+    if not keep.any():
+        raise ValueError(f"align: the two arms' recordings do not overlap in time (left {t_left[0]:.1f}–"
+                         f"{t_left[-1]:.1f} s, right {t_right[0]:.1f}–{t_right[-1]:.1f} s)")
+    return np.flatnonzero(keep), j[keep]
+
+
+def arm_q(trajectory, base, base_z: float, index=None,
+          min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> np.ndarray:
+    """Joint values (k, 6) of an arm at ``base`` following ``trajectory`` (at samples ``index``):
+    ik, held at the joint limits where a pose is out of reach (where the arm would stop)."""
+    from app import scoring
+
+    idx = slice(None) if index is None else index
+    parts = scoring.score_poses(np.asarray(base, dtype=float), trajectory.positions[idx], trajectory.rotations[idx],
+                                base_z, min_shaft_distance=min_shaft_distance)
+    return np.clip(parts.q, kin.Q_MIN, kin.Q_MAX)
+
+
+@dataclass(frozen=True)
+class PairReplay:
+    """Both arms following their recordings at two bases: per aligned sample the time t [s]
+    and the clearance (ArmDistance); ``threshold`` [m] and the ports' separation [m]."""
+
+    t: np.ndarray
+    distance: ArmDistance
+    threshold: float
+    port_separation: float
+    bases: dict
+
+    def summary(self) -> dict:
+        from app.replay import longest_run, lowest_apart, sample_weights
+
+        d = self.distance.distance
+        w = sample_weights(self.t)
+        below = d < self.threshold
+        run, length = longest_run(below, w)
+        i = int(np.argmin(d))
+        return {
+            "threshold_m": self.threshold,
+            "port_separation_m": self.port_separation,
+            "min_clearance_m": float(d[i]),
+            "min_clearance_at_s": float(self.t[i]),
+            "closest_links": [str(self.distance.left_link[i]), str(self.distance.right_link[i])],
+            "below_threshold_share": float(w[below].sum() / w.sum()) if w.sum() > 0 else float(below.mean()),
+            "longest_below": {"start_s": float(self.t[run.start]) if length else 0.0, "duration_s": length},
+            "worst_moments": [{"t_s": float(self.t[k]), "clearance_m": float(d[k]),
+                               "links": [str(self.distance.left_link[k]), str(self.distance.right_link[k])]}
+                              for k in lowest_apart(self.t, np.argsort(d, kind="stable"))],
+            "bases": self.bases,
+        }
+
+
+def pair_replay(left, right, base_left, base_right, base_z: float, threshold: float = CLEARANCE, *,
+                inside: bool = False, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> PairReplay:
+    """Both arms' trajectories (app.logs.Trajectory, world frame) replayed time-aligned at
+    base_left and base_right (X [m], Y [m], Θ [rad]): the clearance at every moment."""
+    il, ir = align(left.t, right.t)
+    q_l = arm_q(left, base_left, base_z, il, min_shaft_distance)
+    q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance)
+    dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside)
+    pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}  # noqa: E731
+    return PairReplay(np.asarray(left.t, dtype=float)[il], dist, float(threshold),
+                      port_separation(base_left, base_right), {"left": pose(base_left), "right": pose(base_right)})

@@ -1,0 +1,397 @@
+"""Both arms together: the placement of the pair that maximises S_left + S_right subject to
+the arms' clearance over the recording, the ports' separation and the allowed port regions.
+
+Each arm's optimisation (:func:`app.optimize.optimize_arm`) leaves the exact scores of its
+grid candidates. The pair search takes each arm's best PAIR_TOP of them plus its refined
+optimum, orders every pair by its summed score, and walks down that order until a pair meets
+every constraint: the separation and the regions are checked on all pairs at once, the
+clearance by a compiled kernel on a search set of samples (those where the unconstrained
+optimum comes closest, and an even spread), and the first pair that passes is then checked on
+every sample of the recording. A sample where it fails joins the search set and the walk goes
+on, so the answer is exact about the constraints on the whole recording. The best feasible
+pair is then refined locally, one arm at a time, under the same checks.
+
+With every constraint met by the two single-arm optima, the pair is those optima, unchanged.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app import clearance, scoring
+from app.optimize import _Scorer
+from app.settings import Settings
+
+PAIR_TOP = 300  # candidates per arm: 90,000 pairs
+SEARCH_SAMPLES = 600  # recording samples in the search set (half closest, half spread)
+BATCH = 256  # pairs per kernel call
+REFINE_ROUNDS = 3
+REFINE_POINTS = 5  # per axis and round, around the current base
+FOOTPRINT_MOMENTS = 40
+
+
+@dataclass
+class PairResult:
+    """The pair optimum and what it cost; see ``to_dict`` for the JSON."""
+
+    feasible: bool
+    bases: dict  # arm → (x [m], y [m], Θ [rad])
+    scores: dict  # arm → exact score at the settings' α
+    unconstrained: dict  # arm → base, and "scores"
+    unconstrained_violations: list[str]
+    clearance: dict | None  # clearance.PairReplay.summary() at the answer (whole recording)
+    constraints: dict
+    message: str
+    pairs_checked: int = 0
+    timings_s: dict = field(default_factory=dict)
+    # arm → (k, C, 2, 3) world capsule segments at k moments spread over the recording: the
+    # arms' footprint for the top-down figure; not in JSON.
+    footprints: dict = field(default_factory=dict, repr=False)
+
+    def warnings(self) -> list[str]:
+        """What the report and the dashboard must flag: no feasible pair."""
+        if self.feasible:
+            return []
+        return [f"Both arms: {self.message} The placements shown are each arm's own optimum, which violate "
+                f"{'; '.join(self.unconstrained_violations)}."]
+
+    @property
+    def total(self) -> float:
+        return float(sum(self.scores.values()))
+
+    @property
+    def unconstrained_total(self) -> float:
+        return float(sum(self.unconstrained["scores"].values()))
+
+    def to_dict(self) -> dict:
+        pose = lambda b, s: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),  # noqa: E731
+                             "exact": float(s)}
+        lost = self.unconstrained_total - self.total
+        return {
+            "feasible": self.feasible,
+            "message": self.message,
+            "bases": {arm: pose(self.bases[arm], self.scores[arm]) for arm in self.bases},
+            "total": self.total,
+            "unconstrained": {"bases": {arm: pose(self.unconstrained[arm], self.unconstrained["scores"][arm])
+                                        for arm in self.bases},
+                              "total": self.unconstrained_total, "violations": self.unconstrained_violations},
+            "score_lost": lost,
+            "score_lost_pct": 100.0 * lost / self.unconstrained_total if self.unconstrained_total else 0.0,
+            "port_separation_m": clearance.port_separation(self.bases["left"], self.bases["right"]),
+            "clearance": self.clearance,
+            "constraints": self.constraints,
+            "pairs_checked": self.pairs_checked,
+            "timings_s": self.timings_s,
+        }
+
+
+class _Arm:
+    """One arm's side of the search: its candidate bases, their scores, and their capsule
+    segments on the search samples (computed when first needed)."""
+
+    def __init__(self, arm, trajectory, index, bases, scores, settings: Settings, capsules):
+        self.arm, self.traj, self.index = arm, trajectory, index  # index: aligned samples of the recording
+        self.bases, self.scores = np.asarray(bases, dtype=float), np.asarray(scores, dtype=float)
+        self.settings, self.capsules = settings, capsules
+        self.samples = np.zeros(0, dtype=int)
+        self.seg = np.zeros((0, 0, len(capsules.links), 7))
+        self.done = np.zeros(0, dtype=bool)
+
+    def use_samples(self, samples: np.ndarray) -> None:
+        """Search on these aligned samples from now on (cached segments are dropped). The
+        store has room for the refinement's candidates (np.empty: untouched rows cost nothing)."""
+        self.samples = samples
+        room = len(self.bases) + REFINE_ROUNDS * REFINE_POINTS**3
+        self.seg = np.empty((max(room, len(self.seg)), len(samples), len(self.capsules.links), 7))
+        self.done = np.zeros(len(self.seg), dtype=bool)
+
+    def add(self, bases, scores) -> np.ndarray:
+        """Append candidates; returns their indices."""
+        start = len(self.bases)
+        self.bases = np.concatenate([self.bases, np.asarray(bases, dtype=float).reshape(-1, 3)])
+        self.scores = np.concatenate([self.scores, np.asarray(scores, dtype=float).ravel()])
+        if len(self.bases) > len(self.seg):  # more than the room left: grow, keeping what is done
+            more = len(self.bases) - len(self.seg)
+            self.seg = np.concatenate([self.seg, np.empty((more,) + self.seg.shape[1:])])
+            self.done = np.concatenate([self.done, np.zeros(more, dtype=bool)])
+        return np.arange(start, len(self.bases))
+
+    def segments(self, idx) -> np.ndarray:
+        """The (K, T, C, 7) segment store, filled for candidates ``idx``."""
+        todo = [i for i in np.unique(idx) if not self.done[i]]
+        if todo:
+            s, samples = self.settings, self.index[self.samples]
+            q = np.concatenate([self.q(self.bases[i], samples) for i in todo])
+            bases = np.repeat(self.bases[todo], len(samples), axis=0)
+            seg, keep = clearance.flagged(self.capsules, q, bases, s.base_z, s.clearance_inside)
+            self.seg[todo] = clearance.packed(seg, keep).reshape(len(todo), len(samples), -1, 7)
+            self.done[todo] = True
+        return self.seg
+
+    def q(self, base, samples) -> np.ndarray:
+        s = self.settings
+        return clearance.arm_q(self.traj, base, s.base_z, samples, s.min_shaft_distance)
+
+
+def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: np.ndarray, pairs: np.ndarray, stop_below: float):
+    """The kernel, or its numpy equivalent (one pair at a time) where numba is missing."""
+    out = np.empty(len(pairs))
+    if scoring.HAVE_NUMBA:
+        from app import _kernels
+
+        with scoring._KERNEL_LOCK:
+            _kernels.pair_clearance(L, R, radius, radius, np.ascontiguousarray(pairs, dtype=np.int64),
+                                    float(stop_below), out)
+        return out
+    for k, (i, j) in enumerate(pairs):
+        a, b = L[i], R[j]
+        d = clearance.segment_distance(a[:, :, None, 0:3], a[:, :, None, 3:6], b[:, None, :, 0:3], b[:, None, :, 3:6])
+        keep = (a[:, :, None, 6] > 0) & (b[:, None, :, 6] > 0)
+        out[k] = np.where(keep, d - radius[:, None] - radius[None, :], np.inf).min()
+    return out
+
+
+class _Search:
+    """The constraint checks for the pair search and its refinement."""
+
+    def __init__(self, left: _Arm, right: _Arm, settings: Settings, regions):
+        self.left, self.right, self.s = left, right, settings
+        self.regions = regions
+        self.radius = left.capsules.radius
+        self.checked = 0
+        self.n_aligned = len(left.index)
+
+    def static_ok(self, bl: np.ndarray, br: np.ndarray) -> np.ndarray:
+        """Separation and regions, for arrays of bases (k, 3)."""
+        ok = self.regions["left"].contains(bl[:, :2]) & self.regions["right"].contains(br[:, :2])
+        if self.s.port_separation > 0:
+            ok &= np.hypot(bl[:, 0] - br[:, 0], bl[:, 1] - br[:, 1]) >= self.s.port_separation
+        return ok
+
+    def first_feasible(self, pairs: np.ndarray, cancel=None) -> int | None:
+        """Index into ``pairs`` (k, 2) (in order of preference) of the first pair meeting every
+        constraint on the whole recording; None if none does."""
+        if self.s.clearance is None:
+            return 0 if len(pairs) else None
+        start = 0
+        while start < len(pairs):
+            if cancel is not None and cancel():
+                raise scoring.Cancelled("pair search cancelled")
+            batch = pairs[start : start + BATCH]
+            L, R = self.left.segments(batch[:, 0]), self.right.segments(batch[:, 1])
+            values = _pair_clearance(L, R, self.radius, batch, self.s.clearance)
+            self.checked += len(batch)
+            passing = np.flatnonzero(values >= self.s.clearance)
+            if len(passing) == 0:
+                start += len(batch)
+                continue
+            k = int(passing[0])
+            i, j = batch[k]
+            full = self.full(self.left.bases[i], self.right.bases[j])
+            if full.distance.distance.min() >= self.s.clearance:
+                return start + k
+            # Failed on samples outside the search set: add its worst ones and go on from it.
+            worst = np.argsort(full.distance.distance)[:20]
+            self.add_samples(worst)
+            start += k
+        return None
+
+    def full(self, bl, br) -> clearance.PairReplay:
+        """The clearance of a pair on every aligned sample."""
+        s = self.s
+        q_l = self.left.q(bl, self.left.index)
+        q_r = self.right.q(br, self.right.index)
+        dist = clearance.arm_distance(q_l, bl, q_r, br, s.base_z, inside=s.clearance_inside, capsules=self.left.capsules)
+        pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}  # noqa: E731
+        t = np.asarray(self.left.traj.t, dtype=float)[self.left.index]
+        return clearance.PairReplay(t, dist, float(s.clearance if s.clearance is not None else clearance.CLEARANCE),
+                                    clearance.port_separation(bl, br), {"left": pose(bl), "right": pose(br)})
+
+    def add_samples(self, samples) -> None:
+        merged = np.unique(np.concatenate([self.left.samples, np.asarray(samples, dtype=int)]))
+        for arm in (self.left, self.right):
+            arm.use_samples(merged)
+
+
+def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: Settings, progress=None,
+                  cancel=None, top: int = PAIR_TOP) -> PairResult:
+    """The best placement of both arms under the settings' pair constraints.
+
+    results: arm → app.optimize.ArmResult (with its exact candidates); patterns: arm → the
+    training WorkingPattern it was optimised on; trajectories: arm → the training
+    app.logs.Trajectory (world frame; the two are aligned in time, clearance.align).
+    Scores are exact, at settings.alpha.
+    """
+    t_start = time.perf_counter()
+    timings = {}
+    s = settings
+    report = (lambda f: progress("pair: search", f)) if progress is not None else (lambda f: None)
+    report(0.0)
+    capsules = clearance.model()
+    il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
+    scorers = {arm: _Scorer(patterns[arm], s) for arm in ("left", "right")}
+    regions = {arm: s.port_region(arm) for arm in ("left", "right")}
+
+    arms = {}
+    for arm, index in (("left", il), ("right", ir)):
+        r = results[arm]
+        refined = np.array([r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])])
+        total = scoring.combine(r.candidate_parts, s.alpha)
+        best = np.argsort(-total, kind="stable")[:top]
+        bases = np.vstack([refined[None], r.candidates[best]])
+        scores = np.concatenate([scorers[arm](refined[None]), total[best]])
+        arms[arm] = _Arm(arm, trajectories[arm], index, bases, scores, s, capsules)
+    left, right = arms["left"], arms["right"]
+    search = _Search(left, right, s, regions)
+    unconstrained = {"left": left.bases[0], "right": right.bases[0],
+                     "scores": {"left": float(left.scores[0]), "right": float(right.scores[0])}}
+    constraints = {"clearance_m": s.clearance, "port_separation_m": s.port_separation, "inside": s.clearance_inside,
+                   "port_regions": {arm: regions[arm].to_list() for arm in regions}}
+
+    # The unconstrained pair: what it violates, and the samples where it comes closest.
+    t0 = time.perf_counter()
+    free = search.full(left.bases[0], right.bases[0])
+    violations = _violations(search, free, left.bases[0], right.bases[0])
+    d = free.distance.distance
+    n = len(d)
+    closest = np.argsort(d, kind="stable")[: SEARCH_SAMPLES // 2]
+    spread = np.linspace(0, n - 1, min(n, SEARCH_SAMPLES - len(closest))).astype(int)
+    order = np.concatenate([closest, spread])
+    _, first = np.unique(order, return_index=True)
+    search.add_samples(order[np.sort(first)])
+    # The kernel stops a pair at its first failing sample: put the likeliest failures first.
+    samples = left.samples[np.argsort(d[left.samples], kind="stable")]
+    for arm in (left, right):
+        arm.use_samples(samples)
+    timings["unconstrained_check"] = time.perf_counter() - t0
+    report(0.1)
+
+    t0 = time.perf_counter()
+    if not violations:
+        bases = {"left": left.bases[0], "right": right.bases[0]}
+        message = ("The single-arm optima already meet every constraint: the pair is the two optima, "
+                   "nothing given up.")
+        result = PairResult(True, bases, dict(unconstrained["scores"]), unconstrained, [], free.summary(),
+                            constraints, message, 1)
+        timings["search"] = time.perf_counter() - t0
+        return _finish(result, search, timings, t_start, progress)
+
+    # Every pair, best summed score first; separation and regions at once.
+    I, J = np.meshgrid(np.arange(len(left.bases)), np.arange(len(right.bases)), indexing="ij")
+    I, J = I.ravel(), J.ravel()
+    keep = search.static_ok(left.bases[I], right.bases[J])
+    n_static = int(keep.sum())
+    I, J = I[keep], J[keep]
+    ranked = np.argsort(-(left.scores[I] + right.scores[J]), kind="stable")
+    pairs = np.column_stack([I[ranked], J[ranked]])
+    k = search.first_feasible(pairs, cancel)
+    timings["search"] = time.perf_counter() - t0
+    report(0.7)
+    if k is None:
+        message = _infeasible_message(search, len(left.bases) * len(right.bases), n_static)
+        result = PairResult(False, {"left": left.bases[0], "right": right.bases[0]}, dict(unconstrained["scores"]),
+                            unconstrained, violations, free.summary(), constraints, message, search.checked)
+        return _finish(result, search, timings, t_start, progress)
+
+    # Refine one arm at a time with the other fixed, under the same checks.
+    t0 = time.perf_counter()
+    i, j = pairs[k]
+    best = {"left": (left.bases[i], float(left.scores[i])), "right": (right.bases[j], float(right.scores[j]))}
+    steps = {arm: (np.array(s.ranges[arm].upper) - np.array(s.ranges[arm].lower)) / max(s.grid - 1, 1)
+             for arm in best}
+    for _ in range(REFINE_ROUNDS):
+        for arm, other in (("left", "right"), ("right", "left")):
+            base, score = best[arm]
+            axes = [np.clip(np.linspace(b - h, b + h, REFINE_POINTS), lo, hi) for b, h, lo, hi in
+                    zip(base, steps[arm], s.ranges[arm].lower, s.ranges[arm].upper)]
+            local = np.unique(np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3), axis=0)
+            local_scores = scorers[arm](local)
+            better = local_scores > score
+            if not better.any():
+                continue
+            local, local_scores = local[better], local_scores[better]
+            o = np.argsort(-local_scores, kind="stable")
+            local, local_scores = local[o], local_scores[o]
+            fixed = np.repeat(best[other][0][None], len(local), axis=0)
+            bl, br = (local, fixed) if arm == "left" else (fixed, local)
+            ok = search.static_ok(bl, br)
+            if not ok.any():
+                continue
+            local, local_scores = local[ok], local_scores[ok]
+            new = arms[arm].add(local, local_scores)
+            fixed_index = i if other == "left" else j
+            cand = np.column_stack([np.full(len(new), fixed_index), new]) if arm == "right" else \
+                np.column_stack([new, np.full(len(new), fixed_index)])
+            m = search.first_feasible(cand, cancel)
+            if m is not None:
+                best[arm] = (arms[arm].bases[new[m]], float(local_scores[m]))
+                if arm == "left":
+                    i = new[m]
+                else:
+                    j = new[m]
+        for arm in steps:
+            steps[arm] = steps[arm] * 2.0 / (REFINE_POINTS - 1)
+    timings["refine"] = time.perf_counter() - t0
+    bases = {arm: best[arm][0] for arm in best}
+    scores = {arm: best[arm][1] for arm in best}
+    final = search.full(bases["left"], bases["right"])
+    lost = sum(unconstrained["scores"].values()) - sum(scores.values())
+    message = (f"The single-arm optima violate {'; '.join(violations)}. The best pair that meets every "
+               f"constraint gives up {lost:.1f} of the summed score "
+               f"({100 * lost / sum(unconstrained['scores'].values()):.1f} %).")
+    result = PairResult(True, bases, scores, unconstrained, violations, final.summary(), constraints, message,
+                        search.checked)
+    return _finish(result, search, timings, t_start, progress)
+
+
+def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, progress) -> PairResult:
+    """Footprints and timings of a result; the progress stage ends."""
+    n = search.n_aligned
+    moments = np.linspace(0, n - 1, min(n, FOOTPRINT_MOMENTS)).astype(int)
+    for arm in (search.left, search.right):
+        base = result.bases[arm.arm]
+        q = arm.q(base, arm.index[moments])
+        result.footprints[arm.arm] = arm.capsules.segments(q, base, search.s.base_z)
+    result.timings_s = {**timings, "total": time.perf_counter() - t_start}
+    if progress is not None:
+        progress("pair: search", 1.0)
+        progress("pair: done", 1.0)
+    return result
+
+
+def _violations(search: _Search, free: clearance.PairReplay, bl, br) -> list[str]:
+    """The constraints a pair of bases breaks, in words."""
+    s, out = search.s, []
+    sep = clearance.port_separation(bl, br)
+    if s.port_separation > 0 and sep < s.port_separation:
+        out.append(f"the port separation ({sep * 100:.1f} cm < {s.port_separation * 100:.1f} cm)")
+    for arm, b in (("left", bl), ("right", br)):
+        if not search.regions[arm].contains(np.asarray(b)[None, :2])[0]:
+            out.append(f"the {arm} port region")
+    if s.clearance is not None:
+        d = free.distance.distance
+        if d.min() < s.clearance:
+            k = int(np.argmin(d))
+            share = float(np.mean(d < s.clearance))
+            out.append(f"the clearance ({d.min() * 100:.1f} cm < {s.clearance * 100:.1f} cm at {free.t[k]:.1f} s, "
+                       f"{free.distance.left_link[k]} against {free.distance.right_link[k]}; "
+                       f"{share:.1%} of the samples)")
+    return out
+
+
+def _infeasible_message(search: _Search, n_pairs: int, n_static: int) -> str:
+    s = search.s
+    if n_static == 0:
+        what = []
+        if s.port_separation > 0:
+            what.append(f"ports {s.port_separation * 100:.1f} cm apart")
+        return (f"No feasible pair: among the {n_pairs:,} candidate pairs none has "
+                f"{' inside the port regions and '.join(what) or 'both ports inside their regions'}; "
+                "the separation or the regions bind. Widen the ranges or regions, or lower the separation.")
+    return (f"No feasible pair: {n_static:,} of the {n_pairs:,} candidate pairs meet the separation and the "
+            f"regions, and none of them keeps {s.clearance * 100:.1f} cm of clearance between the arms over the "
+            "whole recording; the clearance binds. Lower it, or widen the ranges.")
+
