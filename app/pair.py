@@ -25,8 +25,9 @@ from app import clearance, scoring
 from app.optimize import _Scorer
 from app.settings import Settings
 
-PAIR_TOP = 300  # candidates per arm: 90,000 pairs
-SEARCH_SAMPLES = 600  # recording samples in the search set (half closest, half spread)
+PAIR_TOP = 200  # candidates per arm by score …
+PAIR_CELLS = (8, 8, 4)  # … plus the best in each cell of the range (X, Y, Θ): the top ones cluster at the optimum
+SEARCH_SAMPLES = 400  # recording samples in the search set (half closest, half spread)
 BATCH = 256  # pairs per kernel call
 REFINE_ROUNDS = 3
 REFINE_POINTS = 5  # per axis and round, around the current base
@@ -88,6 +89,21 @@ class PairResult:
         }
 
 
+def candidate_indices(bases: np.ndarray, total: np.ndarray, rng_, top: int = PAIR_TOP,
+                      cells=PAIR_CELLS) -> np.ndarray:
+    """Indices of an arm's pair candidates among its exactly scored bases (K, 3) with scores
+    (K,): the ``top`` best, then the best of each cell of a cells-grid over the range, so that
+    bases far from the single-arm optimum are there when the constraints push the arms apart."""
+    order = np.argsort(-total, kind="stable")
+    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
+    ijk = np.clip(((bases - lo) / (hi - lo) * cells).astype(int), 0, np.array(cells) - 1)
+    cell = np.ravel_multi_index(ijk.T, cells)[order]
+    _, first = np.unique(cell, return_index=True)
+    picked = np.concatenate([order[:top], order[np.sort(first)]])
+    _, keep = np.unique(picked, return_index=True)
+    return picked[np.sort(keep)]
+
+
 class _Arm:
     """One arm's side of the search: its candidate bases, their scores, and their capsule
     segments on the search samples (computed when first needed)."""
@@ -105,7 +121,8 @@ class _Arm:
         store has room for the refinement's candidates (np.empty: untouched rows cost nothing)."""
         self.samples = samples
         room = len(self.bases) + REFINE_ROUNDS * REFINE_POINTS**3
-        self.seg = np.empty((max(room, len(self.seg)), len(samples), len(self.capsules.links), 7))
+        # float32 halves the store; the answer is verified in float64 on every sample.
+        self.seg = np.empty((max(room, len(self.seg)), len(samples), len(self.capsules.links), 7), dtype=np.float32)
         self.done = np.zeros(len(self.seg), dtype=bool)
 
     def add(self, bases, scores) -> np.ndarray:
@@ -193,10 +210,11 @@ class _Search:
             full = self.full(self.left.bases[i], self.right.bases[j])
             if full.distance.distance.min() >= self.s.clearance:
                 return start + k
-            # Failed on samples outside the search set: add its worst ones and go on from it.
+            # Failed on samples outside the search set (or by float32 rounding): add its worst
+            # ones and go on after it.
             worst = np.argsort(full.distance.distance)[:20]
             self.add_samples(worst)
-            start += k
+            start += k + 1
         return None
 
     def full(self, bl, br) -> clearance.PairReplay:
@@ -240,7 +258,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
         r = results[arm]
         refined = np.array([r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])])
         total = scoring.combine(r.candidate_parts, s.alpha)
-        best = np.argsort(-total, kind="stable")[:top]
+        best = candidate_indices(r.candidates, total, s.ranges[arm], top)
         bases = np.vstack([refined[None], r.candidates[best]])
         scores = np.concatenate([scorers[arm](refined[None]), total[best]])
         arms[arm] = _Arm(arm, trajectories[arm], index, bases, scores, s, capsules)

@@ -267,7 +267,7 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
 
 
 def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeypatch):
-    """Without refinement, over 13 × 13 candidates spread over the ranges, on the first
+    """Without refinement, over candidates spread over the ranges, on the first
     recording: the same pair as checking every pair's clearance on every sample."""
     s, results, pats, trajs = operator_a
     monkeypatch.setattr(pair, "REFINE_ROUNDS", 0)
@@ -282,7 +282,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
     cands = {}
     for arm, r in spread.items():
         total = scoring.combine(r.candidate_parts, s.alpha)
-        best = np.argsort(-total, kind="stable")[:12]
+        best = pair.candidate_indices(r.candidates, total, s.ranges[arm], 12)
         refined = _base(results[arm].refined)
         cands[arm] = (np.vstack([refined[None], r.candidates[best]]),
                       np.concatenate([optimize._Scorer(pats[arm], s)(refined[None]), total[best]]))
@@ -294,11 +294,22 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
             rep = clearance.pair_replay(first["left"], first["right"], bl, br, s.base_z)
             if rep.distance.distance.min() >= s.clearance:
                 feasible.append((sl + sr, tuple(bl), tuple(br)))
-    assert 0 < len(feasible) < 13 * 13  # the constraints bite, and can be met
+    assert 0 < len(feasible) < len(cands["left"][0]) * len(cands["right"][0])  # the constraints bite, and can be met
     best = max(feasible)
     assert res.feasible and res.total == pytest.approx(best[0], rel=1e-12)
     np.testing.assert_allclose(res.bases["left"], best[1])
     np.testing.assert_allclose(res.bases["right"], best[2])
+
+
+def test_pair_candidates_are_the_best_bases_and_the_best_of_every_cell():
+    rng_ = Settings().ranges["left"]
+    bases = optimize.grid_bases(rng_, 10)
+    total = -np.linalg.norm(bases[:, :2] - [0.0, 0.03], axis=1)  # best near one point
+    idx = pair.candidate_indices(bases, total, rng_, top=5, cells=(2, 2, 1))
+    assert len(set(idx)) == len(idx)
+    np.testing.assert_array_equal(idx[:5], np.argsort(-total, kind="stable")[:5])
+    cells = {(bool(b[0] > -0.02), bool(b[1] > 0.03)) for b in bases[idx]}
+    assert len(cells) == 4  # every quarter of the range has its best base among the candidates
 
 
 def test_an_impossible_separation_says_the_separation_binds(operator_a):
