@@ -169,14 +169,19 @@ def model(path: Path = URDF_PATH) -> CapsuleModel:
 def outside(segments: np.ndarray, base_z: float) -> tuple[np.ndarray, np.ndarray]:
     """Segments (…, 2, 3) cut at the port plane z = base_z, keeping the part above it, and
     (…) bool: whether anything is left."""
-    a, b = segments[..., 0, :], segments[..., 1, :]
-    za, zb = a[..., 2] - base_z, b[..., 2] - base_z
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cross = a + (za / (za - zb))[..., None] * (b - a)  # where the segment meets the plane
-    a2 = np.where((za < 0)[..., None], cross, a)
-    b2 = np.where((zb < 0)[..., None], cross, b)
+    za, zb = segments[..., 0, 2] - base_z, segments[..., 1, 2] - base_z
     keep = (za >= 0) | (zb >= 0)
-    return np.stack([np.where(keep[..., None], a2, a), np.where(keep[..., None], b2, b)], axis=-2), keep
+    out = segments.copy()
+    cut = keep & ((za < 0) | (zb < 0))  # one end below: move it to where the segment meets the plane
+    if cut.any():
+        a, b = segments[cut][:, 0], segments[cut][:, 1]
+        ca, cb = za[cut], zb[cut]
+        cross = a + (ca / (ca - cb))[:, None] * (b - a)
+        ends = out[cut]
+        ends[ca < 0, 0] = cross[ca < 0]
+        ends[cb < 0, 1] = cross[cb < 0]
+        out[cut] = ends
+    return out, keep
 
 
 def base_transform(base, base_z: float) -> np.ndarray:

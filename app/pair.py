@@ -413,3 +413,20 @@ def _infeasible_message(search: _Search, n_pairs: int, n_static: int) -> str:
             f"regions, and none of them keeps {s.clearance * 100:.1f} cm of clearance between the arms over the "
             "whole recording; the clearance binds. Lower it, or widen the ranges.")
 
+
+
+def clearance_map(trajectory, index, bases, other_trajectory, other_index, other_base, settings: Settings,
+                  samples) -> np.ndarray:
+    """(M,) the smallest clearance [m] between one arm at each of ``bases`` (M, 3) and the
+    other arm at ``other_base``, over the aligned ``samples`` of their recordings (index,
+    other_index: clearance.align's pairing). For the dashboard's score-map shading; the
+    compiled kernel, no early stop."""
+    capsules = clearance.model()
+    arm = _Arm("map", trajectory, index, bases, np.zeros(len(bases)), settings, capsules)
+    other = _Arm("other", other_trajectory, other_index, np.asarray(other_base, dtype=float)[None], np.zeros(1),
+                 settings, capsules)
+    samples = np.asarray(samples, dtype=int)
+    for a in (arm, other):
+        a.use_samples(samples)
+    pairs = np.column_stack([np.arange(len(bases)), np.zeros(len(bases), dtype=int)])
+    return _pair_clearance(arm.segments(pairs[:, 0]), other.segments([0]), capsules.radius, pairs, -np.inf)

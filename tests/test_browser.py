@@ -322,6 +322,20 @@ def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
     assert time_slider.get_attribute("aria-valuenow") == paused
 
 
+def test_moving_one_port_onto_the_other_colours_the_arms_red(page, scene_watcher):
+    _wait_text(page, r"Up to date|Optimum found")
+    red = lambda: {n for n in scene_watcher.nodes if re.fullmatch(r"/clearance/robots/(left|right)/\d+", n)}  # noqa: E731
+    thumb = _slider(page, "left Y [m]")
+    thumb.focus()
+    thumb.press("Home")  # left port at y = -5 cm, 2 cm from the right one
+    assert _until(page, lambda: len(red()) > 0, timeout_s=60), sorted(scene_watcher.nodes)[:40]
+    _wait_text(page, r"ports 2\.0 cm apart ⚠", timeout_s=30)
+    page.screenshot(path=str(ARTIFACTS / "dashboard_collision.png"))
+    thumb.focus()
+    thumb.press("End")  # and far away again: nothing red
+    assert _until(page, lambda: not red(), timeout_s=60)
+
+
 def _slider(page, label: str):
     row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
     return row.get_by_role("slider")

@@ -267,10 +267,13 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_grid_optimum(dash):
         assert f"exact grid optimum at α = {alpha:.2f}" in dash.g_optimum.content
         at[alpha] = tuple(pos)
     assert at[1.0] != at[0.2]
-    dash.g_alpha.value = 0.5  # the optimisation's own α: the refined optimum
+    dash.g_alpha.value = 0.5  # the optimisation's own α: the pair optimum (both arms placed together)
     assert dash.live.wait_idle(60)
-    assert dash.ghost_frames["left"].position[:2] == pytest.approx((opt.refined["x"], opt.refined["y"]), abs=1e-9)
+    both = dash.optimum.pair
+    assert both is not None and both.feasible
+    assert dash.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
     assert "follow the α slider" not in dash.g_optimum.content
+    assert "Both arms together" in dash.g_optimum.content
 
 
 def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
@@ -300,3 +303,46 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     r.jump_to_worst()
     worst = min((m["score"], m["t_s"]) for c, _ in r.replays.values() for m in c.worst_moments(k=1))
     assert r.time == pytest.approx(worst[1]) and "worst moment" in r.g_status.content
+
+
+def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
+    pv = dash.last_result.pair
+    assert pv is not None and set(pv.maps) == {"left", "right"}
+    assert "Over the training recording the arms come within" in dash.clearance.g_readout.content
+    assert {"/ports/left/region", "/ports/right/region", "/ports/left/separation"} <= _nodes(dash, "/ports/")
+    for arm in ("left", "right"):  # the maps' shading: each arm's bases against the other at its base
+        xs, ys, grid = pv.maps[arm]
+        assert grid.shape == (len(ys), len(xs)) and np.isfinite(grid).all()
+    # The left port onto the right one: the drawn arms overlap, and turn red.
+    right = dash.view.bases["right"]
+    dash.g_base["left"][0].value, dash.g_base["left"][1].value = right[0], -0.05
+    assert dash.live.wait_idle(60)
+    red = lambda: {n for n in _nodes(dash, "/clearance/robots/") if re.fullmatch(r"/clearance/robots/\w+/\d+", n)}  # noqa: E731
+    assert red() and "/clearance/robots/closest" in _nodes(dash, "/clearance/")
+    assert "ports 2.0 cm apart ⚠" in dash.clearance.g_readout.content
+    summary = dash.last_result.pair.summary
+    assert summary["min_clearance_m"] < 0 and summary["below_threshold_share"] > 0.5
+    # Far apart again: nothing red.
+    dash.g_base["left"][1].value = 0.11
+    dash.g_base["right"][1].value = -0.11
+    assert dash.live.wait_idle(60)
+    assert not red() and "/clearance/robots/closest" not in _nodes(dash, "/clearance/")
+    # The closest moment seeks the replay there.
+    dash.clearance._show_closest()
+    assert dash.replay.time == pytest.approx(dash.last_result.pair.summary["min_clearance_at_s"], abs=1e-6)
+
+
+def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
+    dash.clearance.g_regions["left"].value = "0, 0; 5, zero; 0, 5"
+    assert dash.live.wait_idle(30)
+    assert dash.view.port_regions == ()  # the bad text never reached a view
+    assert "left port region '0, 0; 5, zero; 0, 5'" in dash.g_status.content
+    dash.clearance.g_regions["left"].value = "-10, -5; 6, -5; 6, 0"
+    assert dash.live.wait_idle(60)
+    assert dash.view.port_regions == (("left", ((-0.1, -0.05), (0.06, -0.05), (0.06, 0.0))),)
+    v = dash.last_result.pair.settings.port_region("left").vertices
+    np.testing.assert_allclose(v, [(-0.1, -0.05), (0.06, -0.05), (0.06, 0.0)])
+    assert "outside its region" in dash.clearance.g_readout.content  # the centre base lies outside the triangle
+    with pytest.raises(ValueError, match="each vertex is two numbers"):
+        from app.dashboard.clearance_panel import parse_region
+        parse_region("1, 2, 3; 4, 5; 6, 7")

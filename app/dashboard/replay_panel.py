@@ -237,13 +237,19 @@ class ReplayPanel:
                 replays = dict(self.replays)
             slow = force or time.monotonic() - self._slow_at >= SLOW_UPDATE_S
             with d.server.atomic():
+                q, bases, ghost_q, ghost_bases = {}, {}, {}, {}
                 for arm, (cur, opt) in replays.items():
                     i = min(int(np.searchsorted(cur.t, self.time)), len(cur.t) - 1)
-                    d.robots[arm].update_cfg(np.r_[_pose(cur, i), JAW])
+                    q[arm], bases[arm] = _pose(cur, i), cur.base
+                    d.robots[arm].update_cfg(np.r_[q[arm], JAW])
                     if opt is not None and d.ghost_frames[arm].visible:
-                        d.ghosts[arm].update_cfg(np.r_[_pose(opt, i), JAW])
+                        ghost_q[arm], ghost_bases[arm] = _pose(opt, i), opt.base
+                        d.ghosts[arm].update_cfg(np.r_[ghost_q[arm], JAW])
                     if slow:
                         self._draw_path(arm, cur, i)
+                ghost_z = next(iter(replays.values()))[1].base_z if ghost_q else 0.0
+                d.clearance.on_replay_frame(self.time, q, bases, next(iter(replays.values()))[0].base_z, ghost_q,
+                                            ghost_bases, ghost_z)
                 self._setting_time = True
                 try:
                     self.g_time.value = round(self.time, 3)

@@ -19,6 +19,7 @@ from viser.extras import ViserUrdf
 
 from app import kinematics as kin
 from app import logs, robot, scoring
+from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.state import (
     AS_LOADED,
@@ -66,8 +67,13 @@ def heat_colours(counts: np.ndarray) -> np.ndarray:
     return (np.asarray(matplotlib.colormaps["inferno"](0.15 + 0.8 * t))[:, :3] * 255).astype(np.uint8)
 
 
-def contour_image(av, optimum=None, title: str = "") -> np.ndarray:
+def contour_image(av, optimum=None, title: str = "", coupling: dict | None = None) -> np.ndarray:
     """A score map as an RGB array: exact scores with contour lines, the current base and the optimum.
+
+    coupling (both arms on screen): ``clearance`` (xs, ys, (r, r) [m]) of this arm's bases
+    against the other arm at its current base, hatched where below ``threshold`` [m]; the
+    ``other_port`` (x, y) with the minimum ``separation`` [m] as a circle; this arm's port
+    ``region`` (k, 2) dashed.
 
     Drawn with a bare matplotlib Figure (no pyplot, fixed layout, an image rather than filled
     contours): about 0.1 s, so a slider change redraws within the live-update budget.
@@ -84,6 +90,20 @@ def contour_image(av, optimum=None, title: str = "") -> np.ndarray:
     ax.contour(av.contour_x, av.contour_y, av.contour, levels=10, colors="k", linewidths=0.4, alpha=0.5)
     fig.colorbar(im, cax=cax)
     cax.tick_params(labelsize=7)
+    if coupling is not None:
+        cx, cy, grid = coupling["clearance"]
+        if coupling["threshold"] is not None and (grid < coupling["threshold"]).any():
+            ax.contourf(cx, cy, (grid < coupling["threshold"]).astype(float), levels=[0.5, 1.5], colors=["#808080"],
+                        alpha=0.45, hatches=["///"])
+            ax.plot([], [], "s", color="#808080", alpha=0.6, label="collides with the other arm")
+        if coupling["separation"] > 0:
+            from matplotlib.patches import Circle
+
+            ax.add_patch(Circle(coupling["other_port"], coupling["separation"], fill=False, ls=":", color="white", lw=1.2))
+        region = np.asarray(coupling["region"])
+        ax.plot(*np.vstack([region, region[:1]]).T, "--", color="white", lw=0.9)
+        ax.set_xlim(extent[0], extent[1])
+        ax.set_ylim(extent[2], extent[3])
     ax.plot(av.base[0], av.base[1], "o", color="white", markeredgecolor="black", markersize=7, label="current base")
     if optimum is not None:  # optimum["stale"]: computed with other settings than this map's
         stale = optimum.get("stale", False)
@@ -128,6 +148,7 @@ class Dashboard:
         self._settings = Settings()
         self._build_scene()
         self._build_gui()
+        self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
         self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
@@ -259,6 +280,7 @@ class Dashboard:
             bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
             contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
             frame=frame,
+            **self.clearance.read(),
         )
 
     def submit_view(self) -> int:
@@ -267,8 +289,10 @@ class Dashboard:
         with self._submit_lock:
             try:
                 self.view = self.read_view()
-            except ValueError as exc:  # e.g. a recording dropped between two callbacks
-                self._notify("Nothing to show", str(exc), error=True)
+            except ValueError as exc:  # a recording dropped between two callbacks, a malformed port region
+                self._notify("Could not update", str(exc), error=True)
+                with self._status_lock:
+                    self._show_status(f"⚠ {exc}  \nShowing the last good result.", 0.0)
                 return self.live.generation
             if not self.view.arms:
                 self._notify("Nothing to show", f"{self.view.recording} has no {self.g_arm.value} arm.", error=True)
@@ -277,7 +301,11 @@ class Dashboard:
 
     def submit_optimum(self) -> int:
         with self._submit_lock:
-            view = self.read_view()
+            try:
+                view = self.read_view()
+            except ValueError as exc:
+                self._notify("Could not optimise", str(exc), error=True)
+                return self.opt.generation
             budget = self.g_budget.value
             with self._status_lock:
                 self._optimising = view
@@ -420,7 +448,7 @@ class Dashboard:
             self.g_export.label = f"Export result ({result.recording})"
             self._show_status(f"Optimum found for {result.recording}.", 1.0)
         self._redraw()
-        warnings = [w for r in result.arms.values() for w in r.warnings]
+        warnings = [w for r in result.arms.values() for w in r.warnings] + (result.pair.warnings() if result.pair else [])
         if warnings:
             self._notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
 
@@ -444,7 +472,20 @@ class Dashboard:
             head += (f"  \nThe ghosts follow the α slider: they show the exact grid optimum at α = {view.alpha:.2f} "
                      f"({shown}). The surrogates serve every α; Table I and the refined optimum below are at "
                      f"α = {opt.view.alpha:.2f}.")
-        warnings = [w for r in opt.arms.values() for w in r.warnings]
+        if opt.pair is not None:
+            p = opt.pair.to_dict()
+            c = p["clearance"]
+            head += (f"  \n**Both arms together**: {p['message']} Ports {p['port_separation_m'] * 100:.1f} cm apart, "
+                     f"minimum clearance {c['min_clearance_m'] * 100:.1f} cm, given up {p['score_lost']:.1f} "
+                     f"({p['score_lost_pct']:.1f} %).")
+            if p["feasible"]:
+                head += "  \n" + "; ".join(f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, "
+                                           f"Θ {b['theta_deg']:.1f}°" for arm, b in p["bases"].items())
+                if not np.isclose(view.alpha, opt.settings.alpha):
+                    head += (f"  \n⚠ The pair was placed at α = {opt.settings.alpha:.2f}; at α = {view.alpha:.2f} the "
+                             "ghosts show each arm's own optimum, without the two-arm constraints. Optimise again "
+                             "to place the pair at this α.")
+        warnings = [w for r in opt.arms.values() for w in r.warnings] + (opt.pair.warnings() if opt.pair else [])
         if warnings:
             head += "  \n" + "  \n".join(f"⚠ {w}" for w in warnings)
         diff = opt.differences(view)
@@ -473,6 +514,10 @@ class Dashboard:
             opt = self.optimum if (self.optimum and self.optimum.recording == view.recording) else None
             stale = bool(opt and opt.differences(view))
             scores = []
+            shown_q, ghost_q = {}, {}
+            # The pair optimum holds at the α it was computed for; at another α the ghosts show
+            # each arm's own exact grid optimum, and the panel says so.
+            use_pair = bool(opt and opt.pair is not None and opt.pair.feasible and np.isclose(view.alpha, opt.settings.alpha))
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
                 self.robot_frames[arm].visible = av is not None
@@ -486,6 +531,7 @@ class Dashboard:
                     continue
                 self._place(self.robot_frames[arm], av.base, view.base_z)
                 q, note = self._pose_for(av.pattern, av.parts)
+                shown_q[arm] = q
                 self.robots[arm].update_cfg(np.r_[q, 0.35])
                 drawn = self._drawn.get(("reach", arm))
                 if len(av.pattern.rep_positions) and not (drawn and drawn[0] is av.pattern and drawn[1] is av.parts):
@@ -499,29 +545,51 @@ class Dashboard:
                     # The optimum's own pattern and base height, not the view's: the ghost is
                     # the placement that was optimised, posed as it was scored. At another α
                     # it is the exact grid optimum at that α (both parts were kept).
-                    g = ghost.refined if np.isclose(view.alpha, ghost.alpha) else ghost.grid_optimum(view.alpha)
+                    if use_pair:
+                        b = opt.pair.bases[arm]
+                        g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
+                             "exact": opt.pair.scores[arm]}
+                    else:
+                        g = ghost.refined if np.isclose(view.alpha, ghost.alpha) else ghost.grid_optimum(view.alpha)
                     base_z = opt.settings.base_z
                     self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
                     self.ghost_bases[arm] = (g["x"], g["y"], g["theta_deg"], base_z)
-                    self.ghosts[arm].update_cfg(np.r_[self._ghost_pose(opt.patterns[arm], g, base_z), 0.35])
+                    ghost_q[arm] = self._ghost_pose(opt.patterns[arm], g, base_z)
+                    self.ghosts[arm].update_cfg(np.r_[ghost_q[arm], 0.35])
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
                               f"{len(av.parts.reachable)} ({reach:.0%}){note}")
                 marker = None if g is None else (g["x"], g["y"], g["theta_deg"], stale)
-                key = (view.recording, view.alpha, av.base, av.theta_deg, marker)
+                coupling = self._coupling(res, arm)
+                key = (view.recording, view.alpha, av.base, av.theta_deg, marker,
+                       None if coupling is None else (id(coupling["clearance"][2]), coupling["threshold"],
+                                                      coupling["other_port"], coupling["separation"]))
                 drawn = self._drawn.get(("map", arm))
                 if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
                     self.g_maps[arm].image = contour_image(
                         av, None if g is None else dict(g, stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
-                        + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""))
+                        + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
+                        coupling)
                     self._drawn[("map", arm)] = (av.contour_parts, key)
             self.g_scores.content = "  \n".join(scores)
+            self.clearance.draw(res, shown_q, ghost_q)
             self.g_frame_note.content = f"Frame: {res.frame_note}"
             self._draw_approach(res)
             if self.optimum is not None:
                 self.g_optimum.content = self._optimum_text(self.optimum, view)
             self.g_scene.content = self._scene_text(res)
+
+    @staticmethod
+    def _coupling(res: ViewResult, arm: str) -> dict | None:
+        """What an arm's score map shows of the other arm (see contour_image), or None."""
+        pv = res.pair
+        if pv is None:
+            return None
+        other = "right" if arm == "left" else "left"
+        ob = res.view.bases[other]
+        return {"clearance": pv.maps[arm], "threshold": pv.settings.clearance, "other_port": (ob[0], ob[1]),
+                "separation": pv.settings.port_separation, "region": pv.settings.port_region(arm).vertices}
 
     def _draw_approach(self, res: ViewResult) -> None:
         """One long arrow per arm along its mean tool approach axis, ending at the mean tip: a

@@ -21,7 +21,8 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import frames, logs, optimize, pattern, report, scoring
+from app import clearance, frames, logs, optimize, pair, pattern, report, scoring
+from app.clearance import CLEARANCE, PORT_SEPARATION
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -58,12 +59,18 @@ class View:
     bases: dict  # arm → (x, y, theta_deg), the "what if" placement
     contour_theta_deg: dict  # arm → Θ of the contour slice
     frame: str = AS_LOADED  # the recording frame: AS_LOADED, world, camera, auto, or "rotate:<spec>"
+    # Both arms together (app.pair): clearance [m] (None: not checked), port separation [m],
+    # port regions as ((arm, ((x, y), …)), …) (an arm left out: its base range).
+    clearance: float | None = CLEARANCE
+    port_separation: float = PORT_SEPARATION
+    port_regions: tuple = ()
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
         return Settings().replace(
             alpha=self.alpha, workspace_center=list(self.workspace_center), workspace_size=list(self.workspace_size),
-            voxel=self.voxel, base_z=self.base_z, **changes,
+            voxel=self.voxel, base_z=self.base_z, clearance=self.clearance, port_separation=self.port_separation,
+            port_regions={arm: [list(v) for v in vs] for arm, vs in self.port_regions}, **changes,
         )
 
 
@@ -82,6 +89,24 @@ class ArmView:
     parts: scoring.PoseScores  # per representative pose at the current base
 
 
+#: The score maps' collision shading: this many bases per axis, checked at this many moments
+#: of the recording (those where the current pair comes closest, and an even spread).
+COLLISION_MAP_RESOLUTION = 25
+COLLISION_MOMENTS = 100
+
+
+@dataclass
+class PairView:
+    """Both arms at the current bases: the clearance over the training recording, and for each
+    arm's score map the clearance of its bases against the other arm at its current base."""
+
+    replay: clearance.PairReplay
+    summary: dict  # replay.summary()
+    settings: Settings  # the constraints checked
+    maps: dict  # arm → (xs (r,), ys (r,), clearance (r, r) [m], rows along y), at the map's Θ
+    moments: int  # recording samples the maps were checked at
+
+
 @dataclass
 class ViewResult:
     view: View
@@ -90,6 +115,7 @@ class ViewResult:
     frame_note: str = ""  # how the recording was put into the world frame
     approach: dict = field(default_factory=dict)  # arm → (mean tip (3,), mean approach axis (3,)) [m], world
     warnings: tuple[str, ...] = ()  # the placed recordings' plausibility warnings
+    pair: PairView | None = None  # both arms on screen
 
 
 @dataclass
@@ -100,6 +126,7 @@ class OptimumResult:
     settings: Settings
     arms: dict[str, optimize.ArmResult] = field(default_factory=dict)
     patterns: dict[str, pattern.WorkingPattern] = field(default_factory=dict)  # training patterns used
+    pair: pair.PairResult | None = None  # both arms placed together (settings.pair and both arms)
     provenance: dict = field(default_factory=dict)  # sources, frames, recording warnings (report.result_dict)
 
     @property
@@ -121,6 +148,14 @@ class OptimumResult:
         if not np.allclose(view.workspace_size, mine.workspace_size):
             out.append("workspace size {} m (on screen: {} m)".format(
                 " × ".join(f"{v:g}" for v in mine.workspace_size), " × ".join(f"{v:g}" for v in view.workspace_size)))
+        if view.clearance != mine.clearance:
+            cm = lambda v: "off" if v is None else f"{v * 100:.1f} cm"  # noqa: E731
+            out.append(f"minimum clearance {cm(mine.clearance)} (on screen: {cm(view.clearance)})")
+        if not np.isclose(view.port_separation, mine.port_separation):
+            out.append(f"port separation {mine.port_separation * 100:.1f} cm (on screen: "
+                       f"{view.port_separation * 100:.1f} cm)")
+        if view.port_regions != mine.port_regions:
+            out.append("other port regions")
         if not np.allclose(view.workspace_center, mine.workspace_center):
             out.append("workspace centre ({}) m (on screen: ({}) m)".format(
                 ", ".join(f"{v:g}" for v in mine.workspace_center), ", ".join(f"{v:g}" for v in view.workspace_center)))
@@ -133,14 +168,18 @@ class OptimisationProgress:
     ``optimize_arm`` reports each stage's own fraction; the dashboard shows one bar and one
     percentage, so each arm's stages are mapped onto its progress (weights:
     :data:`app.optimize.STAGE_WEIGHTS`, plus the working pattern) and the overall fraction
-    is the mean over the arms, which run at the same time. It never goes backwards.
-    Thread-safe: ``report(label, overall)`` receives e.g. ``("left arm: exact grid", 0.63)``.
+    is the mean over the arms, which run at the same time; with ``pair`` the two-arm search
+    after them takes the last PAIR_SHARE. It never goes backwards. Thread-safe:
+    ``report(label, overall)`` receives e.g. ``("left arm: exact grid", 0.63)``.
     """
 
     PATTERN_WEIGHT = 3.0
+    PAIR_SHARE = 0.08  # the pair search: ~3 s after ~40 s of arms (bench/bench_pair.py)
 
-    def __init__(self, arms, report):
+    def __init__(self, arms, report, pair: bool = False):
         self.report = report
+        self._pair_share = self.PAIR_SHARE if pair else 0.0
+        self._pair = 0.0
         weights = {"working pattern": self.PATTERN_WEIGHT, **optimize.STAGE_WEIGHTS}
         total = sum(weights.values())
         offsets = np.cumsum([0.0, *weights.values()])[:-1]
@@ -150,13 +189,19 @@ class OptimisationProgress:
         self.overall = 0.0
 
     def __call__(self, arm: str, stage: str, fraction: float) -> None:
-        start, width = self._span.get(stage, (None, 0.0))
+        fraction = min(max(float(fraction), 0.0), 1.0)
         with self._lock:
-            if start is not None:
-                within = start + width * min(max(float(fraction), 0.0), 1.0)
-                self._done[arm] = max(self._done[arm], within)
-                self.overall = sum(self._done.values()) / len(self._done)
-            self.report(f"{arm} arm: {stage}", self.overall)
+            if arm == "pair":
+                self._pair = max(self._pair, fraction if stage != "done" else 1.0)
+                label = f"both arms: {stage}"
+            else:
+                start, width = self._span.get(stage, (None, 0.0))
+                if start is not None:
+                    self._done[arm] = max(self._done[arm], start + width * fraction)
+                label = f"{arm} arm: {stage}"
+            arms = sum(self._done.values()) / len(self._done)
+            self.overall = max(self.overall, (1 - self._pair_share) * arms + self._pair_share * self._pair)
+            self.report(label, self.overall)
 
 
 @dataclass(frozen=True)
@@ -242,6 +287,8 @@ class Session:
         self._patterns: OrderedDict = OrderedDict()
         self._maps: OrderedDict = OrderedDict()  # live score maps' parts
         self._poses: OrderedDict = OrderedDict()  # per-pose scores at a "what if" base
+        self._pairs: OrderedDict = OrderedDict()  # both arms' clearance at the current bases
+        self._collision_maps: OrderedDict = OrderedDict()
         read = read_options or {}
         place = {k: v for k, v in (frame_options or {}).items() if v is not None}
         if train_paths:
@@ -393,9 +440,50 @@ class Session:
                                     min_shaft_distance=r_min)))
             out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
                                (bx, by, bt), parts.final(wp.rep_visited, view.alpha), parts)
+        pair_view = None
+        if set(view.arms) == {"left", "right"}:
+            progress("both arms: clearance", 0.95)
+            pair_view = self._pair_view(view, settings, placed, cancel)
         progress("done", 1.0)
         return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
-                          {a: placed.approach[a] for a in view.arms}, placed.warnings)
+                          {a: placed.approach[a] for a in view.arms}, placed.warnings, pair_view)
+
+    def _pair_view(self, view: View, settings: Settings, placed: Placed, cancel) -> PairView:
+        """Clearance of the two arms at the view's bases over the training recording, and the
+        score maps' collision shading (each cached by what it depends on)."""
+        trajs = {arm: placed.train.arm(arm) for arm in ("left", "right")}
+        bases = {arm: np.array([view.bases[arm][0], view.bases[arm][1], np.radians(view.bases[arm][2])])
+                 for arm in trajs}
+        z, inside = settings.base_z, settings.clearance_inside
+        threshold = settings.clearance if settings.clearance is not None else CLEARANCE
+        key = (placed.digest, view.bases["left"], view.bases["right"], z, settings.min_shaft_distance, inside)
+        rep = self._cached(self._pairs, key + (threshold,), lambda: clearance.pair_replay(
+            trajs["left"], trajs["right"], bases["left"], bases["right"], z, threshold, inside=inside,
+            min_shaft_distance=settings.min_shaft_distance), limit=16)
+        d = rep.distance.distance
+        n = len(d)
+        moments = np.unique(np.concatenate([np.argsort(d, kind="stable")[: COLLISION_MOMENTS // 2],
+                                            np.linspace(0, n - 1, min(n, COLLISION_MOMENTS // 2)).astype(int)]))
+        il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
+        index = {"left": il, "right": ir}
+        maps = {}
+        for arm, other in (("left", "right"), ("right", "left")):
+            if cancel():
+                raise scoring.Cancelled("superseded")
+            rng_ = settings.ranges[arm]
+            xs = np.linspace(*rng_.x, COLLISION_MAP_RESOLUTION)
+            ys = np.linspace(*rng_.y, COLLISION_MAP_RESOLUTION)
+            theta = np.radians(float(view.contour_theta_deg[arm]))
+
+            def compute(arm=arm, other=other, xs=xs, ys=ys, theta=theta):
+                XX, YY = np.meshgrid(xs, ys, indexing="xy")
+                grid = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
+                return pair.clearance_map(trajs[arm], index[arm], grid, trajs[other], index[other], bases[other],
+                                          settings, moments).reshape(len(ys), len(xs))
+
+            mkey = key + (arm, float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y))
+            maps[arm] = (xs, ys, self._cached(self._collision_maps, mkey, compute, limit=16))
+        return PairView(rep, rep.summary(), settings, maps, len(moments))
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress) -> OptimumResult:
         """``progress(label, overall_fraction)`` with one fraction for the whole run."""
@@ -403,7 +491,8 @@ class Session:
         settings = view.settings(**BUDGETS[budget], **self.frame_settings(view.recording, view.frame))
         placed = self.placed(view.recording, view.frame)
         result = OptimumResult(view, settings, provenance=placed.provenance(view.recording))
-        track = OptimisationProgress(view.arms, progress)
+        both = settings.pair and set(view.arms) == {"left", "right"}
+        track = OptimisationProgress(view.arms, progress, pair=both)
         patterns = {}
         for arm in view.arms:
             track(arm, "working pattern", 0.0)
@@ -417,6 +506,10 @@ class Session:
         result.arms = optimize.optimize_arms(
             patterns, settings, cancel=cancel,
             progress=lambda label, f: track(*label.split(": ", 1), f))  # "left: exact grid" → arm, stage
+        if both:
+            result.pair = pair.optimize_pair(result.arms, result.patterns,
+                                             {arm: placed.train.arm(arm) for arm in result.arms}, settings,
+                                             progress=lambda label, f: track(*label.split(": ", 1), f), cancel=cancel)
         return result
 
 
@@ -424,7 +517,8 @@ def export_zip(opt: OptimumResult) -> bytes:
     """result.json, contour PNGs and report.html of an optimisation, zipped for download."""
     buf = io.BytesIO()
     with tempfile.TemporaryDirectory() as tmp:
-        paths = report.write_outputs(tmp, opt.settings, opt.arms, title=opt.recording, provenance=opt.provenance)
+        paths = report.write_outputs(tmp, opt.settings, opt.arms, title=opt.recording, provenance=opt.provenance,
+                                     pair=opt.pair)
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             for p in paths.values():
                 z.write(p, arcname=Path(p).name)
