@@ -42,6 +42,22 @@ def recording_warnings(rec) -> list[str]:
     return out
 
 
+def range_limit_warnings(arm: str, pose: dict, settings, what: str = "the optimum's") -> list[str]:
+    """A base (x, y [m], theta_deg) within one grid step of a limit of the arm's range."""
+    out = []
+    rng_ = settings.ranges[arm]
+    for key, name, fmt, (lo, hi) in (("x", "X", "{:.3f} m", rng_.x), ("y", "Y", "{:.3f} m", rng_.y),
+                                     ("theta_deg", "Θ", "{:.1f}°", rng_.theta_deg)):
+        step = (hi - lo) / (settings.grid - 1)
+        v = float(pose[key])
+        for side, limit in (("lower", lo), ("upper", hi)):
+            if abs(v - limit) <= step * (1 + 1e-9):  # within one grid step
+                out.append(f"{arm} arm: {what} {name} ({fmt.format(v)}) is at the {side} limit of its range "
+                           f"({fmt.format(lo)} … {fmt.format(hi)}): the best placement may lie beyond it; widen "
+                           f"ranges.{arm}.{key} in the settings")
+    return out
+
+
 def result_warnings(arm: str, result, settings) -> list[str]:
     """Low reachability, an optimum on a range limit, and improvements that mean nothing.
 
@@ -57,17 +73,7 @@ def result_warnings(arm: str, result, settings) -> list[str]:
             out.append(f"{arm} arm: only {r:.0%} of the working-pattern poses of the {task} recording are reachable "
                        f"at the optimum (less than {MIN_REACHABILITY:.0%}): the placement is not trustworthy; check "
                        "the recording frame and the base range")
-    rng_ = settings.ranges[arm]
-    f = result.refined
-    for key, name, fmt, (lo, hi) in (("x", "X", "{:.3f} m", rng_.x), ("y", "Y", "{:.3f} m", rng_.y),
-                                     ("theta_deg", "Θ", "{:.1f}°", rng_.theta_deg)):
-        step = (hi - lo) / (settings.grid - 1)
-        v = float(f[key])
-        for side, limit in (("lower", lo), ("upper", hi)):
-            if abs(v - limit) <= step * (1 + 1e-9):  # within one grid step
-                out.append(f"{arm} arm: the optimum's {name} ({fmt.format(v)}) is at the {side} limit of its range "
-                           f"({fmt.format(lo)} … {fmt.format(hi)}): the best placement may lie beyond it; widen "
-                           f"ranges.{arm}.{key} in the settings")
+    out += range_limit_warnings(arm, result.refined, settings)
     if result.random is not None and min(reach.values()) < MIN_REACHABILITY:
         out.append(f"{arm} arm: the improvement over random placement ({result.random['improvement_pct']:+.1f} %) "
                    f"is not meaningful while only {min(reach.values()):.0%} of the poses are reachable")

@@ -284,7 +284,8 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     """Patterns from the logs, then optimize_arms, then (both arms, settings.pair) the pair.
     Returns (results, provenance, replays, pair): provenance holds the sources, each
     recording's frame and the recordings' warnings; replays maps each arm to the training
-    motion replayed at the middle of its range and at the optimum (app.replay.Replay,
+    motion replayed at the middle of its range and at the recommended placement (the pair's when
+    both arms were placed together, else the arm's optimum) (app.replay.Replay,
     Replay); pair is the app.pair.PairResult, or None."""
     from app import optimize, pair, pattern
 
@@ -309,12 +310,15 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
         "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},
         "warnings": [w for r in recs + test_recs for w in r.warnings],
     }
-    replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
-                     _replay(recs, arm, settings, _refined_base(r))) for arm, r in results.items()}
     both = None
     if settings.pair and set(results) == {"left", "right"}:
         both = pair.optimize_pair(results, {arm: p[0] for arm, p in patterns.items()},
                                   {arm: _trajectory(recs, arm) for arm in results}, settings, progress, cancel)
+    # The replay compares the middle of the range with the placement recommended: the pair's when there is one.
+    chosen = {arm: (tuple(both.bases[arm]) if both is not None and both.feasible else _refined_base(r))
+              for arm, r in results.items()}
+    replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
+                     _replay(recs, arm, settings, chosen[arm])) for arm in results}
     return results, provenance, replays, both
 
 

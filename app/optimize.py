@@ -294,7 +294,7 @@ class ArmResult:
         return d
 
 
-class _Scorer:
+class Scorer:
     """The exact score for one arm's pattern under the settings: at their α (call), or both
     parts (``parts``)."""
 
@@ -384,7 +384,7 @@ def optimize_arm(
         raise ValueError(f"{arm} arm: the working pattern has no representative poses")
     rng_ = settings.ranges[arm]
     rng = np.random.default_rng(settings.seed)
-    score = _Scorer(pattern, settings)
+    score = Scorer(pattern, settings)
     timings = {}
 
     def stage(name):
@@ -542,7 +542,7 @@ def optimize_arms(
 
 def validate(base, test_pattern: WorkingPattern, settings: Settings, arm: str, rng) -> dict:
     """Exact test-pattern score at ``base`` against uniform random placements in the range."""
-    score = _Scorer(test_pattern, settings)
+    score = Scorer(test_pattern, settings)
     random_bases = uniform_bases(settings.n_random, settings.ranges[arm], rng)
     rand = score(random_bases)
     at_opt = float(score(np.asarray(base)[None])[0])

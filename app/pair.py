@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app import clearance, scoring
-from app.optimize import _Scorer
+from app import checks, clearance, scoring
+from app.optimize import Scorer
 from app.settings import Settings
 
 PAIR_TOP = 200  # candidates per arm by score …
@@ -48,16 +48,18 @@ class PairResult:
     message: str
     pairs_checked: int = 0
     timings_s: dict = field(default_factory=dict)
+    limit_warnings: list = field(default_factory=list)  # checks.range_limit_warnings of the pair's bases
     # arm → (k, C, 2, 3) world capsule segments at k moments spread over the recording: the
     # arms' footprint for the top-down figure; not in JSON.
     footprints: dict = field(default_factory=dict, repr=False)
 
     def warnings(self) -> list[str]:
-        """What the report and the dashboard must flag: no feasible pair."""
-        if self.feasible:
-            return []
-        return [f"Both arms: {self.message} The placements shown are each arm's own optimum, which violate "
-                f"{'; '.join(self.unconstrained_violations)}."]
+        """What the report and the dashboard must flag: no feasible pair, or a pair base on a
+        limit of its range (the constraints may want it beyond)."""
+        if not self.feasible:
+            return [f"Both arms: {self.message} The placements shown are each arm's own optimum, which violate "
+                    f"{'; '.join(self.unconstrained_violations)}."]
+        return list(self.limit_warnings)
 
     @property
     def total(self) -> float:
@@ -85,6 +87,7 @@ class PairResult:
             "clearance": self.clearance,
             "constraints": self.constraints,
             "pairs_checked": self.pairs_checked,
+            "warnings": self.warnings(),
             "timings_s": self.timings_s,
         }
 
@@ -250,7 +253,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     report(0.0)
     capsules = clearance.model()
     il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
-    scorers = {arm: _Scorer(patterns[arm], s) for arm in ("left", "right")}
+    scorers = {arm: Scorer(patterns[arm], s) for arm in ("left", "right")}
     regions = {arm: s.port_region(arm) for arm in ("left", "right")}
 
     arms = {}
@@ -366,7 +369,11 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
 
 
 def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, progress) -> PairResult:
-    """Footprints and timings of a result; the progress stage ends."""
+    """Footprints, range-limit warnings and timings of a result; the progress stage ends."""
+    if result.feasible and result.unconstrained_violations:  # the single-arm optima are warned about already
+        for arm, b in result.bases.items():
+            pose = {"x": b[0], "y": b[1], "theta_deg": float(np.degrees(b[2]))}
+            result.limit_warnings += checks.range_limit_warnings(arm, pose, search.s, "the pair placement's")
     n = search.n_aligned
     moments = np.linspace(0, n - 1, min(n, FOOTPRINT_MOMENTS)).astype(int)
     for arm in (search.left, search.right):

@@ -101,7 +101,7 @@ def _replay_html(replays: dict | None, pngs: dict[str, bytes]) -> str:
                      + f"<img class='wide' alt='{arm} replay' src='data:image/png;base64,"
                        f"{base64.b64encode(pngs[arm]).decode()}'>")
     return ("<p class='note'>The recorded motion (training recording) replayed on the arm, sample by sample, at "
-            "the middle of the arm's base range and at the optimum. LM / AM thresholds: the 10th percentile at "
+            "the middle of the arm's base range and at the recommended placement (both arms together when both were placed). LM / AM thresholds: the 10th percentile at "
             "the optimum. Velocity limits: the dVRK's own PSM trajectory limits.</p>" + "".join(parts))
 
 

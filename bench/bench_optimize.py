@@ -47,7 +47,7 @@ def main() -> None:
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.
     for arm, r in results.items():
         grid = optimize.grid_bases(settings.ranges[arm], settings.grid)
-        full = optimize._Scorer(patterns[arm][0], settings).parts(grid)
+        full = optimize.Scorer(patterns[arm][0], settings).parts(grid)
         gaps = [full[:, 0].__add__(a * full[:, 1]).max() - r.grid_optimum(a)["exact"] for a in (0.0, 0.25, 0.5, 0.75, 1.0)]
         print(f"check {arm}: whole exact grid ({len(grid)} bases) best minus the candidates' best at "
               f"α = 0, 0.25, 0.5, 0.75, 1: {', '.join(f'{g:.3f}' for g in gaps)}; refined minus whole-grid best "

@@ -231,7 +231,7 @@ def _forced_result(r, base, wp, settings):
     out = copy.copy(r)
     grid = optimize.grid_bases(settings.ranges[r.arm], 3)
     out.candidates = grid
-    out.candidate_parts = optimize._Scorer(wp, settings).parts(grid)
+    out.candidate_parts = optimize.Scorer(wp, settings).parts(grid)
     out.refined = {"x": base[0], "y": base[1], "theta_deg": float(np.degrees(base[2])), "exact": 0.0}
     return out
 
@@ -244,7 +244,7 @@ def test_the_pair_optimum_meets_every_constraint_on_the_whole_recording(operator
     assert clearance.port_separation(bl, br) >= s.port_separation
     for arm, b in res.bases.items():
         assert s.port_region(arm).contains(b[None, :2])[0]
-        assert res.scores[arm] == pytest.approx(float(optimize._Scorer(pats[arm], s)(b[None])[0]), rel=1e-12)
+        assert res.scores[arm] == pytest.approx(float(optimize.Scorer(pats[arm], s)(b[None])[0]), rel=1e-12)
     # An independent check: the numpy capsule distances over every sample.
     rep = clearance.pair_replay(trajs["left"], trajs["right"], bl, br, s.base_z)
     assert rep.distance.distance.min() >= s.clearance
@@ -277,7 +277,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
     for arm, r in results.items():
         grid = optimize.grid_bases(s.ranges[arm], 3)[::2]  # 14 bases over the whole range
         spread[arm] = _forced_result(r, _base(r.refined), pats[arm], s)
-        spread[arm].candidates, spread[arm].candidate_parts = grid, optimize._Scorer(pats[arm], s).parts(grid)
+        spread[arm].candidates, spread[arm].candidate_parts = grid, optimize.Scorer(pats[arm], s).parts(grid)
     res = pair.optimize_pair(spread, pats, first, s, top=12)
     cands = {}
     for arm, r in spread.items():
@@ -285,7 +285,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
         best = pair.candidate_indices(r.candidates, total, s.ranges[arm], 12)
         refined = _base(results[arm].refined)
         cands[arm] = (np.vstack([refined[None], r.candidates[best]]),
-                      np.concatenate([optimize._Scorer(pats[arm], s)(refined[None]), total[best]]))
+                      np.concatenate([optimize.Scorer(pats[arm], s)(refined[None]), total[best]]))
     feasible = []
     for (bl, sl) in zip(*cands["left"]):
         for (br, sr) in zip(*cands["right"]):

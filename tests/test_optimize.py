@@ -33,7 +33,7 @@ def test_optimum_refinement_ranges_and_validation(patterns):
     assert r.refined["exact"] >= r.optimum["exact"]
     assert r.refined["exact"] >= r.grid_exact_best["exact"]  # refinement also starts from the exact grid best
     # the exact score at the reported optimum is what the scorer says
-    again = optimize._Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
+    again = optimize.Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
     assert again[0] == pytest.approx(r.refined["exact"], rel=1e-12)
     assert set(r.regressors) == {"lasso", "svr", "mlp"}
     assert r.regressors["lasso"]["rmse"] > r.regressors[r.best_model]["rmse"]
@@ -182,7 +182,7 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
         assert at_own[key] == pytest.approx(r.grid_exact_best[key], rel=1e-12, abs=1e-12)
     grid = optimize.grid_bases(s.ranges["left"], s.grid)
     for alpha in (0.0, 1.0):
-        exact = optimize._Scorer(wp, s.replace(alpha=alpha))(grid)
+        exact = optimize.Scorer(wp, s.replace(alpha=alpha))(grid)
         best = grid[int(np.argmax(exact))]
         got = r.grid_optimum(alpha)
         assert (got["x"], got["y"], np.radians(got["theta_deg"])) == pytest.approx(tuple(best), abs=1e-12)
@@ -197,7 +197,7 @@ def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_
     r = optimize.optimize_arm("left", wp, s)
     assert len(r.candidates) < 0.5 * s.grid**3 and r.grid_exact_best["checked"] == len(r.candidates)
     grid = optimize.grid_bases(s.ranges["left"], s.grid)
-    full = optimize._Scorer(wp, s).parts(grid)
+    full = optimize.Scorer(wp, s).parts(grid)
     for alpha in (0.0, 0.5, 1.0):
         total = full[:, 0] + alpha * full[:, 1]
         assert r.grid_optimum(alpha)["exact"] == pytest.approx(total.max(), rel=1e-12), alpha
