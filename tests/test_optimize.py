@@ -110,7 +110,9 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
     for arm in ("left", "right"):
         rep = data["replay"][arm]
         assert set(rep) == {"range centre", "optimum"}
-        assert rep["optimum"]["base"]["x"] == pytest.approx(data["arms"][arm]["refined"]["x"])
+        # At the placement recommended: both arms together (the single-arm optima collide).
+        assert data["pair"]["feasible"] and data["pair"]["unconstrained"]["violations"]
+        assert rep["optimum"]["base"]["x"] == pytest.approx(data["pair"]["bases"][arm]["x"])
         assert 0 <= rep["optimum"]["near_limit_share"] <= 1 and rep["optimum"]["samples"] == 18900
 
 

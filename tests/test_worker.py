@@ -220,9 +220,17 @@ def test_an_alpha_change_never_rescores_and_a_base_change_scores_only_the_base(s
         np.testing.assert_allclose(av.contour, fresh.contour_parts[..., 0] + 0.9 * fresh.contour_parts[..., 1])
         assert av.score == pytest.approx(fresh.parts.final(wp.rep_visited, 0.9))
     x, y, t = view.bases["right"]
+    poses = []
+    real_poses = scoring.score_poses
+    monkeypatch.setattr(scoring, "score_poses", lambda base, positions, *a, **k: poses.append(positions) or
+                        real_poses(base, positions, *a, **k))
     session.compute_view(replace(view, alpha=0.9, bases={**view.bases, "right": (x, y + 0.01, t)}),
                          lambda: False, lambda s, f: None)
-    assert calls == ["score_poses"]
+    assert "score_bases" not in calls  # no map is rescored
+    # The working pattern is scored at the one new base; every other ik along the recording is the
+    # two arms' clearance (app.clearance.arm_q), never the score maps.
+    rep = first.arms["right"].pattern.rep_positions
+    assert sum(len(p) == len(rep) and np.array_equal(p, rep) for p in poses) == 1
 
 
 def test_live_maps_stay_within_a_second_on_huge_patterns():
