@@ -2,7 +2,9 @@
 
 Prints the time of the live view computation (both arms, exact 100 × 100 score maps and the
 current scores) after an α change, a "what if" base change of one arm and a workspace change,
-with the caches as the dashboard has them, and the time to draw one score-map image.
+with the caches as the dashboard has them, the time to draw one score-map image, and the
+clearance of both arms that its own worker computes after the view (the pair over the whole
+recording and the maps' collision shading).
 Run: python bench/bench_dashboard.py
 """
 
@@ -42,7 +44,8 @@ def main() -> None:
     timed(session, view, "first view (working patterns of both arms + maps)")
     timed(session, replace(view, alpha=0.2), "alpha change (both arms)")
     x, y, t = view.bases["left"]
-    timed(session, replace(view, alpha=0.2, bases={**view.bases, "left": (x + 0.01, y, t)}), "base change (one arm)")
+    moved = replace(view, alpha=0.2, bases={**view.bases, "left": (x + 0.01, y, t)})
+    timed(session, moved, "base change (one arm)")
     ws = replace(view, alpha=0.2, workspace_size=(0.22, 0.1, 0.1))
     res = timed(session, ws, "workspace change (both arms)")
     timed(session, replace(ws, voxel=0.005, workspace_size=(0.2, 0.1, 0.1)), "voxel 5 mm (both arms)")
@@ -51,6 +54,11 @@ def main() -> None:
     for _ in range(5):
         server.contour_image(res.arms["left"], None, "left")
     print(f"one score-map image (matplotlib): {(time.perf_counter() - t0) / 5:.3f} s")
+    for label, v in (("first view", view), ("after a base change of one arm", moved),
+                     ("after an α change", replace(moved, alpha=0.7))):
+        t0 = time.perf_counter()
+        session.compute_pair(v, lambda: False, lambda s, f: None)
+        print(f"clearance worker, {label}: {time.perf_counter() - t0:.3f} s")
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ def dash(session):
     d = server.Dashboard(session, port=_free_port())
     assert d.live.wait_idle(120)
     yield d
+    d.pairs.stop()
     d.live.stop()
     d.opt.stop()
     d.server.stop()
@@ -305,9 +306,17 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     assert r.time == pytest.approx(worst[1]) and "worst moment" in r.g_status.content
 
 
+def _settled(d):
+    """The view and then the clearance that follows it are both drawn."""
+    assert d.live.wait_idle(60)
+    time.sleep(0.1)
+    assert d.pairs.wait_idle(60) and d.live.wait_idle(60)
+
+
 def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
-    pv = dash.last_result.pair
-    assert pv is not None and set(pv.maps) == {"left", "right"}
+    _settled(dash)
+    pv = dash.pair_view
+    assert pv is not None and pv.view == dash.last_result.view and set(pv.maps) == {"left", "right"}
     assert "Over the training recording the arms come within" in dash.clearance.g_readout.content
     assert {"/ports/left/region", "/ports/right/region", "/ports/left/separation"} <= _nodes(dash, "/ports/")
     for arm in ("left", "right"):  # the maps' shading: each arm's bases against the other at its base
@@ -316,20 +325,20 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
     # The left port onto the right one: the drawn arms overlap, and turn red.
     right = dash.view.bases["right"]
     dash.g_base["left"][0].value, dash.g_base["left"][1].value = right[0], -0.05
-    assert dash.live.wait_idle(60)
+    _settled(dash)
     red = lambda: {n for n in _nodes(dash, "/clearance/robots/") if re.fullmatch(r"/clearance/robots/\w+/\d+", n)}  # noqa: E731
     assert red() and "/clearance/robots/closest" in _nodes(dash, "/clearance/")
     assert "ports 2.0 cm apart ⚠" in dash.clearance.g_readout.content
-    summary = dash.last_result.pair.summary
+    summary = dash.pair_view.summary
     assert summary["min_clearance_m"] < 0 and summary["below_threshold_share"] > 0.5
     # Far apart again: nothing red.
     dash.g_base["left"][1].value = 0.11
     dash.g_base["right"][1].value = -0.11
-    assert dash.live.wait_idle(60)
+    _settled(dash)
     assert not red() and "/clearance/robots/closest" not in _nodes(dash, "/clearance/")
     # The closest moment seeks the replay there.
     dash.clearance._show_closest()
-    assert dash.replay.time == pytest.approx(dash.last_result.pair.summary["min_clearance_at_s"], abs=1e-6)
+    assert dash.replay.time == pytest.approx(dash.pair_view.summary["min_clearance_at_s"], abs=1e-6)
 
 
 def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
@@ -338,9 +347,9 @@ def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
     assert dash.view.port_regions == ()  # the bad text never reached a view
     assert "left port region '0, 0; 5, zero; 0, 5'" in dash.g_status.content
     dash.clearance.g_regions["left"].value = "-10, -5; 6, -5; 6, 0"
-    assert dash.live.wait_idle(60)
+    _settled(dash)
     assert dash.view.port_regions == (("left", ((-0.1, -0.05), (0.06, -0.05), (0.06, 0.0))),)
-    v = dash.last_result.pair.settings.port_region("left").vertices
+    v = dash.pair_view.settings.port_region("left").vertices
     np.testing.assert_allclose(v, [(-0.1, -0.05), (0.06, -0.05), (0.06, 0.0)])
     assert "outside its region" in dash.clearance.g_readout.content  # the centre base lies outside the triangle
     with pytest.raises(ValueError, match="each vertex is two numbers"):

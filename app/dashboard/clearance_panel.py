@@ -99,19 +99,20 @@ class ClearancePanel:
 
     # ------------------------------------------------------------------ drawing (inside the dashboard's atomic redraw)
 
-    def draw(self, res, shown_q: dict, ghost_q: dict) -> None:
-        """Floor drawings, collision colouring and the readout for a view result; shown_q /
-        ghost_q: arm → joint values (6,) of the robots / ghosts as drawn."""
+    def draw(self, res, pv, shown_q: dict, ghost_q: dict) -> None:
+        """Floor drawings, collision colouring and the readout for a view result and its
+        state.PairView (None: one arm, or not computed yet); shown_q / ghost_q: arm → joint
+        values (6,) of the robots / ghosts as drawn."""
         d = self.dash
-        pv = res.pair
         view = res.view
-        if pv is None:
+        if pv is None:  # nothing of an older view stays on screen
             self._clear_floor()
             self.colour("robots", {}, view.base_z, None)
             self.colour("ghosts", {}, view.base_z, None)
             self.closest_t = None
             self.g_closest.disabled = True
-            self.g_readout.content = "Show both arms to see their clearance and the port constraints."
+            self.g_readout.content = ("Checking the clearance of the two arms…" if set(view.arms) == {"left", "right"}
+                                      else "Show both arms to see their clearance and the port constraints.")
             return
         s = pv.settings
         bases = {arm: (view.bases[arm][0], view.bases[arm][1], np.radians(view.bases[arm][2])) for arm in view.arms}
@@ -160,7 +161,8 @@ class ClearancePanel:
                         ghost_z: float) -> None:
         """Colouring and readout for the arms posed at replay time t (called by the Replay panel,
         inside the dashboard's draw lock)."""
-        pv = self.dash.last_result.pair if self.dash.last_result is not None else None
+        res = self.dash.last_result
+        pv = self.dash._current_pair(res.view) if res is not None else None
         if pv is None or set(q) != {"left", "right"}:
             return
         threshold = pv.settings.clearance

@@ -151,6 +151,8 @@ class Dashboard:
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
         self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
+        self.pair_view = None  # state.PairView of the newest view with both arms, once computed
+        self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_error)
         self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
                           self._on_opt_progress, self._on_opt_cancelled)
         self.server.on_client_connect(self._on_connect)
@@ -432,6 +434,7 @@ class Dashboard:
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
         self._redraw()
+        self.pairs.submit(view)  # the clearance follows the view
         fresh = [w for w in result.warnings if (view.recording, view.frame, w) not in self._warned]
         if fresh:  # once per recording and frame, not on every slider move
             self._warned.update((view.recording, view.frame, w) for w in fresh)
@@ -439,6 +442,15 @@ class Dashboard:
         with self._status_lock:
             if self._optimising is None:
                 self._show_status(f"Up to date ({result.seconds:.2f} s): {result.view.recording}", 1.0)
+
+    def _on_pair(self, generation, view: View, result) -> None:
+        self.pair_view = result
+        self._redraw()
+
+    def _current_pair(self, view: View):
+        """The PairView computed for this very view, or None (not yet, or one arm only)."""
+        pv = self.pair_view
+        return pv if pv is not None and pv.view == view else None
 
     def _on_optimum(self, generation, request, result: OptimumResult) -> None:
         self.optimum = result
@@ -518,6 +530,7 @@ class Dashboard:
             # The pair optimum holds at the α it was computed for; at another α the ghosts show
             # each arm's own exact grid optimum, and the panel says so.
             use_pair = bool(opt and opt.pair is not None and opt.pair.feasible and np.isclose(view.alpha, opt.settings.alpha))
+            pv = self._current_pair(view)
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
                 self.robot_frames[arm].visible = av is not None
@@ -560,7 +573,7 @@ class Dashboard:
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
                               f"{len(av.parts.reachable)} ({reach:.0%}){note}")
                 marker = None if g is None else (g["x"], g["y"], g["theta_deg"], stale)
-                coupling = self._coupling(res, arm)
+                coupling = self._coupling(view, pv, arm)
                 key = (view.recording, view.alpha, av.base, av.theta_deg, marker,
                        None if coupling is None else (id(coupling["clearance"][2]), coupling["threshold"],
                                                       coupling["other_port"], coupling["separation"]))
@@ -573,7 +586,7 @@ class Dashboard:
                         coupling)
                     self._drawn[("map", arm)] = (av.contour_parts, key)
             self.g_scores.content = "  \n".join(scores)
-            self.clearance.draw(res, shown_q, ghost_q)
+            self.clearance.draw(res, pv, shown_q, ghost_q)
             self.g_frame_note.content = f"Frame: {res.frame_note}"
             self._draw_approach(res)
             if self.optimum is not None:
@@ -581,13 +594,12 @@ class Dashboard:
             self.g_scene.content = self._scene_text(res)
 
     @staticmethod
-    def _coupling(res: ViewResult, arm: str) -> dict | None:
+    def _coupling(view: View, pv, arm: str) -> dict | None:
         """What an arm's score map shows of the other arm (see contour_image), or None."""
-        pv = res.pair
         if pv is None:
             return None
         other = "right" if arm == "left" else "left"
-        ob = res.view.bases[other]
+        ob = view.bases[other]
         return {"clearance": pv.maps[arm], "threshold": pv.settings.clearance, "other_port": (ob[0], ob[1]),
                 "separation": pv.settings.port_separation, "region": pv.settings.port_region(arm).vertices}
 
@@ -705,6 +717,7 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
         pass
     finally:
         dash.replay.stop()
+        dash.pairs.stop()
         dash.live.stop()
         dash.opt.stop()
         dash.server.stop()

@@ -90,7 +90,7 @@ class ArmView:
 
 
 #: The score maps' collision shading: this many bases per axis, checked at this many moments
-#: of the recording (those where the current pair comes closest, and an even spread).
+#: spread evenly over the recording.
 COLLISION_MAP_RESOLUTION = 25
 COLLISION_MOMENTS = 100
 
@@ -98,8 +98,10 @@ COLLISION_MOMENTS = 100
 @dataclass
 class PairView:
     """Both arms at the current bases: the clearance over the training recording, and for each
-    arm's score map the clearance of its bases against the other arm at its current base."""
+    arm's score map the clearance of its bases against the other arm at its current base.
+    Computed by its own worker after the view (:meth:`Session.compute_pair`), for ``view``."""
 
+    view: View
     replay: clearance.PairReplay
     summary: dict  # replay.summary()
     settings: Settings  # the constraints checked
@@ -115,7 +117,6 @@ class ViewResult:
     frame_note: str = ""  # how the recording was put into the world frame
     approach: dict = field(default_factory=dict)  # arm → (mean tip (3,), mean approach axis (3,)) [m], world
     warnings: tuple[str, ...] = ()  # the placed recordings' plausibility warnings
-    pair: PairView | None = None  # both arms on screen
 
 
 @dataclass
@@ -440,17 +441,20 @@ class Session:
                                     min_shaft_distance=r_min)))
             out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
                                (bx, by, bt), parts.final(wp.rep_visited, view.alpha), parts)
-        pair_view = None
-        if set(view.arms) == {"left", "right"}:
-            progress("both arms: clearance", 0.95)
-            pair_view = self._pair_view(view, settings, placed, cancel)
         progress("done", 1.0)
         return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
-                          {a: placed.approach[a] for a in view.arms}, placed.warnings, pair_view)
+                          {a: placed.approach[a] for a in view.arms}, placed.warnings)
 
-    def _pair_view(self, view: View, settings: Settings, placed: Placed, cancel) -> PairView:
-        """Clearance of the two arms at the view's bases over the training recording, and the
-        score maps' collision shading (each cached by what it depends on)."""
+    def compute_pair(self, view: View, cancel, progress) -> PairView | None:
+        """Both arms of a view together (None unless both are shown): their clearance at the
+        view's bases over the training recording, and the score maps' collision shading, each
+        cached by what it depends on. A worker of its own runs it after the view, so that a
+        base or α change is drawn at once and the clearance follows."""
+        if set(view.arms) != {"left", "right"}:
+            return None
+        settings = view.settings()
+        placed = self.placed(view.recording, view.frame)
+        progress("both arms: clearance", 0.0)
         trajs = {arm: placed.train.arm(arm) for arm in ("left", "right")}
         bases = {arm: np.array([view.bases[arm][0], view.bases[arm][1], np.radians(view.bases[arm][2])])
                  for arm in trajs}
@@ -460,11 +464,10 @@ class Session:
         rep = self._cached(self._pairs, key + (threshold,), lambda: clearance.pair_replay(
             trajs["left"], trajs["right"], bases["left"], bases["right"], z, threshold, inside=inside,
             min_shaft_distance=settings.min_shaft_distance), limit=16)
-        d = rep.distance.distance
-        n = len(d)
-        moments = np.unique(np.concatenate([np.argsort(d, kind="stable")[: COLLISION_MOMENTS // 2],
-                                            np.linspace(0, n - 1, min(n, COLLISION_MOMENTS // 2)).astype(int)]))
         il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
+        # Moments spread over the recording, the same whatever the bases: each map then depends
+        # on the other arm's base only, and moving one arm recomputes one map.
+        moments = np.linspace(0, len(il) - 1, min(len(il), COLLISION_MOMENTS)).astype(int)
         index = {"left": il, "right": ir}
         maps = {}
         for arm, other in (("left", "right"), ("right", "left")):
@@ -481,9 +484,11 @@ class Session:
                 return pair.clearance_map(trajs[arm], index[arm], grid, trajs[other], index[other], bases[other],
                                           settings, moments).reshape(len(ys), len(xs))
 
-            mkey = key + (arm, float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y))
+            mkey = (placed.digest, arm, view.bases[other], z, settings.min_shaft_distance, inside,
+                    float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y))
             maps[arm] = (xs, ys, self._cached(self._collision_maps, mkey, compute, limit=16))
-        return PairView(rep, rep.summary(), settings, maps, len(moments))
+            progress("both arms: clearance", 0.5 if arm == "left" else 1.0)
+        return PairView(view, rep, rep.summary(), settings, maps, len(moments))
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress) -> OptimumResult:
         """``progress(label, overall_fraction)`` with one fraction for the whole run."""
