@@ -515,6 +515,39 @@ def _refined_base_dict(refined: dict) -> tuple[float, float, float]:
     return refined["x"], refined["y"], float(np.radians(refined["theta_deg"]))
 
 
+def _cmd_study(args) -> None:
+    from app import study
+
+    try:
+        manifest = study.Manifest.load(args.manifest)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    bar = tqdm(total=0, file=sys.stderr, unit="job", disable=None, bar_format="{desc} {n}/{total} jobs|{bar:20}| "
+               "{elapsed}<{remaining}")
+
+    def progress(done, failed, running, total):
+        bar.total = total
+        bar.n = done + failed
+        bar.set_description_str(f"study: {done} done, {failed} failed, {running} running", refresh=False)
+        bar.refresh()
+
+    def on_event(kind, job):
+        if kind == "failed":
+            _warn(args, f"{job.operator}, {job.unit}, α = {job.alpha:g}: job failed (see study.html)")
+
+    where = args.scheduler or f"a local cluster of {args.workers} worker processes"
+    print(f"study {manifest.name}: {len(manifest.operators)} operators × {len(manifest.units)} arm(s) × "
+          f"{len(manifest.alphas)} α on {where}", flush=True)
+    try:
+        run = study.run_study(manifest, args.out, scheduler=args.scheduler, workers=args.workers,
+                              progress=progress, on_event=on_event, on_start=lambda link: print(
+                                  f"Dask dashboard: {link}", flush=True))
+    finally:
+        bar.close()
+    print(f"ran {run.ran} jobs, skipped {run.skipped} finished before, {run.failed} failed, in {run.seconds:.1f} s")
+    print(f"wrote {run.paths['parquet']}, {run.paths['html']}")
+
+
 def _cmd_serve(args) -> None:
     from app.dashboard.server import main as serve
 
@@ -525,8 +558,10 @@ def _cmd_serve(args) -> None:
               "authenticating reverse proxy in front (README: \"Serving beyond this machine\").",
               file=sys.stderr, flush=True)
     frame = _frame_options(args)
+    if args.study is not None and args.logs:
+        raise CliError("give recordings or --study, not both")
     serve(args.logs, args.test, host=args.host, port=args.port, read_options=_read_options(args, frame.pop("tool_point")),
-          frame_options=frame)
+          frame_options=frame, study_dir=args.study)
 
 
 def _is_loopback(host: str) -> bool:
@@ -598,12 +633,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_log_options(p)
     p.set_defaults(func=_cmd_replay)
 
+    p = sub.add_parser("study", help="many operators × arms × α on a Dask cluster (local by default), resumable")
+    p.add_argument("manifest", type=_path, help="study manifest (TOML; see app/study.py, sample_logs/study.toml)")
+    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--workers", type=int, default=2, help="worker processes of the local cluster (default 2)")
+    p.add_argument("--out", type=_path, default=_path("study"))
+    p.set_defaults(func=_cmd_study)
+
     p = sub.add_parser("serve", help="the dashboard in a browser (default: the bundled sample operators)")
     p.add_argument("logs", nargs="*", type=_path, help="training recordings; each becomes a selectable recording")
     p.add_argument("--test", nargs="*", type=_path, default=[], help="held-out test recordings, one per training one")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default: this machine only; the dashboard has no authentication)")
     p.add_argument("--port", type=int, default=8080)
+    p.add_argument("--study", type=_path, default=None,
+                   help="a study folder (baseplace study --out DIR): its operators and their optima")
     _add_log_options(p)
     p.set_defaults(func=_cmd_serve)
     return ap

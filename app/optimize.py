@@ -279,6 +279,17 @@ class ArmResult:
         i = int(np.argmax(total))
         return _pose(self.candidates[i], exact=float(total[i]), alpha=float(alpha))
 
+    @classmethod
+    def from_dict(cls, arm: str, d: dict, alpha: float) -> "ArmResult":
+        """An ArmResult from its JSON (``to_dict`` plus ``contour`` and ``timings_s``, as a
+        study job stores it). It holds no exact grid: ``grid_optimum`` is not available."""
+        c = d.get("contour") or {}
+        contour = {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in c.items()}
+        return cls(arm=arm, optimum=d["optimum"], refined=d["refined"], grid_exact_best=d["grid_exact_best"],
+                   regressors=d["regressors"], best_model=d["best_model"], reachability=d["reachability"],
+                   contour=contour, random=d.get("random"), timings_s=d.get("timings_s", {}),
+                   warnings=list(d.get("warnings", [])), alpha=float(alpha))
+
     def to_dict(self) -> dict:
         d = {
             "optimum": self.optimum,

@@ -53,6 +53,19 @@ class PairResult:
     # arms' footprint for the top-down figure; not in JSON.
     footprints: dict = field(default_factory=dict, repr=False)
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "PairResult":
+        """A PairResult from its JSON (``to_dict``); without footprints."""
+        base = lambda b: np.array([b["x"], b["y"], np.radians(b["theta_deg"])])  # noqa: E731
+        u = d["unconstrained"]
+        unconstrained = {arm: base(b) for arm, b in u["bases"].items()}
+        unconstrained["scores"] = {arm: b["exact"] for arm, b in u["bases"].items()}
+        limits = [w for w in d.get("warnings", []) if d["feasible"]]
+        return cls(d["feasible"], {arm: base(b) for arm, b in d["bases"].items()},
+                   {arm: b["exact"] for arm, b in d["bases"].items()}, unconstrained, list(u["violations"]),
+                   d["clearance"], d["constraints"], d["message"], d.get("pairs_checked", 0), d.get("timings_s", {}),
+                   limits)
+
     def warnings(self) -> list[str]:
         """What the report and the dashboard must flag: no feasible pair, or a pair base on a
         limit of its range (the constraints may want it beyond)."""

@@ -97,7 +97,7 @@ def _replay_html(replays: dict | None, pngs: dict[str, bytes]) -> str:
     parts = []
     for arm, pair in replays.items():
         rows = replay.comparison_rows(replay.compare_replays(*pair, names=REPLAY_NAMES))
-        parts.append(f"<h3>{arm.capitalize()} arm</h3>" + _table([list(r) for r in rows[1:]], list(rows[0]))
+        parts.append(f"<h3>{arm.capitalize()} arm</h3>" + table_html([list(r) for r in rows[1:]], list(rows[0]))
                      + f"<img class='wide' alt='{arm} replay' src='data:image/png;base64,"
                        f"{base64.b64encode(pngs[arm]).decode()}'>")
     return ("<p class='note'>The recorded motion (training recording) replayed on the arm, sample by sample, at "
@@ -197,7 +197,7 @@ def _pair_html(pair, png: bytes | None) -> str:
            if png else "")
     status = "" if d["feasible"] else "<p class='warn'><b>⚠ No placement of both arms meets the constraints.</b></p>"
     return (img + status + f"<p>{html.escape(d['message'])}</p>"
-            + _table(rows, ["", "both arms together", "each arm alone"]) + f"<p class='note'>{html.escape(note)}</p>")
+            + table_html(rows, ["", "both arms together", "each arm alone"]) + f"<p class='note'>{html.escape(note)}</p>")
 
 
 def contour_figure(result: ArmResult):
@@ -229,7 +229,7 @@ def contour_figure(result: ArmResult):
     return fig
 
 
-def _table(rows: list[list[str]], header: list[str], cls: str = "") -> str:
+def table_html(rows: list[list[str]], header: list[str], cls: str = "") -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table class='{cls}'><tr>{head}</tr>{body}</table>" if cls else f"<table><tr>{head}</tr>{body}</table>"
@@ -267,7 +267,7 @@ def _frames_html(provenance: dict | None) -> str:
             for f in fs]
     if not rows:
         return "<p class='note'>Not recorded.</p>"
-    return _table(rows, ["recording", "file", "frame", "how the poses were put into the world frame"], cls="text")
+    return table_html(rows, ["recording", "file", "frame", "how the poses were put into the world frame"], cls="text")
 
 
 def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str,
@@ -298,8 +298,8 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         version=ver,
         pair=_pair_html(pair, pair_png) if pair is not None else "",
         placements="".join(_placement(r, pair) for r in results.values()),
-        table1=_table(t1, ["arm", "model", "RMSE", "SD of residuals"]),
-        table2=_table(t2, ["arm", "surrogate prediction", "exact at surrogate optimum", "refined exact",
+        table1=table_html(t1, ["arm", "model", "RMSE", "SD of residuals"]),
+        table2=table_html(t2, ["arm", "surrogate prediction", "exact at surrogate optimum", "refined exact",
                            "best exact on grid", "test score at optimum", "random placement (mean ± SD)",
                            "improvement"]),
         figures=figures,

@@ -21,6 +21,7 @@ from app import kinematics as kin
 from app import logs, robot, scoring
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
+from app.dashboard.study_panel import StudyPanel
 from app.dashboard.state import (
     AS_LOADED,
     BUDGETS,
@@ -131,7 +132,8 @@ class Dashboard:
     browser shows is always one consistent, current state.
     """
 
-    def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None):
+        """study: an app.study.StudyResults to browse (``serve --study``), or None."""
         self.session = session
         self.server = viser.ViserServer(host=host, port=port, label="baseplace")
         self.view: View = default_view(session)
@@ -150,6 +152,7 @@ class Dashboard:
         self._build_gui()
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
+        self.study = StudyPanel(self, study) if study is not None else None
         self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.pair_view = None  # state.PairView of the newest view with both arms, once computed
         self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_error)
@@ -447,6 +450,13 @@ class Dashboard:
         self.pair_view = result
         self._redraw()
 
+    def _optimum_for(self, view: View):
+        """The optimum to draw for the recording on screen: this session's own optimisation of
+        it, else the study's result for it (serve --study), else None."""
+        if self.optimum is not None and self.optimum.recording == view.recording:
+            return self.optimum
+        return self.study.optimum(view) if self.study is not None else None
+
     def _current_pair(self, view: View):
         """The PairView computed for this very view, or None (not yet, or one arm only)."""
         pv = self.pair_view
@@ -477,7 +487,11 @@ class Dashboard:
                             f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
                          + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
         head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
-        if view.recording == opt.recording and not np.isclose(view.alpha, opt.view.alpha):
+        study = next(iter(opt.arms.values())).candidates is None
+        if study:
+            head += (f"  \nFrom the study {opt.provenance.get('sources', {}).get('study', '')} (its α = "
+                     f"{opt.view.alpha:g}; pick another in the Study panel). The ghosts stay at this result.")
+        elif view.recording == opt.recording and not np.isclose(view.alpha, opt.view.alpha):
             shown = "; ".join(f"{arm} X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°, "
                               f"exact {g['exact']:.1f}"
                               for arm, g in ((a, r.grid_optimum(view.alpha)) for a, r in opt.arms.items()))
@@ -523,7 +537,7 @@ class Dashboard:
                 self.unvisited.visible = bool(self.g_show_unvisited.value)
             if self.arrows is not None:
                 self.arrows.visible = bool(self.g_show_arrows.value)
-            opt = self.optimum if (self.optimum and self.optimum.recording == view.recording) else None
+            opt = self._optimum_for(view)
             stale = bool(opt and opt.differences(view))
             scores = []
             shown_q, ghost_q = {}, {}
@@ -562,8 +576,10 @@ class Dashboard:
                         b = opt.pair.bases[arm]
                         g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
                              "exact": opt.pair.scores[arm]}
+                    elif np.isclose(view.alpha, ghost.alpha) or ghost.candidates is None:  # a study result has no grid
+                        g = ghost.refined
                     else:
-                        g = ghost.refined if np.isclose(view.alpha, ghost.alpha) else ghost.grid_optimum(view.alpha)
+                        g = ghost.grid_optimum(view.alpha)
                     base_z = opt.settings.base_z
                     self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
                     self.ghost_bases[arm] = (g["x"], g["y"], g["theta_deg"], base_z)
@@ -589,8 +605,11 @@ class Dashboard:
             self.clearance.draw(res, pv, shown_q, ghost_q)
             self.g_frame_note.content = f"Frame: {res.frame_note}"
             self._draw_approach(res)
-            if self.optimum is not None:
-                self.g_optimum.content = self._optimum_text(self.optimum, view)
+            shown = self.optimum if self.optimum is not None else opt
+            if shown is not None:
+                self.g_optimum.content = self._optimum_text(shown, view)
+            if self.study is not None:
+                self.study.draw()
             self.g_scene.content = self._scene_text(res)
 
     @staticmethod
@@ -702,13 +721,21 @@ class Dashboard:
 
 
 def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 8080, read_options=None,
-         frame_options=None) -> None:
-    """Serve the dashboard until interrupted (options: see :class:`~app.dashboard.state.Session`)."""
+         frame_options=None, study_dir=None) -> None:
+    """Serve the dashboard until interrupted (options: see :class:`~app.dashboard.state.Session`);
+    study_dir: a study folder (baseplace study) whose operators and optima to show instead."""
     import time
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    session = Session(train_paths, test_paths, read_options=read_options, frame_options=frame_options)
-    dash = Dashboard(session, host, port)
+    results = None
+    if study_dir is not None:
+        from app import study
+
+        results = study.load_results(study_dir)
+        session = study_session(results, read_options)
+    else:
+        session = Session(train_paths, test_paths, read_options=read_options, frame_options=frame_options)
+    dash = Dashboard(session, host, port, study=results)
     print(f"baseplace dashboard: http://{host}:{dash.server.get_port()}", flush=True)
     try:
         while True:
@@ -721,3 +748,21 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
         dash.live.stop()
         dash.opt.stop()
         dash.server.stop()
+
+
+def study_session(results, read_options=None) -> Session:
+    """A Session of a study's operators (one training and at most one test path each)."""
+    ops = results.manifest.operators
+    for op in ops:
+        if len(op.train) != 1 or len(op.test) > 1:
+            raise ValueError(f"serve --study: operator {op.name!r} has {len(op.train)} training and {len(op.test)} "
+                             "test paths; the dashboard shows one of each (a folder holds many recordings)")
+    points = {str(op.frame.get("tool_point", "dvrk")) for op in ops}
+    if len(points) > 1:
+        raise ValueError(f"serve --study: the operators log different tool points ({', '.join(sorted(points))}); "
+                         "the dashboard reads all recordings with one")
+    frames = [{k: v for k, v in Settings().replace(**op.frame).frame_options().items() if k != "tool_point"}
+              for op in ops]
+    read = {**(read_options or {}), "tool_point": Settings().replace(**ops[0].frame).tool_point}
+    return Session([op.train[0] for op in ops], [op.test[0] if op.test else None for op in ops],
+                   read_options=read, frame_options=frames, names=[op.name for op in ops])

@@ -277,9 +277,11 @@ class Session:
     """Recordings available to the dashboard and cached working patterns."""
 
     def __init__(self, train_paths=(), test_paths=(), sample_dir: Path = SAMPLE_LOGS, read_options=None,
-                 frame_options=None):
+                 frame_options=None, names=None):
         """read_options: logs.read keyword arguments; frame_options: logs.place keyword
-        arguments for the given recordings' AS_LOADED frame (default: each file's own)."""
+        arguments for the given recordings' AS_LOADED frame (default: each file's own), one
+        dict for all or a list with one per recording; names: the recordings' names (default:
+        their file or folder names)."""
         self._lock = threading.Lock()
         self._entries: OrderedDict[str, _Entry] = OrderedDict()
         self._placed: OrderedDict[tuple, Placed] = OrderedDict()
@@ -291,13 +293,15 @@ class Session:
         self._pairs: OrderedDict = OrderedDict()  # both arms' clearance at the current bases
         self._collision_maps: OrderedDict = OrderedDict()
         read = read_options or {}
-        place = {k: v for k, v in (frame_options or {}).items() if v is not None}
+        places = frame_options if isinstance(frame_options, list) else [frame_options] * len(train_paths)
         if train_paths:
             for i, path in enumerate(train_paths):
                 rec = logs.read(path, **read)
                 # Each test recording goes into its own training recording's frame (see _place).
-                test = logs.read(test_paths[i], **read) if i < len(test_paths) else None
-                self._add(self._unique(Path(rec.source).name or f"recording {i + 1}"), rec, test, place)
+                test = logs.read(test_paths[i], **read) if i < len(test_paths) and test_paths[i] else None
+                place = {k: v for k, v in (places[i] or {}).items() if v is not None}
+                name = names[i] if names else Path(rec.source).name or f"recording {i + 1}"
+                self._add(self._unique(name), rec, test, place)
         else:
             for d in sorted(p for p in Path(sample_dir).iterdir() if (p / "train").is_dir()):
                 test = logs.read(d / "test") if (d / "test").is_dir() else None

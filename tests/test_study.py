@@ -1,0 +1,172 @@
+"""Studies on Dask: a local cluster of 2 worker processes runs the sample operators and gives
+the serial optimisation's optima; re-runs skip finished jobs; a broken recording fails alone;
+a worker killed mid-study does not stop it (app.study)."""
+
+import json
+import os
+import signal
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from app import cli, optimize, study
+from app.resources import SAMPLE_LOGS
+from app.settings import Settings
+
+QUICK = dict(samples=300, grid=10, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10)
+
+
+def _manifest(tmp_path, operators, arms=("left", "right"), alphas=(0.3, 0.7), settings=QUICK):
+    lines = [f'name = "test"', f"arms = {json.dumps(list(arms))}", f"alphas = {json.dumps(list(alphas))}",
+             "[settings]"] + [f"{k} = {json.dumps(v)}" for k, v in settings.items()]
+    for name, train, test in operators:
+        lines += ["[[operators]]", f'name = "{name}"', f"train = {json.dumps([str(train)])}"]
+        if test:
+            lines.append(f"test = {json.dumps([str(test)])}")
+    path = tmp_path / "study.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return study.Manifest.load(path)
+
+
+def _samples(names="abcd"):
+    return [(f"operator_{n}", SAMPLE_LOGS / f"operator_{n}" / "train", SAMPLE_LOGS / f"operator_{n}" / "test")
+            for n in names]
+
+
+@pytest.fixture(scope="module")
+def cohort(tmp_path_factory):
+    """The 4 sample operators × 2 α × 2 arms on a LocalCluster of 2 workers, plus an operator
+    whose recording is broken."""
+    tmp = tmp_path_factory.mktemp("study")
+    broken = tmp / "broken.csv"
+    broken.write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,0,0,0,0,1\n0.1,left,0,0,zero,0,0,0,1\n")
+    manifest = _manifest(tmp, _samples() + [("broken", broken, None)])
+    run = study.run_study(manifest, tmp / "out", workers=2)
+    return manifest, run, tmp / "out"
+
+
+def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(cohort):
+    manifest, run, out = cohort
+    table = pd.read_parquet(out / "study.parquet")
+    good = table[table["operator"] != "broken"]
+    assert len(good) == 16 and (good["status"] == "done").all()
+    assert run.ran == 16 and run.failed == 4 and run.skipped == 0
+    bad = table[table["operator"] == "broken"]
+    assert len(bad) == 4 and (bad["status"] == "failed").all()
+    assert bad["error"].str.contains("line 3: non-numeric value in column 'z'").all()
+    # The same optimisation in this process, one after another, from the same patterns.
+    for job in study.make_jobs(manifest):
+        if job.payload is None:
+            continue
+        s = Settings.from_dict(job.payload["settings"])
+        wp, wpt = job.payload["patterns"][job.unit]
+        r = optimize.optimize_arm(job.unit, wp, s, wpt)
+        row = table[table["key"] == job.key].iloc[0]
+        assert row["alpha"] == job.alpha == s.alpha
+        for k in ("x", "y", "theta_deg", "exact"):
+            assert row[k] == pytest.approx(r.refined[k], rel=1e-9, abs=1e-12), (job.operator, job.unit, k)
+    html = (out / "study.html").read_text()
+    assert "How far apart the operators' optima are" in html and "Failed jobs" in html
+    assert "data:image/png;base64" in html
+
+
+def test_a_rerun_skips_every_finished_job(cohort, monkeypatch):
+    manifest, _, out = cohort
+
+    def no_cluster(*a, **k):
+        raise AssertionError("nothing is left to run: no cluster may start")
+
+    monkeypatch.setattr(study, "_run_distributed", no_cluster)
+    monkeypatch.setattr(study, "run_job", no_cluster)
+    again = study.run_study(manifest, out, workers=2)
+    assert again.ran == 0 and again.skipped == 16
+    assert again.failed == 4  # the broken recording is tried again, and fails again
+    assert len(pd.read_parquet(out / "study.parquet")) == 20
+
+
+def test_job_keys_follow_what_the_result_depends_on(tmp_path):
+    manifest = _manifest(tmp_path, _samples("a"))
+    keys = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(manifest)}
+    assert len(set(keys.values())) == len(keys)  # every job its own file
+    again = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(manifest)}
+    assert again == keys  # … and the same one next time
+    other = study.Manifest(manifest.name, manifest.operators, manifest.units, manifest.alphas,
+                           manifest.settings.replace(samples=301))
+    changed = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(other)}
+    assert all(changed[k] != keys[k] for k in keys)
+
+
+def test_killing_a_worker_mid_study_still_completes_it(tmp_path):
+    manifest = _manifest(tmp_path, _samples("ab"), alphas=(0.5,), settings={**QUICK, "samples": 1500,
+                                                                             "mlp_epochs": 20})
+    killed = []
+
+    def on_event(kind, job):
+        if kind == "done" and not killed:  # that worker has taken its next job by now: kill it
+            pid = json.loads((tmp_path / "out" / "jobs" / f"{job.key}.json").read_text())["worker"]["pid"]
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    run = study.run_study(manifest, tmp_path / "out", workers=2, on_event=on_event)
+    assert killed and run.ran == 4 and run.failed == 0
+    table = pd.read_parquet(tmp_path / "out" / "study.parquet")
+    assert (table["status"] == "done").all() and len(table) == 4
+
+
+def test_manifest_errors_name_the_problem(tmp_path):
+    for text, msg in (("arms = ['middle']\n[[operators]]\nname='a'\ntrain=['x']", "arms must be some of"),
+                      ("alphas = [2]\n[[operators]]\nname='a'\ntrain=['x']", r"alphas must be numbers in \[0, 1\]"),
+                      ("[[operators]]\nname='a'", "has no train recordings"),
+                      ("[settings]\nalhpa = 1\n[[operators]]\nname='a'\ntrain=['x']", "unknown key"),
+                      ("name = 'x'", "no \\[\\[operators\\]\\]"),
+                      ("not toml = = 1", "not valid TOML")):
+        p = tmp_path / "m.toml"
+        p.write_text(text)
+        with pytest.raises(ValueError, match=msg):
+            study.Manifest.load(p)
+    assert cli.main(["study", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_the_bundled_manifest_names_the_sample_operators():
+    m = study.Manifest.load(SAMPLE_LOGS / "study.toml")
+    assert [o.name for o in m.operators] == ["operator_a", "operator_b", "operator_c", "operator_d"]
+    assert all(p.is_dir() for o in m.operators for p in o.train + o.test)
+    assert m.units == ("left", "right", "pair") and m.alphas == (0.25, 0.75)
+    assert np.isclose(m.settings.alpha, Settings().alpha)
+
+
+def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path):
+    import socket
+
+    from app.dashboard import server
+
+    manifest = _manifest(tmp_path, _samples("ab"), arms=("pair",), alphas=(0.5,))
+    run = study.run_study(manifest, tmp_path / "out", serial=True)
+    assert run.ran == 2 and run.failed == 0
+    results = study.load_results(tmp_path / "out")
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    d = server.Dashboard(server.study_session(results), port=port, study=results)
+    try:
+        assert d.live.wait_idle(120)
+        assert d.session.names() == ["operator_a", "operator_b"]
+        _, _, both = results.optimum("operator_a", 0.5)
+        assert d.ghost_frames["left"].visible  # the study's optimum, no optimisation run here
+        assert d.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
+        assert "From the study test" in d.g_optimum.content
+        d.study.g_all.value = True
+        assert d.live.wait_idle(60)
+        nodes = set(d.server.scene._handle_from_node_name)
+        assert {f"/study/{op}: {arm}" for op in ("operator_a", "operator_b") for arm in ("left", "right")} <= nodes
+        assert "operator_a" in d.study.g_legend.content and "operator_b" in d.study.g_legend.content
+        d.study.g_all.value = False
+        assert d.live.wait_idle(60)
+        assert not {n for n in d.server.scene._handle_from_node_name if n.startswith("/study/")}
+    finally:
+        d.pairs.stop()
+        d.live.stop()
+        d.opt.stop()
+        d.replay.stop()
+        d.server.stop()
