@@ -44,3 +44,14 @@ def read_json(path, what: str):
         raise ValueError(f"{path}: cannot read {what} ({exc.strerror or exc})") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+
+
+def json_default(o):
+    """json.dumps ``default`` for numpy arrays and scalars."""
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -14,7 +14,7 @@ from string import Template
 import numpy as np
 
 from app import replay
-from app.files import write_atomic
+from app.files import json_default, write_atomic
 from app.optimize import ArmResult
 from app.resources import STATIC
 from app.settings import Settings
@@ -316,7 +316,7 @@ def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], ti
     comes with the figures and the report of the same run.
     """
     out = Path(out_dir)
-    data = json.dumps(result_dict(settings, results, provenance, replays, pair), indent=1, default=_json_default)
+    data = json.dumps(result_dict(settings, results, provenance, replays, pair), indent=1, default=json_default)
     pngs = {arm: contour_png(r) for arm, r in results.items()}
     replay_pngs = {arm: _png(replay_figure(arm, both)) for arm, both in (replays or {}).items()}
     pair_png = _png(placement_figure(settings, pair)) if pair is not None else None
@@ -328,10 +328,3 @@ def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], ti
     paths["result"] = write_atomic(out / "result.json", data)
     return paths
 
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

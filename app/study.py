@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.files import read_json, write_atomic
+from app.files import json_default, read_json, write_atomic
 from app.settings import Settings
 
 UNITS = ("left", "right", "pair")
@@ -280,7 +280,7 @@ def run_study(manifest: Manifest, out_dir, *, scheduler: str | None = None, work
         if error is not None:
             result = {"status": "failed", "operator": job.operator, "unit": job.unit, "alpha": job.alpha,
                       "error": error}
-        write_atomic(jobs_dir / f"{job.key}.json", json.dumps(result, indent=1, default=_json_default))
+        write_atomic(jobs_dir / f"{job.key}.json", json.dumps(result, indent=1, default=json_default))
         counts["done" if error is None else "failed"] += 1
         if on_event is not None:
             on_event("done" if error is None else "failed", job)
@@ -357,14 +357,6 @@ def _is_done(path: Path) -> bool:
         return read_json(path, "job").get("status") == "done"
     except ValueError:  # a damaged file: run the job again
         return False
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 # --------------------------------------------------------------------------- outputs
