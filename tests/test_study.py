@@ -42,7 +42,16 @@ def cohort(tmp_path_factory):
     broken = tmp / "broken.csv"
     broken.write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,0,0,0,0,1\n0.1,left,0,0,zero,0,0,0,1\n")
     manifest = _manifest(tmp, _samples() + [("broken", broken, None)])
-    run = study.run_study(manifest, tmp / "out", workers=2)
+    answered = []
+
+    def dashboard(link):  # the Dask dashboard link printed at the start answers
+        import urllib.request
+
+        with urllib.request.urlopen(link, timeout=30) as r:
+            answered.append((link, r.status))
+
+    run = study.run_study(manifest, tmp / "out", workers=2, on_start=dashboard)
+    assert answered and answered[0][1] == 200, answered
     return manifest, run, tmp / "out"
 
 
@@ -126,6 +135,7 @@ def test_manifest_errors_name_the_problem(tmp_path):
         with pytest.raises(ValueError, match=msg):
             study.Manifest.load(p)
     assert cli.main(["study", str(tmp_path / "missing.toml")]) == 2
+    assert cli.main(["serve", "--study", str(tmp_path)]) == 2  # not a study folder: said, no server
 
 
 def test_the_bundled_manifest_names_the_sample_operators():
