@@ -522,14 +522,20 @@ def _cmd_study(args) -> None:
         manifest = study.Manifest.load(args.manifest)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    bar = tqdm(total=0, file=sys.stderr, unit="job", disable=None, bar_format="{desc} {n}/{total} jobs|{bar:20}| "
-               "{elapsed}<{remaining}")
+    live = sys.stderr.isatty()
+    bar = tqdm(total=0, file=sys.stderr, unit="job", disable=not live,
+               bar_format="{desc} {n}/{total} jobs|{bar:20}| {elapsed}<{remaining}")
+    last = [None]
 
     def progress(done, failed, running, total):
-        bar.total = total
-        bar.n = done + failed
-        bar.set_description_str(f"study: {done} done, {failed} failed, {running} running", refresh=False)
-        bar.refresh()
+        text = f"study: {done} done, {failed} failed, {running} running of {total}"
+        if live:
+            bar.total, bar.n = total, done + failed
+            bar.set_description_str(text, refresh=False)
+            bar.refresh()
+        elif (done, failed) != last[0]:  # a log: one line per finished job
+            print(text, file=sys.stderr, flush=True)
+            last[0] = (done, failed)
 
     def on_event(kind, job):
         if kind == "failed":

@@ -414,9 +414,9 @@ def write_outputs(manifest: Manifest, jobs: list[Job], out: Path) -> dict:
 OPERATOR_COLOURS = ("#336bbf", "#d9822b", "#3a9a5b", "#8b5bb8", "#c23b3b", "#2a9d9d", "#a6761d", "#666666")
 
 
-def optima_figure(table):
+def optima_figure(table, settings: Settings | None = None):
     """Every operator's optimum in the base plane: one panel per arm, a colour per operator,
-    a marker per α; the base ranges dashed."""
+    a marker per α; the study's base ranges dashed."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
@@ -426,7 +426,7 @@ def optima_figure(table):
     markers = "os^Dv<>p"
     alphas = sorted(done["alpha"].unique()) if len(done) else []
     operators = list(dict.fromkeys(table["operator"])) if len(table) else []
-    s = Settings()
+    s = settings or Settings()
     for ax, arm in zip(axes, ("left", "right")):
         r = s.ranges[arm]
         ax.add_patch(Rectangle((r.x[0], r.y[0]), r.x[1] - r.x[0], r.y[1] - r.y[0], fill=False, ls="--", color="#999"))
@@ -491,7 +491,7 @@ def study_html(manifest: Manifest, table) -> str:
         parts.append("<div class='warnings'><h2>Failed jobs</h2><ul>" + "".join(
             f"<li>{html.escape(r['operator'])}, {r['unit']}, α = {r['alpha']:g}: {html.escape(r['error'])}</li>"
             for _, r in failed.iterrows()) + "</ul></div>")
-    fig = optima_figure(table)
+    fig = optima_figure(table, manifest.settings)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     parts.append("<h2>Every operator's optimum</h2><img class='wide' alt='optima' src='data:image/png;base64,"

@@ -80,7 +80,7 @@ def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(
     assert "data:image/png;base64" in html
 
 
-def test_a_rerun_skips_every_finished_job(cohort, monkeypatch):
+def test_a_rerun_skips_every_finished_job(cohort, monkeypatch, capsys):
     manifest, _, out = cohort
 
     def no_cluster(*a, **k):
@@ -92,6 +92,11 @@ def test_a_rerun_skips_every_finished_job(cohort, monkeypatch):
     assert again.ran == 0 and again.skipped == 16
     assert again.failed == 4  # the broken recording is tried again, and fails again
     assert len(pd.read_parquet(out / "study.parquet")) == 20
+    # The command line says the same.
+    assert cli.main(["study", str(out.parent / "study.toml"), "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "ran 0 jobs, skipped 16 finished before, 4 failed" in captured.out
+    assert "broken, left, α = 0.3: job failed" in captured.err
 
 
 def test_job_keys_follow_what_the_result_depends_on(tmp_path):
