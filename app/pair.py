@@ -257,7 +257,8 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     results: arm → app.optimize.ArmResult (with its exact candidates); patterns: arm → the
     training WorkingPattern it was optimised on; trajectories: arm → the training
     app.logs.Trajectory (world frame; the two are aligned in time, clearance.align).
-    Scores are exact, at settings.alpha.
+    Scores are exact, at settings.alpha, which may differ from the arms' own (the exact grid
+    parts serve every α; each arm's unconstrained optimum is then its grid optimum there).
     """
     t_start = time.perf_counter()
     timings = {}
@@ -272,7 +273,9 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     arms = {}
     for arm, index in (("left", il), ("right", ir)):
         r = results[arm]
-        refined = np.array([r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])])
+        # The arm's own optimum at this α: its refined one, or at another α its exact grid optimum.
+        own = r.refined if np.isclose(s.alpha, r.alpha) else r.grid_optimum(s.alpha)
+        refined = np.array([own["x"], own["y"], np.radians(own["theta_deg"])])
         total = scoring.combine(r.candidate_parts, s.alpha)
         best = candidate_indices(r.candidates, total, s.ranges[arm], top)
         bases = np.vstack([refined[None], r.candidates[best]])

@@ -269,6 +269,13 @@ def _grid_optimum(arm: str, alpha: float, grid: int):
     return bases[int(np.argmax(total))]
 
 
+def _choose(page, label: str, option: str) -> None:
+    """Pick an option of one of viser's dropdowns (a Mantine select)."""
+    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    row.locator("input").first.click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
 def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_watcher):
     import numpy as np
 
@@ -276,6 +283,10 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_w
 
     _wait_text(page, r"Optimum for operator_a \(α = 0\.00,")  # optimised at α = 0 (the α test's)
     grid = BUDGETS[next(iter(BUDGETS))]["grid"]  # the quick budget the optimise test used
+    # One arm on screen: its ghost follows its own exact grid optimum (with both arms, the pair
+    # placed again at that α: tests/test_dashboard.py).
+    _choose(page, "Arm", "left")
+    _wait_text(page, r"Up to date")
     thumb = _slider(page, "α (unvisited weight)")
     thumb.focus()
     seen = {}
@@ -296,6 +307,8 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_w
         seen[alpha] = scene_watcher.positions["/ghosts/left"]
     assert seen[1.0] != seen[0.1]
     page.screenshot(path=str(ARTIFACTS / "dashboard_alpha_ghosts.png"))
+    _choose(page, "Arm", "both")  # back to both arms for the tests after this one
+    _wait_text(page, r"Up to date")
 
 
 def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):

@@ -255,6 +255,8 @@ def test_the_recording_frame_control_places_the_data_and_says_how(dash):
 
 def test_ghosts_follow_the_alpha_slider_to_the_exact_grid_optimum(dash):
     _optimise(dash)
+    dash.g_arm.value = "left"  # one arm: its own optimum (both arms: the pair, next test)
+    assert dash.live.wait_idle(60)
     opt = dash.optimum.arms["left"]
     assert opt.alpha == pytest.approx(0.5)
     at = {}
@@ -355,3 +357,26 @@ def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
     with pytest.raises(ValueError, match="each vertex is two numbers"):
         from app.dashboard.clearance_panel import parse_region
         parse_region("1, 2, 3; 4, 5; 6, 7")
+
+
+def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
+    from app import clearance
+
+    _optimise(dash)
+    opt = dash.optimum
+    assert opt.pair is not None and opt.pair.feasible
+    dash.g_alpha.value = 0.9
+    _settled(dash)
+    again = dash.pair_view.optimum_pair
+    assert again is not None and again.feasible
+    s = opt.settings.replace(alpha=0.9)
+    for arm in ("left", "right"):
+        assert dash.ghost_frames[arm].position[:2] == pytest.approx(tuple(again.bases[arm][:2]), abs=1e-9)
+        own = opt.arms[arm].grid_optimum(0.9)  # the unconstrained side: each arm's grid optimum at 0.9
+        assert again.unconstrained["scores"][arm] == pytest.approx(own["exact"], rel=1e-9)
+    rec = dash.session.placed(opt.recording, opt.view.frame).train
+    rep = clearance.pair_replay(rec.arm("left"), rec.arm("right"), again.bases["left"], again.bases["right"],
+                                s.base_z)
+    assert rep.distance.distance.min() >= s.clearance
+    assert clearance.port_separation(again.bases["left"], again.bases["right"]) >= s.port_separation
+    assert "the ghosts show the pair placed again" in dash.g_optimum.content

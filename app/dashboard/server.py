@@ -155,7 +155,7 @@ class Dashboard:
         self.study = StudyPanel(self, study) if study is not None else None
         self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.pair_view = None  # state.PairView of the newest view with both arms, once computed
-        self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_error)
+        self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_pair_error)
         self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
                           self._on_opt_progress, self._on_opt_cancelled)
         self.server.on_client_connect(self._on_connect)
@@ -437,7 +437,7 @@ class Dashboard:
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
         self._redraw()
-        self.pairs.submit(view)  # the clearance follows the view
+        self.pairs.submit((view, self._optimum_for(view)))  # the clearance follows the view
         fresh = [w for w in result.warnings if (view.recording, view.frame, w) not in self._warned]
         if fresh:  # once per recording and frame, not on every slider move
             self._warned.update((view.recording, view.frame, w) for w in fresh)
@@ -446,9 +446,12 @@ class Dashboard:
             if self._optimising is None:
                 self._show_status(f"Up to date ({result.seconds:.2f} s): {result.view.recording}", 1.0)
 
-    def _on_pair(self, generation, view: View, result) -> None:
+    def _on_pair(self, generation, request, result) -> None:
         self.pair_view = result
         self._redraw()
+
+    def _on_pair_error(self, generation, request, exc) -> None:
+        self._notify("Could not check the two arms", str(exc) or type(exc).__name__, error=True)
 
     def _optimum_for(self, view: View):
         """The optimum to draw for the recording on screen: this session's own optimisation of
@@ -456,6 +459,16 @@ class Dashboard:
         if self.optimum is not None and self.optimum.recording == view.recording:
             return self.optimum
         return self.study.optimum(view) if self.study is not None else None
+
+    @staticmethod
+    def _pair_here(opt, view: View, pv):
+        """The optimum's pair at the α on screen: its own at its α, else the one placed again
+        at this α by the clearance worker (None until it is)."""
+        if opt is None or opt.pair is None:
+            return None
+        if np.isclose(view.alpha, opt.settings.alpha):
+            return opt.pair
+        return pv.optimum_pair if pv is not None else None
 
     def _current_pair(self, view: View):
         """The PairView computed for this very view, or None (not yet, or one arm only)."""
@@ -470,6 +483,8 @@ class Dashboard:
             self.g_export.label = f"Export result ({result.recording})"
             self._show_status(f"Optimum found for {result.recording}.", 1.0)
         self._redraw()
+        if self.last_result is not None:  # the clearance, and the pair at the α on screen
+            self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
         warnings = [w for r in result.arms.values() for w in r.warnings] + (result.pair.warnings() if result.pair else [])
         if warnings:
             self._notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
@@ -495,8 +510,12 @@ class Dashboard:
             shown = "; ".join(f"{arm} X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°, "
                               f"exact {g['exact']:.1f}"
                               for arm, g in ((a, r.grid_optimum(view.alpha)) for a, r in opt.arms.items()))
-            head += (f"  \nThe ghosts follow the α slider: they show the exact grid optimum at α = {view.alpha:.2f} "
-                     f"({shown}). The surrogates serve every α; Table I and the refined optimum below are at "
+            if opt.pair is None or set(view.arms) != {"left", "right"}:
+                head += (f"  \nThe ghosts follow the α slider: they show the exact grid optimum at α = {view.alpha:.2f} "
+                         f"({shown}).")
+            else:
+                head += f"  \nEach arm alone, the exact grid optimum at α = {view.alpha:.2f}: {shown}."
+            head += (f" The surrogates serve every α; Table I and the refined optimum below are at "
                      f"α = {opt.view.alpha:.2f}.")
         if opt.pair is not None:
             p = opt.pair.to_dict()
@@ -508,9 +527,18 @@ class Dashboard:
                 head += "  \n" + "; ".join(f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, "
                                            f"Θ {b['theta_deg']:.1f}°" for arm, b in p["bases"].items())
                 if not np.isclose(view.alpha, opt.settings.alpha):
-                    head += (f"  \n⚠ The pair was placed at α = {opt.settings.alpha:.2f}; at α = {view.alpha:.2f} the "
-                             "ghosts show each arm's own optimum, without the two-arm constraints. Optimise again "
-                             "to place the pair at this α.")
+                    again = self._pair_here(opt, view, self._current_pair(view))
+                    if again is None:
+                        head += (f"  \n⚠ Placing the pair at α = {view.alpha:.2f}…; until then the ghosts show each "
+                                 "arm's own exact grid optimum, without the two-arm constraints.")
+                    else:
+                        a = again.to_dict()
+                        head += (f"  \nAt α = {view.alpha:.2f} the ghosts show the pair placed again from the exact "
+                                 "grid candidates: " + "; ".join(
+                                     f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°"
+                                     for arm, b in a["bases"].items())
+                                 + f" (given up {a['score_lost_pct']:.1f} %)." + ("" if a["feasible"] else
+                                                                                  f" ⚠ {a['message']}"))
         warnings = [w for r in opt.arms.values() for w in r.warnings] + (opt.pair.warnings() if opt.pair else [])
         if warnings:
             head += "  \n" + "  \n".join(f"⚠ {w}" for w in warnings)
@@ -543,8 +571,9 @@ class Dashboard:
             shown_q, ghost_q = {}, {}
             # The pair optimum holds at the α it was computed for; at another α the ghosts show
             # each arm's own exact grid optimum, and the panel says so.
-            use_pair = bool(opt and opt.pair is not None and opt.pair.feasible and np.isclose(view.alpha, opt.settings.alpha))
             pv = self._current_pair(view)
+            pair_here = self._pair_here(opt, view, pv)
+            use_pair = pair_here is not None and pair_here.feasible
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
                 self.robot_frames[arm].visible = av is not None
@@ -573,9 +602,9 @@ class Dashboard:
                     # the placement that was optimised, posed as it was scored. At another α
                     # it is the exact grid optimum at that α (both parts were kept).
                     if use_pair:
-                        b = opt.pair.bases[arm]
+                        b = pair_here.bases[arm]
                         g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
-                             "exact": opt.pair.scores[arm]}
+                             "exact": pair_here.scores[arm]}
                     elif np.isclose(view.alpha, ghost.alpha) or ghost.candidates is None:  # a study result has no grid
                         g = ghost.refined
                     else:

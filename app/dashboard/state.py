@@ -107,6 +107,9 @@ class PairView:
     settings: Settings  # the constraints checked
     maps: dict  # arm → (xs (r,), ys (r,), clearance (r, r) [m], rows along y), at the map's Θ
     moments: int  # recording samples the maps were checked at
+    # The optimum's pair placed again at the view's α when it differs from the optimisation's
+    # (app.pair.PairResult), else None.
+    optimum_pair: object = None
 
 
 @dataclass
@@ -292,6 +295,7 @@ class Session:
         self._poses: OrderedDict = OrderedDict()  # per-pose scores at a "what if" base
         self._pairs: OrderedDict = OrderedDict()  # both arms' clearance at the current bases
         self._collision_maps: OrderedDict = OrderedDict()
+        self._pair_optima: OrderedDict = OrderedDict()  # an optimum's pair at another α
         read = read_options or {}
         places = frame_options if isinstance(frame_options, list) else [frame_options] * len(train_paths)
         if train_paths:
@@ -449,11 +453,14 @@ class Session:
         return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
                           {a: placed.approach[a] for a in view.arms}, placed.warnings)
 
-    def compute_pair(self, view: View, cancel, progress) -> PairView | None:
+    def compute_pair(self, request: tuple, cancel, progress) -> PairView | None:
         """Both arms of a view together (None unless both are shown): their clearance at the
         view's bases over the training recording, and the score maps' collision shading, each
-        cached by what it depends on. A worker of its own runs it after the view, so that a
-        base or α change is drawn at once and the clearance follows."""
+        cached by what it depends on; and with an optimum of both arms (request: (view,
+        OptimumResult or None)) at another α than the view's, its pair placed again at the
+        view's α. A worker of its own runs it after the view, so that a base or α change is
+        drawn at once and the clearance follows."""
+        view, opt = request
         if set(view.arms) != {"left", "right"}:
             return None
         settings = view.settings()
@@ -492,7 +499,16 @@ class Session:
                     float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y))
             maps[arm] = (xs, ys, self._cached(self._collision_maps, mkey, compute, limit=16))
             progress("both arms: clearance", 0.5 if arm == "left" else 1.0)
-        return PairView(view, rep, rep.summary(), settings, maps, len(moments))
+        again = None
+        if (opt is not None and opt.pair is not None and opt.recording == view.recording
+                and not np.isclose(view.alpha, opt.settings.alpha)
+                and all(r.candidates is not None for r in opt.arms.values())):
+            progress("both arms: the pair at this α", 0.0)
+            train = self.placed(opt.recording, opt.view.frame).train
+            again = self._cached(self._pair_optima, (id(opt), float(view.alpha)), lambda: pair.optimize_pair(
+                opt.arms, opt.patterns, {arm: train.arm(arm) for arm in opt.arms},
+                opt.settings.replace(alpha=float(view.alpha)), cancel=cancel), limit=8)
+        return PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress) -> OptimumResult:
         """``progress(label, overall_fraction)`` with one fraction for the whole run."""
