@@ -79,7 +79,7 @@ class CapsuleModel:
     root: str
 
     @classmethod
-    def from_urdf(cls, path: Path = URDF_PATH) -> "CapsuleModel":
+    def from_urdf(cls, path: Path = URDF_PATH) -> CapsuleModel:
         robot = ET.parse(path).getroot()
         links, a, b, radius = [], [], [], []
         for link in robot.iter("link"):
@@ -287,7 +287,7 @@ def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, n
     """Per sample the smallest capsule distance and the index c · C + d of its pair (−1: none)."""
     from app import scoring
 
-    n, C = seg_l.shape[:2]
+    n = seg_l.shape[0]
     if scoring.HAVE_NUMBA:
         from app import _kernels
 
@@ -322,7 +322,7 @@ class PortRegion:
         self.vertices = v
 
     @classmethod
-    def from_range(cls, rng_) -> "PortRegion":
+    def from_range(cls, rng_) -> PortRegion:
         """The X–Y rectangle of a base range (app.settings.BaseRange)."""
         (x0, x1), (y0, y1) = rng_.x, rng_.y
         return cls([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
@@ -426,6 +426,6 @@ def pair_replay(left, right, base_left, base_right, base_z: float, threshold: fl
     q_l = arm_q(left, base_left, base_z, il, min_shaft_distance)
     q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance)
     dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside)
-    pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}  # noqa: E731
+    pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}
     return PairReplay(np.asarray(left.t, dtype=float)[il], dist, float(threshold),
                       port_separation(base_left, base_right), {"left": pose(base_left), "right": pose(base_right)})

@@ -425,7 +425,7 @@ def _cmd_compare(args) -> None:
         lines += ["", "Both arms together (clearance, port separation, regions):", head, "-" * len(head)]
         for op, p in pairs.items():
             b = p["bases"]
-            fmt = lambda x: f"{x['x'] * 100:.1f}, {x['y'] * 100:.1f}, {x['theta_deg']:.1f}"  # noqa: E731
+            fmt = lambda x: f"{x['x'] * 100:.1f}, {x['y'] * 100:.1f}, {x['theta_deg']:.1f}"
             lines.append(f"{op:<14}{fmt(b['left']):>20}{fmt(b['right']):>22}{p['port_separation_m'] * 100:>10.1f}"
                          f"{p['clearance']['min_clearance_m'] * 100:>12.2f}{p['score_lost_pct']:>9.2f}%"
                          + ("" if p["feasible"] else "  infeasible"))

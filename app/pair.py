@@ -54,9 +54,9 @@ class PairResult:
     footprints: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "PairResult":
+    def from_dict(cls, d: dict) -> PairResult:
         """A PairResult from its JSON (``to_dict``); without footprints."""
-        base = lambda b: np.array([b["x"], b["y"], np.radians(b["theta_deg"])])  # noqa: E731
+        base = lambda b: np.array([b["x"], b["y"], np.radians(b["theta_deg"])])
         u = d["unconstrained"]
         unconstrained = {arm: base(b) for arm, b in u["bases"].items()}
         unconstrained["scores"] = {arm: b["exact"] for arm, b in u["bases"].items()}
@@ -70,8 +70,8 @@ class PairResult:
         """What the report and the dashboard must flag: no feasible pair, or a pair base on a
         limit of its range (the constraints may want it beyond)."""
         if not self.feasible:
-            return [f"Both arms: {self.message} The placements shown are each arm's own optimum, which violate "
-                    f"{'; '.join(self.unconstrained_violations)}."]
+            return [(f"Both arms: {self.message} The placements shown are each arm's own optimum, which violate "
+                     f"{'; '.join(self.unconstrained_violations)}.")]
         return list(self.limit_warnings)
 
     @property
@@ -83,7 +83,7 @@ class PairResult:
         return float(sum(self.unconstrained["scores"].values()))
 
     def to_dict(self) -> dict:
-        pose = lambda b, s: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),  # noqa: E731
+        pose = lambda b, s: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
                              "exact": float(s)}
         lost = self.unconstrained_total - self.total
         return {
@@ -239,7 +239,7 @@ class _Search:
         q_l = self.left.q(bl, self.left.index)
         q_r = self.right.q(br, self.right.index)
         dist = clearance.arm_distance(q_l, bl, q_r, br, s.base_z, inside=s.clearance_inside, capsules=self.left.capsules)
-        pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}  # noqa: E731
+        pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}
         t = np.asarray(self.left.traj.t, dtype=float)[self.left.index]
         return clearance.PairReplay(t, dist, float(s.clearance if s.clearance is not None else clearance.CLEARANCE),
                                     clearance.port_separation(bl, br), {"left": pose(bl), "right": pose(br)})

@@ -18,7 +18,7 @@ QUICK = dict(samples=300, grid=10, mlp_epochs=3, svr_max_train=200, n_random=50,
 
 
 def _manifest(tmp_path, operators, arms=("left", "right"), alphas=(0.3, 0.7), settings=QUICK):
-    lines = [f'name = "test"', f"arms = {json.dumps(list(arms))}", f"alphas = {json.dumps(list(alphas))}",
+    lines = ['name = "test"', f"arms = {json.dumps(list(arms))}", f"alphas = {json.dumps(list(alphas))}",
              "[settings]"] + [f"{k} = {json.dumps(v)}" for k, v in settings.items()]
     for name, train, test in operators:
         lines += ["[[operators]]", f'name = "{name}"', f"train = {json.dumps([str(train)])}"]

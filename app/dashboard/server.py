@@ -21,7 +21,6 @@ from app import kinematics as kin
 from app import logs, robot, scoring
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
-from app.dashboard.study_panel import StudyPanel
 from app.dashboard.state import (
     AS_LOADED,
     BUDGETS,
@@ -37,6 +36,7 @@ from app.dashboard.state import (
     export_filename,
     export_zip,
 )
+from app.dashboard.study_panel import StudyPanel
 from app.dashboard.worker import Worker
 from app.settings import Settings
 

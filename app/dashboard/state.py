@@ -153,7 +153,7 @@ class OptimumResult:
             out.append("workspace size {} m (on screen: {} m)".format(
                 " × ".join(f"{v:g}" for v in mine.workspace_size), " × ".join(f"{v:g}" for v in view.workspace_size)))
         if view.clearance != mine.clearance:
-            cm = lambda v: "off" if v is None else f"{v * 100:.1f} cm"  # noqa: E731
+            cm = lambda v: "off" if v is None else f"{v * 100:.1f} cm"
             out.append(f"minimum clearance {cm(mine.clearance)} (on screen: {cm(view.clearance)})")
         if not np.isclose(view.port_separation, mine.port_separation):
             out.append(f"port separation {mine.port_separation * 100:.1f} cm (on screen: "
