@@ -283,6 +283,16 @@ def packed(seg: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([seg.reshape(seg.shape[:-2] + (6,)), keep[..., None]], axis=-1))
 
 
+def capsule_distances(seg_l, keep_l, seg_r, keep_r, radius, with_points: bool = False):
+    """Every capsule pair's distance (…, C, D) [m] between segments (…, C, 2, 3) and (…, D, 2, 3)
+    with their keep flags (…, C), (…, D): inf where either is not measured. With ``with_points``
+    also the closest points on the segments (…, C, D, 3) each."""
+    d, c1, c2 = segment_distance(seg_l[..., :, None, 0, :], seg_l[..., :, None, 1, :], seg_r[..., None, :, 0, :],
+                                 seg_r[..., None, :, 1, :], with_points=True)
+    d = np.where(keep_l[..., :, None] & keep_r[..., None, :], d - radius[:, None] - radius[None, :], np.inf)
+    return (d, c1, c2) if with_points else d
+
+
 def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, np.ndarray]:
     """Per sample the smallest capsule distance and the index c · C + d of its pair (−1: none)."""
     from app import scoring
@@ -295,9 +305,7 @@ def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, n
         with scoring._KERNEL_LOCK:
             _kernels.sample_clearance(packed(seg_l, keep_l), packed(seg_r, keep_r), radius, radius, out, arg)
         return out, arg
-    d = segment_distance(seg_l[:, :, None, 0], seg_l[:, :, None, 1], seg_r[:, None, :, 0], seg_r[:, None, :, 1])
-    d = np.where(keep_l[:, :, None] & keep_r[:, None, :], d - radius[:, None] - radius[None, :], np.inf)
-    flat = d.reshape(n, -1)
+    flat = capsule_distances(seg_l, keep_l, seg_r, keep_r, radius).reshape(n, -1)
     arg = np.argmin(flat, axis=1)
     out = flat[np.arange(n), arg]
     return out, np.where(np.isfinite(out), arg, -1)

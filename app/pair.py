@@ -180,10 +180,9 @@ def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: np.ndarray, pairs: np.
                                     float(stop_below), out)
         return out
     for k, (i, j) in enumerate(pairs):
-        a, b = L[i], R[j]
-        d = clearance.segment_distance(a[:, :, None, 0:3], a[:, :, None, 3:6], b[:, None, :, 0:3], b[:, None, :, 3:6])
-        keep = (a[:, :, None, 6] > 0) & (b[:, None, :, 6] > 0)
-        out[k] = np.where(keep, d - radius[:, None] - radius[None, :], np.inf).min()
+        a, b = L[i], R[j]  # (T, C, 7): ends and keep flag
+        out[k] = clearance.capsule_distances(a[..., :6].reshape(a.shape[:2] + (2, 3)), a[..., 6] > 0,
+                                             b[..., :6].reshape(b.shape[:2] + (2, 3)), b[..., 6] > 0, radius).min()
     return out
 
 
@@ -228,26 +227,25 @@ class _Search:
                 return start + k
             # Failed on samples outside the search set (or by float32 rounding): add its worst
             # ones and go on after it.
-            worst = np.argsort(full.distance.distance)[:20]
-            self.add_samples(worst)
+            self.use_samples(np.argsort(full.distance.distance)[:20])
             start += k + 1
         return None
 
     def full(self, bl, br) -> clearance.PairReplay:
         """The clearance of a pair on every aligned sample."""
         s = self.s
-        q_l = self.left.q(bl, self.left.index)
-        q_r = self.right.q(br, self.right.index)
-        dist = clearance.arm_distance(q_l, bl, q_r, br, s.base_z, inside=s.clearance_inside, capsules=self.left.capsules)
-        pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}
-        t = np.asarray(self.left.traj.t, dtype=float)[self.left.index]
-        return clearance.PairReplay(t, dist, float(s.clearance if s.clearance is not None else clearance.CLEARANCE),
-                                    clearance.port_separation(bl, br), {"left": pose(bl), "right": pose(br)})
+        return clearance.pair_replay(self.left.traj, self.right.traj, bl, br, s.base_z,
+                                     s.clearance if s.clearance is not None else clearance.CLEARANCE,
+                                     inside=s.clearance_inside, min_shaft_distance=s.min_shaft_distance)
 
-    def add_samples(self, samples) -> None:
-        merged = np.unique(np.concatenate([self.left.samples, np.asarray(samples, dtype=int)]))
+    def use_samples(self, samples) -> None:
+        """Search on these aligned samples, in this order (the kernel stops a pair at its first
+        failing one, so the likeliest failures go first); new ones join at the front."""
+        samples = np.asarray(samples, dtype=int)
+        merged = np.concatenate([samples, self.left.samples[~np.isin(self.left.samples, samples)]])
+        _, first = np.unique(merged, return_index=True)
         for arm in (self.left, self.right):
-            arm.use_samples(merged)
+            arm.use_samples(merged[np.sort(first)])
 
 
 def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: Settings, progress=None,
@@ -296,13 +294,8 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     n = len(d)
     closest = np.argsort(d, kind="stable")[: SEARCH_SAMPLES // 2]
     spread = np.linspace(0, n - 1, min(n, SEARCH_SAMPLES - len(closest))).astype(int)
-    order = np.concatenate([closest, spread])
-    _, first = np.unique(order, return_index=True)
-    search.add_samples(order[np.sort(first)])
-    # The kernel stops a pair at its first failing sample: put the likeliest failures first.
-    samples = left.samples[np.argsort(d[left.samples], kind="stable")]
-    for arm in (left, right):
-        arm.use_samples(samples)
+    initial = np.unique(np.concatenate([closest, spread]))
+    search.use_samples(initial[np.argsort(d[initial], kind="stable")])  # closest first
     timings["unconstrained_check"] = time.perf_counter() - t0
     report(0.1)
 

@@ -362,7 +362,7 @@ def _is_done(path: Path) -> bool:
 # --------------------------------------------------------------------------- outputs
 
 
-def rows(manifest: Manifest, jobs: list[Job], out: Path) -> list[dict]:
+def rows(jobs: list[Job], out: Path) -> list[dict]:
     """One row per job, from its file (jobs not run yet are left out)."""
     out_rows = []
     for j in jobs:
@@ -403,7 +403,7 @@ def write_outputs(manifest: Manifest, jobs: list[Job], out: Path) -> dict:
 
     import pandas as pd
 
-    table = pd.DataFrame(rows(manifest, jobs, out))
+    table = pd.DataFrame(rows(jobs, out))
     buf = io.BytesIO()
     table.to_parquet(buf, index=False)
     paths = {"parquet": write_atomic(out / "study.parquet", buf.getvalue())}

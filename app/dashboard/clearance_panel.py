@@ -183,11 +183,8 @@ class ClearancePanel:
             segs, keeps = {}, {}
             for arm, (q, base) in arms.items():
                 segs[arm], keeps[arm] = clearance.flagged(self.m, np.asarray(q)[None], base, base_z, self.inside)
-            d, c1, c2 = clearance.segment_distance(segs["left"][0, :, None, 0], segs["left"][0, :, None, 1],
-                                                   segs["right"][0, None, :, 0], segs["right"][0, None, :, 1],
-                                                   with_points=True)
-            d = np.where(keeps["left"][0][:, None] & keeps["right"][0][None, :],
-                         d - self.m.radius[:, None] - self.m.radius[None, :], np.inf)
+            d, c1, c2 = clearance.capsule_distances(segs["left"][0], keeps["left"][0], segs["right"][0],
+                                                    keeps["right"][0], self.m.radius, with_points=True)
             k = np.unravel_index(int(np.argmin(d)), d.shape)
             result = {"distance": float(d[k]), "links": (self.m.links[k[0]], self.m.links[k[1]])}
             if threshold is not None:
