@@ -2,18 +2,39 @@
 imports, and the arm-pair clearance kernel of :mod:`app.clearance`.
 
 The per-pose evaluation (closed-form IK, Jacobian columns, joint margin, inverse
-condition numbers) is written branch-free on scalars, with its own atan2 and cosine
-polynomials instead of libm calls, so LLVM vectorises the loop over poses (AVX2/AVX-512
-lanes process several poses at once). Results agree with the numpy backend to about
-1e-13; ``tests/test_scoring.py`` checks it.
+condition numbers) is written branch-free on scalars, with its own atan2 and eigenvalue
+polynomials instead of libm calls, in four stages over blocks of poses, so LLVM vectorises
+each stage's loop (AVX2/AVX-512 lanes process several poses at once) and compiles every
+helper once: a cold compile takes seconds (``bench/bench_coldstart.py``). Results agree
+with the numpy backend to about 1e-13; ``tests/test_scoring.py`` checks it.
+:func:`warm_up` compiles everything ahead of use.
 """
 
 from __future__ import annotations
 
+import os
+
 import numba
 import numpy as np
+from llvmlite import binding as _llvm
 
 from app import kinematics as kin
+
+
+def _prefer_512_bit_lanes() -> None:
+    """LLVM tunes recent Intel CPUs to prefer 256-bit vectors, for code that mixes vector and
+    scalar work; these kernels are all vector arithmetic and run faster with 512-bit lanes.
+    Only where AVX-512 is present and the user has not chosen the features (NUMBA_CPU_FEATURES).
+    Set before the first kernel is defined: numba fixes its target when it first compiles."""
+    if os.environ.get("NUMBA_CPU_FEATURES") or numba.config.CPU_FEATURES is not None:
+        return
+    _llvm.initialize_native_target()
+    features = _llvm.get_host_cpu_features().flatten()
+    if "+avx512f" in features.split(","):
+        numba.config.CPU_FEATURES = features + ",-prefer-256-bit"
+
+
+_prefer_512_bit_lanes()
 
 # Frozen into the kernels at compile time.
 _L = float(kin.WRIST_LENGTH)
@@ -30,62 +51,60 @@ _SQRT3_2 = np.sqrt(3.0) / 2
 
 
 @numba.njit(inline="always", **_OPTS)
-def _atan01(t):
-    """atan(t) for t in [0, 1] (Cephes rational form, |error| < 5e-16)."""
-    mid = t > 0.66
-    x = (t - 1.0) / (t + 1.0) if mid else t
-    y0 = 0.7853981633974483 if mid else 0.0
-    more = 3.061616997868383e-17 if mid else 0.0
-    z = x * x
+def _atan2(y, x):
+    """atan2(y, x) (Cephes rational form for atan on [0, 1], |error| < 5e-16). The range
+    reduction divides once: t = min/max, or (min − max)/(min + max) above tan(33.4°)."""
+    ax, ay = abs(x), abs(y)
+    hi, lo = max(ax, ay), min(ax, ay)
+    mid = lo > 0.66 * hi
+    num = lo - hi if mid else lo
+    den = lo + hi if mid else hi
+    t = num / den if den > 0.0 else 0.0
+    z = t * t
     p = (((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z - 7.500855792314704667340e1) * z
          - 1.228866684490136173410e2) * z - 6.485021904942025371773e1
     q = ((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z + 4.328810604912902668951e2) * z
          + 4.853903996359136964868e2) * z + 1.945506571482613964425e2
-    return y0 + (x * z * p / q + more) + x
-
-
-@numba.njit(inline="always", **_OPTS)
-def _atan2(y, x):
-    ax, ay = abs(x), abs(y)
-    hi = max(ax, ay)
-    a = _atan01(min(ax, ay) / hi if hi > 0.0 else 0.0)
+    a = (0.7853981633974483 if mid else 0.0) + (t * z * p / q + (3.061616997868383e-17 if mid else 0.0)) + t
     a = _HALF_PI - a if ay > ax else a
     a = _PI - a if x < 0.0 else a
     return -a if y < 0.0 else a
 
 
-@numba.njit(inline="always", **_OPTS)
-def _cos_sin(phi):
-    """cos and sin of phi in [0, π/3] by Taylor series (error < 1e-19)."""
-    z = phi * phi
-    c = 1.0 + z * (-1 / 2 + z * (1 / 24 + z * (-1 / 720 + z * (1 / 40320 + z * (-1 / 3628800 + z * (
-        1 / 479001600 + z * (-1 / 87178291200 + z * (1 / 20922789888000 + z * (-1 / 6402373705728000)))))))))
-    s = phi * (1.0 + z * (-1 / 6 + z * (1 / 120 + z * (-1 / 5040 + z * (1 / 362880 + z * (-1 / 39916800 + z * (
-        1 / 6227020800 + z * (-1 / 1307674368000 + z * (1 / 355687428096000 + z * (-1 / 121645100408832000))))))))))
-    return c, s
-
-
+# cos(acos(x) / 3) on [0, 1] as a polynomial in u = 2x − 1 (Chebyshev interpolation of
+# degree 18, |error| ≤ 1.2e-16): the trigonometric eigenvalue without atan2, cos or sin.
+_COS_THIRD = np.array([
+    0.9396926207859084, 0.06582180727244992, -0.00643141398766414, 0.0011066549558275303,
+    -0.00023364527941077302, 5.4914418801357915e-05, -1.3791278346508278e-05, 3.6232882101634036e-06,
+    -9.83537028433641e-07, 2.7368261594825763e-07, -7.764866727359298e-08, 2.236175871754495e-08,
+    -6.52777227104142e-09, 1.9510098713100844e-09, -5.812979784190751e-10, 1.519045707836425e-10,
+    -4.576602098929384e-11, 2.520259132434053e-11, -7.735658098734745e-12,
+])
 @numba.njit(inline="always", **_OPTS)
 def _inv_cond(a00, a01, a02, a11, a12, a22):
-    """sqrt(λmin/λmax) of a symmetric PSD 3×3 matrix.
+    """sqrt(λmin/λmax) of a symmetric PSD 3×3 matrix A (upper triangle), with two divisions.
 
-    The trigonometric formula gives the one eigenvalue that is well separated (the
-    largest when the spectrum leans low, else the smallest); the other two come from the
-    2×2 matrix on the complement of its eigenvector, whose sum-of-squares discriminant
-    stays accurate when they nearly coincide.
+    The trigonometric formula gives the one eigenvalue λ that is well separated: with
+    B = A − mI, p² = |B|²/6 and r = det(B)/(2p³), λ = m ± 2p cos(acos|r| / 3) (the largest
+    when r ≥ 0, else the smallest), accurate even where the other two nearly coincide. Those
+    two come from the 2×2 matrix [[e, g], [g, f]] of A on the plane normal to λ's eigenvector
+    v, through the sum-of-squares discriminant ((e − f)/2)² + g², which stays accurate when
+    they coincide. v and the plane's basis u, t = v × u are left unnormalised: e, f and g² are
+    carried multiplied by D = |u|² |v|², which cancels in the ratio.
     """
     m = (a00 + a11 + a22) * (1.0 / 3.0)
     b00, b11, b22 = a00 - m, a11 - m, a22 - m
     p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)
-    p = np.sqrt(p2 * (1.0 / 6.0))
-    p = p if p > 1e-300 else 1e-300
+    q = p2 * (1.0 / 6.0)
+    p = np.sqrt(q)
     detb = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
-    rr = detb / (2.0 * p * p * p)
-    rr = min(1.0, max(-1.0, rr))
-    phi = _atan2(np.sqrt(max(0.0, (1.0 - rr) * (1.0 + rr))), rr) * (1.0 / 3.0)
-    c, s = _cos_sin(phi)
-    high = rr >= 0.0  # the largest eigenvalue is the isolated one
-    lam = m + 2.0 * p * c if high else m - p * (c + 2.0 * _SQRT3_2 * s)
+    r = detb / (2.0 * p * q) if p > 1e-150 else 0.0
+    u_ = 2.0 * min(1.0, abs(r)) - 1.0
+    c = _COS_THIRD[18]
+    for j in range(17, -1, -1):
+        c = c * u_ + _COS_THIRD[j]
+    high = r >= 0.0  # the largest eigenvalue is the isolated one
+    lam = m + 2.0 * p * c if high else m - 2.0 * p * c
     # Eigenvector of lam: the longest cross product of two rows of A - lam I.
     c00, c11, c22 = a00 - lam, a11 - lam, a22 - lam
     x0, x1, x2 = a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01
@@ -98,102 +117,157 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
     v1 = x1 if use_x else (y1 if use_y else w1)
     v2 = x2 if use_x else (y2 if use_y else w2)
     nv = nx if use_x else (ny if use_y else nw)
-    inv = 1.0 / np.sqrt(nv) if nv > 0.0 else 0.0
-    v0, v1, v2 = v0 * inv, v1 * inv, v2 * inv
-    first = abs(v0) < 0.9
+    first = v0 * v0 < 0.81 * nv
     u0, u1, u2 = (0.0, v2, -v1) if first else (-v2, 0.0, v0)
-    inv = 1.0 / np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-    u0, u1, u2 = u0 * inv, u1 * inv, u2 * inv
     t0, t1, t2 = v1 * u2 - v2 * u1, v2 * u0 - v0 * u2, v0 * u1 - v1 * u0
     Au0, Au1, Au2 = a00 * u0 + a01 * u1 + a02 * u2, a01 * u0 + a11 * u1 + a12 * u2, a02 * u0 + a12 * u1 + a22 * u2
     At0, At1, At2 = a00 * t0 + a01 * t1 + a02 * t2, a01 * t0 + a11 * t1 + a12 * t2, a02 * t0 + a12 * t1 + a22 * t2
-    e = u0 * Au0 + u1 * Au1 + u2 * Au2
+    e = (u0 * Au0 + u1 * Au1 + u2 * Au2) * nv
     f = t0 * At0 + t1 * At1 + t2 * At2
     g = u0 * At0 + u1 * At1 + u2 * At2
-    mid, rad = 0.5 * (e + f), np.sqrt(0.25 * (e - f) * (e - f) + g * g)
-    lmin = mid - rad if high else lam
-    lmax = lam if high else mid + rad
+    D = (u0 * u0 + u1 * u1 + u2 * u2) * nv
+    mid, rad = 0.5 * (e + f), np.sqrt(0.25 * (e - f) * (e - f) + g * g * nv)
+    num = mid - rad if high else lam * D
+    den = lam * D if high else mid + rad
     degenerate = (nv <= 0.0) | (p2 <= 1e-30 * (m * m))  # (nearly) a multiple of I
-    ratio = lmin / lmax if lmax > 0.0 else 0.0
+    ratio = num / den if den > 0.0 else 0.0
     ratio = 1.0 if degenerate else min(1.0, max(0.0, ratio))
     return np.sqrt(ratio)
 
 
-@numba.njit(inline="always", **_OPTS)
-def _evaluate(c, s, bx, by, bz, P, R, i, r_min, w):
-    """Pose i (column i of P, R) seen from one base. Returns ok, jm, lm, am, q1…q6."""
-    dx, dy, dz = P[0, i] - bx, P[1, i] - by, P[2, i] - bz
-    px, py, pz = c * dx + s * dy, -s * dx + c * dy, dz
-    r00, r01, r02 = c * R[0, i] + s * R[3, i], c * R[1, i] + s * R[4, i], c * R[2, i] + s * R[5, i]
-    r10, r11, r12 = -s * R[0, i] + c * R[3, i], -s * R[1, i] + c * R[4, i], -s * R[2, i] + c * R[5, i]
-    r20, r21, r22 = R[6, i], R[7, i], R[8, i]
-    # The wrist-pitch point: the tool point minus L along the projection of the tool
-    # point onto the plane normal to the tool x axis (the wrist-yaw axis).
-    dot = px * r00 + py * r10 + pz * r20
-    jx, jy, jz = px - dot * r00, py - dot * r10, pz - dot * r20
-    nj = np.sqrt(jx * jx + jy * jy + jz * jz)
-    ok = nj > _L
-    inv = 1.0 / nj if ok else 0.0
-    x50, x51, x52 = jx * inv, jy * inv, jz * inv
-    wx, wy, wz = px - _L * x50, py - _L * x51, pz - _L * x52
-    r = np.sqrt(wx * wx + wy * wy + wz * wz)
-    ok = ok & (r >= r_min) & (r > 0.0)
-    inv = 1.0 / r if r > 0.0 else 0.0
-    z30, z31, z32 = wx * inv, wy * inv, wz * inv
-    h = np.sqrt(z30 * z30 + z32 * z32)
-    ok = ok & (h > 0.0)
-    q1 = _atan2(z30, -z32)
-    q2 = -_atan2(z31, h)
-    q3 = r + _SHAFT
-    inv = 1.0 / h if h > 0.0 else 0.0
-    c1, s1, c2, s2 = -z32 * inv, z30 * inv, h, -z31  # z3 = (s1 c2, -s2, -c1 c2)
-    a0, a1, a2 = -s1 * s2, -c2, c1 * s2  # first column of R_03; the second is (-c1, 0, -s1)
-    b0, b2 = -c1, -s1
-    t00 = a0 * r00 + a1 * r10 + a2 * r20
-    t10 = b0 * r00 + b2 * r20
-    t20 = z30 * r00 + z31 * r10 + z32 * r20
-    t21 = z30 * r01 + z31 * r11 + z32 * r21
-    t22 = z30 * r02 + z31 * r12 + z32 * r22
-    q4 = _atan2(-t10, -t00)
-    hc5 = np.sqrt(t00 * t00 + t10 * t10)
-    q5 = _atan2(t20, hc5)
-    q6 = _atan2(-t21, t22)
-    ok = (ok & (_QMIN[0] <= q1) & (q1 <= _QMAX[0]) & (_QMIN[1] <= q2) & (q2 <= _QMAX[1])
-          & (_QMIN[2] <= q3) & (q3 <= _QMAX[2]) & (_QMIN[3] <= q4) & (q4 <= _QMAX[3])
-          & (_QMIN[4] <= q5) & (q5 <= _QMAX[4]) & (_QMIN[5] <= q6) & (q6 <= _QMAX[5]))
-    jm = (w[0] * (1.0 - abs(q1 - _QMID[0]) / _QHALF[0]) + w[1] * (1.0 - abs(q2 - _QMID[1]) / _QHALF[1])
-          + w[2] * (1.0 - abs(q3 - _QMID[2]) / _QHALF[2]) + w[3] * (1.0 - abs(q4 - _QMID[3]) / _QHALF[3])
-          + w[4] * (1.0 - abs(q5 - _QMID[4]) / _QHALF[4]) + w[5] * (1.0 - abs(q6 - _QMID[5]) / _QHALF[5]))
-    # Jacobian columns in base coordinates. Axes: z1 = (0, -1, 0), z2 = (b0, 0, b2),
-    # z3 = z4 (shaft), z5 = -s4 a + c4 b, z6 = -x_tool; joints 4 and 5 sit at the wrist point.
-    inv = 1.0 / hc5 if hc5 > 0.0 else 0.0
-    c4, s4 = -t00 * inv, -t10 * inv
-    z50, z51, z52 = -s4 * a0 + c4 * b0, -s4 * a1, -s4 * a2 + c4 * b2
-    z60, z61, z62 = -r00, -r10, -r20
-    e0, e1, e2 = _L * x50, _L * x51, _L * x52  # tool point minus wrist point
-    # Linear columns: z1 × p, z2 × p, z3, z3 × e, z5 × e; the wrist-yaw column is 0.
-    v10, v12 = -pz, px
-    v20, v21, v22 = -b2 * py, b2 * px - b0 * pz, b0 * py
-    v40, v41, v42 = z31 * e2 - z32 * e1, z32 * e0 - z30 * e2, z30 * e1 - z31 * e0
-    v50, v51, v52 = z51 * e2 - z52 * e1, z52 * e0 - z50 * e2, z50 * e1 - z51 * e0
-    lm = _inv_cond(
-        v10 * v10 + v20 * v20 + z30 * z30 + v40 * v40 + v50 * v50,
-        v20 * v21 + z30 * z31 + v40 * v41 + v50 * v51,
-        v10 * v12 + v20 * v22 + z30 * z32 + v40 * v42 + v50 * v52,
-        v21 * v21 + z31 * z31 + v41 * v41 + v51 * v51,
-        v21 * v22 + z31 * z32 + v41 * v42 + v51 * v52,
-        v12 * v12 + v22 * v22 + z32 * z32 + v42 * v42 + v52 * v52,
-    )
-    # Angular columns: z1, z2, 0, z3, z5, z6.
-    am = _inv_cond(
-        b0 * b0 + z30 * z30 + z50 * z50 + z60 * z60,
-        z30 * z31 + z50 * z51 + z60 * z61,
-        b0 * b2 + z30 * z32 + z50 * z52 + z60 * z62,
-        1.0 + z31 * z31 + z51 * z51 + z61 * z61,
-        z31 * z32 + z51 * z52 + z61 * z62,
-        b2 * b2 + z32 * z32 + z52 * z52 + z62 * z62,
-    )
-    return ok, jm, lm, am, q1, q2, q3, q4, q5, q6
+# Poses are evaluated in blocks, stage by stage: each stage is one short loop over the block
+# that LLVM vectorises on its own, and each helper is inlined at a single call site. One fused
+# loop (every helper inlined at every use) vectorised as well but took over a minute to compile.
+# A block's intermediate values are rows of one flat scratch array, at offsets that are
+# compile-time multiples of the block length: LLVM then proves the rows never overlap, where
+# separate output arrays (which might alias) kept it from vectorising.
+_B = 128  # poses per block: the scratch (38 rows) stays within L1/L2
+_OK, _Q3 = 0, 1  # reachability before the joint limits (1.0/0.0), insertion [m]
+_Y, _X = 2, 7  # atan2 arguments (5 rows each) of q1, −q2, q4, q5, q6
+# 12 rows: entry e (a00, a01, a02, a11, a12, a22) of J_v J_vᵀ in row _G + 2e, of J_ω J_ωᵀ in
+# row _G + 2e + 1, so that one loop over 2 · _B lanes handles both matrices
+_G = 12
+_ANG = 24  # 5 rows: atan2 results
+_MAN = 29  # 2 rows: lm, am
+_Q = 31  # 6 rows: q1 … q6
+_JM = 37  # joint margin
+_ROWS = 38
+
+
+@numba.njit(**_OPTS)
+def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
+    """Stage 1 for poses start … start + n − 1 (columns of P, R) seen from one base: rows
+    _OK, _Q3, _Y, _X and _G of the scratch S."""
+    B = _B
+    for k in range(n):
+        i = start + k
+        dx, dy, dz = P[0, i] - bx, P[1, i] - by, P[2, i] - bz
+        px, py, pz = c * dx + s * dy, -s * dx + c * dy, dz
+        r00, r01, r02 = c * R[0, i] + s * R[3, i], c * R[1, i] + s * R[4, i], c * R[2, i] + s * R[5, i]
+        r10, r11, r12 = -s * R[0, i] + c * R[3, i], -s * R[1, i] + c * R[4, i], -s * R[2, i] + c * R[5, i]
+        r20, r21, r22 = R[6, i], R[7, i], R[8, i]
+        # The wrist-pitch point: the tool point minus L along the projection of the tool
+        # point onto the plane normal to the tool x axis (the wrist-yaw axis).
+        dot = px * r00 + py * r10 + pz * r20
+        jx, jy, jz = px - dot * r00, py - dot * r10, pz - dot * r20
+        nj = np.sqrt(jx * jx + jy * jy + jz * jz)
+        good = nj > _L
+        inv = 1.0 / nj if good else 0.0
+        x50, x51, x52 = jx * inv, jy * inv, jz * inv
+        wx, wy, wz = px - _L * x50, py - _L * x51, pz - _L * x52
+        r = np.sqrt(wx * wx + wy * wy + wz * wz)
+        good = good & (r >= r_min) & (r > 0.0)
+        inv = 1.0 / r if r > 0.0 else 0.0
+        z30, z31, z32 = wx * inv, wy * inv, wz * inv
+        h = np.sqrt(z30 * z30 + z32 * z32)
+        S[_OK * B + k] = 1.0 if good & (h > 0.0) else 0.0
+        S[_Q3 * B + k] = r + _SHAFT
+        inv = 1.0 / h if h > 0.0 else 0.0
+        c1, s1, c2, s2 = -z32 * inv, z30 * inv, h, -z31  # z3 = (s1 c2, -s2, -c1 c2)
+        a0, a1, a2 = -s1 * s2, -c2, c1 * s2  # first column of R_03; the second is (-c1, 0, -s1)
+        b0, b2 = -c1, -s1
+        t00 = a0 * r00 + a1 * r10 + a2 * r20
+        t10 = b0 * r00 + b2 * r20
+        t20 = z30 * r00 + z31 * r10 + z32 * r20
+        t21 = z30 * r01 + z31 * r11 + z32 * r21
+        t22 = z30 * r02 + z31 * r12 + z32 * r22
+        hc5 = np.sqrt(t00 * t00 + t10 * t10)
+        S[_Y * B + k], S[_X * B + k] = z30, -z32  # q1
+        S[(_Y + 1) * B + k], S[(_X + 1) * B + k] = z31, h  # -q2
+        S[(_Y + 2) * B + k], S[(_X + 2) * B + k] = -t10, -t00  # q4
+        S[(_Y + 3) * B + k], S[(_X + 3) * B + k] = t20, hc5  # q5
+        S[(_Y + 4) * B + k], S[(_X + 4) * B + k] = -t21, t22  # q6
+        # Jacobian columns in base coordinates. Axes: z1 = (0, -1, 0), z2 = (b0, 0, b2),
+        # z3 = z4 (shaft), z5 = -s4 a + c4 b, z6 = -x_tool; joints 4 and 5 sit at the wrist point.
+        inv = 1.0 / hc5 if hc5 > 0.0 else 0.0
+        c4, s4 = -t00 * inv, -t10 * inv
+        z50, z51, z52 = -s4 * a0 + c4 * b0, -s4 * a1, -s4 * a2 + c4 * b2
+        z60, z61, z62 = -r00, -r10, -r20
+        e0, e1, e2 = _L * x50, _L * x51, _L * x52  # tool point minus wrist point
+        # Linear columns: z1 × p, z2 × p, z3, z3 × e, z5 × e; the wrist-yaw column is 0.
+        v10, v12 = -pz, px
+        v20, v21, v22 = -b2 * py, b2 * px - b0 * pz, b0 * py
+        v40, v41, v42 = z31 * e2 - z32 * e1, z32 * e0 - z30 * e2, z30 * e1 - z31 * e0
+        v50, v51, v52 = z51 * e2 - z52 * e1, z52 * e0 - z50 * e2, z50 * e1 - z51 * e0
+        S[_G * B + k] = v10 * v10 + v20 * v20 + z30 * z30 + v40 * v40 + v50 * v50
+        S[(_G + 2) * B + k] = v20 * v21 + z30 * z31 + v40 * v41 + v50 * v51
+        S[(_G + 4) * B + k] = v10 * v12 + v20 * v22 + z30 * z32 + v40 * v42 + v50 * v52
+        S[(_G + 6) * B + k] = v21 * v21 + z31 * z31 + v41 * v41 + v51 * v51
+        S[(_G + 8) * B + k] = v21 * v22 + z31 * z32 + v41 * v42 + v51 * v52
+        S[(_G + 10) * B + k] = v12 * v12 + v22 * v22 + z32 * z32 + v42 * v42 + v52 * v52
+        # Angular columns: z1, z2, 0, z3, z5, z6.
+        S[(_G + 1) * B + k] = b0 * b0 + z30 * z30 + z50 * z50 + z60 * z60
+        S[(_G + 3) * B + k] = z30 * z31 + z50 * z51 + z60 * z61
+        S[(_G + 5) * B + k] = b0 * b2 + z30 * z32 + z50 * z52 + z60 * z62
+        S[(_G + 7) * B + k] = 1.0 + z31 * z31 + z51 * z51 + z61 * z61
+        S[(_G + 9) * B + k] = z31 * z32 + z51 * z52 + z61 * z62
+        S[(_G + 11) * B + k] = b2 * b2 + z32 * z32 + z52 * z52 + z62 * z62
+
+
+@numba.njit(**_OPTS)
+def _angles(S):
+    """Stage 2: rows _ANG = atan2(rows _Y, rows _X), over the whole block (five rows at once)."""
+    B = _B
+    for k in range(5 * B):
+        S[_ANG * B + k] = _atan2(S[_Y * B + k], S[_X * B + k])
+
+
+@numba.njit(**_OPTS)
+def _manipulability(S):
+    """Stage 3: rows _MAN = sqrt(λmin/λmax) of the matrices in rows _G (linear, angular)."""
+    B2 = 2 * _B
+    g = _G * _B
+    for k in range(B2):
+        S[_MAN * _B + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
+                                     S[g + 4 * B2 + k], S[g + 5 * B2 + k])
+
+
+@numba.njit(**_OPTS)
+def _joints(w, n, S):
+    """Stage 4: rows _Q (q1 … q6), the joint limits folded into row _OK, row _JM the margin."""
+    B = _B
+    for k in range(n):
+        q1, q2, q3 = S[_ANG * B + k], -S[(_ANG + 1) * B + k], S[_Q3 * B + k]
+        q4, q5, q6 = S[(_ANG + 2) * B + k], S[(_ANG + 3) * B + k], S[(_ANG + 4) * B + k]
+        inside = ((_QMIN[0] <= q1) & (q1 <= _QMAX[0]) & (_QMIN[1] <= q2) & (q2 <= _QMAX[1])
+                  & (_QMIN[2] <= q3) & (q3 <= _QMAX[2]) & (_QMIN[3] <= q4) & (q4 <= _QMAX[3])
+                  & (_QMIN[4] <= q5) & (q5 <= _QMAX[4]) & (_QMIN[5] <= q6) & (q6 <= _QMAX[5]))
+        S[_OK * B + k] = S[_OK * B + k] if inside else 0.0
+        S[_JM * B + k] = (
+            w[0] * (1.0 - abs(q1 - _QMID[0]) / _QHALF[0]) + w[1] * (1.0 - abs(q2 - _QMID[1]) / _QHALF[1])
+            + w[2] * (1.0 - abs(q3 - _QMID[2]) / _QHALF[2]) + w[3] * (1.0 - abs(q4 - _QMID[3]) / _QHALF[3])
+            + w[4] * (1.0 - abs(q5 - _QMID[4]) / _QHALF[4]) + w[5] * (1.0 - abs(q6 - _QMID[5]) / _QHALF[5]))
+        S[_Q * B + k], S[(_Q + 1) * B + k], S[(_Q + 2) * B + k] = q1, q2, q3
+        S[(_Q + 3) * B + k], S[(_Q + 4) * B + k], S[(_Q + 5) * B + k] = q4, q5, q6
+
+
+@numba.njit(**_OPTS)
+def _block(c, s, bx, by, bz, P, R, start, n, r_min, w, S):
+    """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _B,)."""
+    _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S)
+    _angles(S)
+    _manipulability(S)
+    _joints(w, n, S)
 
 
 @numba.njit(parallel=True, **_OPTS)
@@ -205,17 +279,22 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
     P (3, N) and R (9, N) (row-major rotation entries) hold the poses in the world frame,
     one pose per column so that the vectorised loops read contiguous lanes.
     """
+    N = P.shape[1]
+    B = _B
     for m in numba.prange(bases.shape[0]):
+        S = np.zeros(_ROWS * B)  # per base, so per thread; a short last block computes on old lanes
         c, s = np.cos(bases[m, 2]), np.sin(bases[m, 2])
-        bx, by = bases[m, 0], bases[m, 1]
         first = 0.0
-        for i in range(n_first):
-            ok, jm, lm, am, _, _, _, _, _, _ = _evaluate(c, s, bx, by, base_z, P, R, i, r_min, w)
-            first += (jm + lm + am) if ok else 0.0
         rest = 0.0
-        for i in range(n_first, P.shape[1]):
-            ok, jm, lm, am, _, _, _, _, _, _ = _evaluate(c, s, bx, by, base_z, P, R, i, r_min, w)
-            rest += (jm + lm + am) if ok else 0.0
+        for start in range(0, N, B):
+            n = min(B, N - start)
+            _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
+            for k in range(n):
+                v = S[_OK * B + k] * (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k])
+                if start + k < n_first:
+                    first += v
+                else:
+                    rest += v
         out[m, 0] = first
         out[m, 1] = rest
 
@@ -223,11 +302,17 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
 @numba.njit(**_OPTS)
 def pose_terms(base, base_z, P, R, r_min, w, q, ok, jm, lm, am):
     """Per-pose parts for one base, written into q (N, 6), ok, jm, lm, am (N,)."""
+    B = _B
+    S = np.zeros(_ROWS * B)
     c, s = np.cos(base[2]), np.sin(base[2])
-    for i in range(P.shape[1]):
-        res = _evaluate(c, s, base[0], base[1], base_z, P, R, i, r_min, w)
-        ok[i], jm[i], lm[i], am[i] = res[0], res[1], res[2], res[3]
-        q[i, 0], q[i, 1], q[i, 2], q[i, 3], q[i, 4], q[i, 5] = res[4], res[5], res[6], res[7], res[8], res[9]
+    for start in range(0, P.shape[1], B):
+        n = min(B, P.shape[1] - start)
+        _block(c, s, base[0], base[1], base_z, P, R, start, n, r_min, w, S)
+        for k in range(n):
+            ok[start + k] = S[_OK * B + k] > 0.0
+            jm[start + k], lm[start + k], am[start + k] = S[_JM * B + k], S[_MAN * B + k], S[(_MAN + 1) * B + k]
+            for j in range(6):
+                q[start + k, j] = S[(_Q + j) * B + k]
 
 
 # --------------------------------------------------------------------------- clearance
@@ -325,3 +410,22 @@ def sample_clearance(L, R, r_left, r_right, out, arg):
                     where = c * D + d
         out[t] = best
         arg[t] = where
+
+
+# --------------------------------------------------------------------------- compile
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of this module, on tiny inputs of the
+    exact types the callers pass, so that later calls start at once."""
+    P = np.zeros((3, 1))
+    P[2, 0] = -0.1
+    R = np.eye(3).reshape(9, 1).copy()
+    w = np.full(6, 1.0 / 6.0)
+    score_parts(np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2)))
+    pose_terms(np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_), np.zeros(1),
+               np.zeros(1), np.zeros(1))
+    seg = np.zeros((1, 1, 1, 7))
+    radius = np.zeros(1)
+    pair_clearance(seg, seg, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))
+    sample_clearance(seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64))
