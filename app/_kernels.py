@@ -7,7 +7,7 @@ polynomials instead of libm calls, in four stages over blocks of poses, so LLVM 
 each stage's loop (AVX2/AVX-512 lanes process several poses at once) and compiles every
 helper once: a cold compile takes seconds (``bench/bench_coldstart.py``). Results agree
 with the numpy backend to about 1e-13; ``tests/test_scoring.py`` checks it.
-:func:`warm_up` compiles everything ahead of use.
+:func:`warm_up` compiles everything ahead of use (``scoring.compile_in_background``).
 """
 
 from __future__ import annotations
@@ -415,17 +415,23 @@ def sample_clearance(L, R, r_left, r_right, out, arg):
 # --------------------------------------------------------------------------- compile
 
 
-def warm_up() -> None:
+def warm_up(lock) -> None:
     """Compile (or load from numba's cache) every kernel of this module, on tiny inputs of the
-    exact types the callers pass, so that later calls start at once."""
+    exact types the callers pass, so that later calls start at once. lock: held around each
+    launch (scoring._KERNEL_LOCK: one parallel kernel at a time), not across the module."""
     P = np.zeros((3, 1))
     P[2, 0] = -0.1
     R = np.eye(3).reshape(9, 1).copy()
     w = np.full(6, 1.0 / 6.0)
-    score_parts(np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2)))
-    pose_terms(np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_), np.zeros(1),
-               np.zeros(1), np.zeros(1))
     seg = np.zeros((1, 1, 1, 7))
     radius = np.zeros(1)
-    pair_clearance(seg, seg, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))
-    sample_clearance(seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64))
+    launches = (
+        lambda: score_parts(np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2))),
+        lambda: pose_terms(np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
+                           np.zeros(1), np.zeros(1), np.zeros(1)),
+        lambda: pair_clearance(seg, seg, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1)),
+        lambda: sample_clearance(seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64)),
+    )
+    for launch in launches:
+        with lock:
+            launch()

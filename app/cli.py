@@ -45,6 +45,7 @@ def _cmd_score(args) -> None:
         base = np.array([x, y, np.radians(theta_deg)])
         p, R = _stack(recs, arm)
         wp = pattern.analyze(p, R, _workspace(args))
+        _wait_for_kernels(args)
         parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z)
         total = parts.final(wp.rep_visited, settings.alpha)
         r = parts.reachable
@@ -104,6 +105,28 @@ def _tool_point(text: str):
 
 def _warn(args, text: str) -> None:
     print(f"baseplace {args.command}: warning: {text}", file=sys.stderr, flush=True)
+
+
+# Commands that score: they start compiling the kernels at once, beside reading the logs.
+_SCORING_COMMANDS = ("score", "optimize", "compare", "replay")
+
+
+def _wait_for_kernels(args) -> None:
+    """Before the first score. On a first run after install (numba compiling, not loading
+    its cache) stderr says what the wait is for, and how long it took."""
+    from app import scoring
+
+    t0 = time.perf_counter()
+    said = []
+
+    def note(text: str, waited: float) -> None:
+        if not said:
+            tqdm.write(f"baseplace {args.command}: {text} …", file=sys.stderr)
+            said.append(True)
+
+    scoring.wait_for_kernels(note)
+    if said:
+        tqdm.write(f"baseplace {args.command}: compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
 
 
 def _add_workspace_options(p) -> None:
@@ -304,6 +327,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
         if progress is not None:
             progress(f"{arm}: working pattern", 1.0)
         patterns[arm] = (wp, wpt)
+    _wait_for_kernels(args)
     results = optimize.optimize_arms(patterns, settings, progress=progress, cancel=cancel)
     provenance = {
         "sources": {"train": [r.source for r in recs], "test": [r.source for r in test_recs]},
@@ -488,6 +512,7 @@ def _cmd_replay(args) -> None:
     if not any(options[k] is not None for k in ("frame", "rotate", "transform")):
         options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options)
+    _wait_for_kernels(args)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
         given = (args.x, args.y, args.theta_deg)
@@ -666,6 +691,10 @@ def _path(text: str) -> Path:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.command in _SCORING_COMMANDS:
+            from app import scoring
+
+            scoring.compile_in_background()
         args.func(args)
     except (CliError, ValueError, OSError) as exc:
         print(f"baseplace {args.command}: error: {exc}", file=sys.stderr)

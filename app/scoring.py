@@ -13,6 +13,7 @@ Two backends compute the same numbers: a fused, vectorised numba kernel
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,6 +169,58 @@ def _pick_backend(backend: str) -> str:
     if backend == "auto":
         return "numba" if HAVE_NUMBA else "numpy"
     return backend
+
+
+# --------------------------------------------------------------------------- compiling
+
+# What a wait for the compile says (dashboard status, CLI stderr). Measured here: 3.5 s for
+# the scoring kernels and 6.5 s for all of them (bench/bench_coldstart.py); a slower CPU takes
+# up to about twice that.
+COMPILE_NOTE = "Compiling the scoring kernels (first run after install, about 10 s)"
+_compile_lock = threading.Lock()
+_compiled = threading.Event()
+_compile_thread: threading.Thread | None = None
+_compile_error: BaseException | None = None
+
+
+def _compile() -> None:
+    global _compile_error
+    try:
+        _kernels.warm_up(_KERNEL_LOCK)
+    except BaseException as exc:  # re-raised in the waiting thread
+        _compile_error = exc
+    finally:
+        _compiled.set()
+
+
+def compile_in_background() -> None:
+    """Start compiling (or loading from numba's cache) every kernel in a daemon thread, once
+    per process, so that the first score does not wait for it. Without numba: nothing to do."""
+    global _compile_thread
+    with _compile_lock:
+        if _kernels is None:
+            _compiled.set()
+        if _compile_thread is None and not _compiled.is_set():
+            _compile_thread = threading.Thread(target=_compile, name="baseplace-compile", daemon=True)
+            _compile_thread.start()
+
+
+def wait_for_kernels(note=None, cancel=None, poll_s: float = 0.25) -> None:
+    """Block until every kernel is compiled, starting the compile if it has not started.
+
+    While it waits, ``note(COMPILE_NOTE, seconds waited)`` is called every poll_s (a warm
+    numba cache loads within the first poll: then never); cancel() returning True raises
+    :class:`Cancelled`. A failed compile raises its error here.
+    """
+    compile_in_background()
+    t0 = time.perf_counter()
+    while not _compiled.wait(poll_s):
+        if cancel is not None and cancel():
+            raise Cancelled("cancelled while compiling")
+        if note is not None:
+            note(COMPILE_NOTE, time.perf_counter() - t0)
+    if _compile_error is not None:
+        raise RuntimeError(f"compiling the scoring kernels failed: {_compile_error}") from _compile_error
 
 
 # --------------------------------------------------------------------------- public API

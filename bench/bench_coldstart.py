@@ -32,7 +32,7 @@ print(f"first score_bases: {t2 - t0:.2f} s (of which compiling/loading the kerne
 scoring.score_poses(bases[0], p, R, 0.15)
 t3 = time.perf_counter()
 print(f"first score_poses after it: {t3 - t2:.2f} s")
-_kernels.warm_up()
+scoring.wait_for_kernels()
 t4 = time.perf_counter()
 print(f"all kernels: {t4 - t0:.2f} s")
 bases, p, R, v = scene(300, 100_000)

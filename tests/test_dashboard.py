@@ -380,3 +380,40 @@ def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
     assert rep.distance.distance.min() >= s.clearance
     assert clearance.port_separation(again.bases["left"], again.bases["right"]) >= s.port_separation
     assert "the ghosts show the pair placed again" in dash.g_optimum.content
+
+
+@pytest.fixture
+def compile_held(monkeypatch):
+    """The kernels as on a first run after install: not ready until the test releases them."""
+    from app import scoring
+
+    done = threading.Event()
+    monkeypatch.setattr(scoring, "_compiled", done)
+    monkeypatch.setattr(scoring, "_compile_thread", threading.current_thread())  # nothing starts a compile
+    yield done
+    done.set()
+
+
+def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, compile_held):
+    from app import scoring
+
+    d = server.Dashboard(session, port=_free_port())
+    try:
+        deadline = time.monotonic() + 120
+        while scoring.COMPILE_NOTE not in d.g_status.content and time.monotonic() < deadline:
+            time.sleep(0.05)
+        # The robots, the heat map and the arrows are drawn; no score has been computed.
+        assert scoring.COMPILE_NOTE in d.g_status.content, d.g_status.content
+        assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(d, "/pattern")
+        assert d.heat is not None and len(d.heat.batched_positions) > 20
+        assert d.last_result is None and not _nodes(d, "/reach/")
+        assert "working pattern drawn" in d.g_scene.content
+        compile_held.set()
+        assert d.live.wait_idle(120)
+        assert d.g_status.content.startswith("Up to date"), d.g_status.content
+        assert d.last_result is not None and _nodes(d, "/reach/")
+    finally:
+        d.pairs.stop()
+        d.live.stop()
+        d.opt.stop()
+        d.server.stop()

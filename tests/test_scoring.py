@@ -1,5 +1,7 @@
 """Exact scores: a hand-checked case, a per-pose loop reference, α, invariance, validation."""
 
+import threading
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -266,3 +268,34 @@ def test_parts_serve_every_alpha_from_one_pass(backend):
         assert np.abs(scoring.score_bases(bases, p, R, visited, alpha, 0.15, backend=backend) - ref).max() < 1e-9
     only_visited = _loop_reference(bases, p, R, visited, 0.0, 0.15)
     assert np.abs(parts[:, 0] - only_visited).max() < 1e-9 and parts[:, 1].max() > 0
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+def test_waiting_for_the_kernels_says_so_and_can_be_cancelled(monkeypatch):
+    done = threading.Event()
+    monkeypatch.setattr(scoring, "_compiled", done)
+    monkeypatch.setattr(scoring, "_compile_thread", threading.current_thread())  # nothing starts a compile
+    notes = []
+    with pytest.raises(scoring.Cancelled):
+        scoring.wait_for_kernels(lambda text, waited: notes.append((text, waited)), cancel=lambda: len(notes) >= 2,
+                                 poll_s=0.01)
+    assert [n[0] for n in notes] == [scoring.COMPILE_NOTE] * 2 and notes[1][1] >= notes[0][1] >= 0
+    threading.Timer(0.05, done.set).start()
+    scoring.wait_for_kernels(poll_s=0.01)  # returns once the compile is done
+    monkeypatch.setattr(scoring, "_compile_error", RuntimeError("LLVM failed"))
+    with pytest.raises(RuntimeError, match="compiling the scoring kernels failed: LLVM failed"):
+        scoring.wait_for_kernels()
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
+    """The cold compile stays in seconds only while each kernel has one signature: a caller
+    passing another layout or dtype would compile it again (and the warm-up would miss it)."""
+    from app import _kernels
+
+    scoring.wait_for_kernels()
+    bases, p, R, visited = _scene(n_poses=300, n_bases=7, seed=3)
+    scoring.score_bases(bases, p, R, visited, 0.3, 0.15)
+    scoring.score_poses(bases[0], p, R, 0.15)
+    for name in ("score_parts", "pose_terms", "pair_clearance", "sample_clearance"):
+        assert len(getattr(_kernels, name).signatures) == 1, (name, getattr(_kernels, name).signatures)

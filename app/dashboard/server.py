@@ -134,6 +134,7 @@ class Dashboard:
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None):
         """study: an app.study.StudyResults to browse (``serve --study``), or None."""
+        scoring.compile_in_background()  # a first run after install compiles while the page loads
         self.session = session
         self.server = viser.ViserServer(host=host, port=port, label="baseplace")
         self.view: View = default_view(session)
@@ -153,7 +154,7 @@ class Dashboard:
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
         self.study = StudyPanel(self, study) if study is not None else None
-        self.live = Worker("live", session.compute_view, self._on_view, self._on_error, self._on_live_progress)
+        self.live = Worker("live", self._compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.pair_view = None  # state.PairView of the newest view with both arms, once computed
         self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_pair_error)
         self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
@@ -421,7 +422,8 @@ class Dashboard:
     def _on_live_progress(self, generation, stage, fraction) -> None:
         with self._status_lock:
             if self._optimising is None:  # an optimisation owns the bar while it runs
-                self._show_status(f"Updating {self.view.recording}: {stage} — {100 * fraction:.0f} %", fraction)
+                text = stage if stage == scoring.COMPILE_NOTE else f"{stage} — {100 * fraction:.0f} %"
+                self._show_status(f"Updating {self.view.recording}: {text}", fraction)
 
     def _on_opt_progress(self, generation, label, overall) -> None:
         with self._status_lock:
@@ -549,6 +551,31 @@ class Dashboard:
             head += "  \n⚠ Computed with " + "; ".join(diff) + f" — {where}. Optimise again for the current view."
         return head + "\n\n" + "\n\n".join(lines)
 
+    def _draw_patterns_once(self, patterns: dict) -> None:
+        """_draw_pattern, unless these very pattern objects are drawn already (call inside the
+        draw lock and server.atomic())."""
+        drawn = tuple(patterns.values())
+        if len(drawn) != len(self._drawn_patterns) or any(a is not b for a, b in zip(drawn, self._drawn_patterns)):
+            self._draw_pattern(patterns)
+            self._drawn_patterns = drawn
+
+    def _compute_view(self, view: View, cancel, progress) -> ViewResult:
+        """The live worker's job. Until the first view is drawn, its patterns are drawn as soon
+        as they exist: the page shows the working pattern while a first run compiles."""
+        first = self.last_result is None
+        return self.session.compute_view(view, cancel, progress,
+                                         on_patterns=(lambda p: self._draw_first_patterns(view, p)) if first else None)
+
+    def _draw_first_patterns(self, view: View, patterns: dict) -> None:
+        with self._draw_lock, self.server.atomic():
+            if self.last_result is not None:  # the first view was drawn meanwhile
+                return
+            self.workspace_box.dimensions = view.workspace_size
+            self.workspace_box.position = view.workspace_center
+            self._draw_patterns_once(patterns)
+            self.g_scene.content = (f"Scene: {view.recording} · working pattern drawn · scores follow once the "
+                                    "kernels are ready")
+
     def _redraw(self) -> None:
         with self._draw_lock, self.server.atomic():
             res = self.last_result
@@ -557,10 +584,7 @@ class Dashboard:
             view = res.view
             self.workspace_box.dimensions = view.workspace_size
             self.workspace_box.position = view.workspace_center
-            patterns = tuple(av.pattern for av in res.arms.values())
-            if len(patterns) != len(self._drawn_patterns) or any(a is not b for a, b in zip(patterns, self._drawn_patterns)):
-                self._draw_pattern(res)
-                self._drawn_patterns = patterns
+            self._draw_patterns_once({arm: av.pattern for arm, av in res.arms.items()})
             if self.unvisited is not None:
                 self.unvisited.visible = bool(self.g_show_unvisited.value)
             if self.arrows is not None:
@@ -690,11 +714,12 @@ class Dashboard:
         base = np.array([g["x"], g["y"], np.radians(g["theta_deg"])])
         return self._pose_for(wp, scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z))[0]
 
-    def _draw_pattern(self, res: ViewResult) -> None:
-        """Heat map, unvisited voxels, arrows and legend: each re-added under its name, or removed."""
+    def _draw_pattern(self, patterns: dict) -> None:
+        """Heat map, unvisited voxels, arrows and legend of {arm: pattern}: each re-added under
+        its name, or removed."""
         sc = self.server.scene
-        wp = next(iter(res.arms.values())).pattern
-        counts = sum(av.pattern.visit_counts for av in res.arms.values())
+        wp = next(iter(patterns.values()))
+        counts = sum(p.visit_counts for p in patterns.values())
         centres = wp.voxel_centers
         vis = counts > 0
         v, f = _cube(wp.workspace.voxel * 0.92)
@@ -716,8 +741,7 @@ class Dashboard:
             self.unvisited.remove()
             self.unvisited = None
         segs, cols = [], []
-        for arm, av in res.arms.items():
-            p = av.pattern
+        for arm, p in patterns.items():
             sel = p.rep_visited
             if not sel.any():
                 continue
@@ -736,7 +760,7 @@ class Dashboard:
             self.arrows = None
         top = int(counts.max()) if counts.size else 0
         if top == 0:
-            outside = max(av.pattern.n_outside for av in res.arms.values())
+            outside = max(p.n_outside for p in patterns.values())
             self.g_legend.content = (f"<div style='font-size:0.8em'>No recorded pose lies inside the workspace box "
                                      f"({outside} outside): nothing to draw. Move or enlarge the box.</div>")
             return
@@ -744,7 +768,7 @@ class Dashboard:
             "<div style='font-size:0.8em'>Visits per voxel (log scale)"
             "<div style='height:10px;background:linear-gradient(to right,#1f0c48,#9c2964,#f57d15,#fcffa4)'></div>"
             f"<div style='display:flex;justify-content:space-between'><span>1</span><span>{top}</span></div>"
-            + "".join(f"<span style='color:rgb{ARM_COLOURS[a]}'>▶ {a} arm orientations </span>" for a in res.arms)
+            + "".join(f"<span style='color:rgb{ARM_COLOURS[a]}'>▶ {a} arm orientations </span>" for a in patterns)
             + "<br>Long arrows: each arm's mean tool approach axis (should come from above)</div>"
         )
 
@@ -756,6 +780,7 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
     import time
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    scoring.compile_in_background()  # beside reading the logs
     results = None
     if study_dir is not None:
         from app import study

@@ -412,24 +412,33 @@ class Session:
                 cache.popitem(last=False)
         return value
 
-    def compute_view(self, view: View, cancel, progress) -> ViewResult:
+    def compute_view(self, view: View, cancel, progress, on_patterns=None) -> ViewResult:
         """The live view. Each piece is cached by what it depends on, so a control recomputes
         only its own: the pattern by (content, workspace), a map's two score parts by
         (pattern, Θ, base height, safety distance), the per-pose scores by (pattern, base,
-        base height). α only recombines parts: it never rescores."""
+        base height). α only recombines parts: it never rescores.
+
+        The patterns come first and need no scoring kernel: ``on_patterns({arm: pattern})``
+        can draw them while the kernels are still compiling (a first run after install)."""
         t0 = time.perf_counter()
         settings = view.settings()
         ws, z, r_min = settings.workspace, settings.base_z, settings.min_shaft_distance
         out = {}
         placed = self.placed(view.recording, view.frame)
+        patterns = {}
         for k, arm in enumerate(view.arms):
-            progress(f"{arm}: working pattern", k / len(view.arms))
-            wp = self.pattern(view.recording, arm, ws, frame=view.frame)
+            progress(f"{arm}: working pattern", 0.5 * k / len(view.arms))
+            patterns[arm] = self.pattern(view.recording, arm, ws, frame=view.frame)
             if cancel():
                 raise scoring.Cancelled("superseded")
+        if on_patterns is not None:
+            on_patterns(patterns)
+        scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), cancel)
+        for k, arm in enumerate(view.arms):
+            wp = patterns[arm]
             rng_ = settings.ranges[arm]
             theta_deg = float(view.contour_theta_deg[arm])
-            progress(f"{arm}: score map", (k + 0.5) / len(view.arms))
+            progress(f"{arm}: score map", 0.5 + 0.5 * k / len(view.arms))
             res = map_resolution(len(wp.rep_positions))
             xs = np.linspace(*rng_.x, res)
             ys = np.linspace(*rng_.y, res)
