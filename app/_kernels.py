@@ -52,20 +52,33 @@ _SQRT3_2 = np.sqrt(3.0) / 2
 
 @numba.njit(inline="always", **_OPTS)
 def _atan2(y, x):
-    """atan2(y, x) (Cephes rational form for atan on [0, 1], |error| < 5e-16). The range
-    reduction divides once: t = min/max, or (min − max)/(min + max) above tan(33.4°)."""
+    """atan2(y, x) with one division (Cephes' rational atan on [0, 1], |error| < 1e-15).
+
+    The reduced argument t = n/d (n/d = min/max, or (min − max)/(min + max) above tan(33.4°))
+    is never formed: with N = n², D = d², atan t = t + t·z·P(z)/Q(z) (z = t²) is
+    n·(Q̃ + N·P̃) / (d·Q̃), where P̃ = D⁴P(N/D) and Q̃ = D⁵Q(N/D) are homogeneous in N, D.
+    Arguments up to 1e30 in magnitude and down to 1e-60 (scaled up first) keep D⁵ in range;
+    the kernels pass components of unit vectors.
+    """
     ax, ay = abs(x), abs(y)
     hi, lo = max(ax, ay), min(ax, ay)
+    scale = 1e30 if hi < 1e-30 else 1.0
+    hi, lo = hi * scale, lo * scale
     mid = lo > 0.66 * hi
-    num = lo - hi if mid else lo
-    den = lo + hi if mid else hi
-    t = num / den if den > 0.0 else 0.0
-    z = t * t
-    p = (((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z - 7.500855792314704667340e1) * z
-         - 1.228866684490136173410e2) * z - 6.485021904942025371773e1
-    q = ((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z + 4.328810604912902668951e2) * z
-         + 4.853903996359136964868e2) * z + 1.945506571482613964425e2
-    a = (0.7853981633974483 if mid else 0.0) + (t * z * p / q + (3.061616997868383e-17 if mid else 0.0)) + t
+    n = lo - hi if mid else lo
+    d = lo + hi if mid else hi
+    N, D = n * n, d * d
+    D2 = D * D
+    D3 = D2 * D
+    D4 = D2 * D2
+    P = ((((-8.750608600031904122785e-1 * N - 1.615753718733365076637e1 * D) * N - 7.500855792314704667340e1 * D2) * N
+          - 1.228866684490136173410e2 * D3) * N - 6.485021904942025371773e1 * D4)
+    Q = (((((N + 2.485846490142306297962e1 * D) * N + 1.650270098316988542046e2 * D2) * N
+           + 4.328810604912902668951e2 * D3) * N + 4.853903996359136964868e2 * D4) * N
+         + 1.945506571482613964425e2 * D4 * D)
+    den = d * Q
+    t = n * (Q + N * P) / den if den > 0.0 else 0.0
+    a = (0.7853981633974483 if mid else 0.0) + (t + (3.061616997868383e-17 if mid else 0.0))
     a = _HALF_PI - a if ay > ax else a
     a = _PI - a if x < 0.0 else a
     return -a if y < 0.0 else a
@@ -175,15 +188,15 @@ def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
         inv = 1.0 / nj if good else 0.0
         x50, x51, x52 = jx * inv, jy * inv, jz * inv
         wx, wy, wz = px - _L * x50, py - _L * x51, pz - _L * x52
-        r = np.sqrt(wx * wx + wy * wy + wz * wz)
-        good = good & (r >= r_min) & (r > 0.0)
-        inv = 1.0 / r if r > 0.0 else 0.0
-        z30, z31, z32 = wx * inv, wy * inv, wz * inv
-        h = np.sqrt(z30 * z30 + z32 * z32)
-        S[_OK * B + k] = 1.0 if good & (h > 0.0) else 0.0
+        H = np.sqrt(wx * wx + wz * wz)
+        r = np.sqrt(H * H + wy * wy)
+        S[_OK * B + k] = 1.0 if good & (r >= r_min) & (H > 0.0) else 0.0
         S[_Q3 * B + k] = r + _SHAFT
-        inv = 1.0 / h if h > 0.0 else 0.0
-        c1, s1, c2, s2 = -z32 * inv, z30 * inv, h, -z31  # z3 = (s1 c2, -s2, -c1 c2)
+        inv = 1.0 / (r * H) if H > 0.0 else 0.0  # one division for 1/r and 1/H
+        inv_r, inv_H = H * inv, r * inv
+        z30, z31, z32 = wx * inv_r, wy * inv_r, wz * inv_r
+        h = H * inv_r
+        c1, s1, c2, s2 = -wz * inv_H, wx * inv_H, h, -z31  # z3 = (s1 c2, -s2, -c1 c2)
         a0, a1, a2 = -s1 * s2, -c2, c1 * s2  # first column of R_03; the second is (-c1, 0, -s1)
         b0, b2 = -c1, -s1
         t00 = a0 * r00 + a1 * r10 + a2 * r20
@@ -290,7 +303,7 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
             n = min(B, N - start)
             _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
             for k in range(n):
-                v = S[_OK * B + k] * (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k])
+                v = (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) if S[_OK * B + k] > 0.0 else 0.0
                 if start + k < n_first:
                     first += v
                 else:
@@ -424,12 +437,13 @@ def warm_up(lock) -> None:
     R = np.eye(3).reshape(9, 1).copy()
     w = np.full(6, 1.0 / 6.0)
     seg = np.zeros((1, 1, 1, 7))
+    store = seg.astype(np.float32)  # the pair search keeps its segments in float32 (app.pair)
     radius = np.zeros(1)
     launches = (
         lambda: score_parts(np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2))),
         lambda: pose_terms(np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
                            np.zeros(1), np.zeros(1), np.zeros(1)),
-        lambda: pair_clearance(seg, seg, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1)),
+        lambda: pair_clearance(store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1)),
         lambda: sample_clearance(seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64)),
     )
     for launch in launches:

@@ -303,14 +303,15 @@ def _settings_from_args(args):
     return base.replace(**changes) if changes else base
 
 
-def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None):
-    """Patterns from the logs, then optimize_arms, then (both arms, settings.pair) the pair.
-    Returns (results, provenance, replays, pair): provenance holds the sources, each
-    recording's frame and the recordings' warnings; replays maps each arm to the training
-    motion replayed at the middle of its range and at the recommended placement (the pair's when
-    both arms were placed together, else the arm's optimum) (app.replay.Replay,
-    Replay); pair is the app.pair.PairResult, or None."""
-    from app import optimize, pair, pattern
+def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None, on_answer=None):
+    """Patterns from the logs, then app.pipeline.optimize (the answer, passed to on_answer
+    (Placement) at once, then the surrogates unless ``args.answer_only``). Returns (results,
+    provenance, replays, pair): provenance holds the sources, each recording's frame and the
+    recordings' warnings; replays maps each arm to the training motion replayed at the middle
+    of its range and at the recommended placement (the pair's when both arms were placed
+    together, else the arm's optimum) (app.replay.Replay, Replay); pair is the
+    app.pair.PairResult, or None."""
+    from app import pattern, pipeline
 
     recs = _load_logs(train_paths, args, settings.frame_options())
     test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
@@ -328,16 +329,15 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
             progress(f"{arm}: working pattern", 1.0)
         patterns[arm] = (wp, wpt)
     _wait_for_kernels(args)
-    results = optimize.optimize_arms(patterns, settings, progress=progress, cancel=cancel)
+    placement = pipeline.optimize(patterns, {arm: _trajectory(recs, arm) for arm in patterns}, settings,
+                                  progress=progress, cancel=cancel, on_answer=on_answer,
+                                  surrogates=not getattr(args, "answer_only", False))
+    results, both = placement.arms, placement.pair
     provenance = {
         "sources": {"train": [r.source for r in recs], "test": [r.source for r in test_recs]},
         "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},
         "warnings": [w for r in recs + test_recs for w in r.warnings],
     }
-    both = None
-    if settings.pair and set(results) == {"left", "right"}:
-        both = pair.optimize_pair(results, {arm: p[0] for arm, p in patterns.items()},
-                                  {arm: _trajectory(recs, arm) for arm in results}, settings, progress, cancel)
     # The replay compares the middle of the range with the placement recommended: the pair's when there is one.
     chosen = {arm: (tuple(both.bases[arm]) if both is not None and both.feasible else _refined_base(r))
               for arm, r in results.items()}
@@ -363,11 +363,15 @@ def _refined_base(arm_result) -> tuple[float, float, float]:
 
 
 def _print_result(arm, r) -> None:
-    o, f, g = r.optimum, r.refined, r.grid_exact_best
-    print(f"[{arm} arm] best model: {r.best_model}; " + ", ".join(
-        f"{k} RMSE {v['rmse']:.2f}" for k, v in r.regressors.items()))
-    print(f"  surrogate optimum X {o['x'] * 100:.1f} cm, Y {o['y'] * 100:.1f} cm, Θ {o['theta_deg']:.1f}°: "
-          f"predicted {o['predicted']:.2f}, exact {o['exact']:.2f}")
+    f, g = r.refined, r.grid_exact_best
+    if r.surrogates:
+        o = r.optimum
+        print(f"[{arm} arm] best model: {r.best_model}; " + ", ".join(
+            f"{k} RMSE {v['rmse']:.2f}" for k, v in r.regressors.items()))
+        print(f"  surrogate optimum X {o['x'] * 100:.1f} cm, Y {o['y'] * 100:.1f} cm, Θ {o['theta_deg']:.1f}°: "
+              f"predicted {o['predicted']:.2f}, exact {o['exact']:.2f}")
+    else:
+        print(f"[{arm} arm] exact answer (surrogates not run)")
     print(f"  refined           X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: exact {f['exact']:.2f}"
           f" (from the {f['start']}; reachability {r.reachability:.0%})")
     print(f"  best exact on grid X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°: exact {g['exact']:.2f}")
@@ -376,6 +380,22 @@ def _print_result(arm, r) -> None:
         print(f"  test tasks: optimum {q['optimum_exact']:.2f} vs random {q['mean']:.2f} ± {q['sd']:.2f} "
               f"(n = {q['n']}), percentile {q['optimum_percentile']:.1f}, improvement {q['improvement_pct']:+.1f} %; "
               f"reachability at the optimum {q['reachability']:.0%}")
+
+
+def _answer_lines(placement) -> list[str]:
+    """The answer, as soon as it is known (before the surrogates)."""
+    t = placement.timings_s["answer"]
+    lines = [f"answer (exact, {t:.1f} s{'' if placement.complete else '; the surrogates follow'}):"]
+    for arm, r in placement.arms.items():
+        f = r.refined
+        lines.append(f"  {arm:<5} X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: "
+                     f"exact {f['exact']:.2f}")
+    if placement.pair is not None:
+        lines.append(f"  both arms: {placement.pair.message}")
+        for arm, b in placement.pair.bases.items():
+            lines.append(f"  {arm:<5} X {b[0] * 100:.1f} cm, Y {b[1] * 100:.1f} cm, Θ {np.degrees(b[2]):.1f}°: "
+                         f"exact {placement.pair.scores[arm]:.2f}")
+    return lines
 
 
 def _print_pair(both) -> None:
@@ -397,8 +417,9 @@ def _cmd_optimize(args) -> None:
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, provenance, replays, both = run_optimization(args.logs, args.test, _arms(args), settings, args,
-                                                              progress=bar)
+        results, provenance, replays, both = run_optimization(
+            args.logs, args.test, _arms(args), settings, args, progress=bar,
+            on_answer=lambda placement: [tqdm.write(line, file=sys.stdout) for line in _answer_lines(placement)])
     finally:
         bar.close()
     for arm, r in results.items():
@@ -480,6 +501,9 @@ def _add_optimize_options(p) -> None:
                    help="minimum clearance between the arms outside the patient [m] (default 0.01; 'off')")
     p.add_argument("--port-separation", type=float, default=None, metavar="M",
                    help="minimum distance between the two ports [m] (default 0.08; 0: off)")
+    p.add_argument("--answer-only", action="store_true",
+                   help="only the exact answer (seconds): skip the paper's surrogates (Table I, surrogate optimum, "
+                        "test-task comparison)")
     p.add_argument("--out", type=_path, default=_path("out"))
     _add_log_options(p)
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+from scipy import ndimage
 from sklearn.linear_model import Lasso
 from sklearn.svm import SVR
 
@@ -35,7 +36,7 @@ MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLP
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
 #: share of its time at the default settings (bench/bench_optimize.py), so that a caller
 #: can show one overall progress bar.
-STAGE_WEIGHTS = {"sampling scores": 1.0, "fitting lasso": 0.2, "fitting svr": 6.0, "fitting mlp": 22.0,
+STAGE_WEIGHTS = {"answer grid": 0.6, "answer refinement": 1.0, "sampling scores": 1.0, "fitting lasso": 0.2, "fitting svr": 6.0, "fitting mlp": 22.0,
                  "surrogate grid search": 0.5, "exact grid": 10.0, "done": 0.0}
 
 
@@ -254,25 +255,36 @@ def _pose(b, **extra) -> dict:
 
 @dataclass
 class ArmResult:
+    """One arm's optimisation. From :func:`answer_arm` (``surrogates`` False) it holds the
+    exact answer alone: ``optimum`` is None, ``regressors`` empty and the contour has no
+    predicted map; :func:`optimize_arm` adds the paper's surrogate pipeline."""
+
     arm: str
-    optimum: dict  # surrogate optimum: x, y, theta_deg, predicted, exact
-    refined: dict
+    optimum: dict | None  # surrogate optimum: x, y, theta_deg, predicted, exact
+    refined: dict  # the recommended base: x, y, theta_deg, exact, start (where its refinement began)
     grid_exact_best: dict
     regressors: dict  # name → {rmse, sd}
-    best_model: str
+    best_model: str | None
     reachability: float  # at the refined optimum, training pattern
-    contour: dict  # theta_deg, x (R,), y (R,), exact (R, R), predicted (R, R)
+    contour: dict  # theta_deg, x (R,), y (R,), exact (R, R), predicted (R, R) or None
     random: dict | None = None
     timings_s: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # app.checks.result_warnings
     alpha: float = 0.5  # the α of the optimum, Table I and the contour
-    # The exactly scored grid bases (see exact_candidates) with both parts of their score,
-    # so the exact grid optimum at any α is one argmax away (grid_optimum); not in JSON.
+    # The exactly scored bases (the answer's grid and refinements, the surrogate stage's
+    # exact_candidates) with both parts of their score, so the exact optimum at any α is one
+    # argmax away (grid_optimum); not in JSON.
     candidates: np.ndarray | None = field(default=None, repr=False)  # (K, 3)
     candidate_parts: np.ndarray | None = field(default=None, repr=False)  # (K, 2)
 
+    @property
+    def surrogates(self) -> bool:
+        """Whether the paper's surrogates ran (Table I, surrogate optimum), or this is the answer alone."""
+        return self.optimum is not None
+
     def grid_optimum(self, alpha: float) -> dict:
-        """The exact grid's best base at weight ``alpha``: x, y, theta_deg, exact, alpha."""
+        """The best exactly scored candidate at weight ``alpha`` (a grid base, or a refined one
+        at one of ANSWER_ALPHAS): x, y, theta_deg, exact, alpha."""
         if self.candidates is None:
             raise ValueError(f"{self.arm} arm: the result holds no exact grid")
         total = scoring.combine(self.candidate_parts, alpha)
@@ -285,8 +297,8 @@ class ArmResult:
         study job stores it). It holds no exact grid: ``grid_optimum`` is not available."""
         c = d.get("contour") or {}
         contour = {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in c.items()}
-        return cls(arm=arm, optimum=d["optimum"], refined=d["refined"], grid_exact_best=d["grid_exact_best"],
-                   regressors=d["regressors"], best_model=d["best_model"], reachability=d["reachability"],
+        return cls(arm=arm, optimum=d.get("optimum"), refined=d["refined"], grid_exact_best=d["grid_exact_best"],
+                   regressors=d.get("regressors", {}), best_model=d.get("best_model"), reachability=d["reachability"],
                    contour=contour, random=d.get("random"), timings_s=d.get("timings_s", {}),
                    warnings=list(d.get("warnings", [])), alpha=float(alpha))
 
@@ -297,6 +309,7 @@ class ArmResult:
             "grid_exact_best": self.grid_exact_best,
             "regressors": self.regressors,
             "best_model": self.best_model,
+            "surrogates": self.surrogates,
             "reachability": self.reachability,
             "warnings": self.warnings,
         }
@@ -378,6 +391,105 @@ def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4
     return best, best_score
 
 
+#: The answer (:func:`answer_arm`): the exact score on an ANSWER_GRID³ grid of the range …
+ANSWER_GRID = 32
+#: … then exact refinement of its best local maxima: ANSWER_STARTS at the settings' α, and
+#: one at each of ANSWER_ALPHAS, so that the exact optimum at any α is at hand (grid_optimum).
+ANSWER_STARTS = 4
+ANSWER_ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def local_maxima(values: np.ndarray, shape: tuple, k: int) -> np.ndarray:
+    """Flat indices of the k best local maxima (over 3×3×3 neighbourhoods) of values (n,) laid
+    out on a grid of that shape, best first."""
+    v = values.reshape(shape)
+    peaks = np.flatnonzero((v == ndimage.maximum_filter(v, size=3, mode="nearest")).ravel())
+    return peaks[np.argsort(-values[peaks], kind="stable")[:k]]
+
+
+class _Recorded:
+    """A Scorer at one α that keeps every base it scores, with both parts: the refinements'
+    points become exact candidates for every α."""
+
+    def __init__(self, score: Scorer, alpha: float, cancel=None):
+        self.score, self.alpha, self.cancel = score, alpha, cancel
+        self.bases: list[np.ndarray] = []
+        self.parts: list[np.ndarray] = []
+
+    def __call__(self, bases):
+        parts = self.score.parts(bases, cancel=self.cancel)
+        self.bases.append(np.asarray(bases))
+        self.parts.append(parts)
+        return scoring.combine(parts, self.alpha)
+
+
+def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=None, cancel=None) -> ArmResult:
+    """The recommended base for one arm, exact and without the surrogates (about a second).
+
+    The exact score on an ANSWER_GRID³ grid of the arm's range (both parts, so every α), then
+    :func:`refine` from its ANSWER_STARTS best local maxima at the settings' α, and from the
+    best one at each of ANSWER_ALPHAS; the refined best at the settings' α is the answer. Every
+    base scored is kept as an exact candidate (``grid_optimum`` at any α). bench/bench_answer.py
+    checks the answer against the whole exact grid³ of the settings.
+    """
+    if arm not in settings.ranges:
+        raise ValueError(f"no base range for arm {arm!r}")
+    if len(pattern.rep_positions) == 0:
+        raise ValueError(f"{arm} arm: the working pattern has no representative poses")
+    rng_ = settings.ranges[arm]
+    score = Scorer(pattern, settings)
+    alpha = settings.alpha
+    n = min(ANSWER_GRID, settings.grid)
+    timings = {}
+
+    def stage(name, fraction):
+        if progress is not None:
+            progress(f"{arm}: {name}", float(fraction))
+
+    t0 = time.perf_counter()
+    grid = grid_bases(rng_, n)
+    parts = score.parts(grid, progress=lambda f: stage("answer grid", f), cancel=cancel)
+    total = scoring.combine(parts, alpha)
+    timings["answer_grid"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    starts = [(i, alpha) for i in local_maxima(total, (n,) * 3, ANSWER_STARTS)]
+    starts += [(local_maxima(scoring.combine(parts, a), (n,) * 3, 1)[0], a) for a in ANSWER_ALPHAS
+               if not np.isclose(a, alpha)]
+    best, best_score = grid[starts[0][0]], -np.inf
+    recorders = []
+    for k, (i, a) in enumerate(starts):
+        stage("answer refinement", k / len(starts))
+        rec = _Recorded(score, a, cancel)
+        b, s = refine(rec, grid[i], rng_, n)
+        recorders.append(rec)
+        if np.isclose(a, alpha) and s > best_score:
+            best, best_score = b, s
+    stage("answer refinement", 1.0)
+    timings["answer_refine"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    contour = contour_data(score, None, rng_, best[2], settings.contour_resolution)
+    timings["contour"] = time.perf_counter() - t0
+    i_grid = int(np.argmax(total))
+    result = ArmResult(
+        arm=arm,
+        optimum=None,
+        refined=_pose(best, exact=float(best_score), start=f"exact {n}³ grid"),
+        grid_exact_best=_pose(grid[i_grid], exact=float(total[i_grid]), checked=int(len(grid))),
+        regressors={},
+        best_model=None,
+        reachability=score.reachability(best),
+        contour=contour,
+        timings_s=timings,
+        alpha=alpha,
+        candidates=np.concatenate([grid] + [b for r in recorders for b in r.bases]),
+        candidate_parts=np.concatenate([parts] + [p for r in recorders for p in r.parts]),
+    )
+    result.warnings = checks.result_warnings(arm, result, settings)
+    return result
+
+
 def optimize_arm(
     arm: str,
     pattern: WorkingPattern,
@@ -386,9 +498,12 @@ def optimize_arm(
     progress=None,
     cancel=None,
     mlp_subprocess: bool = False,
+    answer: ArmResult | None = None,
 ) -> ArmResult:
     """The whole optimisation for one arm; see the module docstring. mlp_subprocess: train
-    the MLP in a child process (what optimize_arms does when arms run side by side)."""
+    the MLP in a child process (what optimize_arms does when arms run side by side).
+    answer: this arm's :func:`answer_arm` under the same settings, or None; its refined base
+    is one more start of the final choice and its exact candidates join the result's."""
     if arm not in settings.ranges:
         raise ValueError(f"no base range for arm {arm!r}")
     if len(pattern.rep_positions) == 0:
@@ -471,6 +586,9 @@ def optimize_arm(
     check()
     starts = {"surrogate optimum": b_opt, "exact grid best": grid[i_best]}
     refined = {name: refine(score, b, rng_, settings.grid) for name, b in starts.items()}
+    if answer is not None:
+        f = answer.refined
+        refined[f["start"]] = (np.array([f["x"], f["y"], np.radians(f["theta_deg"])]), f["exact"])
     refined_from = max(refined, key=lambda k: refined[k][1])
     b_ref, exact_ref = refined[refined_from]
     timings["refine"] = time.perf_counter() - t0
@@ -489,10 +607,10 @@ def optimize_arm(
         best_model=best_name,
         reachability=score.reachability(b_ref),
         contour=contour,
-        timings_s=timings,
+        timings_s=timings if answer is None else {**answer.timings_s, **timings},
         alpha=alpha,
-        candidates=grid[cand],
-        candidate_parts=cand_parts,
+        candidates=grid[cand] if answer is None else np.concatenate([answer.candidates, grid[cand]]),
+        candidate_parts=cand_parts if answer is None else np.concatenate([answer.candidate_parts, cand_parts]),
     )
 
     # 5. Validation on unseen test tasks, Table II.
@@ -512,9 +630,11 @@ def optimize_arms(
     progress=None,
     cancel=None,
     workers: int = 2,
+    answers: dict[str, ArmResult] | None = None,
 ) -> dict[str, ArmResult]:
     """:func:`optimize_arm` for several arms at once: ``patterns`` maps arm → (training
-    pattern, test pattern or None); returns arm → ArmResult, in the order given.
+    pattern, test pattern or None); returns arm → ArmResult, in the order given. answers:
+    arm → :func:`answer_arm` result, passed on to each arm's optimize_arm.
 
     The arms run in ``workers`` threads. Their single-threaded stages (the SVR in
     scikit-learn's libsvm, which releases the GIL; the MLP, in a child process each) then
@@ -531,7 +651,7 @@ def optimize_arms(
         wp, wpt = patterns[arm]
         try:
             return optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=stop,
-                                mlp_subprocess=side_by_side_mlp)
+                                mlp_subprocess=side_by_side_mlp, answer=(answers or {}).get(arm))
         except BaseException:
             failed.set()
             raise

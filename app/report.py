@@ -277,7 +277,9 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
           for arm, r in results.items() for name, v in r.regressors.items()]
     t2 = []
     for arm, r in results.items():
-        t2.append([f"{arm} arm", f"{r.optimum['predicted']:.1f}", f"{r.optimum['exact']:.1f}", f"{r.refined['exact']:.1f}",
+        o = r.optimum or {}  # the answer alone has no surrogate optimum
+        t2.append([f"{arm} arm", f"{o['predicted']:.1f}" if o else "—", f"{o['exact']:.1f}" if o else "—",
+                   f"{r.refined['exact']:.1f}",
                    f"{r.grid_exact_best['exact']:.1f}",
                    f"{r.random['optimum_exact']:.1f}" if r.random else "—",
                    f"{r.random['mean']:.1f} ± {r.random['sd']:.1f}" if r.random else "—",
@@ -298,7 +300,9 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         version=ver,
         pair=_pair_html(pair, pair_png) if pair is not None else "",
         placements="".join(_placement(r, pair) for r in results.values()),
-        table1=table_html(t1, ["arm", "model", "RMSE", "SD of residuals"]),
+        table1=table_html(t1, ["arm", "model", "RMSE", "SD of residuals"]) if t1 else (
+            "<p class='note'>The surrogates were not run (answer only): the placement is the exact answer, an "
+            "exact grid refined exactly.</p>"),
         table2=table_html(t2, ["arm", "surrogate prediction", "exact at surrogate optimum", "refined exact",
                            "best exact on grid", "test score at optimum", "random placement (mean ± SD)",
                            "improvement"]),

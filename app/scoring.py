@@ -102,7 +102,7 @@ def validate_bases(bases) -> np.ndarray:
     bad = ~np.all(np.isfinite(bases), axis=1)
     if bad.any():
         raise ValueError(f"bases: row {int(np.argmax(bad))} is not finite")
-    return bases
+    return np.ascontiguousarray(bases)  # one memory layout: the kernel compiles once
 
 
 def _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights):

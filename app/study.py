@@ -217,23 +217,22 @@ def run_job(payload: dict) -> dict:
     import numba
     import torch
 
-    from app import optimize, pair
+    from app import pipeline
 
     numba.set_num_threads(1)  # one core per worker process: the cluster spreads the jobs
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     settings = Settings.from_dict(payload["settings"])
-    patterns = payload["patterns"]
-    results = {arm: optimize.optimize_arm(arm, wp, settings, wpt) for arm, (wp, wpt) in patterns.items()}
+    placement = pipeline.optimize(payload["patterns"], payload["trajectories"], settings, workers=1)
+    results = placement.arms
     record = {"status": "done", "operator": payload["operator"], "unit": payload["unit"],
               "alpha": settings.alpha, "settings": payload["settings"],
               "arms": {arm: {**r.to_dict(), "timings_s": r.timings_s,
                              "contour": {k: (np.asarray(v).tolist() if v is not None else None)
                                          for k, v in r.contour.items()}}
                        for arm, r in results.items()}}
-    if payload["unit"] == "pair":
-        record["pair"] = pair.optimize_pair(results, {a: p[0] for a, p in patterns.items()},
-                                            payload["trajectories"], settings).to_dict()
+    if placement.pair is not None:
+        record["pair"] = placement.pair.to_dict()
     record["seconds"] = time.perf_counter() - t0
     record["worker"] = {"host": os.uname().nodename, "pid": os.getpid()}
     return record

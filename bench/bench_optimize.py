@@ -1,16 +1,16 @@
-"""The whole two-arm optimisation of one sample operator with default settings: time per
-stage, accuracy, and a check of the exact search against the whole exact grid.
+"""The whole two-arm optimisation of one sample operator with default settings, as the CLI and
+the dashboard run it (app.pipeline.optimize): the answer first (both arms exact, and the pair
+under the constraints), then the paper's surrogates. Time per stage, accuracy, and a check of
+the exact search against the whole exact grid.
 
-The arms run at the same time (optimize.optimize_arms), so per-arm stage times overlap; the
-total is the wall time of both. Run: python bench/bench_optimize.py [operator_a]
+The arms' surrogate stages run at the same time (optimize.optimize_arms), so per-arm stage
+times overlap; the totals are wall times. Run: python bench/bench_optimize.py [operator_a]
 """
 
 import sys
 import time
 
-import numpy as np
-
-from app import logs, optimize, pattern
+from app import logs, optimize, pattern, pipeline, scoring
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -18,6 +18,7 @@ from app.settings import Settings
 def main() -> None:
     op = sys.argv[1] if len(sys.argv) > 1 else "operator_a"
     settings = Settings()
+    scoring.wait_for_kernels()  # compiled before timing: bench_coldstart measures that
     t_all = time.perf_counter()
     t0 = time.perf_counter()
     train = logs.load(SAMPLE_LOGS / op / "train")
@@ -31,28 +32,45 @@ def main() -> None:
                          pattern.analyze(te.positions, te.rotations, settings.workspace))
         print(f"{arm}: working patterns (train + test): {time.perf_counter() - t0:.2f} s, "
               f"{len(patterns[arm][0].rep_visited)} representative poses")
-    t0 = time.perf_counter()
-    results = optimize.optimize_arms(patterns, settings)
-    print(f"optimize_arms, both arms at once: {time.perf_counter() - t0:.1f} s")
+    answered = {}
+
+    def on_answer(placement):
+        answered["at"] = time.perf_counter() - t_all
+        answered["placement"] = placement
+
+    trajectories = {arm: train.arm(arm) for arm in patterns}
+    done = pipeline.optimize(patterns, trajectories, settings, on_answer=on_answer)
     total = time.perf_counter() - t_all
-    for arm, r in results.items():
+    answer = answered["placement"]
+    for arm, r in answer.arms.items():
+        f = r.refined
+        print(f"{arm}: answer X {f['x'] * 100:.2f} cm, Y {f['y'] * 100:.2f} cm, Θ {f['theta_deg']:.2f}°, exact "
+              f"{f['exact']:.2f} ({', '.join(f'{k} {v:.2f} s' for k, v in r.timings_s.items())})")
+    if answer.pair is not None:
+        print(f"pair (answer): {answer.pair.message} ({answer.timings_s['answer_pair']:.2f} s)")
+    print(f"pipeline: {', '.join(f'{k} {v:.2f} s' for k, v in done.timings_s.items())}")
+    for arm, r in done.arms.items():
         for stage, dt in r.timings_s.items():
             print(f"{arm}: {stage}: {dt:.2f} s")
         table = ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items())
         print(f"{arm}: held-out RMSE {table}; surrogate optimum exact {r.optimum['exact']:.2f}, "
-              f"refined {r.refined['exact']:.2f}, exact grid best {r.grid_exact_best['exact']:.2f} "
-              f"({r.grid_exact_best['checked']} bases scored exactly); test: optimum {r.random['optimum_exact']:.1f} "
-              f"vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f} ({r.random['improvement_pct']:+.1f} %)")
+              f"refined {r.refined['exact']:.2f} (from the {r.refined['start']}), exact grid best "
+              f"{r.grid_exact_best['exact']:.2f} ({r.grid_exact_best['checked']} bases scored exactly); test: optimum "
+              f"{r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f} "
+              f"({r.random['improvement_pct']:+.1f} %)")
+    print(f"answer, two arms: {answered['at']:.1f} s")
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.
-    for arm, r in results.items():
+    for arm, r in done.arms.items():
         grid = optimize.grid_bases(settings.ranges[arm], settings.grid)
         full = optimize.Scorer(patterns[arm][0], settings).parts(grid)
-        gaps = [full[:, 0].__add__(a * full[:, 1]).max() - r.grid_optimum(a)["exact"] for a in (0.0, 0.25, 0.5, 0.75, 1.0)]
+        alphas = (0.0, 0.25, 0.5, 0.75, 1.0)
+        gaps = [scoring.combine(full, a).max() - r.grid_optimum(a)["exact"] for a in alphas]
+        first = [scoring.combine(full, a).max() - answer.arms[arm].grid_optimum(a)["exact"] for a in alphas]
         print(f"check {arm}: whole exact grid ({len(grid)} bases) best minus the candidates' best at "
-              f"α = 0, 0.25, 0.5, 0.75, 1: {', '.join(f'{g:.3f}' for g in gaps)}; refined minus whole-grid best "
-              f"at α = {settings.alpha}: {r.refined['exact'] - (full[:, 0] + settings.alpha * full[:, 1]).max():+.3f}")
-    np.set_printoptions()
+              f"α = 0, 0.25, 0.5, 0.75, 1: {', '.join(f'{g:.3f}' for g in gaps)} (the answer's: "
+              f"{', '.join(f'{g:.3f}' for g in first)}); refined minus whole-grid best at α = {settings.alpha}: "
+              f"{r.refined['exact'] - scoring.combine(full, settings.alpha).max():+.3f}")
 
 
 if __name__ == "__main__":

@@ -254,8 +254,9 @@ def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     ctx.close()
 
 
-def _grid_optimum(arm: str, alpha: float, grid: int):
-    """The exact grid optimum of sample operator_a at α, computed here, independently of the server."""
+def _exact_scores(arm: str, alpha: float, grid: int, base):
+    """Sample operator_a at α, computed here, independently of the server: the best exact score
+    on the grid³ of the arm's range, and the exact score at ``base`` (X [m], Y [m], Θ [rad])."""
     import numpy as np
 
     from app import logs, optimize, pattern, scoring
@@ -264,9 +265,9 @@ def _grid_optimum(arm: str, alpha: float, grid: int):
     s = Settings()
     traj = logs.load(SAMPLE_LOGS / "operator_a" / "train").arm(arm)
     wp = pattern.analyze(traj.positions, traj.rotations, s.workspace)
-    bases = optimize.grid_bases(s.ranges[arm], grid)
+    bases = np.vstack([optimize.grid_bases(s.ranges[arm], grid), np.asarray(base, float)[None]])
     total = scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, alpha, s.base_z)
-    return bases[int(np.argmax(total))]
+    return float(total[:-1].max()), float(total[-1])
 
 
 def _choose(page, label: str, option: str) -> None:
@@ -276,14 +277,14 @@ def _choose(page, label: str, option: str) -> None:
     page.get_by_role("option", name=option, exact=True).click()
 
 
-def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_watcher):
+def test_dragging_alpha_moves_the_ghosts_to_the_exact_optimum(page, scene_watcher):
     import numpy as np
 
     from app.dashboard.state import BUDGETS
 
     _wait_text(page, r"Optimum for operator_a \(α = 0\.00,")  # optimised at α = 0 (the α test's)
     grid = BUDGETS[next(iter(BUDGETS))]["grid"]  # the quick budget the optimise test used
-    # One arm on screen: its ghost follows its own exact grid optimum (with both arms, the pair
+    # One arm on screen: its ghost follows its own exact optimum (with both arms, the pair
     # placed again at that α: tests/test_dashboard.py).
     _choose(page, "Arm", "left")
     _wait_text(page, r"Up to date")
@@ -295,15 +296,22 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_grid_optimum(page, scene_w
         for key in keys:
             thumb.press(key)
         assert thumb.get_attribute("aria-valuenow") == f"{alpha:g}"
-        _wait_text(page, rf"exact grid optimum at α = {alpha:.2f}", timeout_s=60)
-        x, y, theta = _grid_optimum("left", alpha, grid)
+        _wait_text(page, rf"exact optimum at α = {alpha:.2f}", timeout_s=60)
+        text = page.get_by_text(re.compile(rf"exact optimum at α = {alpha:.2f}")).first.inner_text()
+        x, y, theta_deg, shown = (float(v) for v in re.search(
+            r"left X (-?[\d.]+) cm, Y (-?[\d.]+) cm, Θ (-?[\d.]+)°, exact ([\d.]+)", text).groups())
+        x, y, theta = x / 100, y / 100, np.radians(theta_deg)
 
-        def at_optimum():
+        def at_optimum():  # the ghost stands where the panel says (to the panel's rounding)
             pos, wxyz = scene_watcher.positions.get("/ghosts/left"), scene_watcher.orientations.get("/ghosts/left")
-            return (pos is not None and wxyz is not None and abs(pos[0] - x) < 1e-6 and abs(pos[1] - y) < 1e-6
-                    and abs(2 * np.arctan2(wxyz[3], wxyz[0]) - theta) < 1e-6)
+            return (pos is not None and wxyz is not None and abs(pos[0] - x) < 6e-4 and abs(pos[1] - y) < 6e-4
+                    and abs(2 * np.arctan2(wxyz[3], wxyz[0]) - theta) < np.radians(0.06))
 
         assert _until(page, at_optimum, timeout_s=30), (scene_watcher.positions.get("/ghosts/left"), (x, y, theta))
+        pos, wxyz = scene_watcher.positions["/ghosts/left"], scene_watcher.orientations["/ghosts/left"]
+        best, here = _exact_scores("left", alpha, grid, (pos[0], pos[1], 2 * np.arctan2(wxyz[3], wxyz[0])))
+        # Scored here, independently: the ghost's base is at least as good as the whole grid's best.
+        assert here >= best - 1e-9 and here == pytest.approx(shown, abs=0.06), (here, best, shown)
         seen[alpha] = scene_watcher.positions["/ghosts/left"]
     assert seen[1.0] != seen[0.1]
     page.screenshot(path=str(ARTIFACTS / "dashboard_alpha_ghosts.png"))

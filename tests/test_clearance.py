@@ -147,11 +147,12 @@ def test_pair_kernel_matches_the_numpy_path(monkeypatch):
         for _ in range(3):
             seg, keep = clearance.flagged(m, _random_q(rng, 20), base, 0.13, False)
             rows.append(clearance.packed(seg, keep))
-        segs[side] = np.stack(rows)
+        segs[side] = np.stack(rows).astype(np.float32)  # the search's store (app.pair), as the kernel gets it
     pairs = np.array([[i, j] for i in range(3) for j in range(3)])
     got = pair._pair_clearance(segs["l"], segs["r"], m.radius, pairs, -np.inf)
     monkeypatch.setattr(scoring, "HAVE_NUMBA", False)
-    np.testing.assert_allclose(pair._pair_clearance(segs["l"], segs["r"], m.radius, pairs, -np.inf), got, atol=1e-12)
+    # float32 segment ends: the two paths round differently, to well under a micrometre
+    np.testing.assert_allclose(pair._pair_clearance(segs["l"], segs["r"], m.radius, pairs, -np.inf), got, atol=1e-6)
 
 
 # --------------------------------------------------------------------------- ports

@@ -184,3 +184,20 @@ def test_the_camera_frame_dvrk_example_walks_through_units_arms_and_frames(capsy
     captured = capsys.readouterr()
     assert "warning" not in captured.err and "frame: auto: estimated from the tool approach axes" in captured.out
     assert "outside: 0" in captured.out
+
+
+def test_optimize_prints_the_answer_first_and_answer_only_skips_the_surrogates(tmp_path, capsys):
+    small = [str(SAMPLE_LOGS / "operator_a" / "train"), "--samples", "300", "--grid", "10", "--epochs", "3",
+             "--arm", "left"]
+    assert cli.main(["optimize", *small, "--answer-only", "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    assert out.index("answer (exact, ") < out.index("[left arm] exact answer (surrogates not run)")
+    result = json.loads((tmp_path / "a" / "result.json").read_text())
+    arm = result["arms"]["left"]
+    assert arm["surrogates"] is False and arm["optimum"] is None and arm["regressors"] == {}
+    assert "The surrogates were not run" in (tmp_path / "a" / "report.html").read_text()
+    assert cli.main(["optimize", *small, "--out", str(tmp_path / "b")]) == 0
+    out = capsys.readouterr().out
+    assert out.index("answer (exact, ") < out.index("; the surrogates follow") < out.index("[left arm] best model: ")
+    full = json.loads((tmp_path / "b" / "result.json").read_text())["arms"]["left"]
+    assert full["surrogates"] is True and full["refined"]["exact"] >= arm["refined"]["exact"] - 1e-9

@@ -253,7 +253,7 @@ def test_the_recording_frame_control_places_the_data_and_says_how(dash):
     assert "recording frame auto (on screen: as loaded)" in dash.g_optimum.content
 
 
-def test_ghosts_follow_the_alpha_slider_to_the_exact_grid_optimum(dash):
+def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     _optimise(dash)
     dash.g_arm.value = "left"  # one arm: its own optimum (both arms: the pair, next test)
     assert dash.live.wait_idle(60)
@@ -267,7 +267,7 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_grid_optimum(dash):
         pos, wxyz = dash.ghost_frames["left"].position, dash.ghost_frames["left"].wxyz
         assert pos[:2] == pytest.approx((g["x"], g["y"]), abs=1e-9)
         assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g["theta_deg"], abs=1e-6)
-        assert f"exact grid optimum at α = {alpha:.2f}" in dash.g_optimum.content
+        assert f"exact optimum at α = {alpha:.2f}" in dash.g_optimum.content
         at[alpha] = tuple(pos)
     assert at[1.0] != at[0.2]
     dash.g_alpha.value = 0.5  # the optimisation's own α: the pair optimum (both arms placed together)
@@ -417,3 +417,35 @@ def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, com
         d.live.stop()
         d.opt.stop()
         d.server.stop()
+
+
+def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, monkeypatch):
+    from app import optimize
+
+    release, started = threading.Event(), threading.Event()
+    real = optimize.optimize_arms
+
+    def held(*args, **kwargs):  # the surrogate stage waits until the answer has been checked
+        started.set()
+        assert release.wait(120)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(optimize, "optimize_arms", held)
+    dash.g_budget.value = TINY
+    dash.submit_optimum()
+    try:
+        assert started.wait(120), dash.g_status.content
+        opt = dash.optimum
+        assert opt is not None and not opt.complete and not any(r.surrogates for r in opt.arms.values())
+        assert "the exact answer is shown" in dash.g_status.content
+        assert "⏳ The exact answer" in dash.g_optimum.content
+        assert all(dash.ghost_frames[arm].visible for arm in opt.arms)
+        for arm, r in opt.arms.items():
+            if opt.pair is None or not opt.pair.feasible:
+                assert dash.ghost_bases[arm][:2] == pytest.approx((r.refined["x"], r.refined["y"]))
+        assert not dash.g_export.disabled  # the answer can be exported already
+    finally:
+        release.set()
+    assert dash.opt.wait_idle(120)
+    assert dash.optimum.complete and all(r.surrogates for r in dash.optimum.arms.values())
+    assert "Optimum found" in dash.g_status.content and "⏳" not in dash.g_optimum.content

@@ -234,3 +234,61 @@ def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
 
     with pytest.raises(Cancelled):
         optimize.optimize_arms({"left": (wp, wpt), "right": (wp, None)}, s, cancel=lambda: True)
+
+
+def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patterns):
+    """On a grid small enough to score whole: the answer (a coarse exact grid, refined) is at
+    least the whole grid's best at every α, and its candidates give that at once."""
+    wp, _ = patterns
+    s = Settings(**dict(SMALL, grid=20))
+    grid = optimize.grid_bases(s.ranges["left"], s.grid)
+    full = optimize.Scorer(wp, s).parts(grid)
+    stages = []
+    r = optimize.answer_arm("left", wp, s, progress=lambda st, f: stages.append(st))
+    assert not r.surrogates and r.optimum is None and r.regressors == {} and r.random is None
+    assert r.contour["predicted"] is None and r.contour["exact"].shape == (12, 12)
+    assert r.to_dict()["surrogates"] is False
+    again = optimize.Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
+    assert again[0] == pytest.approx(r.refined["exact"], rel=1e-12)
+    for a in (0.0, 0.25, 0.5, 0.75, 1.0):
+        best = (full[:, 0] + a * full[:, 1]).max()
+        assert r.grid_optimum(a)["exact"] >= best - 1e-9, a
+    assert r.refined["exact"] >= (full[:, 0] + s.alpha * full[:, 1]).max() - 1e-9
+    # The candidates' parts are the exact scores of those bases.
+    pick = np.random.default_rng(0).choice(len(r.candidates), 50, replace=False)
+    np.testing.assert_allclose(optimize.Scorer(wp, s).parts(r.candidates[pick]), r.candidate_parts[pick],
+                               rtol=1e-12, atol=1e-9)
+    assert {"left: answer grid", "left: answer refinement"} <= set(stages)
+
+
+def test_the_surrogates_keep_the_answer_when_they_find_nothing_better(patterns):
+    wp, wpt = patterns
+    s = Settings(**SMALL)
+    answer = optimize.answer_arm("left", wp, s)
+    r = optimize.optimize_arm("left", wp, s, wpt, answer=answer)
+    assert r.surrogates and set(r.regressors) == {"lasso", "svr", "mlp"}
+    assert r.refined["exact"] >= answer.refined["exact"]
+    assert len(r.candidates) > len(answer.candidates)
+    np.testing.assert_array_equal(r.candidates[: len(answer.candidates)], answer.candidates)
+    for a in (0.0, 1.0):
+        assert r.grid_optimum(a)["exact"] >= answer.grid_optimum(a)["exact"]
+
+
+def test_the_pipeline_gives_the_answer_first_then_the_surrogates(patterns):
+    from app import pipeline
+
+    wp, wpt = patterns
+    s = Settings(**SMALL)
+    seen = []
+
+    def on_answer(placement):
+        seen.append(placement)
+        assert not placement.complete and not placement.arms["left"].surrogates
+
+    done = pipeline.optimize({"left": (wp, wpt)}, {}, s, on_answer=on_answer)
+    assert len(seen) == 1 and done.complete and done.arms["left"].surrogates
+    assert done.arms["left"].refined["exact"] >= seen[0].arms["left"].refined["exact"]
+    assert done.timings_s["total"] >= done.timings_s["answer"] > 0
+    only = pipeline.optimize({"left": (wp, wpt)}, {}, s, surrogates=False)
+    assert only.complete and not only.arms["left"].surrogates
+    assert only.arms["left"].refined == pytest.approx(seen[0].arms["left"].refined)

@@ -157,7 +157,8 @@ class Dashboard:
         self.live = Worker("live", self._compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.pair_view = None  # state.PairView of the newest view with both arms, once computed
         self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_pair_error)
-        self.opt = Worker("optimise", session.compute_optimum, self._on_optimum, self._on_error,
+        self._answered = False  # the optimisation in flight has shown its exact answer
+        self.opt = Worker("optimise", self._compute_optimum, self._on_optimum, self._on_error,
                           self._on_opt_progress, self._on_opt_cancelled)
         self.server.on_client_connect(self._on_connect)
         # viser buffers a whole upload before on_upload fires; refuse an oversized one as soon as
@@ -315,6 +316,7 @@ class Dashboard:
             budget = self.g_budget.value
             with self._status_lock:
                 self._optimising = view
+                self._answered = False
                 self.g_cancel.disabled = False
                 self.g_optimise.disabled = True
                 self._show_status(f"Optimising {view.recording} ({', '.join(view.arms)}; {budget}) — 0 %", 0.0)
@@ -428,13 +430,31 @@ class Dashboard:
     def _on_opt_progress(self, generation, label, overall) -> None:
         with self._status_lock:
             if self._optimising is not None:
-                self._show_status(f"Optimising {self._optimising.recording}: {label} — {100 * overall:.0f} %", overall)
+                doing = "the exact answer is shown; the surrogates run" if self._answered else "optimising"
+                self._show_status(f"{self._optimising.recording}: {doing}: {label} — {100 * overall:.0f} %", overall)
 
     def _on_opt_cancelled(self, generation, request) -> None:
         with self._status_lock:
             self._optimising = None
             self.g_cancel.disabled, self.g_optimise.disabled = True, False
-            self._show_status("Optimisation cancelled; the previous result stays.", 0.0)
+            self._show_status("Optimisation cancelled; the exact answer stays, without the surrogates." if self._answered
+                              else "Optimisation cancelled; the previous result stays.", 0.0)
+
+    def _compute_optimum(self, request, cancel, progress) -> OptimumResult:
+        """The optimisation worker's job: the exact answer is drawn as soon as it is known."""
+        return self.session.compute_optimum(request, cancel, progress,
+                                            on_answer=lambda result: None if cancel() else self._on_answer(result))
+
+    def _on_answer(self, result: OptimumResult) -> None:
+        self.optimum = result
+        with self._status_lock:
+            self._answered = True
+            self.g_export.disabled = False
+            self.g_export.label = f"Export result ({result.recording}, answer)"
+            self._show_status(f"{result.recording}: the exact answer is shown; the surrogates run.", 0.5)
+        self._redraw()
+        if self.last_result is not None:
+            self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
 
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
@@ -497,13 +517,21 @@ class Dashboard:
         lines = []
         for arm, r in opt.arms.items():
             f, o = r.refined, r.optimum
-            lines.append(f"**{arm} arm**: X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°  \n"
-                         f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
+            where = f"**{arm} arm**: X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°  \n"
+            if not r.surrogates:
+                lines.append(where + f"exact {f['exact']:.1f} (from the {f['start']}, refined) · "
+                                     f"reachable {r.reachability:.0%}")
+                continue
+            lines.append(where + f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
                          f"grid best {r.grid_exact_best['exact']:.1f}  \n"
                          + (f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
                             f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
                          + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
         head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
+        if not opt.complete:
+            head += ("  \n⏳ The exact answer. The paper's surrogates (Table I, the surrogate optimum, the test-task "
+                     "comparison) are still running." if self._optimising is not None else
+                     "  \nThe exact answer alone: the surrogates did not finish.")
         study = next(iter(opt.arms.values())).candidates is None
         if study:
             head += (f"  \nFrom the study {opt.provenance.get('sources', {}).get('study', '')} (its α = "
@@ -513,12 +541,12 @@ class Dashboard:
                               f"exact {g['exact']:.1f}"
                               for arm, g in ((a, r.grid_optimum(view.alpha)) for a, r in opt.arms.items()))
             if opt.pair is None or set(view.arms) != {"left", "right"}:
-                head += (f"  \nThe ghosts follow the α slider: they show the exact grid optimum at α = {view.alpha:.2f} "
+                head += (f"  \nThe ghosts follow the α slider: they show the exact optimum at α = {view.alpha:.2f} "
                          f"({shown}).")
             else:
-                head += f"  \nEach arm alone, the exact grid optimum at α = {view.alpha:.2f}: {shown}."
-            head += (f" The surrogates serve every α; Table I and the refined optimum below are at "
-                     f"α = {opt.view.alpha:.2f}.")
+                head += f"  \nEach arm alone, the exact optimum at α = {view.alpha:.2f}: {shown}."
+            head += (f" The exact grid's two score parts serve every α; the refined optimum below (and Table I) "
+                     f"are at α = {opt.view.alpha:.2f}.")
         if opt.pair is not None:
             p = opt.pair.to_dict()
             c = p["clearance"]
@@ -532,7 +560,7 @@ class Dashboard:
                     again = self._pair_here(opt, view, self._current_pair(view))
                     if again is None:
                         head += (f"  \n⚠ Placing the pair at α = {view.alpha:.2f}…; until then the ghosts show each "
-                                 "arm's own exact grid optimum, without the two-arm constraints.")
+                                 "arm's own exact optimum, without the two-arm constraints.")
                     else:
                         a = again.to_dict()
                         head += (f"  \nAt α = {view.alpha:.2f} the ghosts show the pair placed again from the exact "
@@ -594,7 +622,7 @@ class Dashboard:
             scores = []
             shown_q, ghost_q = {}, {}
             # The pair optimum holds at the α it was computed for; at another α the ghosts show
-            # each arm's own exact grid optimum, and the panel says so.
+            # each arm's own exact optimum there (of its exact candidates), and the panel says so.
             pv = self._current_pair(view)
             pair_here = self._pair_here(opt, view, pv)
             use_pair = pair_here is not None and pair_here.feasible
@@ -624,7 +652,7 @@ class Dashboard:
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
                     # the placement that was optimised, posed as it was scored. At another α
-                    # it is the exact grid optimum at that α (both parts were kept).
+                    # it is the exact optimum at that α of the candidates (both parts were kept).
                     if use_pair:
                         b = pair_here.bases[arm]
                         g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),

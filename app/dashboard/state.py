@@ -21,7 +21,7 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import clearance, frames, logs, optimize, pair, pattern, report, scoring
+from app import clearance, frames, logs, optimize, pair, pattern, pipeline, report, scoring
 from app.clearance import CLEARANCE, PORT_SEPARATION
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
@@ -132,6 +132,7 @@ class OptimumResult:
     patterns: dict[str, pattern.WorkingPattern] = field(default_factory=dict)  # training patterns used
     pair: pair.PairResult | None = None  # both arms placed together (settings.pair and both arms)
     provenance: dict = field(default_factory=dict)  # sources, frames, recording warnings (report.result_dict)
+    complete: bool = True  # False: the exact answer alone, before (or without) the surrogates
 
     @property
     def recording(self) -> str:
@@ -519,12 +520,13 @@ class Session:
                 opt.settings.replace(alpha=float(view.alpha)), cancel=cancel), limit=8)
         return PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
 
-    def compute_optimum(self, request: tuple[View, str], cancel, progress) -> OptimumResult:
-        """``progress(label, overall_fraction)`` with one fraction for the whole run."""
+    def compute_optimum(self, request: tuple[View, str], cancel, progress, on_answer=None) -> OptimumResult:
+        """``progress(label, overall_fraction)`` with one fraction for the whole run;
+        ``on_answer(OptimumResult)`` gets the exact answer (``complete`` False) as soon as it is
+        known, before the surrogates."""
         view, budget = request
         settings = view.settings(**BUDGETS[budget], **self.frame_settings(view.recording, view.frame))
         placed = self.placed(view.recording, view.frame)
-        result = OptimumResult(view, settings, provenance=placed.provenance(view.recording))
         both = settings.pair and set(view.arms) == {"left", "right"}
         track = OptimisationProgress(view.arms, progress, pair=both)
         patterns = {}
@@ -536,15 +538,16 @@ class Session:
                 wpt = self.pattern(view.recording, arm, settings.workspace, test=True, frame=view.frame)
             track(arm, "working pattern", 1.0)
             patterns[arm] = (wp, wpt)
-            result.patterns[arm] = wp
-        result.arms = optimize.optimize_arms(
-            patterns, settings, cancel=cancel,
-            progress=lambda label, f: track(*label.split(": ", 1), f))  # "left: exact grid" → arm, stage
-        if both:
-            result.pair = pair.optimize_pair(result.arms, result.patterns,
-                                             {arm: placed.train.arm(arm) for arm in result.arms}, settings,
-                                             progress=lambda label, f: track(*label.split(": ", 1), f), cancel=cancel)
-        return result
+
+        def result(placement) -> OptimumResult:
+            return OptimumResult(view, settings, placement.arms, {arm: p[0] for arm, p in patterns.items()},
+                                 placement.pair, placed.provenance(view.recording), complete=placement.complete)
+
+        placement = pipeline.optimize(
+            patterns, {arm: placed.train.arm(arm) for arm in patterns}, settings, cancel=cancel,
+            progress=lambda label, f: track(*label.split(": ", 1), f),  # "left: exact grid" → arm, stage
+            on_answer=None if on_answer is None else (lambda p: on_answer(result(p))))
+        return result(placement)
 
 
 def export_zip(opt: OptimumResult) -> bytes:
