@@ -155,6 +155,10 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
 # compile-time multiples of the block length: LLVM then proves the rows never overlap, where
 # separate output arrays (which might alias) kept it from vectorising.
 _B = 128  # poses per block: the scratch (38 rows) stays within L1/L2
+# Row stride of the scratch: a block plus 8 lanes, so that rows do not start at multiples of
+# 1 kB: stores to one row and loads from another 4 kB apart (or from the pose arrays) alias
+# in the CPU's store buffer, which halved the speed whenever the heap put them so.
+_LD = _B + 8
 _OK, _Q3 = 0, 1  # reachability before the joint limits (1.0/0.0), insertion [m]
 _Y, _X = 2, 7  # atan2 arguments (5 rows each) of q1, −q2, q4, q5, q6
 # 12 rows: entry e (a00, a01, a02, a11, a12, a22) of J_v J_vᵀ in row _G + 2e, of J_ω J_ωᵀ in
@@ -165,13 +169,14 @@ _MAN = 29  # 2 rows: lm, am
 _Q = 31  # 6 rows: q1 … q6
 _JM = 37  # joint margin
 _ROWS = 38
+_GROUP = 16  # bases per parallel iteration of score_parts
 
 
 @numba.njit(**_OPTS)
 def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
     """Stage 1 for poses start … start + n − 1 (columns of P, R) seen from one base: rows
     _OK, _Q3, _Y, _X and _G of the scratch S."""
-    B = _B
+    B = _LD
     for k in range(n):
         i = start + k
         dx, dy, dz = P[0, i] - bx, P[1, i] - by, P[2, i] - bz
@@ -240,7 +245,7 @@ def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
 @numba.njit(**_OPTS)
 def _angles(S):
     """Stage 2: rows _ANG = atan2(rows _Y, rows _X), over the whole block (five rows at once)."""
-    B = _B
+    B = _LD
     for k in range(5 * B):
         S[_ANG * B + k] = _atan2(S[_Y * B + k], S[_X * B + k])
 
@@ -248,17 +253,17 @@ def _angles(S):
 @numba.njit(**_OPTS)
 def _manipulability(S):
     """Stage 3: rows _MAN = sqrt(λmin/λmax) of the matrices in rows _G (linear, angular)."""
-    B2 = 2 * _B
-    g = _G * _B
+    B2 = 2 * _LD
+    g = _G * _LD
     for k in range(B2):
-        S[_MAN * _B + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
+        S[_MAN * _LD + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
                                      S[g + 4 * B2 + k], S[g + 5 * B2 + k])
 
 
 @numba.njit(**_OPTS)
 def _joints(w, n, S):
     """Stage 4: rows _Q (q1 … q6), the joint limits folded into row _OK, row _JM the margin."""
-    B = _B
+    B = _LD
     for k in range(n):
         q1, q2, q3 = S[_ANG * B + k], -S[(_ANG + 1) * B + k], S[_Q3 * B + k]
         q4, q5, q6 = S[(_ANG + 2) * B + k], S[(_ANG + 3) * B + k], S[(_ANG + 4) * B + k]
@@ -275,8 +280,18 @@ def _joints(w, n, S):
 
 
 @numba.njit(**_OPTS)
+def _scratch():
+    """A zeroed scratch of _ROWS · _LD lanes that starts on a 64-byte boundary (a cache line,
+    one 512-bit vector): numba aligns its arrays to less, and vectors straddling two lines
+    cost twice (measured: half the speed in the threads whose allocation fell so)."""
+    buf = np.zeros(_ROWS * _LD + 8)
+    off = (-(buf.ctypes.data // 8)) % 8  # lanes to the next 64-byte boundary (addresses are 8-aligned)
+    return buf[off : off + _ROWS * _LD]
+
+
+@numba.njit(**_OPTS)
 def _block(c, s, bx, by, bz, P, R, start, n, r_min, w, S):
-    """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _B,)."""
+    """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _LD,)."""
     _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S)
     _angles(S)
     _manipulability(S)
@@ -292,40 +307,44 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
     P (3, N) and R (9, N) (row-major rotation entries) hold the poses in the world frame,
     one pose per column so that the vectorised loops read contiguous lanes.
     """
-    N = P.shape[1]
-    B = _B
-    for m in numba.prange(bases.shape[0]):
-        S = np.zeros(_ROWS * B)  # per base, so per thread; a short last block computes on old lanes
-        c, s = np.cos(bases[m, 2]), np.sin(bases[m, 2])
-        first = 0.0
-        rest = 0.0
-        for start in range(0, N, B):
-            n = min(B, N - start)
-            _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
-            for k in range(n):
-                v = (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) if S[_OK * B + k] > 0.0 else 0.0
-                if start + k < n_first:
-                    first += v
-                else:
-                    rest += v
-        out[m, 0] = first
-        out[m, 1] = rest
+    N, M = P.shape[1], bases.shape[0]
+    B, L = _B, _LD
+    # Bases in groups of _GROUP per parallel iteration, with one scratch per group: one
+    # allocation per base, freed at the top of a thread's heap, could be trimmed and faulted
+    # in again every time (measured: half the speed, depending on what the heap held before).
+    for g in numba.prange((M + _GROUP - 1) // _GROUP):
+        S = _scratch()  # per group, so per thread; a short last block computes on old lanes
+        for m in range(g * _GROUP, min(M, (g + 1) * _GROUP)):
+            c, s = np.cos(bases[m, 2]), np.sin(bases[m, 2])
+            first = 0.0
+            rest = 0.0
+            for start in range(0, N, B):
+                n = min(B, N - start)
+                _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
+                for k in range(n):
+                    v = (S[_JM * L + k] + S[_MAN * L + k] + S[(_MAN + 1) * L + k]) if S[_OK * L + k] > 0.0 else 0.0
+                    if start + k < n_first:
+                        first += v
+                    else:
+                        rest += v
+            out[m, 0] = first
+            out[m, 1] = rest
 
 
 @numba.njit(**_OPTS)
 def pose_terms(base, base_z, P, R, r_min, w, q, ok, jm, lm, am):
     """Per-pose parts for one base, written into q (N, 6), ok, jm, lm, am (N,)."""
-    B = _B
-    S = np.zeros(_ROWS * B)
+    B, L = _B, _LD
+    S = _scratch()
     c, s = np.cos(base[2]), np.sin(base[2])
     for start in range(0, P.shape[1], B):
         n = min(B, P.shape[1] - start)
         _block(c, s, base[0], base[1], base_z, P, R, start, n, r_min, w, S)
         for k in range(n):
-            ok[start + k] = S[_OK * B + k] > 0.0
-            jm[start + k], lm[start + k], am[start + k] = S[_JM * B + k], S[_MAN * B + k], S[(_MAN + 1) * B + k]
+            ok[start + k] = S[_OK * L + k] > 0.0
+            jm[start + k], lm[start + k], am[start + k] = S[_JM * L + k], S[_MAN * L + k], S[(_MAN + 1) * L + k]
             for j in range(6):
-                q[start + k, j] = S[(_Q + j) * B + k]
+                q[start + k, j] = S[(_Q + j) * L + k]
 
 
 # --------------------------------------------------------------------------- clearance
@@ -428,10 +447,10 @@ def sample_clearance(L, R, r_left, r_right, out, arg):
 # --------------------------------------------------------------------------- compile
 
 
-def warm_up(lock) -> None:
+def warm_up(launch) -> None:
     """Compile (or load from numba's cache) every kernel of this module, on tiny inputs of the
-    exact types the callers pass, so that later calls start at once. lock: held around each
-    launch (scoring._KERNEL_LOCK: one parallel kernel at a time), not across the module."""
+    exact types the callers pass, so that later calls start at once. launch(kernel, *args):
+    how the callers launch them (scoring.launch: one thread, one kernel at a time)."""
     P = np.zeros((3, 1))
     P[2, 0] = -0.1
     R = np.eye(3).reshape(9, 1).copy()
@@ -439,13 +458,8 @@ def warm_up(lock) -> None:
     seg = np.zeros((1, 1, 1, 7))
     store = seg.astype(np.float32)  # the pair search keeps its segments in float32 (app.pair)
     radius = np.zeros(1)
-    launches = (
-        lambda: score_parts(np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2))),
-        lambda: pose_terms(np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
-                           np.zeros(1), np.zeros(1), np.zeros(1)),
-        lambda: pair_clearance(store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1)),
-        lambda: sample_clearance(seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64)),
-    )
-    for launch in launches:
-        with lock:
-            launch()
+    launch(score_parts, np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2)))
+    launch(pose_terms, np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_), np.zeros(1),
+           np.zeros(1), np.zeros(1))
+    launch(pair_clearance, store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))
+    launch(sample_clearance, seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64))

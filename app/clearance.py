@@ -302,8 +302,8 @@ def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, n
         from app import _kernels
 
         out, arg = np.empty(n), np.empty(n, dtype=np.int64)
-        with scoring._KERNEL_LOCK:
-            _kernels.sample_clearance(packed(seg_l, keep_l), packed(seg_r, keep_r), radius, radius, out, arg)
+        scoring.launch(_kernels.sample_clearance, packed(seg_l, keep_l), packed(seg_r, keep_r), radius, radius, out,
+                       arg)
         return out, arg
     flat = capsule_distances(seg_l, keep_l, seg_r, keep_r, radius).reshape(n, -1)
     arg = np.argmin(flat, axis=1)

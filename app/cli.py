@@ -219,15 +219,15 @@ class _Progress:
 
     Tasks (e.g. the two arms, which run at the same time) each get their own line. On a
     terminal, a live tqdm bar per task whose stage, rate and ETA follow the work; otherwise
-    (a log file, a pipe, CI) one line per finished stage with its time, so logs get no
-    ``\\r`` frames. A stage ``done`` ends the task's current one and shows nothing itself.
-    Thread-safe.
+    (a log file, a pipe, CI) one line per stage with its time, written when the stage reaches
+    100 % (or the next stage starts), so logs get no ``\\r`` frames. A stage ``done`` ends the
+    task's current one and shows nothing itself. Thread-safe.
     """
 
     def __init__(self, stream=None):
         self.stream = stream if stream is not None else sys.stderr
         self.live = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._tasks: dict[str, list] = {}  # task → [stage, fraction, t0, bar]
+        self._tasks: dict[str, list] = {}  # task → [stage, fraction, t0, bar, line written]
         self._lock = threading.Lock()
 
     def __call__(self, label: str, fraction: float) -> None:
@@ -253,13 +253,16 @@ class _Progress:
                 if bar is not None:
                     bar.reset(total=100)
                     bar.set_description_str(f"{label:<32}", refresh=False)
-                cur = self._tasks[task] = [stage, 0.0, time.perf_counter(), bar]
+                cur = self._tasks[task] = [stage, 0.0, time.perf_counter(), bar, False]
             cur[1] = min(max(float(fraction), 0.0), 1.0)
             if cur[3] is not None:
                 cur[3].update(round(100 * cur[1]) - cur[3].n)
+            elif cur[1] >= 1.0:
+                self._finish(task, cur)
 
     def _finish(self, task: str, cur: list) -> None:
-        if cur[3] is None:
+        if cur[3] is None and not cur[4]:
+            cur[4] = True
             prefix = f"{task}: " if task else ""
             self.stream.write(f"{prefix}{cur[0]}: {cur[1]:.0%} in {time.perf_counter() - cur[2]:.1f} s\n")
             self.stream.flush()

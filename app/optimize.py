@@ -168,7 +168,7 @@ class MLPRegressor(_Standardised):
         net = self._net(Z.shape[1])
         Xt = torch.as_tensor(X, dtype=torch.float32)
         yt = torch.as_tensor(Z, dtype=torch.float32)
-        opt = torch.optim.Adam(net.parameters(), lr=self.lr)
+        opt = torch.optim.Adam(net.parameters(), lr=self.lr, fused=True)  # one kernel per step: 20 % faster here
         total = self.epochs * max(1, int(np.ceil(len(X) / self.batch)))
         warm = max(1, total // 20)
         # Linear warm-up over 5 % of the steps, then cosine decay to zero.
@@ -397,6 +397,10 @@ ANSWER_GRID = 32
 #: one at each of ANSWER_ALPHAS, so that the exact optimum at any α is at hand (grid_optimum).
 ANSWER_STARTS = 4
 ANSWER_ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: The surrogate stage replaces the answer only with a base better by more than this (score;
+#: results are reported to 0.1): the placement a user saw first does not move a millimetre for
+#: nothing, nor does the pair search run again.
+ANSWER_KEPT_WITHIN = 0.05
 
 
 def local_maxima(values: np.ndarray, shape: tuple, k: int) -> np.ndarray:
@@ -502,8 +506,9 @@ def optimize_arm(
 ) -> ArmResult:
     """The whole optimisation for one arm; see the module docstring. mlp_subprocess: train
     the MLP in a child process (what optimize_arms does when arms run side by side).
-    answer: this arm's :func:`answer_arm` under the same settings, or None; its refined base
-    is one more start of the final choice and its exact candidates join the result's."""
+    answer: this arm's :func:`answer_arm` under the same settings, or None; it stays the
+    refined base unless a refinement here beats it by more than ANSWER_KEPT_WITHIN, and its
+    exact candidates join the result's."""
     if arm not in settings.ranges:
         raise ValueError(f"no base range for arm {arm!r}")
     if len(pattern.rep_positions) == 0:
@@ -586,10 +591,12 @@ def optimize_arm(
     check()
     starts = {"surrogate optimum": b_opt, "exact grid best": grid[i_best]}
     refined = {name: refine(score, b, rng_, settings.grid) for name, b in starts.items()}
+    refined_from = max(refined, key=lambda k: refined[k][1])
     if answer is not None:
         f = answer.refined
-        refined[f["start"]] = (np.array([f["x"], f["y"], np.radians(f["theta_deg"])]), f["exact"])
-    refined_from = max(refined, key=lambda k: refined[k][1])
+        if refined[refined_from][1] <= f["exact"] + ANSWER_KEPT_WITHIN:
+            refined_from = f["start"]
+            refined[refined_from] = (np.array([f["x"], f["y"], np.radians(f["theta_deg"])]), f["exact"])
     b_ref, exact_ref = refined[refined_from]
     timings["refine"] = time.perf_counter() - t0
 
@@ -639,7 +646,7 @@ def optimize_arms(
     The arms run in ``workers`` threads. Their single-threaded stages (the SVR in
     scikit-learn's libsvm, which releases the GIL; the MLP, in a child process each) then
     use a core each, while the scoring kernels, which use every core, take turns (see
-    ``scoring._KERNEL_LOCK``). ``progress`` is called from the worker threads and must be
+    ``scoring.launch``). ``progress`` is called from the worker threads and must be
     thread-safe. A failure in one arm cancels the others and is raised.
     """
     failed = threading.Event()

@@ -175,9 +175,8 @@ def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: np.ndarray, pairs: np.
     if scoring.HAVE_NUMBA:
         from app import _kernels
 
-        with scoring._KERNEL_LOCK:
-            _kernels.pair_clearance(L, R, radius, radius, np.ascontiguousarray(pairs, dtype=np.int64),
-                                    float(stop_below), out)
+        scoring.launch(_kernels.pair_clearance, L, R, radius, radius, np.ascontiguousarray(pairs, dtype=np.int64),
+                       float(stop_below), out)
         return out
     for k, (i, j) in enumerate(pairs):
         a, b = L[i], R[j]  # (T, C, 7): ends and keep flag

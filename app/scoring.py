@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,11 +34,19 @@ _NUMPY_CHUNK_EVALS = 50_000
 # they are capped by evaluations too (about 0.5 s of work), whatever the pose count.
 _NUMBA_CHUNK_BASES = 16_384
 _NUMBA_CHUNK_EVALS = 15_000_000
-# One parallel kernel at a time in the process. Where neither OpenMP nor TBB is present
-# numba falls back to its workqueue layer, which aborts the process when two threads (the
-# dashboard's live and optimisation workers) launch parallel kernels at once. Each launch
-# already uses every core, so serialising chunks (≤ ~0.5 s each) costs no throughput.
-_KERNEL_LOCK = threading.Lock()
+# Every parallel kernel is launched from one thread of its own (launch), one at a time:
+# - where neither OpenMP nor TBB is present numba falls back to its workqueue layer, which
+#   aborts the process when two threads (the dashboard's live and optimisation workers)
+#   launch parallel kernels at once; each launch already uses every core, so serialising
+#   chunks (≤ ~0.5 s each) costs no throughput;
+# - launched from the main thread, the same kernel ran at half the speed in some processes
+#   and not in others (the main thread's share took twice the time; never in a thread).
+_LAUNCHER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="baseplace-kernels")
+
+
+def launch(kernel, *args):
+    """kernel(*args) on the kernel thread; returns its result (raises its error) here."""
+    return _LAUNCHER.submit(kernel, *args).result()
 
 
 @dataclass(frozen=True)
@@ -186,7 +195,7 @@ _compile_error: BaseException | None = None
 def _compile() -> None:
     global _compile_error
     try:
-        _kernels.warm_up(_KERNEL_LOCK)
+        _kernels.warm_up(launch)
     except BaseException as exc:  # re-raised in the waiting thread
         _compile_error = exc
     finally:
@@ -276,9 +285,8 @@ def score_bases(
                 raise Cancelled("scoring cancelled")
             chunk = bases[start : start + step]
             if backend == "numba":
-                with _KERNEL_LOCK:
-                    _kernels.score_parts(chunk, float(base_z), P_cols, R_cols, n_visited, float(min_shaft_distance),
-                                         w, out[start : start + step])
+                launch(_kernels.score_parts, chunk, float(base_z), P_cols, R_cols, n_visited,
+                       float(min_shaft_distance), w, out[start : start + step])
             else:
                 T = _world_to_base(chunk, positions, rotations, base_z)
                 _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)

@@ -57,7 +57,7 @@ def main() -> None:
     for label, v in (("first view", view), ("after a base change of one arm", moved),
                      ("after an α change", replace(moved, alpha=0.7))):
         t0 = time.perf_counter()
-        session.compute_pair(v, lambda: False, lambda s, f: None)
+        session.compute_pair((v, None), lambda: False, lambda s, f: None)
         print(f"clearance worker, {label}: {time.perf_counter() - t0:.3f} s")
 
 

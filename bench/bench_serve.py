@@ -1,9 +1,10 @@
 """A new user's first minute: ``baseplace serve`` on the sample logs, opened in a real browser
 (Debian's headless Chromium through Playwright), timed until the status says "Up to date".
 
-Twice: cold (an empty numba cache, as on a fresh install) and warm (the cache the cold run
-wrote). Prints, per run, the seconds from starting the server to its URL, and from then (the
-page opened at once) to the working pattern drawn and to "Up to date".
+Cold (an empty numba cache, as on a fresh install), warm (the cache the cold run wrote), and
+warm with the page opened only once the server is idle (what loading the page itself takes).
+Prints, per run, the seconds from starting the server to its URL, and from opening the page
+(at once) to the working pattern drawn and to "Up to date".
 
 Run: python bench/bench_serve.py
 """
@@ -30,7 +31,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def run(label: str, cache: str, browser) -> None:
+def run(label: str, cache: str, browser, settle_s: float = 0.0) -> None:
     port = _free_port()
     with tempfile.TemporaryDirectory() as cwd, open(Path(cwd) / "serve.log", "w+") as log:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
@@ -48,6 +49,7 @@ def run(label: str, cache: str, browser) -> None:
                 url = m.group(1) if m else None
                 time.sleep(0.05)
             t_url = time.perf_counter() - t0
+            time.sleep(settle_s)
             page = browser.new_page()
             t1 = time.perf_counter()
             page.goto(url)
@@ -68,6 +70,8 @@ def main() -> None:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         run("cold (empty numba cache)", cache, browser)
         run("warm", cache, browser)
+        # The page alone: opened once the server has long finished its first view.
+        run("warm, page opened 10 s after the server", cache, browser, settle_s=10.0)
         browser.close()
 
 

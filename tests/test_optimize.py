@@ -261,13 +261,26 @@ def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patte
     assert {"left: answer grid", "left: answer refinement"} <= set(stages)
 
 
-def test_the_surrogates_keep_the_answer_when_they_find_nothing_better(patterns):
+def test_the_surrogates_keep_the_answer_unless_they_beat_it(patterns):
+    from dataclasses import replace
+
     wp, wpt = patterns
     s = Settings(**SMALL)
     answer = optimize.answer_arm("left", wp, s)
     r = optimize.optimize_arm("left", wp, s, wpt, answer=answer)
     assert r.surrogates and set(r.regressors) == {"lasso", "svr", "mlp"}
-    assert r.refined["exact"] >= answer.refined["exact"]
+    own = optimize.optimize_arm("left", wp, s, wpt)  # the same run, without the answer
+    if own.refined["exact"] <= answer.refined["exact"] + optimize.ANSWER_KEPT_WITHIN:
+        assert r.refined == answer.refined  # kept as it was: the ghost does not move
+    else:
+        assert r.refined["exact"] == pytest.approx(own.refined["exact"], rel=1e-12)
+    # An answer far from the optimum (the range's corner) is replaced by the better base.
+    corner = np.array(s.ranges["left"].lower)
+    poor = replace(answer, refined=optimize._pose(corner, exact=float(optimize.Scorer(wp, s)(corner[None])[0]),
+                                                  start="exact 12³ grid"))
+    better = optimize.optimize_arm("left", wp, s, wpt, answer=poor)
+    assert better.refined["exact"] > poor.refined["exact"] + optimize.ANSWER_KEPT_WITHIN
+    assert better.refined["start"] != "exact 12³ grid"
     assert len(r.candidates) > len(answer.candidates)
     np.testing.assert_array_equal(r.candidates[: len(answer.candidates)], answer.candidates)
     for a in (0.0, 1.0):

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from app import cli, optimize, study
+from app import cli, pipeline, study
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -70,7 +70,7 @@ def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(
             continue
         s = Settings.from_dict(job.payload["settings"])
         wp, wpt = job.payload["patterns"][job.unit]
-        r = optimize.optimize_arm(job.unit, wp, s, wpt)
+        r = pipeline.optimize({job.unit: (wp, wpt)}, {}, s, workers=1).arms[job.unit]
         row = table[table["key"] == job.key].iloc[0]
         assert row["alpha"] == job.alpha == s.alpha
         for k in ("x", "y", "theta_deg", "exact"):
