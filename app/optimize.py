@@ -1,9 +1,14 @@
 """Score sampling, regressors and the optimal base pose (paper §III-C, §V; DESIGN.md §5).
 
+The answer first (:func:`answer_arm`, seconds, exact): an exact coarse grid of the arm's
+range, refined exactly from its best local maxima; :mod:`app.pipeline` shows it before the
+paper's surrogate pipeline (:func:`optimize_arm`), which keeps it unless it finds better.
+
 For one arm: sample M base poses uniformly in the arm's range and score them exactly;
 fit LASSO, SVR (RBF) and an MLP to score(X, Y, Θ) on inputs normalised to [-1, 1]; take the
 maximum of the best model on a grid³ of bases; score it exactly and refine it locally with
-the exact scorer; and, because exact scoring is fast, also score the whole grid exactly so
+the exact scorer; and, because exact scoring is fast, also score exactly the grid bases that
+can hold the optimum at any α (the whole grid when it is small: :func:`exact_candidates`), so
 the user sees how far the surrogate was from the truth. Validation on held-out test
 recordings compares the optimum with random placements (paper Table II).
 

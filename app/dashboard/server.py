@@ -446,8 +446,10 @@ class Dashboard:
                                             on_answer=lambda result: None if cancel() else self._on_answer(result))
 
     def _on_answer(self, result: OptimumResult) -> None:
-        self.optimum = result
         with self._status_lock:
+            if result.view is not self._optimising:  # another optimisation was submitted meanwhile
+                return
+            self.optimum = result
             self._answered = True
             self.g_export.disabled = False
             self.g_export.label = f"Export result ({result.recording}, answer)"
