@@ -47,7 +47,6 @@ _FM = {"contract", "arcp", "nsz", "reassoc"}  # no NaN/inf assumptions: masks re
 _OPTS = dict(cache=True, fastmath=_FM, error_model="numpy")
 _PI = np.pi
 _HALF_PI = np.pi / 2
-_SQRT3_2 = np.sqrt(3.0) / 2
 
 
 @numba.njit(inline="always", **_OPTS)
@@ -155,10 +154,6 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
 # compile-time multiples of the block length: LLVM then proves the rows never overlap, where
 # separate output arrays (which might alias) kept it from vectorising.
 _B = 128  # poses per block: the scratch (38 rows) stays within L1/L2
-# Row stride of the scratch: a block plus 8 lanes, so that rows do not start at multiples of
-# 1 kB: stores to one row and loads from another 4 kB apart (or from the pose arrays) alias
-# in the CPU's store buffer, which halved the speed whenever the heap put them so.
-_LD = _B + 8
 _OK, _Q3 = 0, 1  # reachability before the joint limits (1.0/0.0), insertion [m]
 _Y, _X = 2, 7  # atan2 arguments (5 rows each) of q1, −q2, q4, q5, q6
 # 12 rows: entry e (a00, a01, a02, a11, a12, a22) of J_v J_vᵀ in row _G + 2e, of J_ω J_ωᵀ in
@@ -176,7 +171,7 @@ _GROUP = 16  # bases per parallel iteration of score_parts
 def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
     """Stage 1 for poses start … start + n − 1 (columns of P, R) seen from one base: rows
     _OK, _Q3, _Y, _X and _G of the scratch S."""
-    B = _LD
+    B = _B
     for k in range(n):
         i = start + k
         dx, dy, dz = P[0, i] - bx, P[1, i] - by, P[2, i] - bz
@@ -245,7 +240,7 @@ def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
 @numba.njit(**_OPTS)
 def _angles(S):
     """Stage 2: rows _ANG = atan2(rows _Y, rows _X), over the whole block (five rows at once)."""
-    B = _LD
+    B = _B
     for k in range(5 * B):
         S[_ANG * B + k] = _atan2(S[_Y * B + k], S[_X * B + k])
 
@@ -253,17 +248,17 @@ def _angles(S):
 @numba.njit(**_OPTS)
 def _manipulability(S):
     """Stage 3: rows _MAN = sqrt(λmin/λmax) of the matrices in rows _G (linear, angular)."""
-    B2 = 2 * _LD
-    g = _G * _LD
+    B2 = 2 * _B
+    g = _G * _B
     for k in range(B2):
-        S[_MAN * _LD + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
+        S[_MAN * _B + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
                                      S[g + 4 * B2 + k], S[g + 5 * B2 + k])
 
 
 @numba.njit(**_OPTS)
 def _joints(w, n, S):
     """Stage 4: rows _Q (q1 … q6), the joint limits folded into row _OK, row _JM the margin."""
-    B = _LD
+    B = _B
     for k in range(n):
         q1, q2, q3 = S[_ANG * B + k], -S[(_ANG + 1) * B + k], S[_Q3 * B + k]
         q4, q5, q6 = S[(_ANG + 2) * B + k], S[(_ANG + 3) * B + k], S[(_ANG + 4) * B + k]
@@ -280,18 +275,8 @@ def _joints(w, n, S):
 
 
 @numba.njit(**_OPTS)
-def _scratch():
-    """A zeroed scratch of _ROWS · _LD lanes that starts on a 64-byte boundary (a cache line,
-    one 512-bit vector): numba aligns its arrays to less, and vectors straddling two lines
-    cost twice (measured: half the speed in the threads whose allocation fell so)."""
-    buf = np.zeros(_ROWS * _LD + 8)
-    off = (-(buf.ctypes.data // 8)) % 8  # lanes to the next 64-byte boundary (addresses are 8-aligned)
-    return buf[off : off + _ROWS * _LD]
-
-
-@numba.njit(**_OPTS)
 def _block(c, s, bx, by, bz, P, R, start, n, r_min, w, S):
-    """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _LD,)."""
+    """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _B,)."""
     _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S)
     _angles(S)
     _manipulability(S)
@@ -308,12 +293,11 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
     one pose per column so that the vectorised loops read contiguous lanes.
     """
     N, M = P.shape[1], bases.shape[0]
-    B, L = _B, _LD
-    # Bases in groups of _GROUP per parallel iteration, with one scratch per group: one
-    # allocation per base, freed at the top of a thread's heap, could be trimmed and faulted
-    # in again every time (measured: half the speed, depending on what the heap held before).
+    B = _B
+    # Bases in groups of _GROUP per parallel iteration, with one scratch per group: zeroing
+    # 39 kB per base would cost as much as a tenth of its work.
     for g in numba.prange((M + _GROUP - 1) // _GROUP):
-        S = _scratch()  # per group, so per thread; a short last block computes on old lanes
+        S = np.zeros(_ROWS * B)  # per group, so per thread; a short last block computes on old lanes
         for m in range(g * _GROUP, min(M, (g + 1) * _GROUP)):
             c, s = np.cos(bases[m, 2]), np.sin(bases[m, 2])
             first = 0.0
@@ -322,7 +306,7 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
                 n = min(B, N - start)
                 _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
                 for k in range(n):
-                    v = (S[_JM * L + k] + S[_MAN * L + k] + S[(_MAN + 1) * L + k]) if S[_OK * L + k] > 0.0 else 0.0
+                    v = (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) if S[_OK * B + k] > 0.0 else 0.0
                     if start + k < n_first:
                         first += v
                     else:
@@ -334,17 +318,17 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
 @numba.njit(**_OPTS)
 def pose_terms(base, base_z, P, R, r_min, w, q, ok, jm, lm, am):
     """Per-pose parts for one base, written into q (N, 6), ok, jm, lm, am (N,)."""
-    B, L = _B, _LD
-    S = _scratch()
+    B = _B
+    S = np.zeros(_ROWS * B)
     c, s = np.cos(base[2]), np.sin(base[2])
     for start in range(0, P.shape[1], B):
         n = min(B, P.shape[1] - start)
         _block(c, s, base[0], base[1], base_z, P, R, start, n, r_min, w, S)
         for k in range(n):
-            ok[start + k] = S[_OK * L + k] > 0.0
-            jm[start + k], lm[start + k], am[start + k] = S[_JM * L + k], S[_MAN * L + k], S[(_MAN + 1) * L + k]
+            ok[start + k] = S[_OK * B + k] > 0.0
+            jm[start + k], lm[start + k], am[start + k] = S[_JM * B + k], S[_MAN * B + k], S[(_MAN + 1) * B + k]
             for j in range(6):
-                q[start + k, j] = S[(_Q + j) * L + k]
+                q[start + k, j] = S[(_Q + j) * B + k]
 
 
 # --------------------------------------------------------------------------- clearance
