@@ -22,6 +22,8 @@ import numpy as np
 from app import kinematics as kin
 
 try:  # numba is optional: the numpy path is always available and tested
+    import numba
+
     from app import _kernels
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     _kernels = None
@@ -45,8 +47,14 @@ _LAUNCHER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="baseplace-kern
 
 
 def launch(kernel, *args):
-    """kernel(*args) on the kernel thread; returns its result (raises its error) here."""
-    return _LAUNCHER.submit(kernel, *args).result()
+    """kernel(*args) on the kernel thread, with the caller's numba thread count (a thread-local
+    setting: a study's worker process sets 1); returns its result (raises its error) here."""
+    return _LAUNCHER.submit(_with_threads, numba.get_num_threads(), kernel, args).result()
+
+
+def _with_threads(n_threads: int, kernel, args):
+    numba.set_num_threads(n_threads)
+    return kernel(*args)
 
 
 @dataclass(frozen=True)

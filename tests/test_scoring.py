@@ -299,3 +299,23 @@ def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     scoring.score_poses(bases[0], p, R, 0.15)
     for name in ("score_parts", "pose_terms", "pair_clearance", "sample_clearance"):
         assert len(getattr(_kernels, name).signatures) == 1, (name, getattr(_kernels, name).signatures)
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+def test_kernels_run_on_their_own_thread_with_the_callers_thread_count():
+    import numba
+
+    seen = []
+
+    def probe():
+        seen.append((threading.current_thread().name, numba.get_num_threads()))
+
+    scoring.launch(probe)
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)  # what a study's worker process does
+    try:
+        scoring.launch(probe)
+    finally:
+        numba.set_num_threads(before)
+    assert seen[0] == (seen[0][0], before) and seen[1][1] == 1
+    assert all(name.startswith("baseplace-kernels") for name, _ in seen)
