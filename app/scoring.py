@@ -5,8 +5,9 @@ Every representative tool pose (given in the world frame) is solved with the clo
 IK; a reachable pose scores ``joint_margin + lm + am`` (0 … 3), an unreachable one 0.
 The final score sums pose scores with weight 1 for visited voxels and α for unvisited ones.
 
-Two backends compute the same numbers: a fused, vectorised numba kernel
-(:mod:`app._kernels`, the default when numba imports) and a pure-numpy path built on
+Two backends compute the same numbers: a vectorised numba kernel (:mod:`app._kernels`, the
+default when numba imports; it compiles in the background from :func:`compile_in_background`
+and runs on a thread of its own, :func:`launch`) and a pure-numpy path built on
 :mod:`app.kinematics` (``backend="numpy"``).
 """
 
