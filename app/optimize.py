@@ -13,13 +13,11 @@ the user sees how far the surrogate was from the truth. Validation on held-out t
 recordings compares the optimum with random placements (paper Table II).
 
 Progress goes through ``progress(stage, fraction)``; ``cancel()`` returning True stops the
-work between chunks with :class:`app.scoring.Cancelled`.
+work between chunks with :class:`app.errors.Cancelled`.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import queue
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
@@ -31,9 +29,9 @@ from scipy import ndimage
 from sklearn.linear_model import Lasso
 from sklearn.svm import SVR
 
-from app import checks, scoring
+from app import checks, mlp, scoring
+from app.errors import Cancelled
 from app.pattern import WorkingPattern
-from app.scoring import Cancelled
 from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
@@ -41,7 +39,7 @@ MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLP
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
 #: share of its time at the default settings (bench/bench_optimize.py), so that a caller
 #: can show one overall progress bar.
-STAGE_WEIGHTS = {"answer grid": 0.6, "answer refinement": 1.0, "sampling scores": 1.0, "fitting lasso": 0.2, "fitting svr": 6.0, "fitting mlp": 22.0,
+STAGE_WEIGHTS = {"answer grid": 0.6, "answer refinement": 1.0, "sampling scores": 1.0, "fitting lasso": 0.2, "fitting svr": 4.5, "fitting mlp": 9.3,
                  "surrogate grid search": 0.5, "exact grid": 10.0, "done": 0.0}
 
 
@@ -111,17 +109,22 @@ class LassoRegressor:
 
 class SVRRegressor(_Standardised):
     """RBF-kernel SVR (scikit-learn), one per target, on a random subset of at most
-    max_train samples (its training cost is quadratic in them)."""
+    max_train samples (its training cost is quadratic in them).
 
-    def __init__(self, C=100.0, epsilon=0.01, max_train=3_000, seed=0):
-        self.C, self.epsilon, self.max_train, self.seed = C, epsilon, max_train, seed
+    tol: libsvm's stopping tolerance. 1e-2 instead of its default 1e-3 takes a third of the
+    iterations (4.4 s instead of 6.2 s for both parts on operator_a's left arm) for the
+    same held-out RMSE (1.709 against 1.706; right arm 2.225 against 2.233)."""
+
+    def __init__(self, C=100.0, epsilon=0.01, max_train=3_000, seed=0, tol=1e-2):
+        self.C, self.epsilon, self.max_train, self.seed, self.tol = C, epsilon, max_train, seed, tol
 
     def fit(self, X, Y):
         if len(X) > self.max_train:
             idx = np.random.default_rng(self.seed).choice(len(X), self.max_train, replace=False)
             X, Y = X[idx], np.asarray(Y)[idx]
         Z = self._fit_scale(Y)
-        self.models_ = [SVR(kernel="rbf", C=self.C, epsilon=self.epsilon, gamma="scale", cache_size=500).fit(X, z)
+        self.models_ = [SVR(kernel="rbf", C=self.C, epsilon=self.epsilon, gamma="scale", tol=self.tol,
+                                   cache_size=500).fit(X, z)
                         for z in Z.T]
         return self
 
@@ -156,79 +159,12 @@ class MLPRegressor(_Standardised):
         self.hidden, self.lr, self.epochs, self.batch, self.seed = tuple(hidden), lr, epochs, batch, seed
         self.n_threads, self.subprocess = n_threads, subprocess
 
-    def _net(self, n_out: int):
-        layers, width = [], 3
-        for h in self.hidden:
-            layers += [torch.nn.Linear(width, h), torch.nn.ReLU()]
-            width = h
-        layers.append(torch.nn.Linear(width, n_out))
-        return torch.nn.Sequential(*layers).float()
-
     def fit(self, X, y, progress=None, cancel=None):
-        if self.subprocess:
-            return self._fit_in_child(X, y, progress, cancel)
-        torch.set_num_threads(self.n_threads)
-        torch.manual_seed(self.seed)
         Z = self._fit_scale(y)
-        net = self._net(Z.shape[1])
-        Xt = torch.as_tensor(X, dtype=torch.float32)
-        yt = torch.as_tensor(Z, dtype=torch.float32)
-        opt = torch.optim.Adam(net.parameters(), lr=self.lr, fused=True)  # one kernel per step: 20 % faster here
-        total = self.epochs * max(1, int(np.ceil(len(X) / self.batch)))
-        warm = max(1, total // 20)
-        # Linear warm-up over 5 % of the steps, then cosine decay to zero.
-        sched = torch.optim.lr_scheduler.LambdaLR(
-            opt, lambda k: min(1.0, (k + 1) / warm) * 0.5 * (1.0 + np.cos(np.pi * min(k, total) / total)))
-        gen = torch.Generator().manual_seed(self.seed)
-        loss_fn = torch.nn.MSELoss()
-        for epoch in range(self.epochs):
-            if cancel is not None and cancel():
-                raise Cancelled("training cancelled")
-            perm = torch.randperm(len(X), generator=gen)
-            for start in range(0, len(X), self.batch):
-                idx = perm[start : start + self.batch]
-                opt.zero_grad()
-                loss = loss_fn(net(Xt[idx]), yt[idx])
-                loss.backward()
-                opt.step()
-                sched.step()
-            if progress is not None and (epoch % 10 == 9 or epoch == self.epochs - 1):
-                progress((epoch + 1) / self.epochs)
-        self.net_ = net.eval()
-        return self
-
-    def _fit_in_child(self, X, y, progress, cancel):
-        ctx = multiprocessing.get_context("spawn")  # no fork of a process with running threads
-        stop, out = ctx.Event(), ctx.Queue()
         params = {k: getattr(self, k) for k in ("hidden", "lr", "epochs", "batch", "seed", "n_threads")}
-        child = ctx.Process(target=_fit_mlp_child, args=(params, np.asarray(X), np.asarray(y), stop, out), daemon=True)
-        child.start()
-        try:
-            while True:
-                try:
-                    kind, value = out.get(timeout=0.1)
-                except queue.Empty:
-                    if cancel is not None and cancel():
-                        stop.set()
-                    if not child.is_alive() and out.empty():
-                        raise RuntimeError(f"MLP training process ended without a result (exit code {child.exitcode})")
-                    continue
-                if kind == "progress":
-                    if progress is not None:
-                        progress(value)
-                elif kind == "cancelled":
-                    raise Cancelled("training cancelled")
-                elif kind == "error":
-                    raise RuntimeError(f"MLP training failed: {value}")
-                else:
-                    self.one_target_, self.y_mean_, self.y_sd_, state = value
-                    net = self._net(len(self.y_mean_))
-                    net.load_state_dict({k: torch.as_tensor(v) for k, v in state.items()})
-                    self.net_ = net.eval()
-                    return self
-        finally:
-            stop.set()
-            child.join(timeout=5)
+        fit = mlp.fit_net_in_child if self.subprocess else mlp.fit_net
+        self.net_ = fit(X, Z, progress=progress, cancel=cancel, **params)
+        return self
 
     def predict(self, X):
         out = np.empty((len(X), len(self.y_mean_)))
@@ -237,18 +173,6 @@ class MLPRegressor(_Standardised):
                 xb = torch.as_tensor(X[start : start + GRID_CHUNK], dtype=torch.float32)
                 out[start : start + GRID_CHUNK] = self.net_(xb).numpy()
         return self._unscale(out)
-
-
-def _fit_mlp_child(params, X, y, stop, out) -> None:
-    """MLPRegressor.fit in a spawned process: progress, the fitted state, or why not, on ``out``."""
-    try:
-        m = MLPRegressor(**params).fit(X, y, progress=lambda f: out.put(("progress", f)), cancel=stop.is_set)
-        state = {k: v.detach().numpy() for k, v in m.net_.state_dict().items()}
-        out.put(("done", (m.one_target_, m.y_mean_, m.y_sd_, state)))
-    except Cancelled:
-        out.put(("cancelled", None))
-    except BaseException as exc:  # reported to the parent, which raises it
-        out.put(("error", f"{type(exc).__name__}: {exc}"))
 
 
 # --------------------------------------------------------------------------- results
@@ -669,7 +593,7 @@ def optimize_arms(
             raise
 
     side_by_side = workers > 1 and len(patterns) > 1
-    # A child process costs ~2 s to start (torch, numba): worth it for long trainings only.
+    # A child process costs ~1 s to start (torch): worth it for long trainings only.
     side_by_side_mlp = side_by_side and settings.mlp_epochs * settings.samples >= MLP_SUBPROCESS_WORK
     if not side_by_side:
         return {arm: run(arm) for arm in patterns}

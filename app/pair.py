@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app import checks, clearance, scoring
+from app.errors import Cancelled
 from app.optimize import Scorer
 from app.settings import Settings
 
@@ -210,7 +211,7 @@ class _Search:
         start = 0
         while start < len(pairs):
             if cancel is not None and cancel():
-                raise scoring.Cancelled("pair search cancelled")
+                raise Cancelled("pair search cancelled")
             batch = pairs[start : start + BATCH]
             L, R = self.left.segments(batch[:, 0]), self.right.segments(batch[:, 1])
             values = _pair_clearance(L, R, self.radius, batch, self.s.clearance)

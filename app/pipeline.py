@@ -45,7 +45,7 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
     trajectories: arm → the training app.logs.Trajectory in the world frame (the pair's
     clearance replays it; needed only when both arms are placed together). progress(label,
     fraction) gets labels "<arm>: <stage>" and "pair: <stage>"; cancel() returning True stops
-    with :class:`app.scoring.Cancelled`. on_answer(Placement) is called with the answer
+    with :class:`app.errors.Cancelled`. on_answer(Placement) is called with the answer
     before the surrogates start. workers: arms optimised side by side in the surrogate stage.
     """
     t0 = time.perf_counter()

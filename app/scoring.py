@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app import kinematics as kin
+from app.errors import Cancelled
 
 try:  # numba is optional: the numpy path is always available and tested
     import numba
@@ -76,10 +77,6 @@ class PoseScores:
     def final(self, visited: np.ndarray, alpha: float) -> float:
         """The final score of this base: weight 1 for visited poses, α for the others."""
         return float(np.where(visited, 1.0, alpha) @ self.total)
-
-
-class Cancelled(Exception):
-    """Raised by a scoring or optimisation loop when its cancel callback returned True."""
 
 
 # --------------------------------------------------------------------------- validation

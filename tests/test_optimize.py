@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from app import cli, logs, optimize, pattern
+from app import cli, logs, mlp, optimize, pattern
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -67,7 +67,7 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 def test_cancel_stops_the_work(patterns):
     wp, _ = patterns
-    from app.scoring import Cancelled
+    from app.errors import Cancelled
 
     with pytest.raises(Cancelled):
         optimize.optimize_arm("left", wp, Settings(**SMALL), cancel=lambda: True)
@@ -174,6 +174,41 @@ def test_mlp_training_caps_torch_threads():
     assert torch.get_num_threads() == 1
 
 
+def test_the_mlps_hand_written_steps_are_autograd_and_torch_adam():
+    """The training writes out backprop and Adam for speed: the same seed, batches and
+    learning-rate schedule through autograd and torch.optim.Adam give the same net."""
+    import torch
+
+    rng = np.random.default_rng(2)
+    X = rng.uniform(-1, 1, (300, 3))  # 300 samples in batches of 64: the last batch is short
+    Y = np.column_stack([np.sin(3 * X).sum(axis=1), np.maximum(X[:, 0], X[:, 1])])
+    mine = optimize.MLPRegressor(hidden=(16, 24), lr=1e-2, epochs=6, batch=64, seed=3).fit(X, Y)
+
+    torch.manual_seed(3)
+    Z = (Y - Y.mean(axis=0)) / Y.std(axis=0)
+    net = mlp.relu_net(3, (16, 24), 2)
+    init = [p.detach().clone() for p in net.parameters()]
+    Xt, Zt = torch.as_tensor(X, dtype=torch.float32), torch.as_tensor(Z, dtype=torch.float32)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+    total = 6 * 5
+    warm = max(1, total // 20)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda k: min(1.0, (k + 1) / warm) * 0.5 * (1.0 + np.cos(np.pi * min(k, total) / total)))
+    gen = torch.Generator().manual_seed(3)
+    for _ in range(6):
+        perm = torch.randperm(len(X), generator=gen)
+        for start in range(0, len(X), 64):
+            idx = perm[start : start + 64]
+            opt.zero_grad()
+            torch.nn.functional.mse_loss(net(Xt[idx]), Zt[idx]).backward()
+            opt.step()
+            sched.step()
+    for p_mine, p_ref in zip(mine.net_.parameters(), net.parameters()):
+        np.testing.assert_allclose(p_mine.detach().numpy(), p_ref.detach().numpy(), rtol=0, atol=2e-5)
+    moved = [(a.detach() - b).abs().max().item() for a, b in zip(mine.net_.parameters(), init)]
+    assert min(moved) > 1e-3  # the comparison is of trained nets, not of two initialisations
+
+
 def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
     wp, _ = patterns
     s = Settings(**SMALL)
@@ -216,7 +251,7 @@ def test_the_mlp_trains_the_same_in_a_child_process_and_can_be_cancelled_there()
     there = optimize.MLPRegressor(hidden=(8, 8), epochs=20, seed=4, subprocess=True).fit(X, Y, progress=seen.append)
     np.testing.assert_allclose(there.predict(X), here.predict(X), rtol=0, atol=1e-5)
     assert seen and seen[-1] == 1.0
-    from app.scoring import Cancelled
+    from app.errors import Cancelled
 
     with pytest.raises(Cancelled):
         optimize.MLPRegressor(hidden=(8,), epochs=10_000, subprocess=True).fit(X, Y, cancel=lambda: True)
@@ -230,7 +265,7 @@ def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
     assert list(both) == ["left", "right"]
     for key in ("x", "y", "theta_deg", "exact"):
         assert both["left"].refined[key] == pytest.approx(alone.refined[key], rel=1e-9, abs=1e-12)
-    from app.scoring import Cancelled
+    from app.errors import Cancelled
 
     with pytest.raises(Cancelled):
         optimize.optimize_arms({"left": (wp, wpt), "right": (wp, None)}, s, cancel=lambda: True)

@@ -8,8 +8,8 @@ import pytest
 
 from app.dashboard import state
 from app.dashboard.worker import Worker
+from app.errors import Cancelled
 from app.resources import SAMPLE_LOGS
-from app.scoring import Cancelled
 
 
 class Recorder:

@@ -23,6 +23,7 @@ import numpy as np
 
 from app import clearance, frames, logs, optimize, pair, pattern, pipeline, report, scoring
 from app.clearance import CLEARANCE, PORT_SEPARATION
+from app.errors import Cancelled
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -431,7 +432,7 @@ class Session:
             progress(f"{arm}: working pattern", 0.5 * k / len(view.arms))
             patterns[arm] = self.pattern(view.recording, arm, ws, frame=view.frame)
             if cancel():
-                raise scoring.Cancelled("superseded")
+                raise Cancelled("superseded")
         if on_patterns is not None:
             on_patterns(patterns)
         scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), cancel)
@@ -493,7 +494,7 @@ class Session:
         maps = {}
         for arm, other in (("left", "right"), ("right", "left")):
             if cancel():
-                raise scoring.Cancelled("superseded")
+                raise Cancelled("superseded")
             rng_ = settings.ranges[arm]
             xs = np.linspace(*rng_.x, COLLISION_MAP_RESOLUTION)
             ys = np.linspace(*rng_.y, COLLISION_MAP_RESOLUTION)

@@ -14,7 +14,7 @@ import logging
 import threading
 from typing import Any, Callable
 
-from app.scoring import Cancelled
+from app.errors import Cancelled
 
 log = logging.getLogger("baseplace.worker")
 
