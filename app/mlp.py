@@ -1,6 +1,6 @@
 """The MLP surrogate's network and its training (paper §III-C), in torch only.
 
-:class:`app.optimize.MLPRegressor` wraps these with target scaling and prediction. They are
+:class:`app.surrogates.TorchMLPRegressor` wraps these as a scikit-learn estimator. They are
 apart so that a child process (:func:`fit_net_in_child`, how two arms train side by side)
 imports torch and nothing else: it starts and fits a tiny net in 0.9 s here, where a
 multiprocessing child of a script importing app.optimize took 3.5 s.
@@ -47,8 +47,8 @@ def fit_net(X, Z, hidden, lr, epochs, batch, seed, n_threads=1, progress=None, c
     torch.set_num_threads(n_threads)
     torch.manual_seed(seed)
     net = relu_net(X.shape[1], hidden, Z.shape[1])
-    Xt = torch.as_tensor(np.asarray(X), dtype=torch.float32)
-    Zt = torch.as_tensor(np.asarray(Z), dtype=torch.float32)
+    Xt = torch.from_numpy(np.array(X, dtype=np.float32))  # a copy: the caller's array may be read-only
+    Zt = torch.from_numpy(np.array(Z, dtype=np.float32))
     # Adam's moments of the near-zero gradients of inactive units go subnormal, and
     # arithmetic on subnormals is ~15x slower here: flush them (this thread only; the
     # training took 10.6 s with them and 8.1 s without, same RMSE).

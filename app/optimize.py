@@ -1,11 +1,12 @@
-"""Score sampling, regressors and the optimal base pose (paper §III-C, §V; DESIGN.md §5).
+"""Score sampling, the grid search and refinement: the optimal base pose (paper §III-C, §V).
 
 The answer first (:func:`answer_arm`, seconds, exact): an exact coarse grid of the arm's
 range, refined exactly from its best local maxima; :mod:`app.pipeline` shows it before the
 paper's surrogate pipeline (:func:`optimize_arm`), which keeps it unless it finds better.
 
 For one arm: sample M base poses uniformly in the arm's range and score them exactly;
-fit LASSO, SVR (RBF) and an MLP to score(X, Y, Θ) on inputs normalised to [-1, 1]; take the
+fit LASSO, SVR (RBF) and an MLP (:mod:`app.surrogates`) to score(X, Y, Θ) on inputs normalised
+to [-1, 1]; take the
 maximum of the best model on a grid³ of bases; score it exactly and refine it locally with
 the exact scorer; and, because exact scoring is fast, also score exactly the grid bases that
 can hold the optimum at any α (the whole grid when it is small: :func:`exact_candidates`), so
@@ -24,12 +25,9 @@ from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import numpy as np
-import torch
 from scipy import ndimage
-from sklearn.linear_model import Lasso
-from sklearn.svm import SVR
 
-from app import checks, mlp, scoring
+from app import checks, scoring, surrogates
 from app.errors import Cancelled
 from app.pattern import WorkingPattern
 from app.settings import BaseRange, Settings
@@ -39,8 +37,17 @@ MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLP
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
 #: share of its time at the default settings (bench/bench_optimize.py), so that a caller
 #: can show one overall progress bar.
-STAGE_WEIGHTS = {"answer grid": 0.6, "answer refinement": 1.0, "sampling scores": 1.0, "fitting lasso": 0.2, "fitting svr": 4.5, "fitting mlp": 9.3,
-                 "surrogate grid search": 0.5, "exact grid": 10.0, "done": 0.0}
+STAGE_WEIGHTS = {
+    "answer grid": 0.6,
+    "answer refinement": 1.0,
+    "sampling scores": 1.0,
+    "fitting lasso": 0.2,
+    "fitting svr": 4.5,
+    "fitting mlp": 9.3,
+    "surrogate grid search": 0.5,
+    "exact grid": 10.0,
+    "done": 0.0,
+}
 
 
 def normalise(bases: np.ndarray, rng_: BaseRange) -> np.ndarray:
@@ -66,113 +73,6 @@ def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
     """Regular n³ grid of bases, (n³, 3), X slowest and Θ fastest."""
     ax = grid_axes(rng_, n)
     return np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1).reshape(-1, 3)
-
-
-# --------------------------------------------------------------------------- regressors
-
-
-# The regressors map normalised bases X (M, 3) to targets Y (M, K): the K = 2 parts of
-# the score (S_visited, S_unvisited), so one fitted model serves every α
-# (scoring.combine); a 1-D y works too and predicts 1-D.
-
-
-class _Standardised:
-    """Shared target scaling: models learn (Y - mean) / sd, per target column."""
-
-    def _fit_scale(self, Y):
-        Y = np.asarray(Y, dtype=float)
-        self.one_target_ = Y.ndim == 1
-        Y = Y[:, None] if self.one_target_ else Y
-        self.y_mean_ = Y.mean(axis=0)
-        sd = Y.std(axis=0)
-        self.y_sd_ = np.where(sd > 0, sd, 1.0)
-        return (Y - self.y_mean_) / self.y_sd_
-
-    def _unscale(self, Z):
-        Y = np.asarray(Z).reshape(len(Z), -1) * self.y_sd_ + self.y_mean_
-        return Y[:, 0] if self.one_target_ else Y
-
-
-class LassoRegressor:
-    """LASSO on the normalised base pose (paper: α = 0.5 on the raw scores), per target."""
-
-    def __init__(self, alpha: float = 0.5):
-        self.alpha = alpha
-
-    def fit(self, X, Y):
-        self.model_ = Lasso(alpha=self.alpha, max_iter=10_000).fit(X, Y)
-        return self
-
-    def predict(self, X):
-        return self.model_.predict(X)
-
-
-class SVRRegressor(_Standardised):
-    """RBF-kernel SVR (scikit-learn), one per target, on a random subset of at most
-    max_train samples (its training cost is quadratic in them).
-
-    tol: libsvm's stopping tolerance. 1e-2 instead of its default 1e-3 takes a third of the
-    iterations (4.4 s instead of 6.2 s for both parts on operator_a's left arm) for the
-    same held-out RMSE (1.709 against 1.706; right arm 2.225 against 2.233)."""
-
-    def __init__(self, C=100.0, epsilon=0.01, max_train=3_000, seed=0, tol=1e-2):
-        self.C, self.epsilon, self.max_train, self.seed, self.tol = C, epsilon, max_train, seed, tol
-
-    def fit(self, X, Y):
-        if len(X) > self.max_train:
-            idx = np.random.default_rng(self.seed).choice(len(X), self.max_train, replace=False)
-            X, Y = X[idx], np.asarray(Y)[idx]
-        Z = self._fit_scale(Y)
-        self.models_ = [SVR(kernel="rbf", C=self.C, epsilon=self.epsilon, gamma="scale", tol=self.tol,
-                                   cache_size=500).fit(X, z)
-                        for z in Z.T]
-        return self
-
-    def predict(self, X):
-        return self._unscale(np.column_stack([m.predict(X) for m in self.models_]))
-
-
-class MLPRegressor(_Standardised):
-    """Torch MLP (paper: hidden 48, 96, 192; MSE; Adam) with ReLU activations, one output
-    per target (both parts of the score).
-
-    The exact score steps wherever a representative pose crosses a joint limit; ReLU
-    networks, being piecewise linear, follow those steps far better than smooth
-    activations (held-out RMSE 0.86 against 1.60 with SiLU on operator_a's left arm).
-    The paper trains 5,000 full-batch epochs at lr 1e-4 (held-out RMSE 1.52 on the same
-    data, 106 s); we use mini-batches of 256 with a warmed-up, cosine-decayed lr from 1e-2:
-    250 epochs of the two-output net reach 0.85 (left) and 1.19 (right) on operator_a, where
-    300 epochs of a one-output net on the combined score reached 0.91 and 1.14.
-    Deterministic for a given seed.
-
-    n_threads: torch's intra-op threads, set (process-wide) when fitting. Batches of 256
-    through layers of ≤ 192 units gain nothing from more threads (1 and 2 threads train
-    equally fast here), and the numba scoring kernels running beside the training
-    already use every core, so the default 1 keeps the two from oversubscribing them.
-    subprocess: train in a child process (spawned). Two arms' MLPs in two threads of one
-    process hold each other up on the GIL (the training loop is many small calls, measured
-    no faster than one after the other); in two processes they run in parallel.
-    """
-
-    def __init__(self, hidden=(48, 96, 192), lr=1e-2, epochs=300, batch=256, seed=0, n_threads=1,
-                 subprocess=False):
-        self.hidden, self.lr, self.epochs, self.batch, self.seed = tuple(hidden), lr, epochs, batch, seed
-        self.n_threads, self.subprocess = n_threads, subprocess
-
-    def fit(self, X, y, progress=None, cancel=None):
-        Z = self._fit_scale(y)
-        params = {k: getattr(self, k) for k in ("hidden", "lr", "epochs", "batch", "seed", "n_threads")}
-        fit = mlp.fit_net_in_child if self.subprocess else mlp.fit_net
-        self.net_ = fit(X, Z, progress=progress, cancel=cancel, **params)
-        return self
-
-    def predict(self, X):
-        out = np.empty((len(X), len(self.y_mean_)))
-        with torch.no_grad():
-            for start in range(0, len(X), GRID_CHUNK):
-                xb = torch.as_tensor(X[start : start + GRID_CHUNK], dtype=torch.float32)
-                out[start : start + GRID_CHUNK] = self.net_(xb).numpy()
-        return self._unscale(out)
 
 
 # --------------------------------------------------------------------------- results
@@ -221,7 +121,7 @@ class ArmResult:
         return _pose(self.candidates[i], exact=float(total[i]), alpha=float(alpha))
 
     @classmethod
-    def from_dict(cls, arm: str, d: dict, alpha: float) -> "ArmResult":
+    def from_dict(cls, arm: str, d: dict, alpha: float) -> ArmResult:
         """An ArmResult from its JSON (``to_dict`` plus ``contour`` and ``timings_s``, as a
         study job stores it). It holds no exact grid: ``grid_optimum`` is not available."""
         c = d.get("contour") or {}
@@ -310,7 +210,7 @@ def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4
     best = np.asarray(start, float)
     best_score = float(score(best[None])[0])
     for _ in range(rounds):
-        axes = [np.clip(np.linspace(b - s, b + s, points), l, h) for b, s, l, h in zip(best, step, lo, hi)]
+        axes = [np.clip(np.linspace(b - s, b + s, points), a, z) for b, s, a, z in zip(best, step, lo, hi)]
         cand = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         sc = score(cand)
         i = int(np.argmax(sc))
@@ -472,10 +372,11 @@ def optimize_arm(
 
     # 2. Regressors, Table I.
     models = {
-        "lasso": LassoRegressor(settings.lasso_alpha),
-        "svr": SVRRegressor(settings.svr_c, settings.svr_epsilon, settings.svr_max_train, settings.seed),
-        "mlp": MLPRegressor(settings.mlp_hidden, settings.mlp_lr, settings.mlp_epochs, settings.mlp_batch, settings.seed,
-                            subprocess=mlp_subprocess),
+        "lasso": surrogates.lasso(settings.lasso_alpha),
+        "svr": surrogates.SubsampledSVR(C=settings.svr_c, epsilon=settings.svr_epsilon,
+                                        max_train=settings.svr_max_train, random_state=settings.seed),
+        "mlp": surrogates.mlp(hidden=settings.mlp_hidden, lr=settings.mlp_lr, epochs=settings.mlp_epochs,
+                              batch=settings.mlp_batch, random_state=settings.seed, subprocess=mlp_subprocess),
     }
     table = {}
     for name, model in models.items():

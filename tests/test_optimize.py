@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from app import cli, logs, mlp, optimize, pattern
+from app import cli, logs, mlp, optimize, pattern, surrogates
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -85,6 +85,7 @@ def test_refine_never_gets_worse_and_stays_inside():
     assert best[0] <= 1.0 and best[0] == pytest.approx(1.0)
 
 
+@pytest.mark.slow
 def test_cli_optimize_writes_results_that_round_trip(tmp_path):
     out = tmp_path / "out"
     settings = tmp_path / "small.json"
@@ -149,6 +150,7 @@ def test_default_ranges_mirror_and_reach_the_workspace_at_the_centre(patterns):
     assert scoring.reachability(L.center, wp.rep_positions, wp.rep_rotations, s.base_z) > 0.97
 
 
+@pytest.mark.slow
 def test_every_sample_operator_and_arm_beats_random_placement():
     from app import simulate
 
@@ -168,10 +170,14 @@ def test_mlp_training_caps_torch_threads():
     """torch beside the numba kernels must not oversubscribe the cores."""
     import torch
 
+    before = torch.get_num_threads()
     torch.set_num_threads(4)
-    X = np.random.default_rng(0).uniform(-1, 1, (300, 3))
-    optimize.MLPRegressor(hidden=(8,), epochs=2).fit(X, X.sum(axis=1))
-    assert torch.get_num_threads() == 1
+    try:
+        X = np.random.default_rng(0).uniform(-1, 1, (300, 3))
+        surrogates.TorchMLPRegressor(hidden=(8,), epochs=2).fit(X, X.sum(axis=1))
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)  # the rest of the suite keeps its own setting
 
 
 def test_the_mlps_hand_written_steps_are_autograd_and_torch_adam():
@@ -182,7 +188,7 @@ def test_the_mlps_hand_written_steps_are_autograd_and_torch_adam():
     rng = np.random.default_rng(2)
     X = rng.uniform(-1, 1, (300, 3))  # 300 samples in batches of 64: the last batch is short
     Y = np.column_stack([np.sin(3 * X).sum(axis=1), np.maximum(X[:, 0], X[:, 1])])
-    mine = optimize.MLPRegressor(hidden=(16, 24), lr=1e-2, epochs=6, batch=64, seed=3).fit(X, Y)
+    mine = surrogates.mlp(hidden=(16, 24), lr=1e-2, epochs=6, batch=64, random_state=3).fit(X, Y).regressor_
 
     torch.manual_seed(3)
     Z = (Y - Y.mean(axis=0)) / Y.std(axis=0)
@@ -226,6 +232,7 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
         assert got["exact"] == pytest.approx(exact.max(), rel=1e-9) and got["alpha"] == alpha
 
 
+@pytest.mark.slow
 def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_grid_optimum(patterns):
     """Beyond EXACT_FULL_GRID bases only the surrogate's candidates are scored exactly; with a
     deliberately weak surrogate (600 samples) they still hold the whole grid's optimum."""
@@ -246,15 +253,15 @@ def test_the_mlp_trains_the_same_in_a_child_process_and_can_be_cancelled_there()
     rng = np.random.default_rng(1)
     X = rng.uniform(-1, 1, (400, 3))
     Y = np.column_stack([np.sin(3 * X).sum(axis=1), X[:, 0] * X[:, 1]])
-    here = optimize.MLPRegressor(hidden=(8, 8), epochs=20, seed=4).fit(X, Y)
+    here = surrogates.mlp(hidden=(8, 8), epochs=20, random_state=4).fit(X, Y)
     seen = []
-    there = optimize.MLPRegressor(hidden=(8, 8), epochs=20, seed=4, subprocess=True).fit(X, Y, progress=seen.append)
+    there = surrogates.mlp(hidden=(8, 8), epochs=20, random_state=4, subprocess=True).fit(X, Y, progress=seen.append)
     np.testing.assert_allclose(there.predict(X), here.predict(X), rtol=0, atol=1e-5)
     assert seen and seen[-1] == 1.0
     from app.errors import Cancelled
 
     with pytest.raises(Cancelled):
-        optimize.MLPRegressor(hidden=(8,), epochs=10_000, subprocess=True).fit(X, Y, cancel=lambda: True)
+        surrogates.TorchMLPRegressor(hidden=(8,), epochs=10_000, subprocess=True).fit(X, Y, cancel=lambda: True)
 
 
 def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
