@@ -105,11 +105,22 @@ class CapsuleModel:
         joints = []
         for j in robot.iter("joint"):
             m = j.find("mimic")
-            mimic = None if m is None else (m.get("joint"), float(m.get("multiplier", 1.0)), float(m.get("offset", 0.0)))
+            mimic = (
+                None if m is None else (m.get("joint"), float(m.get("multiplier", 1.0)), float(m.get("offset", 0.0)))
+            )
             axis_el = j.find("axis")
             axis = _vec(axis_el.get("xyz") if axis_el is not None else None, (1.0, 0.0, 0.0))
-            joints.append(_Joint(j.get("name"), j.get("type"), j.find("parent").get("link"), j.find("child").get("link"),
-                                 _origin(j.find("origin")), axis / np.linalg.norm(axis), mimic))
+            joints.append(
+                _Joint(
+                    j.get("name"),
+                    j.get("type"),
+                    j.find("parent").get("link"),
+                    j.find("child").get("link"),
+                    _origin(j.find("origin")),
+                    axis / np.linalg.norm(axis),
+                    mimic,
+                )
+            )
         children = {j.child for j in joints}
         roots = [ln.get("name") for ln in robot.iter("link") if ln.get("name") not in children]
         if len(roots) != 1:
@@ -370,7 +381,11 @@ def align(t_left: np.ndarray, t_right: np.ndarray, tolerance_s: float = ALIGN_TO
         return np.arange(len(t_left)), np.arange(len(t_right))
     if len(t_left) == 0 or len(t_right) == 0:
         raise ValueError("align: an arm has no samples")
-    j = np.clip(np.searchsorted(t_right, t_left), 1, len(t_right) - 1) if len(t_right) > 1 else np.zeros(len(t_left), int)
+    j = (
+        np.clip(np.searchsorted(t_right, t_left), 1, len(t_right) - 1)
+        if len(t_right) > 1
+        else np.zeros(len(t_left), int)
+    )
     if len(t_right) > 1:
         j = np.where(np.abs(t_right[j - 1] - t_left) <= np.abs(t_right[j] - t_left), j - 1, j)
     keep = np.abs(t_right[j] - t_left) <= tolerance_s

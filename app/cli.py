@@ -375,9 +375,14 @@ def _print_result(arm, r) -> None:
               f"predicted {o['predicted']:.2f}, exact {o['exact']:.2f}")
     else:
         print(f"[{arm} arm] exact answer (surrogates not run)")
-    print(f"  refined           X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: exact {f['exact']:.2f}"
-          f" (from the {f['start']}; reachability {r.reachability:.0%})")
-    print(f"  best exact on grid X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°: exact {g['exact']:.2f}")
+    print(
+        f"  refined           X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: "
+        f"exact {f['exact']:.2f} (from the {f['start']}; reachability {r.reachability:.0%})"
+    )
+    print(
+        f"  best exact on grid X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°: "
+        f"exact {g['exact']:.2f}"
+    )
     if r.random:
         q = r.random
         print(f"  test tasks: optimum {q['optimum_exact']:.2f} vs random {q['mean']:.2f} ± {q['sd']:.2f} "
@@ -405,7 +410,10 @@ def _print_pair(both) -> None:
     d = both.to_dict()
     print(f"[both arms] {d['message']}")
     for arm, b in d["bases"].items():
-        print(f"  {arm:<5} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°: exact {b['exact']:.2f}")
+        print(
+            f"  {arm:<5} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°: "
+            f"exact {b['exact']:.2f}"
+        )
     c = d["clearance"]
     print(f"  summed {d['total']:.2f} (alone {d['unconstrained']['total']:.2f}, given up {d['score_lost']:.2f}, "
           f"{d['score_lost_pct']:.2f} %); ports {d['port_separation_m'] * 100:.1f} cm apart; "
@@ -449,8 +457,14 @@ def _cmd_compare(args) -> None:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _, _, both = run_optimization([train], [test] if test.is_dir() else [], _arms(args), settings,
-                                                   args, progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f))
+            results, _, _, both = run_optimization(
+                [train],
+                [test] if test.is_dir() else [],
+                _arms(args),
+                settings,
+                args,
+                progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f),
+            )
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
             if both is not None:
                 pairs[d.name] = both.to_dict()
@@ -459,17 +473,21 @@ def _cmd_compare(args) -> None:
                     _warn(args, f"{d.name}: {w}")
     finally:
         bar.close()
-    header = f"{'operator':<14}{'arm':<7}{'X [cm]':>8}{'Y [cm]':>8}{'Θ [°]':>8}{'exact':>10}{'test opt':>10}{'random':>18}{'improv.':>9}"
+    header = (f"{'operator':<14}{'arm':<7}{'X [cm]':>8}{'Y [cm]':>8}{'Θ [°]':>8}{'exact':>10}{'test opt':>10}"
+              f"{'random':>18}{'improv.':>9}")
     lines = [header, "-" * len(header)]
     for op, arms in rows.items():
         for arm, r in arms.items():
             f, q = r["refined"], r.get("random")
             rand = f"{q['mean']:.1f} ± {q['sd']:.1f}" if q else "—"
-            lines.append(f"{op:<14}{arm:<7}{f['x'] * 100:>8.1f}{f['y'] * 100:>8.1f}{f['theta_deg']:>8.1f}{f['exact']:>10.1f}"
-                         f"{(q['optimum_exact'] if q else float('nan')):>10.1f}{rand:>18}"
-                         f"{(q['improvement_pct'] if q else float('nan')):>+8.1f}%")
+            lines.append(
+                f"{op:<14}{arm:<7}{f['x'] * 100:>8.1f}{f['y'] * 100:>8.1f}{f['theta_deg']:>8.1f}{f['exact']:>10.1f}"
+                f"{(q['optimum_exact'] if q else float('nan')):>10.1f}{rand:>18}"
+                f"{(q['improvement_pct'] if q else float('nan')):>+8.1f}%"
+            )
     if pairs:
-        head = f"{'operator':<14}{'left X, Y, Θ':>20}{'right X, Y, Θ':>22}{'sep [cm]':>10}{'clear [cm]':>12}{'given up':>10}"
+        head = (f"{'operator':<14}{'left X, Y, Θ':>20}{'right X, Y, Θ':>22}{'sep [cm]':>10}{'clear [cm]':>12}"
+                f"{'given up':>10}")
         lines += ["", "Both arms together (clearance, port separation, regions):", head, "-" * len(head)]
         for op, p in pairs.items():
             b = p["bases"]
@@ -618,8 +636,15 @@ def _cmd_serve(args) -> None:
     frame = _frame_options(args)
     if args.study is not None and args.logs:
         raise CliError("give recordings or --study, not both")
-    serve(args.logs, args.test, host=args.host, port=args.port, read_options=_read_options(args, frame.pop("tool_point")),
-          frame_options=frame, study_dir=args.study)
+    serve(
+        args.logs,
+        args.test,
+        host=args.host,
+        port=args.port,
+        read_options=_read_options(args, frame.pop("tool_point")),
+        frame_options=frame,
+        study_dir=args.study,
+    )
 
 
 def _is_loopback(host: str) -> bool:

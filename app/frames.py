@@ -1,6 +1,6 @@
 """Recording frames: the rigid transform that takes a log's poses into the world frame.
 
-The world frame W (DESIGN.md §2): z up; the PSM tools enter the patient from above, so their
+The world frame W (README: "Your own recordings"): z up; the PSM tools enter the patient from above, so their
 approach axes (tool z, from the port towards the jaws) point down; the left arm enters from
 +y. Researchers' logs come in their own frame, dVRK and JIGSAWS exports usually in the
 endoscope (camera) frame, where z looks into the scene. The frame of a recording is one of:
@@ -158,8 +158,10 @@ class FrameEstimate:
     def note(self) -> str:
         if self.ambiguous:
             return "frame estimate ambiguous (" + "; ".join(self.reasons) + "): the log's orientation is kept"
-        return (f"estimated from the tool approach axes: world up = log ({', '.join(f'{v:+.3f}' for v in self.up_log)}), "
-                f"approach spread {self.spread_deg:.0f}°, shaft sides {self.side_deg:.0f}° apart")
+        return (
+            f"estimated from the tool approach axes: world up = log ({', '.join(f'{v:+.3f}' for v in self.up_log)}), "
+            f"approach spread {self.spread_deg:.0f}°, shaft sides {self.side_deg:.0f}° apart"
+        )
 
     def to_dict(self) -> dict:
         return {"R_world_log": np.round(self.R_world_log, 9).tolist(), "up_log": np.round(self.up_log, 9).tolist(),

@@ -1,7 +1,7 @@
 """Kinematics of the dVRK Classic PSM with the large needle driver (400006).
 
 Pure functions of numpy arrays, batched over a leading axis n, float64, SI units
-(metres, radians). Frames follow DESIGN.md §3: modified DH (Craig),
+(metres, radians). Frames: modified DH (Craig),
 ``T_i = Rx(alpha_i) · Tx(a_i) · Rz(theta_i) · Tz(d_i)``, with the base frame's
 origin at the remote centre of motion (RCM).
 

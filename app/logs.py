@@ -1,4 +1,4 @@
-"""Reading recorded end-effector poses (DESIGN.md §2, §6).
+"""Reading recorded end-effector poses (docs/api.md: "app.logs"; README: "Your own recordings").
 
 ``load(path)`` reads one file or a folder of files (concatenated, sorted by name) into a
 :class:`Recording`: per arm (``"left"``, ``"right"``) the times, tool-point positions [m]
@@ -425,9 +425,9 @@ class _Rows:
             raw = self.frame[col]
             vals = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
             bad_text = np.isnan(vals) & ~raw.astype(str).str.strip().str.lower().isin(["nan", "+nan", "-nan"])
-            self.reject(bad_text, f"non-numeric value in column {col!r}", lambda i: f"{raw.iloc[i]!r}")
+            self.reject(bad_text, f"non-numeric value in column {col!r}", lambda i: f"{raw.iloc[i]!r}")  # noqa: B023 (called at once)
             self.reject(~np.isfinite(vals) & ~bad_text, f"NaN or infinite value in column {col!r}",
-                        lambda i: f"{raw.iloc[i]!r}")
+                        lambda i: f"{raw.iloc[i]!r}")  # noqa: B023 (called at once)
             out[:, j] = np.where(np.isfinite(vals), vals, 0.0)
         return out
 

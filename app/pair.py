@@ -310,13 +310,13 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
         return _finish(result, search, timings, t_start, progress)
 
     # Every pair, best summed score first; separation and regions at once.
-    I, J = np.meshgrid(np.arange(len(left.bases)), np.arange(len(right.bases)), indexing="ij")
-    I, J = I.ravel(), J.ravel()
-    keep = search.static_ok(left.bases[I], right.bases[J])
+    i_left, j_right = np.meshgrid(np.arange(len(left.bases)), np.arange(len(right.bases)), indexing="ij")
+    i_left, j_right = i_left.ravel(), j_right.ravel()
+    keep = search.static_ok(left.bases[i_left], right.bases[j_right])
     n_static = int(keep.sum())
-    I, J = I[keep], J[keep]
-    ranked = np.argsort(-(left.scores[I] + right.scores[J]), kind="stable")
-    pairs = np.column_stack([I[ranked], J[ranked]])
+    i_left, j_right = i_left[keep], j_right[keep]
+    ranked = np.argsort(-(left.scores[i_left] + right.scores[j_right]), kind="stable")
+    pairs = np.column_stack([i_left[ranked], j_right[ranked]])
     k = search.first_feasible(pairs, cancel)
     timings["search"] = time.perf_counter() - t0
     report(0.7)

@@ -1,4 +1,4 @@
-"""Working-pattern analysis (paper §III-A, DESIGN.md §2, §4).
+"""Working-pattern analysis (paper §III-A; docs/api.md: "app.pattern").
 
 Voxelise the workspace box, count visits per voxel, and cluster the tool orientations of
 each visited voxel with mean-shift (bandwidth by silhouette score). Each cluster's mean
@@ -182,7 +182,9 @@ class WorkingPattern:
                 }
                 for c in self.clusters
             ],
-            "global_orientations": [{"rotvec": r, "size": int(n)} for r, n in zip(rv(self.global_rotations), self.global_sizes)],
+            "global_orientations": [
+                {"rotvec": r, "size": int(n)} for r, n in zip(rv(self.global_rotations), self.global_sizes)
+            ],
         }
 
 

@@ -100,9 +100,12 @@ def _replay_html(replays: dict | None, pngs: dict[str, bytes]) -> str:
         parts.append(f"<h3>{arm.capitalize()} arm</h3>" + table_html([list(r) for r in rows[1:]], list(rows[0]))
                      + f"<img class='wide' alt='{arm} replay' src='data:image/png;base64,"
                        f"{base64.b64encode(pngs[arm]).decode()}'>")
-    return ("<p class='note'>The recorded motion (training recording) replayed on the arm, sample by sample, at "
-            "the middle of the arm's base range and at the recommended placement (both arms together when both were placed). LM / AM thresholds: the 10th percentile at "
-            "the optimum. Velocity limits: the dVRK's own PSM trajectory limits.</p>" + "".join(parts))
+    return (
+        "<p class='note'>The recorded motion (training recording) replayed on the arm, sample by sample, at "
+        "the middle of the arm's base range and at the recommended placement (both arms together when both were "
+        "placed). LM / AM thresholds: the 10th percentile at "
+        "the optimum. Velocity limits: the dVRK's own PSM trajectory limits.</p>" + "".join(parts)
+    )
 
 
 ARM_COLOURS = {"left": "#336bbf", "right": "#d9822b"}
@@ -186,7 +189,9 @@ def _pair_html(pair, png: bytes | None) -> str:
     if c:
         rows.append(["minimum clearance (outside the patient)", f"{c['min_clearance_m'] * 100:.2f} cm "
                      f"at {c['min_clearance_at_s']:.1f} s ({c['closest_links'][0]} / {c['closest_links'][1]})", ""])
-        rows.append([f"time closer than {c['threshold_m'] * 100:.1f} cm", f"{100 * c['below_threshold_share']:.1f} %", ""])
+        rows.append(
+            [f"time closer than {c['threshold_m'] * 100:.1f} cm", f"{100 * c['below_threshold_share']:.1f} %", ""]
+        )
     cons = d["constraints"]
     note = (f"Constraints: clearance ≥ {cons['clearance_m'] * 100:.1f} cm between the arms' capsules over the whole "
             "training recording" if cons["clearance_m"] is not None else "Constraints: clearance not checked")
@@ -196,8 +201,13 @@ def _pair_html(pair, png: bytes | None) -> str:
     img = (f"<img class='wide' alt='placement from above' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
            if png else "")
     status = "" if d["feasible"] else "<p class='warn'><b>⚠ No placement of both arms meets the constraints.</b></p>"
-    return (img + status + f"<p>{html.escape(d['message'])}</p>"
-            + table_html(rows, ["", "both arms together", "each arm alone"]) + f"<p class='note'>{html.escape(note)}</p>")
+    return (
+        img
+        + status
+        + f"<p>{html.escape(d['message'])}</p>"
+        + table_html(rows, ["", "both arms together", "each arm alone"])
+        + f"<p class='note'>{html.escape(note)}</p>"
+    )
 
 
 def contour_figure(result: ArmResult):
@@ -242,9 +252,11 @@ def _placement(r: ArmResult, pair=None) -> str:
         return (
             f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
             f"X = {b['x'] * 100:.1f} cm, Y = {b['y'] * 100:.1f} cm and turn the arm to Θ = {b['theta_deg']:.1f}°. "
-            f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref['exact']:.1f} at X = {ref['x'] * 100:.1f} cm, "
+            f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref['exact']:.1f} at "
+            f"X = {ref['x'] * 100:.1f} cm, "
             f"Y = {ref['y'] * 100:.1f} cm, Θ = {ref['theta_deg']:.1f}°)."
-            + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
+            + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "")
+            + "</div>"
         )
     return (
         f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
@@ -263,8 +275,11 @@ def _warnings_box(warnings: list[str]) -> str:
 
 
 def _frames_html(provenance: dict | None) -> str:
-    rows = [[split, f["source"], f["frame"], f["note"]] for split, fs in ((provenance or {}).get("frames") or {}).items()
-            for f in fs]
+    rows = [
+        [split, f["source"], f["frame"], f["note"]]
+        for split, fs in ((provenance or {}).get("frames") or {}).items()
+        for f in fs
+    ]
     if not rows:
         return "<p class='note'>Not recorded.</p>"
     return table_html(rows, ["recording", "file", "frame", "how the poses were put into the world frame"], cls="text")
@@ -285,7 +300,8 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
                    f"{r.random['mean']:.1f} ± {r.random['sd']:.1f}" if r.random else "—",
                    f"{r.random['improvement_pct']:+.1f} %" if r.random else "—"])
     figures = "".join(
-        f"<img alt='{arm} contour' src='data:image/png;base64,{base64.b64encode(png).decode()}'>" for arm, png in pngs.items()
+        f"<img alt='{arm} contour' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
+        for arm, png in pngs.items()
     )
     try:
         ver = version("baseplace")

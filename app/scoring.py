@@ -1,4 +1,4 @@
-"""Exact base-pose scores (paper §III-B, DESIGN.md §4).
+"""Exact base-pose scores (paper §III-B; docs/api.md: "app.scoring").
 
 For a base pose (X, Y, Θ) the PSM base frame is ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)``.
 Every representative tool pose (given in the world frame) is solved with the closed-form
@@ -270,7 +270,9 @@ def score_bases(
     positions, rotations = validate_poses(positions, rotations)
     visited = np.asarray(visited)
     if visited.shape != (len(positions),) or visited.dtype != bool:
-        raise ValueError(f"visited must be a bool array of shape ({len(positions)},), got {visited.dtype} {visited.shape}")
+        raise ValueError(
+            f"visited must be a bool array of shape ({len(positions)},), got {visited.dtype} {visited.shape}"
+        )
     w = _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights)
     backend = _pick_backend(backend)
     M, N = len(bases), len(positions)

@@ -146,7 +146,13 @@ class Settings:
                 raise ValueError(f"{name} must be an integer ≥ {lo}, got {v!r}")
         if self.grid > 200:
             raise ValueError(f"grid must be at most 200 points per axis (8,000,000 bases), got {self.grid}")
-        if self.lasso_alpha < 0 or self.svr_c <= 0 or self.svr_epsilon < 0 or self.mlp_lr <= 0 or self.min_shaft_distance < 0:
+        if (
+            self.lasso_alpha < 0
+            or self.svr_c <= 0
+            or self.svr_epsilon < 0
+            or self.mlp_lr <= 0
+            or self.min_shaft_distance < 0
+        ):
             raise ValueError("lasso_alpha, svr_epsilon, min_shaft_distance must be ≥ 0; svr_c, mlp_lr > 0")
         hidden = tuple(self.mlp_hidden)
         if not hidden or any(not isinstance(h, int) or h < 1 for h in hidden):
@@ -198,7 +204,7 @@ class Settings:
     def workspace(self) -> Workspace:
         return Workspace(self.workspace_center, self.workspace_size, self.voxel)
 
-    def replace(self, **changes) -> "Settings":
+    def replace(self, **changes) -> Settings:
         d = self.to_dict()
         d.update(changes)
         return Settings.from_dict(d)
@@ -209,7 +215,7 @@ class Settings:
         return json.loads(json.dumps(d))  # tuples → lists, plain JSON types
 
     @classmethod
-    def from_dict(cls, d) -> "Settings":
+    def from_dict(cls, d) -> Settings:
         if not isinstance(d, dict):
             raise ValueError(f"settings must be a JSON object, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
@@ -230,7 +236,7 @@ class Settings:
             raise ValueError(f"settings: {exc}") from None
 
     @classmethod
-    def load(cls, path) -> "Settings":
+    def load(cls, path) -> Settings:
         """Settings from a JSON file: a settings object or a result.json holding one."""
         path = Path(path)
         data = read_json(path, "settings")

@@ -1,4 +1,4 @@
-"""Synthetic operators: plausible, distinct PSM tool trajectories (DESIGN.md §6).
+"""Synthetic operators: plausible, distinct PSM tool trajectories (README: "Results on the sample operators").
 
 No real surgeon recording with a usable licence ships with baseplace, so the sample logs
 come from this simulator. An :class:`Operator` has habits the paper reports surgeons

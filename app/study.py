@@ -520,8 +520,10 @@ def study_html(manifest: Manifest, table) -> str:
     from app.resources import STATIC
 
     css = (STATIC / "report.css").read_text()
-    return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>baseplace study: "
-            f"{html.escape(manifest.name)}</title><style>{css}</style></head><body>" + "".join(parts) + "</body></html>")
+    return (
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>baseplace study: "
+        f"{html.escape(manifest.name)}</title><style>{css}</style></head><body>" + "".join(parts) + "</body></html>"
+    )
 
 
 # --------------------------------------------------------------------------- reading a study back

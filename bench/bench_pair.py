@@ -31,11 +31,15 @@ def main() -> None:
     d = res.to_dict()
     print(f"pair: {name}, both arms, default grid: {min(runs):.2f} s (best of 3; the two single-arm "
           f"optimisations before it {arms_s:.1f} s)")
-    print(f"  stages: {', '.join(f'{k} {v:.2f} s' for k, v in res.timings_s.items())}; {res.pairs_checked} pairs checked")
+    print(
+        f"  stages: {', '.join(f'{k} {v:.2f} s' for k, v in res.timings_s.items())}; {res.pairs_checked} pairs checked"
+    )
     print(f"  {d['message']}")
     c = d["clearance"]
-    print(f"  ports {d['port_separation_m'] * 100:.1f} cm apart, minimum clearance {c['min_clearance_m'] * 100:.2f} cm, "
-          f"score given up {d['score_lost']:.2f} ({d['score_lost_pct']:.2f} %)")
+    print(
+        f"  ports {d['port_separation_m'] * 100:.1f} cm apart, minimum clearance {c['min_clearance_m'] * 100:.2f} cm, "
+        f"score given up {d['score_lost']:.2f} ({d['score_lost_pct']:.2f} %)"
+    )
 
 
 if __name__ == "__main__":

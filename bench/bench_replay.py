@@ -24,8 +24,13 @@ def main() -> None:
         r = replay.replay(traj, base, 0.13)
         summary = r.summary()
         runs.append(time.perf_counter() - t0)
-    print(f"replay: {len(r.t)} samples in {min(runs):.3f} s (replay and summary, best of 5; median {np.median(runs):.3f} s)")
-    print(f"  near a limit {summary['near_limit_share']:.1%} of the time, unreachable {summary['unreachable_share']:.1%}")
+    print(
+        f"replay: {len(r.t)} samples in {min(runs):.3f} s (replay and summary, best of 5; "
+        f"median {np.median(runs):.3f} s)"
+    )
+    print(
+        f"  near a limit {summary['near_limit_share']:.1%} of the time, unreachable {summary['unreachable_share']:.1%}"
+    )
 
 
 if __name__ == "__main__":

@@ -68,7 +68,9 @@ def main() -> None:
     scoring.score_bases(grid[:20_000], *scene(500, 1, seed=2)[1:], 0.5, 0.15, backend="numpy")
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    print(f"numpy backend, 20000 bases x 500 poses: peak traced memory {peak / 2**20:.0f} MiB (chunked, independent of M)")
+    print(
+        f"numpy backend, 20000 bases x 500 poses: peak traced memory {peak / 2**20:.0f} MiB (chunked, independent of M)"
+    )
 
 
 if __name__ == "__main__":

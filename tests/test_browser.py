@@ -14,8 +14,11 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
 from app.resources import SAMPLE_LOGS
+
+pytestmark = pytest.mark.browser
+
+ROOT = Path(__file__).resolve().parent.parent
 
 ARTIFACTS = ROOT / "test-artifacts"
 CHROMIUM = Path("/usr/bin/chromium")
@@ -183,7 +186,9 @@ def test_clicking_a_voxel_shows_its_clusters(page):
 def test_alpha_slider_changes_the_score_map(page):
     _wait_text(page, r"Up to date")
     before = _map_src(page, "left")
-    row = page.get_by_text("α (unvisited weight)").first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    row = page.get_by_text("α (unvisited weight)").first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+    )
     thumb = row.get_by_role("slider")
     thumb.focus()
     thumb.press("Home")  # drag to the extreme: α = 0
@@ -197,7 +202,9 @@ def test_alpha_slider_changes_the_score_map(page):
 
 
 def _vector_input(page, label: str, index: int):
-    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    row = page.get_by_text(label, exact=True).first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+    )
     return row.locator("input").nth(index)
 
 
@@ -210,8 +217,9 @@ def test_an_empty_workspace_leaves_no_stale_heat_map_in_the_browser(page, scene_
     box.fill("0.3")  # no recorded pose inside the box
     box.press("Enter")
     _wait_text(page, r"heat map 0 voxels · 0 orientation arrows", timeout_s=60)
-    assert _until(page, lambda: "/pattern/heat" not in scene_watcher.nodes and "/pattern/arrows" not in scene_watcher.nodes), \
-        sorted(n for n in scene_watcher.nodes if n.startswith("/pattern"))
+    assert _until(
+        page, lambda: "/pattern/heat" not in scene_watcher.nodes and "/pattern/arrows" not in scene_watcher.nodes
+    ), sorted(n for n in scene_watcher.nodes if n.startswith("/pattern"))
     _wait_text(page, r"No recorded pose lies inside the workspace box")
     page.screenshot(path=str(ARTIFACTS / "dashboard_empty_workspace.png"))
     box.fill("0")
@@ -272,7 +280,9 @@ def _exact_scores(arm: str, alpha: float, grid: int, base):
 
 def _choose(page, label: str, option: str) -> None:
     """Pick an option of one of viser's dropdowns (a Mantine select)."""
-    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    row = page.get_by_text(label, exact=True).first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+    )
     row.locator("input").first.click()
     page.get_by_role("option", name=option, exact=True).click()
 
@@ -302,7 +312,7 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_optimum(page, scene_watche
             r"left X (-?[\d.]+) cm, Y (-?[\d.]+) cm, Θ (-?[\d.]+)°, exact ([\d.]+)", text).groups())
         x, y, theta = x / 100, y / 100, np.radians(theta_deg)
 
-        def at_optimum():  # the ghost stands where the panel says (to the panel's rounding)
+        def at_optimum(x=x, y=y, theta=theta):  # the ghost stands where the panel says (to the panel's rounding)
             pos, wxyz = scene_watcher.positions.get("/ghosts/left"), scene_watcher.orientations.get("/ghosts/left")
             return (pos is not None and wxyz is not None and abs(pos[0] - x) < 6e-4 and abs(pos[1] - y) < 6e-4
                     and abs(2 * np.arctan2(wxyz[3], wxyz[0]) - theta) < np.radians(0.06))
@@ -358,7 +368,9 @@ def test_moving_one_port_onto_the_other_colours_the_arms_red(page, scene_watcher
 
 
 def _slider(page, label: str):
-    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    row = page.get_by_text(label, exact=True).first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+    )
     return row.get_by_role("slider")
 
 
@@ -388,6 +400,10 @@ def test_upload_of_a_bad_file_notifies_and_a_good_one_is_selected(page, tmp_path
     page.set_input_files("input[type=file]", str(good))
     _wait_text(page, r"Recording loaded", timeout_s=60)
     _wait_text(page, r"Up to date .*upload: needle_threading_layout3\.csv\.gz", timeout_s=120)
+    recording = page.get_by_text("Recording", exact=True).first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator("input").first
+    assert "needle_threading_layout3" in recording.input_value()  # the upload is the recording shown
+    assert "Traceback" not in page.content()
     page.screenshot(path=str(ARTIFACTS / "dashboard_upload.png"))
 
 

@@ -52,6 +52,7 @@ def test_recording_checks_speak_up_only_for_a_wrong_frame(tmp_path):
     assert any("camera-frame log" in w for w in logs.load(cam, frame="world").warnings)
 
 
+@pytest.mark.slow
 def test_a_camera_log_forced_into_the_world_frame_gets_a_report_that_warns_first(tmp_path, capsys):
     """What the issue saw: optima on the range limits, low reachability and a big 'improvement'."""
     train = logs.load(SAMPLE_LOGS / "operator_b" / "train")

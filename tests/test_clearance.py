@@ -42,7 +42,9 @@ def test_every_drawn_primitive_lies_inside_its_links_capsule():
                 r, length = g.cylinder.radius, g.cylinder.length
                 phi = np.linspace(0, 2 * np.pi, 36, endpoint=False)
                 rim = np.column_stack([r * np.cos(phi), r * np.sin(phi)])
-                grid = np.vstack([np.column_stack([rim, np.full(len(rim), z)]) for z in np.linspace(-length / 2, length / 2, 5)])
+                grid = np.vstack(
+                    [np.column_stack([rim, np.full(len(rim), z)]) for z in np.linspace(-length / 2, length / 2, 5)]
+                )
             pts = grid @ T[:3, :3].T + T[:3, 3]
             d = clearance.segment_distance(pts, pts, m.a[c], m.b[c])
             assert d.max() <= m.radius[c] + 1e-9, (link.name, d.max(), m.radius[c])
@@ -103,6 +105,7 @@ def test_segment_distance_equals_brute_force_including_degenerate_cases():
 
 
 @pytest.mark.parametrize("inside", [False, True])
+@pytest.mark.slow
 def test_arm_distance_equals_brute_force_on_random_configurations(inside, monkeypatch):
     """Both arms at random joints and bases 6–20 cm apart; the minimum over all capsule
     pairs, each by brute force, minus the radii, cut at the port plane as documented."""
@@ -209,6 +212,7 @@ def _base(d):
     return np.array([d["x"], d["y"], np.radians(d["theta_deg"])])
 
 
+@pytest.mark.slow
 def test_two_arms_5_cm_apart_facing_each_other_collide_and_are_rejected(operator_a):
     s, results, pats, trajs = operator_a
     bl, br = np.array([0.0, 0.025, np.pi]), np.array([0.0, -0.025, 0.0])  # each body over the other port
@@ -237,6 +241,7 @@ def _forced_result(r, base, wp, settings):
     return out
 
 
+@pytest.mark.slow
 def test_the_pair_optimum_meets_every_constraint_on_the_whole_recording(operator_a):
     s, results, pats, trajs = operator_a
     res = pair.optimize_pair(results, pats, trajs, s)
@@ -267,6 +272,7 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
     assert "already meet every constraint" in res.message
 
 
+@pytest.mark.slow
 def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeypatch):
     """Without refinement, over candidates spread over the ranges, on the first
     recording: the same pair as checking every pair's clearance on every sample."""
@@ -320,6 +326,7 @@ def test_an_impossible_separation_says_the_separation_binds(operator_a):
     assert "separation" in res.message and "50.0 cm" in res.message
 
 
+@pytest.mark.slow
 def test_optimize_cli_writes_the_pair_and_the_placement_figure(tmp_path, capsys):
     out = tmp_path / "out"
     cli.main(["optimize", str(SAMPLE_LOGS / "operator_c" / "train"), "--samples", "300", "--grid", "12",

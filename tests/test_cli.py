@@ -64,6 +64,7 @@ def _unmarked_copy(tmp_path, shift=(0.31, -0.22, 0.05)) -> Path:
     return logs.write_baseplace_csv(tmp_path / "user_log.csv", rec.arms)
 
 
+@pytest.mark.slow
 def test_settings_from_a_result_reproduce_a_run_with_a_workspace_centre(tmp_path):
     log = _unmarked_copy(tmp_path)
     tiny = tmp_path / "tiny.json"
@@ -147,6 +148,7 @@ def test_several_logs_share_the_first_ones_frame(capsys):
     assert f"frame: the frame of {a} (auto)" in out and "given 4x4" not in out
 
 
+@pytest.mark.slow
 def test_frame_options_are_recorded_and_reproduced_by_settings(tmp_path, capsys):
     tiny = tmp_path / "tiny.json"
     tiny.write_text(json.dumps(Settings(**TINY).to_dict()))
@@ -186,6 +188,7 @@ def test_the_camera_frame_dvrk_example_walks_through_units_arms_and_frames(capsy
     assert "outside: 0" in captured.out
 
 
+@pytest.mark.slow
 def test_optimize_prints_the_answer_first_and_answer_only_skips_the_surrogates(tmp_path, capsys):
     small = [str(SAMPLE_LOGS / "operator_a" / "train"), "--samples", "300", "--grid", "10", "--epochs", "3",
              "--arm", "left"]

@@ -16,7 +16,7 @@ import pytest
 
 from app.dashboard import server, state
 
-TINY = "tiny (tests)"
+TINY = "tiny"  # conftest.tiny_budget
 
 
 def _free_port() -> int:
@@ -31,11 +31,8 @@ def session():
 
 
 @pytest.fixture(scope="module", autouse=True)
-def tiny_budget():
-    state.BUDGETS[TINY] = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=20,
-                               contour_resolution=10)
-    yield
-    del state.BUDGETS[TINY]
+def _tiny(tiny_budget):
+    assert tiny_budget == TINY
 
 
 @pytest.fixture
@@ -60,6 +57,7 @@ def _optimise(d, budget=TINY):
     assert d.optimum is not None, d.g_status.content
 
 
+@pytest.mark.slow
 def test_an_empty_workspace_removes_the_heat_map_and_the_arrows(dash):
     assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(dash, "/pattern")
     assert "<span>1</span>" in dash.g_legend.content
@@ -143,6 +141,7 @@ def test_the_optimisation_owns_the_progress_bar_and_says_the_same_percentage(das
         dash._optimising = None
 
 
+@pytest.mark.slow
 def test_overall_progress_of_a_real_optimisation_is_one_rising_number(session):
     seen = []
     view = replace(state.default_view(session), arms=("left", "right"))
@@ -154,6 +153,7 @@ def test_overall_progress_of_a_real_optimisation_is_one_rising_number(session):
         assert f"{arm} arm: exact grid" in stages and stages[-1] == f"{arm} arm: done"
 
 
+@pytest.mark.slow
 def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_differs(dash):
     _optimise(dash)
     opt = dash.optimum
@@ -169,6 +169,7 @@ def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_diffe
     assert "ghosts show that optimum" in dash.g_optimum.content
 
 
+@pytest.mark.slow
 def test_a_result_is_never_shown_as_another_recordings(dash):
     _optimise(dash)
     dash.g_recording.value = "operator_b"
@@ -224,6 +225,7 @@ def test_uploads_are_named_by_file_and_bounded(session):
     assert session.add_upload("probe.csv.gz", good)[0] == "upload: probe.csv.gz (3)"
 
 
+@pytest.mark.slow
 def test_the_recording_frame_control_places_the_data_and_says_how(dash):
     assert dash.g_frame_note.content.startswith("Frame: world frame as marked")
     assert dash.server.scene._handle_from_node_name["/frame/approach"] is not None
@@ -253,6 +255,7 @@ def test_the_recording_frame_control_places_the_data_and_says_how(dash):
     assert "recording frame auto (on screen: as loaded)" in dash.g_optimum.content
 
 
+@pytest.mark.slow
 def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     _optimise(dash)
     dash.g_arm.value = "left"  # one arm: its own optimum (both arms: the pair, next test)
@@ -279,6 +282,7 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     assert "Both arms together" in dash.g_optimum.content
 
 
+@pytest.mark.slow
 def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     r = dash.replay
     _optimise(dash)
@@ -315,6 +319,7 @@ def _settled(d):
     assert d.pairs.wait_idle(60) and d.live.wait_idle(60)
 
 
+@pytest.mark.slow
 def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
     _settled(dash)
     pv = dash.pair_view
@@ -359,6 +364,7 @@ def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
         parse_region("1, 2, 3; 4, 5; 6, 7")
 
 
+@pytest.mark.slow
 def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
     from app import clearance
 
@@ -419,6 +425,7 @@ def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, com
         d.server.stop()
 
 
+@pytest.mark.slow
 def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, monkeypatch):
     from app import optimize
 

@@ -78,6 +78,7 @@ def test_result_json_is_written_last(tmp_path, monkeypatch):
     assert data["arms"]["left"]["refined"]["x"] == pytest.approx(-0.02)
 
 
+@pytest.mark.slow
 def test_contour_png_is_drawn_without_pyplot_and_from_threads():
     code = ("import sys, app.report as r, tests.test_files as t; png = r.contour_png(t._arm_result()); "
             "assert png[:8] == b'\\x89PNG\\r\\n\\x1a\\n'; print('matplotlib.pyplot' in sys.modules)")

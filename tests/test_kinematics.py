@@ -7,7 +7,8 @@ from app import kinematics as kin
 
 
 def _reference_fk(q):
-    """Modified-DH product written out from DESIGN.md §3, one configuration at a time."""
+    """Modified-DH product written out from the DH table (docs/api.md: "app.kinematics"), one
+    configuration at a time."""
     table = [  # alpha, a, theta, d
         (np.pi / 2, 0.0, q[0] + np.pi / 2, 0.0),
         (-np.pi / 2, 0.0, q[1] - np.pi / 2, 0.0),

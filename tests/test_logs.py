@@ -22,8 +22,14 @@ def _poses(n=50, seed=0):
 
 def _baseplace_text(kind="quaternion", n=20):
     p, R = _poses(n)
-    head = "t,arm,x,y,z," + {"quaternion": "qx,qy,qz,qw", "matrix": ",".join(f"r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)),
-                             "rotvec": "rx,ry,rz"}[kind]
+    head = (
+        "t,arm,x,y,z,"
+        + {
+            "quaternion": "qx,qy,qz,qw",
+            "matrix": ",".join(f"r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)),
+            "rotvec": "rx,ry,rz",
+        }[kind]
+    )
     rows = []
     for i in range(n):
         o = {"quaternion": R[i].as_quat(), "matrix": R[i].as_matrix().ravel(), "rotvec": R[i].as_rotvec()}[kind]
@@ -101,7 +107,7 @@ def test_jigsaws(tmp_path):
     M = R.as_matrix().reshape(40, 9)
     rows = []
     for i in range(40):
-        block = lambda off: list(p[i] + off) + list(M[i]) + [0.0] * 6 + [0.5]  # noqa: E731
+        block = lambda off: list(p[i] + off) + list(M[i]) + [0.0] * 6 + [0.5]  # noqa: B023 (called at once)
         rows.append(" ".join(f"{v:.10e}" for v in block(1.0) + block(2.0) + block(0.0) + block(0.02)))
     f = tmp_path / "Suturing_B001.txt"
     f.write_text("\n".join(rows) + "\n")
@@ -142,11 +148,23 @@ def test_single_arm_recording_and_absent_arm(tmp_path):
         (lambda ls: [], "empty file"),
         (lambda ls: ["hello,world"] + ls[1:], "unknown format"),
         (lambda ls: ls[:3] + [ls[3] + ",7"] + ls[4:], "wrong number of columns"),
-        (lambda ls: ls[:4] + [ls[4].replace(ls[4].split(",")[2], "abc")] + ls[5:], r"line 5: non-numeric value in column 'x'"),
-        (lambda ls: ls[:2] + [ls[2].replace(ls[2].split(",")[3], "nan")] + ls[3:], r"line 3: NaN or infinite value in column 'y'"),
+        (
+            lambda ls: ls[:4] + [ls[4].replace(ls[4].split(",")[2], "abc")] + ls[5:],
+            r"line 5: non-numeric value in column 'x'",
+        ),
+        (
+            lambda ls: ls[:2] + [ls[2].replace(ls[2].split(",")[3], "nan")] + ls[3:],
+            r"line 3: NaN or infinite value in column 'y'",
+        ),
         (lambda ls: ls[:2] + [ls[2].replace(ls[2].split(",")[4], "inf")] + ls[3:], r"line 3: NaN or infinite"),
-        (lambda ls: ls[:6] + [",".join(ls[6].split(",")[:5] + ["0.5", "0.5", "0.5", "0.1"])] + ls[7:], r"line 7: quaternion .* not unit norm"),
-        (lambda ls: ls[:3] + [ls[3].replace(",left,", ",middle,").replace(",right,", ",middle,")] + ls[4:], r"line 4: arm label"),
+        (
+            lambda ls: ls[:6] + [",".join(ls[6].split(",")[:5] + ["0.5", "0.5", "0.5", "0.1"])] + ls[7:],
+            r"line 7: quaternion .* not unit norm",
+        ),
+        (
+            lambda ls: ls[:3] + [ls[3].replace(",left,", ",middle,").replace(",right,", ",middle,")] + ls[4:],
+            r"line 4: arm label",
+        ),
         (lambda ls: [ls[0].replace("qx,qy,qz,qw", "a,b,c,d")] + ls[1:], "no orientation columns"),
         (lambda ls: [ls[0].replace("arm", "side")] + ls[1:], "missing column"),
     ],
@@ -209,8 +227,11 @@ _BASE_TEXT = _baseplace_text(n=8)[0]
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
-    st.lists(st.tuples(st.integers(0, len(_BASE_TEXT) - 1), st.sampled_from(list(",\n.-eE0a x#\t\"") + ["nan", "inf", ""])),
-             min_size=1, max_size=8),
+    st.lists(
+        st.tuples(st.integers(0, len(_BASE_TEXT) - 1), st.sampled_from(list(',\n.-eE0a x#\t"') + ["nan", "inf", ""])),
+        min_size=1,
+        max_size=8,
+    ),
     st.booleans(),
 )
 def test_corrupted_files_raise_only_log_format_errors(tmp_path, edits, drop):
@@ -226,7 +247,11 @@ def test_corrupted_files_raise_only_log_format_errors(tmp_path, edits, drop):
         return
     for traj in rec.arms.values():
         assert np.all(np.isfinite(traj.positions))
-        np.testing.assert_allclose(traj.rotations @ traj.rotations.transpose(0, 2, 1), np.broadcast_to(np.eye(3), traj.rotations.shape), atol=1e-9)
+        np.testing.assert_allclose(
+            traj.rotations @ traj.rotations.transpose(0, 2, 1),
+            np.broadcast_to(np.eye(3), traj.rotations.shape),
+            atol=1e-9,
+        )
 
 
 def _dvrk_file(tmp_path, prefixes=("PSM1", "PSM2", "MTML"), time=True, n=30):

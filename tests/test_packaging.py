@@ -38,6 +38,7 @@ def test_wheel_holds_every_module_and_data_file(wheel):
     assert "app/dashboard/server.py" in names
 
 
+@pytest.mark.slow
 def test_unpacked_wheel_runs_from_another_directory(wheel, tmp_path):
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)

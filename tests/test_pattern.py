@@ -77,7 +77,9 @@ def test_analyze_counts_clusters_and_flat_representatives():
     ws = Workspace()
     rng = np.random.default_rng(0)
     p = np.concatenate([rng.normal([0.01, 0.0, 0.0], 0.002, (300, 3)), [[0.5, 0, 0]]])
-    R = np.concatenate([_around(np.eye(3), 200, 0.05, 1), _around(Rotation.from_rotvec([0, 1.5, 0]).as_matrix(), 101, 0.05, 2)])
+    R = np.concatenate(
+        [_around(np.eye(3), 200, 0.05, 1), _around(Rotation.from_rotvec([0, 1.5, 0]).as_matrix(), 101, 0.05, 2)]
+    )
     wp = pattern.analyze(p, R, ws)
     assert wp.n_samples == 301 and wp.n_outside == 1
     assert wp.visit_counts.sum() == 300
@@ -111,6 +113,7 @@ def _pattern(op, split, arm="left"):
     return pattern.analyze(tr.positions, tr.rotations)
 
 
+@pytest.mark.slow
 def test_sample_operators_differ_and_train_test_agree():
     names = [op.name for op in simulate.SAMPLE_OPERATORS]
     train = {n: _pattern(n, "train") for n in names}

@@ -31,7 +31,9 @@ def test_urdf_joint_order_and_limits():
         limit = urdf.joint_map[name].limit
         assert (limit.lower, limit.upper) == pytest.approx((kin.Q_MIN[i], kin.Q_MAX[i]), abs=1e-12)
     assert urdf.joint_map["outer_insertion"].type == "prismatic"
-    assert (urdf.joint_map["jaw"].limit.lower, urdf.joint_map["jaw"].limit.upper) == pytest.approx(kin.JAW_LIMITS, abs=1e-12)
+    assert (urdf.joint_map["jaw"].limit.lower, urdf.joint_map["jaw"].limit.upper) == pytest.approx(
+        kin.JAW_LIMITS, abs=1e-12
+    )
     mimics = {j.name: j.mimic.joint for j in urdf.robot.joints if j.mimic is not None}
     assert mimics == {"outer_pitch_back": "outer_pitch", "outer_pitch_top": "outer_pitch",
                       "jaw_mimic_1": "jaw", "jaw_mimic_2": "jaw"}

@@ -55,6 +55,7 @@ def cohort(tmp_path_factory):
     return manifest, run, tmp / "out"
 
 
+@pytest.mark.cluster
 def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(cohort):
     manifest, run, out = cohort
     table = pd.read_parquet(out / "study.parquet")
@@ -80,6 +81,7 @@ def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(
     assert "data:image/png;base64" in html
 
 
+@pytest.mark.cluster
 def test_a_rerun_skips_every_finished_job(cohort, monkeypatch, capsys):
     manifest, _, out = cohort
 
@@ -99,6 +101,7 @@ def test_a_rerun_skips_every_finished_job(cohort, monkeypatch, capsys):
     assert "broken, left, α = 0.3: job failed" in captured.err
 
 
+@pytest.mark.slow
 def test_job_keys_follow_what_the_result_depends_on(tmp_path):
     manifest = _manifest(tmp_path, _samples("a"))
     keys = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(manifest)}
@@ -111,6 +114,7 @@ def test_job_keys_follow_what_the_result_depends_on(tmp_path):
     assert all(changed[k] != keys[k] for k in keys)
 
 
+@pytest.mark.cluster
 def test_killing_a_worker_mid_study_still_completes_it(tmp_path):
     manifest = _manifest(tmp_path, _samples("ab"), alphas=(0.5,), settings={**QUICK, "samples": 1500,
                                                                              "mlp_epochs": 20})
@@ -151,6 +155,7 @@ def test_the_bundled_manifest_names_the_sample_operators():
     assert np.isclose(m.settings.alpha, Settings().alpha)
 
 
+@pytest.mark.slow
 def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path):
     import socket
 

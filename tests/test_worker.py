@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import TINY_BUDGET
 
 from app.dashboard import state
 from app.dashboard.worker import Worker
@@ -128,6 +129,7 @@ def session():
     return state.Session()
 
 
+@pytest.mark.slow
 def test_session_lists_sample_operators_and_computes_a_view(session):
     assert session.names() == ["operator_a", "operator_b", "operator_c", "operator_d"]
     view = state.default_view(session)
@@ -183,23 +185,18 @@ def test_each_test_recording_is_in_its_own_training_recordings_frame(tmp_path):
         assert dist < 0.02, (name, dist)
 
 
-def test_quick_optimisation_and_export(session):
+def test_quick_optimisation_and_export(session, tiny_budget):
     import io
     import json
     import zipfile
 
     view = state.default_view(session, "operator_d")
     view = state.View(**{**view.__dict__, "arms": ("left",)})
-    tiny = "tiny"
-    state.BUDGETS[tiny] = dict(samples=400, grid=10, mlp_epochs=5, svr_max_train=200, n_random=50, contour_resolution=10)
-    try:
-        opt = session.compute_optimum((view, tiny), lambda: False, lambda s, f: None)
-    finally:
-        del state.BUDGETS[tiny]
+    opt = session.compute_optimum((view, tiny_budget), lambda: False, lambda s, f: None)
     assert set(opt.arms) == {"left"} and opt.arms["left"].random is not None
     z = zipfile.ZipFile(io.BytesIO(state.export_zip(opt)))
     assert set(z.namelist()) == {"result.json", "contour_left.png", "report.html"}
-    assert json.loads(z.read("result.json"))["settings"]["samples"] == 400
+    assert json.loads(z.read("result.json"))["settings"]["samples"] == TINY_BUDGET["samples"]
 
 
 def test_an_alpha_change_never_rescores_and_a_base_change_scores_only_the_base(session, monkeypatch):

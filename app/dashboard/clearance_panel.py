@@ -71,7 +71,9 @@ class ClearancePanel:
             self.g_closest = gui.add_button("Show the closest moment", disabled=True)
             self.g_readout = gui.add_markdown("Both arms on screen: the clearance shows here.")
         self.m = clearance.model()
-        self._meshes = [_capsule_mesh(float(np.linalg.norm(b - a)), r) for a, b, r in zip(self.m.a, self.m.b, self.m.radius)]
+        self._meshes = [
+            _capsule_mesh(float(np.linalg.norm(b - a)), r) for a, b, r in zip(self.m.a, self.m.b, self.m.radius)
+        ]
         self._red: dict[str, dict] = {"robots": {}, "ghosts": {}}  # group → {(arm, capsule): handle}
         self._lines: dict = {}
         self._floor: dict = {}
@@ -223,7 +225,9 @@ class ClearancePanel:
             pts = np.c_[v, np.full(len(v), base_z)]
             segs = np.stack([pts, np.roll(pts, -1, axis=0)], axis=1)
             colour = np.tile(np.array(self.colours[arm], dtype=np.uint8), (len(segs), 2, 1))
-            self._floor[("region", arm)] = sc.add_line_segments(f"/ports/{arm}/region", segs, colour, thickness=1.5, thickness_units="screen")
+            self._floor[("region", arm)] = sc.add_line_segments(
+                f"/ports/{arm}/region", segs, colour, thickness=1.5, thickness_units="screen"
+            )
             if s.port_separation > 0:
                 phi = np.linspace(0, 2 * np.pi, CIRCLE_SEGMENTS + 1)
                 ring = np.column_stack([base[0] + s.port_separation * np.cos(phi),

@@ -88,7 +88,9 @@ class ReplayPanel:
                    for m in cur.worst_moments(k=1)]
         score, t, arm = min(moments)
         self.seek(t)
-        self.g_status.content = f"The worst moment of the current placement: {arm} arm at {t:.1f} s (score {score:.2f})."
+        self.g_status.content = (
+            f"The worst moment of the current placement: {arm} arm at {t:.1f} s (score {score:.2f})."
+        )
 
     def stop(self) -> None:
         self._stop.set()

@@ -100,7 +100,9 @@ def contour_image(av, optimum=None, title: str = "", coupling: dict | None = Non
         if coupling["separation"] > 0:
             from matplotlib.patches import Circle
 
-            ax.add_patch(Circle(coupling["other_port"], coupling["separation"], fill=False, ls=":", color="white", lw=1.2))
+            ax.add_patch(
+                Circle(coupling["other_port"], coupling["separation"], fill=False, ls=":", color="white", lw=1.2)
+            )
         region = np.asarray(coupling["region"])
         ax.plot(*np.vstack([region, region[:1]]).T, "--", color="white", lw=0.9)
         ax.set_xlim(extent[0], extent[1])
@@ -204,7 +206,9 @@ class Dashboard:
         gui.configure_theme(control_width="large")
         s = self._settings
         with gui.add_folder("Data"):
-            self.g_recording = gui.add_dropdown("Recording", options=self.session.names(), initial_value=self.view.recording)
+            self.g_recording = gui.add_dropdown(
+                "Recording", options=self.session.names(), initial_value=self.view.recording
+            )
             self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
             self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
                                                   f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
@@ -385,7 +389,9 @@ class Dashboard:
                 p = av.parts
                 state_text = (f"JM {p.joint_margin[i]:.2f} · LM {p.lm[i]:.2f} · AM {p.am[i]:.2f}" if p.reachable[i]
                               else "unreachable from the current base")
-                lines.append(f"- {int(wp.rep_count[i])} samples, rotvec ({', '.join(f'{x:.2f}' for x in rv)}): {state_text}")
+                lines.append(
+                    f"- {int(wp.rep_count[i])} samples, rotvec ({', '.join(f'{x:.2f}' for x in rv)}): {state_text}"
+                )
         self.g_voxel_info.content = "  \n".join(lines)
 
     def _on_connect(self, client) -> None:
@@ -437,8 +443,12 @@ class Dashboard:
         with self._status_lock:
             self._optimising = None
             self.g_cancel.disabled, self.g_optimise.disabled = True, False
-            self._show_status("Optimisation cancelled; the exact answer stays, without the surrogates." if self._answered
-                              else "Optimisation cancelled; the previous result stays.", 0.0)
+            self._show_status(
+                "Optimisation cancelled; the exact answer stays, without the surrogates."
+                if self._answered
+                else "Optimisation cancelled; the previous result stays.",
+                0.0,
+            )
 
     def _compute_optimum(self, request, cancel, progress) -> OptimumResult:
         """The optimisation worker's job: the exact answer is drawn as soon as it is known."""
@@ -509,7 +519,9 @@ class Dashboard:
         self._redraw()
         if self.last_result is not None:  # the clearance, and the pair at the α on screen
             self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
-        warnings = [w for r in result.arms.values() for w in r.warnings] + (result.pair.warnings() if result.pair else [])
+        warnings = [w for r in result.arms.values() for w in r.warnings] + (
+            result.pair.warnings() if result.pair else []
+        )
         if warnings:
             self._notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
 
@@ -524,11 +536,18 @@ class Dashboard:
                 lines.append(where + f"exact {f['exact']:.1f} (from the {f['start']}, refined) · "
                                      f"reachable {r.reachability:.0%}")
                 continue
-            lines.append(where + f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
-                         f"grid best {r.grid_exact_best['exact']:.1f}  \n"
-                         + (f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
-                            f" ({r.random['improvement_pct']:+.1f} %)  \n" if r.random else "")
-                         + "RMSE " + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items()))
+            lines.append(
+                where + f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
+                f"grid best {r.grid_exact_best['exact']:.1f}  \n"
+                + (
+                    f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
+                    f" ({r.random['improvement_pct']:+.1f} %)  \n"
+                    if r.random
+                    else ""
+                )
+                + "RMSE "
+                + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items())
+            )
         head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
         if not opt.complete:
             head += ("  \n⏳ The exact answer. The paper's surrogates (Table I, the surrogate optimum, the test-task "
@@ -754,19 +773,35 @@ class Dashboard:
         vis = counts > 0
         v, f = _cube(wp.workspace.voxel * 0.92)
         if vis.any():
-            self.heat = sc.add_batched_meshes_simple("/pattern/heat", v, f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (int(vis.sum()), 1)),
-                                                     batched_positions=centres[vis], batched_colors=heat_colours(counts[vis]),
-                                                     opacity=0.55, cast_shadow=False, receive_shadow=False)
+            self.heat = sc.add_batched_meshes_simple(
+                "/pattern/heat",
+                v,
+                f,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (int(vis.sum()), 1)),
+                batched_positions=centres[vis],
+                batched_colors=heat_colours(counts[vis]),
+                opacity=0.55,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
             self.heat.on_click(self._on_voxel_click)
         elif self.heat is not None:
             self.heat.remove()
             self.heat = None
         n_un = int((~vis).sum())
         if n_un:
-            self.unvisited = sc.add_batched_meshes_simple("/pattern/unvisited", v, f, batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
-                                                          batched_positions=centres[~vis], batched_colors=(170, 180, 190),
-                                                          opacity=0.08, cast_shadow=False, receive_shadow=False,
-                                                          visible=bool(self.g_show_unvisited.value))
+            self.unvisited = sc.add_batched_meshes_simple(
+                "/pattern/unvisited",
+                v,
+                f,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
+                batched_positions=centres[~vis],
+                batched_colors=(170, 180, 190),
+                opacity=0.08,
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=bool(self.g_show_unvisited.value),
+            )
         elif self.unvisited is not None:
             self.unvisited.remove()
             self.unvisited = None

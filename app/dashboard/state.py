@@ -445,7 +445,9 @@ class Session:
             xs = np.linspace(*rng_.x, res)
             ys = np.linspace(*rng_.y, res)
 
-            def score_map(wp=wp, xs=xs, ys=ys, theta=np.radians(theta_deg)):
+            theta = np.radians(theta_deg)
+
+            def score_map(wp=wp, xs=xs, ys=ys, theta=theta):
                 XX, YY = np.meshgrid(xs, ys, indexing="xy")
                 bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
                 return scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, 0.0, z,

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from app.errors import Cancelled
 
@@ -97,9 +98,10 @@ class Worker:
                 self._pending = None
                 self._busy = True
             try:
-                cancel = lambda: self._is_stale(generation)  # noqa: E731
+                # Bound now: a callback the job hands to a thread of its own may outlive this turn.
+                cancel = lambda generation=generation: self._is_stale(generation)
 
-                def progress(stage: str, fraction: float) -> None:
+                def progress(stage: str, fraction: float, generation=generation, cancel=cancel) -> None:
                     if self._on_progress is not None and not cancel():
                         self._on_progress(generation, stage, fraction)
 
