@@ -1,0 +1,127 @@
+"""The recording types: one arm's poses (:class:`Trajectory`) and a recording of both arms
+(:class:`Recording`), with what reading and placing them found."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app import frames
+from app import kinematics as kin
+
+ARMS = ("left", "right")
+JIGSAWS_RATE_HZ = 30.0  # JIGSAWS' rate; also what a log without times is taken to be
+
+
+class LogFormatError(ValueError):
+    """A recording that cannot be read; the message says where and why."""
+
+
+@dataclass
+class Trajectory:
+    """One arm's tool-point poses: t (n,) [s], positions (n, 3) [m], rotations (n, 3, 3).
+
+    breaks: indices of the samples where a new recording starts (recordings of a folder are
+    laid end to end in time): the motion is not continuous across them.
+    """
+
+    t: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    breaks: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+#: Tool-point conventions: how far along the tool z axis [m] the logged point lies beyond the
+#: dVRK ``measured_cp`` point, which is on the wrist-yaw axis and is what baseplace models
+#: (LARGE_NEEDLE_DRIVER_400006: its tooltip offset is a pure rotation). AMBF-based
+#: simulators and some planners log the jaw tip instead, 10.2 mm further along tool z.
+TOOL_POINTS = {"dvrk": 0.0, "jaw-tip": kin.JAW_LENGTH}
+MIN_EXTENT_M = 0.005  # a recording smaller than this (after units) is not in those units
+
+
+@dataclass
+class Recording:
+    """Poses of one or more log files, per arm, in the frame that ``frame`` names.
+
+    ``read`` gives the log's own frame (``frame == "log"``); ``place`` (and ``load``) the
+    world frame, with ``transform`` (4 × 4, log → world) as applied and ``transform_note``
+    saying how it was chosen. ``notes`` are facts about the reading (e.g. times assumed);
+    ``warnings`` plausibility problems (:func:`app.checks.recording_warnings`).
+    """
+
+    arms: dict[str, Trajectory]
+    source: str
+    format: str
+    transform: np.ndarray  # (4, 4) log frame → world, as applied
+    transform_note: str
+    rows_read: int
+    rows_dropped: int = 0
+    drop_reasons: dict[str, int] = field(default_factory=dict)
+    frame: str = "log"  # log, world, camera, auto, custom, transform, or "frame of <source>"
+    marked_world: bool = False  # every file starts with '# frame: world'
+    estimate: frames.FrameEstimate | None = None
+    tool_point: str | float = "dvrk"
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def arm(self, name: str) -> Trajectory:
+        if name not in ARMS:
+            raise ValueError(f"arm must be one of {ARMS}, got {name!r}")
+        if name not in self.arms:
+            have = ", ".join(self.arms) or "none"
+            raise ValueError(f"{self.source} has no {name} arm (it has: {have})")
+        return self.arms[name]
+
+    def summary(self) -> str:
+        arms = ", ".join(f"{k}: {len(v)} poses" for k, v in self.arms.items())
+        dropped = ""
+        if self.rows_dropped:
+            why = ", ".join(f"{n} {r}" for r, n in self.drop_reasons.items())
+            dropped = f"; dropped {self.rows_dropped} rows ({why})"
+        notes = "".join(f"; {n}" for n in self.notes)
+        return (f"{self.source} [{self.format}]: {self.rows_read} rows read, {arms}{dropped}{notes}; "
+                f"frame: {self.transform_note}")
+
+    def frame_info(self) -> dict:
+        """What result.json records of the frame: enough to see and redo what was done."""
+        return {"source": self.source, "frame": self.frame, "note": self.transform_note,
+                "T_world_log": np.round(self.transform, 9).tolist(), "tool_point": self.tool_point,
+                "estimate": self.estimate.to_dict() if self.estimate is not None else None}
+
+
+def tool_point_offset(tool_point) -> float:
+    """The offset [m] along tool z of a tool-point convention (see ``TOOL_POINTS``)."""
+    if isinstance(tool_point, str):
+        if tool_point not in TOOL_POINTS:
+            raise LogFormatError(f"tool_point must be one of {', '.join(TOOL_POINTS)} or an offset in metres, "
+                                 f"got {tool_point!r}")
+        return TOOL_POINTS[tool_point]
+    if isinstance(tool_point, bool) or not isinstance(tool_point, (int, float)) or not abs(tool_point) <= 0.05:
+        raise LogFormatError(f"tool_point offset must be a number of metres within ±0.05, got {tool_point!r}")
+    return float(tool_point)
+
+
+def concatenate(trajectories) -> Trajectory:
+    """Trajectories laid end to end in time (t stays increasing, one sample interval between
+    them), with a break where each one starts."""
+    ts, offset = [], 0.0
+    for tr in trajectories:
+        t = np.asarray(tr.t, dtype=float)
+        if len(t) == 0:
+            ts.append(t)
+            continue
+        shifted = t - t[0] + offset
+        ts.append(shifted)
+        offset = shifted[-1] + (np.median(np.diff(t)) if len(t) > 1 else 1 / JIGSAWS_RATE_HZ)
+    lengths = [len(tr.t) for tr in trajectories]
+    starts = np.cumsum([0] + lengths[:-1])
+    inner = [np.asarray(tr.breaks, dtype=int) + s for tr, s in zip(trajectories, starts)]
+    breaks = np.unique(np.concatenate([*inner, starts[1:]]).astype(int))
+    return Trajectory(t=np.concatenate(ts) if ts else np.zeros(0),
+                      positions=np.concatenate([tr.positions for tr in trajectories]),
+                      rotations=np.concatenate([tr.rotations for tr in trajectories]),
+                      breaks=breaks[(breaks > 0) & (breaks < sum(lengths))])
