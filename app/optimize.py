@@ -111,6 +111,14 @@ class ArmResult:
         """Whether the paper's surrogates ran (Table I, surrogate optimum), or this is the answer alone."""
         return self.optimum is not None
 
+    def optimum_at(self, alpha: float) -> dict:
+        """The arm's own exact optimum at weight ``alpha``, what every view of the result
+        shows: the refined optimum at the result's α (and where no exact grid was kept, as in
+        a study's result), else the best exact candidate at ``alpha`` (:meth:`grid_optimum`)."""
+        if np.isclose(alpha, self.alpha) or self.candidates is None:
+            return self.refined
+        return self.grid_optimum(alpha)
+
     def grid_optimum(self, alpha: float) -> dict:
         """The best exactly scored candidate at weight ``alpha`` (a grid base, or a refined one
         at one of ANSWER_ALPHAS): x, y, theta_deg, exact, alpha."""

@@ -271,8 +271,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     arms = {}
     for arm, index in (("left", il), ("right", ir)):
         r = results[arm]
-        # The arm's own optimum at this α: its refined one, or at another α its exact grid optimum.
-        own = r.refined if np.isclose(s.alpha, r.alpha) else r.grid_optimum(s.alpha)
+        own = r.optimum_at(s.alpha)
         refined = np.array([own["x"], own["y"], np.radians(own["theta_deg"])])
         total = scoring.combine(r.candidate_parts, s.alpha)
         best = candidate_indices(r.candidates, total, s.ranges[arm], top)

@@ -233,6 +233,17 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
 
 
 @pytest.mark.slow
+def test_the_optimum_at_an_alpha_is_the_refined_one_at_its_own_and_the_exact_candidates_elsewhere(patterns):
+    wp, _ = patterns
+    r = optimize.answer_arm("left", wp, Settings(**SMALL))
+    assert r.optimum_at(r.alpha) == r.refined
+    other = r.optimum_at(0.0)
+    assert other == r.grid_optimum(0.0) and other["exact"] >= optimize.Scorer(wp, Settings(**SMALL, alpha=0.0))(
+        optimize.grid_bases(Settings(**SMALL).ranges["left"], 12)).max() - 1e-9
+    stored = optimize.ArmResult.from_dict("left", r.to_dict(), r.alpha)  # as a study stores it: no grid
+    assert stored.optimum_at(0.0) == stored.refined
+
+
 def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_grid_optimum(patterns):
     """Beyond EXACT_FULL_GRID bases only the surrogate's candidates are scored exactly; with a
     deliberately weak surrogate (600 samples) they still hold the whole grid's optimum."""

@@ -560,7 +560,7 @@ class Dashboard:
         elif view.recording == opt.recording and not np.isclose(view.alpha, opt.view.alpha):
             shown = "; ".join(f"{arm} X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°, "
                               f"exact {g['exact']:.1f}"
-                              for arm, g in ((a, r.grid_optimum(view.alpha)) for a, r in opt.arms.items()))
+                              for arm, g in ((a, r.optimum_at(view.alpha)) for a, r in opt.arms.items()))
             if opt.pair is None or set(view.arms) != {"left", "right"}:
                 head += (f"  \nThe ghosts follow the α slider: they show the exact optimum at α = {view.alpha:.2f} "
                          f"({shown}).")
@@ -678,10 +678,8 @@ class Dashboard:
                         b = pair_here.bases[arm]
                         g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
                              "exact": pair_here.scores[arm]}
-                    elif np.isclose(view.alpha, ghost.alpha) or ghost.candidates is None:  # a study result has no grid
-                        g = ghost.refined
                     else:
-                        g = ghost.grid_optimum(view.alpha)
+                        g = ghost.optimum_at(view.alpha)
                     base_z = opt.settings.base_z
                     self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
                     self.ghost_bases[arm] = (g["x"], g["y"], g["theta_deg"], base_z)
