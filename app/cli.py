@@ -7,12 +7,14 @@ import shutil
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from app.files import write_atomic
+from app.progress import Progress
 
 
 class CliError(Exception):
@@ -215,7 +217,7 @@ def _cmd_simulate(args) -> None:
 
 
 class _Progress:
-    """Progress of the pipeline's stages on stderr, as ``progress("<task>: <stage>", fraction)``.
+    """Progress of the pipeline's stages on stderr: called with :class:`app.progress.Progress` events.
 
     Tasks (e.g. the two arms, which run at the same time) each get their own line. On a
     terminal, a live tqdm bar per task whose stage, rate and ETA follow the work; otherwise
@@ -230,8 +232,8 @@ class _Progress:
         self._tasks: dict[str, list] = {}  # task → [stage, fraction, t0, bar, line written]
         self._lock = threading.Lock()
 
-    def __call__(self, label: str, fraction: float) -> None:
-        task, _, stage = label.rpartition(": ")
+    def __call__(self, event: Progress) -> None:
+        task, stage, fraction, label = event.task, event.stage, event.fraction, event.label
         with self._lock:
             cur = self._tasks.get(task)
             if cur is None or cur[0] != stage:
@@ -321,7 +323,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     patterns = {}
     for arm in arms:
         if progress is not None:
-            progress(f"{arm}: working pattern", 0.0)
+            progress(Progress(arm, "working pattern", 0.0))
         p, R = _stack(recs, arm)
         wp = pattern.analyze(p, R, settings.workspace)
         wpt = None
@@ -329,7 +331,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
             tp, tR = _stack(test_recs, arm)
             wpt = pattern.analyze(tp, tR, settings.workspace)
         if progress is not None:
-            progress(f"{arm}: working pattern", 1.0)
+            progress(Progress(arm, "working pattern", 1.0))
         patterns[arm] = (wp, wpt)
     _wait_for_kernels(args)
     placement = pipeline.optimize(patterns, {arm: _trajectory(recs, arm) for arm in patterns}, settings,
@@ -463,7 +465,7 @@ def _cmd_compare(args) -> None:
                 _arms(args),
                 settings,
                 args,
-                progress=lambda stage, f, name=d.name: bar(f"{name} {stage}", f),
+                progress=lambda p, name=d.name: bar(replace(p, task=f"{name} {p.task}")),
             )
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
             if both is not None:

@@ -13,7 +13,8 @@ can hold the optimum at any α (the whole grid when it is small: :func:`exact_ca
 the user sees how far the surrogate was from the truth. Validation on held-out test
 recordings compares the optimum with random placements (paper Table II).
 
-Progress goes through ``progress(stage, fraction)``; ``cancel()`` returning True stops the
+Progress goes through ``progress(Progress(arm, stage, fraction))`` (:mod:`app.progress`);
+``cancel()`` returning True stops the
 work between chunks with :class:`app.errors.Cancelled`.
 """
 
@@ -30,6 +31,7 @@ from scipy import ndimage
 from app import checks, scoring, surrogates
 from app.errors import Cancelled
 from app.pattern import WorkingPattern
+from app.progress import DONE, Progress
 from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
@@ -285,7 +287,7 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
 
     def stage(name, fraction):
         if progress is not None:
-            progress(f"{arm}: {name}", float(fraction))
+            progress(Progress(arm, name, float(fraction)))
 
     t0 = time.perf_counter()
     grid = grid_bases(rng_, n)
@@ -358,7 +360,7 @@ def optimize_arm(
     def stage(name):
         def report(fraction):
             if progress is not None:
-                progress(f"{arm}: {name}", float(fraction))
+                progress(Progress(arm, name, float(fraction)))
         return report
 
     def check():
@@ -465,7 +467,7 @@ def optimize_arm(
         result.random = validate(b_ref, test_pattern, settings, arm, rng)
         timings["validation"] = time.perf_counter() - t0
     result.warnings = checks.result_warnings(arm, result, settings)
-    stage("done")(1.0)
+    stage(DONE)(1.0)
     return result
 
 

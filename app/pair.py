@@ -24,6 +24,7 @@ import numpy as np
 from app import checks, clearance, scoring
 from app.errors import Cancelled
 from app.optimize import Scorer
+from app.progress import DONE, Progress
 from app.settings import Settings
 
 PAIR_TOP = 200  # candidates per arm by score …
@@ -261,7 +262,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     t_start = time.perf_counter()
     timings = {}
     s = settings
-    report = (lambda f: progress("pair: search", f)) if progress is not None else (lambda f: None)
+    report = (lambda f: progress(Progress("pair", "search", f))) if progress is not None else (lambda f: None)
     report(0.0)
     capsules = clearance.model()
     il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
@@ -390,8 +391,8 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
         result.footprints[arm.arm] = arm.capsules.segments(q, base, search.s.base_z)
     result.timings_s = {**timings, "total": time.perf_counter() - t_start}
     if progress is not None:
-        progress("pair: search", 1.0)
-        progress("pair: done", 1.0)
+        progress(Progress("pair", "search", 1.0))
+        progress(Progress("pair", DONE, 1.0))
     return result
 
 

@@ -43,8 +43,8 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
     """Place the arms of ``patterns`` (arm → (training WorkingPattern, test pattern or None)).
 
     trajectories: arm → the training app.logs.Trajectory in the world frame (the pair's
-    clearance replays it; needed only when both arms are placed together). progress(label,
-    fraction) gets labels "<arm>: <stage>" and "pair: <stage>"; cancel() returning True stops
+    clearance replays it; needed only when both arms are placed together). progress gets
+    :class:`app.progress.Progress` events of tasks "<arm>" and "pair"; cancel() returning True stops
     with :class:`app.errors.Cancelled`. on_answer(Placement) is called with the answer
     before the surrogates start. workers: arms optimised side by side in the surrogate stage.
     """

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from app import cli
+from app.progress import Progress
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -110,7 +111,7 @@ def test_progress_on_a_terminal_is_a_live_bar_with_eta():
     term = Terminal()
     bar = cli._Progress(term)
     for k in range(11):
-        bar("left: exact grid", k / 10)
+        bar(Progress("left", "exact grid", k / 10))
         time.sleep(0.02)
     bar.close()
     text = term.getvalue()

@@ -24,7 +24,7 @@ def test_optimum_refinement_ranges_and_validation(patterns):
     wp, wpt = patterns
     s = Settings(**SMALL)
     stages = []
-    r = optimize.optimize_arm("left", wp, s, wpt, progress=lambda st, f: stages.append((st, f)))
+    r = optimize.optimize_arm("left", wp, s, wpt, progress=lambda p: stages.append((p.label, p.fraction)))
     rng_ = s.ranges["left"]
     for pose in (r.optimum, r.refined, r.grid_exact_best):
         assert rng_.x[0] <= pose["x"] <= rng_.x[1]
@@ -297,7 +297,7 @@ def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patte
     grid = optimize.grid_bases(s.ranges["left"], s.grid)
     full = optimize.Scorer(wp, s).parts(grid)
     stages = []
-    r = optimize.answer_arm("left", wp, s, progress=lambda st, f: stages.append(st))
+    r = optimize.answer_arm("left", wp, s, progress=lambda p: stages.append(p.label))
     assert not r.surrogates and r.optimum is None and r.regressors == {} and r.random is None
     assert r.contour["predicted"] is None and r.contour["exact"].shape == (12, 12)
     assert r.to_dict()["surrogates"] is False

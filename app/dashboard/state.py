@@ -24,6 +24,7 @@ import numpy as np
 from app import clearance, frames, logs, optimize, pair, pattern, pipeline, report, scoring
 from app.clearance import CLEARANCE, PORT_SEPARATION
 from app.errors import Cancelled
+from app.progress import DONE
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -198,7 +199,7 @@ class OptimisationProgress:
         fraction = min(max(float(fraction), 0.0), 1.0)
         with self._lock:
             if arm == "pair":
-                self._pair = max(self._pair, fraction if stage != "done" else 1.0)
+                self._pair = max(self._pair, fraction if stage != DONE else 1.0)
                 label = f"both arms: {stage}"
             else:
                 start, width = self._span.get(stage, (None, 0.0))
@@ -548,7 +549,7 @@ class Session:
 
         placement = pipeline.optimize(
             patterns, {arm: placed.train.arm(arm) for arm in patterns}, settings, cancel=cancel,
-            progress=lambda label, f: track(*label.split(": ", 1), f),  # "left: exact grid" → arm, stage
+            progress=lambda p: track(p.task, p.stage, p.fraction),
             on_answer=None if on_answer is None else (lambda p: on_answer(result(p))))
         return result(placement)
 
