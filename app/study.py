@@ -256,8 +256,8 @@ def run_study(manifest: Manifest, out_dir, *, scheduler: str | None = None, work
     """Run (or resume) a study into out_dir.
 
     scheduler: address of an existing Dask scheduler; default a LocalCluster of ``workers``
-    one-thread processes; serial: run the jobs one after another in this process (the
-    baseline of bench_study). progress(done, failed, running, total) after each change;
+    one-thread processes; serial: one after another on one worker thread of this process
+    (the baseline of bench_study), through the same futures. progress(done, failed, running, total) after each change;
     on_event(kind, job) with kind "start" (submitted) or "done"/"failed" (recorded);
     on_start(dashboard_link) once the cluster is up.
     """
@@ -290,41 +290,31 @@ def run_study(manifest: Manifest, out_dir, *, scheduler: str | None = None, work
             record(j, None, j.error)
     tell()
     dashboard = None
-    if runnable and serial:
-        for j in runnable:
-            counts["running"] = 1
-            if on_event is not None:
-                on_event("start", j)
-            tell()
-            try:
-                res, err = run_job(j.payload), None
-            except Exception as exc:  # noqa: BLE001 (one job's failure is its own)
-                res, err = None, f"{type(exc).__name__}: {exc}"
-            counts["running"] = 0
-            record(j, res, err)
-            tell()
-    elif runnable:
-        dashboard = _run_distributed(runnable, scheduler, workers, record, counts, tell, on_event, on_start)
+    if runnable:
+        dashboard = _run(runnable, scheduler, workers, serial, record, counts, tell, on_event, on_start)
     table = write_outputs(manifest, jobs, out)
     return StudyRun(counts["done"], len(finished), counts["failed"], table["table"], table["paths"],
                     time.perf_counter() - t_start, dashboard)
 
 
-def _run_distributed(jobs, scheduler, workers, record, counts, tell, on_event, on_start) -> str | None:
+def _run(jobs, scheduler, workers, serial, record, counts, tell, on_event, on_start) -> str | None:
+    """The jobs as futures of a Dask client, recorded as they complete: on the scheduler given,
+    else a LocalCluster of ``workers`` one-thread processes, or with ``serial`` one worker
+    thread in this process (no dashboard). Returns the dashboard's link, if any."""
     import logging
 
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+        cluster = LocalCluster(n_workers=1 if serial else workers, threads_per_worker=1, processes=not serial,
+                               dashboard_address=None if serial else ":0", silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
         client = Client(scheduler)
     try:
-        link = client.dashboard_link
-        if on_start is not None:
+        link = None if serial and scheduler is None else client.dashboard_link
+        if link is not None and on_start is not None:
             on_start(link)
         futures = {}
         for j in jobs:
