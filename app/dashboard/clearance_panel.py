@@ -164,7 +164,7 @@ class ClearancePanel:
         """Colouring and readout for the arms posed at replay time t (called by the Replay panel,
         inside the dashboard's draw lock)."""
         res = self.dash.last_result
-        pv = self.dash._current_pair(res.view) if res is not None else None
+        pv = self.dash.current_pair(res.view) if res is not None else None
         if pv is None or set(q) != {"left", "right"}:
             return
         threshold = pv.settings.clearance

@@ -232,7 +232,7 @@ class ReplayPanel:
     def _show(self, force: bool = False) -> bool:
         """Pose the arms at the replay time; False when the frame was dropped (drawing busy)."""
         d = self.dash
-        if not d._draw_lock.acquire(blocking=force):
+        if not d.draw_lock.acquire(blocking=force):
             return False
         try:
             with self._lock:
@@ -264,7 +264,7 @@ class ReplayPanel:
                 self.g_play.hint = f"{state} at {self.time:.1f} s, {self.fps:.0f} frames/s"
             return True
         finally:
-            d._draw_lock.release()
+            d.draw_lock.release()
 
     def _draw_path(self, arm: str, cur: replay.Replay, i: int) -> None:
         """The tool path up to sample i, coloured by the current placement's score there."""

@@ -132,6 +132,11 @@ class Dashboard:
     Every drawing is made from a result and the settings it was computed with, and each
     redraw replaces or removes every node it owns inside ``server.atomic()``, so what a
     browser shows is always one consistent, current state.
+
+    The panels (clearance_panel, replay_panel, study_panel) use only its public members:
+    ``server``, ``session``, ``view``, ``last_result``, the robot and ghost handles,
+    ``draw_lock`` (held while drawing), ``redraw()``, ``submit_view()``, ``place()``,
+    ``ghost_pose()`` and ``current_pair()``.
     """
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None):
@@ -142,7 +147,7 @@ class Dashboard:
         self.view: View = default_view(session)
         self.last_result: ViewResult | None = None
         self.optimum: OptimumResult | None = None
-        self._draw_lock = threading.Lock()
+        self.draw_lock = threading.Lock()
         self._submit_lock = threading.Lock()  # read the controls and submit as one step
         self._status_lock = threading.Lock()  # the status line and the progress bar change together
         self._optimising: View | None = None  # the view of the optimisation in flight
@@ -192,9 +197,9 @@ class Dashboard:
             self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
             self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
                                          mesh_color_override=GHOST_RGBA[arm])
-            self._place(self.robot_frames[arm], self.view.bases[arm], self.view.base_z)
+            self.place(self.robot_frames[arm], self.view.bases[arm], self.view.base_z)
 
-    def _place(self, frame, base_xy_theta_deg, base_z) -> None:
+    def place(self, frame, base_xy_theta_deg, base_z) -> None:
         x, y, t = base_xy_theta_deg
         frame.position = (x, y, base_z)
         frame.wxyz = _wxyz_z(np.radians(t))
@@ -265,7 +270,7 @@ class Dashboard:
             h.on_update(lambda _: self.submit_view())
         self.g_frame.on_update(lambda _: self._enable_custom_frame())
         for h in (self.g_show_unvisited, self.g_show_arrows, self.g_pose_rank):
-            h.on_update(lambda _: self._redraw())
+            h.on_update(lambda _: self.redraw())
         self.g_upload.on_upload(self._on_upload)
         self.g_optimise.on_click(lambda _: self.submit_optimum())
         self.g_cancel.on_click(lambda _: self.opt.cancel())
@@ -464,13 +469,13 @@ class Dashboard:
             self.g_export.disabled = False
             self.g_export.label = f"Export result ({result.recording}, answer)"
             self._show_status(f"{result.recording}: the exact answer is shown; the surrogates run.", 0.5)
-        self._redraw()
+        self.redraw()
         if self.last_result is not None:
             self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
 
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
-        self._redraw()
+        self.redraw()
         self.pairs.submit((view, self._optimum_for(view)))  # the clearance follows the view
         fresh = [w for w in result.warnings if (view.recording, view.frame, w) not in self._warned]
         if fresh:  # once per recording and frame, not on every slider move
@@ -482,7 +487,7 @@ class Dashboard:
 
     def _on_pair(self, generation, request, result) -> None:
         self.pair_view = result
-        self._redraw()
+        self.redraw()
 
     def _on_pair_error(self, generation, request, exc) -> None:
         self._notify("Could not check the two arms", str(exc) or type(exc).__name__, error=True)
@@ -504,7 +509,7 @@ class Dashboard:
             return opt.pair
         return pv.optimum_pair if pv is not None else None
 
-    def _current_pair(self, view: View):
+    def current_pair(self, view: View):
         """The PairView computed for this very view, or None (not yet, or one arm only)."""
         pv = self.pair_view
         return pv if pv is not None and pv.view == view else None
@@ -516,7 +521,7 @@ class Dashboard:
             self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
             self.g_export.label = f"Export result ({result.recording})"
             self._show_status(f"Optimum found for {result.recording}.", 1.0)
-        self._redraw()
+        self.redraw()
         if self.last_result is not None:  # the clearance, and the pair at the α on screen
             self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
         warnings = [w for r in result.arms.values() for w in r.warnings] + (
@@ -578,7 +583,7 @@ class Dashboard:
                 head += "  \n" + "; ".join(f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, "
                                            f"Θ {b['theta_deg']:.1f}°" for arm, b in p["bases"].items())
                 if not np.isclose(view.alpha, opt.settings.alpha):
-                    again = self._pair_here(opt, view, self._current_pair(view))
+                    again = self._pair_here(opt, view, self.current_pair(view))
                     if again is None:
                         head += (f"  \n⚠ Placing the pair at α = {view.alpha:.2f}…; until then the ghosts show each "
                                  "arm's own exact optimum, without the two-arm constraints.")
@@ -616,7 +621,7 @@ class Dashboard:
                                          on_patterns=(lambda p: self._draw_first_patterns(view, p)) if first else None)
 
     def _draw_first_patterns(self, view: View, patterns: dict) -> None:
-        with self._draw_lock, self.server.atomic():
+        with self.draw_lock, self.server.atomic():
             if self.last_result is not None:  # the first view was drawn meanwhile
                 return
             self.workspace_box.dimensions = view.workspace_size
@@ -625,8 +630,8 @@ class Dashboard:
             self.g_scene.content = (f"Scene: {view.recording} · working pattern drawn · scores follow once the "
                                     "kernels are ready")
 
-    def _redraw(self) -> None:
-        with self._draw_lock, self.server.atomic():
+    def redraw(self) -> None:
+        with self.draw_lock, self.server.atomic():
             res = self.last_result
             if res is None:
                 return
@@ -644,7 +649,7 @@ class Dashboard:
             shown_q, ghost_q = {}, {}
             # The pair optimum holds at the α it was computed for; at another α the ghosts show
             # each arm's own exact optimum there (of its exact candidates), and the panel says so.
-            pv = self._current_pair(view)
+            pv = self.current_pair(view)
             pair_here = self._pair_here(opt, view, pv)
             use_pair = pair_here is not None and pair_here.feasible
             for arm in logs.ARMS:
@@ -658,7 +663,7 @@ class Dashboard:
                         self.reach_points.pop(arm).remove()
                 if av is None:
                     continue
-                self._place(self.robot_frames[arm], av.base, view.base_z)
+                self.place(self.robot_frames[arm], av.base, view.base_z)
                 q, note = self._pose_for(av.pattern, av.parts)
                 shown_q[arm] = q
                 self.robots[arm].update_cfg(np.r_[q, 0.35])
@@ -681,9 +686,9 @@ class Dashboard:
                     else:
                         g = ghost.optimum_at(view.alpha)
                     base_z = opt.settings.base_z
-                    self._place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
+                    self.place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
                     self.ghost_bases[arm] = (g["x"], g["y"], g["theta_deg"], base_z)
-                    ghost_q[arm] = self._ghost_pose(opt.patterns[arm], g, base_z)
+                    ghost_q[arm] = self.ghost_pose(opt.patterns[arm], g, base_z)
                     self.ghosts[arm].update_cfg(np.r_[ghost_q[arm], 0.35])
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
@@ -757,7 +762,7 @@ class Dashboard:
             return parts.q[i], ""
         return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
 
-    def _ghost_pose(self, wp, g: dict, base_z: float) -> np.ndarray:
+    def ghost_pose(self, wp, g: dict, base_z: float) -> np.ndarray:
         base = np.array([g["x"], g["y"], np.radians(g["theta_deg"])])
         return self._pose_for(wp, scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z))[0]
 

@@ -42,7 +42,7 @@ class StudyPanel:
         self._optima: dict = {}
         self._ghosts: dict = {}  # (operator, arm) → (frame handle, ViserUrdf)
         for h in (self.g_alpha, self.g_all):
-            h.on_update(lambda _: dash._redraw())
+            h.on_update(lambda _: dash.redraw())
 
     @property
     def alpha(self) -> float:
@@ -95,9 +95,9 @@ class StudyPanel:
                                  mesh_color_override=(*_rgb(self.colours[name]), 0.45))
                 self._ghosts[(name, arm)] = (frame, urdf)
             frame, urdf = self._ghosts[(name, arm)]
-            self.dash._place(frame, (g["x"], g["y"], g["theta_deg"]), settings.base_z)
+            self.dash.place(frame, (g["x"], g["y"], g["theta_deg"]), settings.base_z)
             wp = self.dash.session.pattern(name, arm, settings.workspace)
-            urdf.update_cfg(np.r_[self.dash._ghost_pose(wp, g, settings.base_z), 0.35])
+            urdf.update_cfg(np.r_[self.dash.ghost_pose(wp, g, settings.base_z), 0.35])
         shown = sorted({name for name, _ in want})
         self.g_legend.content = ("" if not shown else "<div style='font-size:0.8em'>Every operator's optimum at "
                                  f"α = {self.alpha:g}: " + " ".join(
