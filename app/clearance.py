@@ -30,6 +30,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
+from app.base_pose import BasePose, base_transform
 from app.resources import URDF_PATH
 
 #: Default minimum clearance between the two arms' capsules over the recording [m].
@@ -193,19 +194,6 @@ def outside(segments: np.ndarray, base_z: float) -> tuple[np.ndarray, np.ndarray
         ends[cb < 0, 1] = cross[cb < 0]
         out[cut] = ends
     return out, keep
-
-
-def base_transform(base, base_z: float) -> np.ndarray:
-    """``T_world_base`` for a base (X [m], Y [m], Θ [rad]) at height base_z [m]: (4, 4) for
-    one base (3,), (n, 4, 4) for bases (n, 3)."""
-    b = np.asarray(base, dtype=float)
-    flat = b.reshape(-1, 3)
-    T = np.zeros((len(flat), 4, 4))
-    c, s = np.cos(flat[:, 2]), np.sin(flat[:, 2])
-    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
-    T[:, 2, 2] = T[:, 3, 3] = 1.0
-    T[:, :3, 3] = np.column_stack([flat[:, :2], np.full(len(flat), float(base_z))])
-    return T[0] if b.ndim == 1 else T
 
 
 def segment_distance(p1, q1, p2, q2, with_points: bool = False):
@@ -449,6 +437,6 @@ def pair_replay(left, right, base_left, base_right, base_z: float, threshold: fl
     q_l = arm_q(left, base_left, base_z, il, min_shaft_distance)
     q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance)
     dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside)
-    pose = lambda b: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}
+    bases = {"left": BasePose.from_array(base_left).to_dict(), "right": BasePose.from_array(base_right).to_dict()}
     return PairReplay(np.asarray(left.t, dtype=float)[il], dist, float(threshold),
-                      port_separation(base_left, base_right), {"left": pose(base_left), "right": pose(base_right)})
+                      port_separation(base_left, base_right), bases)

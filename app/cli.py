@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from app.base_pose import BasePose
 from app.files import write_atomic
 from app.progress import Progress
 
@@ -584,7 +585,7 @@ def _cmd_replay(args) -> None:
 
 
 def _refined_base_dict(refined: dict) -> tuple[float, float, float]:
-    return refined["x"], refined["y"], float(np.radians(refined["theta_deg"]))
+    return tuple(BasePose.from_dict(refined).to_array())
 
 
 def _cmd_study(args) -> None:

@@ -29,6 +29,7 @@ import numpy as np
 from scipy import ndimage
 
 from app import checks, scoring, surrogates
+from app.base_pose import BasePose
 from app.errors import Cancelled
 from app.pattern import WorkingPattern
 from app.progress import DONE, Progress
@@ -81,7 +82,7 @@ def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
 
 
 def _pose(b, **extra) -> dict:
-    return {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])), **extra}
+    return BasePose.from_array(b).to_dict(**extra)
 
 
 @dataclass
@@ -436,7 +437,7 @@ def optimize_arm(
         f = answer.refined
         if refined[refined_from][1] <= f["exact"] + ANSWER_KEPT_WITHIN:
             refined_from = f["start"]
-            refined[refined_from] = (np.array([f["x"], f["y"], np.radians(f["theta_deg"])]), f["exact"])
+            refined[refined_from] = (BasePose.from_dict(f).to_array(), f["exact"])
     b_ref, exact_ref = refined[refined_from]
     timings["refine"] = time.perf_counter() - t0
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app import checks, clearance, scoring
+from app.base_pose import BasePose
 from app.errors import Cancelled
 from app.optimize import Scorer
 from app.progress import DONE, Progress
@@ -58,7 +59,7 @@ class PairResult:
     @classmethod
     def from_dict(cls, d: dict) -> PairResult:
         """A PairResult from its JSON (``to_dict``); without footprints."""
-        base = lambda b: np.array([b["x"], b["y"], np.radians(b["theta_deg"])])
+        base = lambda b: BasePose.from_dict(b).to_array()
         u = d["unconstrained"]
         unconstrained = {arm: base(b) for arm, b in u["bases"].items()}
         unconstrained["scores"] = {arm: b["exact"] for arm, b in u["bases"].items()}
@@ -85,8 +86,7 @@ class PairResult:
         return float(sum(self.unconstrained["scores"].values()))
 
     def to_dict(self) -> dict:
-        pose = lambda b, s: {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
-                             "exact": float(s)}
+        pose = lambda b, s: BasePose.from_array(b).to_dict(exact=float(s))
         lost = self.unconstrained_total - self.total
         return {
             "feasible": self.feasible,
@@ -273,7 +273,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     for arm, index in (("left", il), ("right", ir)):
         r = results[arm]
         own = r.optimum_at(s.alpha)
-        refined = np.array([own["x"], own["y"], np.radians(own["theta_deg"])])
+        refined = BasePose.from_dict(own).to_array()
         total = scoring.combine(r.candidate_parts, s.alpha)
         best = candidate_indices(r.candidates, total, s.ranges[arm], top)
         bases = np.vstack([refined[None], r.candidates[best]])
@@ -381,8 +381,8 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
     """Footprints, range-limit warnings and timings of a result; the progress stage ends."""
     if result.feasible and result.unconstrained_violations:  # the single-arm optima are warned about already
         for arm, b in result.bases.items():
-            pose = {"x": b[0], "y": b[1], "theta_deg": float(np.degrees(b[2]))}
-            result.limit_warnings += checks.range_limit_warnings(arm, pose, search.s, "the pair placement's")
+            result.limit_warnings += checks.range_limit_warnings(arm, BasePose.from_array(b).to_dict(), search.s,
+                                                                 "the pair placement's")
     n = search.n_aligned
     moments = np.linspace(0, n - 1, min(n, FOOTPRINT_MOMENTS)).astype(int)
     for arm in (search.left, search.right):

@@ -17,6 +17,7 @@ import numpy as np
 
 from app import kinematics as kin
 from app import scoring
+from app.base_pose import BasePose
 
 #: A joint within 10 % of its range of a limit: distance to the nearer limit < 0.1 · range,
 #: i.e. its margin 1 − |q − q_mid| / half-range below 0.2.
@@ -91,8 +92,7 @@ class Replay:
         over = np.abs(np.nan_to_num(self.velocity)) > VELOCITY_LIMITS
         n_valid = int(valid.sum())
         return {
-            "base": {"x": self.base[0], "y": self.base[1], "theta_deg": float(np.degrees(self.base[2])),
-                     "z": self.base_z},
+            "base": BasePose.from_array(self.base).to_dict(z=self.base_z),
             "samples": int(len(self.t)),
             "duration_s": total_time,
             "unreachable_share": share(~ok),

@@ -19,6 +19,7 @@ from viser.extras import ViserUrdf
 
 from app import kinematics as kin
 from app import logs, robot, scoring
+from app.base_pose import BasePose
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.state import (
@@ -680,9 +681,7 @@ class Dashboard:
                     # the placement that was optimised, posed as it was scored. At another α
                     # it is the exact optimum at that α of the candidates (both parts were kept).
                     if use_pair:
-                        b = pair_here.bases[arm]
-                        g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2])),
-                             "exact": pair_here.scores[arm]}
+                        g = BasePose.from_array(pair_here.bases[arm]).to_dict(exact=pair_here.scores[arm])
                     else:
                         g = ghost.optimum_at(view.alpha)
                     base_z = opt.settings.base_z
@@ -763,7 +762,7 @@ class Dashboard:
         return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
 
     def ghost_pose(self, wp, g: dict, base_z: float) -> np.ndarray:
-        base = np.array([g["x"], g["y"], np.radians(g["theta_deg"])])
+        base = BasePose.from_dict(g).to_array()
         return self._pose_for(wp, scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z))[0]
 
     def _draw_pattern(self, patterns: dict) -> None:

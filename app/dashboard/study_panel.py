@@ -13,6 +13,7 @@ import numpy as np
 from viser.extras import ViserUrdf
 
 from app import robot
+from app.base_pose import BasePose
 from app.dashboard.state import OptimumResult, View
 from app.study import OPERATOR_COLOURS, StudyResults
 
@@ -78,8 +79,7 @@ class StudyPanel:
                 settings, arms, pair = got
                 for arm, r in arms.items():
                     if pair is not None and pair.feasible:
-                        b = pair.bases[arm]
-                        g = {"x": float(b[0]), "y": float(b[1]), "theta_deg": float(np.degrees(b[2]))}
+                        g = BasePose.from_array(pair.bases[arm]).to_dict()
                     else:
                         g = r.refined
                     want[(op.name, arm)] = (g, settings)

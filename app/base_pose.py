@@ -1,0 +1,60 @@
+"""Where an arm stands: a base pose (X, Y, Θ), one type wherever a base travels.
+
+The PSM's base frame has its origin at the remote centre of motion (the port): a base pose
+puts it at (X, Y) [m] in the world's horizontal plane, at the settings' height ``base_z``,
+turned by Θ about world z, i.e. ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)``. In arrays a
+base is (X [m], Y [m], Θ [rad]); in JSON and on screen ``{"x": m, "y": m, "theta_deg": °}``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BasePose:
+    x: float  # m
+    y: float  # m
+    theta: float  # rad
+
+    @classmethod
+    def from_array(cls, b) -> BasePose:
+        """From (X [m], Y [m], Θ [rad])."""
+        x, y, theta = (float(v) for v in np.asarray(b, dtype=float).reshape(3))
+        return cls(x, y, theta)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> BasePose:
+        """From ``{"x", "y", "theta_deg", …}`` (other keys, such as the score, are ignored)."""
+        return cls(float(d["x"]), float(d["y"]), float(np.radians(d["theta_deg"])))
+
+    @property
+    def theta_deg(self) -> float:
+        return float(np.degrees(self.theta))
+
+    def to_array(self) -> np.ndarray:
+        """(3,): X [m], Y [m], Θ [rad]."""
+        return np.array([self.x, self.y, self.theta])
+
+    def to_dict(self, **extra) -> dict:
+        """``{"x", "y", "theta_deg"}`` and ``extra`` (e.g. ``exact=`` the score there)."""
+        return {"x": self.x, "y": self.y, "theta_deg": self.theta_deg, **extra}
+
+    def T_world_base(self, base_z: float) -> np.ndarray:
+        """(4, 4) at height base_z [m]."""
+        return base_transform(self.to_array(), base_z)
+
+
+def base_transform(base, base_z: float) -> np.ndarray:
+    """``T_world_base`` for bases as arrays (X [m], Y [m], Θ [rad]) at height base_z [m]: (4, 4)
+    for one base (3,), (n, 4, 4) for bases (n, 3)."""
+    b = np.asarray(base, dtype=float)
+    flat = b.reshape(-1, 3)
+    T = np.zeros((len(flat), 4, 4))
+    c, s = np.cos(flat[:, 2]), np.sin(flat[:, 2])
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, :3, 3] = np.column_stack([flat[:, :2], np.full(len(flat), float(base_z))])
+    return T[0] if b.ndim == 1 else T

@@ -1,0 +1,30 @@
+"""BasePose: the one base type, its JSON and its world transform, against the kinematics' frames."""
+
+import numpy as np
+import pytest
+
+from app import kinematics as kin
+from app.base_pose import BasePose, base_transform
+
+
+def test_round_trips_through_arrays_and_json():
+    b = BasePose(-0.012, 0.034, np.radians(-18.5))
+    assert BasePose.from_array(b.to_array()) == b
+    d = b.to_dict(exact=712.5)
+    assert d["theta_deg"] == pytest.approx(-18.5, abs=1e-12) and d["exact"] == 712.5
+    back = BasePose.from_dict(d)
+    assert (back.x, back.y) == (b.x, b.y) and back.theta == pytest.approx(b.theta, abs=1e-15)
+
+
+def test_the_world_transform_puts_the_rcm_at_the_base_turned_about_z():
+    b = BasePose(0.02, -0.05, np.radians(30.0))
+    T = b.T_world_base(0.13)
+    np.testing.assert_allclose(T[:3, 3], [0.02, -0.05, 0.13], atol=1e-15)  # the RCM (base origin) is the port
+    np.testing.assert_allclose(T[:3, 2], [0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(T[:3, 0], [np.cos(np.radians(30)), np.sin(np.radians(30)), 0], atol=1e-15)
+    # A tool pose in the base frame lands in the world where the batched transform puts it.
+    q = np.array([[0.3, -0.2, 0.12, 0.4, 0.1, -0.2]])
+    T_base_tool = kin.fk(q)[0]
+    world = T @ T_base_tool
+    batched = base_transform(np.stack([b.to_array(), b.to_array()]), 0.13)
+    np.testing.assert_allclose(batched[1] @ T_base_tool, world, atol=1e-15)
