@@ -12,7 +12,7 @@ import time
 from dataclasses import replace
 
 from app import scoring
-from app.dashboard import server, state
+from app.dashboard import figures, state
 
 
 def timed(session, view, label: str):
@@ -49,10 +49,10 @@ def main() -> None:
     ws = replace(view, alpha=0.2, workspace_size=(0.22, 0.1, 0.1))
     res = timed(session, ws, "workspace change (both arms)")
     timed(session, replace(ws, voxel=0.005, workspace_size=(0.2, 0.1, 0.1)), "voxel 5 mm (both arms)")
-    server.contour_image(res.arms["left"], None, "left")  # first use loads fonts
+    figures.contour_image(res.arms["left"], None, "left")  # first use loads fonts
     t0 = time.perf_counter()
     for _ in range(5):
-        server.contour_image(res.arms["left"], None, "left")
+        figures.contour_image(res.arms["left"], None, "left")
     print(f"one score-map image (matplotlib): {(time.perf_counter() - t0) / 5:.3f} s")
     for label, v in (("first view", view), ("after a base change of one arm", moved),
                      ("after an α change", replace(moved, alpha=0.7))):

@@ -20,6 +20,7 @@ from viser.extras import ViserUrdf
 from app import kinematics as kin
 from app import logs, robot, scoring
 from app.base_pose import BasePose
+from app.dashboard import figures, readouts
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.state import (
@@ -58,69 +59,6 @@ def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
     f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
                   [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
     return v, f
-
-
-def heat_colours(counts: np.ndarray) -> np.ndarray:
-    """Visit counts → RGB (uint8) on a perceptual ramp (log scale: visits are heavy-tailed)."""
-    import matplotlib
-
-    c = np.log1p(counts.astype(float))
-    t = c / c.max() if c.max() > 0 else c
-    return (np.asarray(matplotlib.colormaps["inferno"](0.15 + 0.8 * t))[:, :3] * 255).astype(np.uint8)
-
-
-def contour_image(av, optimum=None, title: str = "", coupling: dict | None = None) -> np.ndarray:
-    """A score map as an RGB array: exact scores with contour lines, the current base and the optimum.
-
-    coupling (both arms on screen): ``clearance`` (xs, ys, (r, r) [m]) of this arm's bases
-    against the other arm at its current base, hatched where below ``threshold`` [m]; the
-    ``other_port`` (x, y) with the minimum ``separation`` [m] as a circle; this arm's port
-    ``region`` (k, 2) dashed.
-
-    Drawn with a bare matplotlib Figure (no pyplot, fixed layout, an image rather than filled
-    contours): about 0.1 s, so a slider change redraws within the live-update budget.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(4.0, 3.3), dpi=90)
-    FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.16, 0.14, 0.62, 0.76))
-    cax = fig.add_axes((0.82, 0.14, 0.04, 0.76))
-    extent = (av.contour_x[0], av.contour_x[-1], av.contour_y[0], av.contour_y[-1])
-    im = ax.imshow(av.contour, origin="lower", extent=extent, aspect="auto", cmap="viridis", interpolation="bilinear")
-    ax.contour(av.contour_x, av.contour_y, av.contour, levels=10, colors="k", linewidths=0.4, alpha=0.5)
-    fig.colorbar(im, cax=cax)
-    cax.tick_params(labelsize=7)
-    if coupling is not None:
-        cx, cy, grid = coupling["clearance"]
-        if coupling["threshold"] is not None and (grid < coupling["threshold"]).any():
-            ax.contourf(cx, cy, (grid < coupling["threshold"]).astype(float), levels=[0.5, 1.5], colors=["#808080"],
-                        alpha=0.45, hatches=["///"])
-            ax.plot([], [], "s", color="#808080", alpha=0.6, label="collides with the other arm")
-        if coupling["separation"] > 0:
-            from matplotlib.patches import Circle
-
-            ax.add_patch(
-                Circle(coupling["other_port"], coupling["separation"], fill=False, ls=":", color="white", lw=1.2)
-            )
-        region = np.asarray(coupling["region"])
-        ax.plot(*np.vstack([region, region[:1]]).T, "--", color="white", lw=0.9)
-        ax.set_xlim(extent[0], extent[1])
-        ax.set_ylim(extent[2], extent[3])
-    ax.plot(av.base[0], av.base[1], "o", color="white", markeredgecolor="black", markersize=7, label="current base")
-    if optimum is not None:  # optimum["stale"]: computed with other settings than this map's
-        stale = optimum.get("stale", False)
-        ax.plot(optimum["x"], optimum["y"], "*", color="none" if stale else "#ff4d4d",
-                markeredgecolor="#ff4d4d" if stale else "white", markersize=13,
-                label=f"optimum (Θ {optimum['theta_deg']:.0f}°)" + (", other settings" if stale else ""))
-    ax.set_xlabel("X [m]", fontsize=8)
-    ax.set_ylabel("Y [m]", fontsize=8)
-    ax.tick_params(labelsize=7)
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=6, loc="upper right")
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
 
 
 def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
@@ -500,16 +438,6 @@ class Dashboard:
             return self.optimum
         return self.study.optimum(view) if self.study is not None else None
 
-    @staticmethod
-    def _pair_here(opt, view: View, pv):
-        """The optimum's pair at the α on screen: its own at its α, else the one placed again
-        at this α by the clearance worker (None until it is)."""
-        if opt is None or opt.pair is None:
-            return None
-        if np.isclose(view.alpha, opt.settings.alpha):
-            return opt.pair
-        return pv.optimum_pair if pv is not None else None
-
     def current_pair(self, view: View):
         """The PairView computed for this very view, or None (not yet, or one arm only)."""
         pv = self.pair_view
@@ -532,79 +460,6 @@ class Dashboard:
             self._notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
 
     # ------------------------------------------------------------------ drawing
-
-    def _optimum_text(self, opt: OptimumResult, view: View) -> str:
-        lines = []
-        for arm, r in opt.arms.items():
-            f, o = r.refined, r.optimum
-            where = f"**{arm} arm**: X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°  \n"
-            if not r.surrogates:
-                lines.append(where + f"exact {f['exact']:.1f} (from the {f['start']}, refined) · "
-                                     f"reachable {r.reachability:.0%}")
-                continue
-            lines.append(
-                where + f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
-                f"grid best {r.grid_exact_best['exact']:.1f}  \n"
-                + (
-                    f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
-                    f" ({r.random['improvement_pct']:+.1f} %)  \n"
-                    if r.random
-                    else ""
-                )
-                + "RMSE "
-                + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items())
-            )
-        head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
-        if not opt.complete:
-            head += ("  \n⏳ The exact answer. The paper's surrogates (Table I, the surrogate optimum, the test-task "
-                     "comparison) are still running." if self._optimising is not None else
-                     "  \nThe exact answer alone: the surrogates did not finish.")
-        study = next(iter(opt.arms.values())).candidates is None
-        if study:
-            head += (f"  \nFrom the study {opt.provenance.get('sources', {}).get('study', '')} (its α = "
-                     f"{opt.view.alpha:g}; pick another in the Study panel). The ghosts stay at this result.")
-        elif view.recording == opt.recording and not np.isclose(view.alpha, opt.view.alpha):
-            shown = "; ".join(f"{arm} X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°, "
-                              f"exact {g['exact']:.1f}"
-                              for arm, g in ((a, r.optimum_at(view.alpha)) for a, r in opt.arms.items()))
-            if opt.pair is None or set(view.arms) != {"left", "right"}:
-                head += (f"  \nThe ghosts follow the α slider: they show the exact optimum at α = {view.alpha:.2f} "
-                         f"({shown}).")
-            else:
-                head += f"  \nEach arm alone, the exact optimum at α = {view.alpha:.2f}: {shown}."
-            head += (f" The exact grid's two score parts serve every α; the refined optimum below (and Table I) "
-                     f"are at α = {opt.view.alpha:.2f}.")
-        if opt.pair is not None:
-            p = opt.pair.to_dict()
-            c = p["clearance"]
-            head += (f"  \n**Both arms together**: {p['message']} Ports {p['port_separation_m'] * 100:.1f} cm apart, "
-                     f"minimum clearance {c['min_clearance_m'] * 100:.1f} cm, given up {p['score_lost']:.1f} "
-                     f"({p['score_lost_pct']:.1f} %).")
-            if p["feasible"]:
-                head += "  \n" + "; ".join(f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, "
-                                           f"Θ {b['theta_deg']:.1f}°" for arm, b in p["bases"].items())
-                if not np.isclose(view.alpha, opt.settings.alpha):
-                    again = self._pair_here(opt, view, self.current_pair(view))
-                    if again is None:
-                        head += (f"  \n⚠ Placing the pair at α = {view.alpha:.2f}…; until then the ghosts show each "
-                                 "arm's own exact optimum, without the two-arm constraints.")
-                    else:
-                        a = again.to_dict()
-                        head += (f"  \nAt α = {view.alpha:.2f} the ghosts show the pair placed again from the exact "
-                                 "grid candidates: " + "; ".join(
-                                     f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°"
-                                     for arm, b in a["bases"].items())
-                                 + f" (given up {a['score_lost_pct']:.1f} %)." + ("" if a["feasible"] else
-                                                                                  f" ⚠ {a['message']}"))
-        warnings = [w for r in opt.arms.values() for w in r.warnings] + (opt.pair.warnings() if opt.pair else [])
-        if warnings:
-            head += "  \n" + "  \n".join(f"⚠ {w}" for w in warnings)
-        diff = opt.differences(view)
-        if diff:
-            where = ("not the recording on screen: no ghosts drawn" if view.recording != opt.recording
-                     else "the ghosts show that optimum, not one for the settings on screen")
-            head += "  \n⚠ Computed with " + "; ".join(diff) + f" — {where}. Optimise again for the current view."
-        return head + "\n\n" + "\n\n".join(lines)
 
     def _draw_patterns_once(self, patterns: dict) -> None:
         """_draw_pattern, unless these very pattern objects are drawn already (call inside the
@@ -651,7 +506,7 @@ class Dashboard:
             # The pair optimum holds at the α it was computed for; at another α the ghosts show
             # each arm's own exact optimum there (of its exact candidates), and the panel says so.
             pv = self.current_pair(view)
-            pair_here = self._pair_here(opt, view, pv)
+            pair_here = readouts.pair_at_view_alpha(opt, view, pv)
             use_pair = pair_here is not None and pair_here.feasible
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
@@ -699,7 +554,7 @@ class Dashboard:
                                                       coupling["other_port"], coupling["separation"]))
                 drawn = self._drawn.get(("map", arm))
                 if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
-                    self.g_maps[arm].image = contour_image(
+                    self.g_maps[arm].image = figures.contour_image(
                         av, None if g is None else dict(g, stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
                         + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
@@ -711,7 +566,9 @@ class Dashboard:
             self._draw_approach(res)
             shown = self.optimum if self.optimum is not None else opt
             if shown is not None:
-                self.g_optimum.content = self._optimum_text(shown, view)
+                self.g_optimum.content = readouts.optimum_text(
+                    shown, view, self._optimising is not None,
+                    readouts.pair_at_view_alpha(shown, view, self.current_pair(view)))
             if self.study is not None:
                 self.study.draw()
             self.g_scene.content = self._scene_text(res)
@@ -781,7 +638,7 @@ class Dashboard:
                 f,
                 batched_wxyzs=np.tile([1.0, 0, 0, 0], (int(vis.sum()), 1)),
                 batched_positions=centres[vis],
-                batched_colors=heat_colours(counts[vis]),
+                batched_colors=figures.heat_colours(counts[vis]),
                 opacity=0.55,
                 cast_shadow=False,
                 receive_shadow=False,
