@@ -27,4 +27,4 @@ def test_the_world_transform_puts_the_rcm_at_the_base_turned_about_z():
     T_base_tool = kin.fk(q)[0]
     world = T @ T_base_tool
     batched = base_transform(np.stack([b.to_array(), b.to_array()]), 0.13)
-    np.testing.assert_allclose(batched[1] @ T_base_tool, world, atol=1e-15)
+    np.testing.assert_allclose(batched[1] @ T_base_tool, world, rtol=0, atol=1e-12)

@@ -88,7 +88,7 @@ def test_a_rerun_skips_every_finished_job(cohort, monkeypatch, capsys):
     def no_cluster(*a, **k):
         raise AssertionError("nothing is left to run: no cluster may start")
 
-    monkeypatch.setattr(study, "_run_distributed", no_cluster)
+    monkeypatch.setattr(study, "_run", no_cluster)
     monkeypatch.setattr(study, "run_job", no_cluster)
     again = study.run_study(manifest, out, workers=2)
     assert again.ran == 0 and again.skipped == 16

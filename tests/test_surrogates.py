@@ -11,8 +11,8 @@ from app import surrogates
 # Array-API inputs are not a goal of the surrogates; scikit-learn skips that check with a warning.
 pytestmark = pytest.mark.filterwarnings("ignore::sklearn.exceptions.SkipTestWarning")
 
-# The MLP is a float32 network: a batch's matrix products differ from a sub-batch's in the
-# last bits of float32 (1e-7 relative), the tolerance of this check.
+# The MLP is a float32 network: a batch's matrix products can differ from a sub-batch's in the
+# last bits of float32 (1e-7 relative), the tolerance of this check; they do on this machine.
 MLP_SKIPPED = {"check_methods_subset_invariance": "float32 net: a sub-batch's products differ in the last bits"}
 
 
@@ -28,7 +28,8 @@ def test_the_mlp_passes_the_checks_that_apply_to_it():
                               expected_failed_checks=MLP_SKIPPED, on_fail=None)
     failed = {r["check_name"] for r in results if r["status"] == "failed"}
     assert failed == set(), failed
-    assert {r["check_name"] for r in results if r["status"] == "xfail"} == set(MLP_SKIPPED)  # the list is true
+    # Only the named checks may fail; whether they do depends on the machine's BLAS (xfail here).
+    assert {r["check_name"] for r in results if r["status"] == "xfail"} <= set(MLP_SKIPPED)
     ran = {r["check_name"] for r in results if r["status"] == "passed"}
     assert len(ran) > 20 and "check_regressors_train" in ran and "check_fit_idempotent" in ran
 
