@@ -235,3 +235,15 @@ def test_live_maps_stay_within_a_second_on_huge_patterns():
     r = state.map_resolution(46_000)  # 5 mm voxels
     assert 20 <= r < 30 and r * r * 46_000 <= state.MAP_MAX_EVALUATIONS
     assert state.map_resolution(10**9) == 20
+
+
+def test_a_view_is_immutable_and_hashable_so_it_can_key_a_cache(session):
+    import dataclasses
+
+    view = state.default_view(session, "operator_a")
+    twin = state.View(**{**view.__dict__, "bases": dict(view.bases)})  # a plain dict becomes an ArmMap
+    assert twin == view and hash(twin) == hash(view) and {view: 1}[twin] == 1
+    moved = dataclasses.replace(view, bases={**view.bases, "left": (0.01, 0.02, -20.0)})
+    assert moved != view and moved.bases["left"] == (0.01, 0.02, -20.0) and moved.bases["right"] == view.bases["right"]
+    with pytest.raises(TypeError):
+        view.bases["left"] = (0.0, 0.0, 0.0)

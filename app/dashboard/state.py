@@ -16,6 +16,7 @@ import threading
 import time
 import zipfile
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path, PureWindowsPath
 
@@ -47,9 +48,37 @@ BUDGETS = {
 }
 
 
+class ArmMap(Mapping):
+    """An immutable, hashable arm → value mapping: what a View holds per arm."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items):
+        self._items = tuple(sorted(dict(items).items()))
+
+    def __getitem__(self, arm):
+        for a, v in self._items:
+            if a == arm:
+                return v
+        raise KeyError(arm)
+
+    def __iter__(self):
+        return (a for a, _ in self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(self._items)
+
+    def __repr__(self) -> str:
+        return f"ArmMap({dict(self._items)!r})"
+
+
 @dataclass(frozen=True)
 class View:
-    """Everything the live computation depends on. Angles in degrees, lengths in metres."""
+    """Everything the live computation depends on. Angles in degrees, lengths in metres.
+    Immutable and hashable: its fields are normalised to tuples and :class:`ArmMap`s."""
 
     recording: str
     arms: tuple[str, ...]
@@ -58,14 +87,23 @@ class View:
     workspace_size: tuple[float, float, float]
     voxel: float
     base_z: float
-    bases: dict  # arm → (x, y, theta_deg), the "what if" placement
-    contour_theta_deg: dict  # arm → Θ of the contour slice
+    bases: ArmMap  # arm → (x, y, theta_deg), the "what if" placement (a dict is converted)
+    contour_theta_deg: ArmMap  # arm → Θ of the contour slice
     frame: str = AS_LOADED  # the recording frame: AS_LOADED, world, camera, auto, or "rotate:<spec>"
     # Both arms together (app.pair): clearance [m] (None: not checked), port separation [m],
     # port regions as ((arm, ((x, y), …)), …) (an arm left out: its base range).
     clearance: float | None = CLEARANCE
     port_separation: float = PORT_SEPARATION
     port_regions: tuple = ()
+
+    def __post_init__(self):
+        fix = lambda name, value: object.__setattr__(self, name, value)
+        fix("arms", tuple(self.arms))
+        fix("workspace_center", tuple(float(v) for v in self.workspace_center))
+        fix("workspace_size", tuple(float(v) for v in self.workspace_size))
+        fix("bases", ArmMap({a: tuple(float(v) for v in b) for a, b in dict(self.bases).items()}))
+        fix("contour_theta_deg", ArmMap({a: float(t) for a, t in dict(self.contour_theta_deg).items()}))
+        fix("port_regions", tuple((a, tuple(tuple(float(c) for c in v) for v in vs)) for a, vs in self.port_regions))
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
