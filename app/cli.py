@@ -345,7 +345,8 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
         "warnings": [w for r in recs + test_recs for w in r.warnings],
     }
     # The replay compares the middle of the range with the placement recommended: the pair's when there is one.
-    chosen = {arm: (tuple(both.bases[arm]) if both is not None and both.feasible else _refined_base(r))
+    chosen = {arm: (tuple(both.bases[arm]) if both is not None and both.feasible
+                    else tuple(BasePose.from_dict(r.refined).to_array()))
               for arm, r in results.items()}
     replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
@@ -362,10 +363,6 @@ def _replay(recs, arm, settings, base):
     from app import replay
 
     return replay.replay(_trajectory(recs, arm), base, settings.base_z, min_shaft_distance=settings.min_shaft_distance)
-
-
-def _refined_base(arm_result) -> tuple[float, float, float]:
-    return _refined_base_dict(arm_result.refined)
 
 
 def _print_result(arm, r) -> None:
@@ -569,8 +566,8 @@ def _cmd_replay(args) -> None:
         name = "range centre" if given == (None, None, None) else "given base"
         here = _replay(recs, arm, settings, (x, y, np.radians(t)))
         if result is not None and arm in result["arms"]:
-            comparison = replay.compare_replays(here, _replay(recs, arm, settings, _refined_base_dict(
-                result["arms"][arm]["refined"])), names=(name, "optimum"))
+            comparison = replay.compare_replays(here, _replay(recs, arm, settings, BasePose.from_dict(
+                result["arms"][arm]["refined"]).to_array()), names=(name, "optimum"))
         else:
             comparison = {name: here.summary()}
         rows = replay.comparison_rows(comparison)
@@ -582,10 +579,6 @@ def _cmd_replay(args) -> None:
             worst = "; ".join(f"{m['t_s']:.1f} s ({m['joint']}, margin {m['min_margin']:.2f}"
                               f"{'' if m['reachable'] else ', unreachable'})" for m in s["worst_moments"])
             print(f"  worst moments at the {label}: {worst}")
-
-
-def _refined_base_dict(refined: dict) -> tuple[float, float, float]:
-    return tuple(BasePose.from_dict(refined).to_array())
 
 
 def _cmd_study(args) -> None:

@@ -81,10 +81,6 @@ def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
 # --------------------------------------------------------------------------- results
 
 
-def _pose(b, **extra) -> dict:
-    return BasePose.from_array(b).to_dict(**extra)
-
-
 @dataclass
 class ArmResult:
     """One arm's optimisation. From :func:`answer_arm` (``surrogates`` False) it holds the
@@ -129,7 +125,7 @@ class ArmResult:
             raise ValueError(f"{self.arm} arm: the result holds no exact grid")
         total = scoring.combine(self.candidate_parts, alpha)
         i = int(np.argmax(total))
-        return _pose(self.candidates[i], exact=float(total[i]), alpha=float(alpha))
+        return BasePose.from_array(self.candidates[i]).to_dict(exact=float(total[i]), alpha=float(alpha))
 
     @classmethod
     def from_dict(cls, arm: str, d: dict, alpha: float) -> ArmResult:
@@ -319,8 +315,8 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     result = ArmResult(
         arm=arm,
         optimum=None,
-        refined=_pose(best, exact=float(best_score), start=f"exact {n}³ grid"),
-        grid_exact_best=_pose(grid[i_grid], exact=float(total[i_grid]), checked=int(len(grid))),
+        refined=BasePose.from_array(best).to_dict(exact=float(best_score), start=f"exact {n}³ grid"),
+        grid_exact_best=BasePose.from_array(grid[i_grid]).to_dict(exact=float(total[i_grid]), checked=int(len(grid))),
         regressors={},
         best_model=None,
         reachability=score.reachability(best),
@@ -448,9 +444,10 @@ def optimize_arm(
 
     result = ArmResult(
         arm=arm,
-        optimum=_pose(b_opt, predicted=float(pred[i_opt]), exact=exact_opt),
-        refined=_pose(b_ref, exact=exact_ref, start=refined_from),
-        grid_exact_best=_pose(grid[i_best], exact=float(exact_grid.max()), checked=int(len(cand))),
+        optimum=BasePose.from_array(b_opt).to_dict(predicted=float(pred[i_opt]), exact=exact_opt),
+        refined=BasePose.from_array(b_ref).to_dict(exact=exact_ref, start=refined_from),
+        grid_exact_best=BasePose.from_array(grid[i_best]).to_dict(exact=float(exact_grid.max()),
+                                                                  checked=int(len(cand))),
         regressors=table,
         best_model=best_name,
         reachability=score.reachability(b_ref),

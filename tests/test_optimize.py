@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from app import cli, logs, mlp, optimize, pattern, surrogates
+from app.base_pose import BasePose
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -329,8 +330,8 @@ def test_the_surrogates_keep_the_answer_unless_they_beat_it(patterns):
         assert r.refined["exact"] == pytest.approx(own.refined["exact"], rel=1e-12)
     # An answer far from the optimum (the range's corner) is replaced by the better base.
     corner = np.array(s.ranges["left"].lower)
-    poor = replace(answer, refined=optimize._pose(corner, exact=float(optimize.Scorer(wp, s)(corner[None])[0]),
-                                                  start="exact 12³ grid"))
+    poor = replace(answer, refined=BasePose.from_array(corner).to_dict(
+        exact=float(optimize.Scorer(wp, s)(corner[None])[0]), start="exact 12³ grid"))
     better = optimize.optimize_arm("left", wp, s, wpt, answer=poor)
     assert better.refined["exact"] > poor.refined["exact"] + optimize.ANSWER_KEPT_WITHIN
     assert better.refined["start"] != "exact 12³ grid"
