@@ -128,7 +128,8 @@ def fit_net_in_child(X, Z, progress=None, cancel=None, **params) -> torch.nn.Seq
         except (EOFError, pickle.UnpicklingError, OSError):
             messages.put(("ended", None))
 
-    threading.Thread(target=read, daemon=True, name="baseplace-mlp-reader").start()
+    reader = threading.Thread(target=read, daemon=True, name="baseplace-mlp-reader")
+    reader.start()
     try:
         pickle.dump((params, np.asarray(X), np.asarray(Z)), child.stdin)
         child.stdin.close()
@@ -156,6 +157,7 @@ def fit_net_in_child(X, Z, progress=None, cancel=None, **params) -> torch.nn.Seq
     finally:
         child.kill()
         child.wait()
+        reader.join(timeout=5)  # the dead child's pipe gives it EOF; close the pipe only after it stops reading
         child.stdout.close()
 
 
