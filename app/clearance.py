@@ -271,7 +271,10 @@ def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, insid
 
 def flagged(m: CapsuleModel, q, base, base_z: float, inside: bool) -> tuple[np.ndarray, np.ndarray]:
     """World segments (n, C, 2, 3) and (n, C) bool: measured (all, or what is above the ports)."""
-    seg = m.segments(q, base, base_z)
+    return _measured(m.segments(q, base, base_z), base_z, inside)
+
+
+def _measured(seg: np.ndarray, base_z: float, inside: bool) -> tuple[np.ndarray, np.ndarray]:
     if inside:
         return seg, np.ones(seg.shape[:2], dtype=bool)
     return outside(seg, base_z)
@@ -290,6 +293,57 @@ def capsule_distances(seg_l, keep_l, seg_r, keep_r, radius, with_points: bool = 
                                  seg_r[..., None, :, 1, :], with_points=True)
     d = np.where(keep_l[..., :, None] & keep_r[..., None, :], d - radius[:, None] - radius[None, :], np.inf)
     return (d, c1, c2) if with_points else d
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Two posed arms at n moments, for drawing: the smallest capsule distance [m] (n,) and
+    its capsule pair (n, 2), which capsule pairs are closer than the threshold (n, C, C) with
+    the capsules' whole world segments (n, C, 2, 3) per arm, and the segment between the
+    closest points (n, 2, 3). :meth:`at` gives one moment."""
+
+    links: tuple[str, ...]
+    distance: np.ndarray
+    pair: np.ndarray
+    close: np.ndarray
+    segments: dict  # arm → (n, C, 2, 3)
+    closest: np.ndarray
+
+    def at(self, i: int) -> dict:
+        """Moment i: ``distance`` [m], ``links`` (left, right), ``close`` ((arm, capsule) →
+        segment (2, 3)) and ``line`` (2, 3) between the closest points, None when none is close."""
+        c, e = np.nonzero(self.close[i])
+        close = {("left", int(a)): self.segments["left"][i, a] for a in c}
+        close.update({("right", int(b)): self.segments["right"][i, b] for b in e})
+        k = self.pair[i]
+        return {"distance": float(self.distance[i]), "links": (self.links[k[0]], self.links[k[1]]), "close": close,
+                "line": self.closest[i] if len(c) else None}
+
+
+def contacts(m: CapsuleModel, q_left, base_left, q_right, base_right, base_z: float, threshold: float | None,
+             inside: bool = False, chunk: int = 1024) -> Contacts:
+    """:class:`Contacts` of the arms posed q_left, q_right (n, 6) at bases (X [m], Y [m], Θ [rad])
+    of height base_z [m]; threshold None: nothing is flagged close. The minimum comes from the
+    compiled per-sample kernel; every capsule pair is measured only at the moments closer than
+    the threshold (in chunks of ``chunk``), the only ones with anything to flag."""
+    q_left, q_right = np.atleast_2d(q_left), np.atleast_2d(q_right)
+    n, C = len(q_left), len(m.links)
+    full = {"left": m.segments(q_left, base_left, base_z), "right": m.segments(q_right, base_right, base_z)}
+    (seg_l, keep_l), (seg_r, keep_r) = (_measured(full[arm], base_z, inside) for arm in ("left", "right"))
+    dist, k = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius)
+    k = np.maximum(k, 0)  # −1: nothing measured (dist inf); any pair names it
+    pair = np.column_stack([k // C, k % C])
+    close = np.zeros((n, C, C), dtype=bool)
+    closest = np.zeros((n, 2, 3))
+    if threshold is not None:
+        near = np.flatnonzero(dist < threshold)
+        for s in range(0, len(near), chunk):
+            idx = near[s : s + chunk]
+            d, c1, c2 = capsule_distances(seg_l[idx], keep_l[idx], seg_r[idx], keep_r[idx], m.radius, with_points=True)
+            close[idx] = d < threshold
+            rows, a, b = np.arange(len(idx)), pair[idx, 0], pair[idx, 1]
+            closest[idx] = np.stack([c1[rows, a, b], c2[rows, a, b]], axis=1)
+    return Contacts(m.links, dist, pair, close, full, closest)
 
 
 def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, np.ndarray]:

@@ -133,6 +133,43 @@ def test_arm_distance_equals_brute_force_on_random_configurations(inside, monkey
         assert gap == pytest.approx(got.distance[i] + m.radius[c] + m.radius[d], abs=1e-9)
 
 
+@pytest.mark.parametrize("inside", [False, True])
+def test_contacts_flag_exactly_the_capsule_pairs_closer_than_the_threshold(inside):
+    """What the dashboard draws red: at every moment, each capsule pair closer than the
+    threshold by brute force, the minimum of arm_distance, and its closest points."""
+    rng = np.random.default_rng(5 + inside)
+    m = clearance.model()
+    n, base_z, threshold = 40, 0.13, 0.02
+    q_l, q_r = _random_q(rng, n), _random_q(rng, n)
+    base_l = np.array([0.0, 0.04, np.radians(-20)])
+    base_r = np.array([0.02, -0.04, np.radians(200)])
+    got = clearance.contacts(m, q_l, base_l, q_r, base_r, base_z, threshold, inside, chunk=7)
+    ref = clearance.arm_distance(q_l, base_l, q_r, base_r, base_z, inside=inside)
+    np.testing.assert_allclose(got.distance, ref.distance, atol=1e-12)
+    L, R = m.segments(q_l, base_l, base_z), m.segments(q_r, base_r, base_z)
+    (cl, keep_l), (cr, keep_r) = ((clearance.outside(S, base_z) if not inside else (S, np.ones(S.shape[:2], bool)))
+                                  for S in (L, R))
+    C = len(m.links)
+    n_close = 0
+    for i in range(n):
+        brute = {(c, d) for c in range(C) for d in range(C) if keep_l[i, c] and keep_r[i, d]
+                 and _brute_segment_distance(*cl[i, c], *cr[i, d]) - m.radius[c] - m.radius[d] < threshold}
+        at = got.at(i)
+        assert {(c, d) for c, d in zip(*np.nonzero(got.close[i]))} == brute, i
+        assert set(at["close"]) == {("left", c) for c, _ in brute} | {("right", d) for _, d in brute}
+        for (arm, c), seg in at["close"].items():
+            np.testing.assert_allclose(seg, (L if arm == "left" else R)[i, c])  # the whole capsule is drawn
+        if brute:
+            n_close += 1
+            assert at["links"] == (ref.left_link[i], ref.right_link[i])
+            np.testing.assert_allclose(at["line"], [ref.left_point[i], ref.right_point[i]], atol=1e-9)
+        else:
+            assert at["line"] is None and at["distance"] >= threshold
+    assert 0 < n_close < n  # both kinds of moment were checked
+    none = clearance.contacts(m, q_l, base_l, q_r, base_r, base_z, None, inside)
+    assert not none.close.any() and all(none.at(i)["line"] is None for i in range(n))
+
+
 def test_cutting_at_the_port_plane_keeps_what_is_above():
     seg = np.array([[[0, 0, 0.2], [0, 0, 0.0]], [[0, 0, 0.0], [0, 0, 0.05]], [[0, 0, 0.2], [0, 0, 0.3]]], float)
     cut, keep = clearance.outside(seg, 0.13)

@@ -40,10 +40,7 @@ def dash(session):
     d = server.Dashboard(session, port=_free_port())
     assert d.live.wait_idle(120)
     yield d
-    d.pairs.stop()
-    d.live.stop()
-    d.opt.stop()
-    d.server.stop()
+    d.stop()
 
 
 def _nodes(d, prefix: str) -> set[str]:
@@ -287,6 +284,7 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     r = dash.replay
     _optimise(dash)
     r.toggle()
+    assert r.wait_idle(60)
     deadline = time.time() + 20
     while time.time() < deadline and r.time < 1.5:
         time.sleep(0.05)
@@ -300,6 +298,7 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     assert r.fps >= 20 and r.g_time.value > 1.5
     assert i < len(cur.t)
     r.toggle()  # pause
+    assert r.wait_idle(30)
     paused_at = r.time
     time.sleep(0.4)
     assert r.time == paused_at and r.g_play.label == "Play"
@@ -308,15 +307,14 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
                                dash.robots["left"]._urdf.cfg[:6], atol=1e-12)
     assert {"/replay/path/left", "/replay/path/right"} <= _nodes(dash, "/replay/path/")
     r.jump_to_worst()
+    assert r.wait_idle(30)
     worst = min((m["score"], m["t_s"]) for c, _ in r.replays.values() for m in c.worst_moments(k=1))
     assert r.time == pytest.approx(worst[1]) and "worst moment" in r.g_status.content
 
 
 def _settled(d):
     """The view and then the clearance that follows it are both drawn."""
-    assert d.live.wait_idle(60)
-    time.sleep(0.1)
-    assert d.pairs.wait_idle(60) and d.live.wait_idle(60)
+    assert d.wait_idle(60)
 
 
 @pytest.mark.slow
@@ -345,6 +343,7 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
     assert not red() and "/clearance/robots/closest" not in _nodes(dash, "/clearance/")
     # The closest moment seeks the replay there.
     dash.clearance._show_closest()
+    assert dash.replay.wait_idle(30)
     assert dash.replay.time == pytest.approx(dash.pair_view.summary["min_clearance_at_s"], abs=1e-6)
 
 
@@ -419,10 +418,7 @@ def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, com
         assert d.g_status.content.startswith("Up to date"), d.g_status.content
         assert d.last_result is not None and _nodes(d, "/reach/")
     finally:
-        d.pairs.stop()
-        d.live.stop()
-        d.opt.stop()
-        d.server.stop()
+        d.stop()
 
 
 @pytest.mark.slow
@@ -449,10 +445,46 @@ def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, m
         assert all(dash.ghost_frames[arm].visible for arm in opt.arms)
         for arm, r in opt.arms.items():
             if opt.pair is None or not opt.pair.feasible:
-                assert dash.ghost_bases[arm][:2] == pytest.approx((r.refined["x"], r.refined["y"]))
+                g = dash.drawn_ghosts[arm].base
+                assert (g.x, g.y) == pytest.approx((r.refined["x"], r.refined["y"]))
         assert not dash.g_export.disabled  # the answer can be exported already
     finally:
         release.set()
     assert dash.opt.wait_idle(120)
     assert dash.optimum.complete and all(r.surrogates for r in dash.optimum.arms.values())
     assert "Optimum found" in dash.g_status.content and "⏳" not in dash.g_optimum.content
+
+
+@pytest.mark.slow
+def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
+    """No IK, scoring, replay or clearance in a redraw: the ghosts' poses and the contacts come
+    from the workers, and the ghost stands in the optimum's ranked pose scored from its base."""
+    from app import clearance, replay, scoring
+    from app import kinematics as kin
+
+    _optimise(dash)
+    dash.g_pose_rank.value = 2
+    assert dash.wait_idle(60)
+    opt, view = dash.optimum, dash.last_result.view
+    assert view.pose_rank == 2
+    expected = {}
+    for arm, g in dash.drawn_ghosts.items():
+        wp = opt.patterns[arm]
+        parts = scoring.score_poses(g.base.to_array(), wp.rep_positions, wp.rep_rotations, g.base_z)
+        expected[arm] = state.shown_pose(wp, parts, 2)[0]
+    assert set(expected) == {"left", "right"}
+
+    def computed(*args, **kwargs):
+        raise AssertionError("computed in a redraw")
+
+    for module, name in ((scoring, "score_poses"), (scoring, "score_bases"), (kin, "ik"), (replay, "replay"),
+                         (clearance, "contacts"), (clearance, "pair_replay"), (clearance, "flagged")):
+        monkeypatch.setattr(module, name, computed)
+    monkeypatch.setattr(dash.session, "pattern", computed)
+    dash.redraw()
+    for arm in ("left", "right"):
+        assert dash.ghost_frames[arm].visible
+        np.testing.assert_allclose(dash.ghosts[arm]._urdf.cfg[:6], expected[arm], atol=1e-12)
+        np.testing.assert_allclose(dash.robots[arm]._urdf.cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
+    assert dash.pair_view is not None and dash.pair_view.view == view
+    assert "Clearance as drawn" in dash.clearance.g_readout.content

@@ -45,11 +45,11 @@ def test_an_answer_still_running_and_a_result_of_another_recording_are_said(opti
 
 
 def test_the_pair_at_the_views_alpha_is_its_own_at_its_alpha_else_the_one_placed_again(optimum):
-    assert readouts.pair_at_view_alpha(optimum, optimum.view, None) is None  # one arm: no pair
+    assert state.pair_at_view_alpha(optimum, optimum.view, None) is None  # one arm: no pair
     mark = object()
     with_pair = dataclasses.replace(optimum, pair=mark)
-    assert readouts.pair_at_view_alpha(with_pair, optimum.view, None) is mark
+    assert state.pair_at_view_alpha(with_pair, optimum.view, None) is mark
     elsewhere = dataclasses.replace(optimum.view, alpha=0.9)
-    assert readouts.pair_at_view_alpha(with_pair, elsewhere, None) is None  # not placed again yet
+    assert state.pair_at_view_alpha(with_pair, elsewhere, None) is None  # not placed again yet
     placed = type("PairView", (), {"optimum_pair": "again"})()
-    assert readouts.pair_at_view_alpha(with_pair, elsewhere, placed) == "again"
+    assert state.pair_at_view_alpha(with_pair, elsewhere, placed) == "again"

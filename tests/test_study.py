@@ -177,16 +177,12 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
         assert d.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
         assert "From the study test" in d.g_optimum.content
         d.study.g_all.value = True
-        assert d.live.wait_idle(60)
+        assert d.wait_idle(60)
         nodes = set(d.server.scene._handle_from_node_name)
         assert {f"/study/{op}: {arm}" for op in ("operator_a", "operator_b") for arm in ("left", "right")} <= nodes
         assert "operator_a" in d.study.g_legend.content and "operator_b" in d.study.g_legend.content
         d.study.g_all.value = False
-        assert d.live.wait_idle(60)
+        assert d.wait_idle(60)
         assert not {n for n in d.server.scene._handle_from_node_name if n.startswith("/study/")}
     finally:
-        d.pairs.stop()
-        d.live.stop()
-        d.opt.stop()
-        d.replay.stop()
-        d.server.stop()
+        d.stop()

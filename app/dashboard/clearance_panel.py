@@ -77,8 +77,10 @@ class ClearancePanel:
         self._red: dict[str, dict] = {"robots": {}, "ghosts": {}}  # group → {(arm, capsule): handle}
         self._lines: dict = {}
         self._floor: dict = {}
-        self.closest_t: float | None = None
-        self.inside = False  # the view's clearance_inside
+        self.closest_t: float | None = None  # None: no clearance drawn for the view on screen
+        self._threshold: float | None = None
+        self._lines_before_pose: list = []  # the readout around its "Clearance as drawn / at t" line
+        self._lines_after_pose: list = []
         for h in (self.g_check, self.g_clearance, self.g_separation, *self.g_regions.values()):
             h.on_update(lambda _: dash.submit_view())
         self.g_closest.on_click(lambda _: self._show_closest())
@@ -101,16 +103,15 @@ class ClearancePanel:
 
     # ------------------------------------------------------------------ drawing (inside the dashboard's atomic redraw)
 
-    def draw(self, res, pv, shown_q: dict, ghost_q: dict) -> None:
+    def draw(self, res, pv, ghosts_are_pairs: bool) -> None:
         """Floor drawings, collision colouring and the readout for a view result and its
-        state.PairView (None: one arm, or not computed yet); shown_q / ghost_q: arm → joint
-        values (6,) of the robots / ghosts as drawn."""
-        d = self.dash
+        state.PairView (None: one arm, or not computed yet), from the contacts the clearance
+        worker computed; ghosts_are_pairs: the ghosts drawn are pv's (their contacts apply)."""
         view = res.view
         if pv is None:  # nothing of an older view stays on screen
             self._clear_floor()
-            self.colour("robots", {}, view.base_z, None)
-            self.colour("ghosts", {}, view.base_z, None)
+            self.show_contacts("robots", None)
+            self.show_contacts("ghosts", None)
             self.closest_t = None
             self.g_closest.disabled = True
             self.g_readout.content = ("Checking the clearance of the two arms…" if set(view.arms) == {"left", "right"}
@@ -120,11 +121,9 @@ class ClearancePanel:
         bases = {arm: (view.bases[arm][0], view.bases[arm][1], np.radians(view.bases[arm][2])) for arm in view.arms}
         self._draw_floor(s, bases, view.base_z)
         threshold = s.clearance
-        self.inside = s.clearance_inside
-        robots = self.colour("robots", {arm: (shown_q[arm], bases[arm]) for arm in bases}, view.base_z, threshold)
-        ghost_z = next(iter(d.ghost_bases.values()))[3] if d.ghost_bases else view.base_z
-        ghosts = self.colour("ghosts", {arm: (ghost_q[arm], (g[0], g[1], np.radians(g[2])))
-                                        for arm, g in d.ghost_bases.items() if arm in ghost_q}, ghost_z, threshold)
+        robots = self.show_contacts("robots", pv.contacts["robots"].at(0))
+        g = pv.contacts.get("ghosts") if ghosts_are_pairs else None
+        ghosts = self.show_contacts("ghosts", None if g is None else g.at(0))
         sm = pv.summary
         sep = clearance.port_separation(bases["left"], bases["right"])
         sep_ok = s.port_separation <= 0 or sep >= s.port_separation
@@ -142,13 +141,17 @@ class ClearancePanel:
                          f"({sm['closest_links'][0]} / {sm['closest_links'][1]}) at {sm['min_clearance_at_s']:.1f} s"
                          f"{' ⚠' if bad else ' ✓'}; closer than {threshold * 100:.1f} cm "
                          f"{100 * sm['below_threshold_share']:.1f} % of the time.")
-        lines.append(self._pose_text(robots, ghosts, threshold, replaying=False))
-        lines.append(f"Score maps: hatched bases come within the clearance of the other arm at its current base "
-                     f"(checked at {pv.moments} moments of the recording); the dotted circle is the minimum "
-                     f"separation around the other port.")
+        self._lines_before_pose = lines
+        self._lines_after_pose = [f"Score maps: hatched bases come within the clearance of the other arm at its "
+                                  f"current base (checked at {pv.moments} moments of the recording); the dotted "
+                                  "circle is the minimum separation around the other port."]
+        self._threshold = threshold
         self.closest_t = sm["min_clearance_at_s"]
         self.g_closest.disabled = False
-        self.g_readout.content = "  \n".join(lines)
+        self._show_readout(self._pose_text(robots, ghosts, threshold, replaying=False))
+
+    def _show_readout(self, pose_line: str) -> None:
+        self.g_readout.content = "  \n".join([*self._lines_before_pose, pose_line, *self._lines_after_pose])
 
     def _pose_text(self, robots, ghosts, threshold, replaying: bool, t: float | None = None) -> str:
         where = f"at {t:.1f} s" if replaying else "as drawn"
@@ -159,44 +162,21 @@ class ClearancePanel:
                 parts.append(f"{name} {r['distance'] * 100:.1f} cm{flag}")
         return f"Clearance {where}: " + (", ".join(parts) if parts else "—") + " (red: closer than the minimum)."
 
-    def on_replay_frame(self, t: float, q: dict, bases: dict, base_z: float, ghost_q: dict, ghost_bases: dict,
-                        ghost_z: float) -> None:
-        """Colouring and readout for the arms posed at replay time t (called by the Replay panel,
-        inside the dashboard's draw lock)."""
-        res = self.dash.last_result
-        pv = self.dash.current_pair(res.view) if res is not None else None
-        if pv is None or set(q) != {"left", "right"}:
+    def on_replay_frame(self, t: float, robots: dict | None, ghosts: dict | None) -> None:
+        """Colouring and readout for the arms posed at replay time t: robots / ghosts are
+        app.clearance.Contacts.at of that moment, precomputed by the Replay panel (called inside
+        the dashboard's draw lock)."""
+        if robots is None or self.closest_t is None:  # one arm, or no clearance drawn for this view
             return
-        threshold = pv.settings.clearance
-        robots = self.colour("robots", {arm: (q[arm], bases[arm]) for arm in q}, base_z, threshold)
-        ghosts = self.colour("ghosts", {arm: (ghost_q[arm], ghost_bases[arm]) for arm in ghost_q}, ghost_z, threshold)
-        text = self.g_readout.content.split("  \n")
-        line = self._pose_text(robots, ghosts, threshold, replaying=True, t=t)
-        self.g_readout.content = "  \n".join([ln if not ln.startswith("Clearance ") else line for ln in text])
+        robots, ghosts = self.show_contacts("robots", robots), self.show_contacts("ghosts", ghosts)
+        self._show_readout(self._pose_text(robots, ghosts, self._threshold, replaying=True, t=t))
 
-    def colour(self, group: str, arms: dict, base_z: float, threshold: float | None) -> dict | None:
-        """Red capsules where two arms of ``group`` ({arm: (q (6,), base (X, Y, Θ [rad]))}) are
-        closer than threshold; returns their minimum distance and links, None unless both arms."""
+    def show_contacts(self, group: str, moment: dict | None) -> dict | None:
+        """Red capsules where two arms of ``group`` are closer than the threshold, and a red line
+        between their closest points, from one moment of app.clearance.Contacts (None: nothing);
+        returns the moment."""
         sc = self.dash.server.scene
-        want: dict = {}
-        result = None
-        line = None
-        if set(arms) == {"left", "right"}:
-            segs, keeps = {}, {}
-            for arm, (q, base) in arms.items():
-                segs[arm], keeps[arm] = clearance.flagged(self.m, np.asarray(q)[None], base, base_z, self.inside)
-            d, c1, c2 = clearance.capsule_distances(segs["left"][0], keeps["left"][0], segs["right"][0],
-                                                    keeps["right"][0], self.m.radius, with_points=True)
-            k = np.unravel_index(int(np.argmin(d)), d.shape)
-            result = {"distance": float(d[k]), "links": (self.m.links[k[0]], self.m.links[k[1]])}
-            if threshold is not None:
-                close = np.argwhere(d < threshold)
-                full = {arm: self.m.segments(np.asarray(q)[None], base, base_z)[0] for arm, (q, base) in arms.items()}
-                for c, e in close:
-                    want[("left", int(c))] = full["left"][c]
-                    want[("right", int(e))] = full["right"][e]
-                if len(close):
-                    line = np.stack([c1[k], c2[k]])[None]
+        want = {} if moment is None else moment["close"]
         handles = self._red[group]
         for key in [k for k in handles if k not in want]:
             handles.pop(key).remove()
@@ -209,13 +189,13 @@ class ClearancePanel:
                                                        position=pos, wxyz=wxyz, cast_shadow=False, receive_shadow=False)
             else:
                 h.position, h.wxyz = pos, wxyz
-        if line is not None:
-            self._lines[group] = sc.add_line_segments(f"/clearance/{group}/closest", line, np.array([[RED, RED]],
-                                                      dtype=np.uint8), thickness=3.0,
+        if moment is not None and moment["line"] is not None:
+            self._lines[group] = sc.add_line_segments(f"/clearance/{group}/closest", moment["line"][None],
+                                                      np.array([[RED, RED]], dtype=np.uint8), thickness=3.0,
                                                       thickness_units="screen")
         elif group in self._lines:
             self._lines.pop(group).remove()
-        return result
+        return moment
 
     def _draw_floor(self, s, bases: dict, base_z: float) -> None:
         """Port regions (per arm colour) and minimum-separation circles on the port plane."""
@@ -245,7 +225,6 @@ class ClearancePanel:
 
     def _show_closest(self) -> None:
         if self.closest_t is not None:
-            self.dash.replay.seek(self.closest_t)
-            self.dash.replay.g_status.content = (f"The closest moment of the two arms at the current bases: "
-                                                 f"{self.closest_t:.1f} s.")
+            self.dash.replay.seek(self.closest_t, f"The closest moment of the two arms at the current bases: "
+                                                  f"{self.closest_t:.1f} s.")
 

@@ -8,21 +8,11 @@ import numpy as np
 from app.dashboard.state import OptimumResult, View
 
 
-def pair_at_view_alpha(opt, view: View, pv):
-    """The optimum's pair at the α on screen: its own at its α, else the one placed again
-    at this α by the clearance worker (None until it is)."""
-    if opt is None or opt.pair is None:
-        return None
-    if np.isclose(view.alpha, opt.settings.alpha):
-        return opt.pair
-    return pv.optimum_pair if pv is not None else None
-
-
 def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> str:
     """The Optimise panel's text for an optimisation ``opt`` while ``view`` is on screen:
     each arm's placement and figures, what the ghosts show at the view's α, the pair, the
     warnings, and how the optimum's settings differ from the view's. running: the
-    surrogates are still running; pair_here: :func:`pair_at_view_alpha`."""
+    surrogates are still running; pair_here: :func:`~app.dashboard.state.pair_at_view_alpha`."""
     lines = []
     for arm, r in opt.arms.items():
         f, o = r.refined, r.optimum

@@ -9,14 +9,18 @@ Playback runs on its own thread at up to PLAY_FPS and drops frames rather than f
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
+from collections import deque
 
 import numpy as np
 import viser
 
+from app import clearance, logs, replay
 from app import kinematics as kin
-from app import logs, replay
+
+log = logging.getLogger("baseplace.dashboard")
 
 PLAY_FPS = 30.0
 SLOW_UPDATE_S = 0.3  # the tool path and the timeline cursor: a few times a second is enough
@@ -47,10 +51,17 @@ class ReplayPanel:
         self._timeline_t = np.zeros(2)
         self._timeline: list = []
         self._lock = threading.Lock()
+        self._cond = threading.Condition()  # guards the requests; signals when they are done
+        self._requests: deque = deque()  # controls' requests, carried out on the playback thread
+        self._handling = False
+        self._wake = threading.Event()
         self._playing = threading.Event()
         self._stop = threading.Event()
         self._key = None  # what the prepared replays were made from
+        self._contacts_key = None
         self.replays: dict = {}  # arm → (Replay at the current base, Replay at the optimum or None)
+        self._frames = (np.zeros(1), {})  # the replay timeline (k,) [s], arm → its sample at each moment (k,)
+        self._contacts: dict = {}  # group → app.clearance.Contacts over the timeline
         self.time = 0.0
         self._setting_time = False
         self._slow_at = 0.0  # when the path and the play hint were last drawn
@@ -61,9 +72,54 @@ class ReplayPanel:
         self._thread = threading.Thread(target=self._run, name="baseplace-replay", daemon=True)
         self._thread.start()
 
-    # ------------------------------------------------------------------ controls
+    # ------------------------------------------------------------------ controls: requests to the playback thread
 
     def toggle(self) -> None:
+        """Play or pause."""
+        self._request("toggle")
+
+    def seek(self, t: float, note: str | None = None) -> None:
+        """Pose the arms at time t [s]; note: the status text to show then."""
+        self._request("seek", t, note)
+
+    def jump_to_worst(self) -> None:
+        self._request("worst")
+
+    def wait_idle(self, timeout: float | None = None) -> bool:
+        """Block until every request so far has been carried out (for tests)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: not self._requests and not self._handling, timeout)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        self._thread.join(timeout=2)
+
+    def _request(self, *command) -> None:
+        # Preparing a replay takes IK over the whole recording: never on viser's callback thread.
+        with self._cond:
+            self._requests.append(command)
+        self._wake.set()
+
+    def _handle_requests(self) -> bool:
+        """Carry out the pending requests; whether there were any."""
+        handled = False
+        while True:
+            with self._cond:
+                if not self._requests:
+                    self._handling = False
+                    self._cond.notify_all()
+                    return handled
+                handled = True
+                command = self._requests.popleft()
+                self._handling = True
+            try:
+                getattr(self, f"_do_{command[0]}")(*command[1:])
+            except Exception as exc:  # the playback thread must outlive any request
+                log.exception("replay: %s failed", command[0])
+                self.g_status.content = f"⚠ Replay: {exc}"
+
+    def _do_toggle(self) -> None:
         if self._playing.is_set():
             self._playing.clear()
             self.g_play.label, self.g_play.icon = "Play", viser.Icon.PLAYER_PLAY
@@ -76,42 +132,46 @@ class ReplayPanel:
         self.g_play.label, self.g_play.icon = "Pause", viser.Icon.PLAYER_PAUSE
         self._playing.set()
 
-    def seek(self, t: float) -> None:
+    def _do_seek(self, t: float, note: str | None = None) -> None:
         if self._prepare():
             self.time = min(max(t, self._start()), self._end())
             self._show(force=True)
+            if note is not None:
+                self.g_status.content = note
 
-    def jump_to_worst(self) -> None:
+    def _do_worst(self) -> None:
         if not self._prepare():
             return
         moments = [(m["score"], m["t_s"], arm) for arm, (cur, _) in self.replays.items()
                    for m in cur.worst_moments(k=1)]
         score, t, arm = min(moments)
-        self.seek(t)
-        self.g_status.content = (
-            f"The worst moment of the current placement: {arm} arm at {t:.1f} s (score {score:.2f})."
-        )
+        self._do_seek(t, f"The worst moment of the current placement: {arm} arm at {t:.1f} s (score {score:.2f}).")
 
-    def stop(self) -> None:
-        self._stop.set()
-        self._playing.set()  # wake the thread so it sees the stop
-        self._thread.join(timeout=2)
-
-    # ------------------------------------------------------------------ the replays
+    # ------------------------------------------------------------------ the replays (playback thread)
 
     def _wanted(self):
         """The view and optimum the replays must come from, as a hashable key."""
         d = self.dash
         view = d.view
-        ghosts = tuple(sorted(d.ghost_bases.items()))
+        ghosts = tuple(sorted((arm, (g.base, g.base_z)) for arm, g in d.drawn_ghosts.items()))
         return (view.recording, view.frame, view.arms, tuple(view.bases[a] for a in view.arms), view.base_z,
                 self.g_source.value, ghosts)
 
     def _prepare(self) -> bool:
-        """(Re)compute the replays if the view or the optimum changed; False if impossible."""
+        """(Re)compute the replays if the view or the optimum changed, and their contacts if the
+        clearance settings did; False if impossible."""
         key = self._wanted()
-        if key == self._key:
-            return True
+        if key != self._key and not self._prepare_replays(key):
+            return False
+        pv = self.dash.current_pair(self.dash.view)
+        ckey = (key, None if pv is None else (pv.settings.clearance, pv.settings.clearance_inside))
+        if ckey != self._contacts_key:
+            contacts = self._compute_contacts(pv)
+            with self._lock:
+                self._contacts, self._contacts_key = contacts, ckey
+        return True
+
+    def _prepare_replays(self, key) -> bool:
         recording, frame, arms, bases, base_z, source, ghosts = key
         try:
             placed = self.dash.session.placed(recording, frame)
@@ -130,13 +190,17 @@ class ReplayPanel:
                 continue
             cur = replay.replay(traj, (x, y, np.radians(t)), base_z)
             g = ghost.get(arm)
-            opt = replay.replay(traj, (g[0], g[1], np.radians(g[2])), g[3]) if g else None
+            opt = replay.replay(traj, g[0].to_array(), g[1]) if g else None
             out[arm] = (cur, opt)
         if not out:
             self.g_status.content = "⚠ No arm of this recording to replay."
             return False
+        # One timeline for all arms, the union of their sample times: at any time each arm's
+        # sample is the one searchsorted would give, and the contacts are those of that pair.
+        timeline = np.unique(np.concatenate([cur.t for cur, _ in out.values()]))
+        index = {arm: np.minimum(np.searchsorted(cur.t, timeline), len(cur.t) - 1) for arm, (cur, _) in out.items()}
         with self._lock:
-            self.replays, self._key = out, key
+            self.replays, self._frames, self._key = out, (timeline, index), key
         self._show_summary()
         self._draw_timeline()
         start, end = self._start(), self._end()
@@ -147,6 +211,22 @@ class ReplayPanel:
             self._setting_time = False
         self.time = min(max(self.time, start), end)
         return True
+
+    def _compute_contacts(self, pv) -> dict:
+        """group → app.clearance.Contacts over the timeline of both arms as they are drawn
+        (parked where unreachable); {} unless both arms replay and their clearance is shown."""
+        if pv is None or set(self.replays) != {"left", "right"}:
+            return {}
+        _, index = self._frames
+        out = {}
+        for group, which in (("robots", 0), ("ghosts", 1)):
+            rs = {arm: pair[which] for arm, pair in self.replays.items()}
+            if any(r is None for r in rs.values()):
+                continue
+            q = {arm: _poses(r)[index[arm]] for arm, r in rs.items()}
+            out[group] = clearance.contacts(clearance.model(), q["left"], rs["left"].base, q["right"], rs["right"].base,
+                                            rs["left"].base_z, pv.settings.clearance, pv.settings.clearance_inside)
+        return out
 
     def _start(self) -> float:
         return min(float(cur.t[0]) for cur, _ in self.replays.values())
@@ -209,11 +289,13 @@ class ReplayPanel:
         last = time.monotonic()
         frames, fps_since = 0, last
         while not self._stop.is_set():
-            if not self._playing.wait(timeout=0.5):
+            self._wake.clear()
+            if self._handle_requests():  # preparing may take a while: play on from where it was asked
+                last = time.monotonic()
+            if not self._playing.is_set():
+                self._wake.wait(timeout=0.5)
                 last = time.monotonic()
                 continue
-            if self._stop.is_set():
-                return
             now = time.monotonic()
             self.time += (now - last) * SPEEDS[self.g_speed.value]
             last = now
@@ -222,12 +304,12 @@ class ReplayPanel:
                     self.time = self._start()
                 else:
                     self.time = self._end()
-                    self.toggle()
+                    self._do_toggle()
             if self._prepare() and self._show():
                 frames += 1
             if now - fps_since >= 1.0:
                 self.fps, frames, fps_since = frames / (now - fps_since), 0, now
-            time.sleep(max(0.0, 1.0 / PLAY_FPS - (time.monotonic() - now)))
+            self._wake.wait(timeout=max(0.0, 1.0 / PLAY_FPS - (time.monotonic() - now)))
 
     def _show(self, force: bool = False) -> bool:
         """Pose the arms at the replay time; False when the frame was dropped (drawing busy)."""
@@ -236,22 +318,23 @@ class ReplayPanel:
             return False
         try:
             with self._lock:
-                replays = dict(self.replays)
+                replays, (timeline, index), contacts = dict(self.replays), self._frames, dict(self._contacts)
+            k = min(int(np.searchsorted(timeline, self.time)), len(timeline) - 1)
             slow = force or time.monotonic() - self._slow_at >= SLOW_UPDATE_S
             with d.server.atomic():
-                q, bases, ghost_q, ghost_bases = {}, {}, {}, {}
+                ghosts_drawn = True
                 for arm, (cur, opt) in replays.items():
-                    i = min(int(np.searchsorted(cur.t, self.time)), len(cur.t) - 1)
-                    q[arm], bases[arm] = _pose(cur, i), cur.base
-                    d.robots[arm].update_cfg(np.r_[q[arm], JAW])
+                    i = int(index[arm][k])
+                    d.robots[arm].update_cfg(np.r_[_pose(cur, i), JAW])
                     if opt is not None and d.ghost_frames[arm].visible:
-                        ghost_q[arm], ghost_bases[arm] = _pose(opt, i), opt.base
-                        d.ghosts[arm].update_cfg(np.r_[ghost_q[arm], JAW])
+                        d.ghosts[arm].update_cfg(np.r_[_pose(opt, i), JAW])
+                    else:
+                        ghosts_drawn = False
                     if slow:
                         self._draw_path(arm, cur, i)
-                ghost_z = next(iter(replays.values()))[1].base_z if ghost_q else 0.0
-                d.clearance.on_replay_frame(self.time, q, bases, next(iter(replays.values()))[0].base_z, ghost_q,
-                                            ghost_bases, ghost_z)
+                robots, ghosts = contacts.get("robots"), contacts.get("ghosts") if ghosts_drawn else None
+                d.clearance.on_replay_frame(self.time, None if robots is None else robots.at(k),
+                                            None if ghosts is None else ghosts.at(k))
                 self._setting_time = True
                 try:
                     self.g_time.value = round(self.time, 3)
@@ -289,6 +372,11 @@ class ReplayPanel:
 def _pose(r: replay.Replay, i: int) -> np.ndarray:
     """Joint values at sample i; mid-range where the pose cannot be reached (parked)."""
     return r.q[i] if r.reachable[i] else kin.Q_MID.copy()
+
+
+def _poses(r: replay.Replay) -> np.ndarray:
+    """(n, 6) joint values as drawn: :func:`_pose` at every sample."""
+    return np.where(r.reachable[:, None], r.q, kin.Q_MID)
 
 
 def _bins(t: np.ndarray, v: np.ndarray, n: int = TIMELINE_POINTS) -> tuple[np.ndarray, np.ndarray]:

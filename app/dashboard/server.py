@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 
 import numpy as np
 import viser
@@ -17,10 +18,8 @@ from scipy.spatial.transform import Rotation
 from viser._messages import FileTransferStartUpload
 from viser.extras import ViserUrdf
 
-from app import kinematics as kin
 from app import logs, robot, scoring
-from app.base_pose import BasePose
-from app.dashboard import figures, readouts
+from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.state import (
@@ -93,7 +92,8 @@ class Dashboard:
         self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         self._warned: set = set()  # (recording, frame, warning) already notified
         self._drawn: dict = {}  # what each map image and point cloud was drawn from
-        self.ghost_bases: dict = {}  # arm → (x, y, theta_deg, base_z) the ghost is drawn at
+        self.drawn_ghosts: dict = {}  # arm → state.Ghost as drawn
+        self._opt_ghosts = None  # state.GhostSet of a new optimum, posed on the optimisation worker
         self._settings = Settings()
         self._build_scene()
         self._build_gui()
@@ -112,6 +112,29 @@ class Dashboard:
         # beside viser's own on the websocket, and drops the transfer viser just registered.)
         self.server._websock_server.register_handler(FileTransferStartUpload, self._refuse_oversized_upload)
         self.submit_view()
+
+    def workers(self) -> list:
+        """Every background worker of this dashboard."""
+        return [self.live, self.pairs, self.opt] + ([self.study.worker] if self.study is not None else [])
+
+    def wait_idle(self, timeout: float = 120.0) -> bool:
+        """Block until no worker has anything to do and the replay has carried out its requests:
+        what is drawn is then the state of the controls (for tests and scripts)."""
+        deadline = time.monotonic() + timeout
+        while True:  # a worker's result submits to another (view → clearance): wait until all are idle at once
+            for w in self.workers():
+                if not w.wait_idle(max(0.0, deadline - time.monotonic())):
+                    return False
+            if not self.replay.wait_idle(max(0.0, deadline - time.monotonic())):
+                return False
+            if not any(w.busy for w in self.workers()):
+                return True
+
+    def stop(self) -> None:
+        self.replay.stop()
+        for w in self.workers():
+            w.stop()
+        self.server.stop()
 
     # ------------------------------------------------------------------ scene
 
@@ -204,11 +227,12 @@ class Dashboard:
 
         live_controls = [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha,
                          *self.g_size, self.g_voxel, self.g_center,
-                         self.g_base_z, *self.g_theta_slice.values(), *(h for hs in self.g_base.values() for h in hs)]
+                         self.g_base_z, self.g_pose_rank, *self.g_theta_slice.values(),
+                         *(h for hs in self.g_base.values() for h in hs)]
         for h in live_controls:
             h.on_update(lambda _: self.submit_view())
         self.g_frame.on_update(lambda _: self._enable_custom_frame())
-        for h in (self.g_show_unvisited, self.g_show_arrows, self.g_pose_rank):
+        for h in (self.g_show_unvisited, self.g_show_arrows):
             h.on_update(lambda _: self.redraw())
         self.g_upload.on_upload(self._on_upload)
         self.g_optimise.on_click(lambda _: self.submit_optimum())
@@ -235,6 +259,7 @@ class Dashboard:
             bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
             contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
             frame=frame,
+            pose_rank=int(self.g_pose_rank.value),
             **self.clearance.read(),
         )
 
@@ -408,14 +433,24 @@ class Dashboard:
             self.g_export.disabled = False
             self.g_export.label = f"Export result ({result.recording}, answer)"
             self._show_status(f"{result.recording}: the exact answer is shown; the surrogates run.", 0.5)
+        self._follow_optimum(result)
+
+    def _follow_optimum(self, result: OptimumResult) -> None:
+        """A new optimum (on the optimisation worker): pose its ghosts here, draw, and let the
+        clearance worker follow."""
+        res = self.last_result
+        if res is not None:
+            self._opt_ghosts = self.session.ghosts(result, res.view, self.current_pair(res.view))
         self.redraw()
-        if self.last_result is not None:
-            self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
+        if res is not None:
+            self.pairs.submit((res, self._optimum_for(res.view)))
 
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
         self.redraw()
-        self.pairs.submit((view, self._optimum_for(view)))  # the clearance follows the view
+        self.pairs.submit((result, self._optimum_for(view)))  # the clearance follows the view
+        if self.study is not None:
+            self.study.follow(view)
         fresh = [w for w in result.warnings if (view.recording, view.frame, w) not in self._warned]
         if fresh:  # once per recording and frame, not on every slider move
             self._warned.update((view.recording, view.frame, w) for w in fresh)
@@ -431,12 +466,13 @@ class Dashboard:
     def _on_pair_error(self, generation, request, exc) -> None:
         self._notify("Could not check the two arms", str(exc) or type(exc).__name__, error=True)
 
-    def _optimum_for(self, view: View):
+    def _optimum_for(self, view: View, compute: bool = True):
         """The optimum to draw for the recording on screen: this session's own optimisation of
-        it, else the study's result for it (serve --study), else None."""
+        it, else the study's result for it (serve --study; compute False: only if a worker has
+        read it already), else None."""
         if self.optimum is not None and self.optimum.recording == view.recording:
             return self.optimum
-        return self.study.optimum(view) if self.study is not None else None
+        return self.study.optimum(view, compute) if self.study is not None else None
 
     def current_pair(self, view: View):
         """The PairView computed for this very view, or None (not yet, or one arm only)."""
@@ -450,9 +486,7 @@ class Dashboard:
             self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
             self.g_export.label = f"Export result ({result.recording})"
             self._show_status(f"Optimum found for {result.recording}.", 1.0)
-        self.redraw()
-        if self.last_result is not None:  # the clearance, and the pair at the α on screen
-            self.pairs.submit((self.last_result.view, self._optimum_for(self.last_result.view)))
+        self._follow_optimum(result)  # the ghosts, the clearance, and the pair at the α on screen
         warnings = [w for r in result.arms.values() for w in r.warnings] + (
             result.pair.warnings() if result.pair else []
         )
@@ -473,7 +507,7 @@ class Dashboard:
         """The live worker's job. Until the first view is drawn, its patterns are drawn as soon
         as they exist: the page shows the working pattern while a first run compiles."""
         first = self.last_result is None
-        return self.session.compute_view(view, cancel, progress,
+        return self.session.compute_view(view, cancel, progress, optimum=self._optimum_for(view),
                                          on_patterns=(lambda p: self._draw_first_patterns(view, p)) if first else None)
 
     def _draw_first_patterns(self, view: View, patterns: dict) -> None:
@@ -487,6 +521,7 @@ class Dashboard:
                                     "kernels are ready")
 
     def redraw(self) -> None:
+        """Draw the newest results: nodes only, from what the workers computed."""
         with self.draw_lock, self.server.atomic():
             res = self.last_result
             if res is None:
@@ -499,20 +534,18 @@ class Dashboard:
                 self.unvisited.visible = bool(self.g_show_unvisited.value)
             if self.arrows is not None:
                 self.arrows.visible = bool(self.g_show_arrows.value)
-            opt = self._optimum_for(view)
+            opt = self._optimum_for(view, compute=False)
             stale = bool(opt and opt.differences(view))
-            scores = []
-            shown_q, ghost_q = {}, {}
-            # The pair optimum holds at the α it was computed for; at another α the ghosts show
-            # each arm's own exact optimum there (of its exact candidates), and the panel says so.
             pv = self.current_pair(view)
-            pair_here = readouts.pair_at_view_alpha(opt, view, pv)
-            use_pair = pair_here is not None and pair_here.feasible
+            placements = state.ghost_placements(opt, view, pv)
+            ghosts = self._ghosts_for(opt, view, pv, placements)
+            posed = {}  # arm → Ghost, as drawn
+            scores = []
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
                 self.robot_frames[arm].visible = av is not None
                 self.g_maps[arm].visible = av is not None
-                ghost = opt.arms.get(arm) if (opt and av is not None) else None
+                ghost = ghosts.arms.get(arm) if (ghosts is not None and av is not None) else None
                 self.ghost_frames[arm].visible = ghost is not None
                 if av is None or not len(av.pattern.rep_positions):
                     if arm in self.reach_points:
@@ -520,34 +553,24 @@ class Dashboard:
                 if av is None:
                     continue
                 self.place(self.robot_frames[arm], av.base, view.base_z)
-                q, note = self._pose_for(av.pattern, av.parts)
-                shown_q[arm] = q
-                self.robots[arm].update_cfg(np.r_[q, 0.35])
+                self.robots[arm].update_cfg(np.r_[av.q, 0.35])
                 drawn = self._drawn.get(("reach", arm))
                 if len(av.pattern.rep_positions) and not (drawn and drawn[0] is av.pattern and drawn[1] is av.parts):
                     colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
                     self.reach_points[arm] = self.server.scene.add_point_cloud(
                         f"/reach/{arm}", av.pattern.rep_positions, colours, point_size=0.003, point_shape="circle")
                     self._drawn[("reach", arm)] = (av.pattern, av.parts)
-                g = None
-                self.ghost_bases.pop(arm, None)
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
-                    # the placement that was optimised, posed as it was scored. At another α
-                    # it is the exact optimum at that α of the candidates (both parts were kept).
-                    if use_pair:
-                        g = BasePose.from_array(pair_here.bases[arm]).to_dict(exact=pair_here.scores[arm])
-                    else:
-                        g = ghost.optimum_at(view.alpha)
-                    base_z = opt.settings.base_z
-                    self.place(self.ghost_frames[arm], (g["x"], g["y"], g["theta_deg"]), base_z)
-                    self.ghost_bases[arm] = (g["x"], g["y"], g["theta_deg"], base_z)
-                    ghost_q[arm] = self.ghost_pose(opt.patterns[arm], g, base_z)
-                    self.ghosts[arm].update_cfg(np.r_[ghost_q[arm], 0.35])
+                    # the placement that was optimised, posed as it was scored.
+                    self.place(self.ghost_frames[arm], (ghost.base.x, ghost.base.y, ghost.base.theta_deg), ghost.base_z)
+                    self.ghosts[arm].update_cfg(np.r_[ghost.q, 0.35])
+                    posed[arm] = ghost
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
-                              f"{len(av.parts.reachable)} ({reach:.0%}){note}")
-                marker = None if g is None else (g["x"], g["y"], g["theta_deg"], stale)
+                              f"{len(av.parts.reachable)} ({reach:.0%}){av.note}")
+                where = placements.get(arm)
+                marker = None if where is None else (where[0].x, where[0].y, where[0].theta_deg, stale)
                 coupling = self._coupling(view, pv, arm)
                 key = (view.recording, view.alpha, av.base, av.theta_deg, marker,
                        None if coupling is None else (id(coupling["clearance"][2]), coupling["threshold"],
@@ -555,23 +578,31 @@ class Dashboard:
                 drawn = self._drawn.get(("map", arm))
                 if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
                     self.g_maps[arm].image = figures.contour_image(
-                        av, None if g is None else dict(g, stale=stale),
+                        av, None if where is None else dict(where[0].to_dict(), stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
                         + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
                         coupling)
                     self._drawn[("map", arm)] = (av.contour_parts, key)
+            self.drawn_ghosts = posed
             self.g_scores.content = "  \n".join(scores)
-            self.clearance.draw(res, pv, shown_q, ghost_q)
+            self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
             self.g_frame_note.content = f"Frame: {res.frame_note}"
             self._draw_approach(res)
             shown = self.optimum if self.optimum is not None else opt
             if shown is not None:
                 self.g_optimum.content = readouts.optimum_text(
-                    shown, view, self._optimising is not None,
-                    readouts.pair_at_view_alpha(shown, view, self.current_pair(view)))
+                    shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv))
             if self.study is not None:
                 self.study.draw()
             self.g_scene.content = self._scene_text(res)
+
+    def _ghosts_for(self, opt, view: View, pv, placements: dict):
+        """The GhostSet a worker computed for what is on screen now, or None (not yet: no ghost
+        is drawn rather than one of another state)."""
+        for gs in (pv.ghosts if pv is not None else None, self.last_result.ghosts, self._opt_ghosts):
+            if gs is not None and gs.matches(opt, placements, view.pose_rank):
+                return gs
+        return None
 
     @staticmethod
     def _coupling(view: View, pv, arm: str) -> dict | None:
@@ -603,24 +634,6 @@ class Dashboard:
         ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
         return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
                 f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
-
-    def _ranked_pose(self, wp) -> int:
-        """Index of the representative pose the slider picks: rank 0 = the largest cluster."""
-        vis = np.flatnonzero(wp.rep_visited)
-        if len(vis) == 0:
-            return 0
-        order = vis[np.argsort(-wp.rep_count[vis], kind="stable")]
-        return int(order[min(int(self.g_pose_rank.value), len(order) - 1)])
-
-    def _pose_for(self, wp, parts) -> tuple[np.ndarray, str]:
-        i = self._ranked_pose(wp)
-        if len(parts.reachable) and parts.reachable[i]:
-            return parts.q[i], ""
-        return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
-
-    def ghost_pose(self, wp, g: dict, base_z: float) -> np.ndarray:
-        base = BasePose.from_dict(g).to_array()
-        return self._pose_for(wp, scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, base_z))[0]
 
     def _draw_pattern(self, patterns: dict) -> None:
         """Heat map, unvisited voxels, arrows and legend of {arm: pattern}: each re-added under
@@ -701,8 +714,6 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
          frame_options=None, study_dir=None) -> None:
     """Serve the dashboard until interrupted (options: see :class:`~app.dashboard.state.Session`);
     study_dir: a study folder (baseplace study) whose operators and optima to show instead."""
-    import time
-
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     scoring.compile_in_background()  # beside reading the logs
     results = None
@@ -721,11 +732,7 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
     except KeyboardInterrupt:
         pass
     finally:
-        dash.replay.stop()
-        dash.pairs.stop()
-        dash.live.stop()
-        dash.opt.stop()
-        dash.server.stop()
+        dash.stop()
 
 
 def study_session(results, read_options=None) -> Session:

@@ -23,6 +23,8 @@ from pathlib import Path, PureWindowsPath
 import numpy as np
 
 from app import clearance, frames, logs, optimize, pair, pattern, pipeline, report, scoring
+from app import kinematics as kin
+from app.base_pose import BasePose
 from app.clearance import CLEARANCE, PORT_SEPARATION
 from app.errors import Cancelled
 from app.progress import DONE
@@ -95,6 +97,7 @@ class View:
     clearance: float | None = CLEARANCE
     port_separation: float = PORT_SEPARATION
     port_regions: tuple = ()
+    pose_rank: int = 0  # the representative pose the robots and ghosts are drawn in (0: the most visited)
 
     def __post_init__(self):
         fix = lambda name, value: object.__setattr__(self, name, value)
@@ -104,6 +107,7 @@ class View:
         fix("bases", ArmMap({a: tuple(float(v) for v in b) for a, b in dict(self.bases).items()}))
         fix("contour_theta_deg", ArmMap({a: float(t) for a, t in dict(self.contour_theta_deg).items()}))
         fix("port_regions", tuple((a, tuple(tuple(float(c) for c in v) for v in vs)) for a, vs in self.port_regions))
+        fix("pose_rank", int(self.pose_rank))
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
@@ -127,6 +131,86 @@ class ArmView:
     base: tuple[float, float, float]  # x, y, theta_deg
     score: float
     parts: scoring.PoseScores  # per representative pose at the current base
+    q: np.ndarray  # (6,) the joint values the robot is drawn with (shown_pose)
+    note: str  # why the drawn pose is not the ranked one ("" when it is)
+
+
+def ranked_pose(wp: pattern.WorkingPattern, rank: int) -> int:
+    """Index of the representative pose of a rank by visits (0: the largest cluster)."""
+    vis = np.flatnonzero(wp.rep_visited)
+    if len(vis) == 0:
+        return 0
+    order = vis[np.argsort(-wp.rep_count[vis], kind="stable")]
+    return int(order[min(int(rank), len(order) - 1)])
+
+
+def shown_pose(wp: pattern.WorkingPattern, parts: scoring.PoseScores, rank: int) -> tuple[np.ndarray, str]:
+    """The joint values (6,) an arm is drawn with: the ranked pose's, or mid-range (parked)
+    where that pose is unreachable from the base; and a note saying so."""
+    i = ranked_pose(wp, rank)
+    if len(parts.reachable) and parts.reachable[i]:
+        return parts.q[i], ""
+    return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
+
+
+@dataclass(frozen=True)
+class Ghost:
+    """An optimum drawn as a ghost robot: its base, the optimum's base height [m], its exact
+    score, and the joint values (6,) it is drawn with (the view's ranked pose of the optimum's
+    own pattern, scored from this base)."""
+
+    base: BasePose
+    base_z: float
+    exact: float
+    q: np.ndarray
+    from_pair: bool  # placed by the pair search (both arms together), not on its own
+
+
+@dataclass(frozen=True)
+class GhostSet:
+    """The ghosts of one optimum for one α, pair and pose rank (see :func:`ghost_placements`),
+    computed by a worker so that a redraw only draws them."""
+
+    optimum: object  # the OptimumResult they were placed from (compared by identity)
+    placements: dict  # arm → (BasePose, exact score, from_pair)
+    pose_rank: int
+    arms: dict  # arm → Ghost
+
+    def matches(self, optimum, placements: dict, pose_rank: int) -> bool:
+        return self.optimum is optimum and self.placements == placements and self.pose_rank == pose_rank
+
+
+def pair_at_view_alpha(opt, view: View, pv):
+    """The optimum's pair at the α on screen: its own at its α, else the one placed again
+    at this α by the clearance worker (None until it is)."""
+    if opt is None or opt.pair is None:
+        return None
+    if np.isclose(view.alpha, opt.settings.alpha):
+        return opt.pair
+    return pv.optimum_pair if pv is not None else None
+
+
+def ghost_placements(opt, view: View, pv) -> dict:
+    """Where the ghosts of ``opt`` stand while ``view`` is on screen (pv: the view's PairView or
+    None): arm → (BasePose, exact score, from_pair) for the view's arms that opt placed. The pair
+    optimum holds at the α it was computed for; at another α the ghosts show the pair placed
+    again there (once the clearance worker has), else each arm's own exact optimum at the view's
+    α (of its exact candidates). Empty when opt is None or of another recording. Pure: no
+    scoring."""
+    if opt is None or opt.recording != view.recording:
+        return {}
+    here = pair_at_view_alpha(opt, view, pv)
+    out = {}
+    for arm in view.arms:
+        r = opt.arms.get(arm)
+        if r is None:
+            continue
+        if here is not None and here.feasible:
+            out[arm] = (BasePose.from_array(here.bases[arm]), float(here.scores[arm]), True)
+        else:
+            g = r.optimum_at(view.alpha)
+            out[arm] = (BasePose.from_dict(g), float(g["exact"]), False)
+    return out
 
 
 #: The score maps' collision shading: this many bases per axis, checked at this many moments
@@ -150,6 +234,9 @@ class PairView:
     # The optimum's pair placed again at the view's α when it differs from the optimisation's
     # (app.pair.PairResult), else None.
     optimum_pair: object = None
+    ghosts: GhostSet | None = None  # the optimum's ghosts, the pair at this α included
+    # group ("robots", "ghosts") → app.clearance.Contacts of the arms as drawn (one moment), or None
+    contacts: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -160,6 +247,7 @@ class ViewResult:
     frame_note: str = ""  # how the recording was put into the world frame
     approach: dict = field(default_factory=dict)  # arm → (mean tip (3,), mean approach axis (3,)) [m], world
     warnings: tuple[str, ...] = ()  # the placed recordings' plausibility warnings
+    ghosts: GhostSet | None = None  # the optimum's ghosts for this view, without the pair's clearance
 
 
 @dataclass
@@ -453,14 +541,29 @@ class Session:
                 cache.popitem(last=False)
         return value
 
-    def compute_view(self, view: View, cancel, progress, on_patterns=None) -> ViewResult:
+    def ghosts(self, opt, view: View, pv=None) -> GhostSet | None:
+        """The ghosts of ``opt`` while ``view`` is on screen (:func:`ghost_placements`), each
+        posed in the view's ranked pose of the optimum's own pattern, scored from its base at
+        the optimum's base height; None when there is nothing to draw."""
+        placements = ghost_placements(opt, view, pv)
+        if not placements:
+            return None
+        arms = {}
+        for arm, (base, exact, from_pair) in placements.items():
+            wp, z = opt.patterns[arm], opt.settings.base_z
+            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, z)
+            arms[arm] = Ghost(base, z, exact, shown_pose(wp, parts, view.pose_rank)[0], from_pair)
+        return GhostSet(opt, placements, view.pose_rank, arms)
+
+    def compute_view(self, view: View, cancel, progress, on_patterns=None, optimum=None) -> ViewResult:
         """The live view. Each piece is cached by what it depends on, so a control recomputes
         only its own: the pattern by (content, workspace), a map's two score parts by
         (pattern, Θ, base height, safety distance), the per-pose scores by (pattern, base,
         base height). α only recombines parts: it never rescores.
 
         The patterns come first and need no scoring kernel: ``on_patterns({arm: pattern})``
-        can draw them while the kernels are still compiling (a first run after install)."""
+        can draw them while the kernels are still compiling (a first run after install).
+        optimum: the OptimumResult whose ghosts to pose for this view (:meth:`ghosts`)."""
         t0 = time.perf_counter()
         settings = view.settings()
         ws, z, r_min = settings.workspace, settings.base_z, settings.min_shaft_distance
@@ -500,19 +603,23 @@ class Session:
                 scoring.score_poses(np.array([b[0], b[1], np.radians(b[2])]), wp.rep_positions, wp.rep_rotations, z,
                                     min_shaft_distance=r_min)))
             out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
-                               (bx, by, bt), parts.final(wp.rep_visited, view.alpha), parts)
+                               (bx, by, bt), parts.final(wp.rep_visited, view.alpha), parts,
+                               *shown_pose(wp, parts, view.pose_rank))
+        ghosts = self.ghosts(optimum, view)
         progress("done", 1.0)
         return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
-                          {a: placed.approach[a] for a in view.arms}, placed.warnings)
+                          {a: placed.approach[a] for a in view.arms}, placed.warnings, ghosts)
 
     def compute_pair(self, request: tuple, cancel, progress) -> PairView | None:
         """Both arms of a view together (None unless both are shown): their clearance at the
         view's bases over the training recording, and the score maps' collision shading, each
-        cached by what it depends on; and with an optimum of both arms (request: (view,
+        cached by what it depends on; and with an optimum of both arms (request: (ViewResult,
         OptimumResult or None)) at another α than the view's, its pair placed again at the
-        view's α. A worker of its own runs it after the view, so that a base or α change is
-        drawn at once and the clearance follows."""
-        view, opt = request
+        view's α; the ghosts; and the contacts of the robots and of the ghosts as drawn. A
+        worker of its own runs it after the view, so that a base or α change is drawn at once
+        and the clearance follows."""
+        result, opt = request
+        view = result.view
         if set(view.arms) != {"left", "right"}:
             return None
         settings = view.settings()
@@ -560,7 +667,17 @@ class Session:
             again = self._cached(self._pair_optima, (id(opt), float(view.alpha)), lambda: pair.optimize_pair(
                 opt.arms, opt.patterns, {arm: train.arm(arm) for arm in opt.arms},
                 opt.settings.replace(alpha=float(view.alpha)), cancel=cancel), limit=8)
-        return PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
+        pv = PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
+        pv.ghosts = self.ghosts(opt, view, pv)
+        m, threshold = clearance.model(), settings.clearance
+        pv.contacts["robots"] = clearance.contacts(
+            m, result.arms["left"].q, bases["left"], result.arms["right"].q, bases["right"], z, threshold, inside)
+        g = pv.ghosts.arms if pv.ghosts is not None else {}
+        if set(g) == {"left", "right"}:
+            pv.contacts["ghosts"] = clearance.contacts(
+                m, g["left"].q, g["left"].base.to_array(), g["right"].q, g["right"].base.to_array(),
+                g["left"].base_z, threshold, inside)
+        return pv
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress, on_answer=None) -> OptimumResult:
         """``progress(label, overall_fraction)`` with one fraction for the whole run;

@@ -9,12 +9,16 @@ operator-specific, and this is where a cohort shows it.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from viser.extras import ViserUrdf
 
-from app import robot
+from app import robot, scoring
 from app.base_pose import BasePose
-from app.dashboard.state import OptimumResult, View
+from app.dashboard.state import Ghost, OptimumResult, View, shown_pose
+from app.dashboard.worker import Worker
+from app.errors import Cancelled
 from app.study import OPERATOR_COLOURS, StudyResults
 
 
@@ -23,7 +27,8 @@ def _rgb(hex_colour: str) -> tuple[float, float, float]:
 
 
 class StudyPanel:
-    """GUI folder "Study", the study's optima per recording, and the all-operators ghosts."""
+    """GUI folder "Study", the study's optima per recording, and the all-operators ghosts
+    (posed by a worker of their own; :meth:`draw` only draws them)."""
 
     def __init__(self, dash, results: StudyResults):
         self.dash, self.results = dash, results
@@ -40,54 +45,92 @@ class StudyPanel:
                                             initial_value=f"{alphas[0]:g}")
             self.g_all = gui.add_checkbox("Every operator's optimum", False)
             self.g_legend = gui.add_html("")
+        self._lock = threading.Lock()
         self._optima: dict = {}
+        self._everyone: tuple | None = None  # (request, {(operator, arm): Ghost}) from the worker
+        self._asked = None
         self._ghosts: dict = {}  # (operator, arm) → (frame handle, ViserUrdf)
-        for h in (self.g_alpha, self.g_all):
-            h.on_update(lambda _: dash.redraw())
+        self.worker = Worker("study", self._pose_everyone, self._on_everyone, self._on_error)
+        self.g_alpha.on_update(lambda _: dash.submit_view())  # the optimum on screen is the study's at this α
+        self.g_all.on_update(lambda _: self.follow(dash.view))
 
     @property
     def alpha(self) -> float:
         return float(self.g_alpha.value)
 
-    def optimum(self, view: View) -> OptimumResult | None:
-        """The study's optimum for the recording on screen at the study α (cached), or None."""
+    def _request(self, view: View) -> tuple:
+        return (self.alpha, bool(self.g_all.value), view.pose_rank)
+
+    def optimum(self, view: View, compute: bool = True) -> OptimumResult | None:
+        """The study's optimum for the recording on screen at the study α (cached), or None;
+        compute False: None unless a worker has read it already."""
         key = (view.recording, self.alpha)
-        if key not in self._optima:
-            got = self.results.optimum(*key)
+        with self._lock:
+            if key in self._optima or not compute:
+                return self._optima.get(key)
+        got = self.results.optimum(*key)
+        result = None
+        if got is not None:
+            settings, arms, pair = got
+            patterns = {arm: self.dash.session.pattern(view.recording, arm, settings.workspace) for arm in arms}
+            regions = tuple((a, tuple(tuple(v) for v in vs)) for a, vs in settings.port_regions.items())
+            study_view = View(view.recording, tuple(arms), settings.alpha, tuple(settings.workspace_center),
+                              tuple(settings.workspace_size), settings.voxel, settings.base_z, view.bases,
+                              view.contour_theta_deg, clearance=settings.clearance,
+                              port_separation=settings.port_separation, port_regions=regions)
+            result = OptimumResult(study_view, settings, arms=arms, patterns=patterns, pair=pair,
+                                   provenance={"sources": {"study": self.results.manifest.name}})
+        with self._lock:
+            return self._optima.setdefault(key, result)
+
+    # ------------------------------------------------------------------ every operator's optimum
+
+    def follow(self, view: View) -> None:
+        """Pose every operator's ghosts for the study α, the checkbox and the view's pose rank,
+        unless that is posed or being posed already."""
+        request = self._request(view)
+        if request != self._asked:
+            self._asked = request
+            self.worker.submit(request)
+
+    def _pose_everyone(self, request: tuple, cancel, progress) -> dict:
+        alpha, on, rank = request
+        out = {}
+        for op in self.results.manifest.operators if on else ():
+            got = self.results.optimum(op.name, alpha)
             if got is None:
-                self._optima[key] = None
-            else:
-                settings, arms, pair = got
-                patterns = {arm: self.dash.session.pattern(view.recording, arm, settings.workspace) for arm in arms}
-                regions = tuple((a, tuple(tuple(v) for v in vs)) for a, vs in settings.port_regions.items())
-                study_view = View(view.recording, tuple(arms), settings.alpha, tuple(settings.workspace_center),
-                                  tuple(settings.workspace_size), settings.voxel, settings.base_z, view.bases,
-                                  view.contour_theta_deg, clearance=settings.clearance,
-                                  port_separation=settings.port_separation, port_regions=regions)
-                self._optima[key] = OptimumResult(study_view, settings, arms=arms, patterns=patterns, pair=pair,
-                                                  provenance={"sources": {"study": self.results.manifest.name}})
-        return self._optima[key]
+                continue
+            settings, arms, pair = got
+            for arm, r in arms.items():
+                paired = pair is not None and pair.feasible
+                base = BasePose.from_array(pair.bases[arm]) if paired else BasePose.from_dict(r.refined)
+                wp = self.dash.session.pattern(op.name, arm, settings.workspace)
+                parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
+                out[(op.name, arm)] = Ghost(base, settings.base_z,
+                                            float(pair.scores[arm] if paired else r.refined["exact"]),
+                                            shown_pose(wp, parts, rank)[0], paired)
+            if cancel():
+                raise Cancelled("superseded")
+        return out
+
+    def _on_everyone(self, generation, request, ghosts: dict) -> None:
+        self._everyone = (request, ghosts)
+        self.dash.redraw()
+
+    def _on_error(self, generation, request, exc) -> None:
+        self.g_legend.content = f"<div style='font-size:0.8em'>⚠ Could not pose the operators' optima: {exc}</div>"
 
     def draw(self) -> None:
-        """The all-operators ghosts and their legend (inside the dashboard's atomic redraw)."""
-        want = {}
-        if self.g_all.value:
-            for op in self.results.manifest.operators:
-                got = self.results.optimum(op.name, self.alpha)
-                if got is None:
-                    continue
-                settings, arms, pair = got
-                for arm, r in arms.items():
-                    if pair is not None and pair.feasible:
-                        g = BasePose.from_array(pair.bases[arm]).to_dict()
-                    else:
-                        g = r.refined
-                    want[(op.name, arm)] = (g, settings)
+        """The all-operators ghosts and their legend (inside the dashboard's atomic redraw):
+        those posed for what is on screen now, else none."""
+        res = self.dash.last_result
+        done = self._everyone
+        want = done[1] if done is not None and res is not None and done[0] == self._request(res.view) else {}
         sc = self.dash.server.scene
         for key in [k for k in self._ghosts if k not in want]:
             frame, _ = self._ghosts.pop(key)
             frame.remove()  # and with it every node of the ghost under it
-        for (name, arm), (g, settings) in want.items():
+        for (name, arm), g in want.items():
             if (name, arm) not in self._ghosts:
                 node = f"/study/{name}: {arm}"  # one level: no implicit parent left behind on removal
                 frame = sc.add_frame(node, show_axes=False)
@@ -95,9 +138,8 @@ class StudyPanel:
                                  mesh_color_override=(*_rgb(self.colours[name]), 0.45))
                 self._ghosts[(name, arm)] = (frame, urdf)
             frame, urdf = self._ghosts[(name, arm)]
-            self.dash.place(frame, (g["x"], g["y"], g["theta_deg"]), settings.base_z)
-            wp = self.dash.session.pattern(name, arm, settings.workspace)
-            urdf.update_cfg(np.r_[self.dash.ghost_pose(wp, g, settings.base_z), 0.35])
+            self.dash.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z)
+            urdf.update_cfg(np.r_[g.q, 0.35])
         shown = sorted({name for name, _ in want})
         self.g_legend.content = ("" if not shown else "<div style='font-size:0.8em'>Every operator's optimum at "
                                  f"α = {self.alpha:g}: " + " ".join(
