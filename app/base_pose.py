@@ -47,6 +47,44 @@ class BasePose:
         return base_transform(self.to_array(), base_z)
 
 
+@dataclass(frozen=True)
+class ScoredBase:
+    """A base as a result carries it: the pose, its exact score at the result's α, and what
+    else is known of it. Its JSON is flat: ``{"x", "y", "theta_deg", "exact", …}``."""
+
+    base: BasePose
+    exact: float
+    predicted: float | None = None  # a surrogate optimum: the model's prediction there
+    start: str | None = None  # a refined base: where its refinement started
+    alpha: float | None = None  # scored at this α (an optimum at another α than the result's)
+    checked: int | None = None  # a grid's best: how many bases the grid scored
+
+    @property
+    def x(self) -> float:
+        return self.base.x
+
+    @property
+    def y(self) -> float:
+        return self.base.y
+
+    @property
+    def theta_deg(self) -> float:
+        return self.base.theta_deg
+
+    def to_array(self) -> np.ndarray:
+        return self.base.to_array()
+
+    _EXTRA = ("predicted", "start", "alpha", "checked")
+
+    def to_dict(self) -> dict:
+        extra = {k: getattr(self, k) for k in self._EXTRA if getattr(self, k) is not None}
+        return self.base.to_dict(exact=self.exact, **extra)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ScoredBase:
+        return cls(BasePose.from_dict(d), float(d["exact"]), **{k: d[k] for k in cls._EXTRA if d.get(k) is not None})
+
+
 def base_transform(base, base_z: float) -> np.ndarray:
     """``T_world_base`` for bases as arrays (X [m], Y [m], Θ [rad]) at height base_z [m]: (4, 4)
     for one base (3,), (n, 4, 4) for bases (n, 3)."""

@@ -42,14 +42,14 @@ def recording_warnings(rec) -> list[str]:
     return out
 
 
-def range_limit_warnings(arm: str, pose: dict, settings, what: str = "the optimum's") -> list[str]:
-    """A base (x, y [m], theta_deg) within one grid step of a limit of the arm's range."""
+def range_limit_warnings(arm: str, pose, settings, what: str = "the optimum's") -> list[str]:
+    """A base (a BasePose or ScoredBase) within one grid step of a limit of the arm's range."""
     out = []
     rng_ = settings.ranges[arm]
     for key, name, fmt, (lo, hi) in (("x", "X", "{:.3f} m", rng_.x), ("y", "Y", "{:.3f} m", rng_.y),
                                      ("theta_deg", "Θ", "{:.1f}°", rng_.theta_deg)):
         step = (hi - lo) / (settings.grid - 1)
-        v = float(pose[key])
+        v = float(getattr(pose, key))
         for side, limit in (("lower", lo), ("upper", hi)):
             if abs(v - limit) <= step * (1 + 1e-9):  # within one grid step
                 out.append(f"{arm} arm: {what} {name} ({fmt.format(v)}) is at the {side} limit of its range "

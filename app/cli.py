@@ -346,7 +346,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     }
     # The replay compares the middle of the range with the placement recommended: the pair's when there is one.
     chosen = {arm: (tuple(both.bases[arm]) if both is not None and both.feasible
-                    else tuple(BasePose.from_dict(r.refined).to_array()))
+                    else tuple(r.refined.to_array()))
               for arm, r in results.items()}
     replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
@@ -371,17 +371,17 @@ def _print_result(arm, r) -> None:
         o = r.optimum
         print(f"[{arm} arm] best model: {r.best_model}; " + ", ".join(
             f"{k} RMSE {v['rmse']:.2f}" for k, v in r.regressors.items()))
-        print(f"  surrogate optimum X {o['x'] * 100:.1f} cm, Y {o['y'] * 100:.1f} cm, Θ {o['theta_deg']:.1f}°: "
-              f"predicted {o['predicted']:.2f}, exact {o['exact']:.2f}")
+        print(f"  surrogate optimum X {o.x * 100:.1f} cm, Y {o.y * 100:.1f} cm, Θ {o.theta_deg:.1f}°: "
+              f"predicted {o.predicted:.2f}, exact {o.exact:.2f}")
     else:
         print(f"[{arm} arm] exact answer (surrogates not run)")
     print(
-        f"  refined           X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: "
-        f"exact {f['exact']:.2f} (from the {f['start']}; reachability {r.reachability:.0%})"
+        f"  refined           X {f.x * 100:.1f} cm, Y {f.y * 100:.1f} cm, Θ {f.theta_deg:.1f}°: "
+        f"exact {f.exact:.2f} (from the {f.start}; reachability {r.reachability:.0%})"
     )
     print(
-        f"  best exact on grid X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°: "
-        f"exact {g['exact']:.2f}"
+        f"  best exact on grid X {g.x * 100:.1f} cm, Y {g.y * 100:.1f} cm, Θ {g.theta_deg:.1f}°: "
+        f"exact {g.exact:.2f}"
     )
     if r.random:
         q = r.random
@@ -396,8 +396,8 @@ def _answer_lines(placement) -> list[str]:
     lines = [f"answer (exact, {t:.1f} s{'' if placement.complete else '; the surrogates follow'}):"]
     for arm, r in placement.arms.items():
         f = r.refined
-        lines.append(f"  {arm:<5} X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°: "
-                     f"exact {f['exact']:.2f}")
+        lines.append(f"  {arm:<5} X {f.x * 100:.1f} cm, Y {f.y * 100:.1f} cm, Θ {f.theta_deg:.1f}°: "
+                     f"exact {f.exact:.2f}")
     if placement.pair is not None:
         lines.append(f"  both arms: {placement.pair.message}")
         for arm, b in placement.pair.bases.items():

@@ -29,7 +29,7 @@ import numpy as np
 from scipy import ndimage
 
 from app import checks, scoring, surrogates
-from app.base_pose import BasePose
+from app.base_pose import BasePose, ScoredBase
 from app.errors import Cancelled
 from app.pattern import WorkingPattern
 from app.progress import DONE, Progress
@@ -88,9 +88,9 @@ class ArmResult:
     predicted map; :func:`optimize_arm` adds the paper's surrogate pipeline."""
 
     arm: str
-    optimum: dict | None  # surrogate optimum: x, y, theta_deg, predicted, exact
-    refined: dict  # the recommended base: x, y, theta_deg, exact, start (where its refinement began)
-    grid_exact_best: dict
+    optimum: ScoredBase | None  # surrogate optimum (with predicted)
+    refined: ScoredBase  # the recommended base (with start: where its refinement began)
+    grid_exact_best: ScoredBase  # (with checked: the bases the exact grid scored)
     regressors: dict  # name → {rmse, sd}
     best_model: str | None
     reachability: float  # at the refined optimum, training pattern
@@ -110,7 +110,7 @@ class ArmResult:
         """Whether the paper's surrogates ran (Table I, surrogate optimum), or this is the answer alone."""
         return self.optimum is not None
 
-    def optimum_at(self, alpha: float) -> dict:
+    def optimum_at(self, alpha: float) -> ScoredBase:
         """The arm's own exact optimum at weight ``alpha``, what every view of the result
         shows: the refined optimum at the result's α (and where no exact grid was kept, as in
         a study's result), else the best exact candidate at ``alpha`` (:meth:`grid_optimum`)."""
@@ -118,14 +118,14 @@ class ArmResult:
             return self.refined
         return self.grid_optimum(alpha)
 
-    def grid_optimum(self, alpha: float) -> dict:
+    def grid_optimum(self, alpha: float) -> ScoredBase:
         """The best exactly scored candidate at weight ``alpha`` (a grid base, or a refined one
-        at one of ANSWER_ALPHAS): x, y, theta_deg, exact, alpha."""
+        at one of ANSWER_ALPHAS), scored at ``alpha``."""
         if self.candidates is None:
             raise ValueError(f"{self.arm} arm: the result holds no exact grid")
         total = scoring.combine(self.candidate_parts, alpha)
         i = int(np.argmax(total))
-        return BasePose.from_array(self.candidates[i]).to_dict(exact=float(total[i]), alpha=float(alpha))
+        return ScoredBase(BasePose.from_array(self.candidates[i]), float(total[i]), alpha=float(alpha))
 
     @classmethod
     def from_dict(cls, arm: str, d: dict, alpha: float) -> ArmResult:
@@ -133,16 +133,18 @@ class ArmResult:
         study job stores it). It holds no exact grid: ``grid_optimum`` is not available."""
         c = d.get("contour") or {}
         contour = {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in c.items()}
-        return cls(arm=arm, optimum=d.get("optimum"), refined=d["refined"], grid_exact_best=d["grid_exact_best"],
+        optimum = ScoredBase.from_dict(d["optimum"]) if d.get("optimum") else None
+        return cls(arm=arm, optimum=optimum, refined=ScoredBase.from_dict(d["refined"]),
+                   grid_exact_best=ScoredBase.from_dict(d["grid_exact_best"]),
                    regressors=d.get("regressors", {}), best_model=d.get("best_model"), reachability=d["reachability"],
                    contour=contour, random=d.get("random"), timings_s=d.get("timings_s", {}),
                    warnings=list(d.get("warnings", [])), alpha=float(alpha))
 
     def to_dict(self) -> dict:
         d = {
-            "optimum": self.optimum,
-            "refined": self.refined,
-            "grid_exact_best": self.grid_exact_best,
+            "optimum": None if self.optimum is None else self.optimum.to_dict(),
+            "refined": self.refined.to_dict(),
+            "grid_exact_best": self.grid_exact_best.to_dict(),
             "regressors": self.regressors,
             "best_model": self.best_model,
             "surrogates": self.surrogates,
@@ -315,8 +317,8 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     result = ArmResult(
         arm=arm,
         optimum=None,
-        refined=BasePose.from_array(best).to_dict(exact=float(best_score), start=f"exact {n}³ grid"),
-        grid_exact_best=BasePose.from_array(grid[i_grid]).to_dict(exact=float(total[i_grid]), checked=int(len(grid))),
+        refined=ScoredBase(BasePose.from_array(best), float(best_score), start=f"exact {n}³ grid"),
+        grid_exact_best=ScoredBase(BasePose.from_array(grid[i_grid]), float(total[i_grid]), checked=int(len(grid))),
         regressors={},
         best_model=None,
         reachability=score.reachability(best),
@@ -431,9 +433,9 @@ def optimize_arm(
     refined_from = max(refined, key=lambda k: refined[k][1])
     if answer is not None:
         f = answer.refined
-        if refined[refined_from][1] <= f["exact"] + ANSWER_KEPT_WITHIN:
-            refined_from = f["start"]
-            refined[refined_from] = (BasePose.from_dict(f).to_array(), f["exact"])
+        if refined[refined_from][1] <= f.exact + ANSWER_KEPT_WITHIN:
+            refined_from = f.start
+            refined[refined_from] = (f.to_array(), f.exact)
     b_ref, exact_ref = refined[refined_from]
     timings["refine"] = time.perf_counter() - t0
 
@@ -444,10 +446,9 @@ def optimize_arm(
 
     result = ArmResult(
         arm=arm,
-        optimum=BasePose.from_array(b_opt).to_dict(predicted=float(pred[i_opt]), exact=exact_opt),
-        refined=BasePose.from_array(b_ref).to_dict(exact=exact_ref, start=refined_from),
-        grid_exact_best=BasePose.from_array(grid[i_best]).to_dict(exact=float(exact_grid.max()),
-                                                                  checked=int(len(cand))),
+        optimum=ScoredBase(BasePose.from_array(b_opt), exact_opt, predicted=float(pred[i_opt])),
+        refined=ScoredBase(BasePose.from_array(b_ref), exact_ref, start=refined_from),
+        grid_exact_best=ScoredBase(BasePose.from_array(grid[i_best]), float(exact_grid.max()), checked=int(len(cand))),
         regressors=table,
         best_model=best_name,
         reachability=score.reachability(b_ref),

@@ -273,7 +273,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     for arm, index in (("left", il), ("right", ir)):
         r = results[arm]
         own = r.optimum_at(s.alpha)
-        refined = BasePose.from_dict(own).to_array()
+        refined = own.to_array()
         total = scoring.combine(r.candidate_parts, s.alpha)
         best = candidate_indices(r.candidates, total, s.ranges[arm], top)
         bases = np.vstack([refined[None], r.candidates[best]])
@@ -381,7 +381,7 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
     """Footprints, range-limit warnings and timings of a result; the progress stage ends."""
     if result.feasible and result.unconstrained_violations:  # the single-arm optima are warned about already
         for arm, b in result.bases.items():
-            result.limit_warnings += checks.range_limit_warnings(arm, BasePose.from_array(b).to_dict(), search.s,
+            result.limit_warnings += checks.range_limit_warnings(arm, BasePose.from_array(b), search.s,
                                                                  "the pair placement's")
     n = search.n_aligned
     moments = np.linspace(0, n - 1, min(n, FOOTPRINT_MOMENTS)).astype(int)

@@ -81,6 +81,4 @@ def _pair(results, patterns, trajectories, settings, progress, cancel) -> PairRe
 def _moved(answer: ArmResult, result: ArmResult) -> bool:
     """Whether the surrogate stage found a better base than the answer's."""
     a, b = answer.refined, result.refined
-    return b["exact"] > a["exact"] and not np.allclose(
-        [a["x"], a["y"], a["theta_deg"]], [b["x"], b["y"], b["theta_deg"]]
-    )
+    return b.exact > a.exact and not np.allclose(a.to_array(), b.to_array())

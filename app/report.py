@@ -224,7 +224,7 @@ def contour_figure(result: ArmResult):
     ax = fig.subplots()
     cs = ax.contourf(c["x"], c["y"], c["exact"], levels=20, cmap="viridis")
     fig.colorbar(cs, ax=ax, label="exact score")
-    ax.plot(result.refined["x"], result.refined["y"], marker="*", color="#ff4d4d", markersize=14,
+    ax.plot(result.refined.x, result.refined.y, marker="*", color="#ff4d4d", markersize=14,
             markeredgecolor="white", linestyle="none", label="optimum")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
@@ -252,16 +252,16 @@ def _placement(r: ArmResult, pair=None) -> str:
         return (
             f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
             f"X = {b['x'] * 100:.1f} cm, Y = {b['y'] * 100:.1f} cm and turn the arm to Θ = {b['theta_deg']:.1f}°. "
-            f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref['exact']:.1f} at "
-            f"X = {ref['x'] * 100:.1f} cm, "
-            f"Y = {ref['y'] * 100:.1f} cm, Θ = {ref['theta_deg']:.1f}°)."
+            f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref.exact:.1f} at "
+            f"X = {ref.x * 100:.1f} cm, "
+            f"Y = {ref.y * 100:.1f} cm, Θ = {ref.theta_deg:.1f}°)."
             + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "")
             + "</div>"
         )
     return (
         f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
-        f"X = {ref['x'] * 100:.1f} cm, Y = {ref['y'] * 100:.1f} cm and turn the arm to "
-        f"Θ = {ref['theta_deg']:.1f}°. Exact score {ref['exact']:.1f}; "
+        f"X = {ref.x * 100:.1f} cm, Y = {ref.y * 100:.1f} cm and turn the arm to "
+        f"Θ = {ref.theta_deg:.1f}°. Exact score {ref.exact:.1f}; "
         f"{r.reachability:.0%} of the working-pattern poses are reachable there."
         + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
     )
@@ -292,10 +292,10 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
           for arm, r in results.items() for name, v in r.regressors.items()]
     t2 = []
     for arm, r in results.items():
-        o = r.optimum or {}  # the answer alone has no surrogate optimum
-        t2.append([f"{arm} arm", f"{o['predicted']:.1f}" if o else "—", f"{o['exact']:.1f}" if o else "—",
-                   f"{r.refined['exact']:.1f}",
-                   f"{r.grid_exact_best['exact']:.1f}",
+        o = r.optimum  # the answer alone has no surrogate optimum
+        t2.append([f"{arm} arm", f"{o.predicted:.1f}" if o else "—", f"{o.exact:.1f}" if o else "—",
+                   f"{r.refined.exact:.1f}",
+                   f"{r.grid_exact_best.exact:.1f}",
                    f"{r.random['optimum_exact']:.1f}" if r.random else "—",
                    f"{r.random['mean']:.1f} ± {r.random['sd']:.1f}" if r.random else "—",
                    f"{r.random['improvement_pct']:+.1f} %" if r.random else "—"])

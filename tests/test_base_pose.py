@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from app import kinematics as kin
-from app.base_pose import BasePose, base_transform
+from app.base_pose import BasePose, ScoredBase, base_transform
 
 
 def test_round_trips_through_arrays_and_json():
@@ -14,6 +14,15 @@ def test_round_trips_through_arrays_and_json():
     assert d["theta_deg"] == pytest.approx(-18.5, abs=1e-12) and d["exact"] == 712.5
     back = BasePose.from_dict(d)
     assert (back.x, back.y) == (b.x, b.y) and back.theta == pytest.approx(b.theta, abs=1e-15)
+
+
+def test_a_scored_base_keeps_its_json_flat_and_only_what_it_knows():
+    s = ScoredBase(BasePose(0.01, -0.02, np.radians(40.0)), 701.25, start="exact 32³ grid")
+    d = s.to_dict()
+    assert set(d) == {"x", "y", "theta_deg", "exact", "start"} and d["theta_deg"] == pytest.approx(40.0)
+    back = ScoredBase.from_dict(d)
+    assert back.exact == 701.25 and back.start == "exact 32³ grid" and back.predicted is None
+    assert back.to_array() == pytest.approx(s.to_array(), abs=1e-15) and (back.x, back.y) == (0.01, -0.02)
 
 
 def test_the_world_transform_puts_the_rcm_at_the_base_turned_about_z():

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from app import checks, cli, logs
+from app.base_pose import BasePose, ScoredBase
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 from tests.test_frames import camera_pose, in_camera_frame
@@ -16,7 +17,8 @@ S = Settings()
 
 def _result(x=-0.02, y=0.03, theta_deg=-30.0, reach=0.99, test_reach=0.98, improvement=8.0):
     random = None if test_reach is None else {"reachability": test_reach, "improvement_pct": improvement}
-    return SimpleNamespace(refined={"x": x, "y": y, "theta_deg": theta_deg}, reachability=reach, random=random)
+    refined = ScoredBase(BasePose(x, y, np.radians(theta_deg)), 0.0)
+    return SimpleNamespace(refined=refined, reachability=reach, random=random)
 
 
 def test_a_sound_result_has_no_warning():

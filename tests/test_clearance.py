@@ -9,6 +9,7 @@ from scipy.optimize import minimize_scalar
 
 from app import clearance, cli, logs, optimize, pair, pattern, robot, scoring
 from app import kinematics as kin
+from app.base_pose import BasePose, ScoredBase
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -245,8 +246,8 @@ def operator_a():
     return s, results, pats, trajs
 
 
-def _base(d):
-    return np.array([d["x"], d["y"], np.radians(d["theta_deg"])])
+def _base(scored):
+    return scored.to_array()
 
 
 @pytest.mark.slow
@@ -274,7 +275,7 @@ def _forced_result(r, base, wp, settings):
     grid = optimize.grid_bases(settings.ranges[r.arm], 3)
     out.candidates = grid
     out.candidate_parts = optimize.Scorer(wp, settings).parts(grid)
-    out.refined = {"x": base[0], "y": base[1], "theta_deg": float(np.degrees(base[2])), "exact": 0.0}
+    out.refined = ScoredBase(BasePose.from_array(base), 0.0)
     return out
 
 

@@ -265,8 +265,8 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
         assert dash.live.wait_idle(60)
         g = opt.grid_optimum(alpha)
         pos, wxyz = dash.ghost_frames["left"].position, dash.ghost_frames["left"].wxyz
-        assert pos[:2] == pytest.approx((g["x"], g["y"]), abs=1e-9)
-        assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g["theta_deg"], abs=1e-6)
+        assert pos[:2] == pytest.approx((g.x, g.y), abs=1e-9)
+        assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g.theta_deg, abs=1e-6)
         assert f"exact optimum at α = {alpha:.2f}" in dash.g_optimum.content
         at[alpha] = tuple(pos)
     assert at[1.0] != at[0.2]
@@ -378,7 +378,7 @@ def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
     for arm in ("left", "right"):
         assert dash.ghost_frames[arm].position[:2] == pytest.approx(tuple(again.bases[arm][:2]), abs=1e-9)
         own = opt.arms[arm].grid_optimum(0.9)  # the unconstrained side: each arm's grid optimum at 0.9
-        assert again.unconstrained["scores"][arm] == pytest.approx(own["exact"], rel=1e-9)
+        assert again.unconstrained["scores"][arm] == pytest.approx(own.exact, rel=1e-9)
     rec = dash.session.placed(opt.recording, opt.view.frame).train
     rep = clearance.pair_replay(rec.arm("left"), rec.arm("right"), again.bases["left"], again.bases["right"],
                                 s.base_z)
@@ -446,7 +446,7 @@ def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, m
         for arm, r in opt.arms.items():
             if opt.pair is None or not opt.pair.feasible:
                 g = dash.drawn_ghosts[arm].base
-                assert (g.x, g.y) == pytest.approx((r.refined["x"], r.refined["y"]))
+                assert (g.x, g.y) == pytest.approx((r.refined.x, r.refined.y))
         assert not dash.g_export.disabled  # the answer can be exported already
     finally:
         release.set()

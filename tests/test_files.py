@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from app import files, logs, report, robot
+from app.base_pose import BasePose, ScoredBase
 from app.optimize import ArmResult
 from app.settings import Settings
 
@@ -17,10 +18,10 @@ from app.settings import Settings
 def _arm_result(arm="left") -> ArmResult:
     xs, ys = np.linspace(-0.1, 0.06, 12), np.linspace(-0.05, 0.11, 12)
     exact = np.add.outer(-(ys - 0.03) ** 2, -(xs + 0.02) ** 2) * 1e4 + 500.0
-    pose = {"x": -0.02, "y": 0.03, "theta_deg": -30.0}
-    return ArmResult(arm=arm, optimum={**pose, "predicted": 500.2, "exact": 499.9},
-                     refined={**pose, "exact": 500.0, "start": "exact grid best"},
-                     grid_exact_best={**pose, "exact": 499.95}, regressors={"mlp": {"rmse": 0.9, "sd": 0.9}},
+    pose = BasePose(-0.02, 0.03, np.radians(-30.0))
+    return ArmResult(arm=arm, optimum=ScoredBase(pose, 499.9, predicted=500.2),
+                     refined=ScoredBase(pose, 500.0, start="exact grid best"),
+                     grid_exact_best=ScoredBase(pose, 499.95), regressors={"mlp": {"rmse": 0.9, "sd": 0.9}},
                      best_model="mlp", reachability=0.99,
                      contour={"theta_deg": -30.0, "x": xs, "y": ys, "exact": exact, "predicted": exact})
 
@@ -108,7 +109,7 @@ def test_contour_tick_labels_never_run_together_on_a_narrow_range():
     r = _arm_result()
     r.contour["x"] = np.linspace(0.01234, 0.01301, 12)  # < 1 mm wide
     r.contour["y"] = np.linspace(-0.0412, -0.0405, 12)
-    r.refined.update(x=0.0127, y=-0.0409)
+    r.refined = ScoredBase(BasePose(0.0127, -0.0409, r.refined.base.theta), r.refined.exact)
     fig = report.contour_figure(r)
     renderer = FigureCanvasAgg(fig).get_renderer()
     fig.draw(renderer)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from app import cli, logs, mlp, optimize, pattern, surrogates
-from app.base_pose import BasePose
+from app.base_pose import BasePose, ScoredBase
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -28,14 +28,14 @@ def test_optimum_refinement_ranges_and_validation(patterns):
     r = optimize.optimize_arm("left", wp, s, wpt, progress=lambda p: stages.append((p.label, p.fraction)))
     rng_ = s.ranges["left"]
     for pose in (r.optimum, r.refined, r.grid_exact_best):
-        assert rng_.x[0] <= pose["x"] <= rng_.x[1]
-        assert rng_.y[0] <= pose["y"] <= rng_.y[1]
-        assert rng_.theta_deg[0] - 1e-9 <= pose["theta_deg"] <= rng_.theta_deg[1] + 1e-9
-    assert r.refined["exact"] >= r.optimum["exact"]
-    assert r.refined["exact"] >= r.grid_exact_best["exact"]  # refinement also starts from the exact grid best
+        assert rng_.x[0] <= pose.x <= rng_.x[1]
+        assert rng_.y[0] <= pose.y <= rng_.y[1]
+        assert rng_.theta_deg[0] - 1e-9 <= pose.theta_deg <= rng_.theta_deg[1] + 1e-9
+    assert r.refined.exact >= r.optimum.exact
+    assert r.refined.exact >= r.grid_exact_best.exact  # refinement also starts from the exact grid best
     # the exact score at the reported optimum is what the scorer says
-    again = optimize.Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
-    assert again[0] == pytest.approx(r.refined["exact"], rel=1e-12)
+    again = optimize.Scorer(wp, s)(np.array([[r.refined.x, r.refined.y, np.radians(r.refined.theta_deg)]]))
+    assert again[0] == pytest.approx(r.refined.exact, rel=1e-12)
     assert set(r.regressors) == {"lasso", "svr", "mlp"}
     assert r.regressors["lasso"]["rmse"] > r.regressors[r.best_model]["rmse"]
     assert r.random["n"] == 60 and r.random["optimum_exact"] > r.random["mean"]
@@ -223,14 +223,14 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
     assert r.candidates.shape == (s.grid**3, 3)  # a small grid is scored whole
     at_own = r.grid_optimum(s.alpha)
     for key in ("x", "y", "theta_deg", "exact"):
-        assert at_own[key] == pytest.approx(r.grid_exact_best[key], rel=1e-12, abs=1e-12)
+        assert getattr(at_own, key) == pytest.approx(getattr(r.grid_exact_best, key), rel=1e-12, abs=1e-12)
     grid = optimize.grid_bases(s.ranges["left"], s.grid)
     for alpha in (0.0, 1.0):
         exact = optimize.Scorer(wp, s.replace(alpha=alpha))(grid)
         best = grid[int(np.argmax(exact))]
         got = r.grid_optimum(alpha)
-        assert (got["x"], got["y"], np.radians(got["theta_deg"])) == pytest.approx(tuple(best), abs=1e-12)
-        assert got["exact"] == pytest.approx(exact.max(), rel=1e-9) and got["alpha"] == alpha
+        assert (got.x, got.y, np.radians(got.theta_deg)) == pytest.approx(tuple(best), abs=1e-12)
+        assert got.exact == pytest.approx(exact.max(), rel=1e-9) and got.alpha == alpha
 
 
 @pytest.mark.slow
@@ -239,7 +239,7 @@ def test_the_optimum_at_an_alpha_is_the_refined_one_at_its_own_and_the_exact_can
     r = optimize.answer_arm("left", wp, Settings(**SMALL))
     assert r.optimum_at(r.alpha) == r.refined
     other = r.optimum_at(0.0)
-    assert other == r.grid_optimum(0.0) and other["exact"] >= optimize.Scorer(wp, Settings(**SMALL, alpha=0.0))(
+    assert other == r.grid_optimum(0.0) and other.exact >= optimize.Scorer(wp, Settings(**SMALL, alpha=0.0))(
         optimize.grid_bases(Settings(**SMALL).ranges["left"], 12)).max() - 1e-9
     stored = optimize.ArmResult.from_dict("left", r.to_dict(), r.alpha)  # as a study stores it: no grid
     assert stored.optimum_at(0.0) == stored.refined
@@ -251,14 +251,14 @@ def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_
     wp, _ = patterns
     s = Settings(**{**SMALL, "grid": 45})  # 91,125 bases
     r = optimize.optimize_arm("left", wp, s)
-    assert len(r.candidates) < 0.5 * s.grid**3 and r.grid_exact_best["checked"] == len(r.candidates)
+    assert len(r.candidates) < 0.5 * s.grid**3 and r.grid_exact_best.checked == len(r.candidates)
     grid = optimize.grid_bases(s.ranges["left"], s.grid)
     full = optimize.Scorer(wp, s).parts(grid)
     for alpha in (0.0, 0.5, 1.0):
         total = full[:, 0] + alpha * full[:, 1]
-        assert r.grid_optimum(alpha)["exact"] == pytest.approx(total.max(), rel=1e-12), alpha
+        assert r.grid_optimum(alpha).exact == pytest.approx(total.max(), rel=1e-12), alpha
     at_settings = full[:, 0] + s.alpha * full[:, 1]
-    assert r.refined["exact"] >= at_settings.max() - 1e-9  # refined from the whole grid's best
+    assert r.refined.exact >= at_settings.max() - 1e-9  # refined from the whole grid's best
 
 
 def test_the_mlp_trains_the_same_in_a_child_process_and_can_be_cancelled_there():
@@ -283,7 +283,7 @@ def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
     both = optimize.optimize_arms({"left": (wp, wpt), "right": (wp, None)}, s)
     assert list(both) == ["left", "right"]
     for key in ("x", "y", "theta_deg", "exact"):
-        assert both["left"].refined[key] == pytest.approx(alone.refined[key], rel=1e-9, abs=1e-12)
+        assert getattr(both["left"].refined, key) == pytest.approx(getattr(alone.refined, key), rel=1e-9, abs=1e-12)
     from app.errors import Cancelled
 
     with pytest.raises(Cancelled):
@@ -302,12 +302,12 @@ def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patte
     assert not r.surrogates and r.optimum is None and r.regressors == {} and r.random is None
     assert r.contour["predicted"] is None and r.contour["exact"].shape == (12, 12)
     assert r.to_dict()["surrogates"] is False
-    again = optimize.Scorer(wp, s)(np.array([[r.refined["x"], r.refined["y"], np.radians(r.refined["theta_deg"])]]))
-    assert again[0] == pytest.approx(r.refined["exact"], rel=1e-12)
+    again = optimize.Scorer(wp, s)(np.array([[r.refined.x, r.refined.y, np.radians(r.refined.theta_deg)]]))
+    assert again[0] == pytest.approx(r.refined.exact, rel=1e-12)
     for a in (0.0, 0.25, 0.5, 0.75, 1.0):
         best = (full[:, 0] + a * full[:, 1]).max()
-        assert r.grid_optimum(a)["exact"] >= best - 1e-9, a
-    assert r.refined["exact"] >= (full[:, 0] + s.alpha * full[:, 1]).max() - 1e-9
+        assert r.grid_optimum(a).exact >= best - 1e-9, a
+    assert r.refined.exact >= (full[:, 0] + s.alpha * full[:, 1]).max() - 1e-9
     # The candidates' parts are the exact scores of those bases.
     pick = np.random.default_rng(0).choice(len(r.candidates), 50, replace=False)
     np.testing.assert_allclose(optimize.Scorer(wp, s).parts(r.candidates[pick]), r.candidate_parts[pick],
@@ -324,21 +324,21 @@ def test_the_surrogates_keep_the_answer_unless_they_beat_it(patterns):
     r = optimize.optimize_arm("left", wp, s, wpt, answer=answer)
     assert r.surrogates and set(r.regressors) == {"lasso", "svr", "mlp"}
     own = optimize.optimize_arm("left", wp, s, wpt)  # the same run, without the answer
-    if own.refined["exact"] <= answer.refined["exact"] + optimize.ANSWER_KEPT_WITHIN:
+    if own.refined.exact <= answer.refined.exact + optimize.ANSWER_KEPT_WITHIN:
         assert r.refined == answer.refined  # kept as it was: the ghost does not move
     else:
-        assert r.refined["exact"] == pytest.approx(own.refined["exact"], rel=1e-12)
+        assert r.refined.exact == pytest.approx(own.refined.exact, rel=1e-12)
     # An answer far from the optimum (the range's corner) is replaced by the better base.
     corner = np.array(s.ranges["left"].lower)
-    poor = replace(answer, refined=BasePose.from_array(corner).to_dict(
-        exact=float(optimize.Scorer(wp, s)(corner[None])[0]), start="exact 12³ grid"))
+    at_corner = float(optimize.Scorer(wp, s)(corner[None])[0])
+    poor = replace(answer, refined=ScoredBase(BasePose.from_array(corner), at_corner, start="exact 12³ grid"))
     better = optimize.optimize_arm("left", wp, s, wpt, answer=poor)
-    assert better.refined["exact"] > poor.refined["exact"] + optimize.ANSWER_KEPT_WITHIN
-    assert better.refined["start"] != "exact 12³ grid"
+    assert better.refined.exact > poor.refined.exact + optimize.ANSWER_KEPT_WITHIN
+    assert better.refined.start != "exact 12³ grid"
     assert len(r.candidates) > len(answer.candidates)
     np.testing.assert_array_equal(r.candidates[: len(answer.candidates)], answer.candidates)
     for a in (0.0, 1.0):
-        assert r.grid_optimum(a)["exact"] >= answer.grid_optimum(a)["exact"]
+        assert r.grid_optimum(a).exact >= answer.grid_optimum(a).exact
 
 
 def test_the_pipeline_gives_the_answer_first_then_the_surrogates(patterns):
@@ -354,7 +354,7 @@ def test_the_pipeline_gives_the_answer_first_then_the_surrogates(patterns):
 
     done = pipeline.optimize({"left": (wp, wpt)}, {}, s, on_answer=on_answer)
     assert len(seen) == 1 and done.complete and done.arms["left"].surrogates
-    assert done.arms["left"].refined["exact"] >= seen[0].arms["left"].refined["exact"]
+    assert done.arms["left"].refined.exact >= seen[0].arms["left"].refined.exact
     assert done.timings_s["total"] >= done.timings_s["answer"] > 0
     only = pipeline.optimize({"left": (wp, wpt)}, {}, s, surrogates=False)
     assert only.complete and not only.arms["left"].surrogates

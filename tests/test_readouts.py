@@ -16,14 +16,14 @@ def optimum(tiny_budget):
 
 
 def _where(pose) -> str:
-    return f"X {pose['x'] * 100:.1f} cm, Y {pose['y'] * 100:.1f} cm, Θ {pose['theta_deg']:.1f}°"
+    return f"X {pose.x * 100:.1f} cm, Y {pose.y * 100:.1f} cm, Θ {pose.theta_deg:.1f}°"
 
 
 def test_at_its_own_alpha_the_panel_gives_the_refined_placement_and_table_one(optimum):
     text = readouts.optimum_text(optimum, optimum.view, running=False, pair_here=None)
     r = optimum.arms["left"]
     assert f"**left arm**: {_where(r.refined)}" in text
-    assert f"refined {r.refined['exact']:.1f}" in text and "RMSE lasso" in text
+    assert f"refined {r.refined.exact:.1f}" in text and "RMSE lasso" in text
     assert "ghosts follow" not in text and "⚠ Computed with" not in text and "⏳" not in text
 
 
@@ -31,7 +31,7 @@ def test_at_another_alpha_it_says_which_exact_optimum_the_ghosts_show(optimum):
     view = dataclasses.replace(optimum.view, alpha=0.9)
     text = readouts.optimum_text(optimum, view, running=False, pair_here=None)
     g = optimum.arms["left"].optimum_at(0.9)
-    assert f"they show the exact optimum at α = 0.90 (left {_where(g)}, exact {g['exact']:.1f})" in text
+    assert f"they show the exact optimum at α = 0.90 (left {_where(g)}, exact {g.exact:.1f})" in text
     assert f"are at α = {optimum.view.alpha:.2f}" in text
 
 

@@ -75,7 +75,7 @@ def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(
         row = table[table["key"] == job.key].iloc[0]
         assert row["alpha"] == job.alpha == s.alpha
         for k in ("x", "y", "theta_deg", "exact"):
-            assert row[k] == pytest.approx(r.refined[k], rel=1e-9, abs=1e-12), (job.operator, job.unit, k)
+            assert row[k] == pytest.approx(getattr(r.refined, k), rel=1e-9, abs=1e-12), (job.operator, job.unit, k)
     html = (out / "study.html").read_text()
     assert "How far apart the operators' optima are" in html and "Failed jobs" in html
     assert "data:image/png;base64" in html

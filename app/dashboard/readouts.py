@@ -16,14 +16,14 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
     lines = []
     for arm, r in opt.arms.items():
         f, o = r.refined, r.optimum
-        where = f"**{arm} arm**: X {f['x'] * 100:.1f} cm, Y {f['y'] * 100:.1f} cm, Θ {f['theta_deg']:.1f}°  \n"
+        where = f"**{arm} arm**: X {f.x * 100:.1f} cm, Y {f.y * 100:.1f} cm, Θ {f.theta_deg:.1f}°  \n"
         if not r.surrogates:
-            lines.append(where + f"exact {f['exact']:.1f} (from the {f['start']}, refined) · "
+            lines.append(where + f"exact {f.exact:.1f} (from the {f.start}, refined) · "
                                  f"reachable {r.reachability:.0%}")
             continue
         lines.append(
-            where + f"predicted {o['predicted']:.1f} · exact {o['exact']:.1f} · refined {f['exact']:.1f} · "
-            f"grid best {r.grid_exact_best['exact']:.1f}  \n"
+            where + f"predicted {o.predicted:.1f} · exact {o.exact:.1f} · refined {f.exact:.1f} · "
+            f"grid best {r.grid_exact_best.exact:.1f}  \n"
             + (
                 f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
                 f" ({r.random['improvement_pct']:+.1f} %)  \n"
@@ -43,8 +43,8 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
         head += (f"  \nFrom the study {opt.provenance.get('sources', {}).get('study', '')} (its α = "
                  f"{opt.view.alpha:g}; pick another in the Study panel). The ghosts stay at this result.")
     elif view.recording == opt.recording and not np.isclose(view.alpha, opt.view.alpha):
-        shown = "; ".join(f"{arm} X {g['x'] * 100:.1f} cm, Y {g['y'] * 100:.1f} cm, Θ {g['theta_deg']:.1f}°, "
-                          f"exact {g['exact']:.1f}"
+        shown = "; ".join(f"{arm} X {g.x * 100:.1f} cm, Y {g.y * 100:.1f} cm, Θ {g.theta_deg:.1f}°, "
+                          f"exact {g.exact:.1f}"
                           for arm, g in ((a, r.optimum_at(view.alpha)) for a, r in opt.arms.items()))
         if opt.pair is None or set(view.arms) != {"left", "right"}:
             head += (f"  \nThe ghosts follow the α slider: they show the exact optimum at α = {view.alpha:.2f} "

@@ -209,7 +209,7 @@ def ghost_placements(opt, view: View, pv) -> dict:
             out[arm] = (BasePose.from_array(here.bases[arm]), float(here.scores[arm]), True)
         else:
             g = r.optimum_at(view.alpha)
-            out[arm] = (BasePose.from_dict(g), float(g["exact"]), False)
+            out[arm] = (g.base, g.exact, False)
     return out
 
 

@@ -103,11 +103,11 @@ class StudyPanel:
             settings, arms, pair = got
             for arm, r in arms.items():
                 paired = pair is not None and pair.feasible
-                base = BasePose.from_array(pair.bases[arm]) if paired else BasePose.from_dict(r.refined)
+                base = BasePose.from_array(pair.bases[arm]) if paired else r.refined.base
                 wp = self.dash.session.pattern(op.name, arm, settings.workspace)
                 parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
                 out[(op.name, arm)] = Ghost(base, settings.base_z,
-                                            float(pair.scores[arm] if paired else r.refined["exact"]),
+                                            float(pair.scores[arm] if paired else r.refined.exact),
                                             shown_pose(wp, parts, rank)[0], paired)
             if cancel():
                 raise Cancelled("superseded")
