@@ -74,7 +74,7 @@ def test_an_arm_that_is_not_shown_leaves_no_points_and_no_map(dash):
     assert dash.live.wait_idle(60)
     assert _nodes(dash, "/reach/") == {"/reach/left"}
     assert dash.g_maps["left"].visible and not dash.g_maps["right"].visible
-    assert not dash.robot_frames["right"].visible
+    assert not dash.scene.robot_frames["right"].visible
 
 
 def test_reading_the_controls_and_submitting_is_one_step(dash):
@@ -155,13 +155,13 @@ def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_diffe
     _optimise(dash)
     opt = dash.optimum
     assert opt.recording == "operator_a" and "Optimum found for operator_a" in dash.g_status.content
-    assert dash.ghost_frames["left"].visible
+    assert dash.scene.ghost_frames["left"].visible
     z_opt = opt.settings.base_z
-    assert dash.ghost_frames["left"].position[2] == pytest.approx(z_opt)
+    assert dash.scene.ghost_frames["left"].position[2] == pytest.approx(z_opt)
     dash.g_base_z.value = 0.2
     assert dash.live.wait_idle(60)
-    assert dash.robot_frames["left"].position[2] == pytest.approx(0.2)
-    assert dash.ghost_frames["left"].position[2] == pytest.approx(z_opt)  # not the view's height
+    assert dash.scene.robot_frames["left"].position[2] == pytest.approx(0.2)
+    assert dash.scene.ghost_frames["left"].position[2] == pytest.approx(z_opt)  # not the view's height
     assert "Computed with base height 0.130 m (on screen: 0.200 m)" in dash.g_optimum.content
     assert "ghosts show that optimum" in dash.g_optimum.content
 
@@ -172,7 +172,7 @@ def test_a_result_is_never_shown_as_another_recordings(dash):
     dash.g_recording.value = "operator_b"
     assert dash.live.wait_idle(60)
     assert "Up to date" in dash.g_status.content and "operator_b" in dash.g_status.content
-    assert not dash.ghost_frames["left"].visible and not dash.ghost_frames["right"].visible
+    assert not dash.scene.ghost_frames["left"].visible and not dash.scene.ghost_frames["right"].visible
     assert "Optimum for **operator_a**" in dash.g_optimum.content
     assert "not the recording on screen" in dash.g_optimum.content
     assert dash.g_export.label == "Export result (operator_a)"
@@ -264,7 +264,7 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
         dash.g_alpha.value = alpha
         assert dash.live.wait_idle(60)
         g = opt.grid_optimum(alpha)
-        pos, wxyz = dash.ghost_frames["left"].position, dash.ghost_frames["left"].wxyz
+        pos, wxyz = dash.scene.ghost_frames["left"].position, dash.scene.ghost_frames["left"].wxyz
         assert pos[:2] == pytest.approx((g.x, g.y), abs=1e-9)
         assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g.theta_deg, abs=1e-6)
         assert f"exact optimum at α = {alpha:.2f}" in dash.g_optimum.content
@@ -274,7 +274,7 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     assert dash.live.wait_idle(60)
     both = dash.optimum.pair
     assert both is not None and both.feasible
-    assert dash.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
+    assert dash.scene.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
     assert "follow the α slider" not in dash.g_optimum.content
     assert "Both arms together" in dash.g_optimum.content
 
@@ -291,9 +291,9 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     cur, opt = r.replays["left"]
     assert opt is not None  # the ghost follows the optimum's replay
     i = int(np.searchsorted(cur.t, r.time))
-    before = (dash.robots["left"]._urdf.cfg.copy(), dash.ghosts["left"]._urdf.cfg.copy())
+    before = (dash.scene.robots["left"]._urdf.cfg.copy(), dash.scene.ghosts["left"]._urdf.cfg.copy())
     time.sleep(0.5)
-    after = (dash.robots["left"]._urdf.cfg.copy(), dash.ghosts["left"]._urdf.cfg.copy())
+    after = (dash.scene.robots["left"]._urdf.cfg.copy(), dash.scene.ghosts["left"]._urdf.cfg.copy())
     assert not np.allclose(before[0], after[0]) and not np.allclose(before[1], after[1])
     assert r.fps >= 20 and r.g_time.value > 1.5
     assert i < len(cur.t)
@@ -303,8 +303,8 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     time.sleep(0.4)
     assert r.time == paused_at and r.g_play.label == "Play"
     j = min(int(np.searchsorted(cur.t, paused_at)), len(cur.t) - 1)
-    np.testing.assert_allclose(dash.robots["left"]._urdf.cfg[:6], cur.q[j] if cur.reachable[j] else
-                               dash.robots["left"]._urdf.cfg[:6], atol=1e-12)
+    np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6], cur.q[j] if cur.reachable[j] else
+                               dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)
     assert {"/replay/path/left", "/replay/path/right"} <= _nodes(dash, "/replay/path/")
     r.jump_to_worst()
     assert r.wait_idle(30)
@@ -376,7 +376,7 @@ def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
     assert again is not None and again.feasible
     s = opt.settings.replace(alpha=0.9)
     for arm in ("left", "right"):
-        assert dash.ghost_frames[arm].position[:2] == pytest.approx(tuple(again.bases[arm][:2]), abs=1e-9)
+        assert dash.scene.ghost_frames[arm].position[:2] == pytest.approx(tuple(again.bases[arm][:2]), abs=1e-9)
         own = opt.arms[arm].grid_optimum(0.9)  # the unconstrained side: each arm's grid optimum at 0.9
         assert again.unconstrained["scores"][arm] == pytest.approx(own.exact, rel=1e-9)
     rec = dash.session.placed(opt.recording, opt.view.frame).train
@@ -410,7 +410,7 @@ def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, com
         # The robots, the heat map and the arrows are drawn; no score has been computed.
         assert scoring.COMPILE_NOTE in d.g_status.content, d.g_status.content
         assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(d, "/pattern")
-        assert d.heat is not None and len(d.heat.batched_positions) > 20
+        assert d.scene.heat is not None and len(d.scene.heat.batched_positions) > 20
         assert d.last_result is None and not _nodes(d, "/reach/")
         assert "working pattern drawn" in d.g_scene.content
         compile_held.set()
@@ -442,7 +442,7 @@ def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, m
         assert opt is not None and not opt.complete and not any(r.surrogates for r in opt.arms.values())
         assert "the exact answer is shown" in dash.g_status.content
         assert "⏳ The exact answer" in dash.g_optimum.content
-        assert all(dash.ghost_frames[arm].visible for arm in opt.arms)
+        assert all(dash.scene.ghost_frames[arm].visible for arm in opt.arms)
         for arm, r in opt.arms.items():
             if opt.pair is None or not opt.pair.feasible:
                 g = dash.drawn_ghosts[arm].base
@@ -483,8 +483,8 @@ def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
     monkeypatch.setattr(dash.session, "pattern", computed)
     dash.redraw()
     for arm in ("left", "right"):
-        assert dash.ghost_frames[arm].visible
-        np.testing.assert_allclose(dash.ghosts[arm]._urdf.cfg[:6], expected[arm], atol=1e-12)
-        np.testing.assert_allclose(dash.robots[arm]._urdf.cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
+        assert dash.scene.ghost_frames[arm].visible
+        np.testing.assert_allclose(dash.scene.ghosts[arm]._urdf.cfg[:6], expected[arm], atol=1e-12)
+        np.testing.assert_allclose(dash.scene.robots[arm]._urdf.cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
     assert dash.pair_view is not None and dash.pair_view.view == view
     assert "Clearance as drawn" in dash.clearance.g_readout.content

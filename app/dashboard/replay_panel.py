@@ -325,9 +325,9 @@ class ReplayPanel:
                 ghosts_drawn = True
                 for arm, (cur, opt) in replays.items():
                     i = int(index[arm][k])
-                    d.robots[arm].update_cfg(np.r_[_pose(cur, i), JAW])
-                    if opt is not None and d.ghost_frames[arm].visible:
-                        d.ghosts[arm].update_cfg(np.r_[_pose(opt, i), JAW])
+                    d.scene.robots[arm].update_cfg(np.r_[_pose(cur, i), JAW])
+                    if opt is not None and d.scene.ghost_frames[arm].visible:
+                        d.scene.ghosts[arm].update_cfg(np.r_[_pose(opt, i), JAW])
                     else:
                         ghosts_drawn = False
                     if slow:

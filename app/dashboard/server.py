@@ -16,12 +16,12 @@ import numpy as np
 import viser
 from scipy.spatial.transform import Rotation
 from viser._messages import FileTransferStartUpload
-from viser.extras import ViserUrdf
 
-from app import logs, robot, scoring
+from app import logs, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.replay_panel import ReplayPanel
+from app.dashboard.scene import ARM_COLOURS, Scene
 from app.dashboard.state import (
     AS_LOADED,
     BUDGETS,
@@ -43,25 +43,9 @@ from app.settings import Settings
 
 log = logging.getLogger("baseplace.dashboard")
 
-ARM_COLOURS = {"left": (60, 130, 230), "right": (240, 140, 40)}
-GHOST_RGBA = {"left": (0.35, 0.65, 1.0, 0.35), "right": (1.0, 0.65, 0.3, 0.35)}
-TABLE_Z = -0.08  # floor grid under the workspace [m]
-APPROACH_ARROW_M = 0.12  # length of the mean-approach arrows [m]
 FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
 #: Custom frame: the rotation that brings the chosen log axis up (rotation spec, app.frames).
 UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,", "-y": "x=-90,"}
-
-
-def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
-    h = edge / 2
-    v = np.array([[x, y, z] for z in (-h, h) for y in (-h, h) for x in (-h, h)])
-    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
-    return v, f
-
-
-def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
-    return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
 
 
 class Dashboard:
@@ -71,10 +55,11 @@ class Dashboard:
     redraw replaces or removes every node it owns inside ``server.atomic()``, so what a
     browser shows is always one consistent, current state.
 
-    The panels (clearance_panel, replay_panel, study_panel) use only its public members:
-    ``server``, ``session``, ``view``, ``last_result``, the robot and ghost handles,
-    ``draw_lock`` (held while drawing), ``redraw()``, ``submit_view()``, ``place()``,
-    ``ghost_pose()`` and ``current_pair()``.
+    The 3D nodes are the :class:`~app.dashboard.scene.Scene`'s (``scene``). The panels
+    (clearance_panel, replay_panel, study_panel) use only public members: ``server``,
+    ``session``, ``scene``, the other panels (``clearance``, ``replay``), ``view``,
+    ``last_result``, ``drawn_ghosts``, ``draw_lock`` (held while drawing), ``redraw()``,
+    ``submit_view()`` and ``current_pair()``.
     """
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None):
@@ -89,13 +74,12 @@ class Dashboard:
         self._submit_lock = threading.Lock()  # read the controls and submit as one step
         self._status_lock = threading.Lock()  # the status line and the progress bar change together
         self._optimising: View | None = None  # the view of the optimisation in flight
-        self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         self._warned: set = set()  # (recording, frame, warning) already notified
-        self._drawn: dict = {}  # what each map image and point cloud was drawn from
+        self._drawn_maps: dict = {}  # arm → what its map image was drawn from
         self.drawn_ghosts: dict = {}  # arm → state.Ghost as drawn
         self._opt_ghosts = None  # state.GhostSet of a new optimum, posed on the optimisation worker
         self._settings = Settings()
-        self._build_scene()
+        self.scene = Scene(self.server, self.view, self._on_voxel_click)
         self._build_gui()
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
@@ -135,36 +119,6 @@ class Dashboard:
         for w in self.workers():
             w.stop()
         self.server.stop()
-
-    # ------------------------------------------------------------------ scene
-
-    def _build_scene(self) -> None:
-        sc = self.server.scene
-        sc.set_up_direction("+z")
-        sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
-        self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=self.view.workspace_size,
-                                        wireframe=True, position=self.view.workspace_center)
-        self.heat = None
-        self.unvisited = None
-        self.arrows = None
-        self.approach_arrows = None
-        self.reach_points: dict = {}
-        self.robots: dict[str, ViserUrdf] = {}
-        self.robot_frames: dict = {}
-        self.ghosts: dict[str, ViserUrdf] = {}
-        self.ghost_frames: dict = {}
-        for arm in logs.ARMS:
-            self.robot_frames[arm] = sc.add_frame(f"/robots/{arm}", show_axes=False)
-            self.robots[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/robots/{arm}")
-            self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
-            self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
-                                         mesh_color_override=GHOST_RGBA[arm])
-            self.place(self.robot_frames[arm], self.view.bases[arm], self.view.base_z)
-
-    def place(self, frame, base_xy_theta_deg, base_z) -> None:
-        x, y, t = base_xy_theta_deg
-        frame.position = (x, y, base_z)
-        frame.wxyz = _wxyz_z(np.radians(t))
 
     # ------------------------------------------------------------------ GUI
 
@@ -495,13 +449,13 @@ class Dashboard:
 
     # ------------------------------------------------------------------ drawing
 
-    def _draw_patterns_once(self, patterns: dict) -> None:
-        """_draw_pattern, unless these very pattern objects are drawn already (call inside the
-        draw lock and server.atomic())."""
-        drawn = tuple(patterns.values())
-        if len(drawn) != len(self._drawn_patterns) or any(a is not b for a, b in zip(drawn, self._drawn_patterns)):
-            self._draw_pattern(patterns)
-            self._drawn_patterns = drawn
+    def _draw_workspace(self, view: View, patterns: dict) -> None:
+        """The workspace box and the working pattern (inside the draw lock and server.atomic())."""
+        self.scene.workspace_box.dimensions = view.workspace_size
+        self.scene.workspace_box.position = view.workspace_center
+        legend = self.scene.draw_patterns(patterns, bool(self.g_show_unvisited.value), bool(self.g_show_arrows.value))
+        if legend is not None:
+            self.g_legend.content = legend
 
     def _compute_view(self, view: View, cancel, progress) -> ViewResult:
         """The live worker's job. Until the first view is drawn, its patterns are drawn as soon
@@ -514,9 +468,7 @@ class Dashboard:
         with self.draw_lock, self.server.atomic():
             if self.last_result is not None:  # the first view was drawn meanwhile
                 return
-            self.workspace_box.dimensions = view.workspace_size
-            self.workspace_box.position = view.workspace_center
-            self._draw_patterns_once(patterns)
+            self._draw_workspace(view, patterns)
             self.g_scene.content = (f"Scene: {view.recording} · working pattern drawn · scores follow once the "
                                     "kernels are ready")
 
@@ -527,13 +479,8 @@ class Dashboard:
             if res is None:
                 return
             view = res.view
-            self.workspace_box.dimensions = view.workspace_size
-            self.workspace_box.position = view.workspace_center
-            self._draw_patterns_once({arm: av.pattern for arm, av in res.arms.items()})
-            if self.unvisited is not None:
-                self.unvisited.visible = bool(self.g_show_unvisited.value)
-            if self.arrows is not None:
-                self.arrows.visible = bool(self.g_show_arrows.value)
+            self._draw_workspace(view, {arm: av.pattern for arm, av in res.arms.items()})
+            sc = self.scene
             opt = self._optimum_for(view, compute=False)
             stale = bool(opt and opt.differences(view))
             pv = self.current_pair(view)
@@ -543,28 +490,21 @@ class Dashboard:
             scores = []
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
-                self.robot_frames[arm].visible = av is not None
+                sc.robot_frames[arm].visible = av is not None
                 self.g_maps[arm].visible = av is not None
                 ghost = ghosts.arms.get(arm) if (ghosts is not None and av is not None) else None
-                self.ghost_frames[arm].visible = ghost is not None
-                if av is None or not len(av.pattern.rep_positions):
-                    if arm in self.reach_points:
-                        self.reach_points.pop(arm).remove()
+                sc.ghost_frames[arm].visible = ghost is not None
                 if av is None:
+                    sc.remove_reach(arm)
                     continue
-                self.place(self.robot_frames[arm], av.base, view.base_z)
-                self.robots[arm].update_cfg(np.r_[av.q, 0.35])
-                drawn = self._drawn.get(("reach", arm))
-                if len(av.pattern.rep_positions) and not (drawn and drawn[0] is av.pattern and drawn[1] is av.parts):
-                    colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
-                    self.reach_points[arm] = self.server.scene.add_point_cloud(
-                        f"/reach/{arm}", av.pattern.rep_positions, colours, point_size=0.003, point_shape="circle")
-                    self._drawn[("reach", arm)] = (av.pattern, av.parts)
+                sc.place(sc.robot_frames[arm], av.base, view.base_z)
+                sc.robots[arm].update_cfg(np.r_[av.q, 0.35])
+                sc.draw_reach(arm, av)
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
                     # the placement that was optimised, posed as it was scored.
-                    self.place(self.ghost_frames[arm], (ghost.base.x, ghost.base.y, ghost.base.theta_deg), ghost.base_z)
-                    self.ghosts[arm].update_cfg(np.r_[ghost.q, 0.35])
+                    sc.place(sc.ghost_frames[arm], (ghost.base.x, ghost.base.y, ghost.base.theta_deg), ghost.base_z)
+                    sc.ghosts[arm].update_cfg(np.r_[ghost.q, 0.35])
                     posed[arm] = ghost
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"
@@ -575,26 +515,26 @@ class Dashboard:
                 key = (view.recording, view.alpha, av.base, av.theta_deg, marker,
                        None if coupling is None else (id(coupling["clearance"][2]), coupling["threshold"],
                                                       coupling["other_port"], coupling["separation"]))
-                drawn = self._drawn.get(("map", arm))
+                drawn = self._drawn_maps.get(arm)
                 if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
                     self.g_maps[arm].image = figures.contour_image(
                         av, None if where is None else dict(where[0].to_dict(), stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
                         + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
                         coupling)
-                    self._drawn[("map", arm)] = (av.contour_parts, key)
+                    self._drawn_maps[arm] = (av.contour_parts, key)
             self.drawn_ghosts = posed
             self.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
             self.g_frame_note.content = f"Frame: {res.frame_note}"
-            self._draw_approach(res)
+            sc.draw_approach(res.approach)
             shown = self.optimum if self.optimum is not None else opt
             if shown is not None:
                 self.g_optimum.content = readouts.optimum_text(
                     shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv))
             if self.study is not None:
                 self.study.draw()
-            self.g_scene.content = self._scene_text(res)
+            self.g_scene.content = sc.text(res)
 
     def _ghosts_for(self, opt, view: View, pv, placements: dict):
         """The GhostSet a worker computed for what is on screen now, or None (not yet: no ghost
@@ -614,100 +554,6 @@ class Dashboard:
         return {"clearance": pv.maps[arm], "threshold": pv.settings.clearance, "other_port": (ob[0], ob[1]),
                 "separation": pv.settings.port_separation, "region": pv.settings.port_region(arm).vertices}
 
-    def _draw_approach(self, res: ViewResult) -> None:
-        """One long arrow per arm along its mean tool approach axis, ending at the mean tip: a
-        recording in the wrong frame shows shafts that do not come from above."""
-        if not res.approach:
-            if self.approach_arrows is not None:
-                self.approach_arrows.remove()
-                self.approach_arrows = None
-            return
-        segs = np.array([[tip - APPROACH_ARROW_M * axis, tip] for tip, axis in res.approach.values()])
-        cols = np.array([ARM_COLOURS[a] for a in res.approach], dtype=np.uint8)
-        self.approach_arrows = self.server.scene.add_arrows("/frame/approach", segs, cols, shaft_radius=0.002,
-                                                            head_radius=0.006, head_length=0.015)
-
-    def _scene_text(self, res: ViewResult) -> str:
-        """What is drawn, read off the scene's own nodes."""
-        n_heat = len(self.heat.batched_positions) if self.heat is not None else 0
-        n_arrows = len(self.arrows.points) if self.arrows is not None else 0
-        ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
-        return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
-                f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
-
-    def _draw_pattern(self, patterns: dict) -> None:
-        """Heat map, unvisited voxels, arrows and legend of {arm: pattern}: each re-added under
-        its name, or removed."""
-        sc = self.server.scene
-        wp = next(iter(patterns.values()))
-        counts = sum(p.visit_counts for p in patterns.values())
-        centres = wp.voxel_centers
-        vis = counts > 0
-        v, f = _cube(wp.workspace.voxel * 0.92)
-        if vis.any():
-            self.heat = sc.add_batched_meshes_simple(
-                "/pattern/heat",
-                v,
-                f,
-                batched_wxyzs=np.tile([1.0, 0, 0, 0], (int(vis.sum()), 1)),
-                batched_positions=centres[vis],
-                batched_colors=figures.heat_colours(counts[vis]),
-                opacity=0.55,
-                cast_shadow=False,
-                receive_shadow=False,
-            )
-            self.heat.on_click(self._on_voxel_click)
-        elif self.heat is not None:
-            self.heat.remove()
-            self.heat = None
-        n_un = int((~vis).sum())
-        if n_un:
-            self.unvisited = sc.add_batched_meshes_simple(
-                "/pattern/unvisited",
-                v,
-                f,
-                batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
-                batched_positions=centres[~vis],
-                batched_colors=(170, 180, 190),
-                opacity=0.08,
-                cast_shadow=False,
-                receive_shadow=False,
-                visible=bool(self.g_show_unvisited.value),
-            )
-        elif self.unvisited is not None:
-            self.unvisited.remove()
-            self.unvisited = None
-        segs, cols = [], []
-        for arm, p in patterns.items():
-            sel = p.rep_visited
-            if not sel.any():
-                continue
-            size = p.rep_count[sel].astype(float)
-            length = p.workspace.voxel * (0.35 + 0.65 * np.sqrt(size / size.max()))
-            tool_z = p.rep_rotations[sel][:, :, 2]  # the tool axis, down the jaws
-            start = p.rep_positions[sel]
-            segs.append(np.stack([start, start + length[:, None] * tool_z], axis=1))
-            cols.append(np.tile(ARM_COLOURS[arm], (sel.sum(), 1)))
-        if segs:
-            self.arrows = sc.add_arrows("/pattern/arrows", np.concatenate(segs), np.concatenate(cols).astype(np.uint8),
-                                        shaft_radius=0.0006, head_radius=0.0016, head_length=0.003,
-                                        visible=bool(self.g_show_arrows.value))
-        elif self.arrows is not None:
-            self.arrows.remove()
-            self.arrows = None
-        top = int(counts.max()) if counts.size else 0
-        if top == 0:
-            outside = max(p.n_outside for p in patterns.values())
-            self.g_legend.content = (f"<div style='font-size:0.8em'>No recorded pose lies inside the workspace box "
-                                     f"({outside} outside): nothing to draw. Move or enlarge the box.</div>")
-            return
-        self.g_legend.content = (
-            "<div style='font-size:0.8em'>Visits per voxel (log scale)"
-            "<div style='height:10px;background:linear-gradient(to right,#1f0c48,#9c2964,#f57d15,#fcffa4)'></div>"
-            f"<div style='display:flex;justify-content:space-between'><span>1</span><span>{top}</span></div>"
-            + "".join(f"<span style='color:rgb{ARM_COLOURS[a]}'>▶ {a} arm orientations </span>" for a in patterns)
-            + "<br>Long arrows: each arm's mean tool approach axis (should come from above)</div>"
-        )
 
 
 def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 8080, read_options=None,

@@ -138,7 +138,7 @@ class StudyPanel:
                                  mesh_color_override=(*_rgb(self.colours[name]), 0.45))
                 self._ghosts[(name, arm)] = (frame, urdf)
             frame, urdf = self._ghosts[(name, arm)]
-            self.dash.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z)
+            self.dash.scene.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z)
             urdf.update_cfg(np.r_[g.q, 0.35])
         shown = sorted({name for name, _ in want})
         self.g_legend.content = ("" if not shown else "<div style='font-size:0.8em'>Every operator's optimum at "

@@ -1,0 +1,201 @@
+"""The dashboard's 3D scene: the floor, the workspace box, the working pattern (heat map,
+unvisited voxels, orientation arrows), the mean approach arrows, the reachable poses, and both
+robots with their ghosts. Every method only sets nodes, from results already computed; each
+drawing replaces its node by re-adding it under its name, or removes it when it has nothing to
+show. Call them inside the dashboard's draw lock and ``server.atomic()``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+from viser.extras import ViserUrdf
+
+from app import logs, robot
+from app.dashboard import figures
+
+ARM_COLOURS = {"left": (60, 130, 230), "right": (240, 140, 40)}
+GHOST_RGBA = {"left": (0.35, 0.65, 1.0, 0.35), "right": (1.0, 0.65, 0.3, 0.35)}
+TABLE_Z = -0.08  # floor grid under the workspace [m]
+APPROACH_ARROW_M = 0.12  # length of the mean-approach arrows [m]
+
+
+def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
+    h = edge / 2
+    v = np.array([[x, y, z] for z in (-h, h) for y in (-h, h) for x in (-h, h)])
+    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+    return v, f
+
+
+def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
+    return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
+
+
+class Scene:
+    """The scene's node handles, and the drawings that set them."""
+
+    def __init__(self, server: viser.ViserServer, view, on_voxel_click):
+        """The floor, the workspace box, both robots at the view's bases and their (hidden) ghosts;
+        on_voxel_click(event): a click on the heat map."""
+        self.server = server
+        self._on_voxel_click = on_voxel_click
+        self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
+        sc = server.scene
+        sc.set_up_direction("+z")
+        sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
+        self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=view.workspace_size,
+                                        wireframe=True, position=view.workspace_center)
+        self.heat = None
+        self.unvisited = None
+        self.arrows = None
+        self.approach_arrows = None
+        self.reach_points: dict = {}
+        self._drawn_reach: dict = {}  # arm → (pattern, parts) its points show
+        self.robots: dict[str, ViserUrdf] = {}
+        self.robot_frames: dict = {}
+        self.ghosts: dict[str, ViserUrdf] = {}
+        self.ghost_frames: dict = {}
+        for arm in logs.ARMS:
+            self.robot_frames[arm] = sc.add_frame(f"/robots/{arm}", show_axes=False)
+            self.robots[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/robots/{arm}")
+            self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
+            self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
+                                         mesh_color_override=GHOST_RGBA[arm])
+            self.place(self.robot_frames[arm], view.bases[arm], view.base_z)
+
+    @staticmethod
+    def place(frame, base_xy_theta_deg, base_z: float) -> None:
+        """Put a robot's frame at a base (X [m], Y [m], Θ [°]) of height base_z [m]."""
+        x, y, t = base_xy_theta_deg
+        frame.position = (x, y, base_z)
+        frame.wxyz = _wxyz_z(np.radians(t))
+
+    def draw_patterns(self, patterns: dict, show_unvisited: bool, show_arrows: bool) -> str | None:
+        """Heat map, unvisited voxels and arrows of {arm: pattern}, unless these very pattern
+        objects are drawn already; returns the legend's HTML when drawn, else None. The
+        visibility of the unvisited voxels and the arrows follows the checkboxes either way."""
+        drawn = tuple(patterns.values())
+        legend = None
+        if len(drawn) != len(self._drawn_patterns) or any(a is not b for a, b in zip(drawn, self._drawn_patterns)):
+            legend = self._draw_pattern(patterns, show_unvisited, show_arrows)
+            self._drawn_patterns = drawn
+        if self.unvisited is not None:
+            self.unvisited.visible = show_unvisited
+        if self.arrows is not None:
+            self.arrows.visible = show_arrows
+        return legend
+
+    def draw_reach(self, arm: str, av) -> None:
+        """The representative poses of an ArmView, green where reachable from its base, red where
+        not (re-added only when its pattern or scores changed); removed when it has none."""
+        if not len(av.pattern.rep_positions):
+            self.remove_reach(arm)
+            return
+        drawn = self._drawn_reach.get(arm)
+        if drawn and drawn[0] is av.pattern and drawn[1] is av.parts:
+            return
+        colours = np.where(av.parts.reachable[:, None], [[40, 190, 90]], [[220, 40, 40]]).astype(np.uint8)
+        self.reach_points[arm] = self.server.scene.add_point_cloud(
+            f"/reach/{arm}", av.pattern.rep_positions, colours, point_size=0.003, point_shape="circle")
+        self._drawn_reach[arm] = (av.pattern, av.parts)
+
+    def remove_reach(self, arm: str) -> None:
+        if arm in self.reach_points:
+            self.reach_points.pop(arm).remove()
+            self._drawn_reach.pop(arm, None)
+
+    def draw_approach(self, approach: dict) -> None:
+        """One long arrow per arm along its mean tool approach axis, ending at the mean tip: a
+        recording in the wrong frame shows shafts that do not come from above. approach: arm →
+        (mean tip (3,), mean approach axis (3,)) [m], world."""
+        if not approach:
+            if self.approach_arrows is not None:
+                self.approach_arrows.remove()
+                self.approach_arrows = None
+            return
+        segs = np.array([[tip - APPROACH_ARROW_M * axis, tip] for tip, axis in approach.values()])
+        cols = np.array([ARM_COLOURS[a] for a in approach], dtype=np.uint8)
+        self.approach_arrows = self.server.scene.add_arrows("/frame/approach", segs, cols, shaft_radius=0.002,
+                                                            head_radius=0.006, head_length=0.015)
+
+    def text(self, res) -> str:
+        """What is drawn for a ViewResult, read off the scene's own nodes."""
+        n_heat = len(self.heat.batched_positions) if self.heat is not None else 0
+        n_arrows = len(self.arrows.points) if self.arrows is not None else 0
+        ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
+        return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
+                f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
+
+    def _draw_pattern(self, patterns: dict, show_unvisited: bool, show_arrows: bool) -> str:
+        """Heat map, unvisited voxels and arrows of {arm: pattern}, each re-added under its name,
+        or removed; returns the legend's HTML."""
+        sc = self.server.scene
+        wp = next(iter(patterns.values()))
+        counts = sum(p.visit_counts for p in patterns.values())
+        centres = wp.voxel_centers
+        vis = counts > 0
+        v, f = _cube(wp.workspace.voxel * 0.92)
+        if vis.any():
+            self.heat = sc.add_batched_meshes_simple(
+                "/pattern/heat",
+                v,
+                f,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (int(vis.sum()), 1)),
+                batched_positions=centres[vis],
+                batched_colors=figures.heat_colours(counts[vis]),
+                opacity=0.55,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+            self.heat.on_click(self._on_voxel_click)
+        elif self.heat is not None:
+            self.heat.remove()
+            self.heat = None
+        n_un = int((~vis).sum())
+        if n_un:
+            self.unvisited = sc.add_batched_meshes_simple(
+                "/pattern/unvisited",
+                v,
+                f,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (n_un, 1)),
+                batched_positions=centres[~vis],
+                batched_colors=(170, 180, 190),
+                opacity=0.08,
+                cast_shadow=False,
+                receive_shadow=False,
+                visible=show_unvisited,
+            )
+        elif self.unvisited is not None:
+            self.unvisited.remove()
+            self.unvisited = None
+        segs, cols = [], []
+        for arm, p in patterns.items():
+            sel = p.rep_visited
+            if not sel.any():
+                continue
+            size = p.rep_count[sel].astype(float)
+            length = p.workspace.voxel * (0.35 + 0.65 * np.sqrt(size / size.max()))
+            tool_z = p.rep_rotations[sel][:, :, 2]  # the tool axis, down the jaws
+            start = p.rep_positions[sel]
+            segs.append(np.stack([start, start + length[:, None] * tool_z], axis=1))
+            cols.append(np.tile(ARM_COLOURS[arm], (sel.sum(), 1)))
+        if segs:
+            self.arrows = sc.add_arrows("/pattern/arrows", np.concatenate(segs), np.concatenate(cols).astype(np.uint8),
+                                        shaft_radius=0.0006, head_radius=0.0016, head_length=0.003,
+                                        visible=show_arrows)
+        elif self.arrows is not None:
+            self.arrows.remove()
+            self.arrows = None
+        top = int(counts.max()) if counts.size else 0
+        if top == 0:
+            outside = max(p.n_outside for p in patterns.values())
+            return (f"<div style='font-size:0.8em'>No recorded pose lies inside the workspace box "
+                    f"({outside} outside): nothing to draw. Move or enlarge the box.</div>")
+        return (
+            "<div style='font-size:0.8em'>Visits per voxel (log scale)"
+            "<div style='height:10px;background:linear-gradient(to right,#1f0c48,#9c2964,#f57d15,#fcffa4)'></div>"
+            f"<div style='display:flex;justify-content:space-between'><span>1</span><span>{top}</span></div>"
+            + "".join(f"<span style='color:rgb{ARM_COLOURS[a]}'>▶ {a} arm orientations </span>" for a in patterns)
+            + "<br>Long arrows: each arm's mean tool approach axis (should come from above)</div>"
+        )
