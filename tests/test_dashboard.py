@@ -48,32 +48,33 @@ def _nodes(d, prefix: str) -> set[str]:
 
 
 def _optimise(d, budget=TINY):
-    d.g_budget.value = budget
+    d.controls.g_budget.value = budget
     d.submit_optimum()
     assert d.opt.wait_idle(120)
-    assert d.optimum is not None, d.g_status.content
+    assert d.optimum is not None, d.controls.g_status.content
 
 
 @pytest.mark.slow
 def test_an_empty_workspace_removes_the_heat_map_and_the_arrows(dash):
     assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(dash, "/pattern")
-    assert "<span>1</span>" in dash.g_legend.content
-    dash.g_center.value = (0.3, 0.0, 0.0)  # no recorded pose inside the box
+    assert "<span>1</span>" in dash.controls.g_legend.content
+    dash.controls.g_center.value = (0.3, 0.0, 0.0)  # no recorded pose inside the box
     assert dash.live.wait_idle(60)
     assert not {"/pattern/heat", "/pattern/arrows"} & _nodes(dash, "/pattern")
-    assert "heat map 0 voxels · 0 orientation arrows" in dash.g_scene.content
-    assert "No recorded pose lies inside the workspace box" in dash.g_legend.content
-    dash.g_center.value = (0.0, 0.0, 0.0)  # and back: drawn again
+    assert "heat map 0 voxels · 0 orientation arrows" in dash.controls.g_scene.content
+    assert "No recorded pose lies inside the workspace box" in dash.controls.g_legend.content
+    dash.controls.g_center.value = (0.0, 0.0, 0.0)  # and back: drawn again
     assert dash.live.wait_idle(60)
     heat = dash.server.scene._handle_from_node_name["/pattern/heat"]
-    assert len(heat.batched_positions) == int(re.search(r"heat map (\d+) voxels", dash.g_scene.content).group(1)) > 20
+    drawn = int(re.search(r"heat map (\d+) voxels", dash.controls.g_scene.content).group(1))
+    assert len(heat.batched_positions) == drawn > 20
 
 
 def test_an_arm_that_is_not_shown_leaves_no_points_and_no_map(dash):
-    dash.g_arm.value = "left"
+    dash.controls.g_arm.value = "left"
     assert dash.live.wait_idle(60)
     assert _nodes(dash, "/reach/") == {"/reach/left"}
-    assert dash.g_maps["left"].visible and not dash.g_maps["right"].visible
+    assert dash.controls.g_maps["left"].visible and not dash.controls.g_maps["right"].visible
     assert not dash.scene.robot_frames["right"].visible
 
 
@@ -101,11 +102,11 @@ def test_reading_the_controls_and_submitting_is_one_step(dash):
 
     dash.read_view = slow_read
     try:
-        dash.g_alpha._impl.value = 0.2  # as viser sets it before running the callback
+        dash.controls.g_alpha._impl.value = 0.2  # as viser sets it before running the callback
         a = threading.Thread(target=dash.submit_view)
         a.start()
         assert first_read.wait(5)
-        dash.g_alpha._impl.value = 0.9  # a second client moves the slider meanwhile
+        dash.controls.g_alpha._impl.value = 0.9  # a second client moves the slider meanwhile
         b = threading.Thread(target=dash.submit_view)
         b.start()
         a.join()
@@ -131,8 +132,8 @@ def test_the_optimisation_owns_the_progress_bar_and_says_the_same_percentage(das
         dash._on_opt_progress(1, "left arm: exact grid", 0.63)
         dash._on_live_progress(7, "left: score map", 0.25)  # the live worker reports meanwhile
         dash._on_view(7, dash.last_result.view, dash.last_result)
-        assert dash.g_progress.value == pytest.approx(63.0)
-        assert "exact grid — 63 %" in dash.g_status.content
+        assert dash.controls.g_progress.value == pytest.approx(63.0)
+        assert "exact grid — 63 %" in dash.controls.g_status.content
     finally:
         dash.opt = real
         dash._optimising = None
@@ -154,36 +155,36 @@ def test_overall_progress_of_a_real_optimisation_is_one_rising_number(session):
 def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_differs(dash):
     _optimise(dash)
     opt = dash.optimum
-    assert opt.recording == "operator_a" and "Optimum found for operator_a" in dash.g_status.content
+    assert opt.recording == "operator_a" and "Optimum found for operator_a" in dash.controls.g_status.content
     assert dash.scene.ghost_frames["left"].visible
     z_opt = opt.settings.base_z
     assert dash.scene.ghost_frames["left"].position[2] == pytest.approx(z_opt)
-    dash.g_base_z.value = 0.2
+    dash.controls.g_base_z.value = 0.2
     assert dash.live.wait_idle(60)
     assert dash.scene.robot_frames["left"].position[2] == pytest.approx(0.2)
     assert dash.scene.ghost_frames["left"].position[2] == pytest.approx(z_opt)  # not the view's height
-    assert "Computed with base height 0.130 m (on screen: 0.200 m)" in dash.g_optimum.content
-    assert "ghosts show that optimum" in dash.g_optimum.content
+    assert "Computed with base height 0.130 m (on screen: 0.200 m)" in dash.controls.g_optimum.content
+    assert "ghosts show that optimum" in dash.controls.g_optimum.content
 
 
 @pytest.mark.slow
 def test_a_result_is_never_shown_as_another_recordings(dash):
     _optimise(dash)
-    dash.g_recording.value = "operator_b"
+    dash.controls.g_recording.value = "operator_b"
     assert dash.live.wait_idle(60)
-    assert "Up to date" in dash.g_status.content and "operator_b" in dash.g_status.content
+    assert "Up to date" in dash.controls.g_status.content and "operator_b" in dash.controls.g_status.content
     assert not dash.scene.ghost_frames["left"].visible and not dash.scene.ghost_frames["right"].visible
-    assert "Optimum for **operator_a**" in dash.g_optimum.content
-    assert "not the recording on screen" in dash.g_optimum.content
-    assert dash.g_export.label == "Export result (operator_a)"
+    assert "Optimum for **operator_a**" in dash.controls.g_optimum.content
+    assert "not the recording on screen" in dash.controls.g_optimum.content
+    assert dash.controls.g_export.label == "Export result (operator_a)"
     assert state.export_filename(dash.optimum) == "baseplace_operator_a.zip"
-    assert "Scene: operator_b" in dash.g_scene.content
+    assert "Scene: operator_b" in dash.controls.g_scene.content
 
 
 def test_an_oversized_upload_is_refused_when_announced(dash):
     from viser._messages import FileTransferStartUpload
 
-    uuid = dash.g_upload._impl.uuid
+    uuid = dash.controls.g_upload._impl.uuid
     msg = FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid="t-big", filename="../../big.csv",
                                   mime_type="text/csv", part_count=25, size_bytes=25 * 2**20)
     ok = FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid="t-ok", filename="fine.csv",
@@ -224,59 +225,59 @@ def test_uploads_are_named_by_file_and_bounded(session):
 
 @pytest.mark.slow
 def test_the_recording_frame_control_places_the_data_and_says_how(dash):
-    assert dash.g_frame_note.content.startswith("Frame: world frame as marked")
+    assert dash.controls.g_frame_note.content.startswith("Frame: world frame as marked")
     assert dash.server.scene._handle_from_node_name["/frame/approach"] is not None
-    dash.g_frame.value = "camera"  # wrong for these world-frame files: up = −z flips them over
+    dash.controls.g_frame.value = "camera"  # wrong for these world-frame files: up = −z flips them over
     assert dash.live.wait_idle(60)
-    assert "camera convention" in dash.g_frame_note.content
+    assert "camera convention" in dash.controls.g_frame_note.content
     res = dash.last_result
     assert any("point upward" in w for w in res.warnings)
     assert any(key[1] == "camera" and "point upward" in key[2] for key in dash._warned)  # notified once
     tip, axis = res.approach["left"]
     assert axis[2] > 0  # the drawn mean approach arrow points up: visibly wrong
-    assert dash.g_up_axis.disabled
-    dash.g_frame.value = "custom"
-    assert not dash.g_up_axis.disabled
-    dash.g_up_axis.value = "-z"
+    assert dash.controls.g_up_axis.disabled
+    dash.controls.g_frame.value = "custom"
+    assert not dash.controls.g_up_axis.disabled
+    dash.controls.g_up_axis.value = "-z"
     assert dash.live.wait_idle(60)
-    assert dash.view.frame == "rotate:x=180,z=0" and "rotated by x=180,z=0" in dash.g_frame_note.content
-    dash.g_frame.value = "auto"
+    assert dash.view.frame == "rotate:x=180,z=0" and "rotated by x=180,z=0" in dash.controls.g_frame_note.content
+    dash.controls.g_frame.value = "auto"
     assert dash.live.wait_idle(60)
-    assert "auto: estimated from the tool approach axes" in dash.g_frame_note.content
+    assert "auto: estimated from the tool approach axes" in dash.controls.g_frame_note.content
     assert not dash.last_result.warnings
     _optimise(dash)
     assert dash.optimum.settings.frame == "auto"
     assert dash.optimum.provenance["frames"]["train"][0]["frame"] == "auto"
-    dash.g_frame.value = "as loaded"
+    dash.controls.g_frame.value = "as loaded"
     assert dash.live.wait_idle(60)
-    assert "recording frame auto (on screen: as loaded)" in dash.g_optimum.content
+    assert "recording frame auto (on screen: as loaded)" in dash.controls.g_optimum.content
 
 
 @pytest.mark.slow
 def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     _optimise(dash)
-    dash.g_arm.value = "left"  # one arm: its own optimum (both arms: the pair, next test)
+    dash.controls.g_arm.value = "left"  # one arm: its own optimum (both arms: the pair, next test)
     assert dash.live.wait_idle(60)
     opt = dash.optimum.arms["left"]
     assert opt.alpha == pytest.approx(0.5)
     at = {}
     for alpha in (1.0, 0.2):
-        dash.g_alpha.value = alpha
+        dash.controls.g_alpha.value = alpha
         assert dash.live.wait_idle(60)
         g = opt.grid_optimum(alpha)
         pos, wxyz = dash.scene.ghost_frames["left"].position, dash.scene.ghost_frames["left"].wxyz
         assert pos[:2] == pytest.approx((g.x, g.y), abs=1e-9)
         assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g.theta_deg, abs=1e-6)
-        assert f"exact optimum at α = {alpha:.2f}" in dash.g_optimum.content
+        assert f"exact optimum at α = {alpha:.2f}" in dash.controls.g_optimum.content
         at[alpha] = tuple(pos)
     assert at[1.0] != at[0.2]
-    dash.g_alpha.value = 0.5  # the optimisation's own α: the pair optimum (both arms placed together)
+    dash.controls.g_alpha.value = 0.5  # the optimisation's own α: the pair optimum (both arms placed together)
     assert dash.live.wait_idle(60)
     both = dash.optimum.pair
     assert both is not None and both.feasible
     assert dash.scene.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
-    assert "follow the α slider" not in dash.g_optimum.content
-    assert "Both arms together" in dash.g_optimum.content
+    assert "follow the α slider" not in dash.controls.g_optimum.content
+    assert "Both arms together" in dash.controls.g_optimum.content
 
 
 @pytest.mark.slow
@@ -329,7 +330,7 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
         assert grid.shape == (len(ys), len(xs)) and np.isfinite(grid).all()
     # The left port onto the right one: the drawn arms overlap, and turn red.
     right = dash.view.bases["right"]
-    dash.g_base["left"][0].value, dash.g_base["left"][1].value = right[0], -0.05
+    dash.controls.g_base["left"][0].value, dash.controls.g_base["left"][1].value = right[0], -0.05
     _settled(dash)
     red = lambda: {n for n in _nodes(dash, "/clearance/robots/") if re.fullmatch(r"/clearance/robots/\w+/\d+", n)}  # noqa: E731
     assert red() and "/clearance/robots/closest" in _nodes(dash, "/clearance/")
@@ -337,8 +338,8 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
     summary = dash.pair_view.summary
     assert summary["min_clearance_m"] < 0 and summary["below_threshold_share"] > 0.5
     # Far apart again: nothing red.
-    dash.g_base["left"][1].value = 0.11
-    dash.g_base["right"][1].value = -0.11
+    dash.controls.g_base["left"][1].value = 0.11
+    dash.controls.g_base["right"][1].value = -0.11
     _settled(dash)
     assert not red() and "/clearance/robots/closest" not in _nodes(dash, "/clearance/")
     # The closest moment seeks the replay there.
@@ -351,7 +352,7 @@ def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
     dash.clearance.g_regions["left"].value = "0, 0; 5, zero; 0, 5"
     assert dash.live.wait_idle(30)
     assert dash.view.port_regions == ()  # the bad text never reached a view
-    assert "left port region '0, 0; 5, zero; 0, 5'" in dash.g_status.content
+    assert "left port region '0, 0; 5, zero; 0, 5'" in dash.controls.g_status.content
     dash.clearance.g_regions["left"].value = "-10, -5; 6, -5; 6, 0"
     _settled(dash)
     assert dash.view.port_regions == (("left", ((-0.1, -0.05), (0.06, -0.05), (0.06, 0.0))),)
@@ -370,7 +371,7 @@ def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
     _optimise(dash)
     opt = dash.optimum
     assert opt.pair is not None and opt.pair.feasible
-    dash.g_alpha.value = 0.9
+    dash.controls.g_alpha.value = 0.9
     _settled(dash)
     again = dash.pair_view.optimum_pair
     assert again is not None and again.feasible
@@ -384,7 +385,7 @@ def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
                                 s.base_z)
     assert rep.distance.distance.min() >= s.clearance
     assert clearance.port_separation(again.bases["left"], again.bases["right"]) >= s.port_separation
-    assert "the ghosts show the pair placed again" in dash.g_optimum.content
+    assert "the ghosts show the pair placed again" in dash.controls.g_optimum.content
 
 
 @pytest.fixture
@@ -405,17 +406,17 @@ def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, com
     d = server.Dashboard(session, port=_free_port())
     try:
         deadline = time.monotonic() + 120
-        while scoring.COMPILE_NOTE not in d.g_status.content and time.monotonic() < deadline:
+        while scoring.COMPILE_NOTE not in d.controls.g_status.content and time.monotonic() < deadline:
             time.sleep(0.05)
         # The robots, the heat map and the arrows are drawn; no score has been computed.
-        assert scoring.COMPILE_NOTE in d.g_status.content, d.g_status.content
+        assert scoring.COMPILE_NOTE in d.controls.g_status.content, d.controls.g_status.content
         assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(d, "/pattern")
         assert d.scene.heat is not None and len(d.scene.heat.batched_positions) > 20
         assert d.last_result is None and not _nodes(d, "/reach/")
-        assert "working pattern drawn" in d.g_scene.content
+        assert "working pattern drawn" in d.controls.g_scene.content
         compile_held.set()
         assert d.live.wait_idle(120)
-        assert d.g_status.content.startswith("Up to date"), d.g_status.content
+        assert d.controls.g_status.content.startswith("Up to date"), d.controls.g_status.content
         assert d.last_result is not None and _nodes(d, "/reach/")
     finally:
         d.stop()
@@ -434,25 +435,25 @@ def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, m
         return real(*args, **kwargs)
 
     monkeypatch.setattr(optimize, "optimize_arms", held)
-    dash.g_budget.value = TINY
+    dash.controls.g_budget.value = TINY
     dash.submit_optimum()
     try:
-        assert started.wait(120), dash.g_status.content
+        assert started.wait(120), dash.controls.g_status.content
         opt = dash.optimum
         assert opt is not None and not opt.complete and not any(r.surrogates for r in opt.arms.values())
-        assert "the exact answer is shown" in dash.g_status.content
-        assert "⏳ The exact answer" in dash.g_optimum.content
+        assert "the exact answer is shown" in dash.controls.g_status.content
+        assert "⏳ The exact answer" in dash.controls.g_optimum.content
         assert all(dash.scene.ghost_frames[arm].visible for arm in opt.arms)
         for arm, r in opt.arms.items():
             if opt.pair is None or not opt.pair.feasible:
                 g = dash.drawn_ghosts[arm].base
                 assert (g.x, g.y) == pytest.approx((r.refined.x, r.refined.y))
-        assert not dash.g_export.disabled  # the answer can be exported already
+        assert not dash.controls.g_export.disabled  # the answer can be exported already
     finally:
         release.set()
     assert dash.opt.wait_idle(120)
     assert dash.optimum.complete and all(r.surrogates for r in dash.optimum.arms.values())
-    assert "Optimum found" in dash.g_status.content and "⏳" not in dash.g_optimum.content
+    assert "Optimum found" in dash.controls.g_status.content and "⏳" not in dash.controls.g_optimum.content
 
 
 @pytest.mark.slow
@@ -463,7 +464,7 @@ def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
     from app import kinematics as kin
 
     _optimise(dash)
-    dash.g_pose_rank.value = 2
+    dash.controls.g_pose_rank.value = 2
     assert dash.wait_idle(60)
     opt, view = dash.optimum, dash.last_result.view
     assert view.pose_rank == 2

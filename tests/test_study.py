@@ -175,7 +175,7 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
         _, _, both = results.optimum("operator_a", 0.5)
         assert d.scene.ghost_frames["left"].visible  # the study's optimum, no optimisation run here
         assert d.scene.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
-        assert "From the study test" in d.g_optimum.content
+        assert "From the study test" in d.controls.g_optimum.content
         d.study.g_all.value = True
         assert d.wait_idle(60)
         nodes = set(d.server.scene._handle_from_node_name)

@@ -20,11 +20,10 @@ from viser._messages import FileTransferStartUpload
 from app import logs, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
+from app.dashboard.controls import Controls
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
 from app.dashboard.state import (
-    AS_LOADED,
-    BUDGETS,
     CONTOUR_RESOLUTION,
     MAX_UPLOAD_BYTES,
     MAX_UPLOADS,
@@ -42,11 +41,6 @@ from app.dashboard.worker import Worker
 from app.settings import Settings
 
 log = logging.getLogger("baseplace.dashboard")
-
-FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
-#: Custom frame: the rotation that brings the chosen log axis up (rotation spec, app.frames).
-UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,", "-y": "x=-90,"}
-
 
 class Dashboard:
     """Scene, GUI and workers of one server. Handles live here; callbacks only submit work.
@@ -78,9 +72,9 @@ class Dashboard:
         self._drawn_maps: dict = {}  # arm → what its map image was drawn from
         self.drawn_ghosts: dict = {}  # arm → state.Ghost as drawn
         self._opt_ghosts = None  # state.GhostSet of a new optimum, posed on the optimisation worker
-        self._settings = Settings()
         self.scene = Scene(self.server, self.view, self._on_voxel_click)
-        self._build_gui()
+        self.controls = Controls(self.server.gui, self.view, self.session.names())
+        self._wire_gui()
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
         self.study = StudyPanel(self, study) if study is not None else None
@@ -122,100 +116,24 @@ class Dashboard:
 
     # ------------------------------------------------------------------ GUI
 
-    def _build_gui(self) -> None:
-        gui = self.server.gui
-        gui.configure_theme(control_width="large")
-        s = self._settings
-        with gui.add_folder("Data"):
-            self.g_recording = gui.add_dropdown(
-                "Recording", options=self.session.names(), initial_value=self.view.recording
-            )
-            self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
-            self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
-                                                  f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
-            self.g_frame = gui.add_dropdown("Recording frame", options=FRAME_CHOICES, initial_value=AS_LOADED,
-                                            hint="as loaded: the file's mark (world) or auto; camera: endoscope "
-                                                 "frame, up = −z; custom: the log axis that points up, then a yaw")
-            self.g_up_axis = gui.add_dropdown("Custom: log axis pointing up", options=tuple(UP_AXES),
-                                              initial_value="+z", disabled=True)
-            self.g_yaw = gui.add_slider("Custom: yaw about up [°]", -180.0, 180.0, 0.5, 0.0, disabled=True)
-            self.g_frame_note = gui.add_markdown("")
-            self.g_status = gui.add_markdown("Starting…")
-            self.g_scene = gui.add_markdown("")
-            self.g_progress = gui.add_progress_bar(0.0, animated=False)
-        with gui.add_folder("Working pattern"):
-            self.g_alpha = gui.add_slider("α (unvisited weight)", 0.0, 1.0, 0.01, self.view.alpha)
-            self.g_size = [gui.add_slider(f"Workspace {a} [m]", 0.02, 0.4, 0.01, v)
-                           for a, v in zip("xyz", self.view.workspace_size)]
-            self.g_voxel = gui.add_slider("Voxel [m]", 0.005, 0.05, 0.005, self.view.voxel)
-            self.g_center = gui.add_vector3("Workspace centre [m]", self.view.workspace_center, step=0.005)
-            self.g_show_unvisited = gui.add_checkbox("Show unvisited voxels", False)
-            self.g_show_arrows = gui.add_checkbox("Show orientation arrows", True)
-            self.g_pose_rank = gui.add_slider("Robot pose (rank by visits)", 0, 50, 1, 0)
-            self.g_legend = gui.add_html("")
-            self.g_voxel_info = gui.add_markdown("Click a voxel of the heat map for its visits, clusters and scores.")
-        with gui.add_folder("Placement"):
-            self.g_base_z = gui.add_slider("Base height [m]", 0.05, 0.30, 0.005, self.view.base_z)
-            self.g_base = {}
-            self.g_theta_slice = {}
-            for arm in logs.ARMS:
-                r = s.ranges[arm]
-                x, y, t = self.view.bases[arm]
-                self.g_base[arm] = (
-                    gui.add_slider(f"{arm} X [m]", r.x[0], r.x[1], 0.001, x),
-                    gui.add_slider(f"{arm} Y [m]", r.y[0], r.y[1], 0.001, y),
-                    gui.add_slider(f"{arm} Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t),
-                )
-                self.g_theta_slice[arm] = gui.add_slider(f"{arm} map Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t)
-            self.g_scores = gui.add_markdown("")
-        with gui.add_folder("Optimise"):
-            self.g_budget = gui.add_dropdown("Budget", options=tuple(BUDGETS), initial_value=tuple(BUDGETS)[0])
-            self.g_optimise = gui.add_button("Optimise", icon=viser.Icon.PLAYER_PLAY)
-            self.g_cancel = gui.add_button("Cancel", disabled=True, color="red")
-            self.g_export = gui.add_button("Export result", disabled=True, icon=viser.Icon.DOWNLOAD)
-            self.g_reset = gui.add_button("Reset view")
-            self.g_optimum = gui.add_markdown("No optimisation yet.")
-        with gui.add_folder("Score maps"):
-            blank = np.full((10, 10, 3), 255, np.uint8)
-            self.g_maps = {arm: gui.add_image(blank, label=f"{arm} arm") for arm in logs.ARMS}
-
-        live_controls = [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha,
-                         *self.g_size, self.g_voxel, self.g_center,
-                         self.g_base_z, self.g_pose_rank, *self.g_theta_slice.values(),
-                         *(h for hs in self.g_base.values() for h in hs)]
-        for h in live_controls:
+    def _wire_gui(self) -> None:
+        """The controls' callbacks: each only submits work or asks for a redraw."""
+        c = self.controls
+        for h in c.live():
             h.on_update(lambda _: self.submit_view())
-        self.g_frame.on_update(lambda _: self._enable_custom_frame())
-        for h in (self.g_show_unvisited, self.g_show_arrows):
+        c.g_frame.on_update(lambda _: c.enable_custom_frame())
+        for h in (c.g_show_unvisited, c.g_show_arrows):
             h.on_update(lambda _: self.redraw())
-        self.g_upload.on_upload(self._on_upload)
-        self.g_optimise.on_click(lambda _: self.submit_optimum())
-        self.g_cancel.on_click(lambda _: self.opt.cancel())
-        self.g_export.on_click(self._on_export)
-        self.g_reset.on_click(lambda _: [self._reset_camera(c) for c in self.server.get_clients().values()])
+        c.g_upload.on_upload(self._on_upload)
+        c.g_optimise.on_click(lambda _: self.submit_optimum())
+        c.g_cancel.on_click(lambda _: self.opt.cancel())
+        c.g_export.on_click(self._on_export)
+        c.g_reset.on_click(lambda _: [self._reset_camera(client) for client in self.server.get_clients().values()])
 
     # ------------------------------------------------------------------ callbacks: state only
 
     def read_view(self) -> View:
-        arm = self.g_arm.value
-        available = self.session.available_arms(self.g_recording.value)
-        arms = tuple(a for a in (("left", "right") if arm == "both" else (arm,)) if a in available)
-        frame = (f"rotate:{UP_AXES[self.g_up_axis.value]}z={float(self.g_yaw.value):g}"
-                 if self.g_frame.value == "custom" else self.g_frame.value)
-        return View(
-            recording=self.g_recording.value,
-            arms=arms,
-            alpha=float(self.g_alpha.value),
-            workspace_center=tuple(float(v) for v in self.g_center.value),
-            workspace_size=tuple(float(h.value) for h in self.g_size),
-            voxel=float(self.g_voxel.value),
-            base_z=float(self.g_base_z.value),
-            bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
-            contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
-            frame=frame,
-            pose_rank=int(self.g_pose_rank.value),
-            **self.clearance.read(),
-        )
+        return self.controls.read_view(self.session, self.clearance.read())
 
     def submit_view(self) -> int:
         # viser runs callbacks on many threads: reading the controls and submitting is one
@@ -229,7 +147,8 @@ class Dashboard:
                     self._show_status(f"⚠ {exc}  \nShowing the last good result.", 0.0)
                 return self.live.generation
             if not self.view.arms:
-                self._notify("Nothing to show", f"{self.view.recording} has no {self.g_arm.value} arm.", error=True)
+                self._notify("Nothing to show", f"{self.view.recording} has no {self.controls.g_arm.value} arm.",
+                             error=True)
                 return self.live.generation
             return self.live.submit(self.view)
 
@@ -240,27 +159,24 @@ class Dashboard:
             except ValueError as exc:
                 self._notify("Could not optimise", str(exc), error=True)
                 return self.opt.generation
-            budget = self.g_budget.value
+            budget = self.controls.g_budget.value
             with self._status_lock:
                 self._optimising = view
                 self._answered = False
-                self.g_cancel.disabled = False
-                self.g_optimise.disabled = True
+                self.controls.g_cancel.disabled = False
+                self.controls.g_optimise.disabled = True
                 self._show_status(f"Optimising {view.recording} ({', '.join(view.arms)}; {budget}) — 0 %", 0.0)
             return self.opt.submit((view, budget))
 
-    def _enable_custom_frame(self) -> None:
-        self.g_up_axis.disabled = self.g_yaw.disabled = self.g_frame.value != "custom"
-
     def _on_upload(self, event) -> None:
-        f = self.g_upload.value
+        f = self.controls.g_upload.value
         try:
             name, dropped = self.session.add_upload(f.name, f.content)
         except (logs.LogFormatError, ValueError) as exc:
             self._notify("Could not read the recording", str(exc), error=True, client=event.client)
             return
-        self.g_recording.options = self.session.names()
-        self.g_recording.value = name  # a new, unique name: triggers submit_view through on_update
+        self.controls.g_recording.options = self.session.names()
+        self.controls.g_recording.value = name  # a new, unique name: triggers submit_view through on_update
         self._notify("Recording loaded", f"{name}: " + self.session.recording(name)[0].summary(), client=event.client)
         if dropped:
             self._notify("Older uploads dropped", f"At most {MAX_UPLOADS} uploads are kept; dropped: "
@@ -315,7 +231,7 @@ class Dashboard:
                 lines.append(
                     f"- {int(wp.rep_count[i])} samples, rotvec ({', '.join(f'{x:.2f}' for x in rv)}): {state_text}"
                 )
-        self.g_voxel_info.content = "  \n".join(lines)
+        self.controls.g_voxel_info.content = "  \n".join(lines)
 
     def _on_connect(self, client) -> None:
         self._reset_camera(client)
@@ -336,8 +252,8 @@ class Dashboard:
     def _show_status(self, text: str, fraction: float) -> None:
         """Status line and progress bar, always together (call with _status_lock held)."""
         with self.server.atomic():
-            self.g_progress.value = 100.0 * fraction
-            self.g_status.content = text
+            self.controls.g_progress.value = 100.0 * fraction
+            self.controls.g_status.content = text
 
     def _on_error(self, generation, request, exc) -> None:
         msg = str(exc) or type(exc).__name__
@@ -346,7 +262,7 @@ class Dashboard:
         with self._status_lock:
             if not live:
                 self._optimising = None
-                self.g_cancel.disabled, self.g_optimise.disabled = True, False
+                self.controls.g_cancel.disabled, self.controls.g_optimise.disabled = True, False
             if self._optimising is None:
                 self._show_status(f"⚠ {msg}  \nShowing the last good result.", 0.0)
 
@@ -365,7 +281,7 @@ class Dashboard:
     def _on_opt_cancelled(self, generation, request) -> None:
         with self._status_lock:
             self._optimising = None
-            self.g_cancel.disabled, self.g_optimise.disabled = True, False
+            self.controls.g_cancel.disabled, self.controls.g_optimise.disabled = True, False
             self._show_status(
                 "Optimisation cancelled; the exact answer stays, without the surrogates."
                 if self._answered
@@ -384,8 +300,8 @@ class Dashboard:
                 return
             self.optimum = result
             self._answered = True
-            self.g_export.disabled = False
-            self.g_export.label = f"Export result ({result.recording}, answer)"
+            self.controls.g_export.disabled = False
+            self.controls.g_export.label = f"Export result ({result.recording}, answer)"
             self._show_status(f"{result.recording}: the exact answer is shown; the surrogates run.", 0.5)
         self._follow_optimum(result)
 
@@ -437,8 +353,9 @@ class Dashboard:
         self.optimum = result
         with self._status_lock:
             self._optimising = None
-            self.g_cancel.disabled, self.g_optimise.disabled, self.g_export.disabled = True, False, False
-            self.g_export.label = f"Export result ({result.recording})"
+            c = self.controls
+            c.g_cancel.disabled, c.g_optimise.disabled, c.g_export.disabled = True, False, False
+            c.g_export.label = f"Export result ({result.recording})"
             self._show_status(f"Optimum found for {result.recording}.", 1.0)
         self._follow_optimum(result)  # the ghosts, the clearance, and the pair at the α on screen
         warnings = [w for r in result.arms.values() for w in r.warnings] + (
@@ -453,9 +370,10 @@ class Dashboard:
         """The workspace box and the working pattern (inside the draw lock and server.atomic())."""
         self.scene.workspace_box.dimensions = view.workspace_size
         self.scene.workspace_box.position = view.workspace_center
-        legend = self.scene.draw_patterns(patterns, bool(self.g_show_unvisited.value), bool(self.g_show_arrows.value))
+        c = self.controls
+        legend = self.scene.draw_patterns(patterns, bool(c.g_show_unvisited.value), bool(c.g_show_arrows.value))
         if legend is not None:
-            self.g_legend.content = legend
+            self.controls.g_legend.content = legend
 
     def _compute_view(self, view: View, cancel, progress) -> ViewResult:
         """The live worker's job. Until the first view is drawn, its patterns are drawn as soon
@@ -469,8 +387,8 @@ class Dashboard:
             if self.last_result is not None:  # the first view was drawn meanwhile
                 return
             self._draw_workspace(view, patterns)
-            self.g_scene.content = (f"Scene: {view.recording} · working pattern drawn · scores follow once the "
-                                    "kernels are ready")
+            self.controls.g_scene.content = (f"Scene: {view.recording} · working pattern drawn · scores follow once "
+                                             "the kernels are ready")
 
     def redraw(self) -> None:
         """Draw the newest results: nodes only, from what the workers computed."""
@@ -491,7 +409,7 @@ class Dashboard:
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
                 sc.robot_frames[arm].visible = av is not None
-                self.g_maps[arm].visible = av is not None
+                self.controls.g_maps[arm].visible = av is not None
                 ghost = ghosts.arms.get(arm) if (ghosts is not None and av is not None) else None
                 sc.ghost_frames[arm].visible = ghost is not None
                 if av is None:
@@ -517,24 +435,24 @@ class Dashboard:
                                                       coupling["other_port"], coupling["separation"]))
                 drawn = self._drawn_maps.get(arm)
                 if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
-                    self.g_maps[arm].image = figures.contour_image(
+                    self.controls.g_maps[arm].image = figures.contour_image(
                         av, None if where is None else dict(where[0].to_dict(), stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
                         + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
                         coupling)
                     self._drawn_maps[arm] = (av.contour_parts, key)
             self.drawn_ghosts = posed
-            self.g_scores.content = "  \n".join(scores)
+            self.controls.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
-            self.g_frame_note.content = f"Frame: {res.frame_note}"
+            self.controls.g_frame_note.content = f"Frame: {res.frame_note}"
             sc.draw_approach(res.approach)
             shown = self.optimum if self.optimum is not None else opt
             if shown is not None:
-                self.g_optimum.content = readouts.optimum_text(
+                self.controls.g_optimum.content = readouts.optimum_text(
                     shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv))
             if self.study is not None:
                 self.study.draw()
-            self.g_scene.content = sc.text(res)
+            self.controls.g_scene.content = sc.text(res)
 
     def _ghosts_for(self, opt, view: View, pv, placements: dict):
         """The GhostSet a worker computed for what is on screen now, or None (not yet: no ghost

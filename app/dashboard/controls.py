@@ -1,0 +1,112 @@
+"""The dashboard's controls: the Data, Working pattern, Placement, Optimise and Score maps
+folders, and the View they say. The handles live here; the dashboard wires their callbacks,
+each of which only submits work or asks for a redraw.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+
+from app import logs
+from app.dashboard.state import AS_LOADED, BUDGETS, MAX_UPLOAD_BYTES, View
+from app.settings import Settings
+
+FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
+#: Custom frame: the rotation that brings the chosen log axis up (rotation spec, app.frames).
+UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,", "-y": "x=-90,"}
+
+
+class Controls:
+    """The GUI handles of the main folders."""
+
+    def __init__(self, gui, view: View, recordings: list[str]):
+        """Build the folders on ``gui`` (viser's GUI API) with the controls at ``view``;
+        recordings: the names to choose from."""
+        gui.configure_theme(control_width="large")
+        s = Settings()
+        with gui.add_folder("Data"):
+            self.g_recording = gui.add_dropdown(
+                "Recording", options=recordings, initial_value=view.recording
+            )
+            self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
+            self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
+                                                  f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
+            self.g_frame = gui.add_dropdown("Recording frame", options=FRAME_CHOICES, initial_value=AS_LOADED,
+                                            hint="as loaded: the file's mark (world) or auto; camera: endoscope "
+                                                 "frame, up = −z; custom: the log axis that points up, then a yaw")
+            self.g_up_axis = gui.add_dropdown("Custom: log axis pointing up", options=tuple(UP_AXES),
+                                              initial_value="+z", disabled=True)
+            self.g_yaw = gui.add_slider("Custom: yaw about up [°]", -180.0, 180.0, 0.5, 0.0, disabled=True)
+            self.g_frame_note = gui.add_markdown("")
+            self.g_status = gui.add_markdown("Starting…")
+            self.g_scene = gui.add_markdown("")
+            self.g_progress = gui.add_progress_bar(0.0, animated=False)
+        with gui.add_folder("Working pattern"):
+            self.g_alpha = gui.add_slider("α (unvisited weight)", 0.0, 1.0, 0.01, view.alpha)
+            self.g_size = [gui.add_slider(f"Workspace {a} [m]", 0.02, 0.4, 0.01, v)
+                           for a, v in zip("xyz", view.workspace_size)]
+            self.g_voxel = gui.add_slider("Voxel [m]", 0.005, 0.05, 0.005, view.voxel)
+            self.g_center = gui.add_vector3("Workspace centre [m]", view.workspace_center, step=0.005)
+            self.g_show_unvisited = gui.add_checkbox("Show unvisited voxels", False)
+            self.g_show_arrows = gui.add_checkbox("Show orientation arrows", True)
+            self.g_pose_rank = gui.add_slider("Robot pose (rank by visits)", 0, 50, 1, 0)
+            self.g_legend = gui.add_html("")
+            self.g_voxel_info = gui.add_markdown("Click a voxel of the heat map for its visits, clusters and scores.")
+        with gui.add_folder("Placement"):
+            self.g_base_z = gui.add_slider("Base height [m]", 0.05, 0.30, 0.005, view.base_z)
+            self.g_base = {}
+            self.g_theta_slice = {}
+            for arm in logs.ARMS:
+                r = s.ranges[arm]
+                x, y, t = view.bases[arm]
+                self.g_base[arm] = (
+                    gui.add_slider(f"{arm} X [m]", r.x[0], r.x[1], 0.001, x),
+                    gui.add_slider(f"{arm} Y [m]", r.y[0], r.y[1], 0.001, y),
+                    gui.add_slider(f"{arm} Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t),
+                )
+                self.g_theta_slice[arm] = gui.add_slider(f"{arm} map Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t)
+            self.g_scores = gui.add_markdown("")
+        with gui.add_folder("Optimise"):
+            self.g_budget = gui.add_dropdown("Budget", options=tuple(BUDGETS), initial_value=tuple(BUDGETS)[0])
+            self.g_optimise = gui.add_button("Optimise", icon=viser.Icon.PLAYER_PLAY)
+            self.g_cancel = gui.add_button("Cancel", disabled=True, color="red")
+            self.g_export = gui.add_button("Export result", disabled=True, icon=viser.Icon.DOWNLOAD)
+            self.g_reset = gui.add_button("Reset view")
+            self.g_optimum = gui.add_markdown("No optimisation yet.")
+        with gui.add_folder("Score maps"):
+            blank = np.full((10, 10, 3), 255, np.uint8)
+            self.g_maps = {arm: gui.add_image(blank, label=f"{arm} arm") for arm in logs.ARMS}
+
+    def live(self) -> list:
+        """The controls the live view depends on: a change submits a new view."""
+        return [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha, *self.g_size,
+                self.g_voxel, self.g_center, self.g_base_z, self.g_pose_rank, *self.g_theta_slice.values(),
+                *(h for hs in self.g_base.values() for h in hs)]
+
+    def read_view(self, session, extra: dict) -> View:
+        """The View the controls say, for a state.Session; extra: more View fields (the Two arms
+        panel's)."""
+        arm = self.g_arm.value
+        available = session.available_arms(self.g_recording.value)
+        arms = tuple(a for a in (("left", "right") if arm == "both" else (arm,)) if a in available)
+        frame = (f"rotate:{UP_AXES[self.g_up_axis.value]}z={float(self.g_yaw.value):g}"
+                 if self.g_frame.value == "custom" else self.g_frame.value)
+        return View(
+            recording=self.g_recording.value,
+            arms=arms,
+            alpha=float(self.g_alpha.value),
+            workspace_center=tuple(float(v) for v in self.g_center.value),
+            workspace_size=tuple(float(h.value) for h in self.g_size),
+            voxel=float(self.g_voxel.value),
+            base_z=float(self.g_base_z.value),
+            bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
+            contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
+            frame=frame,
+            pose_rank=int(self.g_pose_rank.value),
+            **extra,
+        )
+
+    def enable_custom_frame(self) -> None:
+        """The custom frame's controls are live only with the custom frame chosen."""
+        self.g_up_axis.disabled = self.g_yaw.disabled = self.g_frame.value != "custom"
