@@ -69,16 +69,19 @@ def _workspace(args):
 
 def _add_log_options(p) -> None:
     p.add_argument("--units", choices=("m", "mm"), default="m", help="position units of the logs")
-    p.add_argument("--format", choices=("baseplace", "dvrk", "jigsaws"), default=None, help="skip detection")
+    p.add_argument("--format", choices=("baseplace", "dvrk", "jigsaws", "rosbag"), default=None,
+                   help="skip detection")
     p.add_argument("--drop-bad-rows", action="store_true", help="drop rows with bad values instead of failing")
     p.add_argument("--arm-map", action="append", default=[], metavar="PREFIX=ARM",
-                   help="dVRK column prefix to arm, e.g. PSM1=right (repeatable)")
+                   help="dVRK column prefix or ROS bag namespace to arm, e.g. PSM1=right (repeatable; bags default "
+                        "to the dVRK's usual PSM1=right, PSM2=left)")
     p.add_argument("--allow-masters", action="store_true",
                    help="accept master console (MTM) column groups as arms (they are the surgeon's hands, not PSMs)")
     g = p.add_argument_group("recording frame (give at most one; default: world for files marked "
-                             "'# frame: world', else auto)")
-    g.add_argument("--frame", choices=("world", "camera", "auto"), default=None,
-                   help="world: as logged; camera: endoscope frame (up = -z); auto: estimated from the tool axes")
+                             "'# frame: world', exact for ROS bags that fix it, else auto)")
+    g.add_argument("--frame", choices=("world", "camera", "auto", "exact"), default=None,
+                   help="world: as logged; camera: endoscope frame (up = -z); auto: estimated from the tool axes; "
+                        "exact: from a ROS bag's set-up joints, local poses or joint values")
     g.add_argument("--rotate", default=None, metavar="AXIS=DEG,...",
                    help="rotations about world axes in the order written, e.g. x=-90,z=90")
     g.add_argument("--transform", type=_path, default=None, metavar="FILE",

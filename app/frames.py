@@ -12,6 +12,9 @@ endoscope (camera) frame, where z looks into the scene. The frame of a recording
   minus the mean approach axis of the arms, the left/right axis the direction from which
   each arm's shafts come. The estimate reports its spread; when it is ambiguous the log's
   own orientation is kept and :attr:`FrameEstimate.reasons` says why.
+- ``"exact"``: from what a ROS bag records (app.logs.rosbag): up is the arms' remote-centre
+  z axis (or the patient cart's up, with set-up joints), the left/right axis the direction
+  from the right port to the left one (:func:`exact`). Nothing is estimated.
 - custom: rotations about named world axes (``"x=-90,z=90"``, :func:`parse_rotations`), or
   a 4 × 4 matrix (:func:`read_transform`).
 
@@ -30,7 +33,7 @@ import numpy as np
 
 from app.files import read_json
 
-FRAMES = ("world", "camera", "auto")
+FRAMES = ("world", "camera", "auto", "exact")
 #: The approach axes of a recording spread over more than this around their mean [deg]:
 #: "tools come from above" says nothing reliable about up.
 MAX_APPROACH_SPREAD_DEG = 60.0
@@ -208,6 +211,24 @@ def estimate(arms, up_log=None) -> FrameEstimate:
         helper = np.array([0.0, 1.0, 0.0]) if abs(up[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
         y = helper
     return FrameEstimate(_frame_from(up, y), up, spread, side, tuple(reasons))
+
+
+def exact(up_log: np.ndarray, ports_log: dict, arms) -> np.ndarray:
+    """R_world_log from a known up (3,) and the ports (arm → RCM position (3,), log frame): y
+    runs from the right port to the left one; with one arm, the yaw comes from its shafts'
+    side (:func:`side_axis`). Raises FrameError when the ports are one above the other."""
+    up = np.asarray(up_log, dtype=float) / np.linalg.norm(up_log)
+    if "left" in ports_log and "right" in ports_log:
+        y = np.asarray(ports_log["left"]) - np.asarray(ports_log["right"])
+        y = y - (y @ up) * up
+        if np.linalg.norm(y) < 1e-3:
+            raise FrameError("the two ports lie one above the other: left and right are not clear")
+    else:
+        y, side = side_axis(approach(arms), up)
+        if y is None or side < MIN_SIDE_SEPARATION_DEG:
+            raise FrameError(f"one arm whose shafts come from a side only {side:.0f}° from vertical: its side, "
+                             "hence the yaw, is not clear")
+    return _frame_from(up, y)
 
 
 def camera(arms) -> FrameEstimate:

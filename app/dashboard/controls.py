@@ -30,8 +30,9 @@ class Controls:
                 "Recording", options=recordings, initial_value=view.recording
             )
             self.g_arm = gui.add_dropdown("Arm", options=("both", "left", "right"), initial_value="both")
-            self.g_upload = gui.add_upload_button("Load recording…", hint=f"baseplace CSV, dVRK CSV or JIGSAWS .txt, "
-                                                  f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
+            self.g_upload = gui.add_upload_button(
+                "Load recording…", hint=f"baseplace CSV, dVRK CSV, JIGSAWS .txt or a ROS bag file (.mcap, .db3, .bag), "
+                                        f"up to {MAX_UPLOAD_BYTES // 2**20} MB")
             self.g_frame = gui.add_dropdown("Recording frame", options=FRAME_CHOICES, initial_value=AS_LOADED,
                                             hint="as loaded: the file's mark (world) or auto; camera: endoscope "
                                                  "frame, up = −z; custom: the log axis that points up, then a yaw")

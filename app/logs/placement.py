@@ -46,10 +46,19 @@ def place(rec: Recording, *, frame: str | None = None, rotate=None, transform=No
             what = rotate if isinstance(rotate, str) else "the given rotation"
             note = f"rotated by {what} about the data centre, which sits at the world origin"
         else:
-            mode = frame or ("world" if rec.marked_world else "auto")
+            mode = frame or ("world" if rec.marked_world else "exact" if rec.up_log is not None else "auto")
             if mode not in frames.FRAMES:
                 raise LogFormatError(f"frame must be one of {', '.join(frames.FRAMES)}, got {mode!r}")
-            if mode == "world":
+            if mode == "exact":
+                if rec.up_log is None:
+                    raise LogFormatError(f"{rec.source}: frame 'exact' needs a ROS bag with each arm's local pose, "
+                                         "joint values or set-up joints; this recording has none")
+                ports = {arm: np.median(T[:, :3, 3], axis=0) for arm, T in rec.rcm.items()}
+                T = frames.centred(frames.exact(rec.up_log, ports, rec.arms), rec.arms)
+                note = (f"exact ({rec.frame_source}): up from "
+                        + ("the patient cart" if rec.frame_source == "setup joints" else "the arms' remote centres")
+                        + ", left/right from the ports; the data centre sits at the world origin")
+            elif mode == "world":
                 T = np.eye(4)
                 note = ("world frame as marked in the file ('# frame: world')" if rec.marked_world
                         else "taken as the world frame (frame='world'), unmoved")
@@ -65,7 +74,9 @@ def place(rec: Recording, *, frame: str | None = None, rotate=None, transform=No
         raise LogFormatError(f"{rec.source}: {exc}") from None
     arms = {name: Trajectory(t.t, t.positions @ T[:3, :3].T + T[:3, 3], T[:3, :3] @ t.rotations, t.breaks)
             for name, t in rec.arms.items()}
+    rcm = {arm: np.einsum("ij,njk->nik", T, T_rcm) for arm, T_rcm in rec.rcm.items()}
     placed = replace(rec, arms=arms, transform=np.asarray(T, dtype=float), transform_note=note, frame=mode,
-                     estimate=estimate, warnings=list(rec.warnings))
+                     estimate=estimate, warnings=list(rec.warnings), rcm=rcm,
+                     up_log=None if rec.up_log is None else T[:3, :3] @ rec.up_log)
     placed.warnings += checks.recording_warnings(placed)
     return placed

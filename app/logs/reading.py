@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from app.logs import baseplace_csv, dvrk_csv, jigsaws
+from app.logs import baseplace_csv, dvrk_csv, jigsaws, rosbag
 from app.logs._table import FileRead, declares_world_frame, is_number, read_text
 from app.logs.placement import place
 from app.logs.recording import ARMS, LogFormatError, Recording, Trajectory, concatenate, tool_point_offset
 
-FORMATS = ("baseplace", "dvrk", "jigsaws")
+FORMATS = ("baseplace", "dvrk", "jigsaws", "rosbag")
 MAX_EXTENT_M = 2.0  # a recording larger than this is not in metres
 MIN_EXTENT_M = 0.005  # a recording smaller than this (after units) is not in those units
 
@@ -58,8 +58,9 @@ def read(
     ``"jaw-tip"``, or an offset [m] along tool z beyond the dVRK point; poses are converted
     to the dVRK point. on_bad_row: ``"error"`` (default) or ``"drop"`` rows with isolated
     bad values (counted in the result). arm_map: prefix → arm for dVRK exports, default
-    ``{"PSML": "left", "PSMR": "right"}``; master (MTM) groups are refused as arms unless
-    ``allow_masters``.
+    ``{"PSML": "left", "PSMR": "right"}``, and namespace → arm for ROS bags
+    (:mod:`app.logs.rosbag`, default ``{"PSM1": "right", "PSM2": "left"}``); master (MTM)
+    groups are refused as arms unless ``allow_masters``.
     """
     if format is not None and format not in FORMATS:
         raise LogFormatError(f"unknown format {format!r}; expected one of {', '.join(FORMATS)}")
@@ -69,7 +70,15 @@ def read(
         raise LogFormatError(f"on_bad_row must be 'error' or 'drop', got {on_bad_row!r}")
     offset = tool_point_offset(tool_point)
     path = Path(path)
-    if path.is_dir():
+    bag = None
+    if format == "rosbag" or (format is None and rosbag.is_bag(path)):
+        if not path.exists():
+            raise LogFormatError(f"{path}: no such file or folder")
+        if units != "m":
+            raise LogFormatError(f"{path}: ROS bags are in metres (REP 103); drop units={units!r}")
+        bag = rosbag.read(path, arm_map=arm_map)
+        files, source, parts = [path], str(path), [bag]
+    elif path.is_dir():
         files = sorted(p for p in path.iterdir() if p.is_file() and _looks_like_log(p))
         if not files:
             raise LogFormatError(f"{path}: folder holds no .csv, .csv.gz or .txt recordings")
@@ -79,7 +88,8 @@ def read(
     else:
         raise LogFormatError(f"{path}: no such file or folder")
 
-    parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters) for f in files]
+    if bag is None:
+        parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters) for f in files]
     arms: dict[str, list] = {}
     for part in parts:
         for name, traj in part.arms.items():
@@ -110,7 +120,10 @@ def read(
         marked_world=all(p.world_frame for p in parts),
         tool_point=tool_point,
         notes=notes,
-        warnings=warnings,
+        warnings=warnings + (bag.warnings if bag is not None else []),
+        rcm=bag.rcm if bag is not None else {},
+        up_log=bag.up_log if bag is not None else None,
+        frame_source=bag.source if bag is not None else "",
     )
 
 

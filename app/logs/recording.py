@@ -67,6 +67,30 @@ class Recording:
     tool_point: str | float = "dvrk"
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    # Where the recording says each arm's remote centre was (ROS bags): arm → (n, 4, 4)
+    # T_frame_rcm per sample, in this recording's frame; world up in the log frame where the
+    # recording fixes it, and what fixed it ("setup joints", "local poses", "joint values").
+    rcm: dict = field(default_factory=dict)
+    up_log: np.ndarray | None = None
+    frame_source: str = ""
+
+    @property
+    def placements(self) -> dict:
+        """The recorded set-up in the world frame (a placed recording): arm → {x, y [m],
+        theta_deg, height_m, tilt_deg}, the median of its RCM over the recording. Θ is the RCM x
+        axis's heading; tilt the angle of its z axis from world up (0 for the paper's upright
+        base, ``T_world_base = Trans(X, Y, height) · Rz(Θ)``)."""
+        if self.frame == "log":
+            raise ValueError(f"{self.source}: place the recording first (the placements are in the world frame)")
+        out = {}
+        for arm, T in self.rcm.items():
+            p = np.median(T[:, :3, 3], axis=0)
+            x = np.median(T[:, :3, 0], axis=0)
+            z = np.median(T[:, :3, 2], axis=0)
+            out[arm] = {"x": float(p[0]), "y": float(p[1]), "theta_deg": float(np.degrees(np.arctan2(x[1], x[0]))),
+                        "height_m": float(p[2]),
+                        "tilt_deg": float(np.degrees(np.arccos(np.clip(z[2] / np.linalg.norm(z), -1.0, 1.0))))}
+        return out
 
     def arm(self, name: str) -> Trajectory:
         if name not in ARMS:

@@ -1,0 +1,173 @@
+"""dVRK ROS bags: every container and message variant read exactly, the frame and the recorded
+set-up recovered from what the bag holds, bad bags refused with a message."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from app import kinematics as kin
+from app import logs, replay
+from app.base_pose import base_transform
+from app.logs import rosbag
+from app.logs.recording import Trajectory
+from app.resources import SAMPLE_LOGS
+
+#: The synthetic set-up: each arm's RCM at (X, Y, Θ, height), the ports 6 cm apart along world y.
+PLACEMENTS = {"left": (-0.02, 0.03, np.radians(-30.0), 0.13), "right": (-0.02, -0.03, np.radians(210.0), 0.13)}
+#: A camera tilted and turned as an endoscope is, and a cart frame that is the world turned and shifted.
+T_CAMERA_WORLD = np.eye(4)
+T_CAMERA_WORLD[:3, :3] = Rotation.from_euler("xyz", [150.0, 12.0, 35.0], degrees=True).as_matrix()
+T_CAMERA_WORLD[:3, 3] = [0.01, -0.02, 0.16]
+T_CART_WORLD = np.eye(4)
+T_CART_WORLD[:3, :3] = Rotation.from_euler("z", 75.0, degrees=True).as_matrix()
+T_CART_WORLD[:3, 3] = [0.6, -0.3, 0.9]
+
+
+@pytest.fixture(scope="module")
+def operator():
+    """A short two-arm motion in the world frame, reachable from PLACEMENTS, data centre at the origin."""
+    rec = logs.load(SAMPLE_LOGS / "operator_a" / "train")
+    arms = {}
+    for arm, t in rec.arms.items():
+        sl = slice(0, 4000, 8)
+        T = np.tile(np.eye(4), (len(t.t[sl]), 1, 1))
+        T[:, :3, :3], T[:, :3, 3] = t.rotations[sl], t.positions[sl]
+        x, y, theta, z = PLACEMENTS[arm]
+        _, ok = kin.ik(np.linalg.inv(base_transform(np.array([x, y, theta]), z)) @ T)
+        arms[arm] = Trajectory(t.t[sl][ok], t.positions[sl][ok], t.rotations[sl][ok])
+    centre = np.concatenate([a.positions for a in arms.values()]).mean(axis=0)
+    centre[2] = 0.0  # keep the heights: the known placement is then the one a reader must find
+    for a in arms.values():
+        a.positions = a.positions - centre
+    known = {arm: (x - centre[0], y - centre[1], theta, z) for arm, (x, y, theta, z) in PLACEMENTS.items()}
+    return arms, known
+
+
+def _write(tmp_path, operator, name="bag", **kwargs):
+    arms, known = operator
+    path = tmp_path / (name + (".bag" if kwargs.get("ros1") else ""))
+    written = rosbag.write(path, arms, known, T_camera_world=T_CAMERA_WORLD, T_cart_world=T_CART_WORLD, **kwargs)
+    return path, written
+
+
+def _assert_exact(rec, operator, written):
+    """The recorded set-up, world up and the tool poses are the synthetic ones."""
+    arms, known = operator
+    z_rel = np.concatenate([a.positions for a in arms.values()]).mean(axis=0)[2]  # the centre lands on z = 0
+    for arm, p in rec.placements.items():
+        x, y, theta, height = known[arm]
+        assert (p["x"], p["y"], p["height_m"] + z_rel) == pytest.approx((x, y, height), abs=1e-6), arm
+        d = (np.radians(p["theta_deg"]) - theta + np.pi) % (2 * np.pi) - np.pi
+        assert abs(d) < 1e-6 and p["tilt_deg"] < 1e-6, arm
+        np.testing.assert_allclose(rec.arms[arm].positions + [0, 0, z_rel], arms[arm].positions, atol=1e-6)
+        np.testing.assert_allclose(rec.arms[arm].rotations, arms[arm].rotations, atol=1e-6)
+        # Replaying the motion at the recorded placement gives back the bag's joint values.
+        q_bag, _ = written[arm]
+        r = replay.replay(rec.arms[arm], (p["x"], p["y"], np.radians(p["theta_deg"])), p["height_m"])
+        assert r.reachable.all()
+        np.testing.assert_allclose(r.q, q_bag, atol=1e-6)
+
+
+def test_a_ros2_mcap_bag_gives_the_recorded_set_up_exactly(tmp_path, operator):
+    path, written = _write(tmp_path, operator)
+    assert (path / "metadata.yaml").is_file() and rosbag.is_bag(path)
+    rec = logs.load(path)
+    assert rec.format == "rosbag" and rec.frame == "exact" and rec.frame_source == "setup joints"
+    assert rec.transform_note.startswith("exact (setup joints)")
+    up_world = rec.transform[:3, :3] @ T_CART_WORLD[:3, 2]  # the cart's up, which is world up
+    assert np.degrees(np.arccos(np.clip(up_world[2], -1, 1))) < 0.01
+    _assert_exact(rec, operator, written)
+    assert any("our PSM model against the robot's" in n and "0.00 mm / 0.00° 99th" in n for n in rec.notes)
+    assert not rec.warnings
+    single = logs.load(next(path.glob("*.mcap")))  # the .mcap file alone, as uploaded
+    for arm, p in rec.placements.items():
+        assert single.placements[arm] == pytest.approx(p, abs=1e-12)
+
+
+@pytest.mark.parametrize("variant", [
+    dict(ros1=True),
+    dict(storage="sqlite3"),
+    dict(pose_type="TransformStamped"),
+    dict(joint_names="2.2", prefix="/dvrk"),
+    dict(zero_stamps=True),
+], ids=["ros1", "db3", "transform-stamped", "pre-2.3-names-prefixed", "zero-stamps"])
+def test_every_bag_variant_reads_the_same(tmp_path, operator, variant):
+    path, written = _write(tmp_path, operator, **variant)
+    rec = logs.load(path)
+    assert rec.frame_source == "setup joints"
+    _assert_exact(rec, operator, written)
+
+
+def test_without_set_up_joints_the_frame_comes_from_the_next_source_down(tmp_path, operator):
+    """Local poses, then joint values: each still exact, in the camera frame; measured_cp alone
+    gives what auto gives for the same poses in a file."""
+    for topics, source in ((("measured_cp", "local/measured_cp", "measured_js"), "local poses"),
+                           (("measured_cp", "measured_js"), "joint values")):
+        path, written = _write(tmp_path, operator, name=source.replace(" ", "_"), topics=topics)
+        rec = logs.load(path)
+        assert rec.frame == "exact" and rec.frame_source == source, source
+        assert rec.transform_note.startswith(f"exact ({source})")
+        up_world = rec.transform[:3, :3] @ T_CAMERA_WORLD[:3, 2]
+        assert np.degrees(np.arccos(np.clip(up_world[2], -1, 1))) < 0.01
+        _assert_exact(rec, operator, written)
+    path, _ = _write(tmp_path, operator, name="cp_only", topics=("measured_cp",))
+    rec = logs.load(path)
+    assert rec.frame == "auto" and rec.frame_source == "" and rec.placements == {}
+    raw = logs.read(path)
+    csv = tmp_path / "same.csv"
+    logs.write_baseplace_csv(csv, raw.arms, decimals=10)
+    auto = logs.load(csv, frame="auto")
+    np.testing.assert_allclose(rec.transform, auto.transform, atol=1e-8)
+
+
+def test_arm_map_names_the_namespaces(tmp_path, operator):
+    path, written = _write(tmp_path, operator, namespaces={"left": "PSM3", "right": "PSM1"})
+    with pytest.raises(logs.LogFormatError, match="the bag holds"):
+        logs.load(path, arm_map={"PSM7": "left"})
+    rec = logs.load(path, arm_map={"PSM3": "left", "PSM1": "right"})
+    _assert_exact(rec, operator, written)
+    assert set(logs.load(path).arms) == {"right"}  # the default map knows PSM1 only
+
+
+def test_a_bag_without_the_topics_or_corrupt_is_refused_by_name(tmp_path, operator):
+    arms, known = operator
+    path = tmp_path / "ecm"
+    rosbag.write(path, arms, known, topics=("measured_cp",), namespaces={"left": "ECM", "right": "MTML"})
+    with pytest.raises(logs.LogFormatError, match=r"ecm: none of the topics .* the bag holds /ECM/measured_cp, "
+                                                   r"/MTML/measured_cp"):
+        logs.load(path)
+    good, _ = _write(tmp_path, operator, name="cut")
+    mcap = next(good.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 3])
+    with pytest.raises(logs.LogFormatError, match=rf"{good.name}: not a readable ROS bag"):
+        logs.load(good)
+    with pytest.raises(logs.LogFormatError, match="ROS bags are in metres"):
+        logs.load(path, units="mm")
+
+
+def test_set_up_joints_moved_mid_recording_are_detected(tmp_path, operator):
+    arms, known = operator
+    moved = {}
+    for arm, (x, y, theta, z) in known.items():
+        n = len(arms[arm])
+        where = np.tile([x, y, theta, z], (n, 1))
+        where[n // 2:, 0] += 0.012  # the cart's arm pushed 12 mm halfway through
+        moved[arm] = where
+    path = tmp_path / "moved"
+    rosbag.write(path, arms, moved, T_cart_world=T_CART_WORLD)
+    rec = logs.load(path)
+    assert any("remote centre moves" in w and "set-up joints were moved" in w for w in rec.warnings), rec.warnings
+
+
+def test_our_model_disagreeing_with_the_robots_is_warned(tmp_path, operator, monkeypatch):
+    path, _ = _write(tmp_path, operator, topics=("measured_cp", "local/measured_cp", "measured_js"))
+    real = kin.fk
+
+    def other_tool(q):  # a tool 3 mm longer than the large needle driver
+        T = real(q)
+        T[:, :3, 3] += 0.003 * T[:, :3, 2]
+        return T
+
+    monkeypatch.setattr(rosbag.kin, "fk", other_tool)
+    rec = logs.load(path)
+    assert any("baseplace's PSM is not this PSM" in w and "3.00 mm" in w for w in rec.warnings), rec.warnings
