@@ -171,3 +171,24 @@ def test_our_model_disagreeing_with_the_robots_is_warned(tmp_path, operator, mon
     monkeypatch.setattr(rosbag.kin, "fk", other_tool)
     rec = logs.load(path)
     assert any("baseplace's PSM is not this PSM" in w and "3.00 mm" in w for w in rec.warnings), rec.warnings
+
+
+@pytest.mark.slow
+def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, operator, capsys):
+    import json
+
+    from app import cli
+
+    path, _ = _write(tmp_path, operator)
+    assert cli.main(["analyze", str(path), "--arm", "left"]) == 0
+    assert "exact (setup joints)" in capsys.readouterr().out
+    assert cli.main(["optimize", str(path), "--answer-only", "--samples", "300", "--grid", "10", "--epochs", "3",
+                     "--no-pair", "--out", str(tmp_path / "out")]) == 0
+    result = json.loads((tmp_path / "out" / "result.json").read_text())
+    frame = result["frames"]["train"][0]
+    assert frame["frame"] == "exact" and frame["note"].startswith("exact (setup joints)")
+    placements = logs.load(path).placements
+    assert set(frame["recorded_placement"]) == {"left", "right"}
+    for arm, p in placements.items():
+        assert frame["recorded_placement"][arm] == pytest.approx(p, abs=1e-9)
+    assert result["settings"]["frame"] is None  # the default for a bag: exact, redone from the bag itself

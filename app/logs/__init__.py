@@ -5,13 +5,16 @@
 and rotation matrices, in the world frame. It is ``place(read(path))``: ``read`` gives the
 log's own frame, ``place`` the world frame (:mod:`app.frames`: world, camera, auto, a
 rotation or a 4 × 4 transform), and both record what they found (``notes``, ``warnings``).
-Three formats are detected from content:
+Four formats are detected (CSV and text from their content, bags from the file or folder):
 
 - ``baseplace``: CSV (optionally .gz) with columns ``t, arm, x, y, z`` and the orientation as
   ``qx, qy, qz, qw`` or ``r11 … r33`` (row-major) or ``rx, ry, rz`` (rotation vector, rad).
 - ``dvrk``: wide CSV with per-arm column groups ``PSML_position_x … PSML_orientation_w``
   (``PSMR_`` for the right arm; ``PSM1_``/``PSM2_`` through ``arm_map``).
 - ``jigsaws``: JIGSAWS kinematics ``.txt``, 76 numbers per frame, slave blocks = arms, 30 Hz.
+- ``rosbag``: a dVRK ROS bag (ROS 1 ``.bag``, ROS 2 MCAP or sqlite3, a folder or the file;
+  :mod:`~app.logs.rosbag`), which can fix the frame exactly and give the recorded set-up
+  (``Recording.placements``).
 
 Every problem raises :class:`LogFormatError` naming the file and, where it applies, the
 line and column.
@@ -22,9 +25,9 @@ whose offset from the wrist JIGSAWS does not document, so it is taken as the dVR
 too. Logs of the jaw tip (AMBF-based simulators, some planners) need ``tool_point="jaw-tip"``.
 
 The package: :mod:`~app.logs.recording` (the types), one reader module per format
-(:mod:`~app.logs.baseplace_csv`, :mod:`~app.logs.dvrk_csv`, :mod:`~app.logs.jigsaws`), each
-giving a :class:`~app.logs._table.FileRead`; :mod:`~app.logs.reading` (``read``, ``load``) and
-:mod:`~app.logs.placement` (``place``).
+(:mod:`~app.logs.baseplace_csv`, :mod:`~app.logs.dvrk_csv`, :mod:`~app.logs.jigsaws`,
+:mod:`~app.logs.rosbag`), each giving a :class:`~app.logs._table.FileRead`;
+:mod:`~app.logs.reading` (``read``, ``load``) and :mod:`~app.logs.placement` (``place``).
 """
 
 from app.logs.baseplace_csv import write as write_baseplace_csv

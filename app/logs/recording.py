@@ -112,9 +112,12 @@ class Recording:
 
     def frame_info(self) -> dict:
         """What result.json records of the frame: enough to see and redo what was done."""
-        return {"source": self.source, "frame": self.frame, "note": self.transform_note,
+        info = {"source": self.source, "frame": self.frame, "note": self.transform_note,
                 "T_world_log": np.round(self.transform, 9).tolist(), "tool_point": self.tool_point,
                 "estimate": self.estimate.to_dict() if self.estimate is not None else None}
+        if self.rcm and self.frame != "log":
+            info["recorded_placement"] = self.placements
+        return info
 
 
 def tool_point_offset(tool_point) -> float:
