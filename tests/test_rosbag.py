@@ -192,3 +192,36 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
     for arm, p in placements.items():
         assert frame["recorded_placement"][arm] == pytest.approx(p, abs=1e-9)
     assert result["settings"]["frame"] is None  # the default for a bag: exact, redone from the bag itself
+
+
+@pytest.mark.parametrize("ros1", [False, True], ids=["ros2-cdr", "ros1"])
+def test_poses_decoded_from_their_bytes_equal_the_messages(ros1):
+    """The reader's byte-level decoding of PoseStamped and TransformStamped, against rosbags'
+    own deserialisation, for frame names of every length (CDR aligns what follows them)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    T = store.types
+    rng = np.random.default_rng(3)
+    for n in range(10):
+        v = rng.normal(size=7)
+        stamp = T["builtin_interfaces/msg/Time"](sec=1_765_000_123, nanosec=int(rng.integers(0, 10**9)))
+        header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="f" * n, **({"seq": 7} if ros1 else {}))
+        point = T["geometry_msgs/msg/Point"](x=v[0], y=v[1], z=v[2])
+        quat = T["geometry_msgs/msg/Quaternion"](x=v[3], y=v[4], z=v[5], w=v[6])
+        pose = T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
+            position=point, orientation=quat))
+        tf = T["geometry_msgs/msg/TransformStamped"](header=header, child_frame_id="c" * (9 - n), transform=T[
+            "geometry_msgs/msg/Transform"](translation=T["geometry_msgs/msg/Vector3"](x=v[0], y=v[1], z=v[2]),
+                                           rotation=quat))
+        serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+        for msg, child in ((pose, False), (tf, True)):
+            t_ns, row = rosbag._decode_pose(serialize(msg, msg.__msgtype__), not ros1, child)
+            assert t_ns == stamp.sec * 10**9 + stamp.nanosec
+            np.testing.assert_array_equal(row, v)  # bytes decoded, not computed: exactly the same
+        names = ["j" * (k % 4 + 1) for k in range(n)]  # names of every length, and none at all
+        js = T["sensor_msgs/msg/JointState"](header=header, name=names, position=v[:n].copy(),
+                                             velocity=np.zeros(0), effort=np.zeros(0))
+        t_ns, got_names, got = rosbag._decode_joints(serialize(js, js.__msgtype__), not ros1)
+        assert t_ns == stamp.sec * 10**9 + stamp.nanosec and got_names == tuple(names)
+        np.testing.assert_array_equal(got, v[:n])

@@ -24,6 +24,7 @@ fixed it, for :func:`app.logs.placement.place`.
 from __future__ import annotations
 
 import re
+import struct
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,25 +125,93 @@ def _stream(reader, connections, wanted, path, progress) -> dict:
                disable=(not sys.stderr.isatty()) if progress is None else not progress)
     try:
         for con, bag_ns, raw in reader.messages(connections=connections):
-            msg = reader.deserialize(raw, con.msgtype)
             arm, kind = wanted[con.id]
             s = series.setdefault((arm, kind), _Series())
-            stamp = msg.header.stamp
-            t_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-            s.t.append((t_ns or bag_ns) * 1e-9)
-            if kind.endswith("measured_js"):
-                names = tuple(msg.name)
+            # The dVRK's messages are decoded from their bytes: message objects cost 10× more.
+            if con.msgtype in _POSE_TYPES:
+                t_ns, row = _decode_pose(raw, reader.is2, _POSE_TYPES[con.msgtype])
+            elif con.msgtype in _JOINT_STATE:
+                t_ns, names, row = _decode_joints(raw, reader.is2)
                 if s.names is None:
                     s.names = names
                 elif names != s.names:
                     raise LogFormatError(f"{path}: {con.topic} changes its joint names mid-bag ({s.names} → {names})")
-                s.rows.append(np.asarray(msg.position, dtype=float))
             else:
-                s.rows.append(_pose_row(msg, con, path))
+                t_ns, row = _deserialized(reader, raw, con, path)
+            s.t.append((t_ns or bag_ns) * 1e-9)
+            s.rows.append(row)
             bar.update()
     finally:
         bar.close()
     return series
+
+
+def _deserialized(reader, raw, con, path) -> tuple[int, np.ndarray]:
+    """(stamp [ns], row) of a pose of another type than the dVRK's, through rosbags' messages."""
+    msg = reader.deserialize(raw, con.msgtype)
+    stamp = msg.header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec, _pose_row(msg, con, path)
+
+
+#: The pose messages decoded from their bytes: type → whether a child_frame_id string follows the header.
+_POSE_TYPES = {f"geometry_msgs/{p}PoseStamped": False for p in ("msg/", "")}
+_POSE_TYPES.update({f"geometry_msgs/{p}TransformStamped": True for p in ("msg/", "")})
+_SEVEN = {"<": struct.Struct("<7d"), ">": struct.Struct(">7d")}
+_JOINT_STATE = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
+
+
+def _decode_joints(raw, ros2: bool) -> tuple[int, tuple, tuple]:
+    """(stamp [ns], names, positions) of a JointState message's bytes (layouts as _decode_pose:
+    header, the names as a sequence of strings, then the positions as a sequence of float64)."""
+    raw = memoryview(raw)
+    if ros2:
+        end, body = (">" if raw[1] == 0 else "<"), raw[4:]
+        sec, nsec, n = struct.unpack_from(end + "iII", body, 0)
+        pos = (12 + n + 3) & ~3
+    else:
+        end, body = "<", raw
+        _, sec, nsec, n = struct.unpack_from("<IIII", body, 0)
+        pos = 16 + n
+    count = struct.unpack_from(end + "I", body, pos)[0]
+    pos += 4
+    names = []
+    for _ in range(count):
+        if ros2:
+            pos = (pos + 3) & ~3
+        size = struct.unpack_from(end + "I", body, pos)[0]
+        text = bytes(body[pos + 4 : pos + 4 + size])
+        names.append((text[:-1] if ros2 else text).decode())  # CDR strings carry their NUL
+        pos += 4 + size
+    if ros2:
+        pos = (pos + 3) & ~3
+    count = struct.unpack_from(end + "I", body, pos)[0]
+    pos += 4
+    if ros2 and count:
+        pos = (pos + 7) & ~7
+    return sec * 1_000_000_000 + nsec, tuple(names), struct.unpack_from(f"{end}{count}d", body, pos)
+
+
+def _decode_pose(raw, ros2: bool, child: bool) -> tuple[int, tuple]:
+    """(stamp [ns], (x, y, z, qx, qy, qz, qw)) of a PoseStamped or TransformStamped message's bytes:
+    ROS 2 CDR (a 4-byte encapsulation header, then fields aligned to their size from there) or
+    ROS 1 (packed, little-endian). Both layouts are header, strings, then seven float64."""
+    raw = memoryview(raw)
+    if ros2:
+        end = ">" if raw[1] == 0 else "<"
+        body = raw[4:]
+        sec, nsec, n = struct.unpack_from(end + "iII", body, 0)
+        pos = 12 + n
+        if child:
+            pos = (pos + 3) & ~3
+            pos += 4 + struct.unpack_from(end + "I", body, pos)[0]
+        pos = (pos + 7) & ~7
+    else:
+        end, body = "<", raw
+        _, sec, nsec, n = struct.unpack_from("<IIII", body, 0)
+        pos = 16 + n
+        if child:
+            pos += 4 + struct.unpack_from("<I", body, pos)[0]
+    return sec * 1_000_000_000 + nsec, _SEVEN[end].unpack_from(body, pos)
 
 
 def _pose_row(msg, con, path) -> np.ndarray:
@@ -153,7 +222,7 @@ def _pose_row(msg, con, path) -> np.ndarray:
         p, q = msg.transform.translation, msg.transform.rotation
     else:
         raise LogFormatError(f"{path}: {con.topic} is {con.msgtype}, expected geometry_msgs PoseStamped or "
-                             "TransformStamped")
+                             "TransformStamped (poses), sensor_msgs JointState (joint values)")
     return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], dtype=float)
 
 
@@ -176,7 +245,9 @@ def _joints(s: _Series, what: str) -> np.ndarray:
     for scheme in JOINT_NAMES.values():
         if set(scheme) <= set(s.names):
             idx = [s.names.index(n) for n in scheme]
-            return np.array([row[idx] for row in s.rows], dtype=float)
+            if any(len(row) != len(s.names) for row in s.rows):
+                raise LogFormatError(f"{what}: a message has {len(s.names)} names but another number of positions")
+            return np.asarray(s.rows, dtype=float)[:, idx]
     raise LogFormatError(f"{what}: joint names {', '.join(s.names)}; expected the dVRK's "
                          f"{', '.join(JOINT_NAMES['2.3'])} (from 2.3.0) or {', '.join(JOINT_NAMES['2.2'])}")
 
