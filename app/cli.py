@@ -218,6 +218,8 @@ def _cmd_simulate(args) -> None:
     if not args.operator:
         path = simulate.write_camera_example(args.out / "camera_frame" / "dvrk_export.csv.gz")
         print(f"camera-frame dVRK example: {path}")
+        path = simulate.write_bag_example(args.out / "rosbag" / "pick_place_setup")
+        print(f"ROS bag example: {path}")
 
 
 class _Progress:

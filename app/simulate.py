@@ -179,6 +179,50 @@ def write_camera_example(path, op: Operator | None = None) -> Path:
     return write_atomic(path, gzip.compress(text.encode(), compresslevel=9, mtime=0))
 
 
+#: The ROS bag example: operator_c's pick and place (layout 3, 40 s), recorded at a set-up that
+#: is deliberately not the best: each arm's RCM at (X [m], Y [m], Θ [°], height [m]) in the
+#: world frame, 4–5 % below each arm's exact optimum for this motion, every pose reachable.
+BAG_EXAMPLE_SETUP = {"left": (0.01, 0.03, -25.0, 0.13), "right": (0.01, -0.05, 225.0, 0.13)}
+#: The patient cart's frame: 0.8 m from the workspace, turned 90° about up, its floor 0.9 m below.
+BAG_EXAMPLE_CART = {"yaw_deg": 90.0, "origin_m": (-0.8, 0.0, -0.9)}
+
+
+def bag_example_motion() -> dict[str, Trajectory]:
+    """The bag example's motion in the world frame, its data centre at the origin (the world
+    frame a reader of the bag finds: app.frames.exact)."""
+    arms = simulate_task(SAMPLE_OPERATORS[2], "pick_place", 3, 40.0)
+    centre = np.concatenate([a.positions for a in arms.values()]).mean(axis=0)
+    return {arm: Trajectory(t.t, t.positions - centre, t.rotations) for arm, t in arms.items()}
+
+
+def write_bag_example(path) -> Path:
+    """A dVRK ROS 2 bag (MCAP) of :func:`bag_example_motion` at BAG_EXAMPLE_SETUP, as a lab's
+    recorder writes it: measured_cp in the tilted endoscope frame of the camera example,
+    local/measured_cp, measured_js and the set-up joints' RCM on the cart. README: "ROS bags"."""
+    from app.base_pose import base_transform
+    from app.logs import rosbag
+
+    setup = {arm: (x, y, np.radians(t), z) for arm, (x, y, t, z) in BAG_EXAMPLE_SETUP.items()}
+    pose = CAMERA_EXAMPLE_POSE
+    T_world_cam = np.eye(4)
+    T_world_cam[:3, :3] = (Rotation.from_euler("z", pose["yaw_deg"], degrees=True)
+                           * Rotation.from_euler("x", 180.0 - pose["tilt_deg"], degrees=True)).as_matrix()
+    T_world_cam[:3, 3] = pose["origin_m"]
+    T_world_cart = base_transform(np.array([*BAG_EXAMPLE_CART["origin_m"][:2],
+                                            np.radians(BAG_EXAMPLE_CART["yaw_deg"])]), BAG_EXAMPLE_CART["origin_m"][2])
+    path = Path(path)
+    if path.exists():
+        import shutil
+
+        shutil.rmtree(path)
+    motion = bag_example_motion()
+    written = rosbag.write(path, motion, setup, T_camera_world=np.linalg.inv(T_world_cam),
+                           T_cart_world=np.linalg.inv(T_world_cart))
+    if any(len(q) != len(motion[arm]) for arm, (q, _) in written.items()):
+        raise RuntimeError("the bag example's set-up does not reach every pose")
+    return path
+
+
 def operator_by_name(name: str) -> Operator:
     for op in SAMPLE_OPERATORS:
         if op.name == name:

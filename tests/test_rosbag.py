@@ -225,3 +225,28 @@ def test_poses_decoded_from_their_bytes_equal_the_messages(ros1):
         t_ns, got_names, got = rosbag._decode_joints(serialize(js, js.__msgtype__), not ros1)
         assert t_ns == stamp.sec * 10**9 + stamp.nanosec and got_names == tuple(names)
         np.testing.assert_array_equal(got, v[:n])
+
+
+def test_the_bundled_bag_gives_its_known_set_up():
+    """sample_logs/rosbag: the set-up it was recorded at, world up, and the joint values back."""
+    from rosbags.highlevel import AnyReader
+
+    from app import simulate
+
+    path = SAMPLE_LOGS / "rosbag" / "pick_place_setup"
+    assert sum(f.stat().st_size for f in path.iterdir()) <= 2 * 2**20
+    rec = logs.load(path)
+    assert rec.frame == "exact" and rec.frame_source == "setup joints" and not rec.warnings
+    for arm, (x, y, theta_deg, z) in simulate.BAG_EXAMPLE_SETUP.items():
+        p = rec.placements[arm]
+        assert (p["x"], p["y"], p["height_m"]) == pytest.approx((x, y, z), abs=1e-6)
+        assert abs((p["theta_deg"] - theta_deg + 180) % 360 - 180) < np.degrees(1e-6) and p["tilt_deg"] < 1e-6
+    motion = simulate.bag_example_motion()
+    with AnyReader([path]) as reader:
+        for arm, ns in (("left", "PSM2"), ("right", "PSM1")):
+            np.testing.assert_allclose(rec.arms[arm].positions, motion[arm].positions, atol=1e-6)
+            con = [c for c in reader.connections if c.topic == f"/{ns}/measured_js"]
+            q_bag = np.array([reader.deserialize(raw, c.msgtype).position for c, _, raw in reader.messages(con)])
+            p = rec.placements[arm]
+            r = replay.replay(rec.arms[arm], (p["x"], p["y"], np.radians(p["theta_deg"])), p["height_m"])
+            np.testing.assert_allclose(r.q, q_bag, atol=1e-6)
