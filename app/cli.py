@@ -355,7 +355,29 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
               for arm, r in results.items()}
     replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
+    if len(recs) == 1 and recs[0].rcm:  # the recording says where the arms were: how to get from there
+        provenance["move"] = _setup_moves(recs, results, both, chosen, patterns, settings)
     return results, provenance, replays, both
+
+
+def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
+    """app.move.setup_moves from the recorded set-up to the recommendation, with the exact score
+    at both and the recorded motion replayed at both."""
+    from app import move, optimize
+
+    recorded = recs[0].placements
+    recommended = {arm: BasePose.from_array(chosen[arm]) for arm in results if arm in recorded}
+    scores = {}
+    for arm in recommended:
+        r = recorded[arm]
+        at_recorded = optimize.Scorer(patterns[arm][0], settings.replace(base_z=r["height_m"]))(
+            BasePose.from_dict(r).to_array()[None])[0]
+        here = both.scores[arm] if both is not None and both.feasible else results[arm].refined.exact
+        scores[arm] = (at_recorded, here)
+    moves = move.setup_moves(recorded, recommended, settings.base_z, scores)
+    for arm, m in moves.items():
+        m["replay"] = move.replay_comparison(_trajectory(recs, arm), recorded[arm], recommended[arm], settings.base_z)
+    return moves
 
 
 def _trajectory(recs, arm):
@@ -446,6 +468,12 @@ def _cmd_optimize(args) -> None:
         _print_pair(both)
         for w in both.warnings():
             _warn(args, w)
+    if "move" in provenance:
+        from app import move
+
+        print("your recorded set-up → the recommendation:")
+        for line in move.move_lines(provenance["move"]):
+            print(f"  {line}")
     paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)),
                                  provenance=provenance, replays=replays, pair=both)
     print(f"wrote {', '.join(str(p) for p in paths.values())}")

@@ -47,7 +47,7 @@ def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: d
         "warnings": all_warnings(results, provenance, pair),
         "arms": {arm: r.to_dict() for arm, r in results.items()},
         "timings_s": timings,
-        **{k: provenance[k] for k in ("sources", "frames") if k in provenance},
+        **{k: provenance[k] for k in ("sources", "frames", "move") if k in provenance},
         **({"replay": {arm: replay.compare_replays(*both, names=REPLAY_NAMES) for arm, both in replays.items()}}
            if replays else {}),
         **({"pair": pair.to_dict()} if pair is not None else {}),
@@ -267,6 +267,25 @@ def _placement(r: ArmResult, pair=None) -> str:
     )
 
 
+def _move_html(moves: dict | None) -> str:
+    """'Your set-up and the recommendation': each arm's move in words, and on the recorded motion
+    the time near a joint limit and unreachable at both placements."""
+    if not moves:
+        return ""
+    from app import move
+
+    rows = []
+    for arm, m in moves.items():
+        here, there = (m["replay"][name] for name in move.REPLAY_NAMES)
+        rows.append([f"{arm} arm", f"{here['near_limit_share']:.1%} / {there['near_limit_share']:.1%}",
+                     f"{here['unreachable_share']:.1%} / {there['unreachable_share']:.1%}"])
+    items = "".join(f"<li>{html.escape(line)}</li>" for line in move.move_lines(moves))
+    return ("<h2>Your set-up and the recommendation</h2><p>The recording says where the arms were; this is how to "
+            f"get from there to the recommended placement.</p><ul>{items}</ul>"
+            + table_html(rows, ["arm", "near a joint limit (recorded / recommended)",
+                                "unreachable (recorded / recommended)"]))
+
+
 def _warnings_box(warnings: list[str]) -> str:
     if not warnings:
         return ""
@@ -314,7 +333,8 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         css=(STATIC / "report.css").read_text(),
         generated=_dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
         version=ver,
-        pair=_pair_html(pair, pair_png) if pair is not None else "",
+        pair=(_move_html(provenance.get("move")) if provenance else "") + (_pair_html(pair, pair_png) if pair
+                                                                             is not None else ""),
         placements="".join(_placement(r, pair) for r in results.values()),
         table1=table_html(t1, ["arm", "model", "RMSE", "SD of residuals"]) if t1 else (
             "<p class='note'>The surrogates were not run (answer only): the placement is the exact answer, an "

@@ -183,7 +183,7 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
     assert cli.main(["analyze", str(path), "--arm", "left"]) == 0
     assert "exact (setup joints)" in capsys.readouterr().out
     assert cli.main(["optimize", str(path), "--answer-only", "--samples", "300", "--grid", "10", "--epochs", "3",
-                     "--no-pair", "--out", str(tmp_path / "out")]) == 0
+                     "--out", str(tmp_path / "out")]) == 0
     result = json.loads((tmp_path / "out" / "result.json").read_text())
     frame = result["frames"]["train"][0]
     assert frame["frame"] == "exact" and frame["note"].startswith("exact (setup joints)")
@@ -192,6 +192,16 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
     for arm, p in placements.items():
         assert frame["recorded_placement"][arm] == pytest.approx(p, abs=1e-9)
     assert result["settings"]["frame"] is None  # the default for a bag: exact, redone from the bag itself
+    out = capsys.readouterr().out
+    assert "your recorded set-up → the recommendation:" in out
+    for arm in ("left", "right"):
+        m = result["move"][arm]
+        to = result["pair"]["bases"][arm] if result["pair"]["feasible"] else result["arms"][arm]["refined"]
+        assert m["dx_cm"] == pytest.approx((to["x"] - placements[arm]["x"]) * 100, abs=1e-9)
+        assert m["score_recommended"] == pytest.approx(to["exact"], rel=1e-12)
+        assert set(m["replay"]) >= {"recorded set-up", "recommendation"}
+        assert f"{arm} arm: the port moves" in out
+    assert "Your set-up and the recommendation" in (tmp_path / "out" / "report.html").read_text()
 
 
 @pytest.mark.parametrize("ros1", [False, True], ids=["ros2-cdr", "ros1"])
@@ -250,3 +260,18 @@ def test_the_bundled_bag_gives_its_known_set_up():
             p = rec.placements[arm]
             r = replay.replay(rec.arms[arm], (p["x"], p["y"], np.radians(p["theta_deg"])), p["height_m"])
             np.testing.assert_allclose(r.q, q_bag, atol=1e-6)
+
+
+def test_a_move_is_said_in_cm_and_degrees_from_the_recorded_set_up():
+    from app import move
+    from app.base_pose import BasePose
+
+    recorded = {"left": {"x": 0.01, "y": 0.03, "theta_deg": -25.0, "height_m": 0.12, "tilt_deg": 7.0}}
+    to = {"left": BasePose(-0.013, 0.04, np.radians(170.0))}  # across the ±180° seam: a 165° clockwise turn
+    m = move.setup_moves(recorded, to, 0.13, {"left": (700.0, 735.0)})["left"]
+    assert (m["dx_cm"], m["dy_cm"], m["dz_cm"]) == pytest.approx((-2.3, 1.0, 1.0))
+    assert m["distance_cm"] == pytest.approx(np.hypot(2.3, 1.0)) and m["dtheta_deg"] == pytest.approx(-165.0)
+    line, warning = move.move_lines({"left": m})
+    assert line == ("left arm: the port moves 2.3 cm towards −x and 1.0 cm towards +y (2.5 cm in all); turn the arm "
+                    "165.0° clockwise seen from above; raise the port 1.0 cm. Score 700.0 → 735.0 (+5.0 %).")
+    assert "tilted 7.0° from vertical" in warning

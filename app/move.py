@@ -1,0 +1,71 @@
+"""From the recorded set-up to the recommendation: how far to move each arm's port, which way,
+and how far to turn the arm; and what that changes, in score and on the recorded motion.
+
+A recording that says where its arms were (a ROS bag: ``Recording.placements``) gives the
+lab's own set-up. :func:`setup_moves` compares it with a recommended base per arm, in the
+world frame (z up; +y towards the left arm's side, as app.frames defines it), and
+:func:`move_lines` says it in words for the CLI and the report. Pure functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app import replay
+from app.base_pose import BasePose
+
+#: The paper's base is upright; a recorded RCM tilted more than this is scored as if upright.
+TILT_WARNING_DEG = 5.0
+REPLAY_NAMES = ("recorded set-up", "recommendation")
+
+
+def setup_moves(recorded: dict, recommended: dict, base_z: float, scores: dict | None = None) -> dict:
+    """arm → the move from ``recorded`` (arm → Recording.placements entry) to ``recommended``
+    (arm → BasePose, at height base_z [m]) for the arms in both: ``from``, ``to``, ``dx_cm``,
+    ``dy_cm``, ``distance_cm``, ``dz_cm`` (the height), ``dtheta_deg`` (in (−180, 180],
+    positive counter-clockwise seen from above), ``tilt_deg`` (recorded), and with ``scores``
+    (arm → (score at the recorded set-up, score at the recommendation)) ``score_recorded``,
+    ``score_recommended``."""
+    out = {}
+    for arm in [a for a in recommended if a in recorded]:
+        r, b = recorded[arm], recommended[arm]
+        dx, dy = (b.x - r["x"]) * 100, (b.y - r["y"]) * 100
+        dtheta = (b.theta_deg - r["theta_deg"] + 180.0) % 360.0 - 180.0
+        m = {"from": dict(r), "to": b.to_dict(height_m=float(base_z)), "dx_cm": dx, "dy_cm": dy,
+             "distance_cm": float(np.hypot(dx, dy)), "dz_cm": (base_z - r["height_m"]) * 100,
+             "dtheta_deg": 180.0 if dtheta == -180.0 else dtheta, "tilt_deg": r["tilt_deg"]}
+        if scores is not None and arm in scores:
+            m["score_recorded"], m["score_recommended"] = (float(v) for v in scores[arm])
+        out[arm] = m
+    return out
+
+
+def move_lines(moves: dict) -> list[str]:
+    """The moves in words, one line per arm, then a line per warning."""
+    lines, warnings = [], []
+    for arm, m in moves.items():
+        steps = [f"{abs(v):.1f} cm towards {'+' if v > 0 else '−'}{axis}" for v, axis in
+                 ((m["dx_cm"], "x"), (m["dy_cm"], "y")) if abs(v) >= 0.05]
+        where = " and ".join(steps) + f" ({m['distance_cm']:.1f} cm in all)" if steps else "stays where it is"
+        sense = "counter-clockwise" if m["dtheta_deg"] > 0 else "clockwise"
+        turn = (f"turn the arm {abs(m['dtheta_deg']):.1f}° {sense} seen from above" if abs(m["dtheta_deg"]) >= 0.05
+                else "keep its heading")
+        line = f"{arm} arm: the port {'moves ' + where if steps else where}; {turn}"
+        if abs(m["dz_cm"]) >= 0.05:
+            line += f"; {'raise' if m['dz_cm'] > 0 else 'lower'} the port {abs(m['dz_cm']):.1f} cm"
+        if "score_recorded" in m:
+            s0, s1 = m["score_recorded"], m["score_recommended"]
+            line += f". Score {s0:.1f} → {s1:.1f} ({100 * (s1 - s0) / abs(s0) if s0 else 0.0:+.1f} %)"
+        lines.append(line + ".")
+        if m["tilt_deg"] > TILT_WARNING_DEG:
+            warnings.append(f"{arm} arm: the recorded remote centre is tilted {m['tilt_deg']:.1f}° from vertical; "
+                            "baseplace's base is upright, so the recorded set-up was scored as if upright")
+    return lines + [f"⚠ {w}" for w in warnings]
+
+
+def replay_comparison(trajectory, recorded: dict, recommended: BasePose, base_z: float) -> dict:
+    """The recorded motion replayed at the recorded set-up (its own height) and at the
+    recommendation (at base_z [m]): app.replay.compare_replays under REPLAY_NAMES."""
+    here = replay.replay(trajectory, BasePose.from_dict(recorded).to_array(), recorded["height_m"])
+    there = replay.replay(trajectory, recommended.to_array(), base_z)
+    return replay.compare_replays(here, there, names=REPLAY_NAMES)
