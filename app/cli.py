@@ -34,12 +34,22 @@ def _cmd_score(args) -> None:
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
-    settings = Settings(base_z=args.base_z, alpha=args.alpha)
+    settings = Settings(alpha=args.alpha, **({} if args.base_z is None else {"base_z": args.base_z}))
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, _frame_options(args))
+    recorded = recs[0].placements if len(recs) == 1 and recs[0].rcm else {}
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
-        # Each arm's own range centre unless given: one Θ does not suit both arms' ranges.
-        centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
+        # The recorded set-up where the recording has one (a ROS bag), else each arm's own range
+        # centre: one Θ does not suit both arms' ranges.
+        height = settings.base_z
+        if arm in recorded and all(v is None for v in (args.x, args.y, args.theta_deg)):
+            r = recorded[arm]
+            lo = rng_.theta_deg[0]  # the recorded heading, turned into the arm's range where it can be
+            centre = (r["x"], r["y"], (r["theta_deg"] - lo) % 360.0 + lo)
+            height = r["height_m"] if args.base_z is None else args.base_z
+            print(f"[{arm} arm] the recorded set-up (tilt {r['tilt_deg']:.1f}° from vertical, scored upright)")
+        else:
+            centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
         x, y, theta_deg = (c if v is None else v for v, c in zip((args.x, args.y, args.theta_deg), centre))
         for name, v, (lo, hi), unit in (("X", x, rng_.x, "m"), ("Y", y, rng_.y, "m"),
                                         ("Θ", theta_deg, rng_.theta_deg, "°")):
@@ -49,11 +59,11 @@ def _cmd_score(args) -> None:
         p, R = _stack(recs, arm)
         wp = pattern.analyze(p, R, _workspace(args))
         _wait_for_kernels(args)
-        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, settings.base_z)
+        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height)
         total = parts.final(wp.rep_visited, settings.alpha)
         r = parts.reachable
         print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
-        print(f"  base X = {x:.3f} m, Y = {y:.3f} m, Θ = {theta_deg:.1f}°, height {settings.base_z:.3f} m")
+        print(f"  base X = {x:.3f} m, Y = {y:.3f} m, Θ = {theta_deg:.1f}°, height {height:.3f} m")
         print(f"  reachable: {r.sum()} / {len(r)} ({r.mean():.0%})")
         if r.any():
             print(f"  mean over reachable poses: joint margin {parts.joint_margin[r].mean():.3f}, "
@@ -704,7 +714,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--y", type=float, default=None, help="base Y [m] (default: the middle of each arm's range)")
     p.add_argument("--theta-deg", type=float, default=None,
                    help="base yaw Θ [deg] (default: the middle of each arm's range)")
-    p.add_argument("--base-z", type=float, default=0.13, help="RCM height [m]")
+    p.add_argument("--base-z", type=float, default=None,
+                   help="RCM height [m] (default: the recorded one for a bag's set-up, else 0.13)")
     p.add_argument("--alpha", type=float, default=0.5, help="weight of unvisited voxels, 0…1")
     p.set_defaults(func=_cmd_score)
 

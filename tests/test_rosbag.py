@@ -202,6 +202,14 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
         assert set(m["replay"]) >= {"recorded set-up", "recommendation"}
         assert f"{arm} arm: the port moves" in out
     assert "Your set-up and the recommendation" in (tmp_path / "out" / "report.html").read_text()
+    # score without a base scores the recorded set-up: the same number as the move's
+    import re
+
+    assert cli.main(["score", str(path)]) == 0
+    out = capsys.readouterr().out
+    got = [float(v) for v in re.findall(r"score \(α = 0.5\): ([\d.]+)", out)]
+    assert out.count("the recorded set-up") == 2
+    assert got == pytest.approx([result["move"][arm]["score_recorded"] for arm in ("left", "right")], abs=1e-3)
 
 
 @pytest.mark.parametrize("ros1", [False, True], ids=["ros2-cdr", "ros1"])
