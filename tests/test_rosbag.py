@@ -283,3 +283,41 @@ def test_a_move_is_said_in_cm_and_degrees_from_the_recorded_set_up():
     assert line == ("left arm: the port moves 2.3 cm towards −x and 1.0 cm towards +y (2.5 cm in all); turn the arm "
                     "165.0° clockwise seen from above; raise the port 1.0 cm. Score 700.0 → 735.0 (+5.0 %).")
     assert "tilted 7.0° from vertical" in warning
+
+
+@pytest.mark.slow
+def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_budget):
+    import socket
+
+    from app.dashboard import server, state
+
+    path = SAMPLE_LOGS / "rosbag" / "pick_place_setup"
+    session = state.Session([path])
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    d = server.Dashboard(session, port=port)
+    try:
+        assert d.wait_idle(120)
+        c = d.controls
+        bases, height = session.recorded_setup(d.view.recording)
+        assert c.g_robots_at.value == "recorded set-up" and d.view.base_z == pytest.approx(height)
+        for arm in ("left", "right"):
+            assert d.view.bases[arm] == pytest.approx(bases[arm], abs=1e-9)
+            assert d.scene.robot_frames[arm].position[:2] == pytest.approx(bases[arm][:2], abs=1e-9)
+        assert d.controls.g_frame_note.content.startswith("Frame: exact (setup joints)")
+        c.g_budget.value = tiny_budget
+        d.submit_optimum()
+        assert d.wait_idle(300) and d.optimum is not None
+        segs = d.server.scene._handle_from_node_name["/moves"].points  # (arms, 2, 3): recorded port → ghost port
+        for k, arm in enumerate(("left", "right")):
+            g = d.drawn_ghosts[arm].base
+            np.testing.assert_allclose(segs[k, 0, :2], bases[arm][:2], atol=1e-6)
+            np.testing.assert_allclose(segs[k, 1, :2], (g.x, g.y), atol=1e-6)
+        assert "Your recorded set-up → the ghosts" in c.g_optimum.content and "the port moves" in c.g_optimum.content
+        c.g_robots_at.value = "range centre"
+        assert d.wait_idle(60)
+        for arm, centre in state.range_centres().items():
+            assert d.view.bases[arm] == pytest.approx(centre, abs=1e-9)
+    finally:
+        d.stop()

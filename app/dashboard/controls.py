@@ -13,6 +13,7 @@ from app.dashboard.state import AS_LOADED, BUDGETS, MAX_UPLOAD_BYTES, View
 from app.settings import Settings
 
 FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
+ROBOTS_AT = ("recorded set-up", "range centre", "custom")
 #: Custom frame: the rotation that brings the chosen log axis up (rotation spec, app.frames).
 UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,", "-y": "x=-90,"}
 
@@ -20,9 +21,9 @@ UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,
 class Controls:
     """The GUI handles of the main folders."""
 
-    def __init__(self, gui, view: View, recordings: list[str]):
+    def __init__(self, gui, view: View, recordings: list[str], robots_at: str = "range centre"):
         """Build the folders on ``gui`` (viser's GUI API) with the controls at ``view``;
-        recordings: the names to choose from."""
+        recordings: the names to choose from; robots_at: where the view's bases come from (ROBOTS_AT)."""
         gui.configure_theme(control_width="large")
         s = Settings()
         with gui.add_folder("Data"):
@@ -67,6 +68,9 @@ class Controls:
                     gui.add_slider(f"{arm} Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t),
                 )
                 self.g_theta_slice[arm] = gui.add_slider(f"{arm} map Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t)
+            self.g_robots_at = gui.add_dropdown("Robots at", options=ROBOTS_AT, initial_value=robots_at,
+                                                hint="sets the base sliders: the recording's own set-up (a ROS bag "
+                                                     "that records it), the middle of each arm's range, or as set")
             self.g_scores = gui.add_markdown("")
         with gui.add_folder("Optimise"):
             self.g_budget = gui.add_dropdown("Budget", options=tuple(BUDGETS), initial_value=tuple(BUDGETS)[0])

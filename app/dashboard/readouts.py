@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from app import move
 from app.dashboard.state import OptimumResult, View
 
 
@@ -84,3 +85,13 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
                  else "the ghosts show that optimum, not one for the settings on screen")
         head += "  \n⚠ Computed with " + "; ".join(diff) + f" — {where}. Optimise again for the current view."
     return head + "\n\n" + "\n\n".join(lines)
+
+
+def moves_text(moves: dict) -> str:
+    """The Optimise panel's lines on the recorded set-up: how to get from it to the ghosts
+    (app.move.setup_moves), or "" without one."""
+    if not moves:
+        return ""
+    return ("**Your recorded set-up → the ghosts** (arrows at the ports):  \n"
+            + "  \n".join(move.move_lines(moves)))
+

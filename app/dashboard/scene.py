@@ -50,6 +50,7 @@ class Scene:
         self.unvisited = None
         self.arrows = None
         self.approach_arrows = None
+        self.move_arrows = None  # recorded set-up → the ghosts
         self.reach_points: dict = {}
         self._drawn_reach: dict = {}  # arm → (pattern, parts) its points show
         self.robots: dict[str, ViserUrdf] = {}
@@ -118,6 +119,20 @@ class Scene:
         cols = np.array([ARM_COLOURS[a] for a in approach], dtype=np.uint8)
         self.approach_arrows = self.server.scene.add_arrows("/frame/approach", segs, cols, shaft_radius=0.002,
                                                             head_radius=0.006, head_length=0.015)
+
+    def draw_moves(self, moves: dict) -> None:
+        """An arrow per arm from its recorded port to the ghost's, on the ghost's port plane:
+        moves is app.move.setup_moves (from/to with x, y [m]; to with height_m); removed when empty."""
+        if not moves:
+            if self.move_arrows is not None:
+                self.move_arrows.remove()
+                self.move_arrows = None
+            return
+        segs = np.array([[[m["from"]["x"], m["from"]["y"], m["to"]["height_m"]],
+                          [m["to"]["x"], m["to"]["y"], m["to"]["height_m"]]] for m in moves.values()])
+        cols = np.array([ARM_COLOURS[a] for a in moves], dtype=np.uint8)
+        self.move_arrows = self.server.scene.add_arrows("/moves", segs, cols, shaft_radius=0.0015, head_radius=0.005,
+                                                        head_length=0.01)
 
     def text(self, res) -> str:
         """What is drawn for a ViewResult, read off the scene's own nodes."""

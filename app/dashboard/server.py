@@ -17,7 +17,7 @@ import viser
 from scipy.spatial.transform import Rotation
 from viser._messages import FileTransferStartUpload
 
-from app import logs, scoring
+from app import logs, move, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls
@@ -73,7 +73,9 @@ class Dashboard:
         self.drawn_ghosts: dict = {}  # arm → state.Ghost as drawn
         self._opt_ghosts = None  # state.GhostSet of a new optimum, posed on the optimisation worker
         self.scene = Scene(self.server, self.view, self._on_voxel_click)
-        self.controls = Controls(self.server.gui, self.view, self.session.names())
+        recorded = session.recorded_setup(self.view.recording) is not None
+        self.controls = Controls(self.server.gui, self.view, self.session.names(),
+                                 robots_at="recorded set-up" if recorded else "range centre")
         self._wire_gui()
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
@@ -122,6 +124,8 @@ class Dashboard:
         for h in c.live():
             h.on_update(lambda _: self.submit_view())
         c.g_frame.on_update(lambda _: c.enable_custom_frame())
+        c.g_robots_at.on_update(lambda _: self._set_robots())
+        c.g_recording.on_update(lambda _: self._set_robots() if c.g_robots_at.value == "recorded set-up" else None)
         for h in (c.g_show_unvisited, c.g_show_arrows):
             h.on_update(lambda _: self.redraw())
         c.g_upload.on_upload(self._on_upload)
@@ -152,6 +156,39 @@ class Dashboard:
                 return self.live.generation
             return self.live.submit(self.view)
 
+    def _set_robots(self) -> None:
+        """Move the base sliders (and so the robots) to the recorded set-up or the range centres;
+        each slider's change submits the view as a hand would."""
+        c = self.controls
+        if c.g_robots_at.value == "custom":
+            return
+        bases, base_z = state.range_centres(), None
+        if c.g_robots_at.value == "recorded set-up":
+            try:
+                recorded = self.session.recorded_setup(c.g_recording.value, self.view.frame)
+            except ValueError as exc:
+                self._notify("Could not place the robots", str(exc), error=True)
+                return
+            if recorded is None:
+                self._notify("No recorded set-up", f"{c.g_recording.value} does not say where its arms were (a ROS "
+                             "bag with local poses, joint values or set-up joints does); the robots stay.")
+                return
+            bases, base_z = {**bases, **recorded[0]}, recorded[1]
+        outside = []
+        for arm, values in bases.items():
+            for h, v in zip(c.g_base[arm], values):
+                if not h.min <= v <= h.max:
+                    outside.append(f"{h.label} = {v:g} (range {h.min:g} … {h.max:g})")
+                h.value = min(max(v, h.min), h.max)
+        if base_z is not None:
+            if not c.g_base_z.min <= base_z <= c.g_base_z.max:
+                outside.append(f"{c.g_base_z.label} = {base_z:g}")
+            c.g_base_z.value = min(max(base_z, c.g_base_z.min), c.g_base_z.max)
+        if outside:
+            self._notify("The recorded set-up lies outside the controls",
+                         "; ".join(outside) + ": the sliders hold the nearest values, not the recorded set-up.",
+                         error=True)
+
     def submit_optimum(self) -> int:
         with self._submit_lock:
             try:
@@ -177,6 +214,8 @@ class Dashboard:
             return
         self.controls.g_recording.options = self.session.names()
         self.controls.g_recording.value = name  # a new, unique name: triggers submit_view through on_update
+        if self.session.recorded_setup(name) is not None:  # a bag that says where its arms were: start there
+            self.controls.g_robots_at.value = "recorded set-up"
         self._notify("Recording loaded", f"{name}: " + self.session.recording(name)[0].summary(), client=event.client)
         if dropped:
             self._notify("Older uploads dropped", f"At most {MAX_UPLOADS} uploads are kept; dropped: "
@@ -442,6 +481,9 @@ class Dashboard:
                         coupling)
                     self._drawn_maps[arm] = (av.contour_parts, key)
             self.drawn_ghosts = posed
+            moves = move.setup_moves(res.recorded, {arm: g.base for arm, g in posed.items()},
+                                     next(iter(posed.values())).base_z) if res.recorded and posed else {}
+            sc.draw_moves(moves)
             self.controls.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
             self.controls.g_frame_note.content = f"Frame: {res.frame_note}"
@@ -449,7 +491,8 @@ class Dashboard:
             shown = self.optimum if self.optimum is not None else opt
             if shown is not None:
                 self.controls.g_optimum.content = readouts.optimum_text(
-                    shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv))
+                    shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv)) + (
+                    "\n\n" + readouts.moves_text(moves) if moves else "")
             if self.study is not None:
                 self.study.draw()
             self.controls.g_scene.content = sc.text(res)

@@ -248,6 +248,7 @@ class ViewResult:
     approach: dict = field(default_factory=dict)  # arm → (mean tip (3,), mean approach axis (3,)) [m], world
     warnings: tuple[str, ...] = ()  # the placed recordings' plausibility warnings
     ghosts: GhostSet | None = None  # the optimum's ghosts for this view, without the pair's clearance
+    recorded: dict = field(default_factory=dict)  # the recording's own set-up (logs.Recording.placements)
 
 
 @dataclass
@@ -513,6 +514,18 @@ class Session:
         return {"frame": opts.get("frame"), "rotate": opts.get("rotate"),
                 "transform": None if T is None else np.asarray(T).tolist()}
 
+    def recorded_setup(self, name: str, frame: str = AS_LOADED) -> tuple[dict, float] | None:
+        """The recording's own set-up as the base controls hold it: (arm → (X [m], Y [m], Θ [°],
+        turned into the arm's range), the mean recorded height [m]); None when it has none."""
+        train = self.placed(name, frame).train
+        if not train.rcm:
+            return None
+        ranges = Settings().ranges
+        p = train.placements
+        bases = {arm: (r["x"], r["y"], (r["theta_deg"] - ranges[arm].theta_deg[0]) % 360.0 + ranges[arm].theta_deg[0])
+                 for arm, r in p.items()}
+        return bases, float(np.mean([r["height_m"] for r in p.values()]))
+
     def available_arms(self, name: str) -> tuple[str, ...]:
         return tuple(a for a in logs.ARMS if a in self._entry(name).train.arms)
 
@@ -607,8 +620,9 @@ class Session:
                                *shown_pose(wp, parts, view.pose_rank))
         ghosts = self.ghosts(optimum, view)
         progress("done", 1.0)
+        recorded = {a: p for a, p in placed.train.placements.items() if a in view.arms} if placed.train.rcm else {}
         return ViewResult(view, out, time.perf_counter() - t0, placed.train.transform_note,
-                          {a: placed.approach[a] for a in view.arms}, placed.warnings, ghosts)
+                          {a: placed.approach[a] for a in view.arms}, placed.warnings, ghosts, recorded)
 
     def compute_pair(self, request: tuple, cancel, progress) -> PairView | None:
         """Both arms of a view together (None unless both are shown): their clearance at the
@@ -727,11 +741,22 @@ def export_filename(opt: OptimumResult) -> str:
     return f"baseplace_{slug}.zip"
 
 
+def range_centres() -> dict:
+    """arm → (X [m], Y [m], Θ [°]) of the middle of its base range."""
+    s = Settings()
+    return {arm: (s.ranges[arm].center[0], s.ranges[arm].center[1], float(np.degrees(s.ranges[arm].center[2])))
+            for arm in logs.ARMS}
+
+
 def default_view(session: Session, name: str | None = None) -> View:
+    """The first view of a recording: the robots at its recorded set-up where it has one (a ROS
+    bag), else each at the middle of its base range."""
     name = name or session.names()[0]
     s = Settings()
     arms = session.available_arms(name)
-    bases = {arm: (s.ranges[arm].center[0], s.ranges[arm].center[1], float(np.degrees(s.ranges[arm].center[2])))
-             for arm in logs.ARMS}
+    bases, base_z = range_centres(), s.base_z
+    recorded = session.recorded_setup(name)
+    if recorded is not None:
+        bases, base_z = {**bases, **recorded[0]}, recorded[1]
     thetas = {arm: bases[arm][2] for arm in logs.ARMS}
-    return View(name, arms, s.alpha, s.workspace_center, s.workspace_size, s.voxel, s.base_z, bases, thetas)
+    return View(name, arms, s.alpha, s.workspace_center, s.workspace_size, s.voxel, base_z, bases, thetas)
