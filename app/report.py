@@ -267,9 +267,44 @@ def _placement(r: ArmResult, pair=None) -> str:
     )
 
 
-def _move_html(moves: dict | None) -> str:
-    """'Your set-up and the recommendation': each arm's move in words, and on the recorded motion
-    the time near a joint limit and unreachable at both placements."""
+def move_figure(settings: Settings, moves: dict):
+    """Top-down view of the recorded set-up (grey) and the recommendation (each arm's colour),
+    an arrow from each recorded port to its recommended one, the arms' headings, and the
+    workspace box: a matplotlib Figure (moves: app.move.setup_moves)."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    fig = Figure(figsize=(6.4, 4.8), dpi=100)
+    ax = fig.subplots()
+    ws_c, ws_s = np.array(settings.workspace_center), np.array(settings.workspace_size)
+    ax.add_patch(Rectangle((ws_c[:2] - ws_s[:2] / 2) * 100, ws_s[0] * 100, ws_s[1] * 100, fill=False, lw=1.0,
+                           color="#555", label="workspace box"))
+    for arm, m in moves.items():
+        for where, colour, label in ((m["from"], "#8a8a8a", "recorded"), (m["to"], ARM_COLOURS[arm], "recommended")):
+            x, y, t = where["x"] * 100, where["y"] * 100, np.radians(where["theta_deg"])
+            body = np.array([-np.sin(t), np.cos(t)]) * 3.0  # the arm's body direction at its Θ, 3 cm
+            ax.plot(x, y, "o", color=colour, markersize=8, markeredgecolor="black", zorder=5,
+                    label=f"{arm}: {label}")
+            ax.annotate("", xy=(x + body[0], y + body[1]), xytext=(x, y),
+                        arrowprops=dict(arrowstyle="->", color=colour, lw=1.5))
+            ax.plot(x + body[0], y + body[1], alpha=0.0)  # annotations do not widen the axes: the tip does
+        start, end = (m["from"]["x"] * 100, m["from"]["y"] * 100), (m["to"]["x"] * 100, m["to"]["y"] * 100)
+        ax.annotate("", xy=end, xytext=start,
+                    arrowprops=dict(arrowstyle="-|>", color=ARM_COLOURS[arm], lw=2.0, ls="--"))
+        ax.text(m["to"]["x"] * 100, m["to"]["y"] * 100 - 1.2,
+                f"{m['distance_cm']:.1f} cm, {m['dtheta_deg']:+.1f}°", fontsize=8, ha="center", color=ARM_COLOURS[arm])
+    ax.set_aspect("equal")
+    ax.set_xlabel("X [cm]")
+    ax.set_ylabel("Y [cm] (+y: the left arm's side)")
+    ax.set_title("Your set-up (grey) and the recommendation: each port's move and turn", fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    ax.margins(0.15)
+    return fig
+
+
+def _move_html(moves: dict | None, settings: Settings) -> str:
+    """'Your set-up and the recommendation': the top-down figure, each arm's move in words, and
+    on the recorded motion the time near a joint limit and unreachable at both placements."""
     if not moves:
         return ""
     from app import move
@@ -280,8 +315,10 @@ def _move_html(moves: dict | None) -> str:
         rows.append([f"{arm} arm", f"{here['near_limit_share']:.1%} / {there['near_limit_share']:.1%}",
                      f"{here['unreachable_share']:.1%} / {there['unreachable_share']:.1%}"])
     items = "".join(f"<li>{html.escape(line)}</li>" for line in move.move_lines(moves))
+    png = base64.b64encode(_png(move_figure(settings, moves))).decode()
     return ("<h2>Your set-up and the recommendation</h2><p>The recording says where the arms were; this is how to "
-            f"get from there to the recommended placement.</p><ul>{items}</ul>"
+            f"get from there to the recommended placement.</p><img alt='your set-up and the recommendation' "
+            f"src='data:image/png;base64,{png}'><ul>{items}</ul>"
             + table_html(rows, ["arm", "near a joint limit (recorded / recommended)",
                                 "unreachable (recorded / recommended)"]))
 
@@ -333,8 +370,8 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         css=(STATIC / "report.css").read_text(),
         generated=_dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
         version=ver,
-        pair=(_move_html(provenance.get("move")) if provenance else "") + (_pair_html(pair, pair_png) if pair
-                                                                             is not None else ""),
+        pair=(_move_html(provenance.get("move"), settings) if provenance else "")
+        + (_pair_html(pair, pair_png) if pair is not None else ""),
         placements="".join(_placement(r, pair) for r in results.values()),
         table1=table_html(t1, ["arm", "model", "RMSE", "SD of residuals"]) if t1 else (
             "<p class='note'>The surrogates were not run (answer only): the placement is the exact answer, an "

@@ -201,7 +201,8 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
         assert m["score_recommended"] == pytest.approx(to["exact"], rel=1e-12)
         assert set(m["replay"]) >= {"recorded set-up", "recommendation"}
         assert f"{arm} arm: the port moves" in out
-    assert "Your set-up and the recommendation" in (tmp_path / "out" / "report.html").read_text()
+    page = (tmp_path / "out" / "report.html").read_text()
+    assert "Your set-up and the recommendation" in page and "alt='your set-up and the recommendation'" in page
     # score without a base scores the recorded set-up: the same number as the move's
     import re
 
