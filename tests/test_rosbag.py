@@ -78,6 +78,7 @@ def test_a_ros2_mcap_bag_gives_the_recorded_set_up_exactly(tmp_path, operator):
     assert np.degrees(np.arccos(np.clip(up_world[2], -1, 1))) < 0.01
     _assert_exact(rec, operator, written)
     assert any("our PSM model against the robot's" in n and "0.00 mm / 0.00° 99th" in n for n in rec.notes)
+    assert any("left arm: remote centre within 0.00 mm and 0.00°" in n for n in rec.notes)
     assert not rec.warnings
     single = logs.load(next(path.glob("*.mcap")))  # the .mcap file alone, as uploaded
     for arm, p in rec.placements.items():

@@ -313,7 +313,7 @@ def _assemble(path: Path, series: dict) -> BagRead:
         arms[arm] = Trajectory(t, T_log_tip[:, :3, 3].copy(), T_log_tip[:, :3, :3].copy())
         if T_log_rcm is not None:
             rcm[arm] = T_log_rcm
-            _check_rcm(arm, t, T_log_rcm, warnings)
+            _check_rcm(arm, t, T_log_rcm, notes, warnings)
     if not arms:
         raise LogFormatError(f"{path}: no arm has samples")
     if len(sources) > 1:  # one frame for both arms, or none
@@ -348,13 +348,16 @@ def _model_check(arm: str, T_fk: np.ndarray, T_local: np.ndarray, warnings: list
     return text
 
 
-def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, warnings: list) -> None:
-    """A warning when the RCM moves over the recording (the set-up joints were moved)."""
+def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, notes: list, warnings: list) -> None:
+    """The spread of the RCM over the recording (a note), and a warning when it moves (the
+    set-up joints were moved)."""
     p = T_log_rcm[:, :3, 3]
     dp = np.linalg.norm(p - np.median(p, axis=0), axis=1)
     z = T_log_rcm[:, :3, 2]
     z_med = np.median(z, axis=0)
     dz = np.degrees(np.arccos(np.clip(z @ (z_med / np.linalg.norm(z_med)), -1.0, 1.0)))
+    notes.append(f"{arm} arm: remote centre within {dp.max() * 1000:.2f} mm and {dz.max():.2f}° of its median over "
+                 "the recording")
     moved = (dp > RCM_MOVED_M) | (dz > RCM_MOVED_DEG)
     if moved.any():
         at = float(t[int(np.argmax(moved))] - t[0])
