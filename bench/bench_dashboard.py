@@ -56,8 +56,9 @@ def main() -> None:
     print(f"one score-map image (matplotlib): {(time.perf_counter() - t0) / 5:.3f} s")
     for label, v in (("first view", view), ("after a base change of one arm", moved),
                      ("after an α change", replace(moved, alpha=0.7))):
+        res = session.compute_view(v, lambda: False, lambda s, f: None)  # cached: the pair follows the view
         t0 = time.perf_counter()
-        session.compute_pair((v, None), lambda: False, lambda s, f: None)
+        session.compute_pair((res, None), lambda: False, lambda s, f: None)
         print(f"clearance worker, {label}: {time.perf_counter() - t0:.3f} s")
 
 
