@@ -489,3 +489,56 @@ def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
         np.testing.assert_allclose(dash.scene.robots[arm]._urdf.cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
     assert dash.pair_view is not None and dash.pair_view.view == view
     assert "Clearance as drawn" in dash.clearance.g_readout.content
+
+
+def test_a_bad_number_typed_into_any_box_is_refused_restored_and_never_computed(dash, caplog, monkeypatch):
+    """As a browser sends it (viser's own message dispatch): −1e9, 1e9, NaN, text, empty and just
+    outside each bound, into every number control. None reaches a view; each control is back
+    at its last good value; the log holds one-line warnings and no traceback."""
+    import logging
+
+    from viser._messages import GuiUpdateMessage
+
+    handles = [*dash.controls.numbers(), *dash.clearance.numbers()]
+    submitted = []
+    real_submit = dash.live.submit
+    dash.live.submit = lambda view: submitted.append(view) or real_submit(view)
+    ws = dash.server._websock_server
+    # A page that typed it: viser runs the callbacks of a known client only.
+    monkeypatch.setattr(dash.server.gui, "_resolve_client", lambda client_id: object())
+
+    def send(h, value):
+        msg = GuiUpdateMessage(h._impl.uuid, {"value": value})
+        asyncio.run_coroutine_threadsafe(ws._handle_incoming_message(0, msg), dash.server.get_event_loop()).result(10)
+
+    def restored(h, good) -> bool:  # the callbacks run on viser's thread pool: wait for their effect
+        deadline = time.monotonic() + 30
+        while h.value != good and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return h.value == good
+
+    caplog.set_level(logging.INFO)
+    reached = 0  # bad values that reached the server's callbacks
+    try:
+        for h in handles:
+            good = h.value
+            n = len(good) if isinstance(good, tuple) else 0
+            lo = h.min[0] if n else h.min
+            hi = h.max[0] if n else h.max
+            step = getattr(h, "step", None) or 0.01
+            for bad in (-1e9, 1e9, float("nan"), lo - step, hi + step, "abc", ""):
+                value = (bad,) + tuple(good[1:]) if n else bad
+                try:
+                    send(h, value)
+                    reached += 1
+                except ValueError:  # viser cannot cast it to the control's type (text, NaN to int): nothing changes
+                    pass
+                assert restored(h, good), (h.label, bad, h.value)
+                assert dash.wait_idle(60)
+        assert dash.wait_idle(60)
+    finally:
+        dash.live.submit = real_submit
+    assert submitted == [] or all(v == dash.view for v in submitted)  # only restorations, at the good values
+    refused = [r for r in caplog.records if "refused" in r.getMessage()]
+    assert len(refused) == reached >= 5 * len(handles) - 1  # each refused, said once
+    assert not [r for r in caplog.records if r.exc_info], [r.getMessage() for r in caplog.records if r.exc_info]

@@ -247,3 +247,32 @@ def test_a_view_is_immutable_and_hashable_so_it_can_key_a_cache(session):
     assert moved != view and moved.bases["left"] == (0.01, 0.02, -20.0) and moved.bases["right"] == view.bases["right"]
     with pytest.raises(TypeError):
         view.bases["left"] = (0.0, 0.0, 0.0)
+
+
+def test_a_users_mistake_is_one_log_line_and_a_bug_a_traceback(caplog):
+    """A ValueError our code raises on purpose (the user's input) is logged as one warning line;
+    one from inside numpy, and any other exception, with its traceback."""
+    import logging
+
+    from app.errors import is_input_error
+    from app.settings import Settings
+
+    def compute(request, cancel, progress):
+        if request == "user":
+            Settings(alpha=-19.0)
+        np.zeros(2) + np.zeros(3)  # a bug: numpy's ValueError
+
+    rec = Recorder()
+    w = Worker("test", compute, rec.result, rec.error)
+    try:
+        with caplog.at_level(logging.WARNING, logger="baseplace.worker"):
+            for request in ("user", "bug"):
+                w.submit(request)
+                assert w.wait_idle(10)
+    finally:
+        w.stop()
+    user, bug = (e for _, _, e in rec.errors)
+    assert is_input_error(user) and "alpha" in str(user) and not is_input_error(bug)
+    lines = [(r.levelno, r.exc_info is not None, r.getMessage()) for r in caplog.records]
+    assert lines[0][:2] == (logging.WARNING, False) and "refused: alpha" in lines[0][2]
+    assert lines[1][:2] == (logging.ERROR, True)

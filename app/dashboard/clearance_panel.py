@@ -82,10 +82,14 @@ class ClearancePanel:
         self._lines_before_pose: list = []  # the readout around its "Clearance as drawn / at t" line
         self._lines_after_pose: list = []
         for h in (self.g_check, self.g_clearance, self.g_separation, *self.g_regions.values()):
-            h.on_update(lambda _: dash.submit_view())
+            h.on_update(lambda _, h=h: dash.control_changed(h))
         self.g_closest.on_click(lambda _: self._show_closest())
 
     # ------------------------------------------------------------------ controls → the view
+
+    def numbers(self) -> list:
+        """The number controls, for the dashboard's NumberGuard."""
+        return [self.g_clearance, self.g_separation]
 
     def read(self) -> dict:
         """View fields: clearance [m] or None, port_separation [m], port_regions. Raises

@@ -5,6 +5,8 @@ each of which only submits work or asks for a redraw.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import viser
 
@@ -14,6 +16,7 @@ from app.settings import Settings
 
 FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
 ROBOTS_AT = ("recorded set-up", "range centre", "custom")
+CENTRE_LIMIT_M = 0.5  # the workspace centre, each axis within ± this [m] of the world origin
 #: Custom frame: the rotation that brings the chosen log axis up (rotation spec, app.frames).
 UP_AXES = {"+z": "", "-z": "x=180,", "+x": "y=-90,", "-x": "y=90,", "+y": "x=90,", "-y": "x=-90,"}
 
@@ -49,7 +52,8 @@ class Controls:
             self.g_size = [gui.add_slider(f"Workspace {a} [m]", 0.02, 0.4, 0.01, v)
                            for a, v in zip("xyz", view.workspace_size)]
             self.g_voxel = gui.add_slider("Voxel [m]", 0.005, 0.05, 0.005, view.voxel)
-            self.g_center = gui.add_vector3("Workspace centre [m]", view.workspace_center, step=0.005)
+            self.g_center = gui.add_vector3("Workspace centre [m]", view.workspace_center, step=0.005,
+                                            min=(-CENTRE_LIMIT_M,) * 3, max=(CENTRE_LIMIT_M,) * 3)
             self.g_show_unvisited = gui.add_checkbox("Show unvisited voxels", False)
             self.g_show_arrows = gui.add_checkbox("Show orientation arrows", True)
             self.g_pose_rank = gui.add_slider("Robot pose (rank by visits)", 0, 50, 1, 0)
@@ -83,6 +87,11 @@ class Controls:
             blank = np.full((10, 10, 3), 255, np.uint8)
             self.g_maps = {arm: gui.add_image(blank, label=f"{arm} arm") for arm in logs.ARMS}
 
+    def numbers(self) -> list:
+        """The controls holding numbers, each with its range: the ones :class:`NumberGuard` checks."""
+        return [self.g_yaw, self.g_alpha, *self.g_size, self.g_voxel, self.g_center, self.g_pose_rank, self.g_base_z,
+                *self.g_theta_slice.values(), *(h for hs in self.g_base.values() for h in hs)]
+
     def live(self) -> list:
         """The controls the live view depends on: a change submits a new view."""
         return [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha, *self.g_size,
@@ -115,3 +124,43 @@ class Controls:
     def enable_custom_frame(self) -> None:
         """The custom frame's controls are live only with the custom frame chosen."""
         self.g_up_axis.disabled = self.g_yaw.disabled = self.g_frame.value != "custom"
+
+
+def refusal(handle) -> str | None:
+    """Why a number control's value cannot be used, naming the control, the value and its
+    range; None when it can. A slider's box takes any typed number, and viser passes it on."""
+    value = handle.value
+    values = value if isinstance(value, tuple) else (value,)
+    lows = handle.min if isinstance(handle.min, tuple) else (handle.min,) * len(values)
+    highs = handle.max if isinstance(handle.max, tuple) else (handle.max,) * len(values)
+    for v, lo, hi in zip(values, lows, highs):
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            return f"{handle.label}: {value!r} is not a number"
+        if not math.isfinite(v):
+            return f"{handle.label}: {value} is not a number"
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            return f"{handle.label}: {v:g} is outside its range {lo:g} … {hi:g}"
+    return None
+
+
+class NumberGuard:
+    """The last good value of each number control: a bad value is refused and the control set
+    back, which every connected page shows at once."""
+
+    def __init__(self, handles):
+        self._good = {id(h): h.value for h in handles}
+
+    def guards(self, handle) -> bool:
+        return id(handle) in self._good
+
+    def admit(self, handle) -> str | None:
+        """None and the value kept if it is good; else why not, with the control restored."""
+        why = refusal(handle)
+        if why is None:
+            self._good[id(handle)] = handle.value
+            return None
+        handle.value = self._good[id(handle)]  # runs the callbacks again, with the good value
+        return why
+

@@ -19,6 +19,7 @@ import viser
 
 from app import clearance, logs, replay
 from app import kinematics as kin
+from app.dashboard.controls import refusal
 
 log = logging.getLogger("baseplace.dashboard")
 
@@ -67,7 +68,7 @@ class ReplayPanel:
         self._slow_at = 0.0  # when the path and the play hint were last drawn
         self.fps = 0.0
         self.g_play.on_click(lambda _: self.toggle())
-        self.g_time.on_update(lambda _: None if self._setting_time else self.seek(float(self.g_time.value)))
+        self.g_time.on_update(lambda _: None if self._setting_time else self._time_typed())
         self.g_worst.on_click(lambda _: self.jump_to_worst())
         self._thread = threading.Thread(target=self._run, name="baseplace-replay", daemon=True)
         self._thread.start()
@@ -81,6 +82,12 @@ class ReplayPanel:
     def seek(self, t: float, note: str | None = None) -> None:
         """Pose the arms at time t [s]; note: the status text to show then."""
         self._request("seek", t, note)
+
+    def _time_typed(self) -> None:
+        if refusal(self.g_time) is not None:  # a typed NaN or a time beyond the recording: back to now
+            self.g_time.value = round(self.time, 3)
+            return
+        self.seek(float(self.g_time.value))
 
     def jump_to_worst(self) -> None:
         self._request("worst")

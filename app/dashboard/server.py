@@ -20,7 +20,7 @@ from viser._messages import FileTransferStartUpload
 from app import logs, move, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
-from app.dashboard.controls import Controls
+from app.dashboard.controls import Controls, NumberGuard
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
 from app.dashboard.state import (
@@ -80,6 +80,7 @@ class Dashboard:
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
         self.study = StudyPanel(self, study) if study is not None else None
+        self.guard = NumberGuard([*self.controls.numbers(), *self.clearance.numbers()])
         self.live = Worker("live", self._compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.pair_view = None  # state.PairView of the newest view with both arms, once computed
         self.pairs = Worker("clearance", session.compute_pair, self._on_pair, self._on_pair_error)
@@ -122,7 +123,7 @@ class Dashboard:
         """The controls' callbacks: each only submits work or asks for a redraw."""
         c = self.controls
         for h in c.live():
-            h.on_update(lambda _: self.submit_view())
+            h.on_update(lambda _, h=h: self.control_changed(h))
         c.g_frame.on_update(lambda _: c.enable_custom_frame())
         c.g_robots_at.on_update(lambda _: self._set_robots())
         c.g_recording.on_update(lambda _: self._set_robots() if c.g_robots_at.value == "recorded set-up" else None)
@@ -155,6 +156,16 @@ class Dashboard:
                              error=True)
                 return self.live.generation
             return self.live.submit(self.view)
+
+    def control_changed(self, handle) -> None:
+        """A live control changed: a bad number is refused (the control set back on every page,
+        the user told, one log line) and never computed; anything else submits the view."""
+        why = self.guard.admit(handle) if self.guard.guards(handle) else None
+        if why is not None:
+            self._notify("Value refused", f"{why}; it is back at its last good value.", error=True)
+            log.warning("refused: %s", why)
+            return
+        self.submit_view()
 
     def _set_robots(self) -> None:
         """Move the base sliders (and so the robots) to the recorded set-up or the range centres;

@@ -15,7 +15,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from app.errors import Cancelled
+from app.errors import Cancelled, is_input_error
 
 log = logging.getLogger("baseplace.worker")
 
@@ -114,7 +114,10 @@ class Worker:
                 if self._on_cancelled is not None and generation <= self._cancelled_generation:
                     self._on_cancelled(generation, request)
             except Exception as exc:  # the worker must outlive any bad request
-                log.exception("%s worker: request %d failed", self.name, generation)
+                if is_input_error(exc):  # the user's mistake, told to them: one line, no traceback
+                    log.warning("%s worker: request %d refused: %s", self.name, generation, exc)
+                else:
+                    log.exception("%s worker: request %d failed", self.name, generation)
                 try:
                     self._on_error(generation, request, exc)
                 except Exception:
