@@ -35,12 +35,30 @@ def _tiny(tiny_budget):
     assert tiny_budget == TINY
 
 
-@pytest.fixture
-def dash(session):
+@pytest.fixture(scope="module")
+def _served(session):
+    """One dashboard for the module, and its controls' first values."""
     d = server.Dashboard(session, port=_free_port())
-    assert d.live.wait_idle(120)
-    yield d
+    assert d.wait_idle(120)
+    c, p = d.controls, d.clearance
+    inputs = [*c.live(), c.g_show_unvisited, c.g_show_arrows, c.g_budget, c.g_robots_at, p.g_check, p.g_clearance,
+              p.g_separation, *p.g_regions.values()]
+    yield d, [(h, h.value) for h in inputs]
     d.stop()
+
+
+@pytest.fixture
+def dash(_served):
+    """The module's dashboard with every control back at its first value, idle: each test
+    starts from the first view (an optimum of an earlier test may stay, as for a user)."""
+    d, first = _served
+    if d.replay.g_play.label == "Pause":
+        d.replay.toggle()
+    for h, value in first:
+        h.value = value
+    assert d.wait_idle(120)
+    assert d.last_result is not None and d.last_result.view == d.read_view()
+    return d
 
 
 def _nodes(d, prefix: str) -> set[str]:
