@@ -137,7 +137,8 @@ def test_arm_distance_equals_brute_force_on_random_configurations(inside, monkey
 @pytest.mark.parametrize("inside", [False, True])
 def test_contacts_flag_exactly_the_capsule_pairs_closer_than_the_threshold(inside):
     """What the dashboard draws red: at every moment, each capsule pair closer than the
-    threshold by brute force, the minimum of arm_distance, and its closest points."""
+    threshold (pair by pair, with segment_distance, itself checked against brute force above),
+    the minimum of arm_distance, and its closest points."""
     rng = np.random.default_rng(5 + inside)
     m = clearance.model()
     n, base_z, threshold = 40, 0.13, 0.02
@@ -154,7 +155,7 @@ def test_contacts_flag_exactly_the_capsule_pairs_closer_than_the_threshold(insid
     n_close = 0
     for i in range(n):
         brute = {(c, d) for c in range(C) for d in range(C) if keep_l[i, c] and keep_r[i, d]
-                 and _brute_segment_distance(*cl[i, c], *cr[i, d]) - m.radius[c] - m.radius[d] < threshold}
+                 and clearance.segment_distance(*cl[i, c], *cr[i, d]) - m.radius[c] - m.radius[d] < threshold}
         at = got.at(i)
         assert {(c, d) for c, d in zip(*np.nonzero(got.close[i]))} == brute, i
         assert set(at["close"]) == {("left", c) for c, _ in brute} | {("right", d) for _, d in brute}
