@@ -263,6 +263,8 @@ def _match(t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
 
 def _assemble(path: Path, series: dict) -> BagRead:
     arms, rcm, notes, warnings, sources, dropped, own = {}, {}, [], [], set(), {}, set()
+    if not any(s.t for s in series.values()):
+        raise LogFormatError(f"{path}: the bag has the topics baseplace reads, but no message on them")
     start = min(min(s.t) for s in series.values() if s.t)  # the recording's clock starts at 0 s, one for all arms
     for arm in ARMS:
         have = {kind: s for (a, kind), s in series.items() if a == arm and s.t}
