@@ -155,15 +155,13 @@ def shown_pose(wp: pattern.WorkingPattern, parts: scoring.PoseScores, rank: int)
 
 @dataclass(frozen=True)
 class Ghost:
-    """An optimum drawn as a ghost robot: its base, the optimum's base height [m], its exact
-    score, and the joint values (6,) it is drawn with (the view's ranked pose of the optimum's
-    own pattern, scored from this base)."""
+    """An optimum drawn as a ghost robot: its base, the optimum's base height [m], and the joint
+    values (6,) it is drawn with (the view's ranked pose of the optimum's own pattern, scored
+    from this base)."""
 
     base: BasePose
     base_z: float
-    exact: float
     q: np.ndarray
-    from_pair: bool  # placed by the pair search (both arms together), not on its own
 
 
 @dataclass(frozen=True)
@@ -562,10 +560,10 @@ class Session:
         if not placements:
             return None
         arms = {}
-        for arm, (base, exact, from_pair) in placements.items():
+        for arm, (base, _, _) in placements.items():
             wp, z = opt.patterns[arm], opt.settings.base_z
             parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, z)
-            arms[arm] = Ghost(base, z, exact, shown_pose(wp, parts, view.pose_rank)[0], from_pair)
+            arms[arm] = Ghost(base, z, shown_pose(wp, parts, view.pose_rank)[0])
         return GhostSet(opt, placements, view.pose_rank, arms)
 
     def compute_view(self, view: View, cancel, progress, on_patterns=None, optimum=None) -> ViewResult:

@@ -106,9 +106,7 @@ class StudyPanel:
                 base = BasePose.from_array(pair.bases[arm]) if paired else r.refined.base
                 wp = self.dash.session.pattern(op.name, arm, settings.workspace)
                 parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
-                out[(op.name, arm)] = Ghost(base, settings.base_z,
-                                            float(pair.scores[arm] if paired else r.refined.exact),
-                                            shown_pose(wp, parts, rank)[0], paired)
+                out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
             if cancel():
                 raise Cancelled("superseded")
         return out
