@@ -311,6 +311,8 @@ def _settings_from_args(args):
         changes["clearance"] = None if args.clearance == "off" else args.clearance
     if getattr(args, "port_separation", None) is not None:
         changes["port_separation"] = args.port_separation
+    if getattr(args, "tolerance", None) is not None:
+        changes["tolerance_levels"] = args.tolerance
     if args.workspace_center is not None:
         changes["workspace_center"] = args.workspace_center
     if args.workspace_size is not None:
@@ -420,6 +422,8 @@ def _print_result(arm, r) -> None:
         f"  best exact on grid X {g.x * 100:.1f} cm, Y {g.y * 100:.1f} cm, Θ {g.theta_deg:.1f}°: "
         f"exact {g.exact:.2f}"
     )
+    for t in r.tolerance:
+        print(f"  tolerance {t.level:.0%}: {t.sentence(arm)}")
     if r.random:
         q = r.random
         print(f"  test tasks: optimum {q['optimum_exact']:.2f} vs random {q['mean']:.2f} ± {q['sd']:.2f} "
@@ -457,6 +461,9 @@ def _print_pair(both) -> None:
           f"minimum clearance {c['min_clearance_m'] * 100:.2f} cm at {c['min_clearance_at_s']:.1f} s "
           f"({c['closest_links'][0]} / {c['closest_links'][1]}), closer than {c['threshold_m'] * 100:.1f} cm "
           f"{100 * c['below_threshold_share']:.1f} % of the time")
+    for arm, ts in both.tolerance.items():
+        for t in ts:
+            print(f"  tolerance {t.level:.0%}: {t.sentence(arm)}")
 
 
 def _cmd_optimize(args) -> None:
@@ -565,11 +572,21 @@ def _add_optimize_options(p) -> None:
                    help="minimum clearance between the arms outside the patient [m] (default 0.01; 'off')")
     p.add_argument("--port-separation", type=float, default=None, metavar="M",
                    help="minimum distance between the two ports [m] (default 0.08; 0: off)")
+    p.add_argument("--tolerance", type=_levels, default=None, metavar="LEVELS",
+                   help="report how far off each placement may be with its score within these fractions of the "
+                        "best, e.g. '0.01,0.02' or '1%%,2%%' (default 1 %% and 2 %%)")
     p.add_argument("--answer-only", action="store_true",
                    help="only the exact answer (seconds): skip the paper's surrogates (Table I, surrogate optimum, "
                         "test-task comparison)")
     p.add_argument("--out", type=_path, default=_path("out"))
     _add_log_options(p)
+
+
+def _levels(text: str) -> list[float]:
+    try:
+        return [float(v.strip().rstrip("%")) / (100 if v.strip().endswith("%") else 1) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected fractions like 0.01,0.02 or 1%,2%, got {text!r}") from None
 
 
 def _clearance(text: str):

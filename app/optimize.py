@@ -29,6 +29,7 @@ import numpy as np
 from scipy import ndimage
 
 from app import checks, scoring, surrogates
+from app import tolerance as tol
 from app.base_pose import BasePose, ScoredBase
 from app.errors import Cancelled
 from app.pattern import WorkingPattern
@@ -43,6 +44,7 @@ MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLP
 STAGE_WEIGHTS = {
     "answer grid": 0.6,
     "answer refinement": 1.0,
+    "tolerance": 0.5,
     "sampling scores": 1.0,
     "fitting lasso": 0.2,
     "fitting svr": 4.5,
@@ -99,6 +101,8 @@ class ArmResult:
     timings_s: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)  # app.checks.result_warnings
     alpha: float = 0.5  # the α of the optimum, Table I and the contour
+    # How far off the refined base may be, one per settings.tolerance_levels (app.tolerance).
+    tolerance: list[tol.Tolerance] = field(default_factory=list)
     # The exactly scored bases (the answer's grid and refinements, the surrogate stage's
     # exact_candidates) with both parts of their score, so the exact optimum at any α is one
     # argmax away (grid_optimum); not in JSON.
@@ -138,7 +142,9 @@ class ArmResult:
                    grid_exact_best=ScoredBase.from_dict(d["grid_exact_best"]),
                    regressors=d.get("regressors", {}), best_model=d.get("best_model"), reachability=d["reachability"],
                    contour=contour, random=d.get("random"), timings_s=d.get("timings_s", {}),
-                   warnings=list(d.get("warnings", [])), alpha=float(alpha))
+                   warnings=list(d.get("warnings", [])), alpha=float(alpha),
+                   tolerance=[tol.Tolerance.from_dict(t, BasePose.from_dict(d["refined"]).to_array())
+                              for t in d.get("tolerance", [])])
 
     def to_dict(self) -> dict:
         d = {
@@ -150,6 +156,7 @@ class ArmResult:
             "surrogates": self.surrogates,
             "reachability": self.reachability,
             "warnings": self.warnings,
+            "tolerance": [t.to_dict() for t in self.tolerance],
         }
         if self.random is not None:
             d["random"] = self.random
@@ -313,6 +320,11 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     t0 = time.perf_counter()
     contour = contour_data(score, None, rng_, best[2], settings.contour_resolution)
     timings["contour"] = time.perf_counter() - t0
+    stage("tolerance", 0.0)
+    t0 = time.perf_counter()
+    tolerance = tol.tolerances(score, best, settings.tolerance_levels, reference=best_score)
+    timings["tolerance"] = time.perf_counter() - t0
+    stage("tolerance", 1.0)
     i_grid = int(np.argmax(total))
     result = ArmResult(
         arm=arm,
@@ -327,6 +339,7 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
         alpha=alpha,
         candidates=np.concatenate([grid] + [b for r in recorders for b in r.bases]),
         candidate_parts=np.concatenate([parts] + [p for r in recorders for p in r.parts]),
+        tolerance=tolerance,
     )
     result.warnings = checks.result_warnings(arm, result, settings)
     return result
@@ -439,10 +452,16 @@ def optimize_arm(
     b_ref, exact_ref = refined[refined_from]
     timings["refine"] = time.perf_counter() - t0
 
-    # 4. Contour data at the optimum's Θ.
+    # 4. Contour data at the optimum's Θ, and how far off the optimum may be.
     t0 = time.perf_counter()
     contour = contour_data(score, best_model, rng_, b_ref[2], settings.contour_resolution)
     timings["contour"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    if answer is not None and refined_from == answer.refined.start:
+        tolerance = answer.tolerance
+    else:
+        tolerance = tol.tolerances(score, b_ref, settings.tolerance_levels, reference=exact_ref)
+        timings["tolerance"] = time.perf_counter() - t0
 
     result = ArmResult(
         arm=arm,
@@ -457,6 +476,7 @@ def optimize_arm(
         alpha=alpha,
         candidates=grid[cand] if answer is None else np.concatenate([answer.candidates, grid[cand]]),
         candidate_parts=cand_parts if answer is None else np.concatenate([answer.candidate_parts, cand_parts]),
+        tolerance=tolerance,
     )
 
     # 5. Validation on unseen test tasks, Table II.

@@ -17,11 +17,12 @@ With every constraint met by the two single-arm optima, the pair is those optima
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from app import checks, clearance, scoring
+from app import tolerance as tol
 from app.base_pose import BasePose
 from app.errors import Cancelled
 from app.optimize import Scorer
@@ -35,6 +36,14 @@ BATCH = 256  # pairs per kernel call
 REFINE_ROUNDS = 3
 REFINE_POINTS = 5  # per axis and round, around the current base
 FOOTPRINT_MOMENTS = 40
+# The pair's tolerance (pair_tolerance): both arms off their marks at once, each at this many
+# points of its disk's edge and at its Θ interval's ends, every combination …
+TOLERANCE_DIRECTIONS = 8
+# … on the samples where the pair comes closest (up to this many) and an even spread of as
+# many again; the worst combination is then checked on every sample. Where the clearance
+# fails, both disks and Θ intervals shrink by bisection on a common factor (to 1/2⁴).
+TOLERANCE_SAMPLES = 300
+TOLERANCE_BISECTIONS = 4
 
 
 @dataclass
@@ -55,6 +64,9 @@ class PairResult:
     # arm → (k, C, 2, 3) world capsule segments at k moments spread over the recording: the
     # arms' footprint for the top-down figure; not in JSON.
     footprints: dict = field(default_factory=dict, repr=False)
+    # arm → one app.tolerance.Tolerance per settings.tolerance_levels, under the pair's
+    # constraints (pair_tolerance); empty when no pair is feasible.
+    tolerance: dict = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, d: dict) -> PairResult:
@@ -64,10 +76,13 @@ class PairResult:
         unconstrained = {arm: base(b) for arm, b in u["bases"].items()}
         unconstrained["scores"] = {arm: b["exact"] for arm, b in u["bases"].items()}
         limits = [w for w in d.get("warnings", []) if d["feasible"]]
-        return cls(d["feasible"], {arm: base(b) for arm, b in d["bases"].items()},
+        bases = {arm: base(b) for arm, b in d["bases"].items()}
+        tolerance = {arm: [tol.Tolerance.from_dict(t, bases[arm]) for t in ts]
+                     for arm, ts in d.get("tolerance", {}).items()}
+        return cls(d["feasible"], bases,
                    {arm: b["exact"] for arm, b in d["bases"].items()}, unconstrained, list(u["violations"]),
                    d["clearance"], d["constraints"], d["message"], d.get("pairs_checked", 0), d.get("timings_s", {}),
-                   limits)
+                   limits, tolerance=tolerance)
 
     def warnings(self) -> list[str]:
         """What the report and the dashboard must flag: no feasible pair, or a pair base on a
@@ -103,6 +118,7 @@ class PairResult:
             "constraints": self.constraints,
             "pairs_checked": self.pairs_checked,
             "warnings": self.warnings(),
+            "tolerance": {arm: [t.to_dict() for t in ts] for arm, ts in self.tolerance.items()},
             "timings_s": self.timings_s,
         }
 
@@ -158,13 +174,17 @@ class _Arm:
         """The (K, T, C, 7) segment store, filled for candidates ``idx``."""
         todo = [i for i in np.unique(idx) if not self.done[i]]
         if todo:
-            s, samples = self.settings, self.index[self.samples]
-            q = np.concatenate([self.q(self.bases[i], samples) for i in todo])
-            bases = np.repeat(self.bases[todo], len(samples), axis=0)
-            seg, keep = clearance.flagged(self.capsules, q, bases, s.base_z, s.clearance_inside)
-            self.seg[todo] = clearance.packed(seg, keep).reshape(len(todo), len(samples), -1, 7)
+            self.seg[todo] = self.packed(self.bases[todo], self.samples)
             self.done[todo] = True
         return self.seg
+
+    def packed(self, bases, samples) -> np.ndarray:
+        """(k, T, C, 7) kernel rows of the arm at each of ``bases`` (k, 3) on aligned ``samples`` (T,)."""
+        s, at = self.settings, self.index[samples]
+        q = np.concatenate([self.q(b, at) for b in bases])
+        seg, keep = clearance.flagged(self.capsules, q, np.repeat(bases, len(at), axis=0), s.base_z,
+                                      s.clearance_inside)
+        return clearance.packed(seg, keep).reshape(len(bases), len(at), -1, 7)
 
     def q(self, base, samples) -> np.ndarray:
         s = self.settings
@@ -307,7 +327,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
         result = PairResult(True, bases, dict(unconstrained["scores"]), unconstrained, [], free.summary(),
                             constraints, message, 1)
         timings["search"] = time.perf_counter() - t0
-        return _finish(result, search, timings, t_start, progress)
+        return _finish(result, search, timings, t_start, progress, scorers)
 
     # Every pair, best summed score first; separation and regions at once.
     i_left, j_right = np.meshgrid(np.arange(len(left.bases)), np.arange(len(right.bases)), indexing="ij")
@@ -324,7 +344,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
         message = _infeasible_message(search, len(left.bases) * len(right.bases), n_static)
         result = PairResult(False, {"left": left.bases[0], "right": right.bases[0]}, dict(unconstrained["scores"]),
                             unconstrained, violations, free.summary(), constraints, message, search.checked)
-        return _finish(result, search, timings, t_start, progress)
+        return _finish(result, search, timings, t_start, progress, scorers)
 
     # Refine one arm at a time with the other fixed, under the same checks.
     t0 = time.perf_counter()
@@ -374,11 +394,11 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
                f"({100 * lost / sum(unconstrained['scores'].values()):.1f} %).")
     result = PairResult(True, bases, scores, unconstrained, violations, final.summary(), constraints, message,
                         search.checked)
-    return _finish(result, search, timings, t_start, progress)
+    return _finish(result, search, timings, t_start, progress, scorers)
 
 
-def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, progress) -> PairResult:
-    """Footprints, range-limit warnings and timings of a result; the progress stage ends."""
+def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, progress, scorers) -> PairResult:
+    """Footprints, range-limit warnings, the tolerance and timings of a result; the progress stage ends."""
     if result.feasible and result.unconstrained_violations:  # the single-arm optima are warned about already
         for arm, b in result.bases.items():
             result.limit_warnings += checks.range_limit_warnings(arm, BasePose.from_array(b), search.s,
@@ -389,11 +409,93 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
         base = result.bases[arm.arm]
         q = arm.q(base, arm.index[moments])
         result.footprints[arm.arm] = arm.capsules.segments(q, base, search.s.base_z)
+    if result.feasible:
+        t0 = time.perf_counter()
+        result.tolerance = pair_tolerance(search, result.bases, result.scores, scorers, search.s.tolerance_levels)
+        timings["tolerance"] = time.perf_counter() - t0
     result.timings_s = {**timings, "total": time.perf_counter() - t_start}
     if progress is not None:
         progress(Progress("pair", "search", 1.0))
         progress(Progress("pair", DONE, 1.0))
     return result
+
+
+def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, levels) -> dict:
+    """arm → one :class:`app.tolerance.Tolerance` per level for a feasible pair of ``bases``
+    (arm → (3,)) with exact ``scores`` (arm → float).
+
+    Each arm's region keeps its own score within the level of its score in the pair, with its
+    port inside its region. Then the joint constraints, with both arms off at once: the ports'
+    separation when both disks' edges face each other (the radii shrink to fit it), and the
+    clearance over the recording at every combination of TOLERANCE_DIRECTIONS points of each
+    disk's edge and its Θ interval's ends (where the worst fails, both disks and Θ intervals
+    shrink by a common factor, found by bisection). See TOLERANCE_SAMPLES for the samples."""
+    s = search.s
+    out = {"left": [], "right": []}
+    samples = _tolerance_samples(search, bases)
+    for level in levels:
+        t = {}
+        for arm in out:
+            region = search.regions[arm]
+            v = tol.tolerance(scorers[arm], bases[arm], level, allowed=lambda b, r=region: r.contains(b[:, :2]),
+                              reference=scores[arm])
+            edge = _edge(v, 1.05)[:, :2]
+            t[arm] = replace(v, limited_by=f"the {arm} port region") if not region.contains(edge).all() else v
+        room = clearance.port_separation(bases["left"], bases["right"]) - s.port_separation
+        reach = t["left"].radius_m + t["right"].radius_m
+        if s.port_separation > 0 and reach > room:
+            t = {arm: tol.shrunk(v, max(room, 0.0) / reach, "the port separation", theta=False) for arm, v in t.items()}
+        if s.clearance is not None and not _clear_off_mark(search, t, samples):
+            # A pair on its clearance limit fails at the smallest factor too: no bisection then.
+            lo, hi = 2.0 ** -TOLERANCE_BISECTIONS, 1.0
+            if not _clear_off_mark(search, _shrunk(t, lo), samples):
+                lo = hi = 0.0
+            while hi - lo > 2.0 ** -TOLERANCE_BISECTIONS:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if _clear_off_mark(search, _shrunk(t, mid), samples) else (lo, mid)
+            t = _shrunk(t, lo)
+        for arm in out:
+            out[arm].append(t[arm])
+    return out
+
+
+def _shrunk(t: dict, factor: float) -> dict:
+    return {arm: tol.shrunk(v, factor, "the clearance") for arm, v in t.items()}
+
+
+def _edge(t: tol.Tolerance, scale: float = 1.0) -> np.ndarray:
+    """(TOLERANCE_DIRECTIONS, 3) bases on the edge of t's disk (times ``scale``), at t's Θ."""
+    a = np.linspace(0.0, 2 * np.pi, TOLERANCE_DIRECTIONS, endpoint=False)
+    r = t.radius_m * scale
+    return np.column_stack([t.base[0] + r * np.cos(a), t.base[1] + r * np.sin(a), np.full(len(a), t.base[2])])
+
+
+def _off_mark(t: tol.Tolerance) -> np.ndarray:
+    """The bases an arm is checked at off its mark: its disk's edge and its Θ interval's ends."""
+    x, y, _ = t.base
+    return np.vstack([_edge(t), [[x, y, t.theta_rad[0]], [x, y, t.theta_rad[1]]]])
+
+
+def _tolerance_samples(search: _Search, bases: dict) -> np.ndarray:
+    """The aligned samples of the joint checks: where the pair at its marks comes closest, and a spread."""
+    d = search.full(bases["left"], bases["right"]).distance.distance
+    n = len(d)
+    closest = np.argsort(d, kind="stable")[:TOLERANCE_SAMPLES]
+    return np.unique(np.concatenate([closest, np.linspace(0, n - 1, min(n, TOLERANCE_SAMPLES)).astype(int)]))
+
+
+def _clear_off_mark(search: _Search, t: dict, samples: np.ndarray) -> bool:
+    """Whether every combination of both arms' off-mark bases keeps the clearance on ``samples``,
+    and the worst one on every sample of the recording."""
+    off = {arm: _off_mark(t[arm]) for arm in t}
+    rows = {arm.arm: arm.packed(off[arm.arm], samples).astype(np.float32) for arm in (search.left, search.right)}
+    k = len(off["left"])
+    pairs = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), axis=-1).reshape(-1, 2)
+    values = _pair_clearance(rows["left"], rows["right"], search.radius, pairs, search.s.clearance)
+    if values.min() < search.s.clearance:
+        return False
+    i, j = pairs[int(np.argmin(values))]
+    return bool(search.full(off["left"][i], off["right"][j]).distance.distance.min() >= search.s.clearance)
 
 
 def _violations(search: _Search, free: clearance.PairReplay, bl, br) -> list[str]:

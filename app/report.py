@@ -146,6 +146,7 @@ def placement_figure(settings: Settings, pair):
         close.add_patch(Polygon(region, closed=True, fill=False, ls="--", lw=1, color=colour))
         if settings.port_separation > 0:
             close.add_patch(Circle((b["x"], b["y"]), settings.port_separation, fill=False, ls=":", lw=1, color=colour))
+        _draw_tolerance(close, pair.tolerance.get(arm, []), colour)
     bl, br = d["bases"]["left"], d["bases"]["right"]
     close.plot([bl["x"], br["x"]], [bl["y"], br["y"]], color="black", lw=0.8)
     close.text((bl["x"] + br["x"]) / 2, (bl["y"] + br["y"]) / 2, f" {d['port_separation_m'] * 100:.1f} cm",
@@ -226,6 +227,10 @@ def contour_figure(result: ArmResult):
     fig.colorbar(cs, ax=ax, label="exact score")
     ax.plot(result.refined.x, result.refined.y, marker="*", color="#ff4d4d", markersize=14,
             markeredgecolor="white", linestyle="none", label="optimum")
+    thresholds = sorted(t.threshold for t in result.tolerance if np.isclose(np.radians(c["theta_deg"]), t.base[2]))
+    if thresholds and np.nanmax(c["exact"]) > thresholds[0]:  # the level contours, where the region is drawn
+        ax.contour(c["x"], c["y"], c["exact"], levels=thresholds, colors="white", linewidths=0.6)
+    _draw_tolerance(ax, result.tolerance, "white")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     # At most 5 ticks, short labels: on narrow ranges matplotlib's defaults run together.
@@ -237,6 +242,22 @@ def contour_figure(result: ArmResult):
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return fig
+
+
+TOLERANCE_STYLES = ("-", "--", ":", "-.")
+
+
+def _draw_tolerance(ax, tolerances, colour: str) -> None:
+    """Each level's tolerance around its base on a top-down axes in metres: the disk (solid) and
+    the fitted region's ellipse (thin), labelled in cm."""
+    from matplotlib.patches import Circle
+
+    for t, ls in zip(tolerances, TOLERANCE_STYLES):
+        if t.radius_m > 0:
+            ax.add_patch(Circle(t.base[:2], t.radius_m, fill=False, lw=1.4, ls=ls, color=colour,
+                                label=f"within {t.level:.0%}: {t.radius_m * 100:.1f} cm"))
+        e = t.ellipse.points(t.base[:2])
+        ax.plot(e[:, 0], e[:, 1], lw=0.7, ls=ls, color=colour)
 
 
 def table_html(rows: list[list[str]], header: list[str], cls: str = "") -> str:
@@ -255,6 +276,7 @@ def _placement(r: ArmResult, pair=None) -> str:
             f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref.exact:.1f} at "
             f"X = {ref.x * 100:.1f} cm, "
             f"Y = {ref.y * 100:.1f} cm, Θ = {ref.theta_deg:.1f}°)."
+            + _tolerance_html(pair.tolerance.get(r.arm, []), r.arm)
             + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "")
             + "</div>"
         )
@@ -263,8 +285,14 @@ def _placement(r: ArmResult, pair=None) -> str:
         f"X = {ref.x * 100:.1f} cm, Y = {ref.y * 100:.1f} cm and turn the arm to "
         f"Θ = {ref.theta_deg:.1f}°. Exact score {ref.exact:.1f}; "
         f"{r.reachability:.0%} of the working-pattern poses are reachable there."
+        + _tolerance_html(r.tolerance, r.arm)
         + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
     )
+
+
+def _tolerance_html(tolerances, arm: str) -> str:
+    """How far off the placement may be, in words, one line per level."""
+    return "".join(f"<br>Tolerance: {html.escape(t.sentence(arm))}." for t in tolerances)
 
 
 def move_figure(settings: Settings, moves: dict):

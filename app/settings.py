@@ -23,6 +23,8 @@ from pathlib import Path
 from app.clearance import CLEARANCE, PORT_SEPARATION, PortRegion
 from app.files import read_json
 from app.pattern import Workspace
+from app.tolerance import LEVELS as TOLERANCE_LEVELS
+from app.tolerance import check_level
 
 
 def _pair(name: str, v) -> tuple[float, float]:
@@ -108,6 +110,9 @@ class Settings:
     clearance_inside: bool = False
     port_separation: float = PORT_SEPARATION
     port_regions: dict = field(default_factory=dict)
+    # How far off a placement may be (app.tolerance): the region where the exact score stays
+    # within each of these fractions of the optimum.
+    tolerance_levels: tuple[float, ...] = TOLERANCE_LEVELS
 
     def __post_init__(self):
         ranges = {}
@@ -135,6 +140,16 @@ class Settings:
             raise ValueError(f"port_separation must be a number of metres in [0, 1], got {self.port_separation!r}")
         object.__setattr__(self, "port_separation", float(self.port_separation))
         self._check_port_regions()
+        levels = self.tolerance_levels
+        if isinstance(levels, (int, float)):
+            levels = (levels,)
+        if not isinstance(levels, (list, tuple)) or not 1 <= len(levels) <= 4:
+            raise ValueError(f"tolerance_levels must be 1 to 4 fractions, e.g. [0.01, 0.02], got {levels!r}")
+        try:
+            levels = tuple(sorted({check_level(v) for v in levels}))
+        except ValueError as exc:
+            raise ValueError(f"tolerance_levels: {exc}") from None
+        object.__setattr__(self, "tolerance_levels", levels)
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
         if not 0.05 <= self.holdout_fraction <= 0.5:

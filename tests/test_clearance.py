@@ -309,6 +309,30 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
         np.testing.assert_array_equal(res.bases[arm], _base(results[arm].refined))
     assert res.to_dict()["score_lost"] == 0.0
     assert "already meet every constraint" in res.message
+    # The tolerance: each arm's own within its port region, nothing joint to check.
+    for arm in ("left", "right"):
+        t = res.tolerance[arm][0]
+        assert t.score == pytest.approx(res.scores[arm]) and t.radius_m > 0
+        edge = pair._edge(t)
+        assert s.port_region(arm).contains(edge[:, :2]).all()
+        assert (optimize.Scorer(pats[arm], s)(edge) >= t.threshold).all()
+    # A separation asked just below the ports' own: both disks shrink until their edges keep it.
+    sep = clearance.port_separation(res.bases["left"], res.bases["right"])
+    tight = free.replace(port_separation=sep - 0.004)
+    room = pair.pair_tolerance(_no_clearance_search(res, tight, pats, trajs), res.bases, res.scores,
+                               {arm: optimize.Scorer(pats[arm], tight) for arm in pats}, tight.tolerance_levels)
+    for k in range(len(tight.tolerance_levels)):
+        r = room["left"][k].radius_m + room["right"][k].radius_m
+        assert r == pytest.approx(0.004, abs=1e-9)
+        assert room["left"][k].limited_by == "the port separation"
+
+
+def _no_clearance_search(res, settings, pats, trajs):
+    """A pair search's checks (separation, regions) for a pair_tolerance call on its own."""
+    il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
+    arms = [pair._Arm(arm, trajs[arm], idx, res.bases[arm][None], np.zeros(1), settings, clearance.model())
+            for arm, idx in (("left", il), ("right", ir))]
+    return pair._Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")})
 
 
 @pytest.mark.slow

@@ -15,8 +15,11 @@ def heat_colours(counts: np.ndarray) -> np.ndarray:
     return (np.asarray(matplotlib.colormaps["inferno"](0.15 + 0.8 * t))[:, :3] * 255).astype(np.uint8)
 
 
-def contour_image(av, optimum=None, title: str = "", coupling: dict | None = None) -> np.ndarray:
+def contour_image(av, optimum=None, title: str = "", coupling: dict | None = None, tolerance=()) -> np.ndarray:
     """A score map as an RGB array: exact scores with contour lines, the current base and the optimum.
+
+    tolerance: the optimum's app.tolerance.Tolerance per level, for a map at its Θ and settings:
+    each level's contour ((1 − level) · its score, white) and its disk.
 
     coupling (both arms on screen): ``clearance`` (xs, ys, (r, r) [m]) of this arm's bases
     against the other arm at its current base, hatched where below ``threshold`` [m]; the
@@ -54,6 +57,14 @@ def contour_image(av, optimum=None, title: str = "", coupling: dict | None = Non
         ax.plot(*np.vstack([region, region[:1]]).T, "--", color="white", lw=0.9)
         ax.set_xlim(extent[0], extent[1])
         ax.set_ylim(extent[2], extent[3])
+    for t, ls in zip(tolerance, ("-", "--", ":", "-.")):
+        from matplotlib.patches import Circle
+
+        if np.nanmax(av.contour) > t.threshold:
+            ax.contour(av.contour_x, av.contour_y, av.contour, levels=[t.threshold], colors="white", linewidths=0.8,
+                       linestyles=ls)
+        ax.add_patch(Circle(t.base[:2], t.radius_m, fill=False, ls=ls, color="#ff4d4d", lw=1.1))
+        ax.plot([], [], ls=ls, color="white", lw=0.8, label=f"within {t.level:.0%}: ≤ {t.radius_m * 100:.1f} cm")
     ax.plot(av.base[0], av.base[1], "o", color="white", markeredgecolor="black", markersize=7, label="current base")
     if optimum is not None:  # optimum["stale"]: computed with other settings than this map's
         stale = optimum.get("stale", False)

@@ -95,3 +95,9 @@ def moves_text(moves: dict) -> str:
     return ("**Your recorded set-up → the ghosts** (arrows at the ports):  \n"
             + "  \n".join(move.move_lines(moves)))
 
+
+
+def tolerance_text(tolerances: dict) -> str:
+    """How far off the ghosts' placements may be (the disks under them), one line per arm and level."""
+    return "**Tolerance** (disks under the ghosts):  \n" + "  \n".join(
+        f"{t.sentence(arm)}" for arm, ts in tolerances.items() for t in ts)

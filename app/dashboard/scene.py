@@ -51,6 +51,7 @@ class Scene:
         self.arrows = None
         self.approach_arrows = None
         self.move_arrows = None  # recorded set-up → the ghosts
+        self.tolerance_nodes: dict = {}  # arm → (filled disk, rings) on the floor under its ghost
         self.reach_points: dict = {}
         self._drawn_reach: dict = {}  # arm → (pattern, parts) its points show
         self.robots: dict[str, ViserUrdf] = {}
@@ -134,13 +135,37 @@ class Scene:
         self.move_arrows = self.server.scene.add_arrows("/moves", segs, cols, shaft_radius=0.0015, head_radius=0.005,
                                                         head_length=0.01)
 
+    def draw_tolerance(self, tolerances: dict) -> None:
+        """Under each ghost, on the floor: its tolerance disk at the first level (filled, faint) and
+        a ring per level. tolerances: arm → [app.tolerance.Tolerance] (empty or absent: removed)."""
+        for arm in logs.ARMS:
+            for node in self.tolerance_nodes.pop(arm, ()):
+                node.remove()
+            ts = [t for t in tolerances.get(arm, []) if t.radius_m > 0]
+            if not ts:
+                continue
+            a = np.linspace(0.0, 2 * np.pi, 73)
+            ring = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+            z = TABLE_Z + 0.001
+            x0, y0 = ts[0].base[:2]
+            fan = np.vstack([[0.0, 0.0, 0.0], ring[:-1] * ts[0].radius_m])
+            faces = np.array([[0, k, k % 72 + 1] for k in range(1, 73)])
+            disk = self.server.scene.add_mesh_simple(f"/tolerance/{arm}/disk", fan, faces, color=ARM_COLOURS[arm],
+                                                     opacity=0.25, side="double", position=(x0, y0, z))
+            pts = np.concatenate([np.stack([ring[:-1] * t.radius_m, ring[1:] * t.radius_m], axis=1) for t in ts])
+            rings = self.server.scene.add_line_segments(f"/tolerance/{arm}/rings", pts, ARM_COLOURS[arm],
+                                                        thickness=2.0, thickness_units="screen", position=(x0, y0, z))
+            self.tolerance_nodes[arm] = (disk, rings)
+
     def text(self, res) -> str:
         """What is drawn for a ViewResult, read off the scene's own nodes."""
         n_heat = len(self.heat.batched_positions) if self.heat is not None else 0
         n_arrows = len(self.arrows.points) if self.arrows is not None else 0
         ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
+        disks = [a for a in logs.ARMS if a in self.tolerance_nodes]
         return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
-                f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}")
+                f"{n_arrows} orientation arrows · ghosts {', '.join(ghosts) or 'none'}"
+                + (f" · tolerance disks {', '.join(disks)}" if disks else ""))
 
     def _draw_pattern(self, patterns: dict, show_unvisited: bool, show_arrows: bool) -> str:
         """Heat map, unvisited voxels and arrows of {arm: pattern}, each re-added under its name,

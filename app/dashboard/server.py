@@ -454,6 +454,9 @@ class Dashboard:
             pv = self.current_pair(view)
             placements = state.ghost_placements(opt, view, pv)
             ghosts = self._ghosts_for(opt, view, pv, placements)
+            # The tolerance drawn is that of the ghosts drawn: none without them.
+            tolerances = state.ghost_tolerance(opt, {a: p for a, p in placements.items()
+                                                     if ghosts is not None and a in ghosts.arms})
             posed = {}  # arm → Ghost, as drawn
             scores = []
             for arm in logs.ARMS:
@@ -480,7 +483,10 @@ class Dashboard:
                 where = placements.get(arm)
                 marker = None if where is None else (where[0].x, where[0].y, where[0].theta_deg, stale)
                 coupling = self._coupling(view, pv, arm)
-                key = (view.recording, view.alpha, av.base, av.theta_deg, marker,
+                # The level contours belong on a map of the optimum's own Θ and settings only.
+                tols = () if stale else tuple(t for t in tolerances.get(arm, [])
+                                              if abs(np.degrees(t.base[2]) - av.theta_deg) < 0.05)
+                key = (view.recording, view.alpha, av.base, av.theta_deg, marker, tols,
                        None if coupling is None else (id(coupling["clearance"][2]), coupling["threshold"],
                                                       coupling["other_port"], coupling["separation"]))
                 drawn = self._drawn_maps.get(arm)
@@ -489,12 +495,14 @@ class Dashboard:
                         av, None if where is None else dict(where[0].to_dict(), stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
                         + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
-                        coupling)
+                        coupling, tols)
                     self._drawn_maps[arm] = (av.contour_parts, key)
             self.drawn_ghosts = posed
             moves = move.setup_moves(res.recorded, {arm: g.base for arm, g in posed.items()},
                                      next(iter(posed.values())).base_z) if res.recorded and posed else {}
             sc.draw_moves(moves)
+            tolerances = {arm: ts for arm, ts in tolerances.items() if arm in posed}
+            sc.draw_tolerance(tolerances)
             self.controls.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
             self.controls.g_frame_note.content = f"Frame: {res.frame_note}"
@@ -503,7 +511,8 @@ class Dashboard:
             if shown is not None:
                 self.controls.g_optimum.content = readouts.optimum_text(
                     shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv)) + (
-                    "\n\n" + readouts.moves_text(moves) if moves else "")
+                    "\n\n" + readouts.moves_text(moves) if moves else "") + (
+                    "\n\n" + readouts.tolerance_text(tolerances) if tolerances else "")
             if self.study is not None:
                 self.study.draw()
             self.controls.g_scene.content = sc.text(res)

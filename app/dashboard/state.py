@@ -211,6 +211,20 @@ def ghost_placements(opt, view: View, pv) -> dict:
     return out
 
 
+def ghost_tolerance(opt, placements: dict) -> dict:
+    """arm → the tolerances (app.tolerance.Tolerance, one per level) of the ghosts at
+    ``placements`` (:func:`ghost_placements`): the pair's when the ghost is the pair's, else the
+    arm's; only where they were computed for that very base (an optimum at another α has none)."""
+    out = {}
+    for arm, (base, _, from_pair) in placements.items():
+        r = opt.arms[arm]
+        ts = opt.pair.tolerance.get(arm, []) if from_pair and opt.pair is not None else r.tolerance
+        ts = [t for t in ts if np.allclose(t.base, base.to_array(), rtol=0, atol=1e-12)]
+        if ts:
+            out[arm] = ts
+    return out
+
+
 #: The score maps' collision shading: this many bases per axis, checked at this many moments
 #: spread evenly over the recording.
 COLLISION_MAP_RESOLUTION = 25
