@@ -42,8 +42,8 @@ def main() -> None:
             for a in ALPHAS:
                 best = float((full[:, 0] + a * full[:, 1]).max())
                 at = default if a == settings.alpha else optimize.answer_arm(arm, wp, settings.replace(alpha=a))
-                gaps.append(best - at.refined["exact"])
-                followed.append(best - default.grid_optimum(a)["exact"])
+                gaps.append(best - at.refined.exact)
+                followed.append(best - default.grid_optimum(a).exact)
             worst = max(worst, *gaps, *followed)
             print(f"{op} {arm}: {len(wp.rep_positions)} poses, answer {seconds[-1]:.2f} s; whole grid best minus "
                   f"the answer at α = {', '.join(map(str, ALPHAS))}: {', '.join(f'{g:+.3f}' for g in gaps)}; "

@@ -44,8 +44,8 @@ def main() -> None:
     answer = answered["placement"]
     for arm, r in answer.arms.items():
         f = r.refined
-        print(f"{arm}: answer X {f['x'] * 100:.2f} cm, Y {f['y'] * 100:.2f} cm, Θ {f['theta_deg']:.2f}°, exact "
-              f"{f['exact']:.2f} ({', '.join(f'{k} {v:.2f} s' for k, v in r.timings_s.items())})")
+        print(f"{arm}: answer X {f.x * 100:.2f} cm, Y {f.y * 100:.2f} cm, Θ {f.theta_deg:.2f}°, exact "
+              f"{f.exact:.2f} ({', '.join(f'{k} {v:.2f} s' for k, v in r.timings_s.items())})")
     if answer.pair is not None:
         print(f"pair (answer): {answer.pair.message} ({answer.timings_s['answer_pair']:.2f} s)")
     print(f"pipeline: {', '.join(f'{k} {v:.2f} s' for k, v in done.timings_s.items())}")
@@ -53,11 +53,15 @@ def main() -> None:
         for stage, dt in r.timings_s.items():
             print(f"{arm}: {stage}: {dt:.2f} s")
         table = ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items())
-        print(f"{arm}: held-out RMSE {table}; surrogate optimum exact {r.optimum['exact']:.2f}, "
-              f"refined {r.refined['exact']:.2f} (from the {r.refined['start']}), exact grid best "
-              f"{r.grid_exact_best['exact']:.2f} ({r.grid_exact_best['checked']} bases scored exactly); test: optimum "
+        print(f"{arm}: held-out RMSE {table}; surrogate optimum exact {r.optimum.exact:.2f}, "
+              f"refined {r.refined.exact:.2f} (from the {r.refined.start}), exact grid best "
+              f"{r.grid_exact_best.exact:.2f} ({r.grid_exact_best.checked} bases scored exactly); test: optimum "
               f"{r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f} "
               f"({r.random['improvement_pct']:+.1f} %)")
+    extra = ", ".join(f"{arm} {r.timings_s.get('tolerance', 0.0):.2f} s" for arm, r in answer.arms.items())
+    if answer.pair is not None:
+        extra += f"; the pair {answer.pair.timings_s.get('tolerance', 0.0):.2f} s"
+    print(f"tolerance (extra, in the answer): {extra}")
     print(f"answer, two arms: {answered['at']:.1f} s")
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.
@@ -65,12 +69,12 @@ def main() -> None:
         grid = optimize.grid_bases(settings.ranges[arm], settings.grid)
         full = optimize.Scorer(patterns[arm][0], settings).parts(grid)
         alphas = (0.0, 0.25, 0.5, 0.75, 1.0)
-        gaps = [scoring.combine(full, a).max() - r.grid_optimum(a)["exact"] for a in alphas]
-        first = [scoring.combine(full, a).max() - answer.arms[arm].grid_optimum(a)["exact"] for a in alphas]
+        gaps = [scoring.combine(full, a).max() - r.grid_optimum(a).exact for a in alphas]
+        first = [scoring.combine(full, a).max() - answer.arms[arm].grid_optimum(a).exact for a in alphas]
         print(f"check {arm}: whole exact grid ({len(grid)} bases) best minus the candidates' best at "
               f"α = 0, 0.25, 0.5, 0.75, 1: {', '.join(f'{g:.3f}' for g in gaps)} (the answer's: "
               f"{', '.join(f'{g:.3f}' for g in first)}); refined minus whole-grid best at α = {settings.alpha}: "
-              f"{r.refined['exact'] - scoring.combine(full, settings.alpha).max():+.3f}")
+              f"{r.refined.exact - scoring.combine(full, settings.alpha).max():+.3f}")
 
 
 if __name__ == "__main__":

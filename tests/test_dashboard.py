@@ -278,10 +278,24 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     assert dash.live.wait_idle(60)
     opt = dash.optimum.arms["left"]
     assert opt.alpha == pytest.approx(0.5)
+    # At the optimisation's own α the ghost is the pair's: its tolerance is the pair's, in the panel.
+    both = dash.optimum.pair
+    assert both.tolerance["left"][0].sentence("left") in dash.controls.g_optimum.content
+    assert state.ghost_tolerance(dash.optimum, {"left": (opt.refined.base, opt.refined.exact, False)}) == \
+        {"left": opt.tolerance}  # an arm's own optimum: its own tolerance
+    with dash.draw_lock:
+        dash.scene.draw_tolerance({"left": opt.tolerance})
+        disk, rings = dash.scene.tolerance_nodes["left"]
+        assert tuple(disk.position[:2]) == pytest.approx((opt.refined.x, opt.refined.y), abs=1e-6)
+        assert np.linalg.norm(disk.vertices[1:, :2], axis=1) == pytest.approx(opt.tolerance[0].radius_m, rel=1e-6)
+        assert len(rings.points) == 72 * len([t for t in opt.tolerance if t.radius_m > 0])
+        dash.scene.draw_tolerance({})
+        assert not dash.scene.tolerance_nodes
     at = {}
     for alpha in (1.0, 0.2):
         dash.controls.g_alpha.value = alpha
         assert dash.live.wait_idle(60)
+        assert "left" not in dash.scene.tolerance_nodes  # computed for the optimum at 0.5 only: not drawn here
         g = opt.grid_optimum(alpha)
         pos, wxyz = dash.scene.ghost_frames["left"].position, dash.scene.ghost_frames["left"].wxyz
         assert pos[:2] == pytest.approx((g.x, g.y), abs=1e-9)
@@ -296,6 +310,9 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
     assert dash.scene.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
     assert "follow the α slider" not in dash.controls.g_optimum.content
     assert "Both arms together" in dash.controls.g_optimum.content
+    # The pair's own tolerance, under its constraints: a disk only where it leaves room.
+    assert both.tolerance["left"][0].sentence("left") in dash.controls.g_optimum.content
+    assert ("left" in dash.scene.tolerance_nodes) == (both.tolerance["left"][0].radius_m > 0)
 
 
 @pytest.mark.slow
