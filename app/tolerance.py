@@ -7,7 +7,7 @@ RAYS directions (the part of it that every straight push of the cart from the ma
 From it:
 
 - ``radius_m``: the largest disk around the base in which every base meets the level, checked
-  on rings of points inside it (and shrunk until it holds);
+  on rings of points inside it (and shrunk until it holds), less a 3 % margin;
 - ``theta_rad``: the Θ interval at the base's (X, Y) where the level holds;
 - ``ellipse``: the ellipse with the region's area moments (centre, semi-axes, orientation), what
   the region looks like when it is not round.
@@ -32,7 +32,9 @@ MAX_THETA_DEG = 45.0
 THETA_STEP_DEG = 0.5
 BISECTIONS = 8  # 2 mm / 2⁸ < 0.01 mm; 0.5° / 2⁸ < 0.002°
 DISK_CHECK_RINGS = (1.0, 0.8, 0.6, 0.4, 0.2)  # fractions of the radius …
-DISK_CHECK_POINTS = 180  # … at this many angles each: the disk check
+DISK_CHECK_POINTS = 360  # … at this many angles each: the disk check …
+DISK_MARGIN = 0.97  # … and the radius reported is this much of the one that passed it: between
+# the checked points the score may dip (by 1e-4 of it on operator_a's right arm, 16 edge points)
 
 
 @dataclass(frozen=True)
@@ -203,8 +205,8 @@ def _disk_that_holds(ok, base, radius: float) -> float:
         rho = np.repeat(rings * radius, len(unit))
         directions = np.tile(unit, (len(rings), 1))
         bad = ~ok(base + rho[:, None] * directions)
-        if not bad.any():
-            return radius
+        if not bad.any():  # (a disk as wide as the search has no edge to keep a margin from)
+            return radius if radius >= MAX_RADIUS_M else DISK_MARGIN * radius
         failing = np.unique(np.flatnonzero(bad) % len(unit))
         reach = _first_failure(ok, base, unit[failing], radius, radius / 50)
         radius = min(float(reach.min()), 0.999 * float(rho[bad].min()))

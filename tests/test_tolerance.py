@@ -26,7 +26,7 @@ def _elliptic(bases):
 def test_an_elliptic_region_gives_its_inner_radius_its_theta_interval_and_its_ellipse():
     t = tol.tolerance(_elliptic, BASE, 0.01)
     assert t.score == pytest.approx(100.0) and t.threshold == pytest.approx(99.0)
-    assert t.radius_m == pytest.approx(B, rel=2e-3) and t.radius_m <= B
+    assert t.radius_m == pytest.approx(tol.DISK_MARGIN * B, rel=2e-3) and t.radius_m <= B
     np.testing.assert_allclose(t.theta_rad, BASE[2] + np.array([-THETA_HALF, THETA_HALF]), atol=1e-4)
     e = t.ellipse
     np.testing.assert_allclose(e.semi_axes_m, (A, B), rtol=0.01)  # a 72-gon inscribed in the ellipse
@@ -42,7 +42,7 @@ def test_an_elliptic_region_gives_its_inner_radius_its_theta_interval_and_its_el
 
 def test_a_notch_between_the_rays_shrinks_the_disk_to_what_holds():
     """A thin wedge (2.4° wide, between two rays 5° apart) fails beyond 1 cm: the rays miss it, the disk check
-    (every 2°) does not."""
+    (every 1°) does not."""
 
     def notched(bases):
         d = bases[:, :2] - BASE[:2]
@@ -52,7 +52,7 @@ def test_a_notch_between_the_rays_shrinks_the_disk_to_what_holds():
 
     t = tol.tolerance(notched, BASE, 0.01)
     assert 0.009 < t.radius_m <= 0.01
-    a = np.radians(np.arange(0.0, 360.0, 2.0))  # the disk check's own angles: what it can promise
+    a = np.radians(np.linspace(0.0, 360.0, 7201))
     ring = np.column_stack([BASE[0] + t.radius_m * np.cos(a), BASE[1] + t.radius_m * np.sin(a),
                             np.full(a.size, BASE[2])])
     assert (notched(ring) >= t.threshold).all()
