@@ -313,6 +313,8 @@ def _settings_from_args(args):
         changes["port_separation"] = args.port_separation
     if getattr(args, "tolerance", None) is not None:
         changes["tolerance_levels"] = args.tolerance
+    if getattr(args, "robust", None) is not None:
+        changes["robust_radius"], changes["robust_theta_deg"] = args.robust[0] / 100, args.robust[1]
     if args.workspace_center is not None:
         changes["workspace_center"] = args.workspace_center
     if args.workspace_size is not None:
@@ -424,6 +426,8 @@ def _print_result(arm, r) -> None:
     )
     for t in r.tolerance:
         print(f"  tolerance {t.level:.0%}: {t.sentence(arm)}")
+    if r.robust is not None:
+        print(f"  {r.robust.sentence(arm)}")
     if r.random:
         q = r.random
         print(f"  test tasks: optimum {q['optimum_exact']:.2f} vs random {q['mean']:.2f} ± {q['sd']:.2f} "
@@ -575,6 +579,9 @@ def _add_optimize_options(p) -> None:
     p.add_argument("--tolerance", type=_levels, default=None, metavar="LEVELS",
                    help="report how far off each placement may be with its score within these fractions of the "
                         "best, e.g. '0.01,0.02' or '1%%,2%%' (default 1 %% and 2 %%)")
+    p.add_argument("--robust", type=_cart_error, default=None, metavar="R_CM,THETA_DEG",
+                   help="also find the base whose worst exact score with the cart up to R_CM cm and ±THETA_DEG° "
+                        "off is highest, e.g. '1,5'; '0,0': off")
     p.add_argument("--answer-only", action="store_true",
                    help="only the exact answer (seconds): skip the paper's surrogates (Table I, surrogate optimum, "
                         "test-task comparison)")
@@ -587,6 +594,14 @@ def _levels(text: str) -> list[float]:
         return [float(v.strip().rstrip("%")) / (100 if v.strip().endswith("%") else 1) for v in text.split(",")]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected fractions like 0.01,0.02 or 1%,2%, got {text!r}") from None
+
+
+def _cart_error(text: str) -> tuple[float, float]:
+    try:
+        r, t = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected R_CM,THETA_DEG such as 1,5, got {text!r}") from None
+    return r, t
 
 
 def _clearance(text: str):

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from app import checks, scoring, surrogates
+from app import checks, robust, scoring, surrogates
 from app import tolerance as tol
 from app.base_pose import BasePose, ScoredBase
 from app.errors import Cancelled
@@ -103,6 +103,8 @@ class ArmResult:
     alpha: float = 0.5  # the α of the optimum, Table I and the contour
     # How far off the refined base may be, one per settings.tolerance_levels (app.tolerance).
     tolerance: list[tol.Tolerance] = field(default_factory=list)
+    # With settings.cart_error: the robust base against the refined one (app.robust); else None.
+    robust: robust.RobustResult | None = None
     # The exactly scored bases (the answer's grid and refinements, the surrogate stage's
     # exact_candidates) with both parts of their score, so the exact optimum at any α is one
     # argmax away (grid_optimum); not in JSON.
@@ -144,7 +146,8 @@ class ArmResult:
                    contour=contour, random=d.get("random"), timings_s=d.get("timings_s", {}),
                    warnings=list(d.get("warnings", [])), alpha=float(alpha),
                    tolerance=[tol.Tolerance.from_dict(t, BasePose.from_dict(d["refined"]).to_array())
-                              for t in d.get("tolerance", [])])
+                              for t in d.get("tolerance", [])],
+                   robust=robust.RobustResult.from_dict(d["robust"]) if d.get("robust") else None)
 
     def to_dict(self) -> dict:
         d = {
@@ -160,6 +163,8 @@ class ArmResult:
         }
         if self.random is not None:
             d["random"] = self.random
+        if self.robust is not None:
+            d["robust"] = self.robust.to_dict()
         return d
 
 
@@ -325,6 +330,10 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     tolerance = tol.tolerances(score, best, settings.tolerance_levels, reference=best_score)
     timings["tolerance"] = time.perf_counter() - t0
     stage("tolerance", 1.0)
+    t0 = time.perf_counter()
+    robust_result = robust_at(score, settings, rng_, best, grid, total)
+    if robust_result is not None:
+        timings["robust"] = time.perf_counter() - t0
     i_grid = int(np.argmax(total))
     result = ArmResult(
         arm=arm,
@@ -340,9 +349,24 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
         candidates=np.concatenate([grid] + [b for r in recorders for b in r.bases]),
         candidate_parts=np.concatenate([parts] + [p for r in recorders for p in r.parts]),
         tolerance=tolerance,
+        robust=robust_result,
     )
     result.warnings = checks.result_warnings(arm, result, settings)
     return result
+
+
+def robust_at(score, settings: Settings, rng_: BaseRange, nominal, grid=None, total=None):
+    """app.robust.robust_optimum with the settings' cart error against the ``nominal`` base, from
+    an exact ANSWER_GRID³ grid of the range (``grid`` and its scores ``total`` where at hand);
+    None without a cart error."""
+    error = settings.cart_error
+    if error is None:
+        return None
+    n = min(ANSWER_GRID, settings.grid)
+    if grid is None:
+        grid = grid_bases(rng_, n)
+        total = score(grid)
+    return robust.robust_optimum(score, grid, total, (n,) * 3, rng_, error, nominal)
 
 
 def optimize_arm(
@@ -462,6 +486,13 @@ def optimize_arm(
     else:
         tolerance = tol.tolerances(score, b_ref, settings.tolerance_levels, reference=exact_ref)
         timings["tolerance"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    if answer is not None and refined_from == answer.refined.start:
+        robust_result = answer.robust
+    else:
+        robust_result = robust_at(score, settings, rng_, b_ref)
+        if robust_result is not None:
+            timings["robust"] = time.perf_counter() - t0
 
     result = ArmResult(
         arm=arm,
@@ -477,6 +508,7 @@ def optimize_arm(
         candidates=grid[cand] if answer is None else np.concatenate([answer.candidates, grid[cand]]),
         candidate_parts=cand_parts if answer is None else np.concatenate([answer.candidate_parts, cand_parts]),
         tolerance=tolerance,
+        robust=robust_result,
     )
 
     # 5. Validation on unseen test tasks, Table II.

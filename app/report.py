@@ -285,14 +285,15 @@ def _placement(r: ArmResult, pair=None) -> str:
         f"X = {ref.x * 100:.1f} cm, Y = {ref.y * 100:.1f} cm and turn the arm to "
         f"Θ = {ref.theta_deg:.1f}°. Exact score {ref.exact:.1f}; "
         f"{r.reachability:.0%} of the working-pattern poses are reachable there."
-        + _tolerance_html(r.tolerance, r.arm)
+        + _tolerance_html(r.tolerance, r.arm, r.robust)
         + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
     )
 
 
-def _tolerance_html(tolerances, arm: str) -> str:
-    """How far off the placement may be, in words, one line per level."""
-    return "".join(f"<br>Tolerance: {html.escape(t.sentence(arm))}." for t in tolerances)
+def _tolerance_html(tolerances, arm: str, robust=None) -> str:
+    """How far off the placement may be, in words, one line per level; and the robust base."""
+    return "".join(f"<br>Tolerance: {html.escape(t.sentence(arm))}." for t in tolerances) + (
+        f"<br>Robust placement: {html.escape(robust.sentence(arm))}." if robust is not None else "")
 
 
 def move_figure(settings: Settings, moves: dict):
@@ -328,6 +329,102 @@ def move_figure(settings: Settings, moves: dict):
     ax.legend(fontsize=7, loc="best")
     ax.margins(0.15)
     return fig
+
+
+def recommended(results: dict[str, ArmResult], pair=None) -> dict:
+    """arm → (base (3,): X [m], Y [m], Θ [rad], exact score, tolerances): the placement the report
+    recommends, the pair's where both arms were placed together, else each arm's own."""
+    if pair is not None and pair.feasible:
+        return {arm: (np.asarray(pair.bases[arm]), pair.scores[arm], pair.tolerance.get(arm, [])) for arm in results}
+    return {arm: (r.refined.to_array(), r.refined.exact, r.tolerance) for arm, r in results.items()}
+
+
+def setup_figure(settings: Settings, placements: dict, moves: dict | None = None):
+    """The set-up sheet's top-down figure in cm, readable from across a room: each port with its
+    arm's heading, its tolerance disk (the first level) and coordinates, the ports' separation,
+    the workspace box, and the move from the recorded set-up where there is one. placements:
+    :func:`recommended`."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Rectangle
+
+    fig = Figure(figsize=(7.0, 5.6), dpi=110)
+    ax = fig.subplots()
+    ws_c, ws_s = np.array(settings.workspace_center) * 100, np.array(settings.workspace_size) * 100
+    ax.add_patch(Rectangle(ws_c[:2] - ws_s[:2] / 2, ws_s[0], ws_s[1], fill=False, lw=1.2, color="#555"))
+    ax.text(ws_c[0] - ws_s[0] / 2 + 0.5, ws_c[1] + ws_s[1] / 2 - 0.5, "workspace", ha="left", va="top", fontsize=10,
+            color="#555")
+    for arm, (b, _, tols) in placements.items():
+        colour = ARM_COLOURS[arm]
+        x, y, t = b[0] * 100, b[1] * 100, b[2]
+        body = np.array([-np.sin(t), np.cos(t)]) * 5.0  # the arm's body direction, 5 cm
+        if tols and tols[0].radius_m > 0:
+            ax.add_patch(Circle((x, y), tols[0].radius_m * 100, color=colour, alpha=0.2, lw=0))
+        ax.plot(x, y, "o", color=colour, markersize=12, markeredgecolor="black", zorder=5)
+        ax.annotate("", xy=(x + body[0], y + body[1]), xytext=(x, y),
+                    arrowprops=dict(arrowstyle="-|>", color=colour, lw=3))
+        ax.plot(x + body[0], y + body[1], alpha=0.0)  # annotations do not widen the axes: the tip does
+        tol = f"\n{_tolerance_cell(tols[0])} ({tols[0].level:.0%})" if tols else ""
+        # The label beyond the arrow's tip: the arms point away from the table, so it stays clear of both.
+        ax.text(x + 2.0 * body[0], y + 2.0 * body[1], f"{arm.upper()}\nX {x:.1f}  Y {y:.1f} cm\nΘ {np.degrees(t):.1f}°"
+                + tol, ha="center", va="center", fontsize=12, fontweight="bold", color=colour)
+        ax.plot(x + 3.2 * body[0], y + 3.2 * body[1], alpha=0.0)
+        m = (moves or {}).get(arm)
+        if m is not None:
+            ax.annotate("", xy=(x, y), xytext=(m["from"]["x"] * 100, m["from"]["y"] * 100),
+                        arrowprops=dict(arrowstyle="-|>", color="#8a8a8a", lw=2, ls="--"))
+            ax.plot(m["from"]["x"] * 100, m["from"]["y"] * 100, "o", color="#8a8a8a", markersize=9)
+    if {"left", "right"} <= set(placements):
+        (bl, _, _), (br, _, _) = placements["left"], placements["right"]
+        ax.plot([bl[0] * 100, br[0] * 100], [bl[1] * 100, br[1] * 100], color="black", lw=1, ls=":")
+        sep = np.hypot(*(bl[:2] - br[:2])) * 100
+        ax.text((bl[0] + br[0]) * 50, (bl[1] + br[1]) * 50, f"  ports {sep:.1f} cm apart",
+                fontsize=11, va="center", ha="left")
+    ax.set_aspect("equal")
+    ax.margins(0.25)
+    ax.set_xlabel("X [cm] (along the table)", fontsize=11)
+    ax.set_ylabel("Y [cm] (+y: the patient's left)", fontsize=11)
+    ax.tick_params(labelsize=10)
+    ax.grid(alpha=0.25)
+    fig.tight_layout()
+    return fig
+
+
+def _tolerance_cell(t) -> str:
+    """A tolerance in a few characters: "± 1.4 cm, ±6°", or what leaves no room."""
+    if t.radius_m < 1e-4:
+        return f"no room ({t.limited_by.removeprefix('the ')})"
+    return f"± {t.radius_m * 100:.1f} cm, ±{min(t.theta_margin_deg):.0f}°"
+
+
+def _sheet_html(settings: Settings, results: dict[str, ArmResult], pair, moves: dict | None, title: str,
+                generated: str) -> str:
+    """The one-page set-up sheet: what to place where, how precisely, and a line to sign. With
+    print CSS it is all that prints."""
+    placements = recommended(results, pair)
+    png = _png(setup_figure(settings, placements, moves))
+    levels = settings.tolerance_levels
+    rows = []
+    for arm, (b, score, tols) in placements.items():
+        by = {t.level: t for t in tols}
+        rows.append([f"{arm} arm", f"{b[0] * 100:.1f}", f"{b[1] * 100:.1f}", f"{np.degrees(b[2]):.1f}",
+                     f"{settings.base_z:.3f}"]
+                    + [_tolerance_cell(by[lv]) if lv in by else "—" for lv in levels] + [f"{score:.1f}"])
+    header = ["", "port X [cm]", "port Y [cm]", "Θ [°]", "base height [m]"] + \
+        [f"tolerance ({lv:.0%})" for lv in levels] + ["score"]
+    words = "".join(f"<li>{html.escape(t.sentence(arm))}.</li>" for arm, (_, _, ts) in placements.items()
+                    for t in ts[:1])
+    return (
+        "<section class='setup-sheet'>"
+        "<h2>Set-up sheet</h2>"
+        f"<p class='sheet-head'><b>Operator:</b> {html.escape(title)} · <b>Date:</b> {html.escape(generated)} · "
+        f"<b>Settings:</b> <code>{settings.digest()}</code></p>"
+        f"<img class='setup' alt='set-up from above' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
+        + table_html(rows, header)
+        + (f"<ul class='sheet-words'>{words}</ul>" if words else "")
+        + "<p class='sign'>Placed by ______________________ &nbsp; Checked by ______________________ &nbsp; "
+          "Signature ______________________</p>"
+        "</section>"
+    )
 
 
 def _move_html(moves: dict | None, settings: Settings) -> str:
@@ -391,12 +488,14 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         ver = version("baseplace")
     except PackageNotFoundError:
         ver = "dev"
+    generated = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     return Template((STATIC / "report_template.html").read_text()).substitute(
         title=html.escape(title),
+        sheet=_sheet_html(settings, results, pair, (provenance or {}).get("move"), title, generated),
         warnings=_warnings_box(all_warnings(results, provenance, pair)),
         frames=_frames_html(provenance),
         css=(STATIC / "report.css").read_text(),
-        generated=_dt.datetime.now().strftime("%Y-%m-%d %H:%M"),
+        generated=generated,
         version=ver,
         pair=(_move_html(provenance.get("move"), settings) if provenance else "")
         + (_pair_html(pair, pair_png) if pair is not None else ""),

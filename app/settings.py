@@ -113,6 +113,10 @@ class Settings:
     # How far off a placement may be (app.tolerance): the region where the exact score stays
     # within each of these fractions of the optimum.
     tolerance_levels: tuple[float, ...] = TOLERANCE_LEVELS
+    # The robust optimum (app.robust): with a cart error of robust_radius [m] and ±robust_theta_deg
+    # [°] (both 0: none), also the base whose worst exact score over that error is highest.
+    robust_radius: float = 0.0
+    robust_theta_deg: float = 0.0
 
     def __post_init__(self):
         ranges = {}
@@ -150,6 +154,12 @@ class Settings:
         except ValueError as exc:
             raise ValueError(f"tolerance_levels: {exc}") from None
         object.__setattr__(self, "tolerance_levels", levels)
+        for name in ("robust_radius", "robust_theta_deg"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a number ≥ 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        self.cart_error  # noqa: B018 - raises on an error beyond what robust placement handles
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
         if not 0.05 <= self.holdout_fraction <= 0.5:
@@ -216,6 +226,15 @@ class Settings:
         return {"frame": self.frame, "rotate": self.rotate, "transform": self.transform, "tool_point": self.tool_point}
 
     @property
+    def cart_error(self):
+        """The robust optimum's app.robust.CartError, or None (robust_radius and robust_theta_deg 0)."""
+        from app.robust import CartError
+
+        if self.robust_radius == 0 and self.robust_theta_deg == 0:
+            return None
+        return CartError(self.robust_radius, self.robust_theta_deg)
+
+    @property
     def workspace(self) -> Workspace:
         return Workspace(self.workspace_center, self.workspace_size, self.voxel)
 
@@ -223,6 +242,13 @@ class Settings:
         d = self.to_dict()
         d.update(changes)
         return Settings.from_dict(d)
+
+    def digest(self) -> str:
+        """12 hex digits that name these settings (SHA-256 of their JSON): what a printed set-up
+        sheet carries so that it can be matched to its result.json."""
+        import hashlib
+
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -248,6 +248,17 @@ def test_export_downloads_the_result(page, tmp_path):
     info.value.save_as(path)
     names = set(zipfile.ZipFile(path).namelist())
     assert {"result.json", "report.html", "contour_left.png", "contour_right.png"} <= names
+    # Printed from the browser, the report is its set-up sheet: one page, with the figure.
+    zipfile.ZipFile(path).extract("report.html", tmp_path)
+    sheet = page.context.browser.new_page()
+    sheet.goto((tmp_path / "report.html").as_uri())
+    assert sheet.get_by_text("Set-up sheet").is_visible() and sheet.get_by_text("Signature").is_visible()
+    for fmt in ("A4", "Letter"):
+        pdf = sheet.pdf(format=fmt)
+        (ARTIFACTS / f"setup_sheet_{fmt}.pdf").write_bytes(pdf)
+        assert len(re.findall(rb"/Type\s*/Page[^s]", pdf)) == 1, fmt
+        assert re.search(rb"/Subtype\s*/Image", pdf), fmt
+    sheet.close()
 
 
 def test_a_browser_connecting_later_sees_the_same_state(page, server_url):

@@ -41,7 +41,8 @@ def _served(session):
     d = server.Dashboard(session, port=_free_port())
     assert d.wait_idle(120)
     c, p = d.controls, d.clearance
-    inputs = [*c.live(), c.g_show_unvisited, c.g_show_arrows, c.g_budget, c.g_robots_at, p.g_check, p.g_clearance,
+    inputs = [*c.live(), c.g_show_unvisited, c.g_show_arrows, c.g_budget, c.g_robust, c.g_robots_at, p.g_check,
+              p.g_clearance,
               p.g_separation, *p.g_regions.values()]
     yield d, [(h, h.value) for h in inputs]
     d.stop()
@@ -186,6 +187,16 @@ def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_diffe
 
 
 @pytest.mark.slow
+def test_the_robust_control_gives_the_optimisation_its_cart_error(dash):
+    dash.controls.g_robust.value = (1.0, 5.0)
+    _optimise(dash)
+    assert (dash.optimum.settings.robust_radius, dash.optimum.settings.robust_theta_deg) == (0.01, 5.0)
+    for arm, r in dash.optimum.arms.items():
+        assert r.robust is not None and (r.robust.error.radius_m, r.robust.error.theta_deg) == (0.01, 5.0)
+        assert r.robust.worst >= r.robust.nominal_worst
+        assert r.robust.sentence(arm) in dash.controls.g_optimum.content
+
+
 def test_a_result_is_never_shown_as_another_recordings(dash):
     _optimise(dash)
     dash.controls.g_recording.value = "operator_b"

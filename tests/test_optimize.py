@@ -108,6 +108,11 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
     assert s.alpha == 0.3 and s == Settings(**SMALL).replace(alpha=0.3)
     html = (out / "report.html").read_text()
     assert "Left arm:" in html and "data:image/png;base64" in html and "Table II" in html
+    assert "Set-up sheet" in html and s.digest() in html and "Signature" in html
+    for arm in ("left", "right"):  # each arm's tolerance and the pair's, one per level
+        assert [t["level"] for t in data["arms"][arm]["tolerance"]] == list(s.tolerance_levels)
+        assert [t["level"] for t in data["pair"]["tolerance"][arm]] == list(s.tolerance_levels)
+        assert "Tolerance: " in html
     assert "Replay of the recorded motion" in html and "alt='right replay'" in html
     for arm in ("left", "right"):
         rep = data["replay"][arm]

@@ -78,6 +78,9 @@ class Controls:
             self.g_scores = gui.add_markdown("")
         with gui.add_folder("Optimise"):
             self.g_budget = gui.add_dropdown("Budget", options=tuple(BUDGETS), initial_value=tuple(BUDGETS)[0])
+            self.g_robust = gui.add_vector2("Robust to cart error [cm, °]", (0.0, 0.0), step=0.1, min=(0.0, 0.0),
+                                            max=(5.0, 30.0), hint="also find the base whose worst score with the cart "
+                                                                  "this far off is highest; 0, 0: off")
             self.g_optimise = gui.add_button("Optimise", icon=viser.Icon.PLAYER_PLAY)
             self.g_cancel = gui.add_button("Cancel", disabled=True, color="red")
             self.g_export = gui.add_button("Export result", disabled=True, icon=viser.Icon.DOWNLOAD)
@@ -90,6 +93,7 @@ class Controls:
     def numbers(self) -> list:
         """The controls holding numbers, each with its range: the ones :class:`NumberGuard` checks."""
         return [self.g_yaw, self.g_alpha, *self.g_size, self.g_voxel, self.g_center, self.g_pose_rank, self.g_base_z,
+                self.g_robust,
                 *self.g_theta_slice.values(), *(h for hs in self.g_base.values() for h in hs)]
 
     def live(self) -> list:
@@ -118,6 +122,7 @@ class Controls:
             contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
             frame=frame,
             pose_rank=int(self.g_pose_rank.value),
+            cart_error=(float(self.g_robust.value[0]) / 100.0, float(self.g_robust.value[1])),
             **extra,
         )
 

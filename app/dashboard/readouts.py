@@ -18,6 +18,8 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
     for arm, r in opt.arms.items():
         f, o = r.refined, r.optimum
         where = f"**{arm} arm**: X {f.x * 100:.1f} cm, Y {f.y * 100:.1f} cm, Θ {f.theta_deg:.1f}°  \n"
+        if r.robust is not None:
+            where += f"{r.robust.sentence(arm)}  \n"
         if not r.surrogates:
             lines.append(where + f"exact {f.exact:.1f} (from the {f.start}, refined) · "
                                  f"reachable {r.reachability:.0%}")

@@ -124,6 +124,7 @@ class Dashboard:
         c = self.controls
         for h in c.live():
             h.on_update(lambda _, h=h: self.control_changed(h))
+        c.g_robust.on_update(lambda _: self.control_changed(c.g_robust, submit=False))  # read at Optimise
         c.g_frame.on_update(lambda _: c.enable_custom_frame())
         c.g_robots_at.on_update(lambda _: self._set_robots())
         c.g_recording.on_update(lambda _: self._set_robots() if c.g_robots_at.value == "recorded set-up" else None)
@@ -157,15 +158,17 @@ class Dashboard:
                 return self.live.generation
             return self.live.submit(self.view)
 
-    def control_changed(self, handle) -> None:
-        """A live control changed: a bad number is refused (the control set back on every page,
-        the user told, one log line) and never computed; anything else submits the view."""
+    def control_changed(self, handle, submit: bool = True) -> None:
+        """A control changed: a bad number is refused (the control set back on every page, the
+        user told, one log line) and never computed; anything else submits the view (a live
+        control's: ``submit``)."""
         why = self.guard.admit(handle) if self.guard.guards(handle) else None
         if why is not None:
             self._notify("Value refused", f"{why}; it is back at its last good value.", error=True)
             log.warning("refused: %s", why)
             return
-        self.submit_view()
+        if submit:
+            self.submit_view()
 
     def _set_robots(self) -> None:
         """Move the base sliders (and so the robots) to the recorded set-up or the range centres;

@@ -98,6 +98,8 @@ class View:
     port_separation: float = PORT_SEPARATION
     port_regions: tuple = ()
     pose_rank: int = 0  # the representative pose the robots and ghosts are drawn in (0: the most visited)
+    # The robust optimum's cart error (radius [m], Θ [°]; (0, 0): none): an optimisation setting only.
+    cart_error: tuple = (0.0, 0.0)
 
     def __post_init__(self):
         fix = lambda name, value: object.__setattr__(self, name, value)
@@ -108,13 +110,15 @@ class View:
         fix("contour_theta_deg", ArmMap({a: float(t) for a, t in dict(self.contour_theta_deg).items()}))
         fix("port_regions", tuple((a, tuple(tuple(float(c) for c in v) for v in vs)) for a, vs in self.port_regions))
         fix("pose_rank", int(self.pose_rank))
+        fix("cart_error", tuple(float(v) for v in self.cart_error))
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
         return Settings().replace(
             alpha=self.alpha, workspace_center=list(self.workspace_center), workspace_size=list(self.workspace_size),
             voxel=self.voxel, base_z=self.base_z, clearance=self.clearance, port_separation=self.port_separation,
-            port_regions={arm: [list(v) for v in vs] for arm, vs in self.port_regions}, **changes,
+            port_regions={arm: [list(v) for v in vs] for arm, vs in self.port_regions},
+            robust_radius=self.cart_error[0], robust_theta_deg=self.cart_error[1], **changes,
         )
 
 

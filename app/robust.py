@@ -1,0 +1,142 @@
+"""A placement that stays good when the cart is off (issue 20): the base whose worst exact score
+over the cart-error set — a disk of radius R in X, Y and ±Θ_err in Θ — is highest.
+
+From an exact grid of the arm's range with its scores (the answer's, :func:`app.optimize.answer_arm`):
+the worst over the error set is a minimum filter with that footprint (cells of the grid; a base
+near the range's edge takes the edge's value for what lies beyond it); its best local maxima and the nominal
+optimum are refined exactly (:func:`app.optimize.refine`) on the worst over a set of points of the
+error (SEARCH_RING); the robust base, and the nominal optimum for comparison, are then scored on a
+denser set (REPORT_RINGS).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from app.base_pose import BasePose
+
+STARTS = 2  # local maxima of the filtered grid refined exactly, and the nominal optimum
+REFINE_ROUNDS = 5
+REFINE_POINTS = 5
+SEARCH_RING = 12  # the refinement's error set: the centre and 12 points of the disk's edge, × 3 Θ
+REPORT_RINGS = (1 / 3, 2 / 3, 1.0)  # the reported worst: the centre and 3 rings of 24 points, × 7 Θ
+REPORT_RING = 24
+REPORT_THETAS = 7
+
+
+@dataclass(frozen=True)
+class CartError:
+    """The cart-error set: every base within ``radius_m`` of the mark in X, Y and within
+    ±``theta_deg`` of its Θ."""
+
+    radius_m: float
+    theta_deg: float
+
+    def __post_init__(self):
+        for name in ("radius_m", "theta_deg"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"robust: the cart error's {name} must be a number ≥ 0, got {v!r}")
+        if self.radius_m > 0.05 or self.theta_deg > 30:
+            raise ValueError(f"robust: a cart error of {self.radius_m * 100:g} cm, ±{self.theta_deg:g}° is beyond "
+                             "5 cm, ±30°: place the cart more carefully, or widen the range")
+        if self.radius_m == 0 and self.theta_deg == 0:
+            raise ValueError("robust: the cart error is zero (give a radius or an angle)")
+
+    def offsets(self, ring: int, rings=(1.0,), thetas: int = 3) -> np.ndarray:
+        """(K, 3) offsets (dX [m], dY [m], dΘ [rad]) of the set: the centre and ``ring`` points on
+        each of ``rings`` (fractions of the radius), at ``thetas`` Θ offsets from −Θ_err to +Θ_err."""
+        a = np.linspace(0.0, 2 * np.pi, ring, endpoint=False)
+        xy = [np.zeros((1, 2))] + ([] if self.radius_m == 0 else
+                                   [f * self.radius_m * np.column_stack([np.cos(a), np.sin(a)]) for f in rings])
+        xy = np.vstack(xy)
+        th = np.radians(np.linspace(-self.theta_deg, self.theta_deg, thetas if self.theta_deg > 0 else 1))
+        return np.column_stack([np.repeat(xy, len(th), axis=0), np.tile(th, len(xy))])
+
+    def to_dict(self) -> dict:
+        return {"radius_cm": 100 * self.radius_m, "theta_deg": self.theta_deg}
+
+
+@dataclass(frozen=True)
+class RobustResult:
+    """The robust base against the nominal optimum, each with its nominal exact score and its worst
+    over the error set (REPORT_OFFSETS)."""
+
+    error: CartError
+    base: BasePose
+    exact: float
+    worst: float
+    nominal: BasePose
+    nominal_exact: float
+    nominal_worst: float
+
+    def to_dict(self) -> dict:
+        return {"error": self.error.to_dict(), "base": self.base.to_dict(exact=self.exact, worst=self.worst),
+                "nominal": self.nominal.to_dict(exact=self.nominal_exact, worst=self.nominal_worst),
+                "gives_up": self.nominal_exact - self.exact, "gains": self.worst - self.nominal_worst}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RobustResult:
+        b, n = d["base"], d["nominal"]
+        return cls(CartError(d["error"]["radius_cm"] / 100, d["error"]["theta_deg"]), BasePose.from_dict(b),
+                   float(b["exact"]), float(b["worst"]), BasePose.from_dict(n), float(n["exact"]), float(n["worst"]))
+
+    def sentence(self, arm: str) -> str:
+        e = self.error
+        return (f"robust to {e.radius_m * 100:g} cm and ±{e.theta_deg:g}° of cart error: {arm} port at "
+                f"X {self.base.x * 100:.1f} cm, Y {self.base.y * 100:.1f} cm, Θ {self.base.theta_deg:.1f}°; worst "
+                f"score {self.worst:.1f} against {self.nominal_worst:.1f} at the nominal optimum "
+                f"({self.worst - self.nominal_worst:+.1f}), giving up {self.nominal_exact - self.exact:.1f} of the "
+                "score on the mark")
+
+
+def worst(score, bases: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(M,) the smallest exact score over ``bases`` (M, 3) + each of ``offsets`` (K, 3)."""
+    bases = np.asarray(bases, dtype=float).reshape(-1, 3)
+    s = score((bases[:, None, :] + offsets[None]).reshape(-1, 3))
+    return s.reshape(len(bases), len(offsets)).min(axis=1)
+
+
+def footprint(error: CartError, steps) -> np.ndarray:
+    """The error set on a grid of cell sizes ``steps`` (dX [m], dY [m], dΘ [rad]): a boolean
+    elliptic cylinder, odd-sized, for :func:`scipy.ndimage.minimum_filter`."""
+    hx, hy, ht = (int(math.ceil(v / s - 1e-9)) if s > 0 else 0
+                  for v, s in zip((error.radius_m, error.radius_m, math.radians(error.theta_deg)), steps))
+    ix, iy, it = np.meshgrid(np.arange(-hx, hx + 1), np.arange(-hy, hy + 1), np.arange(-ht, ht + 1), indexing="ij")
+    dx, dy = ix * steps[0], iy * steps[1]
+    return (np.hypot(dx, dy) <= error.radius_m + 1e-12) & (np.abs(it * steps[2]) <= math.radians(error.theta_deg)
+                                                           + 1e-12)
+
+
+def robust_optimum(score, grid: np.ndarray, values: np.ndarray, shape: tuple, rng_, error: CartError,
+                   nominal) -> RobustResult:
+    """The robust base. score: (M, 3) → (M,) exact at the result's α; grid (n³, 3) with its exact
+    ``values`` (n³,), laid out as ``shape`` (X slowest, Θ fastest: app.optimize.grid_bases);
+    rng_: the arm's BaseRange; nominal: (3,) the nominal optimum."""
+    from app import optimize
+
+    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
+    steps = (hi - lo) / (np.array(shape) - 1)
+    filtered = ndimage.minimum_filter(values.reshape(shape), footprint=footprint(error, steps), mode="nearest")
+    starts = optimize.local_maxima(filtered.ravel(), shape, STARTS)
+    search = error.offsets(SEARCH_RING)
+
+    def robust_score(bases):
+        return worst(score, bases, search)
+
+    nominal = np.asarray(nominal, dtype=float)
+    best, best_worst = None, -np.inf
+    for start in [grid[i] for i in starts] + [nominal]:
+        b, w = optimize.refine(robust_score, start, rng_, shape[0], rounds=REFINE_ROUNDS, points=REFINE_POINTS)
+        if w > best_worst:
+            best, best_worst = b, w
+    report = error.offsets(REPORT_RING, REPORT_RINGS, REPORT_THETAS)
+    at = worst(score, np.vstack([best, nominal]), report)
+    exact = score(np.vstack([best, nominal]))
+    k = 0 if at[0] >= at[1] else 1  # on the denser set the nominal optimum may be the more robust one
+    return RobustResult(error, BasePose.from_array([best, nominal][k]), float(exact[k]), float(at[k]),
+                        BasePose.from_array(nominal), float(exact[1]), float(at[1]))

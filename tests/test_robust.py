@@ -1,0 +1,83 @@
+"""The robust optimum (app.robust): against brute force on a small grid, and on a sample operator
+with the exact scorer."""
+
+import json
+
+import numpy as np
+import pytest
+
+from app import cli, logs, optimize, pattern, robust
+from app.resources import SAMPLE_LOGS
+from app.settings import BaseRange, Settings
+
+RANGE = BaseRange(x=(-0.04, 0.04), y=(-0.04, 0.04), theta_deg=(-20.0, 20.0))
+SPIKE = np.array([-0.02, -0.02, 0.0])  # a sharp peak: the nominal optimum …
+PLATEAU = np.array([0.02, 0.015, np.radians(5.0)])  # … and a broad hill, lower on its top
+
+
+def _landscape(b):
+    d_spike = np.hypot(*(b[:, :2] - SPIKE[:2]).T)
+    d_hill = np.hypot(*(b[:, :2] - PLATEAU[:2]).T)
+    t_hill = b[:, 2] - PLATEAU[2]
+    return np.maximum(110.0 * np.exp(-(d_spike / 0.003) ** 2), 100.0 - 2e4 * d_hill**2 - 50 * t_hill**2)
+
+
+def test_the_robust_base_beats_every_grid_base_on_its_worst_score():
+    error = robust.CartError(0.01, 5.0)
+    n = 17
+    grid = optimize.grid_bases(RANGE, n)
+    values = _landscape(grid)
+    nominal = SPIKE
+    res = robust.robust_optimum(_landscape, grid, values, (n,) * 3, RANGE, error, nominal)
+    report = error.offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
+    brute = robust.worst(_landscape, grid, report)  # every grid base's worst, by brute force
+    assert res.worst >= brute.max() - 1e-9
+    assert np.hypot(res.base.x - PLATEAU[0], res.base.y - PLATEAU[1]) < 0.005  # the hill, not the spike
+    assert res.nominal_exact == pytest.approx(110.0) and res.exact < res.nominal_exact
+    assert res.worst > res.nominal_worst + 50  # the spike's worst is far down its sides
+    assert res.worst == pytest.approx(robust.worst(_landscape, res.base.to_array(), report)[0])
+    d = res.to_dict()
+    assert d["gives_up"] == pytest.approx(res.nominal_exact - res.exact) and d["gains"] > 50
+    back = robust.RobustResult.from_dict(json.loads(json.dumps(d)))
+    assert back.worst == pytest.approx(res.worst) and back.base.x == pytest.approx(res.base.x)
+
+
+def test_the_footprint_is_the_error_set_on_the_grid():
+    f = robust.footprint(robust.CartError(0.01, 4.0), (0.005, 0.005, np.radians(2.0)))
+    assert f.shape == (5, 5, 5) and f[2, 2, 2] and f[0, 2, 0] and f[4, 2, 4]
+    assert not f[0, 0, 2]  # (1 cm, 1 cm) is outside the 1 cm disk
+    assert f.sum() == 13 * 5  # the disk's 13 cells at each of 5 Θ cells
+
+
+@pytest.mark.parametrize("radius, theta, message", [(-0.01, 5.0, "≥ 0"), (0.0, 0.0, "is zero"),
+                                                    (0.2, 5.0, "beyond"), (float("nan"), 1.0, "≥ 0")])
+def test_bad_cart_errors_are_refused(radius, theta, message):
+    with pytest.raises(ValueError, match=message):
+        robust.CartError(radius, theta)
+
+
+def test_robust_1cm_5deg_on_a_sample_operator_holds_up_on_50_points_of_the_set(tmp_path, capsys):
+    """The issue's check: the robust base's worst over 50 points of the error set is at least the
+    nominal optimum's over the same points."""
+    settings = tmp_path / "small.json"
+    settings.write_text(json.dumps(Settings(samples=300, grid=12, contour_resolution=10).to_dict()))
+    out = tmp_path / "out"
+    assert cli.main(["optimize", str(SAMPLE_LOGS / "operator_b" / "train"), "--arm", "right", "--answer-only",
+                     "--settings", str(settings), "--robust", "1,5", "--out", str(out)]) == 0
+    assert "robust to 1 cm and ±5° of cart error" in capsys.readouterr().out
+    data = json.loads((out / "result.json").read_text())
+    s = Settings.from_dict(data["settings"])
+    assert (s.robust_radius, s.robust_theta_deg) == (0.01, 5.0)
+    r = data["arms"]["right"]["robust"]
+    tr = logs.load(SAMPLE_LOGS / "operator_b" / "train").arm("right")
+    score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
+    # 50 points of the set's edge (where a worst lies), none of them among the points it was found on:
+    # 25 angles, at ±5°. Points drawn inside the set miss the worst on a landscape this flat.
+    a = np.radians(7.3 + np.arange(25) * 14.4)
+    off = np.vstack([np.column_stack([0.01 * np.cos(a), 0.01 * np.sin(a), np.full(25, np.radians(t))])
+                     for t in (-5.0, 5.0)])
+    at = lambda b: score(np.array([b["x"], b["y"], np.radians(b["theta_deg"])]) + off).min()
+    assert at(r["base"]) >= at(r["nominal"]) - 1e-9
+    assert r["base"]["worst"] <= at(r["base"]) + 1e-9  # the reported worst covers these points (a denser set)
+    nominal = data["arms"]["right"]["refined"]
+    assert r["nominal"]["x"] == pytest.approx(nominal["x"]) and r["nominal"]["exact"] == pytest.approx(nominal["exact"])
