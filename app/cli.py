@@ -331,11 +331,12 @@ def _settings_from_args(args):
 def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None, on_answer=None):
     """Patterns from the logs, then app.pipeline.optimize (the answer, passed to on_answer
     (Placement) at once, then the surrogates unless ``args.answer_only``). Returns (results,
-    provenance, replays, pair): provenance holds the sources, each recording's frame and the
+    provenance, replays, pair, patterns): provenance holds the sources, each recording's frame and the
     recordings' warnings; replays maps each arm to the training motion replayed at the middle
     of its range and at the recommended placement (the pair's when both arms were placed
     together, else the arm's optimum) (app.replay.Replay, Replay); pair is the
-    app.pair.PairResult, or None."""
+    app.pair.PairResult, or None; patterns maps each arm to its (training, test or None)
+    WorkingPattern."""
     from app import pattern, pipeline
 
     recs = _load_logs(train_paths, args, settings.frame_options())
@@ -371,7 +372,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
     if len(recs) == 1 and recs[0].rcm:  # the recording says where the arms were: how to get from there
         provenance["move"] = _setup_moves(recs, results, both, chosen, patterns, settings)
-    return results, provenance, replays, both
+    return results, provenance, replays, both, patterns
 
 
 def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
@@ -476,7 +477,7 @@ def _cmd_optimize(args) -> None:
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, provenance, replays, both = run_optimization(
+        results, provenance, replays, both, _ = run_optimization(
             args.logs, args.test, _arms(args), settings, args, progress=bar,
             on_answer=lambda placement: [tqdm.write(line, file=sys.stdout) for line in _answer_lines(placement)])
     finally:
@@ -504,14 +505,14 @@ def _cmd_compare(args) -> None:
     import json
 
     settings = _settings_from_args(args)
-    rows, pairs = {}, {}
+    rows, pairs, team_inputs = {}, {}, {}
     bar = _Progress()
     try:
         for d in args.operators:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _, _, both = run_optimization(
+            results, _, _, both, patterns = run_optimization(
                 [train],
                 [test] if test.is_dir() else [],
                 _arms(args),
@@ -520,6 +521,7 @@ def _cmd_compare(args) -> None:
                 progress=lambda p, name=d.name: bar(replace(p, task=f"{name} {p.task}")),
             )
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
+            team_inputs[d.name] = (results, patterns)
             if both is not None:
                 pairs[d.name] = both.to_dict()
             for r in results.values():
@@ -549,12 +551,46 @@ def _cmd_compare(args) -> None:
             lines.append(f"{op:<14}{fmt(b['left']):>20}{fmt(b['right']):>22}{p['port_separation_m'] * 100:>10.1f}"
                          f"{p['clearance']['min_clearance_m'] * 100:>12.2f}{p['score_lost_pct']:>9.2f}%"
                          + ("" if p["feasible"] else "  infeasible"))
+    team = _team(team_inputs, settings, args.team) if args.team else {}
+    if team:
+        lines += ["", f"One placement for the team ({args.team} of each operator's score over their own optimum):"]
+        for arm, t in team.items():
+            b = t.base
+            lines.append(f"  {arm:<5} X {b.x * 100:.1f} cm, Y {b.y * 100:.1f} cm, Θ {b.theta_deg:.1f}°: "
+                         f"{args.team} {t.value:.1%} of the own optima")
+            for op, loss in t.losses().items():
+                lines.append(f"    {op:<14} exact {t.scores[op]:.1f} (own optimum {t.own[op]:.1f}): loss {loss:.2%}")
     table = "\n".join(lines)
     print(table)
     write_atomic(args.out / "compare.txt", table + "\n")
     write_atomic(args.out / "compare.json", json.dumps({"settings": settings.to_dict(), "operators": rows,
-                                                        **({"pairs": pairs} if pairs else {})}, indent=1))
+                                                        **({"pairs": pairs} if pairs else {}),
+                                                        **({"team": {arm: t.to_dict() for arm, t in team.items()}}
+                                                           if team else {})}, indent=1))
     print(f"wrote {args.out / 'compare.txt'}, {args.out / 'compare.json'}")
+
+
+def _team(inputs: dict, settings, objective: str) -> dict:
+    """arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
+    patterns by arm)), for the arms every operator has; each operator's answer grid reused."""
+    from app import optimize, scoring, team
+
+    n = min(optimize.ANSWER_GRID, settings.grid)
+    out = {}
+    arms = set.intersection(*(set(results) for results, _ in inputs.values()))
+    for arm in (a for a in ("left", "right") if a in arms):
+        rng_ = settings.ranges[arm]
+        grid = optimize.grid_bases(rng_, n)
+        scorers, own, known = {}, {}, {}
+        for op, (results, patterns) in inputs.items():
+            r = results[arm]
+            scorers[op] = optimize.Scorer(patterns[arm][0], settings)
+            own[op] = r.refined.exact
+            if r.candidates is not None and len(r.candidates) >= len(grid) and \
+                    np.array_equal(r.candidates[:len(grid)], grid):
+                known[op] = scoring.combine(r.candidate_parts[:len(grid)], settings.alpha)
+        out[arm] = team.team_placement(arm, scorers, own, rng_, objective, n, known)
+    return out
 
 
 def _add_optimize_options(p) -> None:
@@ -773,6 +809,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="optimise several operators (folders with train/ and test/) side by side")
     p.add_argument("operators", nargs="+", type=_path)
+    p.add_argument("--team", nargs="?", const="worst", default=None, choices=("worst", "mean"),
+                   help="also one base per arm for all the operators together: the best worst (default) or mean "
+                        "of each operator's score over their own optimum")
     _add_optimize_options(p)
     p.set_defaults(func=_cmd_compare)
 

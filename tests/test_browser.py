@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 ARTIFACTS = ROOT / "test-artifacts"
 CHROMIUM = Path("/usr/bin/chromium")
+PAGE_TIMEOUT_MS = 120_000  # Playwright's default is 30 s: clicks and screenshots beside a heavy job took longer
 
 if not CHROMIUM.exists():
     if os.environ.get("CI") == "true":
@@ -129,6 +130,8 @@ def page(server_url, scene_watcher):
                   "--disable-component-update", "--disable-sync", "--no-first-run"],
         )
         pg = browser.new_page(viewport={"width": 1500, "height": 950})
+        # Every wait is for a state; a page rendering in software beside a heavy job takes its time.
+        pg.set_default_timeout(PAGE_TIMEOUT_MS)
         scene_watcher.attach(pg)  # before the page opens its websocket
         pg.goto(server_url)
         yield pg
@@ -251,6 +254,7 @@ def test_export_downloads_the_result(page, tmp_path):
     # Printed from the browser, the report is its set-up sheet: one page, with the figure.
     zipfile.ZipFile(path).extract("report.html", tmp_path)
     sheet = page.context.browser.new_page()
+    sheet.set_default_timeout(PAGE_TIMEOUT_MS)
     sheet.goto((tmp_path / "report.html").as_uri())
     assert sheet.get_by_text("Set-up sheet").is_visible() and sheet.get_by_text("Signature").is_visible()
     for fmt in ("A4", "Letter"):
@@ -264,6 +268,7 @@ def test_export_downloads_the_result(page, tmp_path):
 def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     ctx = page.context.browser.new_context(viewport={"width": 1500, "height": 950})
     late = ctx.new_page()
+    late.set_default_timeout(PAGE_TIMEOUT_MS)
     late.goto(server_url)
     _wait_text(late, r"ghosts left, right", timeout_s=60)
     _wait_text(late, r"Optimum for")
@@ -358,7 +363,9 @@ def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
     assert page.locator(".uplot").count() >= 1  # the timeline plot
     page.screenshot(path=str(ARTIFACTS / "dashboard_replay.png"))
     page.get_by_role("button", name="Pause").click()
-    page.wait_for_timeout(500)
+    # Paused once the playback thread says so: its last frame was sent before the label.
+    page.get_by_role("button", name="Play").wait_for(timeout=60_000)
+    _wait_text(page, r"Paused at")
     paused = time_slider.get_attribute("aria-valuenow")
     page.wait_for_timeout(1000)
     assert time_slider.get_attribute("aria-valuenow") == paused

@@ -1,0 +1,83 @@
+"""One placement for a team (issue 20): one base per arm that serves several operators.
+
+Each operator k has its own exact score S_k and its own optimum S_k*. The team's objective at a
+base b is, over the operators, either the ``worst`` (the default) of S_k(b) / S_k*, or their
+``mean``. It is maximised like the answer (:func:`app.optimize.answer_arm`): on an exact grid of
+the arm's range (every operator's scores, so a grid each operator's answer already scored is
+reused), then refined exactly from the objective's best local maxima.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.base_pose import BasePose
+
+OBJECTIVES = ("worst", "mean")
+STARTS = 3
+
+
+@dataclass(frozen=True)
+class TeamResult:
+    """The team's base for one arm, the objective there, and each operator's exact score at it
+    against their own optimum."""
+
+    arm: str
+    objective: str
+    base: BasePose
+    value: float  # the objective at the base: a fraction of the operators' own optima
+    scores: dict  # operator → exact score at the team base
+    own: dict  # operator → exact score at the operator's own optimum
+
+    def losses(self) -> dict:
+        """operator → the fraction of their own optimum's score the team base gives up."""
+        return {op: 1.0 - self.scores[op] / self.own[op] for op in self.scores}
+
+    def to_dict(self) -> dict:
+        return {"objective": self.objective, "base": self.base.to_dict(), "value": self.value,
+                "operators": {op: {"exact": self.scores[op], "own_optimum": self.own[op],
+                                   "loss_pct": 100 * loss} for op, loss in self.losses().items()}}
+
+
+def objective_values(ratios: np.ndarray, objective: str) -> np.ndarray:
+    """(M,) the team objective of (K, M) ratios S_k / S_k*."""
+    if objective == "worst":
+        return ratios.min(axis=0)
+    if objective == "mean":
+        return ratios.mean(axis=0)
+    raise ValueError(f"team objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+
+
+def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "worst", n: int = 32,
+                   grid_scores: dict | None = None) -> TeamResult:
+    """The team's base for ``arm``. scorers: operator → exact score function ((M, 3) bases →
+    (M,)); own: operator → that operator's own optimum score (> 0); rng_: the arm's BaseRange;
+    n: grid points per axis; grid_scores: operator → (n³,) exact scores on
+    ``app.optimize.grid_bases(rng_, n)`` where known (else they are computed)."""
+    from app import optimize
+
+    objective_values(np.zeros((1, 1)), objective)  # validates the name before any scoring
+    if not scorers:
+        raise ValueError("a team placement needs at least one operator")
+    bad = [op for op, s in own.items() if not s > 0]
+    if bad:
+        raise ValueError(f"{arm} arm: the own optimum of {', '.join(bad)} scores 0: nothing is reachable there")
+    ops = list(scorers)
+    grid = optimize.grid_bases(rng_, n)
+    known = grid_scores or {}
+    ratios = np.stack([(known[op] if op in known else scorers[op](grid)) / own[op] for op in ops])
+    values = objective_values(ratios, objective)
+
+    def team_score(bases):
+        return objective_values(np.stack([scorers[op](bases) / own[op] for op in ops]), objective)
+
+    best, best_value = None, -np.inf
+    for i in optimize.local_maxima(values, (n,) * 3, STARTS):
+        b, v = optimize.refine(team_score, grid[i], rng_, n)
+        if v > best_value:
+            best, best_value = b, v
+    scores = {op: float(scorers[op](best[None])[0]) for op in ops}
+    return TeamResult(arm, objective, BasePose.from_array(best), float(best_value), scores,
+                      {op: float(own[op]) for op in ops})

@@ -1,0 +1,64 @@
+"""One placement for a team (app.team): against brute force on a grid, and `compare --team` on
+sample operators, whose every reported score `score` reproduces."""
+
+import json
+
+import numpy as np
+import pytest
+
+from app import cli, logs, optimize, pattern, team
+from app.resources import SAMPLE_LOGS
+from app.settings import BaseRange, Settings
+
+RANGE = BaseRange(x=(-0.05, 0.05), y=(-0.05, 0.05), theta_deg=(-30.0, 30.0))
+
+
+def _hill(centre, height):
+    c = np.asarray(centre, float)
+    return lambda b: height * np.exp(-np.sum(((b - c) / [0.03, 0.03, 0.5]) ** 2, axis=1))
+
+
+def test_the_team_base_is_the_best_worst_ratio_on_a_fine_grid_and_the_mean_differs():
+    scorers = {"a": _hill([-0.02, 0.0, 0.0], 100.0), "b": _hill([0.03, 0.01, 0.2], 50.0),
+               "c": _hill([0.0, -0.03, -0.1], 80.0)}
+    own = {"a": 100.0, "b": 50.0, "c": 80.0}
+    res = team.team_placement("left", scorers, own, RANGE, "worst", n=12)
+    fine = optimize.grid_bases(RANGE, 41)
+    brute = np.min([scorers[k](fine) / own[k] for k in scorers], axis=0)
+    assert res.value >= brute.max() - 1e-9  # refined beyond the fine grid's best
+    assert res.value == pytest.approx(min(res.scores[k] / own[k] for k in own), rel=1e-12)
+    for k, loss in res.losses().items():
+        assert loss == pytest.approx(1 - scorers[k](res.base.to_array()[None])[0] / own[k], rel=1e-9)
+    assert max(res.losses().values()) == pytest.approx(1 - res.value)
+    mean = team.team_placement("left", scorers, own, RANGE, "mean", n=12)
+    brute_mean = np.mean([scorers[k](fine) / own[k] for k in scorers], axis=0)
+    assert mean.value >= brute_mean.max() - 1e-9
+    assert np.hypot(mean.base.x - res.base.x, mean.base.y - res.base.y) > 0.002
+
+
+@pytest.mark.parametrize("objective, own, message", [("best", {"a": 1.0}, "one of worst, mean"),
+                                                      ("worst", {"a": 0.0}, "scores 0")])
+def test_bad_team_inputs_are_refused(objective, own, message):
+    with pytest.raises(ValueError, match=message):
+        team.team_placement("left", {"a": _hill([0, 0, 0], 1.0)}, own, RANGE, objective, n=4)
+
+
+def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_path, capsys):
+    settings = tmp_path / "small.json"
+    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10, pair=False).to_dict()))
+    ops = ["operator_a", "operator_d"]
+    assert cli.main(["compare", *[str(SAMPLE_LOGS / op) for op in ops], "--arm", "left", "--answer-only",
+                     "--settings", str(settings), "--team", "--out", str(tmp_path)]) == 0
+    assert "One placement for the team (worst" in capsys.readouterr().out
+    data = json.loads((tmp_path / "compare.json").read_text())
+    t = data["team"]["left"]
+    s = Settings.from_dict(data["settings"])
+    base = np.array([t["base"]["x"], t["base"]["y"], np.radians(t["base"]["theta_deg"])])
+    for op in ops:
+        tr = logs.load(SAMPLE_LOGS / op / "train").arm("left")
+        score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
+        row = t["operators"][op]
+        assert row["exact"] == pytest.approx(float(score(base[None])[0]), rel=1e-9)
+        assert row["own_optimum"] == pytest.approx(data["operators"][op]["left"]["refined"]["exact"])
+        assert 0 <= row["loss_pct"] == pytest.approx(100 * (1 - row["exact"] / row["own_optimum"]))
+    assert t["value"] == pytest.approx(min(1 - r["loss_pct"] / 100 for r in t["operators"].values()))
