@@ -278,6 +278,16 @@ def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     ctx.close()
 
 
+def test_the_setup_view_shows_the_placement_from_above_and_leaves_it(page):
+    _wait_text(page, r"ghosts left, right")
+    page.get_by_role("button", name="Set-up view").click()
+    _wait_text(page, r"set-up view, 3 labels")
+    _wait_text(page, r"ports \d+\.\d cm apart")  # a label of the scene, drawn in the page
+    page.screenshot(path=str(ARTIFACTS / "dashboard_setup_view.png"))
+    page.get_by_role("button", name="Leave set-up view").click()
+    assert _until(page, lambda: "set-up view" not in _scene_line(page), timeout_s=60)
+
+
 def _exact_scores(arm: str, alpha: float, grid: int, base):
     """Sample operator_a at α, computed here, independently of the server: the best exact score
     on the grid³ of the arm's range, and the exact score at ``base`` (X [m], Y [m], Θ [rad])."""

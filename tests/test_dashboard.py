@@ -197,6 +197,38 @@ def test_the_robust_control_gives_the_optimisation_its_cart_error(dash):
         assert r.robust.sentence(arm) in dash.controls.g_optimum.content
 
 
+def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
+    from types import SimpleNamespace
+
+    from app.dashboard import setup_view
+
+    _optimise(dash)
+    ghosts = dict(dash.drawn_ghosts)
+    assert set(ghosts) == {"left", "right"}
+    dash.setup.toggle()
+    try:
+        assert {"/setup/label_left", "/setup/label_right", "/setup/heading_left", "/setup/separation"} <= \
+            _nodes(dash, "/setup/")
+        handles = dash.server.scene._handle_from_node_name
+        for arm, g in ghosts.items():
+            text = handles[f"/setup/label_{arm}"].text
+            assert f"X {g.base.x * 100:.1f} cm  Y {g.base.y * 100:.1f} cm" in text
+            assert f"Θ {g.base.theta_deg:.1f}°" in text
+        sep = np.hypot(ghosts["left"].base.x - ghosts["right"].base.x, ghosts["left"].base.y - ghosts["right"].base.y)
+        assert f"ports {sep * 100:.1f} cm apart" in handles["/setup/separation"].text
+        assert "set-up view, 3 labels" in dash.controls.g_scene.content
+        page = SimpleNamespace(camera=SimpleNamespace())  # what a connected page's camera is set to
+        dash.setup.point_camera(page)
+        c = np.asarray(dash.view.workspace_center)
+        look = np.asarray(page.camera.look_at) - np.asarray(page.camera.position)
+        assert np.asarray(page.camera.look_at) == pytest.approx(c)
+        assert np.degrees(np.arccos(-look[2] / np.linalg.norm(look))) < 0.1  # straight down
+        assert page.camera.fov == pytest.approx(setup_view.SETUP_FOV_RAD)
+    finally:
+        dash.setup.toggle()
+    assert not _nodes(dash, "/setup/") and "set-up view" not in dash.controls.g_scene.content
+
+
 def test_a_result_is_never_shown_as_another_recordings(dash):
     _optimise(dash)
     dash.controls.g_recording.value = "operator_b"

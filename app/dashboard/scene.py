@@ -150,10 +150,10 @@ class Scene:
             x0, y0 = ts[0].base[:2]
             fan = np.vstack([[0.0, 0.0, 0.0], ring[:-1] * ts[0].radius_m])
             faces = np.array([[0, k, k % 72 + 1] for k in range(1, 73)])
-            disk = self.server.scene.add_mesh_simple(f"/tolerance/{arm}/disk", fan, faces, color=ARM_COLOURS[arm],
+            disk = self.server.scene.add_mesh_simple(f"/tolerance/disk_{arm}", fan, faces, color=ARM_COLOURS[arm],
                                                      opacity=0.25, side="double", position=(x0, y0, z))
             pts = np.concatenate([np.stack([ring[:-1] * t.radius_m, ring[1:] * t.radius_m], axis=1) for t in ts])
-            rings = self.server.scene.add_line_segments(f"/tolerance/{arm}/rings", pts, ARM_COLOURS[arm],
+            rings = self.server.scene.add_line_segments(f"/tolerance/rings_{arm}", pts, ARM_COLOURS[arm],
                                                         thickness=2.0, thickness_units="screen", position=(x0, y0, z))
             self.tolerance_nodes[arm] = (disk, rings)
 

@@ -23,6 +23,7 @@ from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls, NumberGuard
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
+from app.dashboard.setup_view import SetupViewPanel
 from app.dashboard.state import (
     CONTOUR_RESOLUTION,
     MAX_UPLOAD_BYTES,
@@ -79,6 +80,7 @@ class Dashboard:
         self._wire_gui()
         self.clearance = ClearancePanel(self, ARM_COLOURS)
         self.replay = ReplayPanel(self)
+        self.setup = SetupViewPanel(self, self.server.gui, ARM_COLOURS)
         self.study = StudyPanel(self, study) if study is not None else None
         self.guard = NumberGuard([*self.controls.numbers(), *self.clearance.numbers()])
         self.live = Worker("live", self._compute_view, self._on_view, self._on_error, self._on_live_progress)
@@ -134,7 +136,8 @@ class Dashboard:
         c.g_optimise.on_click(lambda _: self.submit_optimum())
         c.g_cancel.on_click(lambda _: self.opt.cancel())
         c.g_export.on_click(self._on_export)
-        c.g_reset.on_click(lambda _: [self._reset_camera(client) for client in self.server.get_clients().values()])
+        c.g_reset.on_click(lambda _: self.setup.toggle() if self.setup.on else
+                           [self.reset_camera(client) for client in self.server.get_clients().values()])
 
     # ------------------------------------------------------------------ callbacks: state only
 
@@ -287,9 +290,9 @@ class Dashboard:
         self.controls.g_voxel_info.content = "  \n".join(lines)
 
     def _on_connect(self, client) -> None:
-        self._reset_camera(client)
+        self.setup.point_camera(client)  # the usual view, or the set-up view when it is on
 
-    def _reset_camera(self, client) -> None:
+    def reset_camera(self, client) -> None:
         c = np.asarray(self.view.workspace_center)
         client.camera.up_direction = (0.0, 0.0, 1.0)
         client.camera.position = tuple(c + np.array([-1.05, -0.15, 0.75]))
@@ -506,6 +509,7 @@ class Dashboard:
             sc.draw_moves(moves)
             tolerances = {arm: ts for arm, ts in tolerances.items() if arm in posed}
             sc.draw_tolerance(tolerances)
+            self.setup.draw(posed, tolerances, moves)
             self.controls.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
             self.controls.g_frame_note.content = f"Frame: {res.frame_note}"
@@ -518,7 +522,7 @@ class Dashboard:
                     "\n\n" + readouts.tolerance_text(tolerances) if tolerances else "")
             if self.study is not None:
                 self.study.draw()
-            self.controls.g_scene.content = sc.text(res)
+            self.controls.g_scene.content = sc.text(res) + self.setup.text()
 
     def _ghosts_for(self, opt, view: View, pv, placements: dict):
         """The GhostSet a worker computed for what is on screen now, or None (not yet: no ghost
