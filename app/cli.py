@@ -536,10 +536,11 @@ def _cmd_compare(args) -> None:
         for arm, r in arms.items():
             f, q = r["refined"], r.get("random")
             rand = f"{q['mean']:.1f} ± {q['sd']:.1f}" if q else "—"
+            test_opt = f"{q['optimum_exact']:.1f}" if q else "—"  # no test recordings, or the answer alone
+            improvement = f"{q['improvement_pct']:+.1f}%" if q else "—"
             lines.append(
                 f"{op:<14}{arm:<7}{f['x'] * 100:>8.1f}{f['y'] * 100:>8.1f}{f['theta_deg']:>8.1f}{f['exact']:>10.1f}"
-                f"{(q['optimum_exact'] if q else float('nan')):>10.1f}{rand:>18}"
-                f"{(q['improvement_pct'] if q else float('nan')):>+8.1f}%"
+                f"{test_opt:>10}{rand:>18}{improvement:>9}"
             )
     if pairs:
         head = (f"{'operator':<14}{'left X, Y, Θ':>20}{'right X, Y, Θ':>22}{'sep [cm]':>10}{'clear [cm]':>12}"

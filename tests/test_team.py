@@ -49,7 +49,9 @@ def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_pa
     ops = ["operator_a", "operator_d"]
     assert cli.main(["compare", *[str(SAMPLE_LOGS / op) for op in ops], "--arm", "left", "--answer-only",
                      "--settings", str(settings), "--team", "--out", str(tmp_path)]) == 0
-    assert "One placement for the team (worst" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "One placement for the team (worst" in out
+    assert "nan" not in out  # no test tasks with the answer alone: "—", not nan
     data = json.loads((tmp_path / "compare.json").read_text())
     t = data["team"]["left"]
     s = Settings.from_dict(data["settings"])
