@@ -432,7 +432,7 @@ def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, le
     shrink by a common factor, found by bisection). See TOLERANCE_SAMPLES for the samples."""
     s = search.s
     out = {"left": [], "right": []}
-    samples = _tolerance_samples(search, bases)
+    samples = _tolerance_samples(search, bases) if s.clearance is not None else None
     for level in levels:
         t = {}
         for arm in out:

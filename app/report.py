@@ -248,16 +248,17 @@ TOLERANCE_STYLES = ("-", "--", ":", "-.")
 
 
 def _draw_tolerance(ax, tolerances, colour: str) -> None:
-    """Each level's tolerance around its base on a top-down axes in metres: the disk (solid) and
-    the fitted region's ellipse (thin), labelled in cm."""
+    """Each level's tolerance around its base on a top-down axes in metres: the disk (solid) and,
+    where the score alone set it, the fitted region's ellipse (thin), labelled in cm."""
     from matplotlib.patches import Circle
 
     for t, ls in zip(tolerances, TOLERANCE_STYLES):
         if t.radius_m > 0:
             ax.add_patch(Circle(t.base[:2], t.radius_m, fill=False, lw=1.4, ls=ls, color=colour,
                                 label=f"within {t.level:.0%}: {t.radius_m * 100:.1f} cm"))
-        e = t.ellipse.points(t.base[:2])
-        ax.plot(e[:, 0], e[:, 1], lw=0.7, ls=ls, color=colour)
+        if t.limited_by == "score":  # the score's region; where a constraint binds, it is not where to stay
+            e = t.ellipse.points(t.base[:2])
+            ax.plot(e[:, 0], e[:, 1], lw=0.7, ls=ls, color=colour)
 
 
 def table_html(rows: list[list[str]], header: list[str], cls: str = "") -> str:
