@@ -284,10 +284,10 @@ def _block(c, s, bx, by, bz, P, R, start, n, r_min, w, S):
 
 
 @numba.njit(parallel=True, **_OPTS)
-def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
-    """out[m, 0] = Σ score of poses 0 … n_first − 1 from base m, out[m, 1] = that of the rest
-    (0 for an unreachable pose). The caller puts the visited poses first, so one pass gives
-    both parts of S(α) = S_visited + α · S_unvisited and no α ever needs a rescoring.
+def score_parts(bases, base_z, P, R, weights, n_first, r_min, w, out):
+    """out[m, 0] = Σ weights · score of poses 0 … n_first − 1 from base m, out[m, 1] = that of
+    the rest (0 for an unreachable pose). The caller puts the visited poses first, so one pass
+    gives both parts of S(α) = S_visited + α · S_unvisited and no α ever needs a rescoring.
 
     P (3, N) and R (9, N) (row-major rotation entries) hold the poses in the world frame,
     one pose per column so that the vectorised loops read contiguous lanes.
@@ -306,7 +306,8 @@ def score_parts(bases, base_z, P, R, n_first, r_min, w, out):
                 n = min(B, N - start)
                 _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
                 for k in range(n):
-                    v = (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) if S[_OK * B + k] > 0.0 else 0.0
+                    v = weights[start + k] * (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) \
+                        if S[_OK * B + k] > 0.0 else 0.0
                     if start + k < n_first:
                         first += v
                     else:
@@ -442,7 +443,7 @@ def warm_up(launch) -> None:
     seg = np.zeros((1, 1, 1, 7))
     store = seg.astype(np.float32)  # the pair search keeps its segments in float32 (app.pair)
     radius = np.zeros(1)
-    launch(score_parts, np.zeros((1, 3)), 0.0, P, R, 1, 0.0, w, np.zeros((1, 2)))
+    launch(score_parts, np.zeros((1, 3)), 0.0, P, R, np.ones(1), 1, 0.0, w, np.zeros((1, 2)))
     launch(pose_terms, np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_), np.zeros(1),
            np.zeros(1), np.zeros(1))
     launch(pair_clearance, store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))

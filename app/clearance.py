@@ -461,7 +461,8 @@ class PairReplay:
     bases: dict
 
     def summary(self) -> dict:
-        from app.replay import longest_run, lowest_apart, sample_weights
+        from app.logs.recording import sample_weights
+        from app.replay import longest_run, lowest_apart
 
         d = self.distance.distance
         w = sample_weights(self.t)

@@ -34,7 +34,8 @@ def _cmd_score(args) -> None:
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
-    settings = Settings(alpha=args.alpha, **({} if args.base_z is None else {"base_z": args.base_z}))
+    settings = Settings(alpha=args.alpha, weighting=args.weighting,
+                        **({} if args.base_z is None else {"base_z": args.base_z}))
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, _frame_options(args))
     recorded = recs[0].placements if len(recs) == 1 and recs[0].rcm else {}
     for arm in _arms(args):
@@ -56,11 +57,11 @@ def _cmd_score(args) -> None:
             if not lo <= v <= hi:
                 _warn(args, f"{arm} arm: base {name} = {v:g} {unit} is outside the arm's range {lo:g} … {hi:g} {unit}")
         base = np.array([x, y, np.radians(theta_deg)])
-        p, R = _stack(recs, arm)
-        wp = pattern.analyze(p, R, _workspace(args))
+        traj = _trajectory(recs, arm)
+        wp = pattern.analyze(traj.positions, traj.rotations, _workspace(args), durations=traj.durations())
         _wait_for_kernels(args)
         parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height)
-        total = parts.final(wp.rep_visited, settings.alpha)
+        total = parts.final(wp.rep_visited, settings.alpha, wp.weights(settings.weighting))
         r = parts.reachable
         print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
         print(f"  base X = {x:.3f} m, Y = {y:.3f} m, Θ = {theta_deg:.1f}°, height {height:.3f} m")
@@ -68,7 +69,8 @@ def _cmd_score(args) -> None:
         if r.any():
             print(f"  mean over reachable poses: joint margin {parts.joint_margin[r].mean():.3f}, "
                   f"LM {parts.lm[r].mean():.3f}, AM {parts.am[r].mean():.3f}")
-        print(f"  score (α = {settings.alpha}): {total:.3f}")
+        weighted = "" if settings.weighting == "voxel" else f", weighted by {settings.weighting}"
+        print(f"  score (α = {settings.alpha}{weighted}): {total:.3f}")
 
 
 def _workspace(args):
@@ -189,14 +191,6 @@ def _arms(args) -> tuple[str, ...]:
     return ("left", "right") if args.arm == "both" else (args.arm,)
 
 
-def _stack(recs, arm):
-    """All poses of one arm over several recordings: positions (n, 3), rotations (n, 3, 3)."""
-    have = [r.arm(arm) for r in recs if arm in r.arms]
-    if not have:
-        raise CliError(f"no recording has a {arm} arm (use --arm to pick another)")
-    return np.concatenate([t.positions for t in have]), np.concatenate([t.rotations for t in have])
-
-
 def _cmd_analyze(args) -> None:
     import json
 
@@ -208,8 +202,8 @@ def _cmd_analyze(args) -> None:
         print(r.summary())
     out = {}
     for arm in _arms(args):
-        p, R = _stack(recs, arm)
-        wp = pattern.analyze(p, R, ws)
+        traj = _trajectory(recs, arm)
+        wp = pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations())
         print(f"\n[{arm} arm]\n{wp.summary()}")
         out[arm] = wp.to_dict()
     if args.json:
@@ -315,6 +309,8 @@ def _settings_from_args(args):
         changes["tolerance_levels"] = args.tolerance
     if getattr(args, "robust", None) is not None:
         changes["robust_radius"], changes["robust_theta_deg"] = args.robust[0] / 100, args.robust[1]
+    if getattr(args, "weighting", None) is not None:
+        changes["weighting"] = args.weighting
     if args.workspace_center is not None:
         changes["workspace_center"] = args.workspace_center
     if args.workspace_size is not None:
@@ -341,21 +337,21 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
 
     recs = _load_logs(train_paths, args, settings.frame_options())
     test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
-    patterns = {}
+    patterns, trajs = {}, {}
     for arm in arms:
         if progress is not None:
             progress(Progress(arm, "working pattern", 0.0))
-        p, R = _stack(recs, arm)
-        wp = pattern.analyze(p, R, settings.workspace)
+        traj = trajs[arm] = _trajectory(recs, arm)
+        wp = pattern.analyze(traj.positions, traj.rotations, settings.workspace, durations=traj.durations())
         wpt = None
         if test_recs:
-            tp, tR = _stack(test_recs, arm)
-            wpt = pattern.analyze(tp, tR, settings.workspace)
+            tt = _trajectory(test_recs, arm)
+            wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace, durations=tt.durations())
         if progress is not None:
             progress(Progress(arm, "working pattern", 1.0))
         patterns[arm] = (wp, wpt)
     _wait_for_kernels(args)
-    placement = pipeline.optimize(patterns, {arm: _trajectory(recs, arm) for arm in patterns}, settings,
+    placement = pipeline.optimize(patterns, trajs, settings,
                                   progress=progress, cancel=cancel, on_answer=on_answer,
                                   surrogates=not getattr(args, "answer_only", False))
     results, both = placement.arms, placement.pair
@@ -396,9 +392,13 @@ def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
 
 
 def _trajectory(recs, arm):
+    """One arm's trajectory over several recordings, laid end to end in time."""
     from app import logs
 
-    return logs.concatenate([r.arm(arm) for r in recs if arm in r.arms])
+    have = [r.arm(arm) for r in recs if arm in r.arms]
+    if not have:
+        raise CliError(f"no recording has a {arm} arm (use --arm to pick another)")
+    return logs.concatenate(have)
 
 
 def _replay(recs, arm, settings, base):
@@ -619,11 +619,18 @@ def _add_optimize_options(p) -> None:
     p.add_argument("--robust", type=_cart_error, default=None, metavar="R_CM,THETA_DEG",
                    help="also find the base whose worst exact score with the cart up to R_CM cm and ±THETA_DEG° "
                         "off is highest, e.g. '1,5'; '0,0': off")
+    _add_weighting_option(p, default=None)
     p.add_argument("--answer-only", action="store_true",
                    help="only the exact answer (seconds): skip the paper's surrogates (Table I, surrogate optimum, "
                         "test-task comparison)")
     p.add_argument("--out", type=_path, default=_path("out"))
     _add_log_options(p)
+
+
+def _add_weighting_option(p, default) -> None:
+    p.add_argument("--weighting", choices=("voxel", "time"), default=default,
+                   help="how a visited representative pose counts: 'voxel' (the paper: 1 each, the default) or "
+                        "'time' (by its share of the recording's time)")
 
 
 def _levels(text: str) -> list[float]:
@@ -786,6 +793,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--base-z", type=float, default=None,
                    help="RCM height [m] (default: the recorded one for a bag's set-up, else 0.13)")
     p.add_argument("--alpha", type=float, default=0.5, help="weight of unvisited voxels, 0…1")
+    _add_weighting_option(p, default="voxel")
     p.set_defaults(func=_cmd_score)
 
     p = sub.add_parser("analyze", help="working pattern of recorded logs: voxel visits and orientation clusters")

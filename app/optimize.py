@@ -174,12 +174,14 @@ class Scorer:
 
     def __init__(self, pattern: WorkingPattern, settings: Settings):
         self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
+        self.weights = pattern.weights(settings.weighting)
         self.settings = settings
 
     def parts(self, bases, progress=None, cancel=None):
         s = self.settings
         return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
-                                   min_shaft_distance=s.min_shaft_distance, progress=progress, cancel=cancel)
+                                   min_shaft_distance=s.min_shaft_distance, weights=self.weights,
+                                   progress=progress, cancel=cancel)
 
     def __call__(self, bases, progress=None, cancel=None):
         return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)

@@ -26,6 +26,7 @@ MIN_CLUSTER_FRACTION = 0.05  # smaller clusters are folded into their nearest ne
 MAX_CLUSTER_SAMPLES = 120  # per voxel; the rest are assigned to the nearest cluster
 MAX_GLOBAL_SAMPLES = 600
 MIN_BIN_FREQ = 3  # a mean-shift seed bin needs this many samples: lone samples seed nothing
+WEIGHTINGS = ("voxel", "time")  # how a visited representative pose counts (WorkingPattern.weights)
 
 
 @dataclass(frozen=True)
@@ -141,6 +142,24 @@ class WorkingPattern:
     rep_visited: np.ndarray  # (N,) bool
     rep_voxel: np.ndarray  # (N,) int
     rep_count: np.ndarray  # (N,) int, samples in the cluster; 0 for unvisited voxels
+    rep_time: np.ndarray  # (N,) [s] recording time in the cluster's voxel, shared by cluster size; 0 unvisited
+
+    def weights(self, weighting: str = "voxel") -> np.ndarray:
+        """(N,) weight of each representative pose in its part of the score.
+
+        "voxel" (the paper): every pose counts 1. "time": a visited pose counts its share of
+        the recording's time (:attr:`rep_time`), scaled so that the visited poses' weights
+        still sum to their number, which keeps S_visited on the paper's scale and α's
+        meaning; unvisited poses count 1 either way (they hold no time).
+        """
+        w = np.ones(len(self.rep_visited))
+        if weighting == "time":
+            total = self.rep_time[self.rep_visited].sum()
+            if total > 0:
+                w[self.rep_visited] = self.rep_visited.sum() * self.rep_time[self.rep_visited] / total
+        elif weighting != "voxel":
+            raise ValueError(f"weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
+        return w
 
     @property
     def visited_voxels(self) -> np.ndarray:
@@ -167,6 +186,7 @@ class WorkingPattern:
         def rv(R):
             return Rotation.from_matrix(R).as_rotvec().round(6).tolist()
 
+        voxel_time = np.bincount(self.rep_voxel, weights=self.rep_time, minlength=len(self.visit_counts))
         return {
             "workspace": self.workspace.to_dict(),
             "n_samples": self.n_samples,
@@ -177,6 +197,7 @@ class WorkingPattern:
                     "id": c.voxel,
                     "center": self.voxel_centers[c.voxel].round(6).tolist(),
                     "visits": int(self.visit_counts[c.voxel]),
+                    "time_s": round(float(voxel_time[c.voxel]), 6),
                     "bandwidth": c.bandwidth,
                     "clusters": [{"rotvec": r, "size": int(n)} for r, n in zip(rv(c.rotations), c.sizes)],
                 }
@@ -320,17 +341,28 @@ def analyze(
     rotations,
     workspace: Workspace | None = None,
     *,
+    durations=None,
     bandwidths=DEFAULT_BANDWIDTHS,
     seed: int = 0,
 ) -> WorkingPattern:
-    """Working pattern of one arm's tool poses: positions (n, 3) [m], rotations (n, 3, 3)."""
+    """Working pattern of one arm's tool poses: positions (n, 3) [m], rotations (n, 3, 3).
+
+    durations (n,) [s]: the time each sample stands for (``Trajectory.durations()``), which
+    gives ``rep_time``; without it every sample counts one second.
+    """
     workspace = workspace or Workspace()
     positions, rotations = validate_poses(positions, rotations, name="recorded poses")
     if len(positions) == 0:
         raise ValueError("recorded poses: no samples to analyse")
+    if durations is None:
+        durations = np.ones(len(positions))
+    durations = np.asarray(durations, dtype=float)
+    if durations.shape != (len(positions),) or not np.all(np.isfinite(durations)) or np.any(durations < 0):
+        raise ValueError(f"recorded poses: durations must be {len(positions)} finite times ≥ 0 [s]")
     ids = workspace.voxel_ids(positions)
     inside = ids >= 0
     counts = np.bincount(ids[inside], minlength=workspace.n_voxels)
+    voxel_time = np.bincount(ids[inside], weights=durations[inside], minlength=workspace.n_voxels)
     centers = workspace.voxel_centers()
 
     with warnings.catch_warnings():  # scipy warns on nearly antipodal quaternion means only
@@ -349,7 +381,7 @@ def analyze(
             means, sizes, bw = cluster_orientations(R_v, bandwidths, MAX_CLUSTER_SAMPLES, seed + int(v))
             clusters.append(VoxelClusters(int(v), means, sizes, bw))
 
-    rep_p, rep_R, rep_vis, rep_vox, rep_cnt = [], [], [], [], []
+    rep_p, rep_R, rep_vis, rep_vox, rep_cnt, rep_t = [], [], [], [], [], []
     by_voxel = {c.voxel: c for c in clusters}
     for v in range(workspace.n_voxels):
         c = by_voxel.get(v)
@@ -359,6 +391,7 @@ def analyze(
         rep_vis.append(np.full(len(R), c is not None))
         rep_vox.append(np.full(len(R), v))
         rep_cnt.append(c.sizes if c else np.zeros(len(R), dtype=int))
+        rep_t.append(voxel_time[v] * c.sizes / c.sizes.sum() if c else np.zeros(len(R)))
     return WorkingPattern(
         workspace=workspace,
         voxel_centers=centers,
@@ -373,4 +406,5 @@ def analyze(
         rep_visited=np.concatenate(rep_vis),
         rep_voxel=np.concatenate(rep_vox),
         rep_count=np.concatenate(rep_cnt).astype(int),
+        rep_time=np.concatenate(rep_t),
     )

@@ -18,6 +18,7 @@ import numpy as np
 from app import kinematics as kin
 from app import scoring
 from app.base_pose import BasePose
+from app.logs.recording import sample_weights
 
 #: A joint within 10 % of its range of a limit: distance to the nearer limit < 0.1 · range,
 #: i.e. its margin 1 − |q − q_mid| / half-range below 0.2.
@@ -184,14 +185,6 @@ def comparison_rows(comparison: dict) -> list[tuple[str, ...]]:
              ("joint moves over the dVRK's velocity limits", *(pct(x["over_velocity_share"]) for x in s)),
              ("mean score per sample (0 … 3)", *(f"{x['mean_score']:.3f}" for x in s))]
     return [("", *names)] + rows
-
-
-def sample_weights(t: np.ndarray) -> np.ndarray:
-    """Time each sample stands for: half of each neighbouring interval [s]."""
-    if len(t) < 2:
-        return np.ones(len(t))
-    d = np.diff(t)
-    return np.concatenate([[d[0] / 2], (d[:-1] + d[1:]) / 2, [d[-1] / 2]])
 
 
 def lowest_apart(t: np.ndarray, order: np.ndarray, k: int = WORST_MOMENTS,

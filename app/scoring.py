@@ -74,9 +74,11 @@ class PoseScores:
         """score_JM + score_M per pose, 0 where unreachable."""
         return np.where(self.reachable, self.joint_margin + self.lm + self.am, 0.0)
 
-    def final(self, visited: np.ndarray, alpha: float) -> float:
-        """The final score of this base: weight 1 for visited poses, α for the others."""
-        return float(np.where(visited, 1.0, alpha) @ self.total)
+    def final(self, visited: np.ndarray, alpha: float, weights=None) -> float:
+        """The final score of this base: weight 1 for visited poses, α for the others, each
+        times the pose's weight (N,) where given (WorkingPattern.weights)."""
+        w = np.where(visited, 1.0, alpha)
+        return float((w if weights is None else w * weights) @ self.total)
 
 
 # --------------------------------------------------------------------------- validation
@@ -253,6 +255,7 @@ def score_bases(
     joint_weights=None,
     backend: str = "auto",
     parts: bool = False,
+    weights=None,
     progress=None,
     cancel=None,
 ) -> np.ndarray:
@@ -263,7 +266,8 @@ def score_bases(
     alpha in [0, 1], the weight of poses in unvisited voxels; base_z [m], height of
     the base frame (RCM) in the world. Returns (M,) float64 S = S_visited + α · S_unvisited,
     or with ``parts=True`` (M, 2): [S_visited, S_unvisited], one pass for every α (the
-    score is linear in α; see :func:`combine`). progress(fraction) is called between
+    score is linear in α; see :func:`combine`). weights (N,) ≥ 0: each pose's weight in
+    its part (default 1; WorkingPattern.weights). progress(fraction) is called between
     chunks; cancel() returning True raises :class:`Cancelled`.
     """
     bases = validate_bases(bases)
@@ -273,6 +277,9 @@ def score_bases(
         raise ValueError(
             f"visited must be a bool array of shape ({len(positions)},), got {visited.dtype} {visited.shape}"
         )
+    weights = np.ones(len(positions)) if weights is None else np.asarray(weights, dtype=float)
+    if weights.shape != (len(positions),) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        raise ValueError(f"weights must be {len(positions)} finite numbers ≥ 0, one per pose")
     w = _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights)
     backend = _pick_backend(backend)
     M, N = len(bases), len(positions)
@@ -281,19 +288,20 @@ def score_bases(
         # Visited poses first: the kernel sums them and the rest separately.
         order = np.argsort(~visited, kind="stable")
         positions, rotations, n_visited = positions[order], rotations[order], int(visited.sum())
+        weights = np.ascontiguousarray(weights[order])
         if backend == "numba":
             step = max(1, min(_NUMBA_CHUNK_BASES, _NUMBA_CHUNK_EVALS // N))
             P_cols, R_cols = _columns(positions, rotations)
         else:
             step = max(1, _NUMPY_CHUNK_EVALS // N)
             split = np.zeros((N, 2))
-            split[:n_visited, 0] = split[n_visited:, 1] = 1.0
+            split[:n_visited, 0], split[n_visited:, 1] = weights[:n_visited], weights[n_visited:]
         for start in range(0, M, step):
             if cancel is not None and cancel():
                 raise Cancelled("scoring cancelled")
             chunk = bases[start : start + step]
             if backend == "numba":
-                launch(_kernels.score_parts, chunk, float(base_z), P_cols, R_cols, n_visited,
+                launch(_kernels.score_parts, chunk, float(base_z), P_cols, R_cols, weights, n_visited,
                        float(min_shaft_distance), w, out[start : start + step])
             else:
                 T = _world_to_base(chunk, positions, rotations, base_z)

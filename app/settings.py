@@ -22,7 +22,7 @@ from pathlib import Path
 
 from app.clearance import CLEARANCE, PORT_SEPARATION, PortRegion
 from app.files import read_json
-from app.pattern import Workspace
+from app.pattern import WEIGHTINGS, Workspace
 from app.tolerance import LEVELS as TOLERANCE_LEVELS
 from app.tolerance import check_level
 
@@ -117,6 +117,9 @@ class Settings:
     # [°] (both 0: none), also the base whose worst exact score over that error is highest.
     robust_radius: float = 0.0
     robust_theta_deg: float = 0.0
+    # How a visited representative pose counts (app.pattern.WorkingPattern.weights): "voxel"
+    # (the paper: 1 each) or "time" (by its share of the recording's time).
+    weighting: str = "voxel"
 
     def __post_init__(self):
         ranges = {}
@@ -159,6 +162,8 @@ class Settings:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a number ≥ 0, got {v!r}")
             object.__setattr__(self, name, float(v))
+        if self.weighting not in WEIGHTINGS:
+            raise ValueError(f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}, got {self.weighting!r}")
         self.cart_error  # noqa: B018 - raises on an error beyond what robust placement handles
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")

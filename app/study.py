@@ -154,7 +154,7 @@ def job_key(unit: str, settings: dict, patterns: dict, trajectories: dict) -> st
     for arm in sorted(patterns):
         for wp in patterns[arm]:
             if wp is not None:
-                _digest(h, wp.rep_positions, wp.rep_rotations, wp.rep_visited)
+                _digest(h, wp.rep_positions, wp.rep_rotations, wp.rep_visited, wp.rep_time)
     for arm in sorted(trajectories):
         t = trajectories[arm]
         _digest(h, t.t, t.positions, t.rotations)
@@ -179,11 +179,11 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                      if any(arm in r.arms for r in train)}
             pats = {}
             for arm, traj in trajs.items():
-                wp = pattern.analyze(traj.positions, traj.rotations, settings.workspace)
+                wp = pattern.analyze(traj.positions, traj.rotations, settings.workspace, durations=traj.durations())
                 wpt = None
                 if test and any(arm in r.arms for r in test):
                     tt = logs.concatenate([r.arm(arm) for r in test if arm in r.arms])
-                    wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace)
+                    wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace, durations=tt.durations())
                 pats[arm] = (wp, wpt)
             error = None
         except (logs.LogFormatError, ValueError, OSError) as exc:

@@ -30,6 +30,12 @@ def test_score_reports_reachability(capsys):
     assert cli.main(["score", TEST_LOGS, "--x", "-0.02", "--y", "0.03", "--theta-deg", "-30"]) == 0
     text = capsys.readouterr().out
     assert "reachable:" in text and "score (α = 0.5):" in text
+    assert cli.main(["score", TEST_LOGS, "--x", "-0.02", "--y", "0.03", "--theta-deg", "-30", "--weighting",
+                     "time"]) == 0
+    timed = capsys.readouterr().out
+    by_voxel = [float(v) for v in re.findall(r"score \(α = 0\.5\): ([\d.]+)", text)]
+    by_time = [float(v) for v in re.findall(r"score \(α = 0\.5, weighted by time\): ([\d.]+)", timed)]
+    assert len(by_time) == len(by_voxel) == 2 and by_time != pytest.approx(by_voxel, rel=1e-6)
 
 
 def test_errors_are_one_line(tmp_path, capsys):

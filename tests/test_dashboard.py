@@ -197,6 +197,20 @@ def test_the_robust_control_gives_the_optimisation_its_cart_error(dash):
         assert r.robust.sentence(arm) in dash.controls.g_optimum.content
 
 
+def test_the_weighting_control_weighs_the_live_scores_and_maps_by_time(dash):
+    voxel = dash.last_result
+    dash.controls.g_weighting.value = "time"
+    assert dash.live.wait_idle(60)
+    timed = dash.last_result
+    assert timed.view.weighting == "time" and dash.read_view().settings().weighting == "time"
+    for arm, av in timed.arms.items():
+        w = av.pattern.weights("time")
+        assert av.score == pytest.approx(float(np.where(av.pattern.rep_visited, 1.0, timed.view.alpha) * w
+                                               @ av.parts.total), rel=1e-12)
+        assert av.score != pytest.approx(voxel.arms[arm].score, rel=1e-6)
+        assert not np.allclose(av.contour, voxel.arms[arm].contour)
+
+
 def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
     from types import SimpleNamespace
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from app import cli, logs, mlp, optimize, pattern, surrogates
+from app import cli, logs, mlp, optimize, pattern, scoring, surrogates
 from app.base_pose import BasePose, ScoredBase
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
@@ -133,6 +133,7 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
         (json.dumps({"ranges": {"middle": {"x": [0, 1], "y": [0, 1], "theta_deg": [0, 1]}}}), "unknown arm"),
         (json.dumps({"samples": "many"}), "samples must be an integer"),
         (json.dumps([1, 2]), "JSON object"),
+        (json.dumps({"weighting": "visits"}), "weighting must be one of 'voxel', 'time'"),
     ],
 )
 def test_bad_settings_files(tmp_path, content, message):
@@ -364,3 +365,20 @@ def test_the_pipeline_gives_the_answer_first_then_the_surrogates(patterns):
     only = pipeline.optimize({"left": (wp, wpt)}, {}, s, surrogates=False)
     assert only.complete and not only.arms["left"].surrogates
     assert only.arms["left"].refined == pytest.approx(seen[0].arms["left"].refined)
+
+
+def test_time_weighting_scores_each_pose_by_its_share_of_the_recording():
+    rec = logs.load(SAMPLE_LOGS / "operator_b" / "train")
+    tr = rec.arm("left")
+    wp = pattern.analyze(tr.positions, tr.rotations, durations=tr.durations())
+    voxel, timed = Settings(**dict(SMALL, grid=10)), Settings(**dict(SMALL, grid=10), weighting="time")
+    a, b = optimize.answer_arm("left", wp, voxel), optimize.answer_arm("left", wp, timed)
+    w = wp.weights("time")
+    assert not np.allclose(w, 1.0)
+    for r, weights in ((a, None), (b, w)):
+        parts = scoring.score_poses(r.refined.base.to_array(), wp.rep_positions, wp.rep_rotations, voxel.base_z)
+        assert parts.final(wp.rep_visited, voxel.alpha, weights) == pytest.approx(r.refined.exact, rel=1e-9)
+    # each optimum is the better one under its own weighting
+    assert optimize.Scorer(wp, timed)(b.refined.base.to_array()[None])[0] >= \
+        optimize.Scorer(wp, timed)(a.refined.base.to_array()[None])[0] - 1e-9
+    assert b.to_dict()["refined"] != a.to_dict()["refined"]

@@ -94,6 +94,34 @@ def test_analyze_counts_clusters_and_flat_representatives():
     assert (~vis).sum() == n_global * (ws.n_voxels - len(wp.visited_voxels))
     np.testing.assert_allclose(wp.rep_positions, wp.voxel_centers[wp.rep_voxel])
     assert wp.to_dict()["voxels"][0]["clusters"]
+    # without durations every sample counts a second; "voxel" weighting is the paper's 1 each
+    assert wp.rep_time[vis].sum() == pytest.approx(300) and np.all(wp.rep_time[~vis] == 0)
+    np.testing.assert_array_equal(wp.weights("voxel"), np.ones(len(vis)))
+
+
+def test_time_weighting_follows_the_recording_time_per_voxel():
+    ws = Workspace()
+    rng = np.random.default_rng(4)
+    # 100 samples in one voxel at 10 Hz (10 s), 100 in another at 100 Hz (1 s)
+    a, b = ws.voxel_centers()[[10, 200]]
+    p = np.concatenate([a + rng.normal(0, 1e-4, (100, 3)), b + rng.normal(0, 1e-4, (100, 3))])
+    R = _around(np.eye(3), 200, 0.02, 3)
+    t = np.concatenate([np.arange(100) * 0.1, 10.0 + np.arange(100) * 0.01])
+    wp = pattern.analyze(p, R, ws, durations=logs.Trajectory(t, p, R).durations())
+    vis = wp.rep_visited
+    time_a = wp.rep_time[vis & (wp.rep_voxel == 10)].sum()
+    time_b = wp.rep_time[vis & (wp.rep_voxel == 200)].sum()
+    assert time_a == pytest.approx(10.0, abs=0.06) and time_b == pytest.approx(1.0, abs=0.06)
+    assert wp.rep_time.sum() == pytest.approx(t[-1] - t[0])
+    w = wp.weights("time")
+    assert w[vis].sum() == pytest.approx(vis.sum()) and np.all(w[~vis] == 1.0)
+    per_voxel = {v: w[vis & (wp.rep_voxel == v)].sum() for v in (10, 200)}
+    assert per_voxel[10] / per_voxel[200] == pytest.approx(time_a / time_b)
+    assert {v["id"]: v["time_s"] for v in wp.to_dict()["voxels"]}[10] == pytest.approx(time_a)
+    with pytest.raises(ValueError, match="weighting must be one of"):
+        wp.weights("visits")
+    with pytest.raises(ValueError, match="durations must be 200 finite times"):
+        pattern.analyze(p, R, ws, durations=np.full(200, np.nan))
 
 
 def test_analyze_is_deterministic_and_rejects_bad_rotations():

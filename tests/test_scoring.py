@@ -319,3 +319,26 @@ def test_kernels_run_on_their_own_thread_with_the_callers_thread_count():
         numba.set_num_threads(before)
     assert seen[0] == (seen[0][0], before) and seen[1][1] == 1
     assert all(name.startswith("baseplace-kernels") for name, _ in seen)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_pose_weights_scale_each_pose_in_its_part(backend):
+    bases, p, R, visited = _scene(n_poses=90, n_bases=25, seed=13)
+    weights = np.random.default_rng(3).uniform(0.0, 3.0, len(p))
+    parts = scoring.score_bases(bases, p, R, visited, 0.0, 0.15, parts=True, weights=weights, backend=backend)
+    per_pose = np.stack([scoring.score_poses(b, p, R, 0.15, backend="numpy").total for b in bases])
+    assert np.abs(parts[:, 0] - per_pose[:, visited] @ weights[visited]).max() < 1e-9
+    assert np.abs(parts[:, 1] - per_pose[:, ~visited] @ weights[~visited]).max() < 1e-9
+    assert parts[:, 0].max() > 0 and parts[:, 1].max() > 0
+    one_base = scoring.score_poses(bases[0], p, R, 0.15, backend=backend)
+    assert one_base.final(visited, 0.4, weights) == pytest.approx(scoring.combine(parts[0], 0.4), rel=1e-12)
+    unit = scoring.score_bases(bases, p, R, visited, 0.4, 0.15, weights=np.ones(len(p)), backend=backend)
+    assert np.abs(unit - scoring.score_bases(bases, p, R, visited, 0.4, 0.15, backend=backend)).max() < 1e-12
+
+
+@pytest.mark.parametrize("weights, message", [(np.ones(3), "weights must be 90"), (np.full(90, -1.0), "≥ 0"),
+                                              (np.full(90, np.nan), "finite")])
+def test_bad_pose_weights_are_refused(weights, message):
+    bases, p, R, visited = _scene(n_poses=90, n_bases=2, seed=13)
+    with pytest.raises(ValueError, match=message):
+        scoring.score_bases(bases, p, R, visited, 0.5, 0.15, weights=weights)

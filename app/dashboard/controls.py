@@ -12,6 +12,7 @@ import viser
 
 from app import logs
 from app.dashboard.state import AS_LOADED, BUDGETS, MAX_UPLOAD_BYTES, View
+from app.pattern import WEIGHTINGS
 from app.settings import Settings
 
 FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
@@ -49,6 +50,9 @@ class Controls:
             self.g_progress = gui.add_progress_bar(0.0, animated=False)
         with gui.add_folder("Working pattern"):
             self.g_alpha = gui.add_slider("α (unvisited weight)", 0.0, 1.0, 0.01, view.alpha)
+            self.g_weighting = gui.add_dropdown("Weighting", options=WEIGHTINGS, initial_value=view.weighting,
+                                                hint="voxel: each visited representative pose counts 1 (the "
+                                                     "paper); time: by its share of the recording's time")
             self.g_size = [gui.add_slider(f"Workspace {a} [m]", 0.02, 0.4, 0.01, v)
                            for a, v in zip("xyz", view.workspace_size)]
             self.g_voxel = gui.add_slider("Voxel [m]", 0.005, 0.05, 0.005, view.voxel)
@@ -98,7 +102,8 @@ class Controls:
 
     def live(self) -> list:
         """The controls the live view depends on: a change submits a new view."""
-        return [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha, *self.g_size,
+        return [self.g_recording, self.g_arm, self.g_frame, self.g_up_axis, self.g_yaw, self.g_alpha,
+                self.g_weighting, *self.g_size,
                 self.g_voxel, self.g_center, self.g_base_z, self.g_pose_rank, *self.g_theta_slice.values(),
                 *(h for hs in self.g_base.values() for h in hs)]
 
@@ -123,6 +128,7 @@ class Controls:
             frame=frame,
             pose_rank=int(self.g_pose_rank.value),
             cart_error=(float(self.g_robust.value[0]) / 100.0, float(self.g_robust.value[1])),
+            weighting=self.g_weighting.value,
             **extra,
         )
 

@@ -100,6 +100,7 @@ class View:
     pose_rank: int = 0  # the representative pose the robots and ghosts are drawn in (0: the most visited)
     # The robust optimum's cart error (radius [m], Θ [°]; (0, 0): none): an optimisation setting only.
     cart_error: tuple = (0.0, 0.0)
+    weighting: str = "voxel"  # how a visited representative pose counts (app.pattern.WEIGHTINGS)
 
     def __post_init__(self):
         fix = lambda name, value: object.__setattr__(self, name, value)
@@ -118,7 +119,8 @@ class View:
             alpha=self.alpha, workspace_center=list(self.workspace_center), workspace_size=list(self.workspace_size),
             voxel=self.voxel, base_z=self.base_z, clearance=self.clearance, port_separation=self.port_separation,
             port_regions={arm: [list(v) for v in vs] for arm, vs in self.port_regions},
-            robust_radius=self.cart_error[0], robust_theta_deg=self.cart_error[1], **changes,
+            robust_radius=self.cart_error[0], robust_theta_deg=self.cart_error[1], weighting=self.weighting,
+            **changes,
         )
 
 
@@ -306,6 +308,8 @@ class OptimumResult:
                        f"{view.port_separation * 100:.1f} cm)")
         if view.port_regions != mine.port_regions:
             out.append("other port regions")
+        if view.weighting != mine.weighting:
+            out.append(f"weighting {mine.weighting} (on screen: {view.weighting})")
         if not np.allclose(view.workspace_center, mine.workspace_center):
             out.append("workspace centre ({}) m (on screen: ({}) m)".format(
                 ", ".join(f"{v:g}" for v in mine.workspace_center), ", ".join(f"{v:g}" for v in view.workspace_center)))
@@ -553,7 +557,8 @@ class Session:
             raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
         return self._cached(self._patterns, (p.digest, arm, ws, test),
-                            lambda: pattern.analyze(traj.positions, traj.rotations, ws), limit=16)
+                            lambda: pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations()),
+                            limit=16)
 
     # -------------------------------------------------------------- worker entry points
 
@@ -618,21 +623,24 @@ class Session:
 
             theta = np.radians(theta_deg)
 
-            def score_map(wp=wp, xs=xs, ys=ys, theta=theta):
+            weights = wp.weights(view.weighting)
+
+            def score_map(wp=wp, xs=xs, ys=ys, theta=theta, weights=weights):
                 XX, YY = np.meshgrid(xs, ys, indexing="xy")
                 bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
                 return scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, 0.0, z,
-                                           min_shaft_distance=r_min, parts=True, cancel=cancel).reshape(
-                                               len(ys), len(xs), 2)
+                                           min_shaft_distance=r_min, parts=True, weights=weights,
+                                           cancel=cancel).reshape(len(ys), len(xs), 2)
 
             key = (placed.digest, arm, ws)
-            map_parts = self._cached(self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y)), score_map)
+            map_parts = self._cached(self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y),
+                                                        view.weighting), score_map)
             bx, by, bt = view.bases[arm]
             parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda wp=wp, b=(bx, by, bt): (
                 scoring.score_poses(np.array([b[0], b[1], np.radians(b[2])]), wp.rep_positions, wp.rep_rotations, z,
                                     min_shaft_distance=r_min)))
             out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
-                               (bx, by, bt), parts.final(wp.rep_visited, view.alpha), parts,
+                               (bx, by, bt), parts.final(wp.rep_visited, view.alpha, weights), parts,
                                *shown_pose(wp, parts, view.pose_rank))
         ghosts = self.ghosts(optimum, view)
         progress("done", 1.0)

@@ -34,6 +34,19 @@ class Trajectory:
     def __len__(self) -> int:
         return len(self.t)
 
+    def durations(self) -> np.ndarray:
+        """(n,) the time each sample stands for [s] (:func:`sample_weights`)."""
+        return sample_weights(self.t)
+
+
+def sample_weights(t) -> np.ndarray:
+    """Time each sample of times t (n,) [s] stands for: half of each neighbouring interval [s]."""
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2:
+        return np.ones(len(t))
+    d = np.diff(t)
+    return np.concatenate([[d[0] / 2], (d[:-1] + d[1:]) / 2, [d[-1] / 2]])
+
 
 #: Tool-point conventions: how far along the tool z axis [m] the logged point lies beyond the
 #: dVRK ``measured_cp`` point, which is on the wrist-yaw axis and is what baseplace models
