@@ -1,5 +1,6 @@
 """Compiled kernels (numba): the scoring kernel, used by :mod:`app.scoring` when numba
-imports, and the arm-pair clearance kernel of :mod:`app.clearance`.
+imports, and the arm-pair clearance kernels of :mod:`app.clearance` (capsule segments from
+the URDF's joint tree, segment distances).
 
 The per-pose evaluation (closed-form IK, Jacobian columns, joint margin, inverse
 condition numbers) is written branch-free on scalars, with its own atan2 and eigenvalue
@@ -429,6 +430,57 @@ def sample_clearance(L, R, r_left, r_right, out, arg):
         arg[t] = where
 
 
+@numba.njit(**_OPTS)
+def capsule_segments(values, bases, base_z, parent, kind, T_pj, axis, link_of, a, b, out):
+    """World ends of every capsule of the arm, per configuration: out[i, c, 0] and out[i, c, 1]
+    (n, C, 2, 3) are a[c] and b[c] (C, 3) carried from their link's frame to the world.
+    Serial: about a microsecond per configuration, and a parallel loop would add two seconds
+    to the cold compile.
+
+    values (n, J): each joint's value [rad or m] (mimic joints already resolved; fixed: any);
+    bases (n, 3): X [m], Y [m], Θ [rad] per configuration, T_world_base = Trans(X, Y, base_z) ·
+    Rz(Θ); the joint tree as arrays, parents first: parent (J,) link index of joint j's
+    parent (link 0 is the root, link j + 1 joint j's child), kind (J,) 0 fixed, 1 revolute,
+    2 prismatic, T_pj (J, 4, 4) T_parent_joint, axis (J, 3) unit; link_of (C,) each capsule's link.
+    """
+    n, J, C = values.shape[0], kind.shape[0], link_of.shape[0]
+    P = np.empty((J + 1, 3, 4))  # T_world_link, affine rows
+    for i in range(n):
+        c, s = np.cos(bases[i, 2]), np.sin(bases[i, 2])
+        P[0, 0, 0], P[0, 0, 1], P[0, 0, 2], P[0, 0, 3] = c, -s, 0.0, bases[i, 0]
+        P[0, 1, 0], P[0, 1, 1], P[0, 1, 2], P[0, 1, 3] = s, c, 0.0, bases[i, 1]
+        P[0, 2, 0], P[0, 2, 1], P[0, 2, 2], P[0, 2, 3] = 0.0, 0.0, 1.0, base_z
+        for j in range(J):
+            A = P[parent[j]]
+            Q = P[j + 1]
+            for r in range(3):  # Q = A · T_parent_joint
+                for k in range(4):
+                    Q[r, k] = A[r, 0] * T_pj[j, 0, k] + A[r, 1] * T_pj[j, 1, k] + A[r, 2] * T_pj[j, 2, k]
+                Q[r, 3] += A[r, 3]
+            v = values[i, j]
+            if kind[j] == 2:  # prismatic: Q · Trans(v · axis)
+                ux, uy, uz = v * axis[j, 0], v * axis[j, 1], v * axis[j, 2]
+                for r in range(3):
+                    Q[r, 3] += Q[r, 0] * ux + Q[r, 1] * uy + Q[r, 2] * uz
+            elif kind[j] == 1:  # revolute: Q · Rot(axis, v), Rodrigues
+                x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
+                cv, sv = np.cos(v), np.sin(v)
+                t = 1.0 - cv
+                m00, m01, m02 = cv + t * x * x, t * x * y - sv * z, t * x * z + sv * y
+                m10, m11, m12 = t * x * y + sv * z, cv + t * y * y, t * y * z - sv * x
+                m20, m21, m22 = t * x * z - sv * y, t * y * z + sv * x, cv + t * z * z
+                for r in range(3):
+                    q0, q1, q2 = Q[r, 0], Q[r, 1], Q[r, 2]
+                    Q[r, 0] = q0 * m00 + q1 * m10 + q2 * m20
+                    Q[r, 1] = q0 * m01 + q1 * m11 + q2 * m21
+                    Q[r, 2] = q0 * m02 + q1 * m12 + q2 * m22
+        for k in range(C):
+            T = P[link_of[k]]
+            for r in range(3):
+                out[i, k, 0, r] = T[r, 0] * a[k, 0] + T[r, 1] * a[k, 1] + T[r, 2] * a[k, 2] + T[r, 3]
+                out[i, k, 1, r] = T[r, 0] * b[k, 0] + T[r, 1] * b[k, 1] + T[r, 2] * b[k, 2] + T[r, 3]
+
+
 # --------------------------------------------------------------------------- compile
 
 
@@ -448,3 +500,6 @@ def warm_up(launch) -> None:
            np.zeros(1), np.zeros(1))
     launch(pair_clearance, store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))
     launch(sample_clearance, seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64))
+    one = np.zeros(1, dtype=np.int64)
+    launch(capsule_segments, np.zeros((1, 1)), np.zeros((1, 3)), 0.0, one, one, np.eye(4)[None], np.eye(3)[:1], one,
+           np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 1, 2, 3)))

@@ -158,9 +158,46 @@ class CapsuleModel:
             poses[j.child] = T
         return poses
 
+    @functools.cached_property
+    def _tree(self) -> tuple:
+        """The joint tree as the compiled kernel's arrays (_kernels.capsule_segments), and per
+        joint the column of [q, jaw] that drives it with its mimic multiplier and offset."""
+        index = {self.root: 0} | {j.child: k + 1 for k, j in enumerate(self.joints)}
+        kinds = {"fixed": 0, "revolute": 1, "continuous": 1, "prismatic": 2}
+        columns = {name: i for i, name in enumerate(ACTUATED + (JAW,))}
+        source = np.array([0 if j.kind == "fixed" else columns[j.mimic[0] if j.mimic else j.name]
+                           for j in self.joints])
+        scale = np.array([(j.mimic[1] if j.mimic else 1.0) if j.kind != "fixed" else 0.0 for j in self.joints])
+        shift = np.array([j.mimic[2] if j.mimic else 0.0 for j in self.joints])
+        arrays = (np.array([index[j.parent] for j in self.joints], dtype=np.int64),
+                  np.array([kinds[j.kind] for j in self.joints], dtype=np.int64),
+                  np.ascontiguousarray([j.T_parent_joint for j in self.joints], dtype=float),
+                  np.ascontiguousarray([j.axis for j in self.joints], dtype=float),
+                  np.array([index[ln] for ln in self.links], dtype=np.int64),
+                  np.ascontiguousarray(self.a, dtype=float), np.ascontiguousarray(self.b, dtype=float))
+        return arrays, source, scale, shift
+
     def segments(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0) -> np.ndarray:
         """World-frame capsule segments (n, C, 2, 3) for joint values q (n, 6) at ``base``
-        (X [m], Y [m], Θ [rad]; one (3,) or one per sample (n, 3)) and height base_z [m]."""
+        (X [m], Y [m], Θ [rad]; one (3,) or one per sample (n, 3)) and height base_z [m].
+        Compiled where numba is (the pair search calls this for every candidate); the same
+        numbers as :meth:`link_poses` to rounding (tests/test_clearance.py)."""
+        from app import scoring
+
+        if scoring.HAVE_NUMBA:
+            from app import _kernels
+
+            q = np.atleast_2d(np.asarray(q, dtype=float))
+            arrays, source, scale, shift = self._tree
+            values = np.ascontiguousarray(np.column_stack([q, np.full(len(q), float(jaw))])[:, source] * scale + shift)
+            bases = np.array(np.broadcast_to(np.asarray(base, dtype=float), (len(q), 3)), order="C")  # one signature
+            out = np.empty((len(q), len(self.links), 2, 3))
+            scoring.launch(_kernels.capsule_segments, values, bases, float(base_z), *arrays, out)
+            return out
+        return self.segments_numpy(q, base, base_z, jaw)
+
+    def segments_numpy(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0) -> np.ndarray:
+        """:meth:`segments` from :meth:`link_poses`, in numpy: the reference, and the path without numba."""
         poses = self.link_poses(q, jaw)
         T_world_base = base_transform(base, base_z)
         out = np.empty((len(np.atleast_2d(q)), len(self.links), 2, 3))
@@ -395,9 +432,11 @@ class PortRegion:
         xy = np.atleast_2d(np.asarray(xy, dtype=float))[:, :2]
         inside = MplPath(self.vertices, closed=False).contains_points(xy)
         # On an edge counts as inside: matplotlib leaves boundary points to rounding.
-        ends = np.c_[self.vertices, np.zeros(len(self.vertices))]
-        p = np.c_[xy, np.zeros(len(xy))][:, None]
-        edge = segment_distance(p, p, ends[None], np.roll(ends, -1, axis=0)[None]).min(axis=1)
+        a = self.vertices
+        d = np.roll(a, -1, axis=0) - a  # (k, 2) edges
+        rel = xy[:, None] - a[None]  # (n, k, 2)
+        t = np.clip(np.einsum("nki,ki->nk", rel, d) / np.einsum("ki,ki->k", d, d), 0.0, 1.0)
+        edge = np.linalg.norm(rel - t[..., None] * d, axis=-1).min(axis=1)
         return inside | (edge <= tol)
 
     def to_list(self) -> list[list[float]]:

@@ -9,7 +9,7 @@ from scipy.optimize import minimize_scalar
 
 from app import clearance, cli, logs, optimize, pair, pattern, robot, scoring
 from app import kinematics as kin
-from app.base_pose import BasePose, ScoredBase
+from app.base_pose import BasePose, ScoredBase, base_transform
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -66,6 +66,26 @@ def test_link_poses_follow_the_urdf_and_the_kinematics():
     frames = kin.fk_frames(q)
     for i, (_, link) in enumerate(robot.CHAIN):
         assert np.abs(poses[link] - frames[:, i]).max() < 1e-9
+
+
+def test_the_compiled_segments_are_the_urdf_link_poses_carried_to_the_world():
+    """segments (the compiled joint tree, where numba is) against the capsule ends placed
+    by hand from link_poses (yourdfpy-checked above) and T_world_base, per sample and for one base."""
+    rng = np.random.default_rng(5)
+    q = _random_q(rng, 40)
+    m = clearance.model()
+    bases = np.column_stack([rng.uniform(-0.1, 0.1, 40), rng.uniform(-0.1, 0.1, 40), rng.uniform(-np.pi, np.pi, 40)])
+    for base in (bases, bases[7]):
+        for jaw in (0.0, 0.6):
+            seg = m.segments(q, base, 0.14, jaw=jaw)
+            poses = m.link_poses(q, jaw=jaw)
+            T_world_base = base_transform(base, 0.14)
+            for c, link in enumerate(m.links):
+                T = T_world_base @ poses[link]
+                for end, p in ((0, m.a[c]), (1, m.b[c])):
+                    hand = np.einsum("nij,j->ni", T[:, :3, :3], p) + T[:, :3, 3]
+                    assert np.abs(seg[:, c, end] - hand).max() < 1e-12, (link, end, jaw)
+            assert np.abs(seg - m.segments_numpy(q, base, 0.14, jaw=jaw)).max() < 1e-12
 
 
 # --------------------------------------------------------------------------- distances

@@ -297,7 +297,14 @@ def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     bases, p, R, visited = _scene(n_poses=300, n_bases=7, seed=3)
     scoring.score_bases(bases, p, R, visited, 0.3, 0.15)
     scoring.score_poses(bases[0], p, R, 0.15)
-    for name in ("score_parts", "pose_terms", "pair_clearance", "sample_clearance"):
+    from app import clearance
+
+    model = clearance.model()
+    q = np.zeros((5, 6))
+    q[:, 2] = 0.1
+    model.segments(q, bases[0], 0.15)
+    model.segments(q, bases[:5], 0.15, jaw=0.3)
+    for name in ("score_parts", "pose_terms", "pair_clearance", "sample_clearance", "capsule_segments"):
         assert len(getattr(_kernels, name).signatures) == 1, (name, getattr(_kernels, name).signatures)
 
 
