@@ -46,6 +46,10 @@ class BasePose:
         """(4, 4) at height base_z [m]."""
         return base_transform(self.to_array(), base_z)
 
+    def body_direction(self) -> np.ndarray:
+        """(2,) unit X–Y direction in which the arm's body extends from its port (:func:`body_direction`)."""
+        return body_direction(self.theta)
+
 
 @dataclass(frozen=True)
 class ScoredBase:
@@ -83,6 +87,13 @@ class ScoredBase:
     @classmethod
     def from_dict(cls, d: dict) -> ScoredBase:
         return cls(BasePose.from_dict(d), float(d["exact"]), **{k: d[k] for k in cls._EXTRA if d.get(k) is not None})
+
+
+def body_direction(theta) -> np.ndarray:
+    """(2,) (or (…, 2)) unit X–Y direction of the arm's body from its port at Θ [rad]: the base
+    frame's +y axis in the world, (−sin Θ, cos Θ) (at Θ = 0 the left arm's body points along +y)."""
+    theta = np.asarray(theta, dtype=float)
+    return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
 
 
 def base_transform(base, base_z: float) -> np.ndarray:

@@ -45,8 +45,7 @@ def _cmd_score(args) -> None:
         height = settings.base_z
         if arm in recorded and all(v is None for v in (args.x, args.y, args.theta_deg)):
             r = recorded[arm]
-            lo = rng_.theta_deg[0]  # the recorded heading, turned into the arm's range where it can be
-            centre = (r["x"], r["y"], (r["theta_deg"] - lo) % 360.0 + lo)
+            centre = (r["x"], r["y"], rng_.turned_in(r["theta_deg"]))
             height = r["height_m"] if args.base_z is None else args.base_z
             print(f"[{arm} arm] the recorded set-up (tilt {r['tilt_deg']:.1f}° from vertical, scored upright)")
         else:

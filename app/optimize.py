@@ -38,6 +38,8 @@ from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
 MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLPs train in child processes
+#: The stages of the exact answer (answer_arm): the first ones of STAGE_WEIGHTS.
+ANSWER_STAGES = ("answer grid", "answer refinement", "tolerance", "robust optimum")
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
 #: share of its time at the default settings (bench/bench_optimize.py), so that a caller
 #: can show one overall progress bar.
@@ -45,6 +47,7 @@ STAGE_WEIGHTS = {
     "answer grid": 0.6,
     "answer refinement": 1.0,
     "tolerance": 0.5,
+    "robust optimum": 0.5,  # 2.5 s where a cart error is set, else not reported
     "sampling scores": 1.0,
     "fitting lasso": 0.2,
     "fitting svr": 4.5,
@@ -333,8 +336,11 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     timings["tolerance"] = time.perf_counter() - t0
     stage("tolerance", 1.0)
     t0 = time.perf_counter()
+    if settings.cart_error is not None:
+        stage("robust optimum", 0.0)
     robust_result = robust_at(score, settings, rng_, best, grid, total)
     if robust_result is not None:
+        stage("robust optimum", 1.0)
         timings["robust"] = time.perf_counter() - t0
     i_grid = int(np.argmax(total))
     result = ArmResult(

@@ -23,6 +23,7 @@ from app import optimize as opt
 from app import pair as pair_search
 from app.optimize import ArmResult
 from app.pair import PairResult
+from app.progress import DONE, Progress
 from app.settings import Settings
 
 
@@ -60,6 +61,8 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
         on_answer(answer)
     if not surrogates:
         answer.timings_s["total"] = timings["answer"]
+        for arm in answers if progress is not None else ():
+            progress(Progress(arm, DONE, 1.0))
         return answer
     t1 = time.perf_counter()
     results = opt.optimize_arms(patterns, settings, progress=progress, cancel=cancel, workers=workers,

@@ -14,6 +14,7 @@ from string import Template
 import numpy as np
 
 from app import replay
+from app.base_pose import BasePose, body_direction
 from app.files import json_default, write_atomic
 from app.optimize import ArmResult
 from app.resources import STATIC
@@ -135,8 +136,7 @@ def placement_figure(settings: Settings, pair):
         for ax in (wide, close):
             ax.plot(b["x"], b["y"], "o", color=colour, markersize=7, markeredgecolor="black", zorder=5,
                     label=f"{arm} port")
-        theta = np.radians(b["theta_deg"])
-        body = np.array([-np.sin(theta), np.cos(theta)])  # the arm's body direction at its Θ
+        body = BasePose.from_dict(b).body_direction()
         close.annotate("", xy=(b["x"] + 0.035 * body[0], b["y"] + 0.035 * body[1]), xytext=(b["x"], b["y"]),
                        arrowprops=dict(arrowstyle="->", color=colour, lw=1.5))
         close.text(b["x"] + 0.04 * body[0], b["y"] + 0.04 * body[1],
@@ -312,7 +312,7 @@ def move_figure(settings: Settings, moves: dict):
     for arm, m in moves.items():
         for where, colour, label in ((m["from"], "#8a8a8a", "recorded"), (m["to"], ARM_COLOURS[arm], "recommended")):
             x, y, t = where["x"] * 100, where["y"] * 100, np.radians(where["theta_deg"])
-            body = np.array([-np.sin(t), np.cos(t)]) * 3.0  # the arm's body direction at its Θ, 3 cm
+            body = body_direction(t) * 3.0  # 3 cm
             ax.plot(x, y, "o", color=colour, markersize=8, markeredgecolor="black", zorder=5,
                     label=f"{arm}: {label}")
             ax.annotate("", xy=(x + body[0], y + body[1]), xytext=(x, y),
@@ -357,7 +357,7 @@ def setup_figure(settings: Settings, placements: dict, moves: dict | None = None
     for arm, (b, _, tols) in placements.items():
         colour = ARM_COLOURS[arm]
         x, y, t = b[0] * 100, b[1] * 100, b[2]
-        body = np.array([-np.sin(t), np.cos(t)]) * 5.0  # the arm's body direction, 5 cm
+        body = body_direction(t) * 5.0  # 5 cm
         if tols and tols[0].radius_m > 0:
             ax.add_patch(Circle((x, y), tols[0].radius_m * 100, color=colour, alpha=0.2, lw=0))
         ax.plot(x, y, "o", color=colour, markersize=12, markeredgecolor="black", zorder=5)

@@ -62,6 +62,12 @@ class BaseRange:
     def center(self):
         return tuple(0.5 * (a + b) for a, b in zip(self.lower, self.upper))
 
+    def turned_in(self, theta_deg: float) -> float:
+        """A heading [°] turned by whole turns into [low, low + 360): inside the Θ range where
+        it can be (a recorded heading of −150° is 210° for a range of 180° … 240°)."""
+        lo = self.theta_deg[0]
+        return (float(theta_deg) - lo) % 360.0 + lo
+
 
 DEFAULT_RANGES = {
     "left": BaseRange(x=(-0.10, 0.06), y=(-0.05, 0.11), theta_deg=(-60.0, 0.0)),

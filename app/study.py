@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.base_pose import body_direction
 from app.files import json_default, read_json, write_atomic
 from app.settings import Settings
 
@@ -430,8 +431,8 @@ def optima_figure(table, settings: Settings | None = None):
                     c = OPERATOR_COLOURS[k % len(OPERATOR_COLOURS)]
                     ax.plot(x, y, markers[m % len(markers)], color=c, markersize=8, markeredgecolor="black",
                             label=f"{op}, α = {a:g}")
-                    ax.annotate("", xy=(x - 0.012 * np.sin(np.radians(t)), y + 0.012 * np.cos(np.radians(t))),
-                                xytext=(x, y), arrowprops=dict(arrowstyle="->", color=c, lw=1))
+                    tip = np.array([x, y]) + 0.012 * body_direction(np.radians(t))
+                    ax.annotate("", xy=tuple(tip), xytext=(x, y), arrowprops=dict(arrowstyle="->", color=c, lw=1))
         ax.set_title(f"{arm} arm: optimum port and body direction", fontsize=9)
         ax.set_xlabel("X [m]", fontsize=8)
         ax.set_ylabel("Y [m]", fontsize=8)

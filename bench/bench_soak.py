@@ -7,6 +7,9 @@ size (RSS) is read from /proc/self/status. Prints
 
     rss: start N MB, after M MB, growth over the last half K MB (peak P MB)
 
+then what the session's caches hold against their budget (BASEPLACE_CACHE_MB), and whether
+the peak stays under the README's ceiling and the late growth within 50 MB.
+
 Run: python bench/bench_soak.py [--views 200] [--optimisations 8]
 """
 
@@ -17,6 +20,9 @@ import gc
 import numpy as np
 
 from app.dashboard import state
+
+CEILING_MB = 1536  # README "Memory"
+GROWTH_MB = 50
 
 
 def rss_mb() -> float:
@@ -62,6 +68,11 @@ def main() -> None:
     after = rss_mb()
     print(f"rss: start {start:.0f} MB, after {after:.0f} MB, growth over the last half {after - half:.0f} MB "
           f"(peak {peak:.0f} MB)")
+    held = session.cache_bytes()
+    print(f"caches: {sum(held.values()) / 2**20:.0f} MB of {state.CACHE_BYTES / 2**20:.0f} MB ("
+          + ", ".join(f"{k} {v / 2**20:.1f}" for k, v in held.items()) + ")")
+    print(f"ceiling {CEILING_MB} MB: peak {'under' if peak < CEILING_MB else 'OVER'} it; growth over the last half "
+          f"{'within' if after - half <= GROWTH_MB else 'OVER'} {GROWTH_MB} MB")
 
 
 if __name__ == "__main__":

@@ -232,11 +232,17 @@ def test_an_empty_workspace_leaves_no_stale_heat_map_in_the_browser(page, scene_
 
 
 def test_optimise_shows_ghost_robots_and_fills_the_panel(page):
+    from app.dashboard.state import ANSWER_ONLY
+
     _wait_text(page, r"Up to date")
+    # The exact answer, without the surrogates: the same ghosts and panel in seconds (the
+    # surrogates' own path through the dashboard is tests/test_dashboard.py's).
+    _choose(page, "Budget", ANSWER_ONLY)
     page.get_by_role("button", name="Optimise").click()
     _wait_text(page, r"Optimum found", timeout_s=240)
     panel = page.get_by_text(re.compile(r"left arm.*X -?\d+\.\d cm")).first.inner_text()
     assert "cm" in panel and "°" in panel
+    _wait_text(page, r"budget “answer only”")
     _wait_text(page, r"ghosts left, right", timeout_s=30)
     page.screenshot(path=str(ARTIFACTS / "dashboard_optimum.png"))
 
@@ -316,10 +322,10 @@ def _choose(page, label: str, option: str) -> None:
 def test_dragging_alpha_moves_the_ghosts_to_the_exact_optimum(page, scene_watcher):
     import numpy as np
 
-    from app.dashboard.state import BUDGETS
+    from app.optimize import ANSWER_GRID
 
     _wait_text(page, r"Optimum for operator_a \(α = 0\.00,")  # optimised at α = 0 (the α test's)
-    grid = BUDGETS[next(iter(BUDGETS))]["grid"]  # the quick budget the optimise test used
+    grid = ANSWER_GRID  # the exact grid of the answer the optimise test asked for
     # One arm on screen: its ghost follows its own exact optimum (with both arms, the pair
     # placed again at that α: tests/test_dashboard.py).
     _choose(page, "Arm", "left")

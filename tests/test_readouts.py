@@ -53,3 +53,17 @@ def test_the_pair_at_the_views_alpha_is_its_own_at_its_alpha_else_the_one_placed
     assert state.pair_at_view_alpha(with_pair, elsewhere, None) is None  # not placed again yet
     placed = type("PairView", (), {"optimum_pair": "again"})()
     assert state.pair_at_view_alpha(with_pair, elsewhere, placed) == "again"
+
+
+def test_the_answer_only_budget_runs_no_surrogates_and_says_so():
+    session = state.Session()
+    view = dataclasses.replace(state.default_view(session, "operator_d"), arms=("left",))
+    seen = []
+    opt = session.compute_optimum((view, state.ANSWER_ONLY), lambda: False, lambda label, f: seen.append((label, f)))
+    r = opt.arms["left"]
+    assert opt.complete and not r.surrogates and r.regressors == {} and r.optimum is None
+    text = readouts.optimum_text(opt, opt.view, running=False, pair_here=None)
+    assert f"**left arm**: {_where(r.refined)}" in text and "budget “answer only”" in text and "RMSE" not in text
+    fractions = [f for _, f in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert not any("sampling scores" in label for label, _ in seen)

@@ -276,3 +276,23 @@ def test_a_users_mistake_is_one_log_line_and_a_bug_a_traceback(caplog):
     lines = [(r.levelno, r.exc_info is not None, r.getMessage()) for r in caplog.records]
     assert lines[0][:2] == (logging.WARNING, False) and "refused: alpha" in lines[0][2]
     assert lines[1][:2] == (logging.ERROR, True)
+
+
+def test_caches_keep_to_their_byte_budget_and_count_each_array_once(monkeypatch):
+    a = np.zeros(1000)
+    assert state.nbytes({"a": a, "view": a[10:20], "again": (a,), "n": 3, "s": "xy"}) == 8000 + 2
+    monkeypatch.setattr(state, "CACHE_BYTES", 100_000)
+    cache = state._Cache("patterns", limit=8)  # 35 % of 100 kB
+    for k in range(4):
+        cache.put(k, np.zeros(2000))  # 16 kB each: two fit
+    assert list(cache.entries) == [2, 3] and cache.bytes == 32_000
+    cache.put("big", np.zeros(10_000))  # over the budget alone: kept, it is what is on screen
+    assert list(cache.entries) == ["big"] and cache.bytes == 80_000
+
+
+def test_the_session_reports_what_its_caches_hold(session):
+    view = state.default_view(session, "operator_b")
+    session.compute_view(view, lambda: False, lambda s, f: None)
+    held = session.cache_bytes()
+    assert set(held) == set(state.CACHE_SHARES) and held["placed"] > 1_000_000 and held["patterns"] > 10_000
+    assert sum(held.values()) <= state.CACHE_BYTES

@@ -42,6 +42,9 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
                  "comparison) are still running." if running else
                  "  \nThe exact answer alone: the surrogates did not finish.")
     study = next(iter(opt.arms.values())).candidates is None
+    if opt.complete and not study and not any(r.surrogates for r in opt.arms.values()):
+        head += ("  \nThe exact answer (budget “answer only”): the paper's surrogates (Table I, the surrogate "
+                 "optimum, the test-task comparison) were not run.")
     if study:
         head += (f"  \nFrom the study {opt.provenance.get('sources', {}).get('study', '')} (its α = "
                  f"{opt.view.alpha:g}; pick another in the Study panel). The ghosts stay at this result.")

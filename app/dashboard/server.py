@@ -493,16 +493,19 @@ class Dashboard:
                 tols = () if stale else tuple(t for t in tolerances.get(arm, [])
                                               if abs(np.degrees(t.base[2]) - av.theta_deg) < 0.05)
                 key = (view.recording, view.alpha, av.base, av.theta_deg, marker, tols,
-                       None if coupling is None else (id(coupling["clearance"][2]), coupling["threshold"],
-                                                      coupling["other_port"], coupling["separation"]))
+                       None if coupling is None else (coupling["threshold"], coupling["other_port"],
+                                                      coupling["separation"]))
+                # The arrays by identity, and held here: an id() could name a newer array.
+                arrays = (av.contour_parts, None if coupling is None else coupling["clearance"][2])
                 drawn = self._drawn_maps.get(arm)
-                if not (drawn and drawn[0] is av.contour_parts and drawn[1] == key):  # redraw only what changed
+                if not (drawn and drawn[0][0] is arrays[0] and drawn[0][1] is arrays[1]
+                        and drawn[1] == key):  # redraw only what changed
                     self.controls.g_maps[arm].image = figures.contour_image(
                         av, None if where is None else dict(where[0].to_dict(), stale=stale),
                         f"{view.recording}: {arm} arm, Θ = {av.theta_deg:.1f}°, α = {view.alpha:.2f}"
                         + (f" ({len(av.contour_x)}² bases)" if len(av.contour_x) < CONTOUR_RESOLUTION else ""),
                         coupling, tols)
-                    self._drawn_maps[arm] = (av.contour_parts, key)
+                    self._drawn_maps[arm] = (arrays, key)
             self.drawn_ghosts = posed
             moves = move.setup_moves(res.recorded, {arm: g.base for arm, g in posed.items()},
                                      next(iter(posed.values())).base_z) if res.recorded and posed else {}

@@ -65,7 +65,7 @@ class SetupViewPanel:
         sc = self.dash.server.scene
         for arm, g in ghosts.items():
             b, z = g.base, g.base_z
-            body = np.array([-np.sin(b.theta), np.cos(b.theta), 0.0])  # the arm's body direction at its Θ
+            body = np.append(b.body_direction(), 0.0)
             port = np.array([b.x, b.y, z])
             lines = [f"{arm.upper()} port", f"X {b.x * 100:.1f} cm  Y {b.y * 100:.1f} cm", f"Θ {b.theta_deg:.1f}°"]
             ts = tolerances.get(arm, [])

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import hashlib
 import io
+import itertools
+import os
 import re
 import tempfile
 import threading
@@ -34,6 +36,13 @@ from app.settings import Settings
 AS_LOADED = "as loaded"  # the frame the recording was opened with (file mark, or the CLI's options)
 MAX_UPLOAD_BYTES = 20 * 2**20
 MAX_UPLOADS = 8  # uploads kept in memory; the oldest is dropped (with a notification)
+#: What the session's caches may hold together [bytes] (README "Memory"): patterns, placed
+#: recordings, maps, per-pose scores, clearances and pairs, each cache a share of it, oldest
+#: entries dropped first. BASEPLACE_CACHE_MB sets it; the server's whole footprint is about
+#: 0.65 GB at start (Python, torch, numba) plus this plus one optimisation's working memory.
+CACHE_BYTES = int(float(os.environ.get("BASEPLACE_CACHE_MB", "400")) * 2**20)
+CACHE_SHARES = {"placed": 0.25, "patterns": 0.35, "maps": 0.05, "poses": 0.05, "pairs": 0.15,
+                "collision_maps": 0.05, "pair_optima": 0.10}
 CONTOUR_RESOLUTION = 100  # live score maps: 100 × 100 bases …
 MAP_MAX_EVALUATIONS = 30_000_000  # … fewer where the pattern is huge (5 mm voxels): ~1 s a map
 
@@ -44,9 +53,12 @@ def map_resolution(n_poses: int) -> int:
     return int(np.clip(np.sqrt(MAP_MAX_EVALUATIONS / max(n_poses, 1)), 20, CONTOUR_RESOLUTION))
 
 #: Optimisation budgets offered in the GUI: "quick" for a live demonstration, "paper" = defaults.
+#: Optimise's budgets: the settings each changes. ANSWER_ONLY runs no surrogates at all.
+ANSWER_ONLY = "answer only (exact, seconds)"
 BUDGETS = {
     "quick (≈10 s per arm)": dict(samples=3000, grid=30, mlp_epochs=60, svr_max_train=1500, n_random=300),
     "paper (20,000 samples, 80³ grid)": {},
+    ANSWER_ONLY: {},
 }
 
 
@@ -280,6 +292,8 @@ class OptimumResult:
     pair: pair.PairResult | None = None  # both arms placed together (settings.pair and both arms)
     provenance: dict = field(default_factory=dict)  # sources, frames, recording warnings (report.result_dict)
     complete: bool = True  # False: the exact answer alone, before (or without) the surrogates
+    # Names this result in caches for its lifetime and after: an id() is reused once it is freed.
+    serial: int = field(default_factory=itertools.count().__next__, compare=False)
 
     @property
     def recording(self) -> str:
@@ -328,13 +342,16 @@ class OptimisationProgress:
     """
 
     PATTERN_WEIGHT = 3.0
-    PAIR_SHARE = 0.08  # the pair search: ~3 s after ~40 s of arms (bench/bench_pair.py)
+    PAIR_SHARE = 0.08  # the pair search: ~4 s after ~40 s of arms (bench/bench_pair.py)
+    PAIR_SHARE_ANSWER = 0.5  # … and after the answer alone, ~4 s of ~8
 
-    def __init__(self, arms, report, pair: bool = False):
+    def __init__(self, arms, report, pair: bool = False, surrogates: bool = True):
         self.report = report
-        self._pair_share = self.PAIR_SHARE if pair else 0.0
+        self._pair_share = (self.PAIR_SHARE if surrogates else self.PAIR_SHARE_ANSWER) if pair else 0.0
         self._pair = 0.0
         weights = {"working pattern": self.PATTERN_WEIGHT, **optimize.STAGE_WEIGHTS}
+        if not surrogates:  # the answer's stages are the whole run
+            weights = {k: w for k, w in weights.items() if k in ("working pattern", *optimize.ANSWER_STAGES, DONE)}
         total = sum(weights.values())
         offsets = np.cumsum([0.0, *weights.values()])[:-1]
         self._span = {k: (o / total, w / total) for (k, w), o in zip(weights.items(), offsets)}
@@ -426,6 +443,49 @@ def display_name(filename: str) -> str:
     return base[:80] if base not in ("", ".", "..") else "upload"
 
 
+def nbytes(value, _seen=None) -> int:
+    """The bytes of the numpy arrays ``value`` holds (in dataclasses, objects, dicts and
+    sequences, each array once): what a cache entry costs, to within its Python objects."""
+    seen = set() if _seen is None else _seen
+    if id(value) in seen:
+        return 0
+    seen.add(id(value))
+    if isinstance(value, np.ndarray):
+        if value.base is None or not isinstance(value.base, np.ndarray):
+            return value.nbytes
+        return nbytes(value.base, seen)  # a view costs its base, once
+    if isinstance(value, dict):
+        return sum(nbytes(v, seen) for v in value.values())
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return sum(nbytes(v, seen) for v in value)
+    if isinstance(value, (str, bytes, int, float, bool, type(None))):
+        return len(value) if isinstance(value, (str, bytes)) else 0
+    fields_ = getattr(value, "__dict__", None)
+    if fields_ is None and hasattr(value, "__slots__"):
+        fields_ = {k: getattr(value, k) for k in value.__slots__ if hasattr(value, k)}
+    return nbytes(fields_, seen) if isinstance(fields_, dict) else 0
+
+
+class _Cache:
+    """Least recently used entries under an entry limit and a byte budget (its CACHE_SHARES of
+    CACHE_BYTES). The newest entry always stays, even over the budget: it is on screen."""
+
+    def __init__(self, name: str, limit: int):
+        self.name, self.limit = name, limit
+        self.budget = int(CACHE_SHARES[name] * CACHE_BYTES)
+        self.entries: OrderedDict = OrderedDict()  # key → (value, bytes)
+        self.bytes = 0
+
+    def put(self, key, value) -> None:
+        if key in self.entries:
+            self.bytes -= self.entries.pop(key)[1]
+        size = nbytes(value)
+        self.entries[key] = (value, size)
+        self.bytes += size
+        while len(self.entries) > 1 and (len(self.entries) > self.limit or self.bytes > self.budget):
+            self.bytes -= self.entries.popitem(last=False)[1][1]
+
+
 class Session:
     """Recordings available to the dashboard and cached working patterns."""
 
@@ -437,15 +497,15 @@ class Session:
         their file or folder names)."""
         self._lock = threading.Lock()
         self._entries: OrderedDict[str, _Entry] = OrderedDict()
-        self._placed: OrderedDict[tuple, Placed] = OrderedDict()
         self._uploads: list[str] = []  # upload names, oldest first
         self._used_names: set[str] = set()
-        self._patterns: OrderedDict = OrderedDict()
-        self._maps: OrderedDict = OrderedDict()  # live score maps' parts
-        self._poses: OrderedDict = OrderedDict()  # per-pose scores at a "what if" base
-        self._pairs: OrderedDict = OrderedDict()  # both arms' clearance at the current bases
-        self._collision_maps: OrderedDict = OrderedDict()
-        self._pair_optima: OrderedDict = OrderedDict()  # an optimum's pair at another α
+        self._placed = _Cache("placed", 32)
+        self._patterns = _Cache("patterns", 16)
+        self._maps = _Cache("maps", 64)  # live score maps' parts
+        self._poses = _Cache("poses", 64)  # per-pose scores at a "what if" base
+        self._pairs = _Cache("pairs", 16)  # both arms' clearance at the current bases
+        self._collision_maps = _Cache("collision_maps", 16)
+        self._pair_optima = _Cache("pair_optima", 8)  # an optimum's pair at another α
         read = read_options or {}
         places = frame_options if isinstance(frame_options, list) else [frame_options] * len(train_paths)
         if train_paths:
@@ -521,7 +581,7 @@ class Session:
     def placed(self, name: str, frame: str = AS_LOADED) -> Placed:
         """The recording in the world frame for a frame choice (cached)."""
         e = self._entry(name)
-        return self._cached(self._placed, (name, frame), lambda: _place(e, frame), limit=32)
+        return self._cached(self._placed, (name, frame), lambda: _place(e, frame))
 
     def recording(self, name: str, frame: str = AS_LOADED) -> tuple[logs.Recording, logs.Recording | None]:
         p = self.placed(name, frame)
@@ -542,8 +602,7 @@ class Session:
             return None
         ranges = Settings().ranges
         p = train.placements
-        bases = {arm: (r["x"], r["y"], (r["theta_deg"] - ranges[arm].theta_deg[0]) % 360.0 + ranges[arm].theta_deg[0])
-                 for arm, r in p.items()}
+        bases = {arm: (r["x"], r["y"], ranges[arm].turned_in(r["theta_deg"])) for arm, r in p.items()}
         return bases, float(np.mean([r["height_m"] for r in p.values()]))
 
     def available_arms(self, name: str) -> tuple[str, ...]:
@@ -557,23 +616,26 @@ class Session:
             raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
         return self._cached(self._patterns, (p.digest, arm, ws, test),
-                            lambda: pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations()),
-                            limit=16)
+                            lambda: pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations()))
 
     # -------------------------------------------------------------- worker entry points
 
-    def _cached(self, cache: OrderedDict, key, compute, limit: int = 64):
+    def _cached(self, cache: _Cache, key, compute):
         """cache[key], computed once (outside the lock: other views go on meanwhile)."""
         with self._lock:
-            if key in cache:
-                cache.move_to_end(key)
-                return cache[key]
+            if key in cache.entries:
+                cache.entries.move_to_end(key)
+                return cache.entries[key][0]
         value = compute()
         with self._lock:
-            cache[key] = value
-            while len(cache) > limit:
-                cache.popitem(last=False)
+            cache.put(key, value)
         return value
+
+    def cache_bytes(self) -> dict[str, int]:
+        """Bytes each cache holds now (its arrays), by name."""
+        with self._lock:
+            return {c.name: c.bytes for c in (self._placed, self._patterns, self._maps, self._poses, self._pairs,
+                                              self._collision_maps, self._pair_optima)}
 
     def ghosts(self, opt, view: View, pv=None) -> GhostSet | None:
         """The ghosts of ``opt`` while ``view`` is on screen (:func:`ghost_placements`), each
@@ -671,7 +733,7 @@ class Session:
         key = (placed.digest, view.bases["left"], view.bases["right"], z, settings.min_shaft_distance, inside)
         rep = self._cached(self._pairs, key + (threshold,), lambda: clearance.pair_replay(
             trajs["left"], trajs["right"], bases["left"], bases["right"], z, threshold, inside=inside,
-            min_shaft_distance=settings.min_shaft_distance), limit=16)
+            min_shaft_distance=settings.min_shaft_distance))
         il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
         # Moments spread over the recording, the same whatever the bases: each map then depends
         # on the other arm's base only, and moving one arm recomputes one map.
@@ -694,7 +756,7 @@ class Session:
 
             mkey = (placed.digest, arm, view.bases[other], z, settings.min_shaft_distance, inside,
                     float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y))
-            maps[arm] = (xs, ys, self._cached(self._collision_maps, mkey, compute, limit=16))
+            maps[arm] = (xs, ys, self._cached(self._collision_maps, mkey, compute))
             progress("both arms: clearance", 0.5 if arm == "left" else 1.0)
         again = None
         if (opt is not None and opt.pair is not None and opt.recording == view.recording
@@ -702,9 +764,9 @@ class Session:
                 and all(r.candidates is not None for r in opt.arms.values())):
             progress("both arms: the pair at this α", 0.0)
             train = self.placed(opt.recording, opt.view.frame).train
-            again = self._cached(self._pair_optima, (id(opt), float(view.alpha)), lambda: pair.optimize_pair(
+            again = self._cached(self._pair_optima, (opt.serial, float(view.alpha)), lambda: pair.optimize_pair(
                 opt.arms, opt.patterns, {arm: train.arm(arm) for arm in opt.arms},
-                opt.settings.replace(alpha=float(view.alpha)), cancel=cancel), limit=8)
+                opt.settings.replace(alpha=float(view.alpha)), cancel=cancel))
         pv = PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
         pv.ghosts = self.ghosts(opt, view, pv)
         m, threshold = clearance.model(), settings.clearance
@@ -725,7 +787,8 @@ class Session:
         settings = view.settings(**BUDGETS[budget], **self.frame_settings(view.recording, view.frame))
         placed = self.placed(view.recording, view.frame)
         both = settings.pair and set(view.arms) == {"left", "right"}
-        track = OptimisationProgress(view.arms, progress, pair=both)
+        surrogates = budget != ANSWER_ONLY
+        track = OptimisationProgress(view.arms, progress, pair=both, surrogates=surrogates)
         patterns = {}
         for arm in view.arms:
             track(arm, "working pattern", 0.0)
@@ -742,7 +805,7 @@ class Session:
 
         placement = pipeline.optimize(
             patterns, {arm: placed.train.arm(arm) for arm in patterns}, settings, cancel=cancel,
-            progress=lambda p: track(p.task, p.stage, p.fraction),
+            progress=lambda p: track(p.task, p.stage, p.fraction), surrogates=surrogates,
             on_answer=None if on_answer is None else (lambda p: on_answer(result(p))))
         return result(placement)
 
