@@ -323,3 +323,69 @@ def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_bud
             assert d.view.bases[arm] == pytest.approx(centre, abs=1e-9)
     finally:
         d.stop()
+
+
+def _topics_csv(bag, path, monkeypatch, transform=False, skip_every=0):
+    """The bag exported as PlotJuggler does: a column per field, a row per stamp, empty cells
+    where a topic has no message then (every ``skip_every``-th measured_js message left out)."""
+    import csv
+
+    captured = {}
+    real = rosbag._assemble
+    monkeypatch.setattr(rosbag, "_assemble", lambda p, series: captured.update(series) or real(p, series))
+    logs.read(bag)
+    monkeypatch.setattr(rosbag, "_assemble", real)
+    namespace = {arm: ns for ns, arm in rosbag.DEFAULT_ARM_MAP.items()}
+    p_fields = ("transform/translation/{}", "transform/rotation/{}") if transform else \
+        ("pose/position/{}", "pose/orientation/{}")
+    header, cells = ["__time"], {}
+    for (arm, kind), s in captured.items():
+        topic = f"/SUJ/{namespace[arm]}/local/measured_cp" if kind.startswith("SUJ/") else f"/{namespace[arm]}/{kind}"
+        names = [f"{topic}/{j}/position" for j in s.names] if s.names else \
+            [f"{topic}/{p_fields[0].format(a)}" for a in "xyz"] + [f"{topic}/{p_fields[1].format(a)}" for a in "xyzw"]
+        col = len(header)
+        header += names
+        for k, (t, row) in enumerate(zip(s.t, s.rows)):
+            if skip_every and s.names and k % skip_every == skip_every - 1:  # the first stays: it sets t = 0
+                continue
+            cells.setdefault(round(t, 9), {}).update({col + j: repr(float(v)) for j, v in enumerate(row)})
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for t in sorted(cells):
+            w.writerow([repr(t)] + [cells[t].get(j, "") for j in range(1, len(header))])
+    return path
+
+
+@pytest.mark.parametrize("transform", [False, True], ids=["PoseStamped", "TransformStamped"])
+def test_a_topics_csv_export_reads_as_its_bag(tmp_path, operator, monkeypatch, transform):
+    bag, written = _write(tmp_path, operator)
+    csv_path = _topics_csv(bag, tmp_path / "export.csv", monkeypatch, transform=transform)
+    rec = logs.load(csv_path)
+    assert rec.format == "topics" and rec.frame == "exact" and rec.frame_source == "setup joints"
+    _assert_exact(rec, operator, written)
+    # A seventh of the joint messages missing: those samples are dropped, the rest are the bag's.
+    holes = logs.read(_topics_csv(bag, tmp_path / "holes.csv", monkeypatch, transform=transform, skip_every=7))
+    from_bag = logs.read(bag)
+    for arm, traj in holes.arms.items():
+        near = np.abs(from_bag.arms[arm].t[:, None] - traj.t[None]).min(axis=1)
+        keep = near < 1e-4  # the export's times hold the stamps to a microsecond
+        assert 0.8 < keep.mean() < 0.9
+        np.testing.assert_allclose(traj.positions, from_bag.arms[arm].positions[keep], atol=1e-9)
+    assert holes.rows_dropped > 0 and any("without a match" in r for r in holes.drop_reasons)
+
+
+def test_a_topics_csv_without_the_topics_or_with_holes_is_refused_by_line(tmp_path, operator, monkeypatch):
+    bag, _ = _write(tmp_path, operator)
+    good = _topics_csv(bag, tmp_path / "export.csv", monkeypatch).read_text().splitlines()
+    other = tmp_path / "psm3.csv"
+    other.write_text("__time,/PSM3/measured_js/yaw/position,/PSM3/measured_js/pitch/position\n0.0,0.1,0.2\n")
+    with pytest.raises(logs.LogFormatError, match=r"none of the topics baseplace reads.*PSM3/measured_js"):
+        logs.load(other)
+    row = good[3].split(",")
+    row[1] = ""  # one cell of a pose left empty, its other columns filled
+    holes = tmp_path / "holes.csv"
+    holes.write_text("\n".join([good[0], good[1], good[2], ",".join(row), *good[4:]]) + "\n")
+    with pytest.raises(logs.LogFormatError, match=r"holes.csv: line 4: .*some of its columns empty"):
+        logs.load(holes)
+    assert len(logs.load(holes, on_bad_row="drop").arms) == 2

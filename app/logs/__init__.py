@@ -5,7 +5,7 @@
 and rotation matrices, in the world frame. It is ``place(read(path))``: ``read`` gives the
 log's own frame, ``place`` the world frame (:mod:`app.frames`: world, camera, auto, a
 rotation or a 4 × 4 transform), and both record what they found (``notes``, ``warnings``).
-Four formats are detected (CSV and text from their content, bags from the file or folder):
+Five formats are detected (CSV and text from their content, bags from the file or folder):
 
 - ``baseplace``: CSV (optionally .gz) with columns ``t, arm, x, y, z`` and the orientation as
   ``qx, qy, qz, qw`` or ``r11 … r33`` (row-major) or ``rx, ry, rz`` (rotation vector, rad).
@@ -15,6 +15,8 @@ Four formats are detected (CSV and text from their content, bags from the file o
 - ``rosbag``: a dVRK ROS bag (ROS 1 ``.bag``, ROS 2 MCAP or sqlite3, a folder or the file;
   :mod:`~app.logs.rosbag`), which can fix the frame exactly and give the recorded set-up
   (``Recording.placements``).
+- ``topics``: a bag exported to wide CSV (PlotJuggler's layout, ``<topic>/<field>`` columns;
+  :mod:`~app.logs.topics_csv`), read as its bag.
 
 Every problem raises :class:`LogFormatError` naming the file and, where it applies, the
 line and column.
@@ -26,7 +28,7 @@ too. Logs of the jaw tip (AMBF-based simulators, some planners) need ``tool_poin
 
 The package: :mod:`~app.logs.recording` (the types), one reader module per format
 (:mod:`~app.logs.baseplace_csv`, :mod:`~app.logs.dvrk_csv`, :mod:`~app.logs.jigsaws`,
-:mod:`~app.logs.rosbag`), each giving a :class:`~app.logs._table.FileRead`;
+:mod:`~app.logs.rosbag`, :mod:`~app.logs.topics_csv`), each giving a :class:`~app.logs._table.FileRead`;
 :mod:`~app.logs.reading` (``read``, ``load``) and :mod:`~app.logs.placement` (``place``).
 """
 

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from app.logs import baseplace_csv, dvrk_csv, jigsaws, rosbag
+from app.logs import baseplace_csv, dvrk_csv, jigsaws, rosbag, topics_csv
 from app.logs._table import FileRead, declares_world_frame, is_number, read_text
 from app.logs.placement import place
 from app.logs.recording import ARMS, LogFormatError, Recording, Trajectory, concatenate, tool_point_offset
 
-FORMATS = ("baseplace", "dvrk", "jigsaws", "rosbag")
+FORMATS = ("baseplace", "dvrk", "jigsaws", "rosbag", "topics")
 MAX_EXTENT_M = 2.0  # a recording larger than this is not in metres
 MIN_EXTENT_M = 0.005  # a recording smaller than this (after units) is not in those units
 
@@ -90,6 +90,14 @@ def read(
 
     if bag is None:
         parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters) for f in files]
+        topics = [f for f, p in zip(files, parts) if isinstance(p, rosbag.BagRead)]
+        if topics and len(files) > 1:  # its frame and set-up are its own: one recording, not a part of one
+            raise LogFormatError(f"{source}: {topics[0].name} is a topics CSV (a bag's export); read it on its own, "
+                                 "not in a folder with other recordings")
+        if topics:
+            if units != "m":
+                raise LogFormatError(f"{source}: ROS topics are in metres (REP 103); drop units={units!r}")
+            bag = parts[0]
     arms: dict[str, list] = {}
     for part in parts:
         for name, traj in part.arms.items():
@@ -154,6 +162,8 @@ def _detect(path: Path, text: str) -> str:
     if first is None:
         raise LogFormatError(f"{path}: empty file")
     cells = [c.strip().lower() for c in first.split(",")]
+    if topics_csv.looks_like([c.strip() for c in first.split(",")]):
+        return "topics"
     if {"x", "y", "z"} <= set(cells):
         return "baseplace"
     if any(c.endswith("_position_x") for c in cells):
@@ -173,5 +183,6 @@ def _read_file(path: Path, format, on_bad_row, arm_map, allow_masters) -> FileRe
     if not text.strip():
         raise LogFormatError(f"{path}: empty file")
     reader = {"baseplace": baseplace_csv.read, "jigsaws": jigsaws.read,
-              "dvrk": functools.partial(dvrk_csv.read, arm_map=arm_map, allow_masters=allow_masters)}[fmt]
+              "dvrk": functools.partial(dvrk_csv.read, arm_map=arm_map, allow_masters=allow_masters),
+              "topics": functools.partial(topics_csv.read, arm_map=arm_map)}[fmt]
     return replace(reader(path, text, on_bad_row), format=fmt, world_frame=declares_world_frame(text))

@@ -1,0 +1,102 @@
+"""Wide CSV exports of dVRK ROS topics (PlotJuggler's layout, the usual bag → CSV route): one
+column per message field, named ``<topic>/<field path>``, one row per time stamp, empty cells
+where a topic has no message at that time.
+
+The columns read, for ``<topic>`` = ``[<namespace>]/[SUJ/]PSM<n>/<kind>`` (``<kind>``:
+``measured_cp``, ``local/measured_cp``, ``measured_js``), exactly as a bag's topics
+(:mod:`app.logs.rosbag`):
+
+- poses (``geometry_msgs/PoseStamped``): ``<topic>/pose/position/{x,y,z}`` and
+  ``<topic>/pose/orientation/{x,y,z,w}``; or (``TransformStamped``, dVRK 2.0/2.1)
+  ``<topic>/transform/translation/{x,y,z}`` and ``<topic>/transform/rotation/{x,y,z,w}``;
+- joint values (``sensor_msgs/JointState``): ``<topic>/<joint>/position`` for the six joints,
+  either naming scheme (``yaw`` … ``wrist_yaw`` or ``outer_yaw`` … ``outer_wrist_yaw``);
+- time [s]: ``__time`` (PlotJuggler), else ``time``, ``timestamp`` or ``t``.
+
+The topics then go through the bag reader's own assembly: time-aligned within 20 ms, and the
+frame fixed exactly from what they hold (set-up joints, local poses or joint values).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from app.logs import rosbag
+from app.logs._table import Rows, csv_frame
+from app.logs.recording import ARMS, LogFormatError
+
+_POSE_FIELDS = {"pose": ("pose/position/{}", "xyz", "pose/orientation/{}", "xyzw"),
+                "transform": ("transform/translation/{}", "xyz", "transform/rotation/{}", "xyzw")}
+_COLUMN = re.compile(r"^(?P<topic>.*?(?:SUJ/)?(?:PSM\d+|ECM)/(?:local/measured_cp|measured_cp|measured_js))/"
+                     r"(?P<field>.+)$")
+TIME_COLUMNS = ("__time", "time", "timestamp", "t")
+
+
+def looks_like(cells: list[str]) -> bool:
+    """Whether a header's cells are topic columns of this layout."""
+    return any(_COLUMN.match(c) and rosbag._TOPIC.match(_COLUMN.match(c)["topic"]) for c in cells)
+
+
+def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
+    frame, first = csv_frame(path, text)
+    arm_map = dict(arm_map or rosbag.DEFAULT_ARM_MAP)
+    for name, arm in arm_map.items():
+        if arm not in ARMS:
+            raise LogFormatError(f"arm_map: {name} maps to {arm!r}, expected 'left' or 'right'")
+    columns: dict[str, dict[str, str]] = {}  # topic → field → column
+    for c in frame.columns:
+        m = _COLUMN.match(c)
+        if m and rosbag._TOPIC.match(m["topic"]):
+            columns.setdefault(m["topic"], {})[m["field"]] = c
+    time_col = next((c for c in frame.columns if c.lower() in TIME_COLUMNS), None)
+    if time_col is None:
+        raise LogFormatError(f"{path}: topic columns but no time column ({', '.join(TIME_COLUMNS)})")
+    rows = Rows(path, frame, first + np.arange(len(frame)), on_bad_row)
+    t = rows.numbers([time_col])[:, 0]
+    series, found = {}, sorted(columns)
+    for topic, fields in columns.items():
+        m = rosbag._TOPIC.match(topic)
+        if m["arm"] not in arm_map:
+            continue
+        kind = ("SUJ/" if m["suj"] else "") + m["kind"]
+        names, cols = _fields(path, topic, kind, fields)
+        # A topic's rows are those where its cells are filled: each topic has its own stamps.
+        filled = np.all([frame[c].str.strip() != "" for c in cols], axis=0)
+        partial = np.any([frame[c].str.strip() != "" for c in cols], axis=0) & ~filled
+        rows.reject(partial, f"{topic}: some of its columns empty in a row")
+        sub = Rows(path, frame[filled & rows.keep], first + np.flatnonzero(filled & rows.keep), on_bad_row)
+        values = sub.numbers(cols)
+        keep = sub.keep
+        for reason, n in sub.drop_reasons.items():
+            rows.drop_reasons[reason] = rows.drop_reasons.get(reason, 0) + n
+        s = rosbag._Series(t=list(t[filled & rows.keep][keep]), rows=list(values[keep]), names=names)
+        series[(arm_map[m["arm"]], kind)] = s
+    if not any(kind in rosbag.KINDS for _, kind in series):
+        raise LogFormatError(
+            f"{path}: none of the topics baseplace reads: it looks for <namespace>/{{measured_cp, local/measured_cp, "
+            f"measured_js}} of {', '.join(arm_map)} (arm_map {arm_map}); the columns hold " + ", ".join(found))
+    read_ = rosbag._assemble(path, series)
+    read_.drop_reasons = {**rows.drop_reasons, **read_.drop_reasons}
+    read_.rows_read = len(frame)
+    return read_
+
+
+def _fields(path: Path, topic: str, kind: str, fields: dict) -> tuple[tuple | None, list[str]]:
+    """(joint names or None, the columns in the order the bag reader's rows have)."""
+    if kind.endswith("measured_js"):
+        for scheme in rosbag.JOINT_NAMES.values():
+            if all(f"{j}/position" in fields for j in scheme):
+                return tuple(scheme), [fields[f"{j}/position"] for j in scheme]
+        raise LogFormatError(f"{path}: {topic}: no <joint>/position column for each of the six joints "
+                             f"({', '.join(rosbag.JOINT_NAMES['2.3'])} or {', '.join(rosbag.JOINT_NAMES['2.2'])}); "
+                             f"it has {', '.join(sorted(fields))}")
+    for p_fmt, p_axes, q_fmt, q_axes in _POSE_FIELDS.values():
+        want = [p_fmt.format(a) for a in p_axes] + [q_fmt.format(a) for a in q_axes]
+        if all(w in fields for w in want):
+            return None, [fields[w] for w in want]
+    raise LogFormatError(f"{path}: {topic}: expected pose/position/{{x,y,z}} and pose/orientation/{{x,y,z,w}} "
+                         "(or transform/translation and transform/rotation) columns; it has "
+                         + ", ".join(sorted(fields)))
