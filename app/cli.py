@@ -560,6 +560,14 @@ def _cmd_compare(args) -> None:
                          f"{args.team} {t.value:.1%} of the own optima")
             for op, loss in t.losses().items():
                 lines.append(f"    {op:<14} exact {t.scores[op]:.1f} (own optimum {t.own[op]:.1f}): loss {loss:.2%}")
+            if t.robust is not None:
+                r, e = t.robust, t.robust.error
+                lines.append(f"  {arm:<5} robust to {e.radius_m * 100:g} cm and ±{e.theta_deg:g}°: "
+                             f"X {r.base.x * 100:.1f} cm, Y {r.base.y * 100:.1f} cm, Θ {r.base.theta_deg:.1f}°: "
+                             f"{args.team} {r.worst:.1%} of the own optima in the worst case (the team base: "
+                             f"{r.nominal_worst:.1%})")
+                for op, loss in t.losses(t.robust_scores).items():
+                    lines.append(f"    {op:<14} exact {t.robust_scores[op]:.1f}: loss {loss:.2%}")
     table = "\n".join(lines)
     print(table)
     write_atomic(args.out / "compare.txt", table + "\n")
@@ -589,7 +597,7 @@ def _team(inputs: dict, settings, objective: str) -> dict:
             if r.candidates is not None and len(r.candidates) >= len(grid) and \
                     np.array_equal(r.candidates[:len(grid)], grid):
                 known[op] = scoring.combine(r.candidate_parts[:len(grid)], settings.alpha)
-        out[arm] = team.team_placement(arm, scorers, own, rng_, objective, n, known)
+        out[arm] = team.team_placement(arm, scorers, own, rng_, objective, n, known, settings.cart_error)
     return out
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.base_pose import BasePose
+from app.robust import CartError, RobustResult, robust_optimum
 
 OBJECTIVES = ("worst", "mean")
 STARTS = 3
@@ -30,15 +31,27 @@ class TeamResult:
     value: float  # the objective at the base: a fraction of the operators' own optima
     scores: dict  # operator → exact score at the team base
     own: dict  # operator → exact score at the operator's own optimum
+    # With a cart error: the team's robust optimum (app.robust; its values are the objective's,
+    # fractions of the own optima) and each operator's exact score at its base.
+    robust: RobustResult | None = None
+    robust_scores: dict | None = None
 
-    def losses(self) -> dict:
-        """operator → the fraction of their own optimum's score the team base gives up."""
-        return {op: 1.0 - self.scores[op] / self.own[op] for op in self.scores}
+    def losses(self, scores: dict | None = None) -> dict:
+        """operator → the fraction of their own optimum's score the team base (or the base of
+        ``scores``) gives up."""
+        scores = self.scores if scores is None else scores
+        return {op: 1.0 - scores[op] / self.own[op] for op in scores}
 
     def to_dict(self) -> dict:
-        return {"objective": self.objective, "base": self.base.to_dict(), "value": self.value,
-                "operators": {op: {"exact": self.scores[op], "own_optimum": self.own[op],
-                                   "loss_pct": 100 * loss} for op, loss in self.losses().items()}}
+        d = {"objective": self.objective, "base": self.base.to_dict(), "value": self.value,
+             "operators": self._operators(self.scores)}
+        if self.robust is not None:
+            d["robust"] = {**self.robust.to_dict(), "operators": self._operators(self.robust_scores)}
+        return d
+
+    def _operators(self, scores: dict) -> dict:
+        return {op: {"exact": scores[op], "own_optimum": self.own[op], "loss_pct": 100 * loss}
+                for op, loss in self.losses(scores).items()}
 
 
 def objective_values(ratios: np.ndarray, objective: str) -> np.ndarray:
@@ -51,11 +64,12 @@ def objective_values(ratios: np.ndarray, objective: str) -> np.ndarray:
 
 
 def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "worst", n: int = 32,
-                   grid_scores: dict | None = None) -> TeamResult:
+                   grid_scores: dict | None = None, cart_error: CartError | None = None) -> TeamResult:
     """The team's base for ``arm``. scorers: operator → exact score function ((M, 3) bases →
     (M,)); own: operator → that operator's own optimum score (> 0); rng_: the arm's BaseRange;
     n: grid points per axis; grid_scores: operator → (n³,) exact scores on
-    ``app.optimize.grid_bases(rng_, n)`` where known (else they are computed)."""
+    ``app.optimize.grid_bases(rng_, n)`` where known (else they are computed); cart_error: also
+    the team's robust optimum, the base whose worst objective over that error is highest."""
     from app import optimize
 
     objective_values(np.zeros((1, 1)), objective)  # validates the name before any scoring
@@ -79,5 +93,9 @@ def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "w
         if v > best_value:
             best, best_value = b, v
     scores = {op: float(scorers[op](best[None])[0]) for op in ops}
+    robust, robust_scores = None, None
+    if cart_error is not None:
+        robust = robust_optimum(team_score, grid, values, (n,) * 3, rng_, cart_error, best)
+        robust_scores = {op: float(scorers[op](robust.base.to_array()[None])[0]) for op in ops}
     return TeamResult(arm, objective, BasePose.from_array(best), float(best_value), scores,
-                      {op: float(own[op]) for op in ops})
+                      {op: float(own[op]) for op in ops}, robust, robust_scores)

@@ -36,6 +36,26 @@ def test_the_team_base_is_the_best_worst_ratio_on_a_fine_grid_and_the_mean_diffe
     assert np.hypot(mean.base.x - res.base.x, mean.base.y - res.base.y) > 0.002
 
 
+def test_the_teams_robust_base_has_the_best_worst_case_objective_against_brute_force():
+    from app import robust
+
+    scorers = {"a": _hill([-0.02, 0.0, 0.0], 100.0), "b": _hill([0.03, 0.01, 0.2], 50.0)}
+    own = {"a": 100.0, "b": 50.0}
+    error = robust.CartError(0.01, 5.0)
+    res = team.team_placement("left", scorers, own, RANGE, "worst", n=12, cart_error=error)
+    r = res.robust
+    assert r is not None and r.nominal == res.base and r.worst >= r.nominal_worst - 1e-12
+    objective = lambda b: np.min([scorers[k](b) / own[k] for k in scorers], axis=0)  # noqa: E731
+    offsets = error.offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
+    inner = RANGE.__class__(x=(-0.04, 0.04), y=(-0.04, 0.04), theta_deg=(-25.0, 25.0))  # the error set inside
+    brute = robust.worst(objective, optimize.grid_bases(inner, 15), offsets).max()
+    assert r.worst >= brute - 1e-3
+    for k, loss in res.losses(res.robust_scores).items():
+        assert loss == pytest.approx(1 - scorers[k](r.base.to_array()[None])[0] / own[k], rel=1e-9)
+    d = res.to_dict()["robust"]
+    assert set(d["operators"]) == {"a", "b"} and d["error"] == {"radius_cm": 1.0, "theta_deg": 5.0}
+
+
 @pytest.mark.parametrize("objective, own, message", [("best", {"a": 1.0}, "one of worst, mean"),
                                                       ("worst", {"a": 0.0}, "scores 0")])
 def test_bad_team_inputs_are_refused(objective, own, message):
@@ -48,19 +68,22 @@ def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_pa
     settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10, pair=False).to_dict()))
     ops = ["operator_a", "operator_d"]
     assert cli.main(["compare", *[str(SAMPLE_LOGS / op) for op in ops], "--arm", "left", "--answer-only",
-                     "--settings", str(settings), "--team", "--out", str(tmp_path)]) == 0
+                     "--settings", str(settings), "--team", "--robust", "1,5", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "One placement for the team (worst" in out
+    assert "One placement for the team (worst" in out and "left  robust to 1 cm and ±5°: X" in out
     assert "nan" not in out  # no test tasks with the answer alone: "—", not nan
     data = json.loads((tmp_path / "compare.json").read_text())
     t = data["team"]["left"]
     s = Settings.from_dict(data["settings"])
     base = np.array([t["base"]["x"], t["base"]["y"], np.radians(t["base"]["theta_deg"])])
+    rb = t["robust"]["base"]
+    robust_base = np.array([rb["x"], rb["y"], np.radians(rb["theta_deg"])])
     for op in ops:
         tr = logs.load(SAMPLE_LOGS / op / "train").arm("left")
         score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
         row = t["operators"][op]
         assert row["exact"] == pytest.approx(float(score(base[None])[0]), rel=1e-9)
+        assert t["robust"]["operators"][op]["exact"] == pytest.approx(float(score(robust_base[None])[0]), rel=1e-9)
         assert row["own_optimum"] == pytest.approx(data["operators"][op]["left"]["refined"]["exact"])
         assert 0 <= row["loss_pct"] == pytest.approx(100 * (1 - row["exact"] / row["own_optimum"]))
     assert t["value"] == pytest.approx(min(1 - r["loss_pct"] / 100 for r in t["operators"].values()))
