@@ -580,25 +580,13 @@ def _cmd_compare(args) -> None:
 
 def _team(inputs: dict, settings, objective: str) -> dict:
     """arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
-    patterns by arm)), for the arms every operator has; each operator's answer grid reused."""
-    from app import optimize, scoring, team
+    patterns by arm)), for the arms every operator has."""
+    from app import team
 
-    n = min(optimize.ANSWER_GRID, settings.grid)
-    out = {}
     arms = set.intersection(*(set(results) for results, _ in inputs.values()))
-    for arm in (a for a in ("left", "right") if a in arms):
-        rng_ = settings.ranges[arm]
-        grid = optimize.grid_bases(rng_, n)
-        scorers, own, known = {}, {}, {}
-        for op, (results, patterns) in inputs.items():
-            r = results[arm]
-            scorers[op] = optimize.Scorer(patterns[arm][0], settings)
-            own[op] = r.refined.exact
-            if r.candidates is not None and len(r.candidates) >= len(grid) and \
-                    np.array_equal(r.candidates[:len(grid)], grid):
-                known[op] = scoring.combine(r.candidate_parts[:len(grid)], settings.alpha)
-        out[arm] = team.team_placement(arm, scorers, own, rng_, objective, n, known, settings.cart_error)
-    return out
+    return {arm: team.from_answers(arm, {op: results[arm] for op, (results, _) in inputs.items()},
+                                   {op: patterns[arm][0] for op, (_, patterns) in inputs.items()}, settings, objective)
+            for arm in ("left", "right") if arm in arms}
 
 
 def _add_optimize_options(p) -> None:

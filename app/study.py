@@ -15,6 +15,8 @@ Manifest::
     name = "cohort"                  # optional
     arms = ["left", "right"]         # or ["pair"]; default ["left", "right"]
     alphas = [0.25, 0.75]            # default: the settings' α
+    team = true                      # optional: also one base per arm for all operators ("worst",
+                                     # the default, or "mean"; app.team), a job per arm and α
     [settings]                       # any app.settings.Settings field
     samples = 20000
     [[operators]]
@@ -45,9 +47,11 @@ import numpy as np
 from app.base_pose import body_direction
 from app.files import json_default, read_json, write_atomic
 from app.settings import Settings
+from app.team import OBJECTIVES
 
 UNITS = ("left", "right", "pair")
 FRAME_KEYS = ("frame", "rotate", "transform", "tool_point")
+TEAM = "team"  # the operator name of a team job: one base per arm for every operator (app.team)
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,7 @@ class Manifest:
     units: tuple[str, ...]
     alphas: tuple[float, ...]
     settings: Settings  # the overrides applied to the defaults (α per job)
+    team: str | None = None  # the team objective ("worst", "mean"): a team job per arm and α; None: none
 
     @classmethod
     def load(cls, path) -> Manifest:
@@ -79,7 +84,7 @@ class Manifest:
 
     @classmethod
     def from_dict(cls, data: dict, root: Path, where: str = "manifest") -> Manifest:
-        unknown = sorted(set(data) - {"name", "arms", "alphas", "settings", "operators"})
+        unknown = sorted(set(data) - {"name", "arms", "alphas", "settings", "operators", "team"})
         if unknown:
             raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)}")
         try:
@@ -111,11 +116,19 @@ class Manifest:
             raise ValueError(f"{where}: no [[operators]]")
         if len({o.name for o in ops}) != len(ops):
             raise ValueError(f"{where}: operator names must be unique")
-        return cls(str(data.get("name", "study")), tuple(ops), units, alphas, settings)
+        team = data.get("team", False)
+        if team is True:
+            team = "worst"
+        if team is not False and team not in OBJECTIVES:
+            raise ValueError(f"{where}: team must be true, false or one of {', '.join(OBJECTIVES)}, got {team!r}")
+        if team and any(o.name == TEAM for o in ops):
+            raise ValueError(f"{where}: with team set, no operator may be named {TEAM!r} (the team's jobs are)")
+        return cls(str(data.get("name", "study")), tuple(ops), units, alphas, settings, team or None)
 
     def to_dict(self) -> dict:
         defaults = Settings().to_dict()
         return {"name": self.name, "arms": list(self.units), "alphas": list(self.alphas),
+                **({"team": self.team} if self.team else {}),
                 "settings": {k: v for k, v in self.settings.to_dict().items() if v != defaults[k]},
                 "operators": [{"name": o.name, "train": [str(p) for p in o.train], "test": [str(p) for p in o.test],
                                **o.frame} for o in self.operators]}
@@ -167,7 +180,7 @@ def make_jobs(manifest: Manifest) -> list[Job]:
     whose recordings fail to load gives failed jobs carrying the error; the others go on."""
     from app import logs, pattern
 
-    jobs = []
+    jobs, team_patterns = [], {}
     for op in manifest.operators:
         settings = manifest.settings.replace(**op.frame)
         try:
@@ -187,6 +200,7 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                     wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace, durations=tt.durations())
                 pats[arm] = (wp, wpt)
             error = None
+            team_patterns[op.name] = pats
         except (logs.LogFormatError, ValueError, OSError) as exc:
             trajs, pats, error = {}, {}, f"{type(exc).__name__}: {exc}"
         for unit in manifest.units:
@@ -205,6 +219,28 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                 t = {a: trajs[a] for a in arms} if unit == "pair" else {}
                 jobs.append(Job(op.name, unit, alpha, job_key(unit, s, p, t),
                                 {"operator": op.name, "unit": unit, "settings": s, "patterns": p, "trajectories": t}))
+    return jobs + _team_jobs(manifest, team_patterns)
+
+
+def _team_jobs(manifest: Manifest, patterns: dict) -> list[Job]:
+    """With ``manifest.team``: per arm of the study and α, one job placing that arm for every
+    operator whose recordings loaded and have it (patterns: operator → arm → (train, test))."""
+    if not manifest.team:
+        return []
+    arms = [a for a in ("left", "right") if a in manifest.units or "pair" in manifest.units]
+    jobs = []
+    for arm in arms:
+        have = {op: (p[arm][0],) for op, p in patterns.items() if arm in p}
+        for alpha in manifest.alphas:
+            s = manifest.settings.replace(alpha=alpha, pair=False).to_dict()
+            unit = f"{TEAM}:{arm}:{manifest.team}"
+            if not have:
+                jobs.append(Job(TEAM, arm, alpha, _failed_key(TEAM, unit, alpha), None,
+                                f"ValueError: no operator's recordings have a {arm} arm"))
+                continue
+            jobs.append(Job(TEAM, arm, alpha, job_key(unit, s, have, {}),
+                            {"operator": TEAM, "unit": arm, "settings": s, "team": manifest.team,
+                             "patterns": {op: wp for op, (wp,) in have.items()}, "trajectories": {}}))
     return jobs
 
 
@@ -224,6 +260,8 @@ def run_job(payload: dict) -> dict:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     settings = Settings.from_dict(payload["settings"])
+    if payload.get("team"):
+        return _run_team_job(payload, settings, t0)
     placement = pipeline.optimize(payload["patterns"], payload["trajectories"], settings, workers=1)
     results = placement.arms
     record = {"status": "done", "operator": payload["operator"], "unit": payload["unit"],
@@ -237,6 +275,18 @@ def run_job(payload: dict) -> dict:
     record["seconds"] = time.perf_counter() - t0
     record["worker"] = {"host": os.uname().nodename, "pid": os.getpid()}
     return record
+
+
+def _run_team_job(payload: dict, settings: Settings, t0: float) -> dict:
+    """A team job: each operator's exact answer for the arm, then the team's base (app.team)."""
+    from app import optimize, team
+
+    arm, patterns = payload["unit"], payload["patterns"]
+    answers = {op: optimize.answer_arm(arm, wp, settings) for op, wp in patterns.items()}
+    result = team.from_answers(arm, answers, patterns, settings, payload["team"])
+    return {"status": "done", "operator": TEAM, "unit": arm, "alpha": settings.alpha, "settings": payload["settings"],
+            "team": result.to_dict(), "seconds": time.perf_counter() - t0,
+            "worker": {"host": os.uname().nodename, "pid": os.getpid()}}
 
 
 @dataclass
@@ -362,7 +412,12 @@ def rows(jobs: list[Job], out: Path) -> list[dict]:
         r = read_json(path, "job")
         row = {"operator": j.operator, "unit": j.unit, "alpha": j.alpha, "status": r["status"],
                "error": r.get("error", ""), "key": j.key, "seconds": r.get("seconds", float("nan"))}
-        if r["status"] == "done":
+        if r["status"] == "done" and "team" in r:
+            t = r["team"]
+            row.update(x=t["base"]["x"], y=t["base"]["y"], theta_deg=t["base"]["theta_deg"], exact=t["value"],
+                       team_objective=t["objective"],
+                       worst_loss_pct=max(o["loss_pct"] for o in t["operators"].values()), warnings="")
+        elif r["status"] == "done":
             warnings = [w for a in r["arms"].values() for w in a.get("warnings", [])]
             if j.unit == "pair":
                 p = r["pair"]
@@ -499,7 +554,11 @@ def study_html(manifest: Manifest, table) -> str:
                 where = f"{r['x'] * 100:.1f}, {r['y'] * 100:.1f}, {r['theta_deg']:.1f}"
                 extra = (f"test {r['test_exact']:.1f} vs random {r['random_mean']:.1f} ({r['improvement_pct']:+.1f} %)"
                          if "test_exact" in r and np.isfinite(r.get("test_exact", np.nan)) else "")
-            rows_.append([r["unit"], f"{r['alpha']:g}", where, f"{r['exact']:.1f}", extra,
+            exact = f"{r['exact']:.1f}"
+            if op == TEAM:  # the objective: a share of each operator's own optimum
+                exact = f"{r['team_objective']} {100 * r['exact']:.1f} % of the own optima"
+                extra = f"the largest loss {r['worst_loss_pct']:.2f} %"
+            rows_.append([r["unit"], f"{r['alpha']:g}", where, exact, extra,
                           f"{r['seconds']:.1f}", "⚠" if r.get("warnings") else ""])
         parts.append(f"<h2>{html.escape(op)}</h2>" + table_html(rows_, ["arm", "α", "X, Y [cm], Θ [°]", "exact score",
                                                                       "", "seconds", "warnings"]))
@@ -530,6 +589,12 @@ class StudyResults:
 
     def alphas(self) -> list[float]:
         return sorted({a for (_, _, a) in self.records})
+
+    def team(self, alpha: float) -> dict:
+        """arm → (its Settings, the team job's placement at α: app.team.TeamResult.to_dict());
+        empty without a team job."""
+        return {unit: (Settings.from_dict(r["settings"]), r["team"]) for (op, unit, a), r in self.records.items()
+                if op == TEAM and a == alpha}
 
     def optimum(self, operator: str, alpha: float):
         """(settings, {arm: ArmResult}, PairResult or None) of an operator at α: the pair job's

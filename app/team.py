@@ -54,6 +54,25 @@ class TeamResult:
                 for op, loss in self.losses(scores).items()}
 
 
+def from_answers(arm: str, results: dict, patterns: dict, settings, objective: str = "worst") -> TeamResult:
+    """The team's base for ``arm`` from each operator's result (operator → app.optimize.ArmResult,
+    whose refined score is their own optimum) and training pattern (operator → WorkingPattern),
+    each operator's exact answer grid reused where the result holds it; with the settings'
+    cart error also the team's robust optimum."""
+    from app import optimize, scoring
+
+    n = min(optimize.ANSWER_GRID, settings.grid)
+    grid = optimize.grid_bases(settings.ranges[arm], n)
+    scorers, own, known = {}, {}, {}
+    for op, r in results.items():
+        scorers[op] = optimize.Scorer(patterns[op], settings)
+        own[op] = r.refined.exact
+        if r.candidates is not None and len(r.candidates) >= len(grid) and \
+                np.array_equal(r.candidates[:len(grid)], grid):
+            known[op] = scoring.combine(r.candidate_parts[:len(grid)], settings.alpha)
+    return team_placement(arm, scorers, own, settings.ranges[arm], objective, n, known, settings.cart_error)
+
+
 def objective_values(ratios: np.ndarray, objective: str) -> np.ndarray:
     """(M,) the team objective of (K, M) ratios S_k / S_k*."""
     if objective == "worst":

@@ -17,8 +17,9 @@ from app.settings import Settings
 QUICK = dict(samples=300, grid=10, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10)
 
 
-def _manifest(tmp_path, operators, arms=("left", "right"), alphas=(0.3, 0.7), settings=QUICK):
+def _manifest(tmp_path, operators, arms=("left", "right"), alphas=(0.3, 0.7), settings=QUICK, team=None):
     lines = ['name = "test"', f"arms = {json.dumps(list(arms))}", f"alphas = {json.dumps(list(alphas))}",
+             *([f"team = {json.dumps(team)}"] if team is not None else []),
              "[settings]"] + [f"{k} = {json.dumps(v)}" for k, v in settings.items()]
     for name, train, test in operators:
         lines += ["[[operators]]", f'name = "{name}"', f"train = {json.dumps([str(train)])}"]
@@ -138,7 +139,9 @@ def test_manifest_errors_name_the_problem(tmp_path):
                       ("[[operators]]\nname='a'", "has no train recordings"),
                       ("[settings]\nalhpa = 1\n[[operators]]\nname='a'\ntrain=['x']", "unknown key"),
                       ("name = 'x'", "no \\[\\[operators\\]\\]"),
-                      ("not toml = = 1", "not valid TOML")):
+                      ("not toml = = 1", "not valid TOML"),
+                      ("team = 'best'\n[[operators]]\nname='a'\ntrain=['x']", "team must be true, false or one of"),
+                      ("team = true\n[[operators]]\nname='team'\ntrain=['x']", "no operator may be named 'team'")):
         p = tmp_path / "m.toml"
         p.write_text(text)
         with pytest.raises(ValueError, match=msg):
@@ -161,9 +164,9 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
 
     from app.dashboard import server
 
-    manifest = _manifest(tmp_path, _samples("ab"), arms=("pair",), alphas=(0.5,))
+    manifest = _manifest(tmp_path, _samples("ab"), arms=("pair",), alphas=(0.5,), team=True)
     run = study.run_study(manifest, tmp_path / "out", serial=True)
-    assert run.ran == 2 and run.failed == 0
+    assert run.ran == 4 and run.failed == 0  # two pairs, and the team's left and right arm
     results = study.load_results(tmp_path / "out")
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -179,10 +182,39 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
         d.study.g_all.value = True
         assert d.wait_idle(60)
         nodes = set(d.server.scene._handle_from_node_name)
-        assert {f"/study/{op}: {arm}" for op in ("operator_a", "operator_b") for arm in ("left", "right")} <= nodes
+        assert {f"/study/{op}: {arm}" for op in ("operator_a", "operator_b", "team") for arm in ("left", "right")} \
+            <= nodes
         assert "operator_a" in d.study.g_legend.content and "operator_b" in d.study.g_legend.content
+        assert "Team placement (worst)" in d.study.g_legend.content
+        _, team_left = results.team(0.5)["left"]
+        frame = d.server.scene._handle_from_node_name["/study/team: left"]
+        assert tuple(frame.position[:2]) == pytest.approx((team_left["base"]["x"], team_left["base"]["y"]), abs=1e-9)
         d.study.g_all.value = False
         assert d.wait_idle(60)
         assert not {n for n in d.server.scene._handle_from_node_name if n.startswith("/study/")}
     finally:
         d.stop()
+
+
+def test_a_team_job_gives_the_team_placement_of_the_operators_answers(tmp_path):
+    from app import logs, optimize, pattern, team
+
+    manifest = _manifest(tmp_path, _samples("ab"), arms=("left",), alphas=(0.5,), team="mean")
+    run = study.run_study(manifest, tmp_path / "out", serial=True)
+    assert run.ran == 3 and run.failed == 0
+    row = run.table[run.table["operator"] == study.TEAM].iloc[0]
+    assert row["unit"] == "left" and row["team_objective"] == "mean"
+    settings = Settings(**QUICK, alpha=0.5, pair=False)
+    pats, answers = {}, {}
+    for op in ("operator_a", "operator_b"):
+        tr = logs.load(SAMPLE_LOGS / op / "train").arm("left")
+        pats[op] = pattern.analyze(tr.positions, tr.rotations, settings.workspace, durations=tr.durations())
+        answers[op] = optimize.answer_arm("left", pats[op], settings)
+    here = team.from_answers("left", answers, pats, settings, "mean")
+    assert (row["x"], row["y"], row["theta_deg"]) == pytest.approx(
+        (here.base.x, here.base.y, here.base.theta_deg), abs=1e-9)
+    assert row["exact"] == pytest.approx(here.value, rel=1e-9)
+    html = (tmp_path / "out" / "study.html").read_text()
+    assert "mean" in html and "of the own optima" in html
+    again = study.run_study(manifest, tmp_path / "out", serial=True)
+    assert again.ran == 0 and again.skipped == 3

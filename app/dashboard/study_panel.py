@@ -4,7 +4,8 @@ The study's operators are the recordings to choose from; choosing one shows its 
 heat map and, as ghosts, the optimum the study computed for it (at the study α chosen here;
 the pair's bases where the study placed both arms together). "Every operator's optimum" draws
 all operators' optima at once as ghosts, a colour per operator, with a legend: placements are
-operator-specific, and this is where a cohort shows it.
+operator-specific, and this is where a cohort shows it. A study with ``team`` adds the team's
+placement (one base per arm for every operator), in black, posed in the recording on screen.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from app.base_pose import BasePose
 from app.dashboard.state import Ghost, OptimumResult, View, shown_pose
 from app.dashboard.worker import Worker
 from app.errors import Cancelled
-from app.study import OPERATOR_COLOURS, StudyResults
+from app.study import OPERATOR_COLOURS, TEAM, StudyResults
+
+TEAM_COLOUR = "#222222"
 
 
 def _rgb(hex_colour: str) -> tuple[float, float, float]:
@@ -34,6 +37,7 @@ class StudyPanel:
         self.dash, self.results = dash, results
         m = results.manifest
         self.colours = {op.name: OPERATOR_COLOURS[k % len(OPERATOR_COLOURS)] for k, op in enumerate(m.operators)}
+        self.colours[TEAM] = TEAM_COLOUR
         gui = dash.server.gui
         alphas = results.alphas() or list(m.alphas)
         with gui.add_folder("Study"):
@@ -59,7 +63,7 @@ class StudyPanel:
         return float(self.g_alpha.value)
 
     def _request(self, view: View) -> tuple:
-        return (self.alpha, bool(self.g_all.value), view.pose_rank)
+        return (self.alpha, bool(self.g_all.value), view.pose_rank, view.recording)
 
     def optimum(self, view: View, compute: bool = True) -> OptimumResult | None:
         """The study's optimum for the recording on screen at the study α (cached), or None;
@@ -94,7 +98,7 @@ class StudyPanel:
             self.worker.submit(request)
 
     def _pose_everyone(self, request: tuple, cancel, progress) -> dict:
-        alpha, on, rank = request
+        alpha, on, rank, recording = request
         out = {}
         for op in self.results.manifest.operators if on else ():
             got = self.results.optimum(op.name, alpha)
@@ -109,6 +113,13 @@ class StudyPanel:
                 out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
             if cancel():
                 raise Cancelled("superseded")
+        for arm, (settings, t) in self.results.team(alpha).items() if on else ():
+            if arm not in self.dash.session.available_arms(recording):
+                continue
+            base = BasePose.from_dict(t["base"])
+            wp = self.dash.session.pattern(recording, arm, settings.workspace)
+            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
+            out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
         return out
 
     def _on_everyone(self, generation, request, ghosts: dict) -> None:
@@ -138,7 +149,11 @@ class StudyPanel:
             frame, urdf = self._ghosts[(name, arm)]
             self.dash.scene.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z)
             urdf.update_cfg(np.r_[g.q, 0.35])
-        shown = sorted({name for name, _ in want})
+        shown = sorted({name for name, _ in want if name != TEAM})
+        objectives = sorted({t["objective"] for _, t in self.results.team(self.alpha).values()})
+        label = lambda n: n if n != TEAM else f"Team placement ({', '.join(objectives)})"  # noqa: E731
+        shown += [TEAM] if any(name == TEAM for name, _ in want) else []
         self.g_legend.content = ("" if not shown else "<div style='font-size:0.8em'>Every operator's optimum at "
                                  f"α = {self.alpha:g}: " + " ".join(
-                                     f"<span style='color:{self.colours[n]}'>■ {n}</span>" for n in shown) + "</div>")
+                                     f"<span style='color:{self.colours[n]}'>■ {label(n)}</span>" for n in shown)
+                                 + "</div>")
