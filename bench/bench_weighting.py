@@ -38,7 +38,7 @@ def main() -> None:
                 for split, traj in (("train", tr), ("test", te)):
                     got[split] = replay.replay(traj, base.to_array(), s.base_z).summary()
                     totals[(w, split)].append(got[split])
-                pct = lambda key, got=got: " / ".join(f"{100 * got[k][key]:5.1f} %" for k in ("train", "test"))  # noqa: E731
+                pct = lambda key, got=got: " / ".join(f"{100 * got[k][key]:5.2f} %" for k in ("train", "test"))  # noqa: E731
                 print(f"{op:<11} {arm:<6} {w:<9} {base.x * 100:6.1f}, {base.y * 100:5.1f}, {base.theta_deg:6.1f}   "
                       f"{pct('near_limit_share'):<24} {pct('unreachable_share'):<25} "
                       + " / ".join(f"{got[k]['mean_score']:.3f}" for k in ("train", "test")))
