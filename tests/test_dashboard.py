@@ -211,6 +211,7 @@ def test_the_weighting_control_weighs_the_live_scores_and_maps_by_time(dash):
         assert not np.allclose(av.contour, voxel.arms[arm].contour)
 
 
+@pytest.mark.slow
 def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
     from types import SimpleNamespace
 
@@ -243,6 +244,7 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
     assert not _nodes(dash, "/setup/") and "set-up view" not in dash.controls.g_scene.content
 
 
+@pytest.mark.slow
 def test_a_result_is_never_shown_as_another_recordings(dash):
     _optimise(dash)
     dash.controls.g_recording.value = "operator_b"

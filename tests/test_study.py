@@ -196,6 +196,7 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
         d.stop()
 
 
+@pytest.mark.slow
 def test_a_team_job_gives_the_team_placement_of_the_operators_answers(tmp_path):
     from app import logs, optimize, pattern, team
 

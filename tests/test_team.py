@@ -63,6 +63,7 @@ def test_bad_team_inputs_are_refused(objective, own, message):
         team.team_placement("left", {"a": _hill([0, 0, 0], 1.0)}, own, RANGE, objective, n=4)
 
 
+@pytest.mark.slow
 def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_path, capsys):
     settings = tmp_path / "small.json"
     settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10, pair=False).to_dict()))
