@@ -484,10 +484,12 @@ def capsule_segments(values, bases, base_z, parent, kind, T_pj, axis, link_of, a
 # --------------------------------------------------------------------------- compile
 
 
-def warm_up(launch) -> None:
+def warm_up(launch, on_scoring=None) -> None:
     """Compile (or load from numba's cache) every kernel of this module, on tiny inputs of the
     exact types the callers pass, so that later calls start at once. launch(kernel, *args):
-    how the callers launch them (scoring.launch: one thread, one kernel at a time)."""
+    how the callers launch them (scoring.launch: one thread, one kernel at a time);
+    on_scoring(): called once the scoring kernels are ready, before the clearance ones (a first
+    score need not wait for those; a clearance call meanwhile waits on numba's compile lock)."""
     P = np.zeros((3, 1))
     P[2, 0] = -0.1
     R = np.eye(3).reshape(9, 1).copy()
@@ -498,6 +500,8 @@ def warm_up(launch) -> None:
     launch(score_parts, np.zeros((1, 3)), 0.0, P, R, np.ones(1), 1, 0.0, w, np.zeros((1, 2)))
     launch(pose_terms, np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_), np.zeros(1),
            np.zeros(1), np.zeros(1))
+    if on_scoring is not None:
+        on_scoring()
     launch(pair_clearance, store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))
     launch(sample_clearance, seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64))
     one = np.zeros(1, dtype=np.int64)

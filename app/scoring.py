@@ -195,7 +195,7 @@ def _pick_backend(backend: str) -> str:
 # up to about twice that.
 COMPILE_NOTE = "Compiling the scoring kernels (first run after install, about 10 s)"
 _compile_lock = threading.Lock()
-_compiled = threading.Event()
+_compiled = threading.Event()  # the scoring kernels are ready (the clearance ones follow in the same thread)
 _compile_thread: threading.Thread | None = None
 _compile_error: BaseException | None = None
 
@@ -203,9 +203,10 @@ _compile_error: BaseException | None = None
 def _compile() -> None:
     global _compile_error
     try:
-        _kernels.warm_up(launch)
+        _kernels.warm_up(launch, on_scoring=_compiled.set)
     except BaseException as exc:  # re-raised in the waiting thread
-        _compile_error = exc
+        if not _compiled.is_set():  # a clearance kernel's failure shows where it is called
+            _compile_error = exc
     finally:
         _compiled.set()
 
@@ -223,7 +224,8 @@ def compile_in_background() -> None:
 
 
 def wait_for_kernels(note=None, cancel=None, poll_s: float = 0.25) -> None:
-    """Block until every kernel is compiled, starting the compile if it has not started.
+    """Block until the scoring kernels are compiled (the clearance kernels compile after them,
+    in the same background thread), starting the compile if it has not started.
 
     While it waits, ``note(COMPILE_NOTE, seconds waited)`` is called every poll_s (a warm
     numba cache loads within the first poll: then never); cancel() returning True raises
