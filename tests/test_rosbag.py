@@ -331,10 +331,10 @@ def _topics_csv(bag, path, monkeypatch, transform=False, skip_every=0):
     import csv
 
     captured = {}
-    real = rosbag._assemble
-    monkeypatch.setattr(rosbag, "_assemble", lambda p, series: captured.update(series) or real(p, series))
+    real = rosbag.assemble
+    monkeypatch.setattr(rosbag, "assemble", lambda p, series: captured.update(series) or real(p, series))
     logs.read(bag)
-    monkeypatch.setattr(rosbag, "_assemble", real)
+    monkeypatch.setattr(rosbag, "assemble", real)
     namespace = {arm: ns for ns, arm in rosbag.DEFAULT_ARM_MAP.items()}
     p_fields = ("transform/translation/{}", "transform/rotation/{}") if transform else \
         ("pose/position/{}", "pose/orientation/{}")

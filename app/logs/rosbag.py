@@ -51,8 +51,33 @@ MODEL_TOLERANCE_M = 0.001
 MODEL_TOLERANCE_DEG = 1.0
 _EPOCH_NS = 1_765_000_000 * 10**9  # written bags' clock starts here (2025-12-06), as a recorder's would
 
-_TOPIC = re.compile(r"^(?P<prefix>.*?)/(?P<suj>SUJ/)?(?P<arm>PSM\d+|ECM)/(?P<kind>local/measured_cp|measured_cp|"
-                    r"measured_js)$")
+#: A topic baseplace reads: ``[<namespace>]/[SUJ/]<ARM>/<kind>``.
+TOPIC = re.compile(r"^(?P<prefix>.*?)/(?P<suj>SUJ/)?(?P<arm>PSM\d+|ECM)/(?P<kind>local/measured_cp|measured_cp|"
+                   r"measured_js)$")
+
+
+def checked_arm_map(arm_map: dict | None) -> dict:
+    """arm_map (namespace → arm; None: DEFAULT_ARM_MAP), checked: every arm left or right."""
+    arm_map = dict(arm_map or DEFAULT_ARM_MAP)
+    for name, arm in arm_map.items():
+        if arm not in ARMS:
+            raise LogFormatError(f"arm_map: {name} maps to {arm!r}, expected 'left' or 'right'")
+    return arm_map
+
+
+def feed(topic: str, arm_map: dict) -> tuple[str, str] | None:
+    """(arm, kind) that a topic feeds, kind as in KINDS with an ``SUJ/`` prefix for the set-up
+    joints; None for a topic baseplace does not read or of a namespace not in arm_map."""
+    m = TOPIC.match(topic)
+    if m is None or m["arm"] not in arm_map:
+        return None
+    return arm_map[m["arm"]], ("SUJ/" if m["suj"] else "") + m["kind"]
+
+
+def no_topics_error(path: Path, arm_map: dict, holds: str) -> LogFormatError:
+    """The error for a source without any topic baseplace reads; holds: what it has, in words."""
+    return LogFormatError(f"{path}: none of the topics baseplace reads: it looks for <namespace>/{{measured_cp, "
+                          f"local/measured_cp, measured_js}} of {', '.join(arm_map)} (arm_map {arm_map}); {holds}")
 
 
 def is_bag(path: Path) -> bool:
@@ -76,8 +101,9 @@ class BagRead(FileRead):
 
 
 @dataclass
-class _Series:
-    """One topic's samples as read: stamps [s] and rows of numbers."""
+class Series:
+    """One topic's samples as read: stamps [s] and rows of numbers (a pose: x, y, z, qx, qy,
+    qz, qw; joint values: in the order of names)."""
 
     t: list = field(default_factory=list)
     rows: list = field(default_factory=list)
@@ -92,28 +118,21 @@ def read(path: Path, arm_map: dict | None = None, progress: bool | None = None) 
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(path)
-    arm_map = dict(arm_map or DEFAULT_ARM_MAP)
-    for name, arm in arm_map.items():
-        if arm not in ARMS:
-            raise LogFormatError(f"arm_map: {name} maps to {arm!r}, expected 'left' or 'right'")
+    arm_map = checked_arm_map(arm_map)
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
             wanted, found = {}, sorted({c.topic for c in reader.connections})
             for c in reader.connections:
-                m = _TOPIC.match(c.topic)
-                if m and m["arm"] in arm_map:
-                    wanted[c.id] = (arm_map[m["arm"]], ("SUJ/" if m["suj"] else "") + m["kind"])
+                if (fed := feed(c.topic, arm_map)) is not None:
+                    wanted[c.id] = fed
             if not any(kind in KINDS for _, kind in wanted.values()):
-                raise LogFormatError(
-                    f"{path}: none of the topics baseplace reads: it looks for <namespace>/{{measured_cp, "
-                    f"local/measured_cp, measured_js}} of {', '.join(arm_map)} (arm_map {arm_map}); the bag holds "
-                    + (", ".join(found) if found else "no topics"))
+                raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
             series = _stream(reader, [c for c in reader.connections if c.id in wanted], wanted, path, progress)
     except LogFormatError:
         raise
     except Exception as exc:  # rosbags' errors for corrupt, truncated or unknown bags
         raise LogFormatError(f"{path}: not a readable ROS bag ({type(exc).__name__}: {exc})") from None
-    return _assemble(path, series)
+    return assemble(path, series)
 
 
 def _stream(reader, connections, wanted, path, progress) -> dict:
@@ -126,7 +145,7 @@ def _stream(reader, connections, wanted, path, progress) -> dict:
     try:
         for con, bag_ns, raw in reader.messages(connections=connections):
             arm, kind = wanted[con.id]
-            s = series.setdefault((arm, kind), _Series())
+            s = series.setdefault((arm, kind), Series())
             # The dVRK's messages are decoded from their bytes: message objects cost 10× more.
             if con.msgtype in _POSE_TYPES:
                 t_ns, row = _decode_pose(raw, reader.is2, _POSE_TYPES[con.msgtype])
@@ -240,7 +259,7 @@ def _poses(rows: np.ndarray, what: str) -> np.ndarray:
     return T
 
 
-def _joints(s: _Series, what: str) -> np.ndarray:
+def _joints(s: Series, what: str) -> np.ndarray:
     """(n, 6) joint values in kinematics order, from either dVRK naming scheme."""
     for scheme in JOINT_NAMES.values():
         if set(scheme) <= set(s.names):
@@ -261,7 +280,9 @@ def _match(t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
     return np.where(np.abs(t_from[i] - t_to) <= MATCH_TOLERANCE_S, i, -1)
 
 
-def _assemble(path: Path, series: dict) -> BagRead:
+def assemble(path: Path, series: dict) -> BagRead:
+    """The recording from each (arm, kind) → Series: the topics time-aligned on the arm's own
+    samples, and the frame fixed from what they hold (SUJ poses, local poses or joint values)."""
     arms, rcm, notes, warnings, sources, dropped, own = {}, {}, [], [], set(), {}, set()
     if not any(s.t for s in series.values()):
         raise LogFormatError(f"{path}: the bag has the topics baseplace reads, but no message on them")

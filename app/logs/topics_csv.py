@@ -26,31 +26,33 @@ import numpy as np
 
 from app.logs import rosbag
 from app.logs._table import Rows, csv_frame
-from app.logs.recording import ARMS, LogFormatError
+from app.logs.recording import LogFormatError
 
 _POSE_FIELDS = {"pose": ("pose/position/{}", "xyz", "pose/orientation/{}", "xyzw"),
                 "transform": ("transform/translation/{}", "xyz", "transform/rotation/{}", "xyzw")}
-_COLUMN = re.compile(r"^(?P<topic>.*?(?:SUJ/)?(?:PSM\d+|ECM)/(?:local/measured_cp|measured_cp|measured_js))/"
-                     r"(?P<field>.+)$")
+# A column: its topic (checked against rosbag.TOPIC), then the message field.
+_COLUMN = re.compile(r"^(?P<topic>.*?(?:local/measured_cp|measured_cp|measured_js))/(?P<field>.+)$")
 TIME_COLUMNS = ("__time", "time", "timestamp", "t")
 
 
 def looks_like(cells: list[str]) -> bool:
     """Whether a header's cells are topic columns of this layout."""
-    return any(_COLUMN.match(c) and rosbag._TOPIC.match(_COLUMN.match(c)["topic"]) for c in cells)
+    return any(_topic_field(c) for c in cells)
+
+
+def _topic_field(column: str) -> tuple[str, str] | None:
+    """(topic, field) of a topic column, None for any other column."""
+    m = _COLUMN.match(column)
+    return (m["topic"], m["field"]) if m and rosbag.TOPIC.match(m["topic"]) else None
 
 
 def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
     frame, first = csv_frame(path, text)
-    arm_map = dict(arm_map or rosbag.DEFAULT_ARM_MAP)
-    for name, arm in arm_map.items():
-        if arm not in ARMS:
-            raise LogFormatError(f"arm_map: {name} maps to {arm!r}, expected 'left' or 'right'")
+    arm_map = rosbag.checked_arm_map(arm_map)
     columns: dict[str, dict[str, str]] = {}  # topic → field → column
     for c in frame.columns:
-        m = _COLUMN.match(c)
-        if m and rosbag._TOPIC.match(m["topic"]):
-            columns.setdefault(m["topic"], {})[m["field"]] = c
+        if (tf := _topic_field(c)) is not None:
+            columns.setdefault(tf[0], {})[tf[1]] = c
     time_col = next((c for c in frame.columns if c.lower() in TIME_COLUMNS), None)
     if time_col is None:
         raise LogFormatError(f"{path}: topic columns but no time column ({', '.join(TIME_COLUMNS)})")
@@ -58,10 +60,9 @@ def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
     t = rows.numbers([time_col])[:, 0]
     series, found = {}, sorted(columns)
     for topic, fields in columns.items():
-        m = rosbag._TOPIC.match(topic)
-        if m["arm"] not in arm_map:
+        if (fed := rosbag.feed(topic, arm_map)) is None:
             continue
-        kind = ("SUJ/" if m["suj"] else "") + m["kind"]
+        arm, kind = fed
         names, cols = _fields(path, topic, kind, fields)
         # A topic's rows are those where its cells are filled: each topic has its own stamps.
         filled = np.all([frame[c].str.strip() != "" for c in cols], axis=0)
@@ -72,13 +73,11 @@ def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
         keep = sub.keep
         for reason, n in sub.drop_reasons.items():
             rows.drop_reasons[reason] = rows.drop_reasons.get(reason, 0) + n
-        s = rosbag._Series(t=list(t[filled & rows.keep][keep]), rows=list(values[keep]), names=names)
-        series[(arm_map[m["arm"]], kind)] = s
+        s = rosbag.Series(t=list(t[filled & rows.keep][keep]), rows=list(values[keep]), names=names)
+        series[(arm, kind)] = s
     if not any(kind in rosbag.KINDS for _, kind in series):
-        raise LogFormatError(
-            f"{path}: none of the topics baseplace reads: it looks for <namespace>/{{measured_cp, local/measured_cp, "
-            f"measured_js}} of {', '.join(arm_map)} (arm_map {arm_map}); the columns hold " + ", ".join(found))
-    read_ = rosbag._assemble(path, series)
+        raise rosbag.no_topics_error(path, arm_map, "the columns hold " + ", ".join(found))
+    read_ = rosbag.assemble(path, series)
     read_.drop_reasons = {**rows.drop_reasons, **read_.drop_reasons}
     read_.rows_read = len(frame)
     return read_
