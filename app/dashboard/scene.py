@@ -43,6 +43,9 @@ class Scene:
         self._drawn_patterns: tuple = ()  # the pattern objects the heat map and arrows show
         sc = server.scene
         sc.set_up_direction("+z")
+        # Shadow maps draw every mesh again per light: in a browser that renders in software (many
+        # hospital PCs and VMs) they cost most of each frame. The floor grid gives the depth cue.
+        sc.configure_default_lights(cast_shadow=False)
         sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
         self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=view.workspace_size,
                                         wireframe=True, position=view.workspace_center)
