@@ -70,6 +70,8 @@ class Dashboard:
         self._status_lock = threading.Lock()  # the status line and the progress bar change together
         self._optimising: View | None = None  # the view of the optimisation in flight
         self._warned: set = set()  # (recording, frame, warning) already notified
+        self._started_s = time.perf_counter()
+        self._first_view_logged = False
         self._drawn_maps: dict = {}  # arm → what its map image was drawn from
         self.drawn_ghosts: dict = {}  # arm → state.Ghost as drawn
         self._opt_ghosts = None  # state.GhostSet of a new optimum, posed on the optimisation worker
@@ -374,6 +376,10 @@ class Dashboard:
     def _on_view(self, generation, view: View, result: ViewResult) -> None:
         self.last_result = result
         self.redraw()
+        if not self._first_view_logged:  # when the page first has everything: the one line a user waits for
+            self._first_view_logged = True
+            log.info("first view up to date, %.1f s after start: %s", time.perf_counter() - self._started_s,
+                     view.recording)
         self.pairs.submit((result, self._optimum_for(view)))  # the clearance follows the view
         if self.study is not None:
             self.study.follow(view)
