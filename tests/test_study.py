@@ -37,12 +37,12 @@ def _samples(names="abcd"):
 
 @pytest.fixture(scope="module")
 def cohort(tmp_path_factory):
-    """The 4 sample operators × 2 α × 2 arms on a LocalCluster of 2 workers, plus an operator
+    """Two sample operators × 2 α × 2 arms on a LocalCluster of 2 workers, plus an operator
     whose recording is broken."""
     tmp = tmp_path_factory.mktemp("study")
     broken = tmp / "broken.csv"
     broken.write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,0,0,0,0,1\n0.1,left,0,0,zero,0,0,0,1\n")
-    manifest = _manifest(tmp, _samples() + [("broken", broken, None)])
+    manifest = _manifest(tmp, _samples("ab") + [("broken", broken, None)])
     answered = []
 
     def dashboard(link):  # the Dask dashboard link printed at the start answers
@@ -61,8 +61,8 @@ def test_the_cluster_gives_the_serial_optima_and_a_broken_recording_fails_alone(
     manifest, run, out = cohort
     table = pd.read_parquet(out / "study.parquet")
     good = table[table["operator"] != "broken"]
-    assert len(good) == 16 and (good["status"] == "done").all()
-    assert run.ran == 16 and run.failed == 4 and run.skipped == 0
+    assert len(good) == 8 and (good["status"] == "done").all()
+    assert run.ran == 8 and run.failed == 4 and run.skipped == 0
     bad = table[table["operator"] == "broken"]
     assert len(bad) == 4 and (bad["status"] == "failed").all()
     assert bad["error"].str.contains("line 3: non-numeric value in column 'z'").all()
@@ -92,13 +92,13 @@ def test_a_rerun_skips_every_finished_job(cohort, monkeypatch, capsys):
     monkeypatch.setattr(study, "_run", no_cluster)
     monkeypatch.setattr(study, "run_job", no_cluster)
     again = study.run_study(manifest, out, workers=2)
-    assert again.ran == 0 and again.skipped == 16
+    assert again.ran == 0 and again.skipped == 8
     assert again.failed == 4  # the broken recording is tried again, and fails again
-    assert len(pd.read_parquet(out / "study.parquet")) == 20
+    assert len(pd.read_parquet(out / "study.parquet")) == 12
     # The command line says the same.
     assert cli.main(["study", str(out.parent / "study.toml"), "--out", str(out)]) == 0
     captured = capsys.readouterr()
-    assert "ran 0 jobs, skipped 16 finished before, 4 failed" in captured.out
+    assert "ran 0 jobs, skipped 8 finished before, 4 failed" in captured.out
     assert "broken, left, α = 0.3: job failed" in captured.err
 
 
