@@ -51,7 +51,7 @@ class StudyPanel:
             self.g_legend = gui.add_html("")
         self._lock = threading.Lock()
         self._optima: dict = {}
-        self._everyone: tuple | None = None  # (request, {(operator, arm): Ghost}) from the worker
+        self._everyone: tuple | None = None  # (request, {(operator, arm): Ghost}, team label) from the worker
         self._asked = None
         self._ghosts: dict = {}  # (operator, arm) → (frame handle, ViserUrdf)
         self.worker = Worker("study", self._pose_everyone, self._on_everyone, self._on_error)
@@ -97,7 +97,8 @@ class StudyPanel:
             self._asked = request
             self.worker.submit(request)
 
-    def _pose_everyone(self, request: tuple, cancel, progress) -> dict:
+    def _pose_everyone(self, request: tuple, cancel, progress) -> tuple[dict, str]:
+        """({(operator or TEAM, arm): Ghost}, the team's legend label)."""
         alpha, on, rank, recording = request
         out = {}
         for op in self.results.manifest.operators if on else ():
@@ -113,17 +114,19 @@ class StudyPanel:
                 out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
             if cancel():
                 raise Cancelled("superseded")
-        for arm, (settings, t) in self.results.team(alpha).items() if on else ():
+        team = self.results.team(alpha) if on else {}
+        for arm, (settings, t) in team.items():
             if arm not in self.dash.session.available_arms(recording):
                 continue
             base = BasePose.from_dict(t["base"])
             wp = self.dash.session.pattern(recording, arm, settings.workspace)
             parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
             out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
-        return out
+        objectives = sorted({t["objective"] for _, t in team.values()})
+        return out, f"Team placement ({', '.join(objectives)})"
 
-    def _on_everyone(self, generation, request, ghosts: dict) -> None:
-        self._everyone = (request, ghosts)
+    def _on_everyone(self, generation, request, posed: tuple) -> None:
+        self._everyone = (request, *posed)
         self.dash.redraw()
 
     def _on_error(self, generation, request, exc) -> None:
@@ -134,7 +137,8 @@ class StudyPanel:
         those posed for what is on screen now, else none."""
         res = self.dash.last_result
         done = self._everyone
-        want = done[1] if done is not None and res is not None and done[0] == self._request(res.view) else {}
+        current = done is not None and res is not None and done[0] == self._request(res.view)
+        want, team_label = done[1:] if current else ({}, "")
         sc = self.dash.server.scene
         for key in [k for k in self._ghosts if k not in want]:
             frame, _ = self._ghosts.pop(key)
@@ -150,8 +154,7 @@ class StudyPanel:
             self.dash.scene.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z)
             urdf.update_cfg(np.r_[g.q, 0.35])
         shown = sorted({name for name, _ in want if name != TEAM})
-        objectives = sorted({t["objective"] for _, t in self.results.team(self.alpha).values()})
-        label = lambda n: n if n != TEAM else f"Team placement ({', '.join(objectives)})"  # noqa: E731
+        label = lambda n: n if n != TEAM else team_label  # noqa: E731
         shown += [TEAM] if any(name == TEAM for name, _ in want) else []
         self.g_legend.content = ("" if not shown else "<div style='font-size:0.8em'>Every operator's optimum at "
                                  f"α = {self.alpha:g}: " + " ".join(
