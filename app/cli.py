@@ -37,7 +37,7 @@ def _cmd_score(args) -> None:
     settings = Settings(alpha=args.alpha, weighting=args.weighting,
                         **({} if args.base_z is None else {"base_z": args.base_z}))
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, _frame_options(args))
-    recorded = recs[0].placements if len(recs) == 1 and recs[0].rcm else {}
+    recorded = _recorded_setup(recs)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
         # The recorded set-up where the recording has one (a ROS bag), else each arm's own range
@@ -70,6 +70,12 @@ def _cmd_score(args) -> None:
                   f"LM {parts.lm[r].mean():.3f}, AM {parts.am[r].mean():.3f}")
         weighted = "" if settings.weighting == "voxel" else f", weighted by {settings.weighting}"
         print(f"  score (α = {settings.alpha}{weighted}): {total:.3f}")
+
+
+def _recorded_setup(recs) -> dict:
+    """arm → Recording.placements entry, where one recording says where its arms were (a ROS
+    bag); else empty (several recordings may come from several set-ups)."""
+    return recs[0].placements if len(recs) == 1 and recs[0].rcm else {}
 
 
 def _workspace(args):
@@ -365,7 +371,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
               for arm, r in results.items()}
     replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
-    if len(recs) == 1 and recs[0].rcm:  # the recording says where the arms were: how to get from there
+    if _recorded_setup(recs):  # the recording says where the arms were: how to get from there
         provenance["move"] = _setup_moves(recs, results, both, chosen, patterns, settings)
     return results, provenance, replays, both, patterns
 
@@ -653,7 +659,7 @@ def _clearance(text: str):
 
 
 def _cmd_replay(args) -> None:
-    from app import replay
+    from app import move, replay
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
@@ -671,28 +677,54 @@ def _cmd_replay(args) -> None:
     if not any(options[k] is not None for k in ("frame", "rotate", "transform")):
         options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options)
+    recorded = _recorded_setup(recs)
+    given = (args.x, args.y, args.theta_deg)
+    recommended = _recommended(result) if result is not None else {}
     _wait_for_kernels(args)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
-        given = (args.x, args.y, args.theta_deg)
-        centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
-        x, y, t = (c if v is None else v for v, c in zip(given, centre))
-        name = "range centre" if given == (None, None, None) else "given base"
-        here = _replay(recs, arm, settings, (x, y, np.radians(t)))
-        if result is not None and arm in result["arms"]:
-            comparison = replay.compare_replays(here, _replay(recs, arm, settings, BasePose.from_dict(
-                result["arms"][arm]["refined"]).to_array()), names=(name, "optimum"))
+        height = settings.base_z
+        if arm in recorded and given == (None, None, None):
+            # The lab's own set-up, at its own height, is what the recording was made at.
+            name, r = move.REPLAY_NAMES[0], recorded[arm]
+            base = BasePose.from_dict(r).to_array()
+            height = r["height_m"] if args.base_z is None else args.base_z
+        else:
+            centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
+            x, y, t = (c if v is None else v for v, c in zip(given, centre))
+            name, base = ("range centre" if given == (None, None, None) else "given base"), (x, y, np.radians(t))
+        here = _replay(recs, arm, settings.replace(base_z=height), base)
+        if arm in recommended:
+            there = _replay(recs, arm, settings, recommended[arm].to_array())
+            label = move.REPLAY_NAMES[1] if name == move.REPLAY_NAMES[0] else "optimum"
+            comparison = replay.compare_replays(here, there, names=(name, label))
         else:
             comparison = {name: here.summary()}
         rows = replay.comparison_rows(comparison)
         widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
-        print(f"[{arm} arm] {here.t[-1] - here.t[0]:.1f} s, {len(here.t)} samples, base height {settings.base_z:.3f} m")
+        print(f"[{arm} arm] {here.t[-1] - here.t[0]:.1f} s, {len(here.t)} samples, base height {height:.3f} m"
+              + (f" (the recommendation's {settings.base_z:.3f} m)" if arm in recommended and height != settings.base_z
+                 else ""))
         for r in rows:
             print("  " + "  ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(r, widths))))
         for label, s in comparison.items():
             worst = "; ".join(f"{m['t_s']:.1f} s ({m['joint']}, margin {m['min_margin']:.2f}"
                               f"{'' if m['reachable'] else ', unreachable'})" for m in s["worst_moments"])
             print(f"  worst moments at the {label}: {worst}")
+    moves = move.setup_moves(recorded, {a: b for a, b in recommended.items() if a in _arms(args)}, settings.base_z)
+    if moves and given == (None, None, None):
+        print("your recorded set-up → the recommendation:")
+        for line in move.move_lines(moves):
+            print(f"  {line}")
+
+
+def _recommended(result: dict) -> dict:
+    """arm → BasePose a result.json recommends: the pair's bases where both arms were placed
+    together under the constraints, else each arm's refined optimum."""
+    pair = result.get("pair")
+    if isinstance(pair, dict) and pair.get("feasible"):
+        return {arm: BasePose.from_dict(b) for arm, b in pair["bases"].items()}
+    return {arm: BasePose.from_dict(a["refined"]) for arm, a in result["arms"].items()}
 
 
 def _cmd_study(args) -> None:
@@ -822,12 +854,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("replay", help="the recorded motion replayed on the PSM at a base (and at an optimum)")
     p.add_argument("logs", nargs="*", type=_path, help="recordings (default: sample operator_a, training logs)")
     p.add_argument("--arm", choices=("left", "right", "both"), default="both")
-    p.add_argument("--x", type=float, default=None, help="base X [m] (default: the middle of each arm's range)")
-    p.add_argument("--y", type=float, default=None, help="base Y [m] (default: the middle of each arm's range)")
-    p.add_argument("--theta-deg", type=float, default=None, help="base yaw Θ [deg] (default: the middle of the range)")
-    p.add_argument("--base-z", type=float, default=None, help="RCM height [m] (default: the result's, or 0.13)")
+    p.add_argument("--x", type=float, default=None,
+                   help="base X [m] (default: the recorded set-up where the recording has one, e.g. a ROS bag; "
+                        "else the middle of each arm's range)")
+    p.add_argument("--y", type=float, default=None, help="base Y [m] (default: as --x)")
+    p.add_argument("--theta-deg", type=float, default=None, help="base yaw Θ [deg] (default: as --x)")
+    p.add_argument("--base-z", type=float, default=None,
+                   help="RCM height [m] (default: the recorded set-up's, else the result's, or 0.13)")
     p.add_argument("--result", type=_path, default=None,
-                   help="a result.json: replay at its optimum too, side by side, with its settings and frame")
+                   help="a result.json: replay at its recommendation too (the pair's bases where both arms were "
+                        "placed together), side by side, with its settings and frame; with a recorded set-up, "
+                        "also the move from it to the recommendation")
     _add_log_options(p)
     p.set_defaults(func=_cmd_replay)
 

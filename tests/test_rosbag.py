@@ -175,10 +175,10 @@ def test_our_model_disagreeing_with_the_robots_is_warned(tmp_path, operator, mon
 
 
 @pytest.mark.slow
-def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, operator, capsys):
+def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, operator, capsys, monkeypatch):
     import json
 
-    from app import cli
+    from app import cli, replay
 
     path, _ = _write(tmp_path, operator)
     assert cli.main(["analyze", str(path), "--arm", "left"]) == 0
@@ -212,6 +212,21 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
     got = [float(v) for v in re.findall(r"score \(α = 0.5\): ([\d.]+)", out)]
     assert out.count("the recorded set-up") == 2
     assert got == pytest.approx([result["move"][arm]["score_recorded"] for arm in ("left", "right")], abs=1e-3)
+    # replay with the result replays the recorded set-up beside the recommendation: optimize's figures
+    compared = []
+    real = replay.compare_replays
+    monkeypatch.setattr(replay, "compare_replays", lambda *a, **k: compared.append(real(*a, **k)) or compared[-1])
+    assert cli.main(["replay", str(path), "--result", str(tmp_path / "out" / "result.json")]) == 0
+    out = capsys.readouterr().out
+    assert "worst moments at the recorded set-up" in out and "worst moments at the recommendation" in out
+    assert "your recorded set-up → the recommendation:" in out and "left arm: the port moves" in out
+    for arm, got in zip(("left", "right"), compared):
+        want = result["move"][arm]["replay"]
+        assert list(got) == ["recorded set-up", "recommendation"]
+        for name in got:
+            for key in ("unreachable_share", "near_limit_share", "low_lm_share", "duration_s"):
+                assert got[name][key] == pytest.approx(want[name][key], abs=1e-9), (arm, name, key)
+            assert got[name]["base"] == pytest.approx(want[name]["base"], abs=1e-9)
 
 
 @pytest.mark.parametrize("ros1", [False, True], ids=["ros2-cdr", "ros1"])
