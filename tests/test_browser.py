@@ -168,6 +168,9 @@ def test_scene_has_robots_heat_map_and_arrows(page):
     m = re.search(r"robots left, right · heat map (\d+) voxels · (\d+) orientation arrows", text)
     assert m and int(m.group(1)) > 20 and int(m.group(2)) > int(m.group(1))
     assert _map_src(page, "left") and _map_src(page, "right")
+    # The server says so in its log too (what .ci/run's wheel check waits for).
+    log = (ARTIFACTS / "server.log").read_text()
+    assert re.search(r"first view up to date, \d+\.\d s after start: operator_a", log), log[-2000:]
     page.screenshot(path=str(ARTIFACTS / "dashboard_loaded.png"))
 
 
@@ -414,7 +417,8 @@ def test_impossible_workspace_gives_a_message_and_the_server_keeps_going(page):
         thumb = _slider(page, label)
         thumb.focus()
         thumb.press(key)
-        time.sleep(1.5)  # let each heavy intermediate view start: newer ones must cancel it
+        # Each heavy intermediate view has started (newer ones must cancel it), or the last is refused.
+        _wait_text(page, r"^Updating operator_a|maximum is 100000", timeout_s=120)
     _wait_text(page, r"maximum is 100000", timeout_s=120)  # the notification and the status line
     assert page.get_by_text(re.compile(r"Showing the last good result")).count() >= 1
     assert "Traceback" not in page.content()
