@@ -687,7 +687,7 @@ def _cmd_replay(args) -> None:
         if arm in recorded and given == (None, None, None):
             # The lab's own set-up, at its own height, is what the recording was made at.
             name, r = move.REPLAY_NAMES[0], recorded[arm]
-            base = BasePose.from_dict(r).to_array()
+            base = (r["x"], r["y"], np.radians(rng_.turned_in(r["theta_deg"])))  # Θ as the range writes it
             height = r["height_m"] if args.base_z is None else args.base_z
         else:
             centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
@@ -703,8 +703,8 @@ def _cmd_replay(args) -> None:
         rows = replay.comparison_rows(comparison)
         widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
         print(f"[{arm} arm] {here.t[-1] - here.t[0]:.1f} s, {len(here.t)} samples, base height {height:.3f} m"
-              + (f" (the recommendation's {settings.base_z:.3f} m)" if arm in recommended and height != settings.base_z
-                 else ""))
+              + (f" (the recommendation's {settings.base_z:.3f} m)"
+                 if arm in recommended and abs(height - settings.base_z) >= 5e-4 else ""))
         for r in rows:
             print("  " + "  ".join(c.ljust(w) if k == 0 else c.rjust(w) for k, (c, w) in enumerate(zip(r, widths))))
         for label, s in comparison.items():

@@ -226,7 +226,9 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
         for name in got:
             for key in ("unreachable_share", "near_limit_share", "low_lm_share", "duration_s"):
                 assert got[name][key] == pytest.approx(want[name][key], abs=1e-9), (arm, name, key)
-            assert got[name]["base"] == pytest.approx(want[name]["base"], abs=1e-9)
+            g, w = got[name]["base"], want[name]["base"]
+            assert (g["x"], g["y"], g["z"]) == pytest.approx((w["x"], w["y"], w["z"]), abs=1e-9)
+            assert (g["theta_deg"] - w["theta_deg"] + 180) % 360 - 180 == pytest.approx(0, abs=1e-9)  # Θ ± 360°
 
 
 @pytest.mark.parametrize("ros1", [False, True], ids=["ros2-cdr", "ros1"])
