@@ -392,7 +392,8 @@ def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
         scores[arm] = (at_recorded, here)
     moves = move.setup_moves(recorded, recommended, settings.base_z, scores)
     for arm, m in moves.items():
-        m["replay"] = move.replay_comparison(_trajectory(recs, arm), recorded[arm], recommended[arm], settings.base_z)
+        m["replay"] = move.replay_comparison(_trajectory(recs, arm), recorded[arm], recommended[arm], settings.base_z,
+                                             min_shaft_distance=settings.min_shaft_distance)
     return moves
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from app import kinematics as kin
 from app import replay
 from app.base_pose import BasePose
 
@@ -63,9 +64,11 @@ def move_lines(moves: dict) -> list[str]:
     return lines + [f"⚠ {w}" for w in warnings]
 
 
-def replay_comparison(trajectory, recorded: dict, recommended: BasePose, base_z: float) -> dict:
+def replay_comparison(trajectory, recorded: dict, recommended: BasePose, base_z: float, *,
+                      min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> dict:
     """The recorded motion replayed at the recorded set-up (its own height) and at the
     recommendation (at base_z [m]): app.replay.compare_replays under REPLAY_NAMES."""
-    here = replay.replay(trajectory, BasePose.from_dict(recorded).to_array(), recorded["height_m"])
-    there = replay.replay(trajectory, recommended.to_array(), base_z)
+    here = replay.replay(trajectory, BasePose.from_dict(recorded).to_array(), recorded["height_m"],
+                         min_shaft_distance=min_shaft_distance)
+    there = replay.replay(trajectory, recommended.to_array(), base_z, min_shaft_distance=min_shaft_distance)
     return replay.compare_replays(here, there, names=REPLAY_NAMES)
