@@ -5,14 +5,28 @@ current scores) after an α change, a "what if" base change of one arm and a wor
 with the caches as the dashboard has them, the time to draw one score-map image, and the
 clearance of both arms that its own worker computes after the view (the pair over the whole
 recording and the maps' collision shading).
+
+Then, with Debian's Chromium (skipped without it), a control's action while Replay plays with
+4 pages connected: Pause and Play clicked on the first page, timed from the click to the
+server carrying it out (the playback thread's toggle, in this process: the clicks come from
+here too, so one clock) and to the change each page shows (the button's new label), median
+and worst of ACTIONS clicks.
 Run: python bench/bench_dashboard.py
 """
 
+import re
+import socket
+import statistics
 import time
 from dataclasses import replace
+from pathlib import Path
 
 from app import scoring
-from app.dashboard import figures, state
+from app.dashboard import figures, server, state
+
+CHROMIUM = Path("/usr/bin/chromium")
+CLIENTS = 4
+ACTIONS = 10
 
 
 def timed(session, view, label: str):
@@ -60,6 +74,64 @@ def main() -> None:
         t0 = time.perf_counter()
         session.compute_pair((res, None), lambda: False, lambda s, f: None)
         print(f"clearance worker, {label}: {time.perf_counter() - t0:.3f} s")
+    if CHROMIUM.exists():
+        action_during_replay(session)
+    else:
+        print(f"action during replay: skipped ({CHROMIUM} is not installed)")
+
+
+def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS) -> None:
+    from playwright.sync_api import sync_playwright
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    dash = server.Dashboard(session, port=port)
+    done: list[float] = []  # when the playback thread carried out each toggle
+    toggle = dash.replay._do_toggle
+    dash.replay._do_toggle = lambda: (toggle(), done.append(time.perf_counter()))
+    try:
+        assert dash.wait_idle(300)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=[
+                "--no-sandbox", "--enable-unsafe-swiftshader", "--disable-background-networking", "--no-first-run"])
+            pages = []
+            for _ in range(clients):
+                page = browser.new_context(viewport={"width": 1500, "height": 950}).new_page()
+                page.set_default_timeout(120_000)
+                page.goto(f"http://127.0.0.1:{port}")
+                page.get_by_text(re.compile("Up to date")).first.wait_for()
+                page.get_by_text("Replay", exact=True).first.click()  # the folder starts collapsed
+                pages.append(page)
+            pages[0].get_by_role("button", name="Play").click()
+            pages[0].get_by_role("button", name="Pause").wait_for()
+            to_server, to_page, to_slowest = [], [], []
+            for k in range(actions):
+                pages[0].wait_for_timeout(1500)  # playing (or paused) a while, frames streaming to every page
+                label = "Pause" if k % 2 == 0 else "Play"
+                new = "Play" if label == "Pause" else "Pause"
+                box = pages[0].get_by_role("button", name=label).bounding_box()
+                n_done = len(done)
+                # A click where the button is, as a hand does: no wait for the button to hold still.
+                t0 = time.perf_counter()
+                pages[0].mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+                seen = []
+                for page in pages:
+                    page.get_by_role("button", name=new).wait_for()
+                    seen.append(time.perf_counter() - t0)
+                while len(done) == n_done:
+                    time.sleep(0.001)
+                to_server.append(done[n_done] - t0)
+                to_page.append(seen[0])
+                to_slowest.append(max(seen))
+            browser.close()
+    finally:
+        dash.stop()
+    fmt = lambda v: f"{statistics.median(v):.3f} s (worst {max(v):.3f} s)"  # noqa: E731
+    print(f"action during replay ({clients} clients): {fmt(to_server)}, click → carried out on the server; "
+          f"{actions} Pause/Play clicks, replay at {dash.replay.fps:.0f} frames/s")
+    print(f"action during replay ({clients} clients), in the browser: {fmt(to_page)} click → the clicking page shows "
+          f"it; {fmt(to_slowest)} → the slowest page shows it")
 
 
 if __name__ == "__main__":
