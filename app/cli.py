@@ -680,12 +680,13 @@ def _cmd_replay(args) -> None:
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options)
     recorded = _recorded_setup(recs)
     given = (args.x, args.y, args.theta_deg)
+    by_default = given == (None, None, None)
     recommended = _recommended(result) if result is not None else {}
     _wait_for_kernels(args)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
         height = settings.base_z
-        if arm in recorded and given == (None, None, None):
+        if arm in recorded and by_default:
             # The lab's own set-up, at its own height, is what the recording was made at.
             name, r = move.REPLAY_NAMES[0], recorded[arm]
             base = (r["x"], r["y"], np.radians(rng_.turned_in(r["theta_deg"])))  # Θ as the range writes it
@@ -693,7 +694,7 @@ def _cmd_replay(args) -> None:
         else:
             centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
             x, y, t = (c if v is None else v for v, c in zip(given, centre))
-            name, base = ("range centre" if given == (None, None, None) else "given base"), (x, y, np.radians(t))
+            name, base = ("range centre" if by_default else "given base"), (x, y, np.radians(t))
         here = _replay(recs, arm, settings.replace(base_z=height), base)
         if arm in recommended:
             there = _replay(recs, arm, settings, recommended[arm].to_array())
@@ -712,8 +713,9 @@ def _cmd_replay(args) -> None:
             worst = "; ".join(f"{m['t_s']:.1f} s ({m['joint']}, margin {m['min_margin']:.2f}"
                               f"{'' if m['reachable'] else ', unreachable'})" for m in s["worst_moments"])
             print(f"  worst moments at the {label}: {worst}")
-    moves = move.setup_moves(recorded, {a: b for a, b in recommended.items() if a in _arms(args)}, settings.base_z)
-    if moves and given == (None, None, None):
+    moves = move.setup_moves(recorded, {a: b for a, b in recommended.items() if a in _arms(args)},
+                             settings.base_z) if by_default else {}
+    if moves:
         print("your recorded set-up → the recommendation:")
         for line in move.move_lines(moves):
             print(f"  {line}")
