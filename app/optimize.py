@@ -47,7 +47,7 @@ STAGE_WEIGHTS = {
     "answer grid": 0.6,
     "answer refinement": 1.0,
     "tolerance": 0.5,
-    "robust optimum": 0.5,  # 2.5 s where a cart error is set, else not reported
+    "robust optimum": 0.5,  # 1.2–1.5 s where a cart error is set, else not reported
     "sampling scores": 1.0,
     "fitting lasso": 0.2,
     "fitting svr": 4.5,

@@ -20,7 +20,9 @@ from scipy import ndimage
 from app.base_pose import BasePose
 
 STARTS = 2  # local maxima of the filtered grid refined exactly, and the nominal optimum
-REFINE_ROUNDS = 5
+# 3 rounds end at 1/8 of a grid step (under 0.5 mm and 0.3° on the default ranges). 5 rounds
+# cost 60 % more, and their worst case was better by at most 0.04 over the 8 sample arms.
+REFINE_ROUNDS = 3
 REFINE_POINTS = 5
 SEARCH_RING = 12  # the refinement's error set: the centre and 12 points of the disk's edge, × 3 Θ
 REPORT_RINGS = (1 / 3, 2 / 3, 1.0)  # the reported worst: the centre and 3 rings of 24 points, × 7 Θ

@@ -7,17 +7,24 @@ The arms' surrogate stages run at the same time (optimize.optimize_arms), so per
 times overlap; the totals are wall times. Run: python bench/bench_optimize.py [operator_a]
 """
 
-import sys
+import argparse
 import time
+from dataclasses import replace
 
-from app import logs, optimize, pattern, pipeline, scoring
+from app import cli, logs, optimize, pattern, pipeline, scoring
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
 
 def main() -> None:
-    op = sys.argv[1] if len(sys.argv) > 1 else "operator_a"
+    p = argparse.ArgumentParser()
+    p.add_argument("operator", nargs="?", default="operator_a")
+    p.add_argument("--robust", type=cli._cart_error, default=None, metavar="R_CM,THETA_DEG")
+    args = p.parse_args()
+    op = args.operator
     settings = Settings()
+    if args.robust is not None:
+        settings = replace(settings, robust_radius=args.robust[0] / 100, robust_theta_deg=args.robust[1])
     scoring.wait_for_kernels()  # compiled before timing: bench_coldstart measures that
     t_all = time.perf_counter()
     t0 = time.perf_counter()
@@ -62,6 +69,12 @@ def main() -> None:
     if answer.pair is not None:
         extra += f"; the pair {answer.pair.timings_s.get('tolerance', 0.0):.2f} s"
     print(f"tolerance (extra, in the answer): {extra}")
+    if settings.cart_error is not None:
+        both = ", ".join(f"{arm} {r.timings_s['tolerance'] + r.timings_s['robust']:.2f} s"
+                         for arm, r in answer.arms.items())
+        print(f"tolerance + robust (extra, in the answer, per arm): {both}")
+        for arm, r in answer.arms.items():
+            print(f"{arm}: {r.robust.sentence(arm)}")
     print(f"answer, two arms: {answered['at']:.1f} s")
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.
