@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.resources import SAMPLE_LOGS
@@ -79,6 +80,7 @@ class SceneWatcher:
         self.nodes: dict[str, tuple[str, int | None]] = {}
         self.positions: dict[str, tuple] = {}  # node name → last position / wxyz the browser was sent
         self.orientations: dict[str, tuple] = {}
+        self.points: dict[str, np.ndarray] = {}  # arrows and line segments: node name → (n, 2, 3) float32
 
     def attach(self, page) -> None:
         page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
@@ -93,15 +95,26 @@ class SceneWatcher:
         data = msgspec.msgpack.decode(zstandard.ZstdDecompressor().decompress(payload[16:16 + n_zstd],
                                                                                max_output_size=n_inner))
         lengths = data["binaryBufferLengths"]
+        starts, at = [], 16 + n_zstd  # the raw buffers follow, each 8-byte aligned
+        for n in lengths:
+            at += -at % 8
+            starts.append(at)
+            at += n
         for m in data["messages"]:
             if m["type"] == "RemoveSceneNodeMessage":
                 self.nodes.pop(m["name"], None)
+                self.points.pop(m["name"], None)
             elif m["type"] == "SetPositionMessage":
                 self.positions[m["name"]] = tuple(m["position"])
             elif m["type"] == "SetOrientationMessage":
                 self.orientations[m["name"]] = tuple(m["wxyz"])
             elif "name" in m and isinstance(m.get("props"), dict) and "virtual" in m:
                 self.nodes[m["name"]] = (m["type"], self._instances(m["props"], lengths))
+                ref = m["props"].get("points")
+                if m["type"] in ("ArrowMessage", "LineSegmentsMessage") and isinstance(ref, dict):
+                    i = ref["__binary_index"]
+                    raw = payload[starts[i]:starts[i] + lengths[i]]
+                    self.points[m["name"]] = np.frombuffer(raw, np.float32).reshape(-1, 2, 3)
 
     @staticmethod
     def _instances(props: dict, lengths) -> int | None:
@@ -466,3 +479,35 @@ def test_a_second_upload_under_the_same_name_is_shown_at_once(page, scene_watche
     assert n_second < n_first  # 150 samples visit fewer voxels than the whole recording
     assert _until(page, lambda: scene_watcher.count("/pattern/heat") == n_second)
     page.screenshot(path=str(ARTIFACTS / "dashboard_second_upload.png"))
+
+
+def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(page, scene_watcher):
+    from app import logs
+    from app.dashboard.state import ANSWER_ONLY
+
+    bag = SAMPLE_LOGS / "rosbag" / "pick_place_setup" / "pick_place_setup.mcap"
+    recorded = logs.load(bag).placements  # independently of the server: arm → x, y [m], theta_deg, height_m
+    page.set_input_files("input[type=file]", str(bag))
+    _wait_text(page, r"Up to date .*: upload: pick_place_setup\.mcap$", timeout_s=120)
+    _wait_text(page, r"^Frame: exact \(setup joints\)")
+    height = np.mean([r["height_m"] for r in recorded.values()])
+    at = {f"/robots/{arm}": (r["x"], r["y"], height) for arm, r in recorded.items()}
+    # The robots stand where the recording had them.
+    assert _until(page, lambda: all(np.allclose(scene_watcher.positions.get(name, (np.nan,) * 3), xyz, atol=1e-6)
+                                    for name, xyz in at.items())), {n: scene_watcher.positions.get(n) for n in at}
+    _choose(page, "Budget", ANSWER_ONLY)
+    page.get_by_role("button", name="Optimise").click()
+    _wait_text(page, r"Optimum for upload: pick_place_setup\.mcap", timeout_s=240)
+    _wait_text(page, r"Your recorded set-up → the ghosts")
+    lines = page.get_by_text(re.compile(r"^Your recorded set-up → the ghosts")).first.evaluate(
+        "e => e.closest('div').innerText")
+    assert "left arm: the port moves" in lines and "right arm: the port moves" in lines, lines
+    # One arrow per arm on the floor of the ports, from the recorded port to its ghost's.
+    assert _until(page, lambda: "/moves" in scene_watcher.points and len(scene_watcher.points["/moves"]) == 2)
+    segs = scene_watcher.points["/moves"]
+    for k, arm in enumerate(("left", "right")):
+        ghost = scene_watcher.positions[f"/ghosts/{arm}"]
+        np.testing.assert_allclose(segs[k, 0, :2], (recorded[arm]["x"], recorded[arm]["y"]), atol=1e-6)
+        np.testing.assert_allclose(segs[k, 1], ghost, atol=1e-6)
+        assert np.hypot(*(segs[k, 1, :2] - segs[k, 0, :2])) > 0.005  # the bag's set-up is deliberately off
+    page.screenshot(path=str(ARTIFACTS / "dashboard_bag_moves.png"))
