@@ -10,7 +10,8 @@ Then, with Debian's Chromium (skipped without it), a control's action while Repl
 4 pages connected: Pause and Play clicked on the first page, timed from the click to the
 server carrying it out (the playback thread's toggle, in this process: the clicks come from
 here too, so one clock) and to the change each page shows (the button's new label), median
-and worst of ACTIONS clicks.
+and worst of ACTIONS clicks; then the same with one page. Also the first page's frame interval before
+and during Replay (its own animation-frame clock).
 Run: python bench/bench_dashboard.py
 """
 
@@ -76,6 +77,7 @@ def main() -> None:
         print(f"clearance worker, {label}: {time.perf_counter() - t0:.3f} s")
     if CHROMIUM.exists():
         action_during_replay(session)
+        action_during_replay(session, clients=1)  # one page per machine, as when each viewer has their own PC
     else:
         print(f"action during replay: skipped ({CHROMIUM} is not installed)")
 
@@ -103,8 +105,11 @@ def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS
                 page.get_by_text(re.compile("Up to date")).first.wait_for()
                 page.get_by_text("Replay", exact=True).first.click()  # the folder starts collapsed
                 pages.append(page)
+            idle = _frame_interval_ms(pages[0])
             pages[0].get_by_role("button", name="Play").click()
             pages[0].get_by_role("button", name="Pause").wait_for()
+            pages[0].wait_for_timeout(1500)
+            playing = _frame_interval_ms(pages[0])
             to_server, to_page, to_slowest = [], [], []
             for k in range(actions):
                 pages[0].wait_for_timeout(1500)  # playing (or paused) a while, frames streaming to every page
@@ -128,10 +133,25 @@ def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS
     finally:
         dash.stop()
     fmt = lambda v: f"{statistics.median(v):.3f} s (worst {max(v):.3f} s)"  # noqa: E731
-    print(f"action during replay ({clients} clients): {fmt(to_server)}, click → carried out on the server; "
+    who = f"{clients} client{'s' if clients > 1 else ''}"
+    print(f"action during replay ({who}): {fmt(to_server)}, click → carried out on the server; "
           f"{actions} Pause/Play clicks, replay at {dash.replay.fps:.0f} frames/s")
-    print(f"action during replay ({clients} clients), in the browser: {fmt(to_page)} click → the clicking page shows "
+    print(f"action during replay ({who}), in the browser: {fmt(to_page)} click → the clicking page shows "
           f"it; {fmt(to_slowest)} → the slowest page shows it")
+    print(f"first page's frame interval ({who}): {idle:.0f} ms before Play, {playing:.0f} ms playing "
+          "(median over 3 s; software rendering)")
+
+
+# The page's own clock: the median gap between animation frames over 3 s. 17 ms at 60 Hz when
+# the page has nothing to do; longer when each frame goes to rendering (software WebGL) or JS.
+_FRAMES_JS = """() => new Promise(done => { const t = [];
+  const f = x => { t.push(x); if (t.length < 2 || x - t[0] < 3000) requestAnimationFrame(f); else done(t); };
+  requestAnimationFrame(f); })"""
+
+
+def _frame_interval_ms(page) -> float:
+    t = page.evaluate(_FRAMES_JS)
+    return float(statistics.median(b - a for a, b in zip(t, t[1:])))
 
 
 if __name__ == "__main__":
