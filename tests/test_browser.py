@@ -231,7 +231,7 @@ def test_an_empty_workspace_leaves_no_stale_heat_map_in_the_browser(page, scene_
     _wait_text(page, r"Up to date")
     n_heat = int(re.search(r"heat map (\d+) voxels", _scene_line(page)).group(1))
     assert _until(page, lambda: scene_watcher.count("/pattern/heat") == n_heat > 20)
-    assert scene_watcher.count("/pattern/arrows") > n_heat
+    assert scene_watcher.count("/pattern/arrows/shafts") == scene_watcher.count("/pattern/arrows/heads") > n_heat
     box = _vector_input(page, "Workspace centre [m]", 0)
     box.fill("0.3")  # no recorded pose inside the box
     box.press("Enter")

@@ -73,13 +73,38 @@ def _optimise(d, budget=TINY):
     assert d.optimum is not None, d.controls.g_status.content
 
 
+def test_the_orientation_arrows_start_at_the_representative_poses_along_their_tool_axes(dash):
+    from app.dashboard import scene
+
+    nodes = dash.server.scene._handle_from_node_name
+    shafts, heads = nodes["/pattern/arrows/shafts"], nodes["/pattern/arrows/heads"]
+    patterns = [av.pattern for av in dash.last_result.arms.values()]
+    tails = np.concatenate([p.rep_positions[p.rep_visited] for p in patterns])
+    axes = np.concatenate([p.rep_rotations[p.rep_visited][:, :, 2] for p in patterns])
+    assert len(tails) > 20 and f"{len(tails)} orientation arrows" in dash.controls.g_scene.content
+
+    def z_of(wxyz):  # the unit z axis each instance's rotation turns +z into
+        w, x, y, z = np.asarray(wxyz, dtype=float).T
+        return np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+    np.testing.assert_allclose(shafts.batched_positions, tails, atol=1e-6)  # float32 on the wire
+    np.testing.assert_allclose(z_of(shafts.batched_wxyzs), axes, atol=1e-5)
+    np.testing.assert_allclose(z_of(heads.batched_wxyzs), axes, atol=1e-5)
+    tips = heads.batched_positions + scene.ARROW_HEAD_M * z_of(heads.batched_wxyzs)
+    length = np.linalg.norm(tips - tails, axis=1)
+    voxel = patterns[0].workspace.voxel
+    assert np.all((length > 0.35 * voxel - 1e-6) & (length < voxel + 1e-6))  # longer where more samples
+    np.testing.assert_allclose(heads.batched_positions, tails + (length - scene.ARROW_HEAD_M)[:, None] * axes,
+                               atol=1e-5)
+
+
 @pytest.mark.slow
 def test_an_empty_workspace_removes_the_heat_map_and_the_arrows(dash):
     assert {"/pattern/heat", "/pattern/arrows"} <= _nodes(dash, "/pattern")
     assert "<span>1</span>" in dash.controls.g_legend.content
     dash.controls.g_center.value = (0.3, 0.0, 0.0)  # no recorded pose inside the box
     assert dash.live.wait_idle(60)
-    assert not {"/pattern/heat", "/pattern/arrows"} & _nodes(dash, "/pattern")
+    assert not {"/pattern/heat", "/pattern/arrows", "/pattern/arrows/shafts"} & _nodes(dash, "/pattern")
     assert "heat map 0 voxels · 0 orientation arrows" in dash.controls.g_scene.content
     assert "No recorded pose lies inside the workspace box" in dash.controls.g_legend.content
     dash.controls.g_center.value = (0.0, 0.0, 0.0)  # and back: drawn again

@@ -28,6 +28,33 @@ def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
+# The working pattern's arrows: hundreds of them. viser's own arrows are 16-sided (about 150
+# vertices each) and took about 170 ms of a 400 ms frame during Replay in a browser rendering in
+# software (many hospital PCs and VMs); six-sided ones look the same at these radii and took 35–100 ms.
+ARROW_SIDES = 6
+ARROW_SHAFT_M, ARROW_HEAD_RADIUS_M, ARROW_HEAD_M = 0.0006, 0.0016, 0.003
+
+
+def _arrow_meshes(sides: int = ARROW_SIDES):
+    """A unit shaft (radius 1, z from 0 to 1) and a unit cone (base radius 1 at z = 0, apex at
+    z = 1), open-ended: (vertices, faces) each, outward-facing."""
+    a = np.linspace(0.0, 2 * np.pi, sides, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a), np.zeros(sides)])
+    i = np.arange(sides)
+    j = (i + 1) % sides
+    shaft = (np.vstack([ring, ring + [0.0, 0.0, 1.0]]),
+             np.vstack([np.column_stack([i, j, sides + j]), np.column_stack([i, sides + j, sides + i])]))
+    cone = (np.vstack([ring, [[0.0, 0.0, 1.0]]]), np.column_stack([i, j, np.full(sides, sides)]))
+    return shaft, cone
+
+
+def _z_to(u: np.ndarray) -> np.ndarray:
+    """(n, 4) wxyz quaternions turning +z onto the unit vectors u (n, 3)."""
+    q = np.column_stack([1.0 + u[:, 2], -u[:, 1], u[:, 0], np.zeros(len(u))])  # [1 + z·u, z × u]
+    q[q[:, 0] < 1e-9] = (0.0, 1.0, 0.0, 0.0)  # u = −z: half a turn about x
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
 def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
     return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
 
@@ -51,7 +78,8 @@ class Scene:
                                         wireframe=True, position=view.workspace_center)
         self.heat = None
         self.unvisited = None
-        self.arrows = None
+        self.arrows = None  # the frame /pattern/arrows (its shafts and heads: _add_arrows)
+        self._n_arrows = 0
         self.approach_arrows = None
         self.move_arrows = None  # recorded set-up → the ghosts
         self.tolerance_nodes: dict = {}  # arm → (filled disk, rings) on the floor under its ghost
@@ -160,10 +188,32 @@ class Scene:
                                                         thickness=2.0, thickness_units="screen", position=(x0, y0, z))
             self.tolerance_nodes[arm] = (disk, rings)
 
+    def _add_arrows(self, segs: np.ndarray, cols: np.ndarray, visible: bool) -> None:
+        """The pattern's arrows (segs (n, 2, 3) tail, tip [m]; cols (n, 3) uint8) as two batched
+        meshes, shafts and heads, under the frame /pattern/arrows."""
+        sc = self.server.scene
+        self.arrows = sc.add_frame("/pattern/arrows", show_axes=False, visible=visible)
+        d = segs[:, 1] - segs[:, 0]
+        length = np.linalg.norm(d, axis=1)
+        u = d / np.maximum(length, 1e-12)[:, None]
+        wxyz = _z_to(u)
+        shaft_len = np.maximum(length - ARROW_HEAD_M, 1e-6)
+        n = len(segs)
+        (sv, sf), (hv, hf) = _arrow_meshes()
+        plain = dict(batched_colors=cols, lod="off", cast_shadow=False, receive_shadow=False)
+        shaft_scale = np.column_stack([np.full((n, 2), ARROW_SHAFT_M), shaft_len])
+        head_scale = np.tile([ARROW_HEAD_RADIUS_M, ARROW_HEAD_RADIUS_M, ARROW_HEAD_M], (n, 1))
+        sc.add_batched_meshes_simple("/pattern/arrows/shafts", sv, sf, batched_wxyzs=wxyz, batched_positions=segs[:, 0],
+                                     batched_scales=shaft_scale, **plain)
+        sc.add_batched_meshes_simple("/pattern/arrows/heads", hv, hf, batched_wxyzs=wxyz,
+                                     batched_positions=segs[:, 0] + u * shaft_len[:, None], batched_scales=head_scale,
+                                     **plain)
+        self._n_arrows = n
+
     def text(self, res) -> str:
         """What is drawn for a ViewResult, read off the scene's own nodes."""
         n_heat = len(self.heat.batched_positions) if self.heat is not None else 0
-        n_arrows = len(self.arrows.points) if self.arrows is not None else 0
+        n_arrows = self._n_arrows if self.arrows is not None else 0
         ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
         disks = [a for a in logs.ARMS if a in self.tolerance_nodes]
         return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
@@ -224,9 +274,7 @@ class Scene:
             segs.append(np.stack([start, start + length[:, None] * tool_z], axis=1))
             cols.append(np.tile(ARM_COLOURS[arm], (sel.sum(), 1)))
         if segs:
-            self.arrows = sc.add_arrows("/pattern/arrows", np.concatenate(segs), np.concatenate(cols).astype(np.uint8),
-                                        shaft_radius=0.0006, head_radius=0.0016, head_length=0.003,
-                                        visible=show_arrows)
+            self._add_arrows(np.concatenate(segs), np.concatenate(cols).astype(np.uint8), show_arrows)
         elif self.arrows is not None:
             self.arrows.remove()
             self.arrows = None
