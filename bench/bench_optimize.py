@@ -4,7 +4,9 @@ under the constraints), then the paper's surrogates. Time per stage, accuracy, a
 the exact search against the whole exact grid.
 
 The arms' surrogate stages run at the same time (optimize.optimize_arms), so per-arm stage
-times overlap; the totals are wall times. Run: python bench/bench_optimize.py [operator_a]
+times overlap; the totals are wall times. With --robust R_CM,THETA_DEG (as the CLI's) each arm's
+answer also finds the base robust to that cart error, and the extra time of tolerance + robust is
+printed per arm. Run: python bench/bench_optimize.py [operator_a] [--robust 1,5]
 """
 
 import argparse
