@@ -73,6 +73,26 @@ def _optimise(d, budget=TINY):
     assert d.optimum is not None, d.controls.g_status.content
 
 
+def test_the_robots_links_are_sent_as_matte_colours_lit_without_an_environment_map(dash):
+    import json
+    import struct
+
+    nodes = dash.server.scene._handle_from_node_name
+    links = [h for n, h in nodes.items() if n.startswith("/robots/left/") and hasattr(h._impl.props, "glb_data")]
+    assert len(links) >= 10  # every visual of the PSM
+    colours = set()
+    for h in links:
+        glb = h._impl.props.glb_data
+        gltf = json.loads(glb[20:20 + struct.unpack("<I", glb[12:16])[0]])  # the JSON chunk
+        (material,) = gltf["materials"]
+        pbr = material["pbrMetallicRoughness"]
+        # glTF's default, for a mesh without a material, is fully metallic: black without the map.
+        assert pbr["metallicFactor"] == 0.0 and pbr["roughnessFactor"] > 0.5
+        colours.add(tuple(np.round(pbr["baseColorFactor"], 3)))
+    assert len(colours) >= 2  # the URDF's own link colours, not one override
+    assert "/lights/fill" in nodes
+
+
 def test_the_orientation_arrows_start_at_the_representative_poses_along_their_tool_axes(dash):
     from app.dashboard import scene
 

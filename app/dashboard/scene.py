@@ -8,7 +8,9 @@ show. Call them inside the dashboard's draw lock and ``server.atomic()``.
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 import viser
+import yourdfpy
 from viser.extras import ViserUrdf
 
 from app import logs, robot
@@ -55,6 +57,17 @@ def _z_to(u: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
+def _matte_psm():
+    """The PSM's URDF (a yourdfpy.URDF of its own: each robot poses its own) with every link's
+    colour as a non-metallic material. viser sends the links as glTF, and a glTF mesh without a
+    material is fully metallic: lit by the environment map alone, black under plain lights."""
+    psm = yourdfpy.URDF.load(str(robot.URDF_PATH))
+    for mesh in psm.scene.geometry.values():
+        mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
+            baseColorFactor=mesh.visual.main_color, metallicFactor=0.0, roughnessFactor=0.8))
+    return psm
+
+
 def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
     return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
 
@@ -73,6 +86,11 @@ class Scene:
         # Shadow maps draw every mesh again per light: in a browser that renders in software (many
         # hospital PCs and VMs) they cost most of each frame. The floor grid gives the depth cue.
         sc.configure_default_lights(cast_shadow=False)
+        # The environment map's image-based lighting was another third of such a frame; a
+        # hemisphere light fills in the sides the default lights leave dark (see _matte_psm).
+        sc.configure_environment_map(None)
+        sc.add_light_hemisphere("/lights/fill", sky_color=(255, 255, 255), ground_color=(110, 110, 120),
+                                intensity=1.5)
         sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
         self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=view.workspace_size,
                                         wireframe=True, position=view.workspace_center)
@@ -91,7 +109,7 @@ class Scene:
         self.ghost_frames: dict = {}
         for arm in logs.ARMS:
             self.robot_frames[arm] = sc.add_frame(f"/robots/{arm}", show_axes=False)
-            self.robots[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/robots/{arm}")
+            self.robots[arm] = ViserUrdf(self.server, _matte_psm(), root_node_name=f"/robots/{arm}")
             self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
             self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
                                          mesh_color_override=GHOST_RGBA[arm])
