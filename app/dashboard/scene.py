@@ -97,7 +97,7 @@ class Scene:
         self.heat = None
         self.unvisited = None
         self.arrows = None  # the frame /pattern/arrows (its shafts and heads: _add_arrows)
-        self._n_arrows = 0
+        self._arrow_shafts = None  # one instance per arrow
         self.approach_arrows = None
         self.move_arrows = None  # recorded set-up → the ghosts
         self.tolerance_nodes: dict = {}  # arm → (filled disk, rings) on the floor under its ghost
@@ -221,17 +221,17 @@ class Scene:
         plain = dict(batched_colors=cols, lod="off", cast_shadow=False, receive_shadow=False)
         shaft_scale = np.column_stack([np.full((n, 2), ARROW_SHAFT_M), shaft_len])
         head_scale = np.tile([ARROW_HEAD_RADIUS_M, ARROW_HEAD_RADIUS_M, ARROW_HEAD_M], (n, 1))
-        sc.add_batched_meshes_simple("/pattern/arrows/shafts", sv, sf, batched_wxyzs=wxyz, batched_positions=segs[:, 0],
-                                     batched_scales=shaft_scale, **plain)
+        self._arrow_shafts = sc.add_batched_meshes_simple("/pattern/arrows/shafts", sv, sf, batched_wxyzs=wxyz,
+                                                          batched_positions=segs[:, 0], batched_scales=shaft_scale,
+                                                          **plain)
         sc.add_batched_meshes_simple("/pattern/arrows/heads", hv, hf, batched_wxyzs=wxyz,
                                      batched_positions=segs[:, 0] + u * shaft_len[:, None], batched_scales=head_scale,
                                      **plain)
-        self._n_arrows = n
 
     def text(self, res) -> str:
         """What is drawn for a ViewResult, read off the scene's own nodes."""
         n_heat = len(self.heat.batched_positions) if self.heat is not None else 0
-        n_arrows = self._n_arrows if self.arrows is not None else 0
+        n_arrows = len(self._arrow_shafts.batched_positions) if self.arrows is not None else 0
         ghosts = [a for a in logs.ARMS if self.ghost_frames[a].visible]
         disks = [a for a in logs.ARMS if a in self.tolerance_nodes]
         return (f"Scene: {res.view.recording} · robots {', '.join(res.arms)} · heat map {n_heat} voxels · "
