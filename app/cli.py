@@ -332,12 +332,12 @@ def _settings_from_args(args):
 def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None, on_answer=None):
     """Patterns from the logs, then app.pipeline.optimize (the answer, passed to on_answer
     (Placement) at once, then the surrogates unless ``args.answer_only``). Returns (results,
-    provenance, replays, pair, patterns): provenance holds the sources, each recording's frame and the
+    provenance, replays, pair, patterns, trajectories): provenance holds the sources, each recording's frame and the
     recordings' warnings; replays maps each arm to the training motion replayed at the middle
     of its range and at the recommended placement (the pair's when both arms were placed
     together, else the arm's optimum) (app.replay.Replay, Replay); pair is the
     app.pair.PairResult, or None; patterns maps each arm to its (training, test or None)
-    WorkingPattern."""
+    WorkingPattern, trajectories to its training app.logs.Trajectory."""
     from app import pattern, pipeline
 
     recs = _load_logs(train_paths, args, settings.frame_options())
@@ -373,7 +373,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
     if _recorded_setup(recs):  # the recording says where the arms were: how to get from there
         provenance["move"] = _setup_moves(recs, results, both, chosen, patterns, settings)
-    return results, provenance, replays, both, patterns
+    return results, provenance, replays, both, patterns, trajs
 
 
 def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
@@ -483,7 +483,7 @@ def _cmd_optimize(args) -> None:
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, provenance, replays, both, _ = run_optimization(
+        results, provenance, replays, both, _, _ = run_optimization(
             args.logs, args.test, _arms(args), settings, args, progress=bar,
             on_answer=lambda placement: [tqdm.write(line, file=sys.stdout) for line in _answer_lines(placement)])
     finally:
@@ -518,7 +518,7 @@ def _cmd_compare(args) -> None:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _, _, both, patterns = run_optimization(
+            results, _, _, both, patterns, trajs = run_optimization(
                 [train],
                 [test] if test.is_dir() else [],
                 _arms(args),
@@ -527,7 +527,7 @@ def _cmd_compare(args) -> None:
                 progress=lambda p, name=d.name: bar(replace(p, task=f"{name} {p.task}")),
             )
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
-            team_inputs[d.name] = (results, patterns)
+            team_inputs[d.name] = (results, patterns, trajs)
             if both is not None:
                 pairs[d.name] = both.to_dict()
             for r in results.values():
@@ -558,7 +558,7 @@ def _cmd_compare(args) -> None:
             lines.append(f"{op:<14}{fmt(b['left']):>20}{fmt(b['right']):>22}{p['port_separation_m'] * 100:>10.1f}"
                          f"{p['clearance']['min_clearance_m'] * 100:>12.2f}{p['score_lost_pct']:>9.2f}%"
                          + ("" if p["feasible"] else "  infeasible"))
-    team = _team(team_inputs, settings, args.team) if args.team else {}
+    team, team_pair = _team(team_inputs, settings, args.team) if args.team else ({}, None)
     if team:
         lines += ["", f"One placement for the team ({args.team} of each operator's score over their own optimum):"]
         for arm, t in team.items():
@@ -575,25 +575,47 @@ def _cmd_compare(args) -> None:
                              f"{r.nominal_worst:.1%})")
                 for op, loss in t.losses(t.robust_scores).items():
                     lines.append(f"    {op:<14} exact {t.robust_scores[op]:.1f}: loss {loss:.2%}")
+    if team_pair is not None:
+        p = team_pair.pair
+        lines += ["", f"Both arms together for the team (clearance over every operator's recording): {p.message}"]
+        losses = team_pair.losses()
+        for arm, b in p.bases.items():
+            pose = BasePose.from_array(b)
+            lines.append(f"  {arm:<5} X {pose.x * 100:.1f} cm, Y {pose.y * 100:.1f} cm, Θ {pose.theta_deg:.1f}°: "
+                         f"{args.team} {p.scores[arm]:.1%} of the own optima")
+            for op, loss in losses[arm].items():
+                lines.append(f"    {op:<14} exact {team_pair.scores[arm][op]:.1f} (own optimum "
+                             f"{team_pair.own[arm][op]:.1f}): loss {loss:.2%}")
+        for op, c in team_pair.clearance.items():
+            lines.append(f"  {op:<14} closest {c['min_clearance_m'] * 100:.2f} cm at {c['min_clearance_at_s']:.1f} s")
+        for w in p.warnings():
+            _warn(args, f"team pair: {w}")
+    team_json = {arm: t.to_dict() for arm, t in team.items()}
+    if team_pair is not None:
+        team_json["pair"] = team_pair.to_dict()
     table = "\n".join(lines)
     print(table)
     write_atomic(args.out / "compare.txt", table + "\n")
     write_atomic(args.out / "compare.json", json.dumps({"settings": settings.to_dict(), "operators": rows,
                                                         **({"pairs": pairs} if pairs else {}),
-                                                        **({"team": {arm: t.to_dict() for arm, t in team.items()}}
-                                                           if team else {})}, indent=1))
+                                                        **({"team": team_json} if team else {})}, indent=1))
     print(f"wrote {args.out / 'compare.txt'}, {args.out / 'compare.json'}")
 
 
-def _team(inputs: dict, settings, objective: str) -> dict:
-    """arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
-    patterns by arm)), for the arms every operator has."""
+def _team(inputs: dict, settings, objective: str) -> tuple[dict, object]:
+    """(arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
+    patterns by arm, trajectories by arm)), for the arms every operator has; the team pair
+    (app.team.TeamPair) when those are both arms and the settings place the pair, else None)."""
     from app import team
 
-    arms = set.intersection(*(set(results) for results, _ in inputs.values()))
-    return {arm: team.from_answers(arm, {op: results[arm] for op, (results, _) in inputs.items()},
-                                   {op: patterns[arm][0] for op, (_, patterns) in inputs.items()}, settings, objective)
-            for arm in ("left", "right") if arm in arms}
+    arms = set.intersection(*(set(results) for results, _, _ in inputs.values()))
+    patterns = {op: {arm: p[0] for arm, p in pats.items()} for op, (_, pats, _) in inputs.items()}
+    teams = {arm: team.from_answers(arm, {op: results[arm] for op, (results, _, _) in inputs.items()},
+                                    {op: patterns[op][arm] for op in inputs}, settings, objective)
+             for arm in ("left", "right") if arm in arms}
+    if not (settings.pair and set(teams) == {"left", "right"}):
+        return teams, None
+    return teams, team.team_pair(teams, patterns, {op: trajs for op, (_, _, trajs) in inputs.items()}, settings)
 
 
 def _add_optimize_options(p) -> None:

@@ -88,7 +88,7 @@ class PairResult:
         """What the report and the dashboard must flag: no feasible pair, or a pair base on a
         limit of its range (the constraints may want it beyond)."""
         if not self.feasible:
-            return [(f"Both arms: {self.message} The placements shown are each arm's own optimum, which violate "
+            return [(f"Both arms: {self.message} The placements shown are the arms' unconstrained bases, which violate "
                      f"{'; '.join(self.unconstrained_violations)}.")]
         return list(self.limit_warnings)
 
@@ -217,6 +217,11 @@ class _Search:
         self.checked = 0
         self.n_aligned = len(left.index)
 
+    @staticmethod
+    def where(k: int, replayed: clearance.PairReplay) -> str:
+        """Aligned sample k of a replay of the pair, in words (a team's search says whose)."""
+        return f"at {replayed.t[k]:.1f} s"
+
     def static_ok(self, bl: np.ndarray, br: np.ndarray) -> np.ndarray:
         """Separation and regions, for arrays of bases (k, 3)."""
         ok = self.regions["left"].contains(bl[:, :2]) & self.regions["right"].contains(br[:, :2])
@@ -269,6 +274,20 @@ class _Search:
             arm.use_samples(merged[np.sort(first)])
 
 
+@dataclass
+class Side:
+    """One arm's input to the pair search: its unconstrained optimum (3,) and its value there,
+    its exactly scored candidate bases (K, 3) with their values (K,), and the exact value
+    function ((M, 3) bases → (M,)) the refinement uses. The values are what the pair's sum
+    adds up: an operator's score at α, or a team's objective (app.team)."""
+
+    optimum: np.ndarray
+    optimum_value: float
+    candidates: np.ndarray
+    values: np.ndarray
+    value: object
+
+
 def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: Settings, progress=None,
                   cancel=None, top: int = PAIR_TOP) -> PairResult:
     """The best placement of both arms under the settings' pair constraints.
@@ -279,6 +298,26 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     Scores are exact, at settings.alpha, which may differ from the arms' own (the exact grid
     parts serve every α; each arm's unconstrained optimum is then its grid optimum there).
     """
+    s = settings
+    sides = {}
+    for arm in ("left", "right"):
+        r, scorer = results[arm], Scorer(patterns[arm], s)
+        optimum = r.optimum_at(s.alpha).to_array()
+        sides[arm] = Side(optimum, float(scorer(optimum[None])[0]), r.candidates,
+                          scoring.combine(r.candidate_parts, s.alpha), scorer)
+    return search_pair(sides, trajectories, s, progress, cancel, top)
+
+
+def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=None, cancel=None,
+                top: int = PAIR_TOP, where=None, lost_in_words=None, optima="The single-arm optima") -> PairResult:
+    """The pair of bases with the highest summed value (arm → :class:`Side`) that meets the
+    settings' pair constraints over the aligned ``trajectories`` (arm → app.logs.Trajectory).
+
+    where(k, replayed): aligned sample k of a replayed pair (clearance.PairReplay) in words for
+    the messages (default "at T s");
+    lost_in_words(lost, unconstrained total): what the constraints cost, in words (default:
+    "L of the summed score (P %)"); optima: what the sides' optima are, to begin a sentence.
+    """
     t_start = time.perf_counter()
     timings = {}
     s = settings
@@ -286,21 +325,20 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     report(0.0)
     capsules = clearance.model()
     il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
-    scorers = {arm: Scorer(patterns[arm], s) for arm in ("left", "right")}
+    scorers = {arm: side.value for arm, side in sides.items()}
     regions = {arm: s.port_region(arm) for arm in ("left", "right")}
 
     arms = {}
     for arm, index in (("left", il), ("right", ir)):
-        r = results[arm]
-        own = r.optimum_at(s.alpha)
-        refined = own.to_array()
-        total = scoring.combine(r.candidate_parts, s.alpha)
-        best = candidate_indices(r.candidates, total, s.ranges[arm], top)
-        bases = np.vstack([refined[None], r.candidates[best]])
-        scores = np.concatenate([scorers[arm](refined[None]), total[best]])
+        side = sides[arm]
+        best = candidate_indices(side.candidates, side.values, s.ranges[arm], top)
+        bases = np.vstack([np.asarray(side.optimum, dtype=float)[None], side.candidates[best]])
+        scores = np.concatenate([[side.optimum_value], side.values[best]])
         arms[arm] = _Arm(arm, trajectories[arm], index, bases, scores, s, capsules)
     left, right = arms["left"], arms["right"]
     search = _Search(left, right, s, regions)
+    if where is not None:
+        search.where = where
     unconstrained = {"left": left.bases[0], "right": right.bases[0],
                      "scores": {"left": float(left.scores[0]), "right": float(right.scores[0])}}
     constraints = {"clearance_m": s.clearance, "port_separation_m": s.port_separation, "inside": s.clearance_inside,
@@ -322,8 +360,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     t0 = time.perf_counter()
     if not violations:
         bases = {"left": left.bases[0], "right": right.bases[0]}
-        message = ("The single-arm optima already meet every constraint: the pair is the two optima, "
-                   "nothing given up.")
+        message = f"{optima} already meet every constraint: the pair is those bases, nothing given up."
         result = PairResult(True, bases, dict(unconstrained["scores"]), unconstrained, [], free.summary(),
                             constraints, message, 1)
         timings["search"] = time.perf_counter() - t0
@@ -388,13 +425,17 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     bases = {arm: best[arm][0] for arm in best}
     scores = {arm: best[arm][1] for arm in best}
     final = search.full(bases["left"], bases["right"])
-    lost = sum(unconstrained["scores"].values()) - sum(scores.values())
-    message = (f"The single-arm optima violate {'; '.join(violations)}. The best pair that meets every "
-               f"constraint gives up {lost:.1f} of the summed score "
-               f"({100 * lost / sum(unconstrained['scores'].values()):.1f} %).")
+    free_total = sum(unconstrained["scores"].values())
+    lost_words = (lost_in_words or _lost_in_words)(free_total - sum(scores.values()), free_total)
+    message = (f"{optima} violate {'; '.join(violations)}. The best pair that meets every "
+               f"constraint gives up {lost_words}.")
     result = PairResult(True, bases, scores, unconstrained, violations, final.summary(), constraints, message,
                         search.checked)
     return _finish(result, search, timings, t_start, progress, scorers)
+
+
+def _lost_in_words(lost: float, total: float) -> str:
+    return f"{lost:.1f} of the summed score ({100 * lost / total if total else 0.0:.1f} %)"
 
 
 def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, progress, scorers) -> PairResult:
@@ -512,7 +553,7 @@ def _violations(search: _Search, free: clearance.PairReplay, bl, br) -> list[str
         if d.min() < s.clearance:
             k = int(np.argmin(d))
             share = float(np.mean(d < s.clearance))
-            out.append(f"the clearance ({d.min() * 100:.1f} cm < {s.clearance * 100:.1f} cm at {free.t[k]:.1f} s, "
+            out.append(f"the clearance ({d.min() * 100:.1f} cm < {s.clearance * 100:.1f} cm {search.where(k, free)}, "
                        f"{free.distance.left_link[k]} against {free.distance.right_link[k]}; "
                        f"{share:.1%} of the samples)")
     return out

@@ -16,7 +16,8 @@ Manifest::
     arms = ["left", "right"]         # or ["pair"]; default ["left", "right"]
     alphas = [0.25, 0.75]            # default: the settings' α
     team = true                      # optional: also one base per arm for all operators ("worst",
-                                     # the default, or "mean"; app.team), a job per arm and α
+                                     # the default, or "mean"; app.team), a job per arm and α;
+                                     # with "pair", one job per α placing both arms for the team
     [settings]                       # any app.settings.Settings field
     samples = 20000
     [[operators]]
@@ -180,7 +181,7 @@ def make_jobs(manifest: Manifest) -> list[Job]:
     whose recordings fail to load gives failed jobs carrying the error; the others go on."""
     from app import logs, pattern
 
-    jobs, team_patterns = [], {}
+    jobs, team_inputs = [], {}
     for op in manifest.operators:
         settings = manifest.settings.replace(**op.frame)
         try:
@@ -200,7 +201,7 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                     wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace, durations=tt.durations())
                 pats[arm] = (wp, wpt)
             error = None
-            team_patterns[op.name] = pats
+            team_inputs[op.name] = (pats, trajs)
         except (logs.LogFormatError, ValueError, OSError) as exc:
             trajs, pats, error = {}, {}, f"{type(exc).__name__}: {exc}"
         for unit in manifest.units:
@@ -219,28 +220,35 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                 t = {a: trajs[a] for a in arms} if unit == "pair" else {}
                 jobs.append(Job(op.name, unit, alpha, job_key(unit, s, p, t),
                                 {"operator": op.name, "unit": unit, "settings": s, "patterns": p, "trajectories": t}))
-    return jobs + _team_jobs(manifest, team_patterns)
+    return jobs + _team_jobs(manifest, team_inputs)
 
 
-def _team_jobs(manifest: Manifest, patterns: dict) -> list[Job]:
+def _team_jobs(manifest: Manifest, inputs: dict) -> list[Job]:
     """With ``manifest.team``: per arm of the study and α, one job placing that arm for every
-    operator whose recordings loaded and have it (patterns: operator → arm → (train, test))."""
+    operator whose recordings loaded and have it, and with "pair" one job per α placing both arms
+    (the team pair, its clearance over every operator's recording). inputs: operator →
+    (arm → (train, test) patterns, arm → training trajectory)."""
     if not manifest.team:
         return []
-    arms = [a for a in ("left", "right") if a in manifest.units or "pair" in manifest.units]
     jobs = []
-    for arm in arms:
-        have = {op: (p[arm][0],) for op, p in patterns.items() if arm in p}
+    for unit in [u for u in ("left", "right", "pair") if u in manifest.units]:
+        arms = ("left", "right") if unit == "pair" else (unit,)
+        have = {op: (pats, trajs) for op, (pats, trajs) in inputs.items() if all(a in pats for a in arms)}
         for alpha in manifest.alphas:
-            s = manifest.settings.replace(alpha=alpha, pair=False).to_dict()
-            unit = f"{TEAM}:{arm}:{manifest.team}"
+            s = manifest.settings.replace(alpha=alpha, pair=unit == "pair").to_dict()
+            key_unit = f"{TEAM}:{unit}:{manifest.team}"
             if not have:
-                jobs.append(Job(TEAM, arm, alpha, _failed_key(TEAM, unit, alpha), None,
-                                f"ValueError: no operator's recordings have a {arm} arm"))
+                jobs.append(Job(TEAM, unit, alpha, _failed_key(TEAM, key_unit, alpha), None,
+                                "ValueError: no operator's recordings have "
+                                + ("both arms" if unit == "pair" else f"a {unit} arm")))
                 continue
-            jobs.append(Job(TEAM, arm, alpha, job_key(unit, s, have, {}),
-                            {"operator": TEAM, "unit": arm, "settings": s, "team": manifest.team,
-                             "patterns": {op: wp for op, (wp,) in have.items()}, "trajectories": {}}))
+            patterns = {op: {a: pats[a][0] for a in arms} for op, (pats, _) in have.items()}
+            trajs = {op: {a: t[a] for a in arms} for op, (_, t) in have.items()} if unit == "pair" else {}
+            key_patterns = {f"{op}:{a}": (wp,) for op, by_arm in patterns.items() for a, wp in by_arm.items()}
+            key_trajs = {f"{op}:{a}": t for op, by_arm in trajs.items() for a, t in by_arm.items()}
+            jobs.append(Job(TEAM, unit, alpha, job_key(key_unit, s, key_patterns, key_trajs),
+                            {"operator": TEAM, "unit": unit, "settings": s, "team": manifest.team,
+                             "patterns": patterns, "trajectories": trajs}))
     return jobs
 
 
@@ -278,14 +286,25 @@ def run_job(payload: dict) -> dict:
 
 
 def _run_team_job(payload: dict, settings: Settings, t0: float) -> dict:
-    """A team job: each operator's exact answer for the arm, then the team's base (app.team)."""
+    """A team job: each operator's exact answer for the arm (or both), then the team's base per
+    arm (app.team), and for "pair" the team pair; record["team"] is the arm's TeamResult JSON, or
+    for "pair" {"left": …, "right": …, "pair": the TeamPair JSON}."""
     from app import optimize, team
 
-    arm, patterns = payload["unit"], payload["patterns"]
-    answers = {op: optimize.answer_arm(arm, wp, settings) for op, wp in patterns.items()}
-    result = team.from_answers(arm, answers, patterns, settings, payload["team"])
-    return {"status": "done", "operator": TEAM, "unit": arm, "alpha": settings.alpha, "settings": payload["settings"],
-            "team": result.to_dict(), "seconds": time.perf_counter() - t0,
+    unit, patterns = payload["unit"], payload["patterns"]
+    arms = ("left", "right") if unit == "pair" else (unit,)
+    teams = {}
+    for arm in arms:
+        answers = {op: optimize.answer_arm(arm, by_arm[arm], settings) for op, by_arm in patterns.items()}
+        teams[arm] = team.from_answers(arm, answers, {op: by_arm[arm] for op, by_arm in patterns.items()}, settings,
+                                       payload["team"])
+    if unit == "pair":
+        both = team.team_pair(teams, patterns, payload["trajectories"], settings)
+        record = {arm: t.to_dict() for arm, t in teams.items()} | {"pair": both.to_dict()}
+    else:
+        record = teams[unit].to_dict()
+    return {"status": "done", "operator": TEAM, "unit": unit, "alpha": settings.alpha, "settings": payload["settings"],
+            "team": record, "seconds": time.perf_counter() - t0,
             "worker": {"host": os.uname().nodename, "pid": os.getpid()}}
 
 
@@ -412,7 +431,19 @@ def rows(jobs: list[Job], out: Path) -> list[dict]:
         r = read_json(path, "job")
         row = {"operator": j.operator, "unit": j.unit, "alpha": j.alpha, "status": r["status"],
                "error": r.get("error", ""), "key": j.key, "seconds": r.get("seconds", float("nan"))}
-        if r["status"] == "done" and "team" in r:
+        if r["status"] == "done" and "team" in r and j.unit == "pair":
+            p = r["team"]["pair"]
+            for arm in ("left", "right"):
+                b = p["bases"][arm]
+                row.update({f"{arm}_x": b["x"], f"{arm}_y": b["y"], f"{arm}_theta_deg": b["theta_deg"],
+                            f"{arm}_exact": b["exact"]})
+            values = np.array([p["bases"][arm]["exact"] for arm in ("left", "right")])
+            row.update(exact=float(values.min() if p["objective"] == "worst" else values.mean()),
+                       team_objective=p["objective"], feasible=p["feasible"], separation_m=p["port_separation_m"],
+                       clearance_m=p["clearance"]["min_clearance_m"], score_lost_pct=p["score_lost_pct"],
+                       worst_loss_pct=max(o["loss_pct"] for ops in p["operators"].values() for o in ops.values()),
+                       warnings="\n".join(p.get("warnings", [])))
+        elif r["status"] == "done" and "team" in r:
             t = r["team"]
             row.update(x=t["base"]["x"], y=t["base"]["y"], theta_deg=t["base"]["theta_deg"], exact=t["value"],
                        team_objective=t["objective"],
@@ -557,7 +588,7 @@ def study_html(manifest: Manifest, table) -> str:
             exact = f"{r['exact']:.1f}"
             if op == TEAM:  # the objective: a share of each operator's own optimum
                 exact = f"{r['team_objective']} {100 * r['exact']:.1f} % of the own optima"
-                extra = f"the largest loss {r['worst_loss_pct']:.2f} %"
+                extra = f"the largest loss {r['worst_loss_pct']:.2f} %" + (f"; {extra}" if r["unit"] == "pair" else "")
             rows_.append([r["unit"], f"{r['alpha']:g}", where, exact, extra,
                           f"{r['seconds']:.1f}", "⚠" if r.get("warnings") else ""])
         parts.append(f"<h2>{html.escape(op)}</h2>" + table_html(rows_, ["arm", "α", "X, Y [cm], Θ [°]", "exact score",
@@ -591,10 +622,20 @@ class StudyResults:
         return sorted({a for (_, _, a) in self.records})
 
     def team(self, alpha: float) -> dict:
-        """arm → (its Settings, the team job's placement at α: app.team.TeamResult.to_dict());
-        empty without a team job."""
-        return {unit: (Settings.from_dict(r["settings"]), r["team"]) for (op, unit, a), r in self.records.items()
-                if op == TEAM and a == alpha}
+        """arm → (its Settings, the team's placement of the arm at α: app.team.TeamResult.to_dict()),
+        from the arm's team job or the team pair job; empty without a team job."""
+        out = {}
+        for (op, unit, a), r in sorted(self.records.items(), key=lambda kv: kv[0][1] == "pair"):
+            if op == TEAM and a == alpha:
+                by_arm = {arm: r["team"][arm] for arm in ("left", "right")} if unit == "pair" else {unit: r["team"]}
+                for arm, t in by_arm.items():
+                    out.setdefault(arm, (Settings.from_dict(r["settings"]), t))
+        return out
+
+    def team_pair(self, alpha: float):
+        """(its Settings, the team pair at α: app.team.TeamPair.to_dict()), or None without a team pair job."""
+        r = self.records.get((TEAM, "pair", alpha))
+        return None if r is None else (Settings.from_dict(r["settings"]), r["team"]["pair"])
 
     def optimum(self, operator: str, alpha: float):
         """(settings, {arm: ArmResult}, PairResult or None) of an operator at α: the pair job's

@@ -9,7 +9,7 @@ reused), then refined exactly from the objective's best local maxima.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,11 @@ class TeamResult:
     # fractions of the own optima) and each operator's exact score at its base.
     robust: RobustResult | None = None
     robust_scores: dict | None = None
+    # What the team pair (team_pair) searches: the exact grid (K, 3), the objective there (K,),
+    # and the objective as a function ((M, 3) bases → (M,)); not in JSON.
+    candidates: np.ndarray | None = field(default=None, repr=False, compare=False)
+    candidate_values: np.ndarray | None = field(default=None, repr=False, compare=False)
+    objective_at: object = field(default=None, repr=False, compare=False)
 
     def losses(self, scores: dict | None = None) -> dict:
         """operator → the fraction of their own optimum's score the team base (or the base of
@@ -117,4 +122,87 @@ def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "w
         robust = robust_optimum(team_score, grid, values, (n,) * 3, rng_, cart_error, best)
         robust_scores = {op: float(scorers[op](robust.base.to_array()[None])[0]) for op in ops}
     return TeamResult(arm, objective, BasePose.from_array(best), float(best_value), scores,
-                      {op: float(own[op]) for op in ops}, robust, robust_scores)
+                      {op: float(own[op]) for op in ops}, robust, robust_scores, grid, values, team_score)
+
+
+@dataclass
+class TeamPair:
+    """Both arms for a team: the pair search (app.pair.search_pair) on the sum of the arms' team
+    objectives, with the clearance kept over every operator's recording. ``pair`` holds the
+    bases and, as its scores, each arm's objective there (fractions of the own optima);
+    ``scores`` and ``own``: arm → operator → exact score at the pair's base and at the
+    operator's own optimum; ``clearance``: operator → app.clearance.PairReplay.summary() of
+    that operator's recording at the pair (their own times)."""
+
+    objective: str
+    pair: object  # app.pair.PairResult
+    scores: dict
+    own: dict
+    clearance: dict
+
+    def losses(self) -> dict:
+        """arm → operator → the fraction of their own optimum the pair's base gives up."""
+        return {arm: {op: 1.0 - v / self.own[arm][op] for op, v in ops.items()} for arm, ops in self.scores.items()}
+
+    def to_dict(self) -> dict:
+        d = self.pair.to_dict()
+        losses = self.losses()
+        d["objective"] = self.objective
+        d["operators"] = {arm: {op: {"exact": self.scores[arm][op], "own_optimum": self.own[arm][op],
+                                     "loss_pct": 100 * losses[arm][op]} for op in self.scores[arm]}
+                          for arm in self.scores}
+        # The search's own summary is on the recordings laid end to end: give the closest
+        # operator's instead, in that operator's time.
+        closest = min(self.clearance, key=lambda op: self.clearance[op]["min_clearance_m"])
+        d["clearance"] = {**self.clearance[closest], "operator": closest}
+        d["clearance_by_operator"] = self.clearance
+        return d
+
+
+def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progress=None, cancel=None) -> TeamPair:
+    """One pair of bases for a team. teams: arm → TeamResult of both arms (team_placement, with
+    its grid); patterns: operator → arm → the training WorkingPattern; trajectories:
+    operator → arm → the training app.logs.Trajectory (world frame).
+
+    The pair maximises the sum of the two arms' objectives under the settings' constraints,
+    with the clearance over every operator's recording: their aligned samples are laid end to
+    end (app.logs.concatenate), so the search checks each operator's motion as its own.
+    """
+    from app import clearance, optimize
+    from app import pair as pair_search
+    from app.logs import concatenate
+
+    ops = list(teams["left"].own)
+    if set(ops) != set(teams["right"].own) or set(ops) - set(trajectories):
+        raise ValueError("a team pair needs both arms' team placements and recordings of the same operators")
+    aligned, whose, t_own = {"left": [], "right": []}, [], []
+    for op in ops:
+        tl, tr = trajectories[op]["left"], trajectories[op]["right"]
+        il, ir = clearance.align(tl.t, tr.t)
+        for arm, tj, idx in (("left", tl, il), ("right", tr, ir)):
+            # Both arms on the left's times, so that the laid-end-to-end recordings pair sample by sample.
+            aligned[arm].append(type(tj)(t=np.asarray(tl.t, dtype=float)[il], positions=tj.positions[idx],
+                                         rotations=tj.rotations[idx]))
+        whose += [op] * len(il)
+        t_own.append(np.asarray(tl.t, dtype=float)[il])
+    combined = {arm: concatenate(aligned[arm]) for arm in aligned}
+    t_own = np.concatenate(t_own)
+
+    def where(k, replayed):
+        return f"in {whose[k]}'s recording at {t_own[k]:.1f} s"
+
+    def lost_in_words(lost, total):
+        return f"{100 * lost:.2f} percentage points of the arms' summed objective ({100 * lost / total:.1f} %)"
+
+    sides = {arm: pair_search.Side(t.base.to_array(), t.value, t.candidates, t.candidate_values, t.objective_at)
+             for arm, t in teams.items()}
+    result = pair_search.search_pair(sides, combined, settings, progress, cancel, where=where,
+                                     lost_in_words=lost_in_words, optima="The team's bases of the two arms")
+    scores = {arm: {op: float(optimize.Scorer(patterns[op][arm], settings)(result.bases[arm][None])[0]) for op in ops}
+              for arm in ("left", "right")}
+    threshold = settings.clearance if settings.clearance is not None else clearance.CLEARANCE
+    by_op = {op: clearance.pair_replay(trajectories[op]["left"], trajectories[op]["right"], result.bases["left"],
+                                       result.bases["right"], settings.base_z, threshold,
+                                       inside=settings.clearance_inside,
+                                       min_shaft_distance=settings.min_shaft_distance).summary() for op in ops}
+    return TeamPair(teams["left"].objective, result, scores, {arm: dict(teams[arm].own) for arm in teams}, by_op)

@@ -166,7 +166,7 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
 
     manifest = _manifest(tmp_path, _samples("ab"), arms=("pair",), alphas=(0.5,), team=True)
     run = study.run_study(manifest, tmp_path / "out", serial=True)
-    assert run.ran == 4 and run.failed == 0  # two pairs, and the team's left and right arm
+    assert run.ran == 3 and run.failed == 0  # two pairs, and the team's pair
     results = study.load_results(tmp_path / "out")
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -186,9 +186,12 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
             <= nodes
         assert "operator_a" in d.study.g_legend.content and "operator_b" in d.study.g_legend.content
         assert "Team placement (worst)" in d.study.g_legend.content
-        _, team_left = results.team(0.5)["left"]
-        frame = d.server.scene._handle_from_node_name["/study/team: left"]
-        assert tuple(frame.position[:2]) == pytest.approx((team_left["base"]["x"], team_left["base"]["y"]), abs=1e-9)
+        _, team_pair = results.team_pair(0.5)
+        assert team_pair["feasible"] and set(results.team(0.5)) == {"left", "right"}
+        for arm in ("left", "right"):  # the team pair's bases, which keep the clearance for both operators
+            frame = d.server.scene._handle_from_node_name[f"/study/team: {arm}"]
+            b = team_pair["bases"][arm]
+            assert tuple(frame.position[:2]) == pytest.approx((b["x"], b["y"]), abs=1e-9)
         d.study.g_all.value = False
         assert d.wait_idle(60)
         assert not {n for n in d.server.scene._handle_from_node_name if n.startswith("/study/")}

@@ -88,3 +88,44 @@ def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_pa
         assert row["own_optimum"] == pytest.approx(data["operators"][op]["left"]["refined"]["exact"])
         assert 0 <= row["loss_pct"] == pytest.approx(100 * (1 - row["exact"] / row["own_optimum"]))
     assert t["value"] == pytest.approx(min(1 - r["loss_pct"] / 100 for r in t["operators"].values()))
+
+
+@pytest.mark.slow
+def test_compare_team_places_both_arms_keeping_the_clearance_over_every_operators_recording(tmp_path, capsys):
+    from app import clearance
+
+    settings = tmp_path / "small.json"
+    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10).to_dict()))
+    ops = ["operator_a", "operator_d"]
+    assert cli.main(["compare", *[str(SAMPLE_LOGS / op) for op in ops], "--answer-only", "--settings", str(settings),
+                     "--team", "--out", str(tmp_path)]) == 0
+    assert "Both arms together for the team" in capsys.readouterr().out
+    data = json.loads((tmp_path / "compare.json").read_text())
+    s = Settings.from_dict(data["settings"])
+    p = data["team"]["pair"]
+    # The team's per-arm bases collide in operator_d's recording: the constraint bites.
+    assert p["feasible"] and "The team's bases of the two arms violate" in p["message"]
+    assert "in operator_d's recording" in p["message"]
+    bases = {arm: np.array([b["x"], b["y"], np.radians(b["theta_deg"])]) for arm, b in p["bases"].items()}
+    assert not np.allclose(bases["right"], [data["team"]["right"]["base"][k] for k in ("x", "y")] + [
+        np.radians(data["team"]["right"]["base"]["theta_deg"])])
+    assert np.hypot(*(bases["left"][:2] - bases["right"][:2])) >= s.port_separation
+    for op in ops:
+        rec = logs.load(SAMPLE_LOGS / op / "train")
+        # Checked here on the operator's own recording, not the search's recordings laid end to end.
+        replayed = clearance.pair_replay(rec.arm("left"), rec.arm("right"), bases["left"], bases["right"], s.base_z,
+                                         s.clearance, min_shaft_distance=s.min_shaft_distance)
+        assert replayed.distance.distance.min() >= s.clearance
+        assert p["clearance_by_operator"][op]["min_clearance_m"] == pytest.approx(replayed.distance.distance.min(),
+                                                                                  abs=1e-9)
+        for arm in ("left", "right"):
+            tr = rec.arm(arm)
+            score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace,
+                                                    durations=tr.durations()), s)
+            row = p["operators"][arm][op]
+            assert row["exact"] == pytest.approx(float(score(bases[arm][None])[0]), rel=1e-9)
+            assert row["own_optimum"] == pytest.approx(data["operators"][op][arm]["refined"]["exact"])
+    for arm in ("left", "right"):  # each arm's value in the pair is the worst operator's share of their optimum
+        assert p["bases"][arm]["exact"] == pytest.approx(min(1 - r["loss_pct"] / 100
+                                                             for r in p["operators"][arm].values()))
+    assert p["clearance"]["operator"] == "operator_d"

@@ -5,7 +5,8 @@ heat map and, as ghosts, the optimum the study computed for it (at the study α 
 the pair's bases where the study placed both arms together). "Every operator's optimum" draws
 all operators' optima at once as ghosts, a colour per operator, with a legend: placements are
 operator-specific, and this is where a cohort shows it. A study with ``team`` adds the team's
-placement (one base per arm for every operator), in black, posed in the recording on screen.
+placement (one base per arm for every operator), in black, posed in the recording on screen;
+with both arms, the team pair's bases (the clearance kept over every operator's recording).
 """
 
 from __future__ import annotations
@@ -115,10 +116,12 @@ class StudyPanel:
             if cancel():
                 raise Cancelled("superseded")
         team = self.results.team(alpha) if on else {}
+        both = self.results.team_pair(alpha) if on else None
+        paired = both is not None and both[1]["feasible"]  # the team pair keeps the clearance: its bases
         for arm, (settings, t) in team.items():
             if arm not in self.dash.session.available_arms(recording):
                 continue
-            base = BasePose.from_dict(t["base"])
+            base = BasePose.from_dict(both[1]["bases"][arm] if paired else t["base"])
             wp = self.dash.session.pattern(recording, arm, settings.workspace)
             parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
             out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
