@@ -475,6 +475,14 @@ def _print_pair(both) -> None:
     for arm, ts in both.tolerance.items():
         for t in ts:
             print(f"  tolerance {t.level:.0%}: {t.sentence(arm)}")
+    r = both.robust
+    if r is not None:
+        print(f"  {r.sentence()}")
+        for arm, b in (r.pair.bases.items() if r.pair.feasible else ()):
+            pose = BasePose.from_array(b)
+            print(f"    {arm:<5} X {pose.x * 100:.1f} cm, Y {pose.y * 100:.1f} cm, Θ {pose.theta_deg:.1f}°: exact "
+                  f"{r.exact[arm]:.2f}, worst {r.worst[arm]:.2f} (the nominal pair: {r.nominal_exact[arm]:.2f}, worst "
+                  f"{r.nominal_worst[arm]:.2f})")
 
 
 def _cmd_optimize(args) -> None:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from app import checks, clearance, scoring
+from app import checks, clearance, robust, scoring
 from app import tolerance as tol
 from app.base_pose import BasePose
 from app.errors import Cancelled
@@ -67,6 +67,8 @@ class PairResult:
     # arm → one app.tolerance.Tolerance per settings.tolerance_levels, under the pair's
     # constraints (pair_tolerance); empty when no pair is feasible.
     tolerance: dict = field(default_factory=dict)
+    # With the settings' cart error: the pair robust to it (robust_pair); JSON only (not read back).
+    robust: RobustPair | None = None
 
     @classmethod
     def from_dict(cls, d: dict) -> PairResult:
@@ -120,7 +122,58 @@ class PairResult:
             "warnings": self.warnings(),
             "tolerance": {arm: [t.to_dict() for t in ts] for arm, ts in self.tolerance.items()},
             "timings_s": self.timings_s,
+            **({"robust": self.robust.to_dict()} if self.robust is not None else {}),
         }
+
+
+@dataclass
+class RobustPair:
+    """Both arms robust to a cart error (app.robust.CartError, each arm off its mark by up to it,
+    independently): the pair whose summed worst exact score over the arms' error sets is highest,
+    with every constraint holding over both error sets (:func:`robust_pair`), against the nominal
+    pair. ``pair``'s scores are the worst over the search set (app.robust.SEARCH_RING); the
+    reported ones, per arm: ``exact`` (on the mark) and ``worst`` (over app.robust's denser
+    report set) at the robust pair, the same at the nominal pair, and whether the nominal pair
+    keeps every constraint over the error (``nominal_holds``)."""
+
+    error: robust.CartError
+    pair: PairResult
+    exact: dict
+    worst: dict
+    nominal_exact: dict
+    nominal_worst: dict
+    nominal_holds: bool
+
+    @property
+    def gives_up(self) -> float:
+        """The summed score on the marks the robust pair gives up against the nominal pair."""
+        return sum(self.nominal_exact.values()) - sum(self.exact.values())
+
+    @property
+    def gains(self) -> float:
+        """The summed worst-case score the robust pair gains against the nominal pair."""
+        return sum(self.worst.values()) - sum(self.nominal_worst.values())
+
+    def to_dict(self) -> dict:
+        pose = lambda b, e, w: BasePose.from_array(b).to_dict(exact=e, worst=w)  # noqa: E731
+        return {"error": self.error.to_dict(), "feasible": self.pair.feasible, "message": self.pair.message,
+                "bases": {arm: pose(self.pair.bases[arm], self.exact[arm], self.worst[arm]) for arm in self.exact},
+                "nominal": {"bases": {arm: {"exact": self.nominal_exact[arm], "worst": self.nominal_worst[arm]}
+                                      for arm in self.exact},
+                            "worst": sum(self.nominal_worst.values()), "holds_under_error": self.nominal_holds},
+                "worst": sum(self.worst.values()), "gives_up": self.gives_up, "gains": self.gains,
+                "clearance": self.pair.clearance, "warnings": self.pair.warnings()}
+
+    def sentence(self) -> str:
+        e = self.error
+        head = f"robust to {e.radius_m * 100:g} cm and ±{e.theta_deg:g}° of cart error, both arms: "
+        if not self.pair.feasible:
+            return head + self.pair.message
+        holds = "keeps" if self.nominal_holds else "does not keep"
+        return (f"{head}summed worst "
+                f"score {sum(self.worst.values()):.1f} against {sum(self.nominal_worst.values()):.1f} at the nominal "
+                f"pair ({self.gains:+.1f}), giving up {self.gives_up:.1f} of the score on the marks; every constraint "
+                f"holds over the error, which the nominal pair {holds}")
 
 
 def candidate_indices(bases: np.ndarray, total: np.ndarray, rng_, top: int = PAIR_TOP,
@@ -210,12 +263,15 @@ def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: np.ndarray, pairs: np.
 class _Search:
     """The constraint checks for the pair search and its refinement."""
 
-    def __init__(self, left: _Arm, right: _Arm, settings: Settings, regions):
+    def __init__(self, left: _Arm, right: _Arm, settings: Settings, regions, error=None):
         self.left, self.right, self.s = left, right, settings
         self.regions = regions
         self.radius = left.capsules.radius
         self.checked = 0
         self.n_aligned = len(left.index)
+        # With a cart error (app.robust.CartError) every constraint must hold over both arms'
+        # error sets: their points (error_points) for the regions and the clearance.
+        self.error = error
 
     @staticmethod
     def where(k: int, replayed: clearance.PairReplay) -> str:
@@ -223,11 +279,38 @@ class _Search:
         return f"at {replayed.t[k]:.1f} s"
 
     def static_ok(self, bl: np.ndarray, br: np.ndarray) -> np.ndarray:
-        """Separation and regions, for arrays of bases (k, 3)."""
-        ok = self.regions["left"].contains(bl[:, :2]) & self.regions["right"].contains(br[:, :2])
+        """Separation and regions, for arrays of bases (k, 3); with a cart error, for every
+        point of both error sets (the ports may then come 2R closer)."""
+        if self.error is None:
+            ok = self.regions["left"].contains(bl[:, :2]) & self.regions["right"].contains(br[:, :2])
+            spare = 0.0
+        else:
+            xy = self.error.offsets(TOLERANCE_DIRECTIONS, thetas=1)[:, :2]
+            ok = np.ones(len(bl), dtype=bool)
+            for arm, b in (("left", bl), ("right", br)):
+                inside = self.regions[arm].contains((b[:, None, :2] + xy[None]).reshape(-1, 2))
+                ok &= inside.reshape(len(b), len(xy)).all(axis=1)
+            spare = 2.0 * self.error.radius_m
         if self.s.port_separation > 0:
-            ok &= np.hypot(bl[:, 0] - br[:, 0], bl[:, 1] - br[:, 1]) >= self.s.port_separation
+            ok &= np.hypot(bl[:, 0] - br[:, 0], bl[:, 1] - br[:, 1]) >= self.s.port_separation + spare
         return ok
+
+    def holds_under_error(self, bl, br, verify: bool = True) -> bool:
+        """Whether the clearance holds at every combination of both arms' error points on the
+        search samples (and with ``verify`` the worst combination on every sample); True without
+        a cart error."""
+        if self.error is None or self.s.clearance is None:
+            return True
+        # First the ports pushed towards each other, at every Θ end: where a pair that fails
+        # mostly fails, at 9 combinations instead of 729.
+        bl, br = np.asarray(bl, dtype=float), np.asarray(br, dtype=float)
+        u = (br[:2] - bl[:2]) / max(float(np.hypot(*(br[:2] - bl[:2]))), 1e-12) * self.error.radius_m
+        dtheta = np.radians(self.error.theta_deg) * np.array([-1.0, 0.0, 1.0])
+        facing = [np.column_stack([np.tile(b[:2] + sign * u, (3, 1)), b[2] + dtheta])
+                  for b, sign in ((bl, 1.0), (br, -1.0))]
+        return (_clear_under(self, *facing, self.left.samples, verify=False)
+                and _clear_under(self, error_points(bl, self.error), error_points(br, self.error), self.left.samples,
+                                 verify=verify))
 
     def first_feasible(self, pairs: np.ndarray, cancel=None) -> int | None:
         """Index into ``pairs`` (k, 2) (in order of preference) of the first pair meeting every
@@ -243,18 +326,22 @@ class _Search:
             values = _pair_clearance(L, R, self.radius, batch, self.s.clearance)
             self.checked += len(batch)
             passing = np.flatnonzero(values >= self.s.clearance)
-            if len(passing) == 0:
-                start += len(batch)
-                continue
-            k = int(passing[0])
-            i, j = batch[k]
-            full = self.full(self.left.bases[i], self.right.bases[j])
-            if full.distance.distance.min() >= self.s.clearance:
-                return start + k
-            # Failed on samples outside the search set (or by float32 rounding): add its worst
-            # ones and go on after it.
-            self.use_samples(np.argsort(full.distance.distance)[:20])
-            start += k + 1
+            resume = start + len(batch)
+            for k in passing:
+                i, j = batch[k]
+                if not self.holds_under_error(self.left.bases[i], self.right.bases[j], verify=False):
+                    continue  # clear on its marks, not over the cart error (on the search samples already)
+                full = self.full(self.left.bases[i], self.right.bases[j])
+                if full.distance.distance.min() >= self.s.clearance:
+                    if self.holds_under_error(self.left.bases[i], self.right.bases[j]):
+                        return start + int(k)
+                    continue
+                # Failed on samples outside the search set (or by float32 rounding): add its worst
+                # ones and go on after it, on the new search set.
+                self.use_samples(np.argsort(full.distance.distance)[:20])
+                resume = start + int(k) + 1
+                break
+            start = resume
         return None
 
     def full(self, bl, br) -> clearance.PairReplay:
@@ -309,14 +396,17 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
 
 
 def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=None, cancel=None,
-                top: int = PAIR_TOP, where=None, lost_in_words=None, optima="The single-arm optima") -> PairResult:
+                top: int = PAIR_TOP, where=None, lost_in_words=None, optima="The single-arm optima",
+                error=None) -> PairResult:
     """The pair of bases with the highest summed value (arm → :class:`Side`) that meets the
     settings' pair constraints over the aligned ``trajectories`` (arm → app.logs.Trajectory).
 
     where(k, replayed): aligned sample k of a replayed pair (clearance.PairReplay) in words for
     the messages (default "at T s");
     lost_in_words(lost, unconstrained total): what the constraints cost, in words (default:
-    "L of the summed score (P %)"); optima: what the sides' optima are, to begin a sentence.
+    "L of the summed score (P %)"); optima: what the sides' optima are, to begin a sentence;
+    error: an app.robust.CartError over which every constraint must hold (:meth:`_Search.static_ok`,
+    :meth:`_Search.holds_under_error`); the result then has no tolerance (the error set is its own).
     """
     t_start = time.perf_counter()
     timings = {}
@@ -336,7 +426,7 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
         scores = np.concatenate([[side.optimum_value], side.values[best]])
         arms[arm] = _Arm(arm, trajectories[arm], index, bases, scores, s, capsules)
     left, right = arms["left"], arms["right"]
-    search = _Search(left, right, s, regions)
+    search = _Search(left, right, s, regions, error)
     if where is not None:
         search.where = where
     unconstrained = {"left": left.bases[0], "right": right.bases[0],
@@ -354,6 +444,12 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
     spread = np.linspace(0, n - 1, min(n, SEARCH_SAMPLES - len(closest))).astype(int)
     initial = np.unique(np.concatenate([closest, spread]))
     search.use_samples(initial[np.argsort(d[initial], kind="stable")])  # closest first
+    if error is not None and not violations:
+        off = f"{error.radius_m * 100:g} cm and ±{error.theta_deg:g}° off their marks"
+        if not search.static_ok(left.bases[:1], right.bases[:1])[0]:
+            violations.append(f"the port separation or the regions {off}")
+        if not search.holds_under_error(left.bases[0], right.bases[0]):
+            violations.append(f"the clearance {off}")
     timings["unconstrained_check"] = time.perf_counter() - t0
     report(0.1)
 
@@ -450,7 +546,7 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
         base = result.bases[arm.arm]
         q = arm.q(base, arm.index[moments])
         result.footprints[arm.arm] = arm.capsules.segments(q, base, search.s.base_z)
-    if result.feasible:
+    if result.feasible and search.error is None:
         t0 = time.perf_counter()
         result.tolerance = pair_tolerance(search, result.bases, result.scores, scorers, search.s.tolerance_levels)
         timings["tolerance"] = time.perf_counter() - t0
@@ -528,15 +624,32 @@ def _tolerance_samples(search: _Search, bases: dict) -> np.ndarray:
 def _clear_off_mark(search: _Search, t: dict, samples: np.ndarray) -> bool:
     """Whether every combination of both arms' off-mark bases keeps the clearance on ``samples``,
     and the worst one on every sample of the recording."""
-    off = {arm: _off_mark(t[arm]) for arm in t}
-    rows = {arm.arm: arm.packed(off[arm.arm], samples).astype(np.float32) for arm in (search.left, search.right)}
-    k = len(off["left"])
-    pairs = np.stack(np.meshgrid(np.arange(k), np.arange(k), indexing="ij"), axis=-1).reshape(-1, 2)
+    return _clear_under(search, _off_mark(t["left"]), _off_mark(t["right"]), samples)
+
+
+def error_points(base, error) -> np.ndarray:
+    """(27, 3) the points of a cart error (app.robust.CartError) around ``base`` (3,) at which
+    the pair's constraints are checked: the centre and TOLERANCE_DIRECTIONS points of the disk's
+    edge, each at −Θ_err, 0 and +Θ_err."""
+    return np.asarray(base, dtype=float)[None] + error.offsets(TOLERANCE_DIRECTIONS, thetas=3)
+
+
+def _clear_under(search: _Search, off_left: np.ndarray, off_right: np.ndarray, samples: np.ndarray,
+                 verify: bool = True) -> bool:
+    """Whether every combination of the left arm at ``off_left`` (k, 3) and the right at
+    ``off_right`` (l, 3) keeps the clearance on ``samples``, and (with ``verify``) the worst one
+    on every sample."""
+    rows = {arm.arm: arm.packed(off, samples).astype(np.float32)
+            for arm, off in ((search.left, off_left), (search.right, off_right))}
+    pairs = np.stack(np.meshgrid(np.arange(len(off_left)), np.arange(len(off_right)), indexing="ij"),
+                     axis=-1).reshape(-1, 2)
     values = _pair_clearance(rows["left"], rows["right"], search.radius, pairs, search.s.clearance)
     if values.min() < search.s.clearance:
         return False
+    if not verify:
+        return True
     i, j = pairs[int(np.argmin(values))]
-    return bool(search.full(off["left"][i], off["right"][j]).distance.distance.min() >= search.s.clearance)
+    return bool(search.full(off_left[i], off_right[j]).distance.distance.min() >= search.s.clearance)
 
 
 def _violations(search: _Search, free: clearance.PairReplay, bl, br) -> list[str]:
@@ -589,3 +702,59 @@ def clearance_map(trajectory, index, bases, other_trajectory, other_index, other
         a.use_samples(samples)
     pairs = np.column_stack([np.arange(len(bases)), np.zeros(len(bases), dtype=int)])
     return _pair_clearance(arm.segments(pairs[:, 0]), other.segments([0]), capsules.radius, pairs, -np.inf)
+
+
+def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Settings, nominal: PairResult,
+                cancel=None) -> RobustPair:
+    """Both arms robust to the settings' cart error: :func:`search_pair` on each arm's worst exact
+    score over its error set (app.robust: the grid's minimum filter for the candidates, the exact
+    worst over the search set for the start, the arm's robust base, and the refinement), with the
+    separation, the regions and the clearance checked over both error sets. results and
+    patterns as :func:`optimize_pair`; nominal: the nominal pair it is compared with."""
+    from app import optimize
+
+    s, error = settings, settings.cart_error
+    if error is None:
+        raise ValueError("a robust pair needs a cart error (robust_radius, robust_theta_deg)")
+    n = min(optimize.ANSWER_GRID, s.grid)
+    sides, scorers = {}, {}
+    for arm in ("left", "right"):
+        r, score = results[arm], Scorer(patterns[arm], s)
+        grid = optimize.grid_bases(s.ranges[arm], n)
+        known = r.candidates is not None and len(r.candidates) >= len(grid) and np.array_equal(r.candidates[:len(grid)],
+                                                                                              grid)
+        total = scoring.combine(r.candidate_parts[:len(grid)], s.alpha) if known else score(grid)
+        value = robust.worst_case(score, error)
+        start = (r.robust.base.to_array() if r.robust is not None and r.robust.error == error
+                 else robust.robust_optimum(score, grid, total, (n,) * 3, s.ranges[arm], error,
+                                            r.optimum_at(s.alpha).to_array()).base.to_array())
+        sides[arm] = Side(start, float(value(start[None])[0]), grid,
+                          robust.filtered_worst(total, (n,) * 3, s.ranges[arm], error), value)
+        scorers[arm] = score
+    result = search_pair(sides, trajectories, s, cancel=cancel, optima="The arms' robust bases", error=error,
+                         lost_in_words=lambda lost, total: f"{lost:.1f} of the summed worst-case score "
+                                                           f"({100 * lost / total if total else 0.0:.1f} %)")
+    report = error.offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
+    at = lambda arm, b: (float(scorers[arm](np.asarray(b)[None])[0]),  # noqa: E731
+                         float(robust.worst(scorers[arm], b, report)[0]))
+    mine = {arm: at(arm, result.bases[arm]) for arm in scorers}
+    theirs = {arm: at(arm, nominal.bases[arm]) for arm in scorers}
+    return RobustPair(error, result, {a: v[0] for a, v in mine.items()}, {a: v[1] for a, v in mine.items()},
+                      {a: v[0] for a, v in theirs.items()}, {a: v[1] for a, v in theirs.items()},
+                      nominal.feasible and _holds_under_error(trajectories, nominal.bases, s, error))
+
+
+def _holds_under_error(trajectories: dict, bases: dict, settings: Settings, error) -> bool:
+    """Whether a pair of bases (arm → (3,)) keeps the separation, the regions and the clearance over
+    both arms' cart-error sets, checked as the robust search checks them."""
+    capsules = clearance.model()
+    il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
+    arms = [_Arm(arm, trajectories[arm], index, np.asarray(bases[arm], dtype=float)[None], np.zeros(1), settings,
+                 capsules) for arm, index in (("left", il), ("right", ir))]
+    search = _Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")}, error)
+    d = search.full(bases["left"], bases["right"]).distance.distance
+    closest = np.argsort(d, kind="stable")[: SEARCH_SAMPLES // 2]
+    search.use_samples(np.unique(np.concatenate([closest, np.linspace(0, len(d) - 1, min(len(d), SEARCH_SAMPLES)
+                                                                      - len(closest)).astype(int)])))
+    bl, br = (np.asarray(bases[arm], dtype=float) for arm in ("left", "right"))
+    return bool(search.static_ok(bl[None], br[None])[0]) and search.holds_under_error(bl, br)

@@ -4,7 +4,8 @@
 
 1. **The answer** (seconds): each arm's exact optimum (:func:`app.optimize.answer_arm`: an
    exact coarse grid, refined exactly) and, with both arms, the pair under the clearance and
-   port constraints (:func:`app.pair.optimize_pair`). ``on_answer`` receives it at once.
+   port constraints (:func:`app.pair.optimize_pair`; with a cart error also the pair robust to
+   it, :func:`app.pair.robust_pair`). ``on_answer`` receives it at once.
 2. **The paper's surrogates** (unless ``surrogates=False``): sampling, LASSO, SVR and the MLP
    (Table I), the surrogate optimum, the exact grid check and the test-task comparison
    (:func:`app.optimize.optimize_arms`). The recommendation stays exact: the best of the
@@ -77,8 +78,14 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
 
 
 def _pair(results, patterns, trajectories, settings, progress, cancel) -> PairResult:
-    return pair_search.optimize_pair(results, {arm: p[0] for arm, p in patterns.items()},
-                                     {arm: trajectories[arm] for arm in results}, settings, progress, cancel)
+    """The pair; with the settings' cart error also the pair robust to it (PairResult.robust)."""
+    pats, trajs = {arm: p[0] for arm, p in patterns.items()}, {arm: trajectories[arm] for arm in results}
+    pair = pair_search.optimize_pair(results, pats, trajs, settings, progress, cancel)
+    if settings.cart_error is not None:
+        t0 = time.perf_counter()
+        pair.robust = pair_search.robust_pair(results, pats, trajs, settings, pair, cancel)
+        pair.timings_s["robust"] = time.perf_counter() - t0
+    return pair
 
 
 def _moved(answer: ArmResult, result: ArmResult) -> bool:

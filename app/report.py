@@ -202,12 +202,20 @@ def _pair_html(pair, png: bytes | None) -> str:
     img = (f"<img class='wide' alt='placement from above' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
            if png else "")
     status = "" if d["feasible"] else "<p class='warn'><b>⚠ No placement of both arms meets the constraints.</b></p>"
+    robust = f"<p>Both arms {html.escape(pair.robust.sentence())}.</p>" if pair.robust is not None else ""
+    if pair.robust is not None and pair.robust.pair.feasible:
+        rp = pair.robust
+        robust += table_html([[arm, f"{b['x'] * 100:.1f}, {b['y'] * 100:.1f}, {b['theta_deg']:.1f}",
+                               f"{rp.exact[arm]:.1f}", f"{rp.worst[arm]:.1f}", f"{rp.nominal_exact[arm]:.1f}",
+                               f"{rp.nominal_worst[arm]:.1f}"] for arm, b in rp.to_dict()["bases"].items()],
+                             ["robust pair", "X, Y [cm], Θ [°]", "exact", "worst", "nominal pair: exact", "worst"])
     return (
         img
         + status
         + f"<p>{html.escape(d['message'])}</p>"
         + table_html(rows, ["", "both arms together", "each arm alone"])
         + f"<p class='note'>{html.escape(note)}</p>"
+        + robust
     )
 
 

@@ -103,6 +103,22 @@ def worst(score, bases: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return s.reshape(len(bases), len(offsets)).min(axis=1)
 
 
+def worst_case(score, error: CartError):
+    """The function (M, 3) bases → (M,) worst exact score over the error's search set (SEARCH_RING)
+    that the refinements maximise."""
+    search = error.offsets(SEARCH_RING)
+    return lambda bases: worst(score, bases, search)
+
+
+def filtered_worst(values: np.ndarray, shape: tuple, rng_, error: CartError) -> np.ndarray:
+    """(n³,) a grid's worst over the error set: its exact ``values`` (n³,) laid out as ``shape``
+    (app.optimize.grid_bases of the BaseRange rng_) through a minimum filter of that footprint."""
+    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
+    steps = (hi - lo) / (np.array(shape) - 1)
+    return ndimage.minimum_filter(np.asarray(values).reshape(shape), footprint=footprint(error, steps),
+                                  mode="nearest").ravel()
+
+
 def footprint(error: CartError, steps) -> np.ndarray:
     """The error set on a grid of cell sizes ``steps`` (dX [m], dY [m], dΘ [rad]): a boolean
     elliptic cylinder, odd-sized, for :func:`scipy.ndimage.minimum_filter`."""
@@ -121,15 +137,8 @@ def robust_optimum(score, grid: np.ndarray, values: np.ndarray, shape: tuple, rn
     rng_: the arm's BaseRange; nominal: (3,) the nominal optimum."""
     from app import optimize
 
-    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
-    steps = (hi - lo) / (np.array(shape) - 1)
-    filtered = ndimage.minimum_filter(values.reshape(shape), footprint=footprint(error, steps), mode="nearest")
-    starts = optimize.local_maxima(filtered.ravel(), shape, STARTS)
-    search = error.offsets(SEARCH_RING)
-
-    def robust_score(bases):
-        return worst(score, bases, search)
-
+    starts = optimize.local_maxima(filtered_worst(values, shape, rng_, error), shape, STARTS)
+    robust_score = worst_case(score, error)
     nominal = np.asarray(nominal, dtype=float)
     best, best_worst = None, -np.inf
     for start in [grid[i] for i in starts] + [nominal]:

@@ -1,7 +1,7 @@
 """The whole two-arm optimisation of one sample operator with default settings, as the CLI and
 the dashboard run it (app.pipeline.optimize): the answer first (both arms exact, and the pair
-under the constraints), then the paper's surrogates. Time per stage, accuracy, and a check of
-the exact search against the whole exact grid.
+under the constraints; with --robust also the pair robust to that cart error), then the paper's
+surrogates. Time per stage, accuracy, and a check of the exact search against the whole exact grid.
 
 The arms' surrogate stages run at the same time (optimize.optimize_arms), so per-arm stage
 times overlap; the totals are wall times. With --robust R_CM,THETA_DEG (as the CLI's) each arm's
@@ -77,6 +77,10 @@ def main() -> None:
         print(f"tolerance + robust (extra, in the answer, per arm): {both}")
         for arm, r in answer.arms.items():
             print(f"{arm}: {r.robust.sentence(arm)}")
+        if answer.pair is not None and answer.pair.robust is not None:
+            print(f"robust pair (extra, in the answer): {answer.pair.timings_s['robust']:.2f} s, "
+                  f"{answer.pair.robust.pair.pairs_checked} pairs checked")
+            print(f"both arms: {answer.pair.robust.sentence()}")
     print(f"answer, two arms: {answered['at']:.1f} s")
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.

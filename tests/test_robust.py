@@ -81,3 +81,59 @@ def test_robust_1cm_5deg_on_a_sample_operator_holds_up_on_50_points_of_the_set(t
     assert r["base"]["worst"] <= at(r["base"]) + 1e-9  # the reported worst covers these points (a denser set)
     nominal = data["arms"]["right"]["refined"]
     assert r["nominal"]["x"] == pytest.approx(nominal["x"]) and r["nominal"]["exact"] == pytest.approx(nominal["exact"])
+
+
+@pytest.mark.slow
+def test_the_robust_pair_keeps_every_constraint_over_both_arms_cart_errors_where_the_nominal_pair_does_not(
+        tmp_path, capsys):
+    from app import clearance
+
+    settings = tmp_path / "small.json"
+    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10).to_dict()))
+    out = tmp_path / "out"
+    assert cli.main(["optimize", str(SAMPLE_LOGS / "operator_a" / "train"), "--answer-only", "--settings",
+                     str(settings), "--robust", "1,5", "--out", str(out)]) == 0
+    assert "robust to 1 cm and ±5° of cart error, both arms: summed worst" in capsys.readouterr().out
+    data = json.loads((out / "result.json").read_text())
+    s = Settings.from_dict(data["settings"])
+    r = data["pair"]["robust"]
+    assert r["feasible"]
+    rec = logs.load(SAMPLE_LOGS / "operator_a" / "train")
+    as_array = lambda b: np.array([b["x"], b["y"], np.radians(b["theta_deg"])])  # noqa: E731
+    bases = {arm: as_array(b) for arm, b in r["bases"].items()}
+    nominal = {arm: as_array(b) for arm, b in data["pair"]["bases"].items()}
+    # Each arm off its mark independently, at points of its error set the search did not use
+    # (other angles of the edge, inside the disk, between the Θ ends), and the ports pushed at each other.
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0, 2 * np.pi, (12, 2))
+    f = np.sqrt(rng.uniform(0.3, 1.0, (12, 2)))
+    t = rng.uniform(-5.0, 5.0, (12, 2))
+    offsets = [[np.array([0.01 * f[k, i] * np.cos(a[k, i]), 0.01 * f[k, i] * np.sin(a[k, i]), np.radians(t[k, i])])
+                for i in range(2)] for k in range(12)]
+
+    def facing(pair, dtheta_deg):
+        u = (pair["right"][:2] - pair["left"][:2]) / np.hypot(*(pair["right"][:2] - pair["left"][:2])) * 0.01
+        return [np.r_[u, np.radians(dtheta_deg[0])], np.r_[-u, np.radians(dtheta_deg[1])]]
+
+    offsets += [facing(bases, (tl, tr)) for tl in (-5.0, 5.0) for tr in (-5.0, 5.0)]
+
+    def closest(pair, off):
+        replayed = clearance.pair_replay(rec.arm("left"), rec.arm("right"), pair["left"] + off[0],
+                                         pair["right"] + off[1], s.base_z, s.clearance)
+        return replayed.distance.distance.min()
+
+    for off in offsets:
+        assert closest(bases, off) >= s.clearance
+        assert np.hypot(*(bases["left"][:2] + off[0][:2] - bases["right"][:2] - off[1][:2])) >= s.port_separation
+    # The nominal pair, pushed the same way, does not keep the clearance: the robust pair is needed.
+    assert not r["nominal"]["holds_under_error"]
+    assert min(closest(nominal, facing(nominal, (tl, tr))) for tl in (-5.0, 5.0) for tr in (-5.0, 5.0)) < s.clearance
+    report = robust.CartError(0.01, 5.0).offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
+    for arm in ("left", "right"):  # every reported score reproduces
+        tr = rec.arm(arm)
+        score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
+        assert r["bases"][arm]["exact"] == pytest.approx(float(score(bases[arm][None])[0]), rel=1e-9)
+        assert r["bases"][arm]["worst"] == pytest.approx(float(robust.worst(score, bases[arm], report)[0]), rel=1e-9)
+        assert r["nominal"]["bases"][arm]["worst"] == pytest.approx(
+            float(robust.worst(score, nominal[arm], report)[0]), rel=1e-9)
+    assert r["gains"] == pytest.approx(r["worst"] - r["nominal"]["worst"])
