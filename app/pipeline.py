@@ -4,8 +4,8 @@
 
 1. **The answer** (seconds): each arm's exact optimum (:func:`app.optimize.answer_arm`: an
    exact coarse grid, refined exactly) and, with both arms, the pair under the clearance and
-   port constraints (:func:`app.pair.optimize_pair`; with a cart error also the pair robust to
-   it, :func:`app.pair.robust_pair`). ``on_answer`` receives it at once.
+   port constraints (:func:`app.pair.optimize_pair`). ``on_answer`` receives it at once; with a
+   cart error the pair robust to it follows (:func:`app.pair.robust_pair`, ``PairResult.robust``).
 2. **The paper's surrogates** (unless ``surrogates=False``): sampling, LASSO, SVR and the MLP
    (Table I), the surrogate optimum, the exact grid check and the test-task comparison
    (:func:`app.optimize.optimize_arms`). The recommendation stays exact: the best of the
@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -57,14 +57,15 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
     pair = _pair(answers, patterns, trajectories, settings, progress, cancel) if both else None
     timings = {"answer_arms": t_arms - t0, "answer_pair": time.perf_counter() - t_arms}
     timings["answer"] = time.perf_counter() - t0
-    answer = Placement(answers, pair, complete=not surrogates, timings_s=dict(timings))
     if on_answer is not None:
-        on_answer(answer)
+        on_answer(Placement(answers, pair, complete=not surrogates, timings_s=dict(timings)))
+    # The pair robust to the cart error comes after the answer (seconds more), before the surrogates.
+    pair = _robust(pair, answers, patterns, trajectories, settings, progress, cancel, timings)
     if not surrogates:
-        answer.timings_s["total"] = timings["answer"]
+        timings["total"] = time.perf_counter() - t0
         for arm in answers if progress is not None else ():
             progress(Progress(arm, DONE, 1.0))
-        return answer
+        return Placement(answers, pair, complete=True, timings_s=timings)
     t1 = time.perf_counter()
     results = opt.optimize_arms(patterns, settings, progress=progress, cancel=cancel, workers=workers,
                                 answers=answers)
@@ -73,19 +74,27 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
         t2 = time.perf_counter()
         pair = _pair(results, patterns, trajectories, settings, progress, cancel)
         timings["pair_again"] = time.perf_counter() - t2
+        pair = _robust(pair, results, patterns, trajectories, settings, progress, cancel, timings)
     timings["total"] = time.perf_counter() - t0
     return Placement(results, pair, complete=True, timings_s=timings)
 
 
 def _pair(results, patterns, trajectories, settings, progress, cancel) -> PairResult:
-    """The pair; with the settings' cart error also the pair robust to it (PairResult.robust)."""
-    pats, trajs = {arm: p[0] for arm, p in patterns.items()}, {arm: trajectories[arm] for arm in results}
-    pair = pair_search.optimize_pair(results, pats, trajs, settings, progress, cancel)
-    if settings.cart_error is not None:
-        t0 = time.perf_counter()
-        pair.robust = pair_search.robust_pair(results, pats, trajs, settings, pair, cancel)
-        pair.timings_s["robust"] = time.perf_counter() - t0
-    return pair
+    return pair_search.optimize_pair(results, {arm: p[0] for arm, p in patterns.items()},
+                                     {arm: trajectories[arm] for arm in results}, settings, progress, cancel)
+
+
+def _robust(pair, results, patterns, trajectories, settings, progress, cancel, timings) -> PairResult | None:
+    """The pair with its robust pair (PairResult.robust) where the settings have a cart error."""
+    if pair is None or settings.cart_error is None:
+        return pair
+    t0 = time.perf_counter()
+    if progress is not None:
+        progress(Progress("pair", "robust pair", 1.0))  # the bar has the pair's share full: the status says it
+    robust = pair_search.robust_pair(results, {arm: p[0] for arm, p in patterns.items()},
+                                     {arm: trajectories[arm] for arm in results}, settings, pair, cancel)
+    timings["robust_pair"] = time.perf_counter() - t0
+    return replace(pair, robust=robust)
 
 
 def _moved(answer: ArmResult, result: ArmResult) -> bool:

@@ -77,10 +77,10 @@ def main() -> None:
         print(f"tolerance + robust (extra, in the answer, per arm): {both}")
         for arm, r in answer.arms.items():
             print(f"{arm}: {r.robust.sentence(arm)}")
-        if answer.pair is not None and answer.pair.robust is not None:
-            print(f"robust pair (extra, in the answer): {answer.pair.timings_s['robust']:.2f} s, "
-                  f"{answer.pair.robust.pair.pairs_checked} pairs checked")
-            print(f"both arms: {answer.pair.robust.sentence()}")
+        if done.pair is not None and done.pair.robust is not None:
+            print(f"robust pair (after the answer): {done.timings_s['robust_pair']:.2f} s, "
+                  f"{done.pair.robust.pair.pairs_checked} pairs checked")
+            print(f"both arms: {done.pair.robust.sentence()}")
     print(f"answer, two arms: {answered['at']:.1f} s")
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.

@@ -240,6 +240,9 @@ def test_the_robust_control_gives_the_optimisation_its_cart_error(dash):
         assert r.robust is not None and (r.robust.error.radius_m, r.robust.error.theta_deg) == (0.01, 5.0)
         assert r.robust.worst >= r.robust.nominal_worst
         assert r.robust.sentence(arm) in dash.controls.g_optimum.content
+    robust_pair = dash.optimum.pair.robust  # both arms on screen: the pair robust to it too
+    assert robust_pair is not None and robust_pair.error == dash.optimum.arms["left"].robust.error
+    assert f"Both arms {robust_pair.sentence()}" in dash.controls.g_optimum.content
 
 
 def test_the_weighting_control_weighs_the_live_scores_and_maps_by_time(dash):
