@@ -68,11 +68,6 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
         if p["feasible"]:
             head += "  \n" + "; ".join(f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, "
                                        f"Θ {b['theta_deg']:.1f}°" for arm, b in p["bases"].items())
-        if opt.pair.robust is not None:
-            rp = opt.pair.robust
-            head += f"  \nBoth arms {rp.sentence()}" + ("" if not rp.pair.feasible else ": " + "; ".join(
-                f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°"
-                for arm, b in rp.to_dict()["bases"].items())) + "."
             if not np.isclose(view.alpha, opt.settings.alpha):
                 again = pair_here
                 if again is None:
@@ -86,6 +81,11 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
                                  for arm, b in a["bases"].items())
                              + f" (given up {a['score_lost_pct']:.1f} %)." + ("" if a["feasible"] else
                                                                               f" ⚠ {a['message']}"))
+        if opt.pair.robust is not None:
+            rp = opt.pair.robust
+            head += f"  \nBoth arms {rp.sentence()}" + ("" if not rp.pair.feasible else ": " + "; ".join(
+                f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°"
+                for arm, b in rp.to_dict()["bases"].items())) + "."
     warnings = [w for r in opt.arms.values() for w in r.warnings] + (opt.pair.warnings() if opt.pair else [])
     if warnings:
         head += "  \n" + "  \n".join(f"⚠ {w}" for w in warnings)
