@@ -168,18 +168,34 @@ _ROWS = 38
 _GROUP = 16  # bases per parallel iteration of score_parts
 
 
+@numba.njit(inline="always", **_OPTS)
+def _base_rotation(theta, T):
+    """R_base_world = R_tiltᵀ · Rz(−Θ) as 9 scalars (row-major); T (9,) is R_tilt row-major."""
+    c, s = np.cos(theta), np.sin(theta)
+    return (T[0] * c - T[3] * s, T[0] * s + T[3] * c, T[6],
+            T[1] * c - T[4] * s, T[1] * s + T[4] * c, T[7],
+            T[2] * c - T[5] * s, T[2] * s + T[5] * c, T[8])
+
+
 @numba.njit(**_OPTS)
-def _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S):
-    """Stage 1 for poses start … start + n − 1 (columns of P, R) seen from one base: rows
-    _OK, _Q3, _Y, _X and _G of the scratch S."""
+def _geometry(C, bx, by, bz, P, R, start, n, r_min, S):
+    """Stage 1 for poses start … start + n − 1 (columns of P, R) seen from one base (C: its
+    R_base_world, :func:`_base_rotation`): rows _OK, _Q3, _Y, _X and _G of the scratch S."""
     B = _B
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = C
     for k in range(n):
         i = start + k
         dx, dy, dz = P[0, i] - bx, P[1, i] - by, P[2, i] - bz
-        px, py, pz = c * dx + s * dy, -s * dx + c * dy, dz
-        r00, r01, r02 = c * R[0, i] + s * R[3, i], c * R[1, i] + s * R[4, i], c * R[2, i] + s * R[5, i]
-        r10, r11, r12 = -s * R[0, i] + c * R[3, i], -s * R[1, i] + c * R[4, i], -s * R[2, i] + c * R[5, i]
-        r20, r21, r22 = R[6, i], R[7, i], R[8, i]
+        px, py, pz = c00 * dx + c01 * dy + c02 * dz, c10 * dx + c11 * dy + c12 * dz, c20 * dx + c21 * dy + c22 * dz
+        r00 = c00 * R[0, i] + c01 * R[3, i] + c02 * R[6, i]
+        r01 = c00 * R[1, i] + c01 * R[4, i] + c02 * R[7, i]
+        r02 = c00 * R[2, i] + c01 * R[5, i] + c02 * R[8, i]
+        r10 = c10 * R[0, i] + c11 * R[3, i] + c12 * R[6, i]
+        r11 = c10 * R[1, i] + c11 * R[4, i] + c12 * R[7, i]
+        r12 = c10 * R[2, i] + c11 * R[5, i] + c12 * R[8, i]
+        r20 = c20 * R[0, i] + c21 * R[3, i] + c22 * R[6, i]
+        r21 = c20 * R[1, i] + c21 * R[4, i] + c22 * R[7, i]
+        r22 = c20 * R[2, i] + c21 * R[5, i] + c22 * R[8, i]
         # The wrist-pitch point: the tool point minus L along the projection of the tool
         # point onto the plane normal to the tool x axis (the wrist-yaw axis).
         dot = px * r00 + py * r10 + pz * r20
@@ -276,22 +292,23 @@ def _joints(w, n, S):
 
 
 @numba.njit(**_OPTS)
-def _block(c, s, bx, by, bz, P, R, start, n, r_min, w, S):
+def _block(C, bx, by, bz, P, R, start, n, r_min, w, S):
     """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _B,)."""
-    _geometry(c, s, bx, by, bz, P, R, start, n, r_min, S)
+    _geometry(C, bx, by, bz, P, R, start, n, r_min, S)
     _angles(S)
     _manipulability(S)
     _joints(w, n, S)
 
 
 @numba.njit(parallel=True, **_OPTS)
-def score_parts(bases, base_z, P, R, weights, n_first, r_min, w, out):
+def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, out):
     """out[m, 0] = Σ weights · score of poses 0 … n_first − 1 from base m, out[m, 1] = that of
     the rest (0 for an unreachable pose). The caller puts the visited poses first, so one pass
     gives both parts of S(α) = S_visited + α · S_unvisited and no α ever needs a rescoring.
 
     P (3, N) and R (9, N) (row-major rotation entries) hold the poses in the world frame,
-    one pose per column so that the vectorised loops read contiguous lanes.
+    one pose per column so that the vectorised loops read contiguous lanes; tilt (9,) is the
+    mount's R_tilt, row-major (the identity for the paper's upright base).
     """
     N, M = P.shape[1], bases.shape[0]
     B = _B
@@ -300,12 +317,12 @@ def score_parts(bases, base_z, P, R, weights, n_first, r_min, w, out):
     for g in numba.prange((M + _GROUP - 1) // _GROUP):
         S = np.zeros(_ROWS * B)  # per group, so per thread; a short last block computes on old lanes
         for m in range(g * _GROUP, min(M, (g + 1) * _GROUP)):
-            c, s = np.cos(bases[m, 2]), np.sin(bases[m, 2])
+            C = _base_rotation(bases[m, 2], tilt)
             first = 0.0
             rest = 0.0
             for start in range(0, N, B):
                 n = min(B, N - start)
-                _block(c, s, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
+                _block(C, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
                 for k in range(n):
                     v = weights[start + k] * (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) \
                         if S[_OK * B + k] > 0.0 else 0.0
@@ -318,14 +335,14 @@ def score_parts(bases, base_z, P, R, weights, n_first, r_min, w, out):
 
 
 @numba.njit(**_OPTS)
-def pose_terms(base, base_z, P, R, r_min, w, q, ok, jm, lm, am):
-    """Per-pose parts for one base, written into q (N, 6), ok, jm, lm, am (N,)."""
+def pose_terms(base, base_z, tilt, P, R, r_min, w, q, ok, jm, lm, am):
+    """Per-pose parts for one base (tilt as score_parts'), written into q (N, 6), ok, jm, lm, am (N,)."""
     B = _B
     S = np.zeros(_ROWS * B)
-    c, s = np.cos(base[2]), np.sin(base[2])
+    C = _base_rotation(base[2], tilt)
     for start in range(0, P.shape[1], B):
         n = min(B, P.shape[1] - start)
-        _block(c, s, base[0], base[1], base_z, P, R, start, n, r_min, w, S)
+        _block(C, base[0], base[1], base_z, P, R, start, n, r_min, w, S)
         for k in range(n):
             ok[start + k] = S[_OK * B + k] > 0.0
             jm[start + k], lm[start + k], am[start + k] = S[_JM * B + k], S[_MAN * B + k], S[(_MAN + 1) * B + k]
@@ -431,7 +448,7 @@ def sample_clearance(L, R, r_left, r_right, out, arg):
 
 
 @numba.njit(**_OPTS)
-def capsule_segments(values, bases, base_z, parent, kind, T_pj, axis, link_of, a, b, out):
+def capsule_segments(values, bases, base_z, tilt, parent, kind, T_pj, axis, link_of, a, b, out):
     """World ends of every capsule of the arm, per configuration: out[i, c, 0] and out[i, c, 1]
     (n, C, 2, 3) are a[c] and b[c] (C, 3) carried from their link's frame to the world.
     Serial: about a microsecond per configuration, and a parallel loop would add two seconds
@@ -439,17 +456,20 @@ def capsule_segments(values, bases, base_z, parent, kind, T_pj, axis, link_of, a
 
     values (n, J): each joint's value [rad or m] (mimic joints already resolved; fixed: any);
     bases (n, 3): X [m], Y [m], Θ [rad] per configuration, T_world_base = Trans(X, Y, base_z) ·
-    Rz(Θ); the joint tree as arrays, parents first: parent (J,) link index of joint j's
-    parent (link 0 is the root, link j + 1 joint j's child), kind (J,) 0 fixed, 1 revolute,
-    2 prismatic, T_pj (J, 4, 4) T_parent_joint, axis (J, 3) unit; link_of (C,) each capsule's link.
+    Rz(Θ) · R_tilt (tilt (9,): R_tilt row-major); the joint tree as arrays, parents first:
+    parent (J,) link index of joint j's parent (link 0 is the root, link j + 1 joint j's child),
+    kind (J,) 0 fixed, 1 revolute, 2 prismatic, T_pj (J, 4, 4) T_parent_joint, axis (J, 3) unit;
+    link_of (C,) each capsule's link.
     """
     n, J, C = values.shape[0], kind.shape[0], link_of.shape[0]
     P = np.empty((J + 1, 3, 4))  # T_world_link, affine rows
     for i in range(n):
         c, s = np.cos(bases[i, 2]), np.sin(bases[i, 2])
-        P[0, 0, 0], P[0, 0, 1], P[0, 0, 2], P[0, 0, 3] = c, -s, 0.0, bases[i, 0]
-        P[0, 1, 0], P[0, 1, 1], P[0, 1, 2], P[0, 1, 3] = s, c, 0.0, bases[i, 1]
-        P[0, 2, 0], P[0, 2, 1], P[0, 2, 2], P[0, 2, 3] = 0.0, 0.0, 1.0, base_z
+        for k in range(3):  # Rz(Θ) · R_tilt
+            P[0, 0, k] = c * tilt[k] - s * tilt[3 + k]
+            P[0, 1, k] = s * tilt[k] + c * tilt[3 + k]
+            P[0, 2, k] = tilt[6 + k]
+        P[0, 0, 3], P[0, 1, 3], P[0, 2, 3] = bases[i, 0], bases[i, 1], base_z
         for j in range(J):
             A = P[parent[j]]
             Q = P[j + 1]
@@ -497,13 +517,14 @@ def warm_up(launch, on_scoring=None) -> None:
     seg = np.zeros((1, 1, 1, 7))
     store = seg.astype(np.float32)  # the pair search keeps its segments in float32 (app.pair)
     radius = np.zeros(1)
-    launch(score_parts, np.zeros((1, 3)), 0.0, P, R, np.ones(1), 1, 0.0, w, np.zeros((1, 2)))
-    launch(pose_terms, np.zeros(3), 0.0, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_), np.zeros(1),
-           np.zeros(1), np.zeros(1))
+    tilt = np.eye(3).ravel()
+    launch(score_parts, np.zeros((1, 3)), 0.0, tilt, P, R, np.ones(1), 1, 0.0, w, np.zeros((1, 2)))
+    launch(pose_terms, np.zeros(3), 0.0, tilt, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
+           np.zeros(1), np.zeros(1), np.zeros(1))
     if on_scoring is not None:
         on_scoring()
     launch(pair_clearance, store, store, radius, radius, np.zeros((1, 2), dtype=np.int64), 0.0, np.zeros(1))
     launch(sample_clearance, seg[0], seg[0], radius, radius, np.zeros(1), np.zeros(1, dtype=np.int64))
     one = np.zeros(1, dtype=np.int64)
-    launch(capsule_segments, np.zeros((1, 1)), np.zeros((1, 3)), 0.0, one, one, np.eye(4)[None], np.eye(3)[:1], one,
-           np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 1, 2, 3)))
+    launch(capsule_segments, np.zeros((1, 1)), np.zeros((1, 3)), 0.0, tilt, one, one, np.eye(4)[None], np.eye(3)[:1],
+           one, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 1, 2, 3)))

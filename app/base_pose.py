@@ -2,7 +2,9 @@
 
 The PSM's base frame has its origin at the remote centre of motion (the port): a base pose
 puts it at (X, Y) [m] in the world's horizontal plane, at the settings' height ``base_z``,
-turned by Θ about world z, i.e. ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)``. In arrays a
+turned by Θ about world z, i.e. ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)``; a tilted mount
+(a recorded set-up's, app.settings.Settings.base_tilt) adds its fixed rotation after Θ,
+``Trans(X, Y, base_z) · Rz(Θ) · R_tilt``. In arrays a
 base is (X [m], Y [m], Θ [rad]); in JSON and on screen ``{"x": m, "y": m, "theta_deg": °}``.
 """
 
@@ -42,9 +44,9 @@ class BasePose:
         """``{"x", "y", "theta_deg"}`` and ``extra`` (e.g. ``exact=`` the score there)."""
         return {"x": self.x, "y": self.y, "theta_deg": self.theta_deg, **extra}
 
-    def T_world_base(self, base_z: float) -> np.ndarray:
-        """(4, 4) at height base_z [m]."""
-        return base_transform(self.to_array(), base_z)
+    def T_world_base(self, base_z: float, tilt=None) -> np.ndarray:
+        """(4, 4) at height base_z [m], tilted by ``tilt`` (3, 3) where given."""
+        return base_transform(self.to_array(), base_z, tilt)
 
     def body_direction(self) -> np.ndarray:
         """(2,) unit X–Y direction in which the arm's body extends from its port (:func:`body_direction`)."""
@@ -96,9 +98,9 @@ def body_direction(theta) -> np.ndarray:
     return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
 
 
-def base_transform(base, base_z: float) -> np.ndarray:
-    """``T_world_base`` for bases as arrays (X [m], Y [m], Θ [rad]) at height base_z [m]: (4, 4)
-    for one base (3,), (n, 4, 4) for bases (n, 3)."""
+def base_transform(base, base_z: float, tilt=None) -> np.ndarray:
+    """``T_world_base`` for bases as arrays (X [m], Y [m], Θ [rad]) at height base_z [m], with the
+    mount's R_tilt (3, 3) after Rz(Θ) where given: (4, 4) for one base (3,), (n, 4, 4) for bases (n, 3)."""
     b = np.asarray(base, dtype=float)
     flat = b.reshape(-1, 3)
     T = np.zeros((len(flat), 4, 4))
@@ -106,4 +108,6 @@ def base_transform(base, base_z: float) -> np.ndarray:
     T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
     T[:, 2, 2] = T[:, 3, 3] = 1.0
     T[:, :3, 3] = np.column_stack([flat[:, :2], np.full(len(flat), float(base_z))])
+    if tilt is not None:
+        T[:, :3, :3] = T[:, :3, :3] @ np.asarray(tilt, dtype=float)
     return T[0] if b.ndim == 1 else T

@@ -7,7 +7,8 @@ radius, a cylinder the capsule of its axis and radius (``tests/test_clearance.py
 that every primitive lies inside its capsule). Link poses come from the URDF's own joint
 tree, batched over samples, so the parallelogram's mimic links move as drawn.
 
-Frames: ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)`` as in :mod:`app.scoring`; the base
+Frames: ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)`` (· R_tilt on a tilted mount: the
+``tilt``/``tilts`` arguments) as in :mod:`app.scoring`; the base
 origin is the arm's remote centre of motion (RCM), i.e. its port. Lengths in metres.
 
 By default the clearance is that of the arms outside the patient: every capsule is cut at
@@ -177,9 +178,10 @@ class CapsuleModel:
                   np.ascontiguousarray(self.a, dtype=float), np.ascontiguousarray(self.b, dtype=float))
         return arrays, source, scale, shift
 
-    def segments(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0) -> np.ndarray:
+    def segments(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0, tilt=None) -> np.ndarray:
         """World-frame capsule segments (n, C, 2, 3) for joint values q (n, 6) at ``base``
-        (X [m], Y [m], Θ [rad]; one (3,) or one per sample (n, 3)) and height base_z [m].
+        (X [m], Y [m], Θ [rad]; one (3,) or one per sample (n, 3)) and height base_z [m], on a
+        mount tilted by ``tilt`` (3, 3) where given.
         Compiled where numba is (the pair search calls this for every candidate); the same
         numbers as :meth:`link_poses` to rounding (tests/test_clearance.py)."""
         from app import scoring
@@ -192,14 +194,15 @@ class CapsuleModel:
             values = np.ascontiguousarray(np.column_stack([q, np.full(len(q), float(jaw))])[:, source] * scale + shift)
             bases = np.array(np.broadcast_to(np.asarray(base, dtype=float), (len(q), 3)), order="C")  # one signature
             out = np.empty((len(q), len(self.links), 2, 3))
-            scoring.launch(_kernels.capsule_segments, values, bases, float(base_z), *arrays, out)
+            scoring.launch(_kernels.capsule_segments, values, bases, float(base_z), scoring.validate_tilt(tilt),
+                           *arrays, out)
             return out
-        return self.segments_numpy(q, base, base_z, jaw)
+        return self.segments_numpy(q, base, base_z, jaw, tilt)
 
-    def segments_numpy(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0) -> np.ndarray:
+    def segments_numpy(self, q: np.ndarray, base, base_z: float, jaw: float = 0.0, tilt=None) -> np.ndarray:
         """:meth:`segments` from :meth:`link_poses`, in numpy: the reference, and the path without numba."""
         poses = self.link_poses(q, jaw)
-        T_world_base = base_transform(base, base_z)
+        T_world_base = base_transform(base, base_z, tilt)
         out = np.empty((len(np.atleast_2d(q)), len(self.links), 2, 3))
         for name in dict.fromkeys(self.links):
             idx = [i for i, ln in enumerate(self.links) if ln == name]
@@ -276,14 +279,15 @@ class ArmDistance:
 
 
 def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, inside: bool = False,
-                 capsules: CapsuleModel | None = None, chunk: int = 2048) -> ArmDistance:
+                 capsules: CapsuleModel | None = None, chunk: int = 2048, tilts=None) -> ArmDistance:
     """Minimum distance between the two arms' capsules, sample by sample.
 
     q_left, q_right: (n, 6) joint values; base_left, base_right: (X [m], Y [m], Θ [rad]);
     base_z: the ports' height [m]; inside: also the parts below the port plane (see the
-    module docstring). Vectorised over samples and capsule pairs (chunks of ``chunk``
-    samples bound the memory).
+    module docstring); tilts: arm → its mount's R_tilt (3, 3) where tilted. Vectorised over
+    samples and capsule pairs (chunks of ``chunk`` samples bound the memory).
     """
+    tilts = tilts or {}
     m = capsules or model()
     q_left, q_right = np.atleast_2d(q_left), np.atleast_2d(q_right)
     if q_left.shape != q_right.shape or q_left.shape[1:] != (6,):
@@ -293,8 +297,8 @@ def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, insid
     L, R = np.empty((n, C, 2, 3)), np.empty((n, C, 2, 3))
     for s in range(0, n, chunk):
         sl = slice(s, s + chunk)
-        seg_l, keep_l = flagged(m, q_left[sl], base_left, base_z, inside)
-        seg_r, keep_r = flagged(m, q_right[sl], base_right, base_z, inside)
+        seg_l, keep_l = flagged(m, q_left[sl], base_left, base_z, inside, tilts.get("left"))
+        seg_r, keep_r = flagged(m, q_right[sl], base_right, base_z, inside, tilts.get("right"))
         L[sl], R[sl] = seg_l, seg_r
         dist[sl], k[sl] = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius)
     found = k >= 0
@@ -306,9 +310,9 @@ def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, insid
                        np.where(found[:, None], pl, np.nan), np.where(found[:, None], pr, np.nan))
 
 
-def flagged(m: CapsuleModel, q, base, base_z: float, inside: bool) -> tuple[np.ndarray, np.ndarray]:
+def flagged(m: CapsuleModel, q, base, base_z: float, inside: bool, tilt=None) -> tuple[np.ndarray, np.ndarray]:
     """World segments (n, C, 2, 3) and (n, C) bool: measured (all, or what is above the ports)."""
-    return _measured(m.segments(q, base, base_z), base_z, inside)
+    return _measured(m.segments(q, base, base_z, tilt=tilt), base_z, inside)
 
 
 def _measured(seg: np.ndarray, base_z: float, inside: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -358,14 +362,17 @@ class Contacts:
 
 
 def contacts(m: CapsuleModel, q_left, base_left, q_right, base_right, base_z: float, threshold: float | None,
-             inside: bool = False, chunk: int = 1024) -> Contacts:
+             inside: bool = False, chunk: int = 1024, tilts=None) -> Contacts:
     """:class:`Contacts` of the arms posed q_left, q_right (n, 6) at bases (X [m], Y [m], Θ [rad])
     of height base_z [m]; threshold None: nothing is flagged close. The minimum comes from the
     compiled per-sample kernel; every capsule pair is measured only at the moments closer than
-    the threshold (in chunks of ``chunk``), the only ones with anything to flag."""
+    the threshold (in chunks of ``chunk``), the only ones with anything to flag. tilts: arm → its
+    mount's R_tilt where tilted."""
     q_left, q_right = np.atleast_2d(q_left), np.atleast_2d(q_right)
     n, C = len(q_left), len(m.links)
-    full = {"left": m.segments(q_left, base_left, base_z), "right": m.segments(q_right, base_right, base_z)}
+    tilts = tilts or {}
+    full = {"left": m.segments(q_left, base_left, base_z, tilt=tilts.get("left")),
+            "right": m.segments(q_right, base_right, base_z, tilt=tilts.get("right"))}
     (seg_l, keep_l), (seg_r, keep_r) = (_measured(full[arm], base_z, inside) for arm in ("left", "right"))
     dist, k = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius)
     k = np.maximum(k, 0)  # −1: nothing measured (dist inf); any pair names it
@@ -477,14 +484,15 @@ def align(t_left: np.ndarray, t_right: np.ndarray, tolerance_s: float = ALIGN_TO
 
 
 def arm_q(trajectory, base, base_z: float, index=None,
-          min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> np.ndarray:
-    """Joint values (k, 6) of an arm at ``base`` following ``trajectory`` (at samples ``index``):
-    ik, held at the joint limits where a pose is out of reach (where the arm would stop)."""
+          min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None) -> np.ndarray:
+    """Joint values (k, 6) of an arm at ``base`` (on a mount tilted by ``tilt`` where given)
+    following ``trajectory`` (at samples ``index``): ik, held at the joint limits where a pose is
+    out of reach (where the arm would stop)."""
     from app import scoring
 
     idx = slice(None) if index is None else index
     parts = scoring.score_poses(np.asarray(base, dtype=float), trajectory.positions[idx], trajectory.rotations[idx],
-                                base_z, min_shaft_distance=min_shaft_distance)
+                                base_z, min_shaft_distance=min_shaft_distance, tilt=tilt)
     return np.clip(parts.q, kin.Q_MIN, kin.Q_MAX)
 
 
@@ -524,13 +532,16 @@ class PairReplay:
 
 
 def pair_replay(left, right, base_left, base_right, base_z: float, threshold: float = CLEARANCE, *,
-                inside: bool = False, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> PairReplay:
+                inside: bool = False, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE,
+                tilts=None) -> PairReplay:
     """Both arms' trajectories (app.logs.Trajectory, world frame) replayed time-aligned at
-    base_left and base_right (X [m], Y [m], Θ [rad]): the clearance at every moment."""
+    base_left and base_right (X [m], Y [m], Θ [rad]), on mounts tilted by tilts (arm → R_tilt
+    where tilted): the clearance at every moment."""
+    tilts = tilts or {}
     il, ir = align(left.t, right.t)
-    q_l = arm_q(left, base_left, base_z, il, min_shaft_distance)
-    q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance)
-    dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside)
+    q_l = arm_q(left, base_left, base_z, il, min_shaft_distance, tilts.get("left"))
+    q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance, tilts.get("right"))
+    dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside, tilts=tilts)
     bases = {"left": BasePose.from_array(base_left).to_dict(), "right": BasePose.from_array(base_right).to_dict()}
     return PairReplay(np.asarray(left.t, dtype=float)[il], dist, float(threshold),
                       port_separation(base_left, base_right), bases)

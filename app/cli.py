@@ -7,7 +7,7 @@ import shutil
 import sys
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +30,7 @@ def _cmd_urdf(args) -> None:
 
 
 def _cmd_score(args) -> None:
-    from app import pattern, scoring
+    from app import move, pattern, scoring
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
@@ -38,6 +38,7 @@ def _cmd_score(args) -> None:
                         **({} if args.base_z is None else {"base_z": args.base_z}))
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, _frame_options(args))
     recorded = _recorded_setup(recs)
+    settings = move.with_recorded_tilts(settings, recorded)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
         # The recorded set-up where the recording has one (a ROS bag), else each arm's own range
@@ -47,7 +48,7 @@ def _cmd_score(args) -> None:
             r = recorded[arm]
             centre = (r["x"], r["y"], rng_.turned_in(r["theta_deg"]))
             height = r["height_m"] if args.base_z is None else args.base_z
-            print(f"[{arm} arm] the recorded set-up (tilt {r['tilt_deg']:.1f}° from vertical, scored upright)")
+            print(f"[{arm} arm] the recorded set-up ({move.tilt_note(arm, r, settings)})")
         else:
             centre = (rng_.center[0], rng_.center[1], float(np.degrees(rng_.center[2])))
         x, y, theta_deg = (c if v is None else v for v, c in zip((args.x, args.y, args.theta_deg), centre))
@@ -59,7 +60,7 @@ def _cmd_score(args) -> None:
         traj = _trajectory(recs, arm)
         wp = pattern.analyze(traj.positions, traj.rotations, _workspace(args), durations=traj.durations())
         _wait_for_kernels(args)
-        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height)
+        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height, tilt=settings.tilt(arm))
         total = parts.final(wp.rep_visited, settings.alpha, wp.weights(settings.weighting))
         r = parts.reachable
         print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
@@ -331,16 +332,19 @@ def _settings_from_args(args):
 
 def run_optimization(train_paths, test_paths, arms, settings, args, progress=None, cancel=None, on_answer=None):
     """Patterns from the logs, then app.pipeline.optimize (the answer, passed to on_answer
-    (Placement) at once, then the surrogates unless ``args.answer_only``). Returns (results,
-    provenance, replays, pair, patterns, trajectories): provenance holds the sources, each recording's frame and the
-    recordings' warnings; replays maps each arm to the training motion replayed at the middle
-    of its range and at the recommended placement (the pair's when both arms were placed
-    together, else the arm's optimum) (app.replay.Replay, Replay); pair is the
+    (Placement) at once, then the surrogates unless ``args.answer_only``). Returns a :class:`_Run`
+    of (results, provenance, replays, pair, patterns, trajectories, settings): provenance holds
+    the sources, each recording's frame and the recordings' warnings; replays maps each arm to the
+    training motion replayed at the middle of its range and at the recommended placement (the
+    pair's when both arms were placed together, else the arm's optimum) (app.replay.Replay,
+    Replay); pair is the
     app.pair.PairResult, or None; patterns maps each arm to its (training, test or None)
-    WorkingPattern, trajectories to its training app.logs.Trajectory."""
-    from app import pattern, pipeline
+    WorkingPattern, trajectories to its training app.logs.Trajectory; settings are those used: the
+    given ones, with a recorded set-up's tilted mounts (app.move.with_recorded_tilts)."""
+    from app import move, pattern, pipeline
 
     recs = _load_logs(train_paths, args, settings.frame_options())
+    settings = move.with_recorded_tilts(settings, _recorded_setup(recs))
     test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
     patterns, trajs = {}, {}
     for arm in arms:
@@ -373,7 +377,20 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
     if _recorded_setup(recs):  # the recording says where the arms were: how to get from there
         provenance["move"] = _setup_moves(recs, results, both, chosen, patterns, settings)
-    return results, provenance, replays, both, patterns, trajs
+    return _Run(results, provenance, replays, both, patterns, trajs, settings)
+
+
+@dataclass
+class _Run:
+    """What :func:`run_optimization` gives."""
+
+    results: dict
+    provenance: dict
+    replays: dict
+    pair: object
+    patterns: dict
+    trajectories: dict
+    settings: object
 
 
 def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
@@ -386,14 +403,14 @@ def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
     scores = {}
     for arm in recommended:
         r = recorded[arm]
-        at_recorded = optimize.Scorer(patterns[arm][0], settings.replace(base_z=r["height_m"]))(
+        at_recorded = optimize.Scorer(patterns[arm][0], settings.replace(base_z=r["height_m"]), arm)(
             BasePose.from_dict(r).to_array()[None])[0]
         here = both.scores[arm] if both is not None and both.feasible else results[arm].refined.exact
         scores[arm] = (at_recorded, here)
     moves = move.setup_moves(recorded, recommended, settings.base_z, scores)
     for arm, m in moves.items():
         m["replay"] = move.replay_comparison(_trajectory(recs, arm), recorded[arm], recommended[arm], settings.base_z,
-                                             min_shaft_distance=settings.min_shaft_distance)
+                                             min_shaft_distance=settings.min_shaft_distance, tilt=settings.tilt(arm))
     return moves
 
 
@@ -410,7 +427,8 @@ def _trajectory(recs, arm):
 def _replay(recs, arm, settings, base):
     from app import replay
 
-    return replay.replay(_trajectory(recs, arm), base, settings.base_z, min_shaft_distance=settings.min_shaft_distance)
+    return replay.replay(_trajectory(recs, arm), base, settings.base_z, min_shaft_distance=settings.min_shaft_distance,
+                         tilt=settings.tilt(arm))
 
 
 def _print_result(arm, r) -> None:
@@ -491,11 +509,12 @@ def _cmd_optimize(args) -> None:
     settings = _settings_from_args(args)
     bar = _Progress()
     try:
-        results, provenance, replays, both, _, _ = run_optimization(
+        run = run_optimization(
             args.logs, args.test, _arms(args), settings, args, progress=bar,
             on_answer=lambda placement: [tqdm.write(line, file=sys.stdout) for line in _answer_lines(placement)])
     finally:
         bar.close()
+    results, provenance, replays, both, settings = run.results, run.provenance, run.replays, run.pair, run.settings
     for arm, r in results.items():
         _print_result(arm, r)
         for w in r.warnings:
@@ -526,7 +545,7 @@ def _cmd_compare(args) -> None:
             train, test = d / "train", d / "test"
             if not train.is_dir():
                 raise CliError(f"{d}: expected a train/ folder (and test/) inside")
-            results, _, _, both, patterns, trajs = run_optimization(
+            run = run_optimization(
                 [train],
                 [test] if test.is_dir() else [],
                 _arms(args),
@@ -534,8 +553,9 @@ def _cmd_compare(args) -> None:
                 args,
                 progress=lambda p, name=d.name: bar(replace(p, task=f"{name} {p.task}")),
             )
+            results, both = run.results, run.pair
             rows[d.name] = {arm: r.to_dict() for arm, r in results.items()}
-            team_inputs[d.name] = (results, patterns, trajs)
+            team_inputs[d.name] = (results, run.patterns, run.trajectories, run.settings)
             if both is not None:
                 pairs[d.name] = both.to_dict()
             for r in results.values():
@@ -612,18 +632,25 @@ def _cmd_compare(args) -> None:
 
 def _team(inputs: dict, settings, objective: str) -> tuple[dict, object]:
     """(arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
-    patterns by arm, trajectories by arm)), for the arms every operator has; the team pair
-    (app.team.TeamPair) when those are both arms and the settings place the pair, else None)."""
+    patterns by arm, trajectories by arm, the settings used)), for the arms every operator has;
+    the team pair (app.team.TeamPair) when those are both arms and the settings place the pair,
+    else None). One placement serves one mount: operators recorded on differently tilted mounts
+    are refused."""
     from app import team
 
-    arms = set.intersection(*(set(results) for results, _, _ in inputs.values()))
-    patterns = {op: {arm: p[0] for arm, p in pats.items()} for op, (_, pats, _) in inputs.items()}
-    teams = {arm: team.from_answers(arm, {op: results[arm] for op, (results, _, _) in inputs.items()},
+    mounts = {op: s.base_tilt for op, (_, _, _, s) in inputs.items()}
+    if len({repr(sorted(m.items())) for m in mounts.values()}) > 1:
+        raise CliError("--team: the operators' recordings stand on differently tilted mounts (" + "; ".join(
+            f"{op}: {', '.join(m) or 'upright'}" for op, m in mounts.items()) + "); one team placement needs one mount")
+    settings = next(iter(inputs.values()))[3]
+    arms = set.intersection(*(set(results) for results, _, _, _ in inputs.values()))
+    patterns = {op: {arm: p[0] for arm, p in pats.items()} for op, (_, pats, _, _) in inputs.items()}
+    teams = {arm: team.from_answers(arm, {op: results[arm] for op, (results, _, _, _) in inputs.items()},
                                     {op: patterns[op][arm] for op in inputs}, settings, objective)
              for arm in ("left", "right") if arm in arms}
     if not (settings.pair and set(teams) == {"left", "right"}):
         return teams, None
-    return teams, team.team_pair(teams, patterns, {op: trajs for op, (_, _, trajs) in inputs.items()}, settings)
+    return teams, team.team_pair(teams, patterns, {op: trajs for op, (_, _, trajs, _) in inputs.items()}, settings)
 
 
 def _add_optimize_options(p) -> None:
@@ -709,6 +736,7 @@ def _cmd_replay(args) -> None:
         options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
     recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options)
     recorded = _recorded_setup(recs)
+    settings = move.with_recorded_tilts(settings, recorded)
     given = (args.x, args.y, args.theta_deg)
     by_default = given == (None, None, None)
     recommended = _recommended(result) if result is not None else {}

@@ -15,7 +15,8 @@ from app import kinematics as kin
 from app import replay
 from app.base_pose import BasePose
 
-#: The paper's base is upright; a recorded RCM tilted more than this is scored as if upright.
+#: The paper's base is upright. A recorded RCM tilted more than this is scored on its tilted
+#: mount (recorded_tilts: Settings.base_tilt); one tilted less, as upright.
 TILT_WARNING_DEG = 5.0
 REPLAY_NAMES = ("recorded set-up", "recommendation")
 
@@ -41,6 +42,27 @@ def setup_moves(recorded: dict, recommended: dict, base_z: float, scores: dict |
     return out
 
 
+def recorded_tilts(recorded: dict) -> dict:
+    """arm → R_tilt (3 × 3 rows) of a recorded set-up (arm → Recording.placements entry) for the
+    arms tilted more than TILT_WARNING_DEG: the ``base_tilt`` settings that score them as
+    recorded."""
+    return {arm: r["R_tilt"] for arm, r in recorded.items() if r["tilt_deg"] > TILT_WARNING_DEG}
+
+
+def with_recorded_tilts(settings, recorded: dict):
+    """The settings with the recorded set-up's tilts (:func:`recorded_tilts`), unless they set
+    base_tilt themselves; unchanged where nothing is tilted."""
+    tilts = recorded_tilts(recorded)
+    return settings.replace(base_tilt=tilts) if tilts and not settings.base_tilt else settings
+
+
+def tilt_note(arm: str, r: dict, settings) -> str:
+    """How an arm's recorded tilt is scored, in words."""
+    if settings.tilt(arm) is not None:
+        return f"tilt {r['tilt_deg']:.1f}° from vertical: scored on that tilted mount"
+    return f"tilt {r['tilt_deg']:.1f}° from vertical, scored upright"
+
+
 def move_lines(moves: dict) -> list[str]:
     """The moves in words, one line per arm, then a line per warning."""
     lines, warnings = [], []
@@ -60,15 +82,17 @@ def move_lines(moves: dict) -> list[str]:
         lines.append(line + ".")
         if m["tilt_deg"] > TILT_WARNING_DEG:
             warnings.append(f"{arm} arm: the recorded remote centre is tilted {m['tilt_deg']:.1f}° from vertical; "
-                            "baseplace's base is upright, so the recorded set-up was scored as if upright")
+                            "both placements are scored on that tilted mount (the paper's base is upright)")
     return lines + [f"⚠ {w}" for w in warnings]
 
 
 def replay_comparison(trajectory, recorded: dict, recommended: BasePose, base_z: float, *,
-                      min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> dict:
+                      min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None) -> dict:
     """The recorded motion replayed at the recorded set-up (its own height) and at the
-    recommendation (at base_z [m]): app.replay.compare_replays under REPLAY_NAMES."""
+    recommendation (at base_z [m]), both on the arm's mount (tilt: its R_tilt where tilted):
+    app.replay.compare_replays under REPLAY_NAMES."""
     here = replay.replay(trajectory, BasePose.from_dict(recorded).to_array(), recorded["height_m"],
-                         min_shaft_distance=min_shaft_distance)
-    there = replay.replay(trajectory, recommended.to_array(), base_z, min_shaft_distance=min_shaft_distance)
+                         min_shaft_distance=min_shaft_distance, tilt=tilt)
+    there = replay.replay(trajectory, recommended.to_array(), base_z, min_shaft_distance=min_shaft_distance,
+                          tilt=tilt)
     return replay.compare_replays(here, there, names=REPLAY_NAMES)

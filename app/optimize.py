@@ -173,25 +173,30 @@ class ArmResult:
 
 class Scorer:
     """The exact score for one arm's pattern under the settings: at their α (call), or both
-    parts (``parts``)."""
+    parts (``parts``); on the arm's mount (settings.tilt(arm)). arm may be left out only where
+    the settings tilt no arm."""
 
-    def __init__(self, pattern: WorkingPattern, settings: Settings):
+    def __init__(self, pattern: WorkingPattern, settings: Settings, arm: str | None = None):
+        if arm is None and settings.base_tilt:
+            raise ValueError("Scorer: the settings tilt an arm's mount (base_tilt): say which arm this is")
         self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
         self.weights = pattern.weights(settings.weighting)
         self.settings = settings
+        self.tilt = None if arm is None else settings.tilt(arm)
 
     def parts(self, bases, progress=None, cancel=None):
         s = self.settings
         return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
                                    min_shaft_distance=s.min_shaft_distance, weights=self.weights,
-                                   progress=progress, cancel=cancel)
+                                   progress=progress, cancel=cancel, tilt=self.tilt)
 
     def __call__(self, bases, progress=None, cancel=None):
         return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)
 
     def reachability(self, base) -> float:
         s = self.settings
-        return scoring.reachability(base, self.p, self.R, s.base_z, min_shaft_distance=s.min_shaft_distance)
+        return scoring.reachability(base, self.p, self.R, s.base_z, min_shaft_distance=s.min_shaft_distance,
+                                    tilt=self.tilt)
 
 
 #: Up to this many grid bases, the exact grid is the whole grid.
@@ -296,7 +301,7 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     if len(pattern.rep_positions) == 0:
         raise ValueError(f"{arm} arm: the working pattern has no representative poses")
     rng_ = settings.ranges[arm]
-    score = Scorer(pattern, settings)
+    score = Scorer(pattern, settings, arm)
     alpha = settings.alpha
     n = min(ANSWER_GRID, settings.grid)
     timings = {}
@@ -398,7 +403,7 @@ def optimize_arm(
         raise ValueError(f"{arm} arm: the working pattern has no representative poses")
     rng_ = settings.ranges[arm]
     rng = np.random.default_rng(settings.seed)
-    score = Scorer(pattern, settings)
+    score = Scorer(pattern, settings, arm)
     timings = {}
 
     def stage(name):
@@ -579,7 +584,7 @@ def optimize_arms(
 
 def validate(base, test_pattern: WorkingPattern, settings: Settings, arm: str, rng) -> dict:
     """Exact test-pattern score at ``base`` against uniform random placements in the range."""
-    score = Scorer(test_pattern, settings)
+    score = Scorer(test_pattern, settings, arm)
     random_bases = uniform_bases(settings.n_random, settings.ranges[arm], rng)
     rand = score(random_bases)
     at_opt = float(score(np.asarray(base)[None])[0])

@@ -199,6 +199,7 @@ class _Arm:
         self.arm, self.traj, self.index = arm, trajectory, index  # index: aligned samples of the recording
         self.bases, self.scores = np.asarray(bases, dtype=float), np.asarray(scores, dtype=float)
         self.settings, self.capsules = settings, capsules
+        self.tilt = settings.tilt(arm)  # the arm's mount
         self.samples = np.zeros(0, dtype=int)
         self.seg = np.zeros((0, 0, len(capsules.links), 7))
         self.done = np.zeros(0, dtype=bool)
@@ -236,12 +237,12 @@ class _Arm:
         s, at = self.settings, self.index[samples]
         q = np.concatenate([self.q(b, at) for b in bases])
         seg, keep = clearance.flagged(self.capsules, q, np.repeat(bases, len(at), axis=0), s.base_z,
-                                      s.clearance_inside)
+                                      s.clearance_inside, self.tilt)
         return clearance.packed(seg, keep).reshape(len(bases), len(at), -1, 7)
 
     def q(self, base, samples) -> np.ndarray:
         s = self.settings
-        return clearance.arm_q(self.traj, base, s.base_z, samples, s.min_shaft_distance)
+        return clearance.arm_q(self.traj, base, s.base_z, samples, s.min_shaft_distance, self.tilt)
 
 
 def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: np.ndarray, pairs: np.ndarray, stop_below: float):
@@ -349,7 +350,8 @@ class _Search:
         s = self.s
         return clearance.pair_replay(self.left.traj, self.right.traj, bl, br, s.base_z,
                                      s.clearance if s.clearance is not None else clearance.CLEARANCE,
-                                     inside=s.clearance_inside, min_shaft_distance=s.min_shaft_distance)
+                                     inside=s.clearance_inside, min_shaft_distance=s.min_shaft_distance,
+                                     tilts={"left": self.left.tilt, "right": self.right.tilt})
 
     def use_samples(self, samples) -> None:
         """Search on these aligned samples, in this order (the kernel stops a pair at its first
@@ -388,7 +390,7 @@ def optimize_pair(results: dict, patterns: dict, trajectories: dict, settings: S
     s = settings
     sides = {}
     for arm in ("left", "right"):
-        r, scorer = results[arm], Scorer(patterns[arm], s)
+        r, scorer = results[arm], Scorer(patterns[arm], s, arm)
         optimum = r.optimum_at(s.alpha).to_array()
         sides[arm] = Side(optimum, float(scorer(optimum[None])[0]), r.candidates,
                           scoring.combine(r.candidate_parts, s.alpha), scorer)
@@ -545,7 +547,7 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
     for arm in (search.left, search.right):
         base = result.bases[arm.arm]
         q = arm.q(base, arm.index[moments])
-        result.footprints[arm.arm] = arm.capsules.segments(q, base, search.s.base_z)
+        result.footprints[arm.arm] = arm.capsules.segments(q, base, search.s.base_z, tilt=arm.tilt)
     if result.feasible and search.error is None:
         t0 = time.perf_counter()
         result.tolerance = pair_tolerance(search, result.bases, result.scores, scorers, search.s.tolerance_levels)
@@ -687,15 +689,16 @@ def _infeasible_message(search: _Search, n_pairs: int, n_static: int) -> str:
 
 
 
-def clearance_map(trajectory, index, bases, other_trajectory, other_index, other_base, settings: Settings,
-                  samples) -> np.ndarray:
-    """(M,) the smallest clearance [m] between one arm at each of ``bases`` (M, 3) and the
+def clearance_map(arm_name: str, trajectory, index, bases, other_trajectory, other_index, other_base,
+                  settings: Settings, samples) -> np.ndarray:
+    """(M,) the smallest clearance [m] between arm ``arm_name`` at each of ``bases`` (M, 3) and the
     other arm at ``other_base``, over the aligned ``samples`` of their recordings (index,
     other_index: clearance.align's pairing). For the dashboard's score-map shading; the
     compiled kernel, no early stop."""
     capsules = clearance.model()
-    arm = _Arm("map", trajectory, index, bases, np.zeros(len(bases)), settings, capsules)
-    other = _Arm("other", other_trajectory, other_index, np.asarray(other_base, dtype=float)[None], np.zeros(1),
+    other_name = "right" if arm_name == "left" else "left"
+    arm = _Arm(arm_name, trajectory, index, bases, np.zeros(len(bases)), settings, capsules)
+    other = _Arm(other_name, other_trajectory, other_index, np.asarray(other_base, dtype=float)[None], np.zeros(1),
                  settings, capsules)
     samples = np.asarray(samples, dtype=int)
     for a in (arm, other):
@@ -719,7 +722,7 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
     n = min(optimize.ANSWER_GRID, s.grid)
     sides, scorers = {}, {}
     for arm in ("left", "right"):
-        r, score = results[arm], Scorer(patterns[arm], s)
+        r, score = results[arm], Scorer(patterns[arm], s, arm)
         grid = optimize.grid_bases(s.ranges[arm], n)
         known = r.candidates is not None and len(r.candidates) >= len(grid) and np.array_equal(r.candidates[:len(grid)],
                                                                                               grid)

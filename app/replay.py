@@ -48,7 +48,7 @@ class Replay:
     0 where unreachable) the scores of :func:`app.scoring.score_poses`; velocity (n − 1, 6)
     the joint rates between consecutive samples [rad/s, m/s], the roll unwrapped, NaN where
     either sample is unreachable, the tool jumps (faster than JUMP_SPEED) or a new recording
-    starts (trajectory.breaks); jumps counts those gaps.
+    starts (trajectory.breaks); jumps counts those gaps; tilt the mount's R_tilt (None: upright).
     """
 
     t: np.ndarray
@@ -65,6 +65,7 @@ class Replay:
     total: np.ndarray
     velocity: np.ndarray
     jumps: int
+    tilt: np.ndarray | None = None
 
     @property
     def near_limit(self) -> np.ndarray:
@@ -125,8 +126,10 @@ class Replay:
                 for i in picked]
 
 
-def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE) -> Replay:
-    """Replay a trajectory at ``base`` (X [m], Y [m], Θ [rad]) and height ``base_z`` [m].
+def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE,
+           tilt=None) -> Replay:
+    """Replay a trajectory at ``base`` (X [m], Y [m], Θ [rad]) and height ``base_z`` [m], on a
+    mount tilted by ``tilt`` (3, 3) where given.
 
     Vectorised: one pass of the scoring kernel over all samples, then array arithmetic.
     """
@@ -137,7 +140,7 @@ def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.D
         raise ValueError("replay: the trajectory's times must not decrease")
     base = tuple(float(v) for v in np.asarray(base, dtype=float).ravel())
     parts = scoring.score_poses(np.array(base), trajectory.positions, trajectory.rotations, base_z,
-                                min_shaft_distance=min_shaft_distance)
+                                min_shaft_distance=min_shaft_distance, tilt=tilt)
     q = parts.q
     margins = 1.0 - np.abs(q - kin.Q_MID) / kin.Q_HALF_RANGE
     min_joint = np.argmin(margins, axis=1)
@@ -155,7 +158,7 @@ def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.D
     return Replay(t=t, base=base, base_z=float(base_z), q=q, reachable=parts.reachable, margins=margins,
                   min_margin=margins[np.arange(len(t)), min_joint], min_joint=min_joint,
                   joint_margin=parts.joint_margin, lm=parts.lm, am=parts.am, total=parts.total, velocity=velocity,
-                  jumps=int(jump.sum()))
+                  jumps=int(jump.sum()), tilt=None if tilt is None else np.asarray(tilt, dtype=float))
 
 
 def compare_replays(a: Replay, b: Replay, names=("current", "optimum")) -> dict:

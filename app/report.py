@@ -422,6 +422,9 @@ def _sheet_html(settings: Settings, results: dict[str, ArmResult], pair, moves: 
         [f"tolerance ({lv:.0%})" for lv in levels] + ["score"]
     words = "".join(f"<li>{html.escape(t.sentence(arm))}.</li>" for arm, (_, _, ts) in placements.items()
                     for t in ts[:1])
+    for arm in [a for a in placements if settings.tilt(a) is not None]:  # the mount the scores assume
+        tilt = float(np.degrees(np.arccos(np.clip(settings.tilt(arm)[2, 2], -1.0, 1.0))))
+        words += f"<li>{arm} arm: on its recorded mount, tilted {tilt:.1f}° from vertical (scored so).</li>"
     return (
         "<section class='setup-sheet'>"
         "<h2>Set-up sheet</h2>"

@@ -1,6 +1,7 @@
 """Exact base-pose scores (paper §III-B; docs/api.md: "app.scoring").
 
-For a base pose (X, Y, Θ) the PSM base frame is ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)``.
+For a base pose (X, Y, Θ) the PSM base frame is ``T_world_base = Trans(X, Y, base_z) · Rz(Θ)``,
+or ``Trans(X, Y, base_z) · Rz(Θ) · R_tilt`` on a tilted mount (``tilt=``: a recorded set-up's).
 Every representative tool pose (given in the world frame) is solved with the closed-form
 IK; a reachable pose scores ``joint_margin + lm + am`` (0 … 3), an unreachable one 0.
 The final score sums pose scores with weight 1 for visited voxels and α for unvisited ones.
@@ -122,6 +123,17 @@ def validate_bases(bases) -> np.ndarray:
     return np.ascontiguousarray(bases)  # one memory layout: the kernel compiles once
 
 
+def validate_tilt(tilt) -> np.ndarray:
+    """A mount's R_tilt (3, 3) as the kernels take it, (9,) row-major; None: upright (the identity)."""
+    if tilt is None:
+        return np.eye(3).ravel()
+    R = np.asarray(tilt, dtype=np.float64)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE \
+            or np.linalg.det(R) < 0:
+        raise ValueError(f"tilt must be a 3 × 3 rotation, got {R.tolist() if R.size <= 9 else R.shape}")
+    return np.ascontiguousarray(R.ravel())
+
+
 def _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights):
     if not np.isfinite(alpha) or not 0.0 <= alpha <= 1.0:
         raise ValueError(f"alpha must be in [0, 1], got {alpha}")
@@ -140,13 +152,14 @@ def _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights):
 # --------------------------------------------------------------------------- numpy backend
 
 
-def _world_to_base(bases: np.ndarray, positions, rotations, base_z):
-    """Tool poses in each base frame: (M*N, 4, 4), bases-major."""
+def _world_to_base(bases: np.ndarray, positions, rotations, base_z, tilt):
+    """Tool poses in each base frame: (M*N, 4, 4), bases-major; tilt (9,) as validate_tilt's."""
     c, s = np.cos(bases[:, 2]), np.sin(bases[:, 2])
     R_base_world = np.zeros((len(bases), 3, 3))
     R_base_world[:, 0, 0], R_base_world[:, 0, 1] = c, s
     R_base_world[:, 1, 0], R_base_world[:, 1, 1] = -s, c
     R_base_world[:, 2, 2] = 1.0
+    R_base_world = tilt.reshape(3, 3).T @ R_base_world  # R_tiltᵀ · Rz(−Θ)
     origin = np.column_stack([bases[:, :2], np.full(len(bases), base_z)])
     T = np.zeros((len(bases), len(positions), 4, 4))
     T[..., :3, 3] = np.einsum("mij,mnj->mni", R_base_world, positions[None] - origin[:, None])
@@ -260,6 +273,7 @@ def score_bases(
     weights=None,
     progress=None,
     cancel=None,
+    tilt=None,
 ) -> np.ndarray:
     """Final score of each base pose, or both of its parts.
 
@@ -270,7 +284,8 @@ def score_bases(
     or with ``parts=True`` (M, 2): [S_visited, S_unvisited], one pass for every α (the
     score is linear in α; see :func:`combine`). weights (N,) ≥ 0: each pose's weight in
     its part (default 1; WorkingPattern.weights). progress(fraction) is called between
-    chunks; cancel() returning True raises :class:`Cancelled`.
+    chunks; cancel() returning True raises :class:`Cancelled`. tilt (3, 3): the mount's R_tilt
+    (None: upright).
     """
     bases = validate_bases(bases)
     positions, rotations = validate_poses(positions, rotations)
@@ -283,6 +298,7 @@ def score_bases(
     if weights.shape != (len(positions),) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
         raise ValueError(f"weights must be {len(positions)} finite numbers ≥ 0, one per pose")
     w = _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights)
+    tilt = validate_tilt(tilt)
     backend = _pick_backend(backend)
     M, N = len(bases), len(positions)
     out = np.zeros((M, 2))
@@ -303,10 +319,10 @@ def score_bases(
                 raise Cancelled("scoring cancelled")
             chunk = bases[start : start + step]
             if backend == "numba":
-                launch(_kernels.score_parts, chunk, float(base_z), P_cols, R_cols, weights, n_visited,
+                launch(_kernels.score_parts, chunk, float(base_z), tilt, P_cols, R_cols, weights, n_visited,
                        float(min_shaft_distance), w, out[start : start + step])
             else:
-                T = _world_to_base(chunk, positions, rotations, base_z)
+                T = _world_to_base(chunk, positions, rotations, base_z, tilt)
                 _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)
                 out[start : start + step] = np.where(ok, jm + lm + am, 0.0).reshape(len(chunk), N) @ split
             if progress is not None:
@@ -329,22 +345,25 @@ def score_poses(
     min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE,
     joint_weights=None,
     backend: str = "auto",
+    tilt=None,
 ) -> PoseScores:
-    """Per-pose score parts for a single base (X [m], Y [m], Θ [rad])."""
+    """Per-pose score parts for a single base (X [m], Y [m], Θ [rad]) on a mount tilted by ``tilt``
+    (3, 3) where given."""
     base = validate_bases(base)
     if len(base) != 1:
         raise ValueError(f"score_poses takes one base, got {len(base)}")
     positions, rotations = validate_poses(positions, rotations)
     w = _validate_scalars(0.0, base_z, min_shaft_distance, joint_weights)
+    tilt = validate_tilt(tilt)
     N = len(positions)
     if _pick_backend(backend) == "numba":
         q = np.zeros((N, 6))
         ok = np.zeros(N, dtype=bool)
         jm, lm, am = np.zeros(N), np.zeros(N), np.zeros(N)
-        _kernels.pose_terms(base[0], float(base_z), *_columns(positions, rotations), float(min_shaft_distance),
-                            w, q, ok, jm, lm, am)
+        _kernels.pose_terms(base[0], float(base_z), tilt, *_columns(positions, rotations),
+                            float(min_shaft_distance), w, q, ok, jm, lm, am)
     else:
-        T = _world_to_base(base, positions, rotations, base_z)
+        T = _world_to_base(base, positions, rotations, base_z, tilt)
         q, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)
     zero = ~ok
     return PoseScores(

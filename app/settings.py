@@ -20,6 +20,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+import numpy as np
+
 from app.clearance import CLEARANCE, PORT_SEPARATION, PortRegion
 from app.files import read_json
 from app.pattern import WEIGHTINGS, Workspace
@@ -126,6 +128,11 @@ class Settings:
     # How a visited representative pose counts (app.pattern.WorkingPattern.weights): "voxel"
     # (the paper: 1 each) or "time" (by its share of the recording's time).
     weighting: str = "voxel"
+    # A fixed rotation per arm after Θ (arm → 3 × 3 rows; an arm without one is upright, the
+    # paper's model): T_world_base = Trans(X, Y, base_z) · Rz(Θ) · R_tilt. Its x axis has no y
+    # component, so Θ stays the heading of the base's x axis. Set from a recording whose remote
+    # centres are tilted (app.move.recorded_tilts).
+    base_tilt: dict = field(default_factory=dict)
 
     def __post_init__(self):
         ranges = {}
@@ -170,6 +177,7 @@ class Settings:
             object.__setattr__(self, name, float(v))
         if self.weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}, got {self.weighting!r}")
+        self._check_base_tilt()
         self.cart_error  # noqa: B018 - raises on an error beyond what robust placement handles
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
@@ -226,6 +234,34 @@ class Settings:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"port_regions.{arm}: {exc}") from None
         object.__setattr__(self, "port_regions", regions)
+
+    def _check_base_tilt(self) -> None:
+        if not isinstance(self.base_tilt, dict):
+            raise ValueError("base_tilt must be an object {arm: 3 × 3 rotation rows}")
+        tilts = {}
+        for arm, R in self.base_tilt.items():
+            if arm not in ("left", "right"):
+                raise ValueError(f"base_tilt: unknown arm {arm!r} (expected left, right)")
+            try:
+                R = np.array(R, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"base_tilt.{arm} must be 3 × 3 numbers") from None
+            if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+                raise ValueError(f"base_tilt.{arm} must be 3 × 3 finite numbers, got shape {R.shape}")
+            err = float(np.abs(R.T @ R - np.eye(3)).max())
+            if err > 1e-6 or np.linalg.det(R) < 0:
+                raise ValueError(f"base_tilt.{arm} is not a rotation (|RᵀR − I| = {err:.1e}, "
+                                 f"det {np.linalg.det(R):+.3f})")
+            if abs(R[1, 0]) > 1e-6:
+                raise ValueError(f"base_tilt.{arm} turns the heading (its x axis has a y component {R[1, 0]:+.2e}): "
+                                 "Θ turns the base, the tilt only tilts it")
+            tilts[arm] = tuple(tuple(float(v) for v in row) for row in R)
+        object.__setattr__(self, "base_tilt", tilts)
+
+    def tilt(self, arm: str):
+        """The arm's R_tilt (3, 3), or None where it is upright (T_world_base = Trans · Rz(Θ))."""
+        R = self.base_tilt.get(arm)
+        return None if R is None else np.array(R)
 
     def port_region(self, arm: str):
         """The arm's allowed port region (app.clearance.PortRegion): as set, else its base range."""

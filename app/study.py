@@ -179,7 +179,7 @@ def job_key(unit: str, settings: dict, patterns: dict, trajectories: dict) -> st
 def make_jobs(manifest: Manifest) -> list[Job]:
     """The study's jobs, with patterns computed here, where the recordings are. An operator
     whose recordings fail to load gives failed jobs carrying the error; the others go on."""
-    from app import logs, pattern
+    from app import logs, move, pattern
 
     jobs, team_inputs = [], {}
     for op in manifest.operators:
@@ -190,6 +190,8 @@ def make_jobs(manifest: Manifest) -> list[Job]:
             place = {k: opts[k] for k in ("frame", "rotate", "transform")}
             train = [logs.load(p, **read, **place) for p in op.train]
             test = [logs.load(p, **read, frame_of=train[0]) for p in op.test]
+            if len(train) == 1 and train[0].rcm:  # a recorded set-up: its tilted mounts are scored as recorded
+                settings = move.with_recorded_tilts(settings, train[0].placements)
             trajs = {arm: logs.concatenate([r.arm(arm) for r in train if arm in r.arms]) for arm in logs.ARMS
                      if any(arm in r.arms for r in train)}
             pats = {}
@@ -201,7 +203,7 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                     wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace, durations=tt.durations())
                 pats[arm] = (wp, wpt)
             error = None
-            team_inputs[op.name] = (pats, trajs)
+            team_inputs[op.name] = (pats, trajs, settings.base_tilt)
         except (logs.LogFormatError, ValueError, OSError) as exc:
             trajs, pats, error = {}, {}, f"{type(exc).__name__}: {exc}"
         for unit in manifest.units:
@@ -227,21 +229,25 @@ def _team_jobs(manifest: Manifest, inputs: dict) -> list[Job]:
     """With ``manifest.team``: per arm of the study and α, one job placing that arm for every
     operator whose recordings loaded and have it, and with "pair" one job per α placing both arms
     (the team pair, its clearance over every operator's recording). inputs: operator →
-    (arm → (train, test) patterns, arm → training trajectory)."""
+    (arm → (train, test) patterns, arm → training trajectory, the mounts' base_tilt). One
+    placement serves one mount: operators on differently tilted mounts give a failed job."""
     if not manifest.team:
         return []
     jobs = []
     for unit in [u for u in ("left", "right", "pair") if u in manifest.units]:
         arms = ("left", "right") if unit == "pair" else (unit,)
-        have = {op: (pats, trajs) for op, (pats, trajs) in inputs.items() if all(a in pats for a in arms)}
+        have = {op: (pats, trajs) for op, (pats, trajs, _) in inputs.items() if all(a in pats for a in arms)}
+        mounts = {repr(sorted(tilt.items())): tilt for op, (_, _, tilt) in inputs.items() if op in have}
         for alpha in manifest.alphas:
-            s = manifest.settings.replace(alpha=alpha, pair=unit == "pair").to_dict()
             key_unit = f"{TEAM}:{unit}:{manifest.team}"
-            if not have:
-                jobs.append(Job(TEAM, unit, alpha, _failed_key(TEAM, key_unit, alpha), None,
-                                "ValueError: no operator's recordings have "
-                                + ("both arms" if unit == "pair" else f"a {unit} arm")))
+            if not have or len(mounts) > 1:
+                why = ("no operator's recordings have " + ("both arms" if unit == "pair" else f"a {unit} arm")
+                       if not have else "the operators' recordings stand on differently tilted mounts: one team "
+                       "placement needs one mount")
+                jobs.append(Job(TEAM, unit, alpha, _failed_key(TEAM, key_unit, alpha), None, f"ValueError: {why}"))
                 continue
+            s = manifest.settings.replace(alpha=alpha, pair=unit == "pair",
+                                          base_tilt=next(iter(mounts.values()))).to_dict()
             patterns = {op: {a: pats[a][0] for a in arms} for op, (pats, _) in have.items()}
             trajs = {op: {a: t[a] for a in arms} for op, (_, t) in have.items()} if unit == "pair" else {}
             key_patterns = {f"{op}:{a}": (wp,) for op, by_arm in patterns.items() for a, wp in by_arm.items()}

@@ -70,7 +70,7 @@ def from_answers(arm: str, results: dict, patterns: dict, settings, objective: s
     grid = optimize.grid_bases(settings.ranges[arm], n)
     scorers, own, known = {}, {}, {}
     for op, r in results.items():
-        scorers[op] = optimize.Scorer(patterns[op], settings)
+        scorers[op] = optimize.Scorer(patterns[op], settings, arm)
         own[op] = r.refined.exact
         if r.candidates is not None and len(r.candidates) >= len(grid) and \
                 np.array_equal(r.candidates[:len(grid)], grid):
@@ -198,11 +198,12 @@ def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progres
              for arm, t in teams.items()}
     result = pair_search.search_pair(sides, combined, settings, progress, cancel, where=where,
                                      lost_in_words=lost_in_words, optima="The team's bases of the two arms")
-    scores = {arm: {op: float(optimize.Scorer(patterns[op][arm], settings)(result.bases[arm][None])[0]) for op in ops}
-              for arm in ("left", "right")}
+    scores = {arm: {op: float(optimize.Scorer(patterns[op][arm], settings, arm)(result.bases[arm][None])[0])
+                    for op in ops} for arm in ("left", "right")}
     threshold = settings.clearance if settings.clearance is not None else clearance.CLEARANCE
     by_op = {op: clearance.pair_replay(trajectories[op]["left"], trajectories[op]["right"], result.bases["left"],
                                        result.bases["right"], settings.base_z, threshold,
-                                       inside=settings.clearance_inside,
-                                       min_shaft_distance=settings.min_shaft_distance).summary() for op in ops}
+                                       inside=settings.clearance_inside, min_shaft_distance=settings.min_shaft_distance,
+                                       tilts={arm: settings.tilt(arm) for arm in ("left", "right")}).summary()
+             for op in ops}
     return TeamPair(teams["left"].objective, result, scores, {arm: dict(teams[arm].own) for arm in teams}, by_op)

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
+from scipy.spatial.transform import Rotation
 
 from app import clearance, cli, logs, optimize, pair, pattern, robot, scoring
 from app import kinematics as kin
@@ -75,17 +76,19 @@ def test_the_compiled_segments_are_the_urdf_link_poses_carried_to_the_world():
     q = _random_q(rng, 40)
     m = clearance.model()
     bases = np.column_stack([rng.uniform(-0.1, 0.1, 40), rng.uniform(-0.1, 0.1, 40), rng.uniform(-np.pi, np.pi, 40)])
-    for base in (bases, bases[7]):
+    tilted = Rotation.from_euler("YX", [20.0, -7.0], degrees=True).as_matrix()  # a recorded set-up's mount
+    for base, tilt in ((bases, None), (bases[7], None), (bases, tilted)):
         for jaw in (0.0, 0.6):
-            seg = m.segments(q, base, 0.14, jaw=jaw)
+            seg = m.segments(q, base, 0.14, jaw=jaw, tilt=tilt)
             poses = m.link_poses(q, jaw=jaw)
-            T_world_base = base_transform(base, 0.14)
+            T_world_base = base_transform(base, 0.14, tilt)
             for c, link in enumerate(m.links):
                 T = T_world_base @ poses[link]
                 for end, p in ((0, m.a[c]), (1, m.b[c])):
                     hand = np.einsum("nij,j->ni", T[:, :3, :3], p) + T[:, :3, 3]
                     assert np.abs(seg[:, c, end] - hand).max() < 1e-12, (link, end, jaw)
-            assert np.abs(seg - m.segments_numpy(q, base, 0.14, jaw=jaw)).max() < 1e-12
+            assert np.abs(seg - m.segments_numpy(q, base, 0.14, jaw=jaw, tilt=tilt)).max() < 1e-12
+    assert np.abs(m.segments(q, bases, 0.14, tilt=tilted) - m.segments(q, bases, 0.14)).max() > 0.01
 
 
 # --------------------------------------------------------------------------- distances

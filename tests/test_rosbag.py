@@ -82,7 +82,9 @@ def test_a_ros2_mcap_bag_gives_the_recorded_set_up_exactly(tmp_path, operator):
     assert not rec.warnings
     single = logs.load(next(path.glob("*.mcap")))  # the .mcap file alone, as uploaded
     for arm, p in rec.placements.items():
-        assert single.placements[arm] == pytest.approx(p, abs=1e-12)
+        got = dict(single.placements[arm])
+        np.testing.assert_allclose(got.pop("R_tilt"), p["R_tilt"], atol=1e-12)
+        assert got == pytest.approx({k: v for k, v in p.items() if k != "R_tilt"}, abs=1e-12)
 
 
 @pytest.mark.parametrize("variant", [
@@ -191,7 +193,9 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
     placements = logs.load(path).placements
     assert set(frame["recorded_placement"]) == {"left", "right"}
     for arm, p in placements.items():
-        assert frame["recorded_placement"][arm] == pytest.approx(p, abs=1e-9)
+        got = dict(frame["recorded_placement"][arm])
+        np.testing.assert_allclose(got.pop("R_tilt"), p["R_tilt"], atol=1e-9)
+        assert got == pytest.approx({k: v for k, v in p.items() if k != "R_tilt"}, abs=1e-9)
     assert result["settings"]["frame"] is None  # the default for a bag: exact, redone from the bag itself
     out = capsys.readouterr().out
     assert "your recorded set-up → the recommendation:" in out
@@ -406,3 +410,75 @@ def test_a_topics_csv_without_the_topics_or_with_holes_is_refused_by_line(tmp_pa
     with pytest.raises(logs.LogFormatError, match=r"holes.csv: line 4: .*some of its columns empty"):
         logs.load(holes)
     assert len(logs.load(holes, on_bad_row="drop").arms) == 2
+
+
+def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_path, operator, capsys):
+    """The left arm's RCM tilted 12° (about its y axis, then 8° about x): the recorded tilt comes
+    back, the motion replayed on that mount gives back the bag's joint values, the CLI scores
+    it there, and the dashboard draws the robot where those joint values put the tool."""
+    from app import cli, move, optimize, pattern
+    from app.dashboard import state
+    from app.settings import Settings
+
+    tilt = Rotation.from_euler("YX", [12.0, 8.0], degrees=True).as_matrix()  # intrinsic: heading 0
+    path, written = _write(tmp_path, operator, tilts={"left": tilt})
+    rec = logs.load(path)
+    p = rec.placements
+    assert p["left"]["tilt_deg"] == pytest.approx(np.degrees(np.arccos(tilt[2, 2])), abs=1e-6)
+    np.testing.assert_allclose(p["left"]["R_tilt"], tilt, atol=1e-6)
+    assert p["right"]["tilt_deg"] < 1e-6
+    tilts = move.recorded_tilts(p)
+    assert set(tilts) == {"left"}
+    base = (p["left"]["x"], p["left"]["y"], np.radians(p["left"]["theta_deg"]))
+    r = replay.replay(rec.arms["left"], base, p["left"]["height_m"], tilt=tilts["left"])
+    assert r.reachable.all()
+    np.testing.assert_allclose(r.q, written["left"][0], atol=1e-6)
+    upright = replay.replay(rec.arms["left"], base, p["left"]["height_m"])
+    assert np.nanmax(np.abs(np.where(upright.reachable[:, None], upright.q - written["left"][0], 1.0))) > 0.01
+    # The CLI scores the recorded set-up on its mount, as Scorer does with the recorded tilt.
+    assert cli.main(["score", str(path), "--arm", "left"]) == 0
+    out = capsys.readouterr().out
+    assert "tilt 14.4° from vertical: scored on that tilted mount" in out
+    s = move.with_recorded_tilts(Settings(), p).replace(base_z=p["left"]["height_m"])
+    wp = pattern.analyze(rec.arm("left").positions, rec.arm("left").rotations, s.workspace,
+                         durations=rec.arm("left").durations())
+    score = float(optimize.Scorer(wp, s, "left")(np.array(base)[None])[0])
+    assert f"score (α = 0.5): {score:.3f}" in out
+    # The dashboard: the robot's frame, as the server set it, composed with fk of the joint values
+    # the scores give, puts the tool on the representative poses.
+    import socket
+
+    from app.dashboard import server
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    d = server.Dashboard(state.Session([path], names=["bag"]), port=port)
+    try:
+        assert d.wait_idle(120)
+        view, av = d.view, d.last_result.arms["left"]
+        assert set(dict(view.base_tilt)) == {"left"}
+        frame = d.scene.robot_frames["left"]
+        w, x, y, z = frame.wxyz
+        T_world_frame = np.eye(4)
+        T_world_frame[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
+        T_world_frame[:3, 3] = frame.position
+        reps = np.flatnonzero(av.parts.reachable)[:5]
+        tool = T_world_frame @ kin.fk(av.parts.q[reps])
+        np.testing.assert_allclose(tool[:, :3, 3], av.pattern.rep_positions[reps], atol=1e-9)
+        np.testing.assert_allclose(tool[:, :3, :3], av.pattern.rep_rotations[reps], atol=1e-9)
+        # The optimisation scores on the same mount, and its ghost stands on it.
+        d.controls.g_budget.value = state.ANSWER_ONLY
+        d.submit_optimum()
+        assert d.opt.wait_idle(120) and d.optimum is not None
+        np.testing.assert_allclose(d.optimum.settings.tilt("left"), tilts["left"], atol=1e-12)
+        assert d.optimum.settings.tilt("right") is None
+        assert d.wait_idle(60)
+        ghost = d.scene.ghost_frames["left"]
+        b = d.optimum.pair.bases["left"] if d.optimum.pair is not None and d.optimum.pair.feasible \
+            else d.optimum.arms["left"].refined.to_array()
+        w, x, y, z = ghost.wxyz
+        expected = base_transform(b, d.optimum.settings.base_z, tilts["left"])
+        np.testing.assert_allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), expected[:3, :3], atol=1e-9)
+    finally:
+        d.stop()

@@ -100,6 +100,46 @@ def test_backends_agree_on_a_larger_scene():
         assert np.abs(getattr(pa, name) - getattr(pb, name)).max() < 1e-12
 
 
+#: A mount tilted 25° about its y axis, then 10° about its x axis: its x axis keeps heading 0.
+TILT = Rotation.from_euler("YX", [25.0, 10.0], degrees=True).as_matrix()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_tilted_mount_scores_the_poses_its_own_forward_kinematics_reaches(backend):
+    """Poses made by fk at a tilted base, T_world_base = Trans · Rz(Θ) · R_tilt, come back as the
+    very joint values with that tilt, and not without it."""
+    from app.base_pose import base_transform
+
+    rng = np.random.default_rng(5)
+    q = rng.uniform(kin.Q_MIN * 0.8, kin.Q_MAX * 0.8, size=(80, 6))
+    q[:, 2] = rng.uniform(0.08, 0.2, len(q))
+    base = np.array([0.03, -0.01, 0.7])
+    T_world = base_transform(base, 0.14, TILT) @ kin.fk(q)
+    got = scoring.score_poses(base, T_world[:, :3, 3], T_world[:, :3, :3], 0.14, tilt=TILT, backend=backend)
+    apart = lambda a, b: np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)  # noqa: E731 - joint values, by the turn
+    assert got.reachable.all()
+    assert apart(got.q, q).max() < 1e-9
+    upright = scoring.score_poses(base, T_world[:, :3, 3], T_world[:, :3, :3], 0.14, backend=backend)
+    assert np.where(upright.reachable[:, None], apart(upright.q, q), 1.0).max() > 0.05
+
+
+def test_backends_agree_on_a_tilted_mount():
+    if not scoring.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    bases, p, R, visited = _scene(n_poses=300, n_bases=200, seed=4)
+    a = scoring.score_bases(bases, p, R, visited, 0.3, 0.15, tilt=TILT, backend="numba", parts=True)
+    b = scoring.score_bases(bases, p, R, visited, 0.3, 0.15, tilt=TILT, backend="numpy", parts=True)
+    assert np.abs(a - b).max() < 1e-9
+    upright = scoring.score_bases(bases, p, R, visited, 0.3, 0.15, backend="numba", parts=True)
+    assert np.abs(a - upright).max() > 1.0  # the tilt matters
+
+
+def test_a_tilt_that_is_not_a_rotation_is_refused():
+    bases, p, R, visited = _scene(n_poses=5, n_bases=2)
+    with pytest.raises(ValueError, match="tilt must be a 3 × 3 rotation"):
+        scoring.score_bases(bases, p, R, visited, 0.5, 0.15, tilt=2 * np.eye(3))
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_alpha_zero_and_one(backend):
     bases, p, R, visited = _scene(seed=4)

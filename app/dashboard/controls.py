@@ -129,6 +129,7 @@ class Controls:
             pose_rank=int(self.g_pose_rank.value),
             cart_error=(float(self.g_robust.value[0]) / 100.0, float(self.g_robust.value[1])),
             weighting=self.g_weighting.value,
+            base_tilt=session.mount(self.g_recording.value, frame),
             **extra,
         )
 

@@ -160,9 +160,10 @@ class ReplayPanel:
         """The view and optimum the replays must come from, as a hashable key."""
         d = self.dash
         view = d.view
-        ghosts = tuple(sorted((arm, (g.base, g.base_z)) for arm, g in d.drawn_ghosts.items()))
+        ghosts = tuple(sorted((arm, (g.base, g.base_z, None if g.tilt is None else tuple(map(tuple, g.tilt))))
+                              for arm, g in d.drawn_ghosts.items()))
         return (view.recording, view.frame, view.arms, tuple(view.bases[a] for a in view.arms), view.base_z,
-                self.g_source.value, ghosts)
+                self.g_source.value, ghosts, view.base_tilt)
 
     def _prepare(self) -> bool:
         """(Re)compute the replays if the view or the optimum changed, and their contacts if the
@@ -179,7 +180,8 @@ class ReplayPanel:
         return True
 
     def _prepare_replays(self, key) -> bool:
-        recording, frame, arms, bases, base_z, source, ghosts = key
+        recording, frame, arms, bases, base_z, source, ghosts, mounts = key
+        mounts = dict(mounts)
         try:
             placed = self.dash.session.placed(recording, frame)
         except ValueError as exc:
@@ -195,9 +197,9 @@ class ReplayPanel:
             traj = rec.arms.get(arm)
             if traj is None or not len(traj):
                 continue
-            cur = replay.replay(traj, (x, y, np.radians(t)), base_z)
+            cur = replay.replay(traj, (x, y, np.radians(t)), base_z, tilt=mounts.get(arm))
             g = ghost.get(arm)
-            opt = replay.replay(traj, g[0].to_array(), g[1]) if g else None
+            opt = replay.replay(traj, g[0].to_array(), g[1], tilt=g[2]) if g else None
             out[arm] = (cur, opt)
         if not out:
             self.g_status.content = "⚠ No arm of this recording to replay."
@@ -232,7 +234,8 @@ class ReplayPanel:
                 continue
             q = {arm: _poses(r)[index[arm]] for arm, r in rs.items()}
             out[group] = clearance.contacts(clearance.model(), q["left"], rs["left"].base, q["right"], rs["right"].base,
-                                            rs["left"].base_z, pv.settings.clearance, pv.settings.clearance_inside)
+                                            rs["left"].base_z, pv.settings.clearance, pv.settings.clearance_inside,
+                                            tilts={arm: r.tilt for arm, r in rs.items()})
         return out
 
     def _start(self) -> float:
@@ -370,7 +373,7 @@ class ReplayPanel:
                                                  thickness=2.0, thickness_units="screen")
 
     def _trajectory(self, arm: str) -> logs.Trajectory | None:
-        recording, frame, _, _, _, source, _ = self._key
+        recording, frame, _, _, _, source, _, _ = self._key
         placed = self.dash.session.placed(recording, frame)
         rec = placed.test if source == SOURCES[1] else placed.train
         return rec.arms.get(arm) if rec is not None else None

@@ -11,6 +11,7 @@ import numpy as np
 import trimesh
 import viser
 import yourdfpy
+from scipy.spatial.transform import Rotation
 from viser.extras import ViserUrdf
 
 from app import logs, robot
@@ -72,6 +73,15 @@ def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
     return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
 
 
+def _wxyz(theta_rad: float, tilt=None) -> tuple[float, float, float, float]:
+    """The quaternion of Rz(Θ) · R_tilt (tilt (3, 3), None: upright)."""
+    w1, _, _, z1 = _wxyz_z(theta_rad)
+    if tilt is None:
+        return (w1, 0.0, 0.0, z1)
+    x2, y2, z2, w2 = Rotation.from_matrix(np.asarray(tilt, dtype=float)).as_quat()
+    return (float(w1 * w2 - z1 * z2), float(w1 * x2 - z1 * y2), float(w1 * y2 + z1 * x2), float(w1 * z2 + z1 * w2))
+
+
 class Scene:
     """The scene's node handles, and the drawings that set them."""
 
@@ -113,14 +123,15 @@ class Scene:
             self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
             self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
                                          mesh_color_override=GHOST_RGBA[arm])
-            self.place(self.robot_frames[arm], view.bases[arm], view.base_z)
+            self.place(self.robot_frames[arm], view.bases[arm], view.base_z, view.tilt(arm))
 
     @staticmethod
-    def place(frame, base_xy_theta_deg, base_z: float) -> None:
-        """Put a robot's frame at a base (X [m], Y [m], Θ [°]) of height base_z [m]."""
+    def place(frame, base_xy_theta_deg, base_z: float, tilt=None) -> None:
+        """Put a robot's frame at a base (X [m], Y [m], Θ [°]) of height base_z [m], on a mount
+        tilted by ``tilt`` (3, 3) where given: T_world_base, as the scores have it."""
         x, y, t = base_xy_theta_deg
         frame.position = (x, y, base_z)
-        frame.wxyz = _wxyz_z(np.radians(t))
+        frame.wxyz = _wxyz(np.radians(t), tilt)
 
     def draw_patterns(self, patterns: dict, show_unvisited: bool, show_arrows: bool) -> str | None:
         """Heat map, unvisited voxels and arrows of {arm: pattern}, unless these very pattern

@@ -480,13 +480,14 @@ class Dashboard:
                 if av is None:
                     sc.remove_reach(arm)
                     continue
-                sc.place(sc.robot_frames[arm], av.base, view.base_z)
+                sc.place(sc.robot_frames[arm], av.base, view.base_z, view.tilt(arm))
                 sc.robots[arm].update_cfg(np.r_[av.q, 0.35])
                 sc.draw_reach(arm, av)
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
                     # the placement that was optimised, posed as it was scored.
-                    sc.place(sc.ghost_frames[arm], (ghost.base.x, ghost.base.y, ghost.base.theta_deg), ghost.base_z)
+                    sc.place(sc.ghost_frames[arm], (ghost.base.x, ghost.base.y, ghost.base.theta_deg), ghost.base_z,
+                             ghost.tilt)
                     sc.ghosts[arm].update_cfg(np.r_[ghost.q, 0.35])
                     posed[arm] = ghost
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0

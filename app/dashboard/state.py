@@ -24,7 +24,7 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import clearance, frames, logs, optimize, pair, pattern, pipeline, report, scoring
+from app import clearance, frames, logs, move, optimize, pair, pattern, pipeline, report, scoring
 from app import kinematics as kin
 from app.base_pose import BasePose
 from app.clearance import CLEARANCE, PORT_SEPARATION
@@ -113,6 +113,8 @@ class View:
     # The robust optimum's cart error (radius [m], Θ [°]; (0, 0): none): an optimisation setting only.
     cart_error: tuple = (0.0, 0.0)
     weighting: str = "voxel"  # how a visited representative pose counts (app.pattern.WEIGHTINGS)
+    # The arms' tilted mounts, ((arm, R_tilt rows), …): a recorded set-up's (Session.mount); () upright.
+    base_tilt: tuple = ()
 
     def __post_init__(self):
         fix = lambda name, value: object.__setattr__(self, name, value)
@@ -124,6 +126,7 @@ class View:
         fix("port_regions", tuple((a, tuple(tuple(float(c) for c in v) for v in vs)) for a, vs in self.port_regions))
         fix("pose_rank", int(self.pose_rank))
         fix("cart_error", tuple(float(v) for v in self.cart_error))
+        fix("base_tilt", tuple((a, tuple(tuple(float(c) for c in row) for row in R)) for a, R in self.base_tilt))
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
@@ -132,8 +135,13 @@ class View:
             voxel=self.voxel, base_z=self.base_z, clearance=self.clearance, port_separation=self.port_separation,
             port_regions={arm: [list(v) for v in vs] for arm, vs in self.port_regions},
             robust_radius=self.cart_error[0], robust_theta_deg=self.cart_error[1], weighting=self.weighting,
-            **changes,
+            base_tilt={arm: [list(row) for row in R] for arm, R in self.base_tilt}, **changes,
         )
+
+    def tilt(self, arm: str):
+        """The arm's R_tilt (3, 3) on screen, or None (upright)."""
+        R = dict(self.base_tilt).get(arm)
+        return None if R is None else np.array(R)
 
 
 @dataclass
@@ -180,6 +188,7 @@ class Ghost:
     base: BasePose
     base_z: float
     q: np.ndarray
+    tilt: np.ndarray | None = None  # the optimum's mount (its settings' R_tilt), None: upright
 
 
 @dataclass(frozen=True)
@@ -594,6 +603,13 @@ class Session:
         return {"frame": opts.get("frame"), "rotate": opts.get("rotate"),
                 "transform": None if T is None else np.asarray(T).tolist()}
 
+    def mount(self, name: str, frame: str = AS_LOADED) -> tuple:
+        """The arms' tilted mounts of a recording, as View.base_tilt holds them: its recorded
+        set-up's tilts above app.move.TILT_WARNING_DEG; () for an upright or unrecorded set-up."""
+        train = self.placed(name, frame).train
+        tilts = move.recorded_tilts(train.placements) if train.rcm else {}
+        return tuple(sorted((arm, tuple(tuple(row) for row in R)) for arm, R in tilts.items()))
+
     def recorded_setup(self, name: str, frame: str = AS_LOADED) -> tuple[dict, float] | None:
         """The recording's own set-up as the base controls hold it: (arm → (X [m], Y [m], Θ [°],
         turned into the arm's range), the mean recorded height [m]); None when it has none."""
@@ -646,9 +662,9 @@ class Session:
             return None
         arms = {}
         for arm, (base, _, _) in placements.items():
-            wp, z = opt.patterns[arm], opt.settings.base_z
-            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, z)
-            arms[arm] = Ghost(base, z, shown_pose(wp, parts, view.pose_rank)[0])
+            wp, z, tilt = opt.patterns[arm], opt.settings.base_z, opt.settings.tilt(arm)
+            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, z, tilt=tilt)
+            arms[arm] = Ghost(base, z, shown_pose(wp, parts, view.pose_rank)[0], tilt)
         return GhostSet(opt, placements, view.pose_rank, arms)
 
     def compute_view(self, view: View, cancel, progress, on_patterns=None, optimum=None) -> ViewResult:
@@ -687,20 +703,20 @@ class Session:
 
             weights = wp.weights(view.weighting)
 
-            def score_map(wp=wp, xs=xs, ys=ys, theta=theta, weights=weights):
+            def score_map(wp=wp, xs=xs, ys=ys, theta=theta, weights=weights, arm=arm):
                 XX, YY = np.meshgrid(xs, ys, indexing="xy")
                 bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
                 return scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, 0.0, z,
                                            min_shaft_distance=r_min, parts=True, weights=weights,
-                                           cancel=cancel).reshape(len(ys), len(xs), 2)
+                                           cancel=cancel, tilt=settings.tilt(arm)).reshape(len(ys), len(xs), 2)
 
             key = (placed.digest, arm, ws)
             map_parts = self._cached(self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y),
                                                         view.weighting), score_map)
             bx, by, bt = view.bases[arm]
-            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda wp=wp, b=(bx, by, bt): (
+            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda wp=wp, b=(bx, by, bt), arm=arm: (
                 scoring.score_poses(np.array([b[0], b[1], np.radians(b[2])]), wp.rep_positions, wp.rep_rotations, z,
-                                    min_shaft_distance=r_min)))
+                                    min_shaft_distance=r_min, tilt=settings.tilt(arm))))
             out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
                                (bx, by, bt), parts.final(wp.rep_visited, view.alpha, weights), parts,
                                *shown_pose(wp, parts, view.pose_rank))
@@ -731,9 +747,10 @@ class Session:
         z, inside = settings.base_z, settings.clearance_inside
         threshold = settings.clearance if settings.clearance is not None else CLEARANCE
         key = (placed.digest, view.bases["left"], view.bases["right"], z, settings.min_shaft_distance, inside)
+        tilts = {arm: settings.tilt(arm) for arm in trajs}  # the mounts follow the recording (placed.digest)
         rep = self._cached(self._pairs, key + (threshold,), lambda: clearance.pair_replay(
             trajs["left"], trajs["right"], bases["left"], bases["right"], z, threshold, inside=inside,
-            min_shaft_distance=settings.min_shaft_distance))
+            min_shaft_distance=settings.min_shaft_distance, tilts=tilts))
         il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
         # Moments spread over the recording, the same whatever the bases: each map then depends
         # on the other arm's base only, and moving one arm recomputes one map.
@@ -751,7 +768,7 @@ class Session:
             def compute(arm=arm, other=other, xs=xs, ys=ys, theta=theta):
                 XX, YY = np.meshgrid(xs, ys, indexing="xy")
                 grid = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
-                return pair.clearance_map(trajs[arm], index[arm], grid, trajs[other], index[other], bases[other],
+                return pair.clearance_map(arm, trajs[arm], index[arm], grid, trajs[other], index[other], bases[other],
                                           settings, moments).reshape(len(ys), len(xs))
 
             mkey = (placed.digest, arm, view.bases[other], z, settings.min_shaft_distance, inside,
@@ -771,12 +788,13 @@ class Session:
         pv.ghosts = self.ghosts(opt, view, pv)
         m, threshold = clearance.model(), settings.clearance
         pv.contacts["robots"] = clearance.contacts(
-            m, result.arms["left"].q, bases["left"], result.arms["right"].q, bases["right"], z, threshold, inside)
+            m, result.arms["left"].q, bases["left"], result.arms["right"].q, bases["right"], z, threshold, inside,
+            tilts=tilts)
         g = pv.ghosts.arms if pv.ghosts is not None else {}
         if set(g) == {"left", "right"}:
             pv.contacts["ghosts"] = clearance.contacts(
                 m, g["left"].q, g["left"].base.to_array(), g["right"].q, g["right"].base.to_array(),
-                g["left"].base_z, threshold, inside)
+                g["left"].base_z, threshold, inside, tilts={arm: g[arm].tilt for arm in g})
         return pv
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress, on_answer=None) -> OptimumResult:
@@ -846,4 +864,5 @@ def default_view(session: Session, name: str | None = None) -> View:
     if recorded is not None:
         bases, base_z = {**bases, **recorded[0]}, recorded[1]
     thetas = {arm: bases[arm][2] for arm in logs.ARMS}
-    return View(name, arms, s.alpha, s.workspace_center, s.workspace_size, s.voxel, base_z, bases, thetas)
+    return View(name, arms, s.alpha, s.workspace_center, s.workspace_size, s.voxel, base_z, bases, thetas,
+                base_tilt=session.mount(name))

@@ -82,7 +82,8 @@ class StudyPanel:
             study_view = View(view.recording, tuple(arms), settings.alpha, tuple(settings.workspace_center),
                               tuple(settings.workspace_size), settings.voxel, settings.base_z, view.bases,
                               view.contour_theta_deg, clearance=settings.clearance,
-                              port_separation=settings.port_separation, port_regions=regions)
+                              port_separation=settings.port_separation, port_regions=regions,
+                              base_tilt=tuple(sorted(settings.base_tilt.items())))
             result = OptimumResult(study_view, settings, arms=arms, patterns=patterns, pair=pair,
                                    provenance={"sources": {"study": self.results.manifest.name}})
         with self._lock:
@@ -111,8 +112,10 @@ class StudyPanel:
                 paired = pair is not None and pair.feasible
                 base = BasePose.from_array(pair.bases[arm]) if paired else r.refined.base
                 wp = self.dash.session.pattern(op.name, arm, settings.workspace)
-                parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
-                out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
+                tilt = settings.tilt(arm)
+                parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z,
+                                            tilt=tilt)
+                out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0], tilt)
             if cancel():
                 raise Cancelled("superseded")
         team = self.results.team(alpha) if on else {}
@@ -123,8 +126,10 @@ class StudyPanel:
                 continue
             base = BasePose.from_dict(both[1]["bases"][arm] if paired else t["base"])
             wp = self.dash.session.pattern(recording, arm, settings.workspace)
-            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z)
-            out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0])
+            tilt = settings.tilt(arm)
+            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z,
+                                        tilt=tilt)
+            out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0], tilt)
         objectives = sorted({t["objective"] for _, t in team.values()})
         return out, f"Team placement ({', '.join(objectives)})"
 
@@ -154,7 +159,7 @@ class StudyPanel:
                                  mesh_color_override=(*_rgb(self.colours[name]), 0.45))
                 self._ghosts[(name, arm)] = (frame, urdf)
             frame, urdf = self._ghosts[(name, arm)]
-            self.dash.scene.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z)
+            self.dash.scene.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z, g.tilt)
             urdf.update_cfg(np.r_[g.q, 0.35])
         shown = sorted({name for name, _ in want if name != TEAM})
         label = lambda n: n if n != TEAM else team_label  # noqa: E731

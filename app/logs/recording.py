@@ -90,9 +90,10 @@ class Recording:
     @property
     def placements(self) -> dict:
         """The recorded set-up in the world frame (a placed recording): arm → {x, y [m],
-        theta_deg, height_m, tilt_deg}, the median of its RCM over the recording. Θ is the RCM x
-        axis's heading; tilt the angle of its z axis from world up (0 for the paper's upright
-        base, ``T_world_base = Trans(X, Y, height) · Rz(Θ)``)."""
+        theta_deg, height_m, tilt_deg, R_tilt}, the median of its RCM over the recording. Θ is the
+        RCM x axis's heading; tilt the angle of its z axis from world up (0 for the paper's upright
+        base, ``T_world_base = Trans(X, Y, height) · Rz(Θ)``); R_tilt (3 × 3 rows) the rest of its
+        rotation, ``T_world_rcm = Trans · Rz(Θ) · R_tilt``."""
         if self.frame == "log":
             raise ValueError(f"{self.source}: place the recording first (the placements are in the world frame)")
         out = {}
@@ -100,9 +101,20 @@ class Recording:
             p = np.median(T[:, :3, 3], axis=0)
             x = np.median(T[:, :3, 0], axis=0)
             z = np.median(T[:, :3, 2], axis=0)
-            out[arm] = {"x": float(p[0]), "y": float(p[1]), "theta_deg": float(np.degrees(np.arctan2(x[1], x[0]))),
+            theta = float(np.arctan2(x[1], x[0]))
+            # R_tilt = Rz(−Θ) · R_world_rcm, from the median axes made orthonormal (z kept):
+            # T_world_rcm = Trans · Rz(Θ) · R_tilt, as app.settings.Settings.base_tilt holds it.
+            zn = z / np.linalg.norm(z)
+            xn = x - (x @ zn) * zn
+            xn /= np.linalg.norm(xn)
+            c, s = np.cos(theta), np.sin(theta)
+            R_world_rcm = np.column_stack([xn, np.cross(zn, xn), zn])
+            R_tilt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ R_world_rcm
+            R_tilt[1, 0] = 0.0  # the heading is Θ's: rounding only
+            out[arm] = {"x": float(p[0]), "y": float(p[1]), "theta_deg": float(np.degrees(theta)),
                         "height_m": float(p[2]),
-                        "tilt_deg": float(np.degrees(np.arccos(np.clip(z[2] / np.linalg.norm(z), -1.0, 1.0))))}
+                        "tilt_deg": float(np.degrees(np.arccos(np.clip(zn[2], -1.0, 1.0)))),
+                        "R_tilt": np.round(R_tilt, 12).tolist()}
         return out
 
     def arm(self, name: str) -> Trajectory:

@@ -392,12 +392,12 @@ def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, notes: list, warn
 def write(path, arms: dict, placements: dict, *, T_camera_world=None, T_cart_world=None,
           topics=("measured_cp", "local/measured_cp", "measured_js", "SUJ/local/measured_cp"), ros1: bool = False,
           storage: str = "mcap", pose_type: str = "PoseStamped", joint_names: str = "2.3", prefix: str = "",
-          namespaces: dict | None = None, zero_stamps: bool = False) -> dict:
+          namespaces: dict | None = None, zero_stamps: bool = False, tilts: dict | None = None) -> dict:
     """Write a dVRK bag of a recorded motion, for tests, benchmarks and the bundled example.
 
     arms: arm → Trajectory in the world frame (the dVRK tool point); placements: arm → (X [m],
     Y [m], Θ [rad], height [m]), or (n, 4) of them per sample (set-up joints that move), each
-    RCM at ``Trans(X, Y, height) · Rz(Θ)``. ``measured_cp`` is
+    RCM at ``Trans(X, Y, height) · Rz(Θ)``, times R_tilt for the arms of ``tilts`` (arm → (3, 3)). ``measured_cp`` is
     in the camera frame ``T_camera_world`` (default identity), the set-up joints' RCM in the cart
     frame ``T_cart_world`` (default identity). Samples the arm cannot reach from its placement
     are left out. ros1: a ROS 1 ``.bag`` (path is the file), else ROS 2 (path is the folder,
@@ -417,7 +417,7 @@ def write(path, arms: dict, placements: dict, *, T_camera_world=None, T_cart_wor
     out, messages = {}, []
     for arm, traj in arms.items():
         where = np.broadcast_to(np.asarray(placements[arm], dtype=float), (len(traj), 4))
-        T_wr = base_transform(where[:, :3], 0.0)
+        T_wr = base_transform(where[:, :3], 0.0, (tilts or {}).get(arm))
         T_wr[:, 2, 3] = where[:, 3]
         T_wt = np.tile(np.eye(4), (len(traj), 1, 1))
         T_wt[:, :3, :3], T_wt[:, :3, 3] = traj.rotations, traj.positions
