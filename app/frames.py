@@ -71,16 +71,33 @@ def parse_rotations(spec: str) -> np.ndarray:
     return R
 
 
+def _finite_matrix(M, n: int, where: str) -> np.ndarray:
+    try:
+        M = np.asarray(M, dtype=float)
+    except (TypeError, ValueError):
+        raise FrameError(f"{where}: must be a {n}x{n} matrix of numbers") from None
+    if M.shape != (n, n) or not np.all(np.isfinite(M)):
+        raise FrameError(f"{where}: must be a finite {n}x{n} matrix, got shape {M.shape}")
+    return M
+
+
+def _proper(R) -> bool:
+    return bool(np.abs(R.T @ R - np.eye(3)).max() <= 1e-6 and np.linalg.det(R) > 0)
+
+
+def check_rotation(R, where: str = "rotation") -> np.ndarray:
+    """A finite (3, 3) proper rotation (orthonormal to 1e-6, det +1) as float64, or FrameError."""
+    R = _finite_matrix(R, 3, where)
+    if not _proper(R):
+        raise FrameError(f"{where}: not a rotation (|RᵀR − I| = {np.abs(R.T @ R - np.eye(3)).max():.1e}, "
+                         f"det {np.linalg.det(R):+.3f})")
+    return R
+
+
 def check_rigid(T, where: str = "transform") -> np.ndarray:
     """A finite (4, 4) rigid transform (proper rotation + translation) as float64, or FrameError."""
-    try:
-        T = np.asarray(T, dtype=float)
-    except (TypeError, ValueError):
-        raise FrameError(f"{where}: must be a 4x4 matrix of numbers") from None
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise FrameError(f"{where}: must be a finite 4x4 matrix, got shape {T.shape}")
-    R = T[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0 or np.abs(T[3] - [0, 0, 0, 1]).max() > 0:
+    T = _finite_matrix(T, 4, where)
+    if not _proper(T[:3, :3]) or np.abs(T[3] - [0, 0, 0, 1]).max() > 0:
         raise FrameError(f"{where}: not a rigid transform (an orthonormal rotation with det +1, a translation, "
                          "and a last row 0 0 0 1)")
     return T

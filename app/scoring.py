@@ -125,13 +125,11 @@ def validate_bases(bases) -> np.ndarray:
 
 def validate_tilt(tilt) -> np.ndarray:
     """A mount's R_tilt (3, 3) as the kernels take it, (9,) row-major; None: upright (the identity)."""
+    from app.frames import check_rotation
+
     if tilt is None:
         return np.eye(3).ravel()
-    R = np.asarray(tilt, dtype=np.float64)
-    if R.shape != (3, 3) or not np.all(np.isfinite(R)) or np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE \
-            or np.linalg.det(R) < 0:
-        raise ValueError(f"tilt must be a 3 × 3 rotation, got {R.tolist() if R.size <= 9 else R.shape}")
-    return np.ascontiguousarray(R.ravel())
+    return np.ascontiguousarray(check_rotation(tilt, "tilt").ravel())
 
 
 def _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights):

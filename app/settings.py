@@ -242,16 +242,9 @@ class Settings:
         for arm, R in self.base_tilt.items():
             if arm not in ("left", "right"):
                 raise ValueError(f"base_tilt: unknown arm {arm!r} (expected left, right)")
-            try:
-                R = np.array(R, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"base_tilt.{arm} must be 3 × 3 numbers") from None
-            if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-                raise ValueError(f"base_tilt.{arm} must be 3 × 3 finite numbers, got shape {R.shape}")
-            err = float(np.abs(R.T @ R - np.eye(3)).max())
-            if err > 1e-6 or np.linalg.det(R) < 0:
-                raise ValueError(f"base_tilt.{arm} is not a rotation (|RᵀR − I| = {err:.1e}, "
-                                 f"det {np.linalg.det(R):+.3f})")
+            from app import frames
+
+            R = frames.check_rotation(R, f"base_tilt.{arm}")
             if abs(R[1, 0]) > 1e-6:
                 raise ValueError(f"base_tilt.{arm} turns the heading (its x axis has a y component {R[1, 0]:+.2e}): "
                                  "Θ turns the base, the tilt only tilts it")

@@ -136,7 +136,7 @@ def test_backends_agree_on_a_tilted_mount():
 
 def test_a_tilt_that_is_not_a_rotation_is_refused():
     bases, p, R, visited = _scene(n_poses=5, n_bases=2)
-    with pytest.raises(ValueError, match="tilt must be a 3 × 3 rotation"):
+    with pytest.raises(ValueError, match="tilt: not a rotation"):
         scoring.score_bases(bases, p, R, visited, 0.5, 0.15, tilt=2 * np.eye(3))
 
 
@@ -389,3 +389,22 @@ def test_bad_pose_weights_are_refused(weights, message):
     bases, p, R, visited = _scene(n_poses=90, n_bases=2, seed=13)
     with pytest.raises(ValueError, match=message):
         scoring.score_bases(bases, p, R, visited, 0.5, 0.15, weights=weights)
+
+
+def test_a_settings_tilt_round_trips_and_bad_ones_are_refused_naming_the_arm():
+    from app import optimize, pattern
+    from app.settings import Settings
+
+    s = Settings(base_tilt={"left": TILT.tolist()})
+    assert Settings.from_dict(s.to_dict()) == s
+    np.testing.assert_allclose(s.tilt("left"), TILT)
+    assert s.tilt("right") is None
+    for bad, msg in (({"middle": np.eye(3).tolist()}, "unknown arm"), ({"left": (2 * np.eye(3)).tolist()},
+                     r"base_tilt.left: not a rotation"), ({"left": [[1, 0], [0, 1]]}, "base_tilt.left: must be"),
+                     ({"right": Rotation.from_euler("z", 10, degrees=True).as_matrix().tolist()}, "turns the heading")):
+        with pytest.raises(ValueError, match=msg):
+            Settings(base_tilt=bad)
+    _, p, R, _ = _scene(n_poses=20, n_bases=1)
+    wp = pattern.analyze(p, R, s.workspace)
+    with pytest.raises(ValueError, match="say which arm"):  # a tilted arm's score is never guessed upright
+        optimize.Scorer(wp, s)
