@@ -440,12 +440,7 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
     t0 = time.perf_counter()
     free = search.full(left.bases[0], right.bases[0])
     violations = _violations(search, free, left.bases[0], right.bases[0])
-    d = free.distance.distance
-    n = len(d)
-    closest = np.argsort(d, kind="stable")[: SEARCH_SAMPLES // 2]
-    spread = np.linspace(0, n - 1, min(n, SEARCH_SAMPLES - len(closest))).astype(int)
-    initial = np.unique(np.concatenate([closest, spread]))
-    search.use_samples(initial[np.argsort(d[initial], kind="stable")])  # closest first
+    search.use_samples(_search_samples(free.distance.distance))
     if error is not None and not violations:
         off = f"{error.radius_m * 100:g} cm and ±{error.theta_deg:g}° off their marks"
         if not search.static_ok(left.bases[:1], right.bases[:1])[0]:
@@ -530,6 +525,17 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
     result = PairResult(True, bases, scores, unconstrained, violations, final.summary(), constraints, message,
                         search.checked)
     return _finish(result, search, timings, t_start, progress, scorers)
+
+
+def _search_samples(d: np.ndarray) -> np.ndarray:
+    """The search set for a pair whose clearance over the aligned samples is ``d``: the
+    SEARCH_SAMPLES // 2 closest and an even spread, closest first (the kernel stops a pair at its
+    first failing sample)."""
+    n = len(d)
+    closest = np.argsort(d, kind="stable")[: SEARCH_SAMPLES // 2]
+    initial = np.unique(np.concatenate([closest, np.linspace(0, n - 1, min(n, SEARCH_SAMPLES - len(closest)))
+                                        .astype(int)]))
+    return initial[np.argsort(d[initial], kind="stable")]
 
 
 def _lost_in_words(lost: float, total: float) -> str:
@@ -755,9 +761,6 @@ def _holds_under_error(trajectories: dict, bases: dict, settings: Settings, erro
     arms = [_Arm(arm, trajectories[arm], index, np.asarray(bases[arm], dtype=float)[None], np.zeros(1), settings,
                  capsules) for arm, index in (("left", il), ("right", ir))]
     search = _Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")}, error)
-    d = search.full(bases["left"], bases["right"]).distance.distance
-    closest = np.argsort(d, kind="stable")[: SEARCH_SAMPLES // 2]
-    search.use_samples(np.unique(np.concatenate([closest, np.linspace(0, len(d) - 1, min(len(d), SEARCH_SAMPLES)
-                                                                      - len(closest)).astype(int)])))
+    search.use_samples(_search_samples(search.full(bases["left"], bases["right"]).distance.distance))
     bl, br = (np.asarray(bases[arm], dtype=float) for arm in ("left", "right"))
     return bool(search.static_ok(bl[None], br[None])[0]) and search.holds_under_error(bl, br)

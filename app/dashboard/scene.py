@@ -69,13 +69,9 @@ def _matte_psm():
     return psm
 
 
-def _wxyz_z(theta_rad: float) -> tuple[float, float, float, float]:
-    return (float(np.cos(theta_rad / 2)), 0.0, 0.0, float(np.sin(theta_rad / 2)))
-
-
 def _wxyz(theta_rad: float, tilt=None) -> tuple[float, float, float, float]:
     """The quaternion of Rz(Θ) · R_tilt (tilt (3, 3), None: upright)."""
-    w1, _, _, z1 = _wxyz_z(theta_rad)
+    w1, z1 = float(np.cos(theta_rad / 2)), float(np.sin(theta_rad / 2))
     if tilt is None:
         return (w1, 0.0, 0.0, z1)
     x2, y2, z2, w2 = Rotation.from_matrix(np.asarray(tilt, dtype=float)).as_quat()
