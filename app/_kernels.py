@@ -154,6 +154,9 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
 # A block's intermediate values are rows of one flat scratch array, at offsets that are
 # compile-time multiples of the block length: LLVM then proves the rows never overlap, where
 # separate output arrays (which might alias) kept it from vectorising.
+# A short last block is computed on its n lanes only (up to a fifth of the work at 300 poses);
+# its loops index k = row · _B + i with i from range(n), since range(row · _B, row · _B + n)
+# kept LLVM from vectorising them.
 _B = 128  # poses per block: the scratch (38 rows) stays within L1/L2
 _OK, _Q3 = 0, 1  # reachability before the joint limits (1.0/0.0), insertion [m]
 _Y, _X = 2, 7  # atan2 arguments (5 rows each) of q1, −q2, q4, q5, q6
@@ -255,21 +258,26 @@ def _geometry(C, bx, by, bz, P, R, start, n, r_min, S):
 
 
 @numba.njit(**_OPTS)
-def _angles(S):
-    """Stage 2: rows _ANG = atan2(rows _Y, rows _X), over the whole block (five rows at once)."""
+def _angles(n, S):
+    """Stage 2: rows _ANG = atan2(rows _Y, rows _X), the block's n poses of each of the five."""
     B = _B
-    for k in range(5 * B):
-        S[_ANG * B + k] = _atan2(S[_Y * B + k], S[_X * B + k])
+    for j in range(5):
+        for i in range(n):
+            k = j * B + i
+            S[_ANG * B + k] = _atan2(S[_Y * B + k], S[_X * B + k])
 
 
 @numba.njit(**_OPTS)
-def _manipulability(S):
-    """Stage 3: rows _MAN = sqrt(λmin/λmax) of the matrices in rows _G (linear, angular)."""
-    B2 = 2 * _B
+def _manipulability(n, S):
+    """Stage 3: rows _MAN = sqrt(λmin/λmax) of the matrices in rows _G (linear, angular), the
+    block's n poses of each."""
+    B, B2 = _B, 2 * _B
     g = _G * _B
-    for k in range(B2):
-        S[_MAN * _B + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
-                                     S[g + 4 * B2 + k], S[g + 5 * B2 + k])
+    for h in range(2):
+        for i in range(n):
+            k = h * B + i
+            S[_MAN * B + k] = _inv_cond(S[g + k], S[g + B2 + k], S[g + 2 * B2 + k], S[g + 3 * B2 + k],
+                                        S[g + 4 * B2 + k], S[g + 5 * B2 + k])
 
 
 @numba.njit(**_OPTS)
@@ -295,8 +303,8 @@ def _joints(w, n, S):
 def _block(C, bx, by, bz, P, R, start, n, r_min, w, S):
     """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _B,)."""
     _geometry(C, bx, by, bz, P, R, start, n, r_min, S)
-    _angles(S)
-    _manipulability(S)
+    _angles(n, S)
+    _manipulability(n, S)
     _joints(w, n, S)
 
 
@@ -315,7 +323,7 @@ def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, out):
     # Bases in groups of _GROUP per parallel iteration, with one scratch per group: zeroing
     # 39 kB per base would cost as much as a tenth of its work.
     for g in numba.prange((M + _GROUP - 1) // _GROUP):
-        S = np.zeros(_ROWS * B)  # per group, so per thread; a short last block computes on old lanes
+        S = np.zeros(_ROWS * B)  # per group, so per thread
         for m in range(g * _GROUP, min(M, (g + 1) * _GROUP)):
             C = _base_rotation(bases[m, 2], tilt)
             first = 0.0
