@@ -39,6 +39,16 @@ def _pair(name: str, v) -> tuple[float, float]:
     return lo, hi
 
 
+def _per_arm(name: str, value, shape: str, check) -> dict:
+    """{arm: check(arm, v)} of a settings field given per arm, refusing what is not an object
+    of arms "left" / "right"."""
+    if not isinstance(value, dict):
+        raise ValueError(f"{name} must be an object {{arm: {shape}}}")
+    for arm in value:
+        if arm not in ("left", "right"):
+            raise ValueError(f"{name}: unknown arm {arm!r} (expected left, right)")
+    return {arm: check(arm, v) for arm, v in value.items()}
+
 @dataclass(frozen=True)
 class BaseRange:
     """Box of base poses: x, y [m], theta_deg [deg]."""
@@ -223,33 +233,25 @@ class Settings:
         logs.tool_point_offset(self.tool_point)
 
     def _check_port_regions(self) -> None:
-        if not isinstance(self.port_regions, dict):
-            raise ValueError("port_regions must be an object {arm: [[x, y], …]}")
-        regions = {}
-        for arm, vertices in self.port_regions.items():
-            if arm not in ("left", "right"):
-                raise ValueError(f"port_regions: unknown arm {arm!r} (expected left, right)")
+        def region(arm, vertices):
             try:
-                regions[arm] = tuple(tuple(v) for v in PortRegion(vertices).to_list())
+                return tuple(tuple(v) for v in PortRegion(vertices).to_list())
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"port_regions.{arm}: {exc}") from None
-        object.__setattr__(self, "port_regions", regions)
+
+        object.__setattr__(self, "port_regions", _per_arm("port_regions", self.port_regions, "[[x, y], …]", region))
 
     def _check_base_tilt(self) -> None:
-        if not isinstance(self.base_tilt, dict):
-            raise ValueError("base_tilt must be an object {arm: 3 × 3 rotation rows}")
-        tilts = {}
-        for arm, R in self.base_tilt.items():
-            if arm not in ("left", "right"):
-                raise ValueError(f"base_tilt: unknown arm {arm!r} (expected left, right)")
-            from app import frames
+        from app import frames
 
+        def tilt(arm, R):
             R = frames.check_rotation(R, f"base_tilt.{arm}")
             if abs(R[1, 0]) > 1e-6:
                 raise ValueError(f"base_tilt.{arm} turns the heading (its x axis has a y component {R[1, 0]:+.2e}): "
                                  "Θ turns the base, the tilt only tilts it")
-            tilts[arm] = tuple(tuple(float(v) for v in row) for row in R)
-        object.__setattr__(self, "base_tilt", tilts)
+            return tuple(tuple(float(v) for v in row) for row in R)
+
+        object.__setattr__(self, "base_tilt", _per_arm("base_tilt", self.base_tilt, "3 × 3 rotation rows", tilt))
 
     def tilt(self, arm: str):
         """The arm's R_tilt (3, 3), or None where it is upright (T_world_base = Trans · Rz(Θ))."""
