@@ -9,9 +9,10 @@ recording and the maps' collision shading).
 Then, with Debian's Chromium (skipped without it), a control's action while Replay plays with
 4 pages connected: Pause and Play clicked on the first page, timed from the click to the
 server carrying it out (the playback thread's toggle, in this process: the clicks come from
-here too, so one clock) and to the change each page shows (the button's new label), median
-and worst of ACTIONS clicks; then the same with one page. Also the first page's frame interval before
-and during Replay (its own animation-frame clock).
+here too, so one clock), from the button's GUI event reaching the server to it carried out,
+and to the change each page shows (the button's new label), median and worst of ACTIONS clicks,
+with the frame rate the replay was paced to; then the same with one page. Also the first page's
+frame interval before and during Replay (its own animation-frame clock).
 Run: python bench/bench_dashboard.py
 """
 
@@ -90,8 +91,13 @@ def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS
         port = sock.getsockname()[1]
     dash = server.Dashboard(session, port=port)
     done: list[float] = []  # when the playback thread carried out each toggle
-    toggle = dash.replay._do_toggle
-    dash.replay._do_toggle = lambda: (toggle(), done.append(time.perf_counter()))
+    heard: list[float] = []  # when the button's GUI event reached the server (its handler ran)
+    do_toggle, toggle = dash.replay._do_toggle, dash.replay.toggle
+    dash.replay._do_toggle = lambda: (do_toggle(), done.append(time.perf_counter()))
+    dash.replay.toggle = lambda: (heard.append(time.perf_counter()), toggle())
+    sent: list[float] = []  # when each replay frame went out
+    send = dash.replay.pacer.sent
+    dash.replay.pacer.sent = lambda at: (sent.append(time.perf_counter()), send(at))
     try:
         assert dash.wait_idle(300)
         with sync_playwright() as p:
@@ -108,9 +114,11 @@ def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS
             idle = _frame_interval_ms(pages[0])
             pages[0].get_by_role("button", name="Play").click()
             pages[0].get_by_role("button", name="Pause").wait_for()
+            t_play = time.perf_counter()
             pages[0].wait_for_timeout(1500)
             playing = _frame_interval_ms(pages[0])
-            to_server, to_page, to_slowest = [], [], []
+            frames = sum(t >= t_play for t in sent) / (time.perf_counter() - t_play)
+            to_server, in_process, to_page, to_slowest = [], [], [], []
             for k in range(actions):
                 pages[0].wait_for_timeout(1500)  # playing (or paused) a while, frames streaming to every page
                 label = "Pause" if k % 2 == 0 else "Play"
@@ -127,6 +135,7 @@ def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS
                 while len(done) == n_done:
                     time.sleep(0.001)
                 to_server.append(done[n_done] - t0)
+                in_process.append(done[n_done] - heard[n_done])
                 to_page.append(seen[0])
                 to_slowest.append(max(seen))
             browser.close()
@@ -135,7 +144,8 @@ def action_during_replay(session, clients: int = CLIENTS, actions: int = ACTIONS
     fmt = lambda v: f"{statistics.median(v):.3f} s (worst {max(v):.3f} s)"  # noqa: E731
     who = f"{clients} client{'s' if clients > 1 else ''}"
     print(f"action during replay ({who}): {fmt(to_server)}, click → carried out on the server; "
-          f"{actions} Pause/Play clicks, replay at {dash.replay.fps:.0f} frames/s")
+          f"{actions} Pause/Play clicks; {fmt(in_process)} from the GUI event to it carried out; replay at "
+          f"{frames:.2g} frames/s while playing (paced to the pages)")
     print(f"action during replay ({who}), in the browser: {fmt(to_page)} click → the clicking page shows "
           f"it; {fmt(to_slowest)} → the slowest page shows it")
     print(f"first page's frame interval ({who}): {idle:.0f} ms before Play, {playing:.0f} ms playing "

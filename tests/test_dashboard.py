@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from app.dashboard import server, state
+from app.dashboard import replay_panel, server, state
 
 TINY = "tiny"  # conftest.tiny_budget
 
@@ -453,6 +453,87 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     assert r.wait_idle(30)
     worst = min((m["score"], m["t_s"]) for c, _ in r.replays.values() for m in c.worst_moments(k=1))
     assert r.time == pytest.approx(worst[1]) and "worst moment" in r.g_status.content
+
+
+class _Page:
+    """A connected page as the replay's pacer sees it: it answers the acknowledgement when let."""
+
+    def __init__(self, client_id: int, fails: Exception | None = None):
+        self.client_id, self.fails = client_id, fails
+        self.local_storage = self
+        self.asked, self.answer = threading.Event(), threading.Event()
+
+    def get_item(self, key: str, timeout: float | None = None):
+        assert key == replay_panel.ACK_KEY
+        self.asked.set()
+        if self.fails is not None:
+            raise self.fails
+        if not self.answer.wait(timeout):
+            raise TimeoutError(key)
+        self.answer.clear()
+
+
+class _Pages:
+    def __init__(self, *pages):
+        self.pages = pages
+
+    def flush(self):
+        pass
+
+    def get_clients(self):
+        return {p.client_id: p for p in self.pages}
+
+
+def _frame(pacer, wake, pages, now, late_s=0.0):
+    """One frame sent at now [s], every page answering late_s after it was asked; when it may go next."""
+    wake.clear()
+    pacer.sent(now[0])
+    for p in pages:
+        assert p.asked.wait(5)
+        p.asked.clear()
+    assert not pacer.ready(now[0] + 100.0)  # nothing goes out before every page has answered
+    now[0] += late_s
+    for p in pages:
+        p.answer.set()
+    assert wake.wait(5)  # the last answer wakes the playback thread
+    return pacer.interval_s
+
+
+def test_the_replay_sends_a_frame_only_once_every_page_has_taken_the_one_before():
+    now = [0.0]
+    wake = threading.Event()
+    slow, quick = _Page(1), _Page(2)
+    pacer = replay_panel.FramePacer(_Pages(slow, quick), 10.0, wake, clock=lambda: now[0])
+    assert pacer.ready(0.0) and pacer.interval_s == pytest.approx(0.1)
+    # A page still busy with the last frame (it took 1 s to answer) halves the rate or so ...
+    sent_at = now[0]
+    assert _frame(pacer, wake, (slow, quick), now, late_s=1.0) == pytest.approx(0.1 * replay_panel.SLOW_DOWN)
+    assert pacer.last_ack_s == pytest.approx(1.0)
+    assert pacer.ready(sent_at + pacer.interval_s) and not pacer.ready(sent_at + 0.1)
+    for _ in range(3):
+        _frame(pacer, wake, (slow, quick), now, late_s=2.0)
+    assert pacer.interval_s == pytest.approx(0.1 * replay_panel.SLOW_DOWN ** 4)
+    for _ in range(4):  # ... up to a cap: a page that never keeps up still sees the motion
+        _frame(pacer, wake, (slow, quick), now, late_s=5.0)
+    assert pacer.interval_s == replay_panel.MAX_INTERVAL_S
+    # Prompt answers bring it back to the full rate, and no faster.
+    for _ in range(40):
+        _frame(pacer, wake, (slow, quick), now)
+    assert pacer.interval_s == pytest.approx(0.1) and pacer.last_ack_s == pytest.approx(0.0, abs=1e-12)
+    pacer.close()
+
+
+def test_a_page_that_left_or_blocks_its_storage_never_holds_the_replay():
+    now = [0.0]
+    wake = threading.Event()
+    gone = _Page(1, fails=RuntimeError("the client disconnected before returning a response"))
+    pacer = replay_panel.FramePacer(_Pages(gone), 30.0, wake, clock=lambda: now[0])
+    pacer.sent(now[0])
+    assert wake.wait(5) and pacer.ready(now[0] + pacer.interval_s)
+    pacer = replay_panel.FramePacer(_Pages(), 30.0, wake, clock=lambda: now[0])  # no page at all
+    pacer.sent(now[0])
+    assert pacer.ready(now[0] + 1 / 30) and pacer.wait_s(now[0]) == pytest.approx(1 / 30)
+    pacer.close()
 
 
 def _settled(d):

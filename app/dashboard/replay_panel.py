@@ -4,7 +4,9 @@ The PSM at the current base and the ghost at the optimum both follow the recordi
 path so far is drawn coloured by the current placement's per-sample score, and a timeline
 shows the score of both placements over time with the stretches near a joint limit. The
 replays themselves come from :mod:`app.replay` (pure functions); this module only plays them.
-Playback runs on its own thread at up to PLAY_FPS and drops frames rather than fall behind.
+Playback runs on its own thread at up to PLAY_FPS and drops frames rather than fall behind; a
+frame goes out only once every connected page has taken the one before (:class:`FramePacer`),
+so pages that draw slowly are sent fewer frames instead of a queue that starves their controls.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import logging
 import threading
 import time
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import viser
@@ -30,6 +33,13 @@ TIMELINE_POINTS = 600
 SPEEDS = {"0.5×": 0.5, "1×": 1.0, "2×": 2.0, "4×": 4.0, "8×": 8.0}
 SOURCES = ("training recording", "test recording")
 JAW = 0.35  # jaw opening drawn while replaying [rad]
+ACK_KEY = "baseplace-replay-ack"  # a localStorage key read as each page's acknowledgement of a frame
+ACK_TIMEOUT_S = 5.0  # a page that takes longer counts as answered (slow): it never stops the replay
+# A page that takes a frame later than this share of the frame interval (and ACK_BUSY_S) was
+# still busy with earlier ones: drawing, or answering the others' controls.
+BUSY_SHARE, ACK_BUSY_S = 0.25, 0.05
+SLOW_DOWN, SPEED_UP = 1.6, 0.85  # the frame interval's factors after a busy / a prompt acknowledgement
+MAX_INTERVAL_S = 4.0
 
 
 class ReplayPanel:
@@ -67,6 +77,7 @@ class ReplayPanel:
         self._setting_time = False
         self._slow_at = 0.0  # when the path and the play hint were last drawn
         self.fps = 0.0
+        self.pacer = FramePacer(dash.server, PLAY_FPS, self._wake)
         self.g_play.on_click(lambda _: self.toggle())
         self.g_time.on_update(lambda _: None if self._setting_time else self._time_typed())
         self.g_worst.on_click(lambda _: self.jump_to_worst())
@@ -101,6 +112,7 @@ class ReplayPanel:
         self._stop.set()
         self._wake.set()
         self._thread.join(timeout=2)
+        self.pacer.close()
 
     def _request(self, *command) -> None:
         # Preparing a replay takes IK over the whole recording: never on viser's callback thread.
@@ -137,6 +149,9 @@ class ReplayPanel:
         if self.time >= self._end() - 1e-9:
             self.time = self._start()
         self.g_play.label, self.g_play.icon = "Pause", viser.Icon.PLAYER_PAUSE
+        # On its own, a GUI-only batch is applied by the page at once; with the first frame's
+        # scene messages it would wait for the page to draw.
+        self.dash.server.flush()
         self._playing.set()
 
     def _do_seek(self, t: float, note: str | None = None) -> None:
@@ -315,11 +330,14 @@ class ReplayPanel:
                 else:
                     self.time = self._end()
                     self._do_toggle()
-            if self._prepare() and self._show():
+            if self.pacer.ready(now) and self._prepare() and self._show():
                 frames += 1
+                self.pacer.sent(now)
             if now - fps_since >= 1.0:
                 self.fps, frames, fps_since = frames / (now - fps_since), 0, now
-            self._wake.wait(timeout=max(0.0, 1.0 / PLAY_FPS - (time.monotonic() - now)))
+            # Woken early by a control's request or by the last page's acknowledgement.
+            spent = time.monotonic() - now
+            self._wake.wait(timeout=max(self.pacer.wait_s(time.monotonic()), 1.0 / PLAY_FPS - spent))
 
     def _show(self, force: bool = False) -> bool:
         """Pose the arms at the replay time; False when the frame was dropped (drawing busy)."""
@@ -354,7 +372,9 @@ class ReplayPanel:
                 self._slow_at = time.monotonic()
                 self._move_timeline_marker()
                 state = "playing" if self._playing.is_set() else "paused"
-                self.g_play.hint = f"{state} at {self.time:.1f} s, {self.fps:.0f} frames/s"
+                self.g_play.hint = f"{state} at {self.time:.1f} s, {self.fps:.2g} frames/s" + (
+                    f" (paced to the slowest page: {self.pacer.last_ack_s:.2f} s to take a frame)"
+                    if self.pacer.interval_s > 1.5 / PLAY_FPS else "")
             return True
         finally:
             d.draw_lock.release()
@@ -377,6 +397,75 @@ class ReplayPanel:
         placed = self.dash.session.placed(recording, frame)
         rec = placed.test if source == SOURCES[1] else placed.train
         return rec.arms.get(arm) if rec is not None else None
+
+
+class FramePacer:
+    """Flow control of the replay's frames to the connected pages.
+
+    After each frame every page is asked for a localStorage item (ACK_KEY). viser's client
+    handles a scene message when it next draws (its queue drains at the start of a frame), so
+    the answer's delay says how busy the page was. A prompt answer from every page (within
+    BUSY_SHARE of the interval) lets the frame interval shrink towards 1 / max_fps; a late one
+    from any page widens it, up to MAX_INTERVAL_S. No frame is sent before every page has
+    answered the one before it: the slowest page sets the pace, and no page builds up a backlog
+    of frames that a click would wait behind (four pages drawing in software on two cores took
+    seconds to act on a click at 30 frames/s).
+    """
+
+    def __init__(self, server: viser.ViserServer, max_fps: float, wake: threading.Event, clock=time.monotonic):
+        self._server = server
+        self._clock = clock  # seconds; time.monotonic, or a test's own
+        self._min_interval_s = 1.0 / max_fps
+        self.interval_s = self._min_interval_s  # the current frame interval [s]
+        self.last_ack_s = 0.0  # the slowest page's answer to the last frame [s]
+        self._wake = wake  # set when the last page has answered
+        self._pool = ThreadPoolExecutor(max_workers=32, thread_name_prefix="baseplace-replay-ack")
+        self._lock = threading.Lock()
+        self._waiting = 0  # pages yet to answer the last frame
+        self._sent_at = -np.inf
+        self._slowest_s = 0.0
+
+    def ready(self, now: float) -> bool:
+        """Whether a frame may go out at ``now`` (the clock's seconds)."""
+        with self._lock:
+            return self._waiting == 0 and now >= self._sent_at + self.interval_s
+
+    def wait_s(self, now: float) -> float:
+        """How long the playback thread may sleep before a frame can go [s] (while pages have
+        yet to answer it is woken by the last answer)."""
+        with self._lock:
+            return 0.5 if self._waiting else max(0.0, self._sent_at + self.interval_s - now)
+
+    def sent(self, at: float) -> None:
+        """The frame begun at ``at`` (the clock's seconds) has been drawn: ask every connected
+        page to acknowledge it."""
+        self._server.flush()  # the frame's messages go out before the question
+        clients = list(self._server.get_clients().values())
+        with self._lock:
+            self._sent_at, self._waiting, self._slowest_s = at, len(clients), 0.0
+        for client in clients:
+            self._pool.submit(self._ask, client)
+
+    def _ask(self, client) -> None:
+        t0 = self._clock()
+        try:
+            client.local_storage.get_item(ACK_KEY, timeout=ACK_TIMEOUT_S)
+        except (RuntimeError, TimeoutError):  # gone, localStorage blocked, or stuck: never hold the replay
+            pass
+        took = self._clock() - t0
+        with self._lock:
+            self._slowest_s = max(self._slowest_s, took)
+            self._waiting -= 1
+            if self._waiting:
+                return
+            self.last_ack_s = self._slowest_s
+            busy = self._slowest_s > max(ACK_BUSY_S, BUSY_SHARE * self.interval_s)
+            factor = SLOW_DOWN if busy else SPEED_UP
+            self.interval_s = min(max(self.interval_s * factor, self._min_interval_s), MAX_INTERVAL_S)
+        self._wake.set()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _pose(r: replay.Replay, i: int) -> np.ndarray:
