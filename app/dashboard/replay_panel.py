@@ -336,8 +336,8 @@ class ReplayPanel:
             if now - fps_since >= 1.0:
                 self.fps, frames, fps_since = frames / (now - fps_since), 0, now
             # Woken early by a control's request or by the last page's acknowledgement.
-            spent = time.monotonic() - now
-            self._wake.wait(timeout=max(self.pacer.wait_s(time.monotonic()), 1.0 / PLAY_FPS - spent))
+            later = time.monotonic()
+            self._wake.wait(timeout=max(self.pacer.wait_s(later), 1.0 / PLAY_FPS - (later - now)))
 
     def _show(self, force: bool = False) -> bool:
         """Pose the arms at the replay time; False when the frame was dropped (drawing busy)."""
@@ -422,7 +422,7 @@ class FramePacer:
         self._pool = ThreadPoolExecutor(max_workers=32, thread_name_prefix="baseplace-replay-ack")
         self._lock = threading.Lock()
         self._waiting = 0  # pages yet to answer the last frame
-        self._sent_at = -np.inf
+        self._sent_at = float("-inf")
         self._slowest_s = 0.0
 
     def ready(self, now: float) -> bool:
