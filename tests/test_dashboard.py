@@ -440,11 +440,20 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     assert not np.allclose(before[0], after[0]) and not np.allclose(before[1], after[1])
     assert r.fps >= 20 and r.g_time.value > 1.5
     assert i < len(cur.t)
+    # Paced as for a slow page (a frame every 4 s), the clock runs on between frames (woken, as by
+    # a page's answer): the pause still shows the paused moment, not the last frame's.
+    r.pacer.interval_s = replay_panel.MAX_INTERVAL_S
+    deadline = time.time() + 20
+    while time.time() < deadline and r.time < r.g_time.value + 0.2:
+        r._wake.set()
+        time.sleep(0.05)
+    assert r.time >= r.g_time.value + 0.2
     r.toggle()  # pause
     assert r.wait_idle(30)
     paused_at = r.time
     time.sleep(0.4)
     assert r.time == paused_at and r.g_play.label == "Play"
+    assert r.g_time.value == pytest.approx(paused_at, abs=1e-3)
     j = min(int(np.searchsorted(cur.t, paused_at)), len(cur.t) - 1)
     np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6], cur.q[j] if cur.reachable[j] else
                                dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)

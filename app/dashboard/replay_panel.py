@@ -141,6 +141,7 @@ class ReplayPanel:
     def _do_toggle(self) -> None:
         if self._playing.is_set():
             self._playing.clear()
+            self._show(force=True)  # the arms and the slider at the paused time, not the last paced frame's
             self.g_play.label, self.g_play.icon = "Play", viser.Icon.PLAYER_PLAY
             self.g_status.content = f"Paused at {self.time:.1f} s."
             return
