@@ -200,7 +200,7 @@ def write_bag_example(path) -> Path:
     recorder writes it: measured_cp in the tilted endoscope frame of the camera example,
     local/measured_cp, measured_js and the set-up joints' RCM on the cart. README: "ROS bags"."""
     from app.base_pose import base_transform
-    from app.logs import rosbag
+    from app.logs import bagwrite
 
     setup = {arm: (x, y, np.radians(t), z) for arm, (x, y, t, z) in BAG_EXAMPLE_SETUP.items()}
     pose = CAMERA_EXAMPLE_POSE
@@ -216,7 +216,7 @@ def write_bag_example(path) -> Path:
 
         shutil.rmtree(path)
     motion = bag_example_motion()
-    written = rosbag.write(path, motion, setup, T_camera_world=np.linalg.inv(T_world_cam),
+    written = bagwrite.write(path, motion, setup, T_camera_world=np.linalg.inv(T_world_cam),
                            T_cart_world=np.linalg.inv(T_world_cart))
     if any(len(q) != len(motion[arm]) for arm, (q, _) in written.items()):
         raise RuntimeError("the bag example's set-up does not reach every pose")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from app import logs
-from app.logs import rosbag
+from app.logs import bagwrite
 from app.logs.recording import Trajectory
 from app.resources import SAMPLE_LOGS
 
@@ -44,7 +44,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bag"
         t0 = time.perf_counter()
-        written = rosbag.write(path, motion(args.minutes), PLACEMENTS, storage=args.storage)
+        written = bagwrite.write(path, motion(args.minutes), PLACEMENTS, storage=args.storage)
         n = 4 * sum(len(t) for _, t in written.values())
         size = sum(f.stat().st_size for f in path.iterdir()) / 2**20
         print(f"written: {n} messages, {size:.0f} MB, in {time.perf_counter() - t0:.1f} s ({args.storage})")

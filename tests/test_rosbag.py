@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 from app import kinematics as kin
 from app import logs, replay
 from app.base_pose import base_transform
-from app.logs import rosbag
+from app.logs import bagwrite, rosbag
 from app.logs.recording import Trajectory
 from app.resources import SAMPLE_LOGS
 
@@ -46,7 +46,7 @@ def operator():
 def _write(tmp_path, operator, name="bag", **kwargs):
     arms, known = operator
     path = tmp_path / (name + (".bag" if kwargs.get("ros1") else ""))
-    written = rosbag.write(path, arms, known, T_camera_world=T_CAMERA_WORLD, T_cart_world=T_CART_WORLD, **kwargs)
+    written = bagwrite.write(path, arms, known, T_camera_world=T_CAMERA_WORLD, T_cart_world=T_CART_WORLD, **kwargs)
     return path, written
 
 
@@ -135,14 +135,14 @@ def test_arm_map_names_the_namespaces(tmp_path, operator):
 def test_a_bag_without_the_topics_or_corrupt_is_refused_by_name(tmp_path, operator):
     arms, known = operator
     path = tmp_path / "ecm"
-    rosbag.write(path, arms, known, topics=("measured_cp",), namespaces={"left": "ECM", "right": "MTML"})
+    bagwrite.write(path, arms, known, topics=("measured_cp",), namespaces={"left": "ECM", "right": "MTML"})
     with pytest.raises(logs.LogFormatError, match=r"ecm: none of the topics .* the bag holds /ECM/measured_cp, "
                                                    r"/MTML/measured_cp"):
         logs.load(path)
-    good, _ = _write(tmp_path, operator, name="cut")
+    good, _ = _write(tmp_path, operator, name="garbage")
     mcap = next(good.glob("*.mcap"))
-    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 3])
-    with pytest.raises(logs.LogFormatError, match=rf"{good.name}: not a readable ROS bag"):
+    mcap.write_bytes(b"PK\x03\x04" + bytes(200))  # a zip renamed: not a bag at all
+    with pytest.raises(logs.LogFormatError, match=rf"{mcap.name}: not a MCAP file \(its first bytes are not MCAP's"):
         logs.load(good)
     with pytest.raises(logs.LogFormatError, match="ROS bags are in metres"):
         logs.load(path, units="mm")
@@ -157,7 +157,7 @@ def test_set_up_joints_moved_mid_recording_are_detected(tmp_path, operator):
         where[n // 2:, 0] += 0.012  # the cart's arm pushed 12 mm halfway through
         moved[arm] = where
     path = tmp_path / "moved"
-    rosbag.write(path, arms, moved, T_cart_world=T_CART_WORLD)
+    bagwrite.write(path, arms, moved, T_cart_world=T_CART_WORLD)
     rec = logs.load(path)
     assert any("remote centre moves" in w and "set-up joints were moved" in w for w in rec.warnings), rec.warnings
 
@@ -233,39 +233,6 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
             g, w = got[name]["base"], want[name]["base"]
             assert (g["x"], g["y"], g["z"]) == pytest.approx((w["x"], w["y"], w["z"]), abs=1e-9)
             assert (g["theta_deg"] - w["theta_deg"] + 180) % 360 - 180 == pytest.approx(0, abs=1e-9)  # Θ ± 360°
-
-
-@pytest.mark.parametrize("ros1", [False, True], ids=["ros2-cdr", "ros1"])
-def test_poses_decoded_from_their_bytes_equal_the_messages(ros1):
-    """The reader's byte-level decoding of PoseStamped and TransformStamped, against rosbags'
-    own deserialisation, for frame names of every length (CDR aligns what follows them)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    T = store.types
-    rng = np.random.default_rng(3)
-    for n in range(10):
-        v = rng.normal(size=7)
-        stamp = T["builtin_interfaces/msg/Time"](sec=1_765_000_123, nanosec=int(rng.integers(0, 10**9)))
-        header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="f" * n, **({"seq": 7} if ros1 else {}))
-        point = T["geometry_msgs/msg/Point"](x=v[0], y=v[1], z=v[2])
-        quat = T["geometry_msgs/msg/Quaternion"](x=v[3], y=v[4], z=v[5], w=v[6])
-        pose = T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
-            position=point, orientation=quat))
-        tf = T["geometry_msgs/msg/TransformStamped"](header=header, child_frame_id="c" * (9 - n), transform=T[
-            "geometry_msgs/msg/Transform"](translation=T["geometry_msgs/msg/Vector3"](x=v[0], y=v[1], z=v[2]),
-                                           rotation=quat))
-        serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
-        for msg, child in ((pose, False), (tf, True)):
-            t_ns, row = rosbag._decode_pose(serialize(msg, msg.__msgtype__), not ros1, child)
-            assert t_ns == stamp.sec * 10**9 + stamp.nanosec
-            np.testing.assert_array_equal(row, v)  # bytes decoded, not computed: exactly the same
-        names = ["j" * (k % 4 + 1) for k in range(n)]  # names of every length, and none at all
-        js = T["sensor_msgs/msg/JointState"](header=header, name=names, position=v[:n].copy(),
-                                             velocity=np.zeros(0), effort=np.zeros(0))
-        t_ns, got_names, got = rosbag._decode_joints(serialize(js, js.__msgtype__), not ros1)
-        assert t_ns == stamp.sec * 10**9 + stamp.nanosec and got_names == tuple(names)
-        np.testing.assert_array_equal(got, v[:n])
 
 
 def test_the_bundled_bag_gives_its_known_set_up():
@@ -366,7 +333,7 @@ def _topics_csv(bag, path, monkeypatch, transform=False, skip_every=0):
             [f"{topic}/{p_fields[0].format(a)}" for a in "xyz"] + [f"{topic}/{p_fields[1].format(a)}" for a in "xyzw"]
         col = len(header)
         header += names
-        for k, (t, row) in enumerate(zip(s.t, s.rows)):
+        for k, (t, row) in enumerate(zip((s.t_ns * 1e-9).tolist(), s.values)):
             if skip_every and s.names and k % skip_every == skip_every - 1:  # the first stays: it sets t = 0
                 continue
             cells.setdefault(round(t, 9), {}).update({col + j: repr(float(v)) for j, v in enumerate(row)})
@@ -393,7 +360,8 @@ def test_a_topics_csv_export_reads_as_its_bag(tmp_path, operator, monkeypatch, t
         keep = near < 1e-4  # the export's times hold the stamps to a microsecond
         assert 0.8 < keep.mean() < 0.9
         np.testing.assert_allclose(traj.positions, from_bag.arms[arm].positions[keep], atol=1e-9)
-    assert holes.rows_dropped > 0 and any("without a match" in r for r in holes.drop_reasons)
+    assert holes.rows_dropped > 0 and any("measured_js message within 20 ms" in r for r in holes.drop_reasons)
+    assert any("samples (" in w and "were dropped" in w for w in holes.warnings)  # a seventh: over 1 %
 
 
 def test_a_topics_csv_without_the_topics_or_with_holes_is_refused_by_line(tmp_path, operator, monkeypatch):

@@ -33,11 +33,12 @@ def load(
     on_bad_row: str = "error",
     arm_map: dict[str, str] | None = None,
     allow_masters: bool = False,
+    progress=None,
 ) -> Recording:
     """Read a recording (a file, or a folder whose recordings are concatenated) into the
     world frame: :func:`read`, then :func:`place`. See those for the options."""
     rec = read(path, format=format, units=units, tool_point=tool_point, on_bad_row=on_bad_row, arm_map=arm_map,
-               allow_masters=allow_masters)
+               allow_masters=allow_masters, progress=progress)
     return place(rec, frame=frame, rotate=rotate, transform=transform, frame_of=frame_of)
 
 
@@ -50,6 +51,7 @@ def read(
     on_bad_row: str = "error",
     arm_map: dict[str, str] | None = None,
     allow_masters: bool = False,
+    progress=None,
 ) -> Recording:
     """Read a recording in its own (log) frame.
 
@@ -60,7 +62,8 @@ def read(
     bad values (counted in the result). arm_map: prefix → arm for dVRK exports, default
     ``{"PSML": "left", "PSMR": "right"}``, and namespace → arm for ROS bags
     (:mod:`app.logs.rosbag`, default ``{"PSM1": "right", "PSM2": "left"}``); master (MTM)
-    groups are refused as arms unless ``allow_masters``.
+    groups are refused as arms unless ``allow_masters``. progress: for a ROS bag, a callable
+    given the fraction read, or None for a bar on stderr when it is a terminal.
     """
     if format is not None and format not in FORMATS:
         raise LogFormatError(f"unknown format {format!r}; expected one of {', '.join(FORMATS)}")
@@ -76,7 +79,7 @@ def read(
             raise LogFormatError(f"{path}: no such file or folder")
         if units != "m":
             raise LogFormatError(f"{path}: ROS bags are in metres (REP 103); drop units={units!r}")
-        bag = rosbag.read(path, arm_map=arm_map)
+        bag = rosbag.read(path, arm_map=arm_map, progress=progress)
         files, source, parts = [path], str(path), [bag]
     elif path.is_dir():
         files = sorted(p for p in path.iterdir() if p.is_file() and _looks_like_log(p))
@@ -132,6 +135,8 @@ def read(
         rcm=bag.rcm if bag is not None else {},
         up_log=bag.up_log if bag is not None else None,
         frame_source=bag.source if bag is not None else "",
+        instruments=bag.instruments if bag is not None else {},
+        samples=bag.samples if bag is not None else {},
     )
 
 

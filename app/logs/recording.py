@@ -86,6 +86,10 @@ class Recording:
     rcm: dict = field(default_factory=dict)
     up_log: np.ndarray | None = None
     frame_source: str = ""
+    # Where the recording says which instrument each arm held (a bag's tool_type): arm →
+    # [(from t [s], name)] in time order; and a bag's samples per arm: arm → (kept, of).
+    instruments: dict = field(default_factory=dict)
+    samples: dict = field(default_factory=dict)
 
     @property
     def placements(self) -> dict:

@@ -3,28 +3,36 @@
 Per arm namespace ``[<prefix>/]PSM1`` … (``arm_map``, default the dVRK's usual PSM1 = right,
 PSM2 = left), the topics read are:
 
-- ``measured_cp``: the tool point (the dVRK's, which baseplace models) in the arm's reference
-  frame, usually the endoscope camera's (``geometry_msgs/PoseStamped`` since dVRK 2.2,
-  ``TransformStamped`` in 2.0/2.1);
-- ``local/measured_cp``: the same from the arm's own remote centre of motion (RCM);
-- ``measured_js``: the joint values (``sensor_msgs/JointState``; names ``outer_yaw`` … up to
-  dVRK 2.2.1, ``yaw`` … from 2.3.0);
-- ``[<prefix>/]SUJ/PSM1/local/measured_cp``: the RCM on the patient cart (set-up joints).
+- the arm's own, published together at its rate: ``measured_cp``, the tool point (the
+  dVRK's, which baseplace models) in the arm's reference frame, usually the endoscope
+  camera's (``geometry_msgs/PoseStamped`` since dVRK 2.2, ``TransformStamped`` in 2.0/2.1);
+  ``local/measured_cp``, the same from the arm's own remote centre of motion (RCM);
+  ``measured_js``, the joint values (``sensor_msgs/JointState``; names ``outer_yaw`` … up
+  to dVRK 2.2.1, ``yaw`` … from 2.3.0);
+- slower ones: ``[<prefix>/]SUJ/PSM1/local/measured_cp``, the RCM on the patient cart (the
+  set-up joints, published at their own rate, on the Si over Bluetooth), and ``tool_type``
+  (``std_msgs/String``, latched: the instrument, e.g. ``LARGE_NEEDLE_DRIVER:400006[..]``).
 
-Messages are matched by header stamp (the bag's receive time where a stamp is zero) to the
-arm's own timeline, its first of ``measured_cp``, ``local/measured_cp``, ``measured_js``.
-Reading streams: only the numbers kept are held, whatever the bag's size.
+The arm's samples are those of its first own topic (in that order); its other own topics
+are matched to them by stamp (within :data:`~app.logs.timeline.MATCH_TOLERANCE_S`); the
+set-up joints are interpolated onto them and ``tool_type`` held, so neither ever thins the
+arm's samples. Each topic is cleaned first (:func:`app.logs.timeline.clean`: duplicates,
+stamps out of order, clock jumps, NaN and non-unit quaternions). Whatever is dropped is
+counted by topic and reason, and a recording that loses more than :data:`LOST_WARNING` of
+an arm's samples is warned about. Gaps longer than ten samples are noted and break the
+trajectory (a replay never bridges one). A file that ends early (a killed recorder) is read
+up to where it ends, with a warning that says where (:mod:`app.logs.bagfile`).
 
 What :func:`read` gives, in the log frame (the camera's, or the cart's with set-up joints):
 the tool poses of each arm, the RCM of each arm where the bag says where it is (``T_log_rcm``,
-:class:`~app.logs.recording.Recording`), world up where the bag fixes it, and which source
-fixed it, for :func:`app.logs.placement.place`.
+:class:`~app.logs.recording.Recording`), world up where the bag fixes it, which source fixed
+it, and each arm's instruments over time, for :func:`app.logs.placement.place`. Writing bags
+(tests, benchmarks, the bundled example) is :mod:`app.logs.bagwrite`.
 """
 
 from __future__ import annotations
 
 import re
-import struct
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,27 +41,30 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
+from app.logs import bagfile, rosmsg, timeline
 from app.logs._table import FileRead
 from app.logs.recording import ARMS, LogFormatError, Trajectory
+from app.logs.timeline import MATCH_TOLERANCE_S, Series
 
 DEFAULT_ARM_MAP = {"PSM1": "right", "PSM2": "left"}
-BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-KINDS = ("measured_cp", "local/measured_cp", "measured_js")
+KINDS = ("measured_cp", "local/measured_cp", "measured_js")  # an arm's own topics
+SUJ = "SUJ/local/measured_cp"
+TOOL = "tool_type"
 JOINT_NAMES = {"2.3": ("yaw", "pitch", "insertion", "roll", "wrist_pitch", "wrist_yaw"),
                "2.2": kin.JOINT_NAMES}
-#: A message more than this far in time from the arm's own sample is not its match [s].
-MATCH_TOLERANCE_S = 0.02
 #: The RCM moving more than this over the recording: the set-up joints moved.
 RCM_MOVED_M = 0.005
 RCM_MOVED_DEG = 2.0
 #: Our PSM model against the robot's own forward kinematics: above this it is not their PSM.
 MODEL_TOLERANCE_M = 0.001
 MODEL_TOLERANCE_DEG = 1.0
-_EPOCH_NS = 1_765_000_000 * 10**9  # written bags' clock starts here (2025-12-06), as a recorder's would
+LOST_WARNING = 0.01  # an arm losing more than this share of its samples is warned about
+#: The instrument baseplace models (kinematics.py), as tool_type names its model number.
+MODELLED_TOOL = "400006"
 
-#: A topic baseplace reads: ``[<namespace>]/[SUJ/]<ARM>/<kind>``.
-TOPIC = re.compile(r"^(?P<prefix>.*?)/(?P<suj>SUJ/)?(?P<arm>PSM\d+|ECM)/(?P<kind>local/measured_cp|measured_cp|"
-                   r"measured_js)$")
+#: A topic baseplace reads: ``[<namespace>]/<ARM>/<kind>`` or ``[<namespace>]/SUJ/<ARM>/local/measured_cp``.
+TOPIC = re.compile(r"^(?P<prefix>.*?)/(?:(?P<suj>SUJ/)(?P<suj_arm>PSM\d+|ECM)/local/measured_cp|"
+                   r"(?P<arm>PSM\d+|ECM)/(?P<kind>local/measured_cp|measured_cp|measured_js|tool_type))$")
 
 
 def checked_arm_map(arm_map: dict | None) -> dict:
@@ -66,12 +77,15 @@ def checked_arm_map(arm_map: dict | None) -> dict:
 
 
 def feed(topic: str, arm_map: dict) -> tuple[str, str] | None:
-    """(arm, kind) that a topic feeds, kind as in KINDS with an ``SUJ/`` prefix for the set-up
-    joints; None for a topic baseplace does not read or of a namespace not in arm_map."""
+    """(arm, kind) that a topic feeds, kind one of KINDS, SUJ or TOOL; None for a topic
+    baseplace does not read or of a namespace not in arm_map."""
     m = TOPIC.match(topic)
-    if m is None or m["arm"] not in arm_map:
+    if m is None:
         return None
-    return arm_map[m["arm"]], ("SUJ/" if m["suj"] else "") + m["kind"]
+    name = m["suj_arm"] or m["arm"]
+    if name not in arm_map:
+        return None
+    return arm_map[name], SUJ if m["suj"] else m["kind"]
 
 
 def no_topics_error(path: Path, arm_map: dict, holds: str) -> LogFormatError:
@@ -80,263 +94,156 @@ def no_topics_error(path: Path, arm_map: dict, holds: str) -> LogFormatError:
                           f"local/measured_cp, measured_js}} of {', '.join(arm_map)} (arm_map {arm_map}); {holds}")
 
 
-def is_bag(path: Path) -> bool:
-    """A ROS bag file, or a ROS 2 bag folder (it holds metadata.yaml)."""
-    path = Path(path)
-    if path.is_dir():
-        return (path / "metadata.yaml").is_file()
-    return path.suffix.lower() in BAG_SUFFIXES
+is_bag = bagfile.is_bag
 
 
 @dataclass
 class BagRead(FileRead):
     """A bag's FileRead, plus what fixes its frame: arm → (n, 4, 4) T_log_rcm per sample, world
     up in log coordinates (None: not fixed), and the source (``"setup joints"``, ``"local
-    poses"``, ``"joint values"``, or ``""``)."""
+    poses"``, ``"joint values"``, or ``""``); each arm's instruments as ``tool_type`` names
+    them, arm → [(from t [s], name)] in time order; and each arm's samples, arm → (kept, of)."""
 
     rcm: dict = field(default_factory=dict)
     up_log: np.ndarray | None = None
     source: str = ""
     warnings: list = field(default_factory=list)
+    instruments: dict = field(default_factory=dict)
+    samples: dict = field(default_factory=dict)
 
 
-@dataclass
-class Series:
-    """One topic's samples as read: stamps [s] and rows of numbers (a pose: x, y, z, qx, qy,
-    qz, qw; joint values: in the order of names)."""
-
-    t: list = field(default_factory=list)
-    rows: list = field(default_factory=list)
-    names: tuple | None = None  # joint names (measured_js)
-
-
-def read(path: Path, arm_map: dict | None = None, progress: bool | None = None) -> BagRead:
-    """Read a dVRK bag. arm_map: namespace → arm (default DEFAULT_ARM_MAP); progress: a bar on
-    stderr (None: when stderr is a terminal). Raises LogFormatError naming the file and what
-    it holds when the needed topics are missing, or when the bag cannot be read."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
+def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
+    """Read a dVRK bag. arm_map: namespace → arm (default DEFAULT_ARM_MAP); progress: a
+    callable given the fraction read (0 … 1), or None for a bar on stderr when it is a
+    terminal. Raises LogFormatError naming the file and what it holds when the needed topics
+    are missing, or when the bag cannot be read at all."""
     path = Path(path)
     arm_map = checked_arm_map(arm_map)
+    bag = bagfile.open_bag(path)
+    bar = None
+    if progress is None and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=100, desc=f"reading {path.name}", unit="%", file=sys.stderr, leave=False,
+                   bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining}")
+        progress = lambda f: bar.update(round(100 * f) - bar.n)  # noqa: E731
+    parts: dict = {}  # channel key → lists of decoded arrays
     try:
-        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-            wanted, found = {}, sorted({c.topic for c in reader.connections})
-            for c in reader.connections:
-                if (fed := feed(c.topic, arm_map)) is not None:
-                    wanted[c.id] = fed
-            if not any(kind in KINDS for _, kind in wanted.values()):
-                raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
-            series = _stream(reader, [c for c in reader.connections if c.id in wanted], wanted, path, progress)
+        for block in bag.blocks(lambda ch: feed(ch.topic, arm_map) is not None, progress):
+            for key in np.unique(block.channel):
+                ch = bag.channels[int(key)]
+                m = block.channel == key
+                got = parts.setdefault(int(key), [])
+                like = next((d for _, d in got if d.names), None)  # the topic's joint names
+                got.append((block.t_ns[m], _decode(path, ch, block, m, like)))
     except LogFormatError:
         raise
-    except Exception as exc:  # rosbags' errors for corrupt, truncated or unknown bags
+    except Exception as exc:  # a container too damaged to read at all
         raise LogFormatError(f"{path}: not a readable ROS bag ({type(exc).__name__}: {exc})") from None
-    return assemble(path, series)
-
-
-def _stream(reader, connections, wanted, path, progress) -> dict:
-    from tqdm import tqdm
-
-    series: dict = {}
-    total = sum(c.msgcount for c in connections)
-    bar = tqdm(total=total, desc=f"reading {path.name}", unit=" messages", file=sys.stderr, leave=False,
-               disable=(not sys.stderr.isatty()) if progress is None else not progress)
-    try:
-        for con, bag_ns, raw in reader.messages(connections=connections):
-            arm, kind = wanted[con.id]
-            s = series.setdefault((arm, kind), Series())
-            # The dVRK's messages are decoded from their bytes: message objects cost 10× more.
-            if con.msgtype in _POSE_TYPES:
-                t_ns, row = _decode_pose(raw, reader.is2, _POSE_TYPES[con.msgtype])
-            elif con.msgtype in _JOINT_STATE:
-                t_ns, names, row = _decode_joints(raw, reader.is2)
-                if s.names is None:
-                    s.names = names
-                elif names != s.names:
-                    raise LogFormatError(f"{path}: {con.topic} changes its joint names mid-bag ({s.names} → {names})")
-            else:
-                t_ns, row = _deserialized(reader, raw, con, path)
-            s.t.append((t_ns or bag_ns) * 1e-9)
-            s.rows.append(row)
-            bar.update()
     finally:
-        bar.close()
-    return series
+        if bar is not None:
+            bar.close()
+    series = {}
+    for key, chunks in parts.items():
+        ch = bag.channels[key]
+        series[feed(ch.topic, arm_map)] = _series(ch, chunks)
+    if not any(kind in KINDS for _, kind in series):
+        found = sorted({ch.topic for ch in bag.channels.values()})
+        raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
+    out = assemble(path, series)
+    out.notes = bag.notes + out.notes
+    for d in bag.damage:
+        held = (bag.last_ns - bag.first_ns) / 1e9 if bag.first_ns is not None else 0.0
+        out.warnings.insert(0, f"{d.file.name}: the file ends early, at byte {d.at_byte:,} of {d.size:,} ({d.why}): "
+                            f"read what it holds, the recording's first {held:.1f} s")
+    return out
 
 
-def _deserialized(reader, raw, con, path) -> tuple[int, np.ndarray]:
-    """(stamp [ns], row) of a pose of another type than the dVRK's, through rosbags' messages."""
-    msg = reader.deserialize(raw, con.msgtype)
-    stamp = msg.header.stamp
-    return stamp.sec * 1_000_000_000 + stamp.nanosec, _pose_row(msg, con, path)
+def _decode(path: Path, ch: bagfile.Channel, block: bagfile.Block, m: np.ndarray, like) -> rosmsg.Decoded:
+    if ch.msgtype not in rosmsg.POSE_TYPES and ch.msgtype not in (rosmsg.JOINT_STATE, rosmsg.STRING):
+        raise LogFormatError(f"{path}: {ch.topic} is {ch.msgtype}, expected geometry_msgs PoseStamped or "
+                             "TransformStamped (poses), sensor_msgs JointState (joint values), std_msgs String "
+                             "(tool_type)")
+    return rosmsg.decode(ch.msgtype, ch.ros1, block.buf, block.start[m], block.size[m], like)
 
 
-#: The pose messages decoded from their bytes: type → whether a child_frame_id string follows the header.
-_POSE_TYPES = {f"geometry_msgs/{p}PoseStamped": False for p in ("msg/", "")}
-_POSE_TYPES.update({f"geometry_msgs/{p}TransformStamped": True for p in ("msg/", "")})
-_SEVEN = {"<": struct.Struct("<7d"), ">": struct.Struct(">7d")}
-_JOINT_STATE = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
+def _series(ch: bagfile.Channel, chunks: list) -> Series:
+    """One topic's decoded blocks as one Series; messages the decoder could not read dropped
+    and counted (a JointState naming other joints than its first message too)."""
+    recv = np.concatenate([t for t, _ in chunks])
+    stamp = np.concatenate([d.stamp_ns for _, d in chunks])
+    ok = np.concatenate([d.ok for _, d in chunks])
+    names = next((d.names for _, d in chunks if d.names), None)
+    other = np.concatenate([d.other_names for _, d in chunks]) if ch.msgtype == rosmsg.JOINT_STATE else \
+        np.zeros(len(ok), bool)
+    width = max((d.values.shape[1] for _, d in chunks if d.ok.any()), default=0)
+    values = np.concatenate([d.values if d.values.shape[1] == width else np.full((len(d.ok), width), np.nan)
+                             for _, d in chunks])
+    texts = [x for _, d in chunks for x in d.texts] if ch.msgtype == rosmsg.STRING else None
+    keep = ok & ~other
+    unreadable = {}
+    if (~ok).any():
+        unreadable["not a readable message of its type"] = int((~ok).sum())
+    if (ok & other).any():
+        unreadable[f"names other joints than its first message ({', '.join(names or ())})"] = int((ok & other).sum())
+    return Series(ch.topic, stamp[keep], recv[keep], values[keep], names,
+                  [x for x, k in zip(texts, keep) if k] if texts is not None else None, unreadable)
 
 
-def _decode_joints(raw, ros2: bool) -> tuple[int, tuple, tuple]:
-    """(stamp [ns], names, positions) of a JointState message's bytes (layouts as _decode_pose:
-    header, the names as a sequence of strings, then the positions as a sequence of float64)."""
-    raw = memoryview(raw)
-    if ros2:
-        end, body = (">" if raw[1] == 0 else "<"), raw[4:]
-        sec, nsec, n = struct.unpack_from(end + "iII", body, 0)
-        pos = (12 + n + 3) & ~3
-    else:
-        end, body = "<", raw
-        _, sec, nsec, n = struct.unpack_from("<IIII", body, 0)
-        pos = 16 + n
-    count = struct.unpack_from(end + "I", body, pos)[0]
-    pos += 4
-    names = []
-    for _ in range(count):
-        if ros2:
-            pos = (pos + 3) & ~3
-        size = struct.unpack_from(end + "I", body, pos)[0]
-        text = bytes(body[pos + 4 : pos + 4 + size])
-        names.append((text[:-1] if ros2 else text).decode())  # CDR strings carry their NUL
-        pos += 4 + size
-    if ros2:
-        pos = (pos + 3) & ~3
-    count = struct.unpack_from(end + "I", body, pos)[0]
-    pos += 4
-    if ros2 and count:
-        pos = (pos + 7) & ~7
-    return sec * 1_000_000_000 + nsec, tuple(names), struct.unpack_from(f"{end}{count}d", body, pos)
-
-
-def _decode_pose(raw, ros2: bool, child: bool) -> tuple[int, tuple]:
-    """(stamp [ns], (x, y, z, qx, qy, qz, qw)) of a PoseStamped or TransformStamped message's bytes:
-    ROS 2 CDR (a 4-byte encapsulation header, then fields aligned to their size from there) or
-    ROS 1 (packed, little-endian). Both layouts are header, strings, then seven float64."""
-    raw = memoryview(raw)
-    if ros2:
-        end = ">" if raw[1] == 0 else "<"
-        body = raw[4:]
-        sec, nsec, n = struct.unpack_from(end + "iII", body, 0)
-        pos = 12 + n
-        if child:
-            pos = (pos + 3) & ~3
-            pos += 4 + struct.unpack_from(end + "I", body, pos)[0]
-        pos = (pos + 7) & ~7
-    else:
-        end, body = "<", raw
-        _, sec, nsec, n = struct.unpack_from("<IIII", body, 0)
-        pos = 16 + n
-        if child:
-            pos += 4 + struct.unpack_from("<I", body, pos)[0]
-    return sec * 1_000_000_000 + nsec, _SEVEN[end].unpack_from(body, pos)
-
-
-def _pose_row(msg, con, path) -> np.ndarray:
-    """[x, y, z, qx, qy, qz, qw] of a PoseStamped or TransformStamped."""
-    if hasattr(msg, "pose"):
-        p, q = msg.pose.position, msg.pose.orientation
-    elif hasattr(msg, "transform"):
-        p, q = msg.transform.translation, msg.transform.rotation
-    else:
-        raise LogFormatError(f"{path}: {con.topic} is {con.msgtype}, expected geometry_msgs PoseStamped or "
-                             "TransformStamped (poses), sensor_msgs JointState (joint values)")
-    return np.array([p.x, p.y, p.z, q.x, q.y, q.z, q.w], dtype=float)
-
-
-def _poses(rows: np.ndarray, what: str) -> np.ndarray:
-    """(n, 4, 4) from rows [x, y, z, qx, qy, qz, qw]."""
+def _poses(rows: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) from rows [x, y, z, qx, qy, qz, qw] (quaternions checked by timeline.clean)."""
     q = rows[:, 3:]
-    norm = np.linalg.norm(q, axis=1)
-    if not np.all(np.isfinite(rows)) or np.any(np.abs(norm - 1.0) > 0.01):
-        bad = int(np.flatnonzero(~np.isfinite(rows).all(axis=1) | (np.abs(norm - 1.0) > 0.01))[0])
-        raise LogFormatError(f"{what}: message {bad + 1} is not a pose (a non-finite value or a quaternion of norm "
-                             f"{norm[bad]:.3f})")
     T = np.tile(np.eye(4), (len(rows), 1, 1))
-    T[:, :3, :3] = Rotation.from_quat(q / norm[:, None]).as_matrix()
+    T[:, :3, :3] = Rotation.from_quat(q / np.linalg.norm(q, axis=1, keepdims=True)).as_matrix()
     T[:, :3, 3] = rows[:, :3]
     return T
 
 
-def _joints(s: Series, what: str) -> np.ndarray:
+def _joints(c: timeline.Cleaned, values: np.ndarray, what: str) -> np.ndarray:
     """(n, 6) joint values in kinematics order, from either dVRK naming scheme."""
+    names = tuple(c.names or ())
     for scheme in JOINT_NAMES.values():
-        if set(scheme) <= set(s.names):
-            idx = [s.names.index(n) for n in scheme]
-            if any(len(row) != len(s.names) for row in s.rows):
-                raise LogFormatError(f"{what}: a message has {len(s.names)} names but another number of positions")
-            return np.asarray(s.rows, dtype=float)[:, idx]
-    raise LogFormatError(f"{what}: joint names {', '.join(s.names)}; expected the dVRK's "
+        if set(scheme) <= set(names):
+            return values[:, [names.index(n) for n in scheme]]
+    raise LogFormatError(f"{what}: joint names {', '.join(names) or '(none)'}; expected the dVRK's "
                          f"{', '.join(JOINT_NAMES['2.3'])} (from 2.3.0) or {', '.join(JOINT_NAMES['2.2'])}")
 
 
-def _match(t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
-    """For each time of t_to, the index of the nearest sample of t_from (sorted), −1 beyond
-    MATCH_TOLERANCE_S."""
-    i = np.clip(np.searchsorted(t_from, t_to), 1, len(t_from) - 1) if len(t_from) > 1 else np.zeros(len(t_to), int)
-    if len(t_from) > 1:
-        i = np.where(np.abs(t_from[i - 1] - t_to) <= np.abs(t_from[i] - t_to), i - 1, i)
-    return np.where(np.abs(t_from[i] - t_to) <= MATCH_TOLERANCE_S, i, -1)
-
-
 def assemble(path: Path, series: dict) -> BagRead:
-    """The recording from each (arm, kind) → Series: the topics time-aligned on the arm's own
-    samples, and the frame fixed from what they hold (SUJ poses, local poses or joint values)."""
+    """The recording from each (arm, kind) → Series: every topic cleaned, the arm's own topics
+    matched on its samples, the set-up joints and the instrument brought onto them, gaps found,
+    and the frame fixed from what they hold (SUJ poses, local poses or joint values)."""
+    cleaned = {key: timeline.clean(s, pose=key[1] not in ("measured_js", TOOL)) for key, s in series.items()}
+    if not any(len(c.t_ns) for c in cleaned.values()):
+        raise LogFormatError(f"{path}: the bag has the topics baseplace reads, but no usable message on them")
+    start = min(int(c.t_ns[0]) for c in cleaned.values() if len(c.t_ns))  # one clock for all arms, from 0 s
     arms, rcm, notes, warnings, sources, dropped, own = {}, {}, [], [], set(), {}, set()
-    if not any(s.t for s in series.values()):
-        raise LogFormatError(f"{path}: the bag has the topics baseplace reads, but no message on them")
-    start = min(min(s.t) for s in series.values() if s.t)  # the recording's clock starts at 0 s, one for all arms
+    instruments, samples = {}, {}
+    for c in cleaned.values():
+        notes += c.notes
+        for reason, n in c.dropped.items():
+            dropped[f"{c.topic}: {reason}"] = n
     for arm in ARMS:
-        have = {kind: s for (a, kind), s in series.items() if a == arm and s.t}
-        if not any(k in have for k in KINDS):
+        have = {kind: c for (a, kind), c in cleaned.items() if a == arm and len(c.t_ns)}
+        kinds = [k for k in KINDS if k in have]
+        if not kinds:
+            if have:
+                notes.append(f"{arm} arm: {', '.join(c.topic for c in have.values())} but none of its own topics "
+                             f"({', '.join(KINDS)}): no samples")
             continue
-        kind0 = next(k for k in KINDS if k in have)
-        t = np.asarray(have[kind0].t) - start
-        order = np.argsort(t, kind="stable")
-        t = t[order]
-        keep = np.ones(len(t), dtype=bool)
-        data = {}
-        for kind, s in have.items():
-            ts = np.asarray(s.t) - start
-            o = np.argsort(ts, kind="stable")
-            what = f"{path}: {arm} arm {kind}"
-            values = _joints(s, what) if kind.endswith("measured_js") else _poses(np.asarray(s.rows), what)
-            idx = _match(ts[o], t)
-            keep &= idx >= 0
-            data[kind] = values[o][np.maximum(idx, 0)]
-        if not keep.any():
-            raise LogFormatError(f"{path}: {arm} arm: no message of {', '.join(have)} lies within "
-                                 f"{MATCH_TOLERANCE_S * 1000:.0f} ms of another")
-        if not keep.all():
-            dropped[f"{arm} arm samples without a match on every topic"] = int((~keep).sum())
-        data = {k: v[keep] for k, v in data.items()}
-        t = t[keep]
-        local = data.get("local/measured_cp")
-        if "measured_js" in data:
-            T_fk = kin.fk(data["measured_js"])
-            if local is not None:
-                notes.append(_model_check(arm, T_fk, local, warnings))
-            else:
-                local = T_fk
-        cp = data.get("measured_cp")
-        suj = data.get("SUJ/local/measured_cp")
-        if suj is not None and local is not None:  # the cart frame: RCM on the cart, tool from the RCM
-            T_log_tip, T_log_rcm, source = suj @ local, suj, "setup joints"
-        elif cp is not None and local is not None:  # the camera frame: RCM = measured_cp · local⁻¹
-            T_log_tip, T_log_rcm = cp, cp @ np.linalg.inv(local)
-            source = "local poses" if "local/measured_cp" in data else "joint values"
-        elif cp is not None:
-            T_log_tip, T_log_rcm, source = cp, None, ""
-        else:  # the arm's own RCM frame
-            T_log_tip, T_log_rcm = local, np.tile(np.eye(4), (len(local), 1, 1))
-            source = "local poses" if "local/measured_cp" in data else "joint values"
-            own.add(arm)
+        got = _arm(path, arm, have, kinds, start, notes, warnings, dropped)
+        if got is None:
+            continue
+        traj, T_log_rcm, source, tools, samples[arm] = got
+        arms[arm] = traj
         sources.add(source)
-        arms[arm] = Trajectory(t, T_log_tip[:, :3, 3].copy(), T_log_tip[:, :3, :3].copy())
+        if tools:
+            instruments[arm] = tools
+        if source in ("local poses", "joint values") and "measured_cp" not in have:
+            own.add(arm)
         if T_log_rcm is not None:
             rcm[arm] = T_log_rcm
-            _check_rcm(arm, t, T_log_rcm, notes, warnings)
+            _check_rcm(arm, traj.t, T_log_rcm, notes, warnings)
     if not arms:
         raise LogFormatError(f"{path}: no arm has samples")
     if len(sources) > 1:  # one frame for both arms, or none
@@ -352,8 +259,132 @@ def assemble(path: Path, series: dict) -> BagRead:
     elif rcm:
         z = sum(np.median(T[:, :3, 2], axis=0) for T in rcm.values())
         up = z / np.linalg.norm(z)
-    rows = sum(len(s.t) for s in series.values())
-    return BagRead(arms, rows, dropped, notes, "rosbag", False, rcm=rcm, up_log=up, source=source, warnings=warnings)
+    rows = sum(c.read for c in cleaned.values())
+    return BagRead(arms, rows, dropped, notes, "rosbag", False, rcm=rcm, up_log=up, source=source, warnings=warnings,
+                   instruments=instruments, samples=samples)
+
+
+def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
+    """One arm's trajectory from its cleaned topics: (Trajectory, T_log_rcm (n, 4, 4) or None,
+    frame source, instruments [(from t [s], name)], (samples kept, of)), or None when no
+    sample is left."""
+    master = have[kinds[0]]
+    t_ns = master.t_ns
+    lost = {f"{master.topic}: {r}": n for r, n in master.dropped.items()
+            if not r.startswith(("a duplicate", "the stamp of"))}  # the messages that were samples
+    keep = np.ones(len(t_ns), bool)
+    rows = {kinds[0]: master.values}
+    tol = int(MATCH_TOLERANCE_S * 1e9)
+    for kind in kinds[1:]:
+        c = have[kind]
+        idx = timeline.match(c.t_ns, t_ns, tol)
+        _lost(lost, f"{arm} arm samples: no {c.topic} message within {MATCH_TOLERANCE_S * 1000:.0f} ms",
+              keep & (idx < 0))
+        keep &= idx >= 0
+        rows[kind] = c.values[np.maximum(idx, 0)]
+    tool = None
+    if TOOL in have:
+        c = have[TOOL]
+        tool = np.array(c.texts, dtype=object)[timeline.hold(c.t_ns, t_ns)]
+        none = np.array([not x.strip() or x.strip().upper() == "ERROR" for x in tool])
+        _lost(lost, f"{arm} arm samples: no instrument mounted ({c.topic} empty or ERROR)", keep & none)
+        keep &= ~none
+        if c.t_ns[0] > t_ns[0] + tol:
+            notes.append(f"{arm} arm: {c.topic} {c.texts[0]!r} taken as the instrument before its first message, "
+                         f"at {(c.t_ns[0] - start) / 1e9:.1f} s (it is latched)")
+    dropped.update({r: n for r, n in lost.items() if not r.startswith(master.topic)})
+    of = master.read - master.duplicates
+    kept = int(keep.sum())
+    if of and (of - kept) / of > LOST_WARNING:
+        why = "; ".join(f"{n} {r}" for r, n in lost.items())
+        warnings.append(f"{arm} arm: {of - kept} of its {of} samples ({(of - kept) / of:.1%}) were dropped ({why}): "
+                        "the working pattern, scores and replays are computed on the rest")
+    if not kept:
+        notes.append(f"{arm} arm: no sample has every one of {', '.join(have[k].topic for k in kinds)} "
+                     f"within {MATCH_TOLERANCE_S * 1000:.0f} ms")
+        return None
+    t_ns = t_ns[keep]
+    t = (t_ns - start) / 1e9
+    tools = []
+    if tool is not None:
+        tool = tool[keep]
+        tools = [(float(t[k]), str(tool[k])) for k in np.r_[0, np.flatnonzero(tool[1:] != tool[:-1]) + 1]]
+        _instrument_lines(arm, tools, notes, warnings)
+    data = {k: (_joints(have[k], v[keep], f"{path}: {arm} arm {have[k].topic}") if k == "measured_js"
+                else _poses(v[keep])) for k, v in rows.items()}
+    if SUJ in have:
+        c = have[SUJ]
+        data[SUJ] = timeline.interpolate_poses(c.t_ns, c.values, t_ns)
+        notes.append(_suj_note(arm, c, t_ns))
+    local = data.get("local/measured_cp")
+    if "measured_js" in data:
+        T_fk = kin.fk(data["measured_js"])
+        if local is not None:
+            notes.append(_model_check(arm, T_fk, local, warnings))
+        else:
+            local = T_fk
+    cp, suj = data.get("measured_cp"), data.get(SUJ)
+    own_source = "local poses" if "local/measured_cp" in data else "joint values"
+    if suj is not None and local is not None:  # the cart frame: RCM on the cart, tool from the RCM
+        T_log_tip, T_log_rcm, source = suj @ local, suj, "setup joints"
+    elif cp is not None and local is not None:  # the camera frame: RCM = measured_cp · local⁻¹
+        T_log_tip, T_log_rcm, source = cp, cp @ np.linalg.inv(local), own_source
+    elif cp is not None:
+        T_log_tip, T_log_rcm, source = cp, None, ""
+    else:  # the arm's own RCM frame
+        T_log_tip, T_log_rcm, source = local, np.tile(np.eye(4), (len(local), 1, 1)), own_source
+    breaks = timeline.gaps(t)
+    if len(breaks):
+        notes.append(_gap_note(arm, t, breaks))
+    traj = Trajectory(t, T_log_tip[:, :3, 3].copy(), T_log_tip[:, :3, :3].copy(), breaks)
+    return traj, T_log_rcm, source, tools, (kept, of)
+
+
+def _lost(dropped: dict, reason: str, mask) -> None:
+    n = int(np.count_nonzero(mask))
+    if n:
+        dropped[reason] = dropped.get(reason, 0) + n
+
+
+def _suj_note(arm: str, c: timeline.Cleaned, t_ns: np.ndarray) -> str:
+    """How the set-up joints were brought onto the arm's samples."""
+    rate = lambda t: 1e9 / np.median(np.diff(t)) if len(t) > 1 else 0.0  # noqa: E731
+    text = (f"{arm} arm: set-up joints ({c.topic}, {len(c.t_ns)} messages at {rate(c.t_ns):.3g} Hz) interpolated "
+            f"onto the arm's samples at {rate(t_ns):.3g} Hz")
+    before, after = (c.t_ns[0] - t_ns[0]) / 1e9, (t_ns[-1] - c.t_ns[-1]) / 1e9
+    held = [f"{s:.2f} s {w}" for s, w in ((before, "before their first message"), (after, "after their last"))
+            if s > 0]
+    return text + (f", held {' and '.join(held)}" if held else "")
+
+
+def _gap_note(arm: str, t: np.ndarray, breaks: np.ndarray) -> str:
+    where = ", ".join(f"{t[b - 1]:.2f}–{t[b]:.2f} s" for b in breaks[:5]) + (" …" if len(breaks) > 5 else "")
+    return (f"{arm} arm: {len(breaks)} gap{'s' * (len(breaks) != 1)} longer than {timeline.GAP_SAMPLES} samples "
+            f"({where}): no motion is taken across a gap (replays stop at it)")
+
+
+def tool_model(name: str) -> str:
+    """The model number in a ``tool_type`` value (``LARGE_NEEDLE_DRIVER:400006[..]``, or 2.0's
+    ``LARGE_NEEDLE_DRIVER_400006``); "" when it names none."""
+    m = re.search(r"(\d{6})", name)
+    return m[1] if m else ""
+
+
+def _instrument_lines(arm: str, tools: list, notes: list, warnings: list) -> None:
+    """Notes of the instruments an arm held, warnings where baseplace does not model one or
+    where it changed mid-recording."""
+    names = list(dict.fromkeys(name for _, name in tools))
+    notes.append(f"{arm} arm: instrument{'s' * (len(names) > 1)} (tool_type) " + ", ".join(
+        f"{name} from {t0:.1f} s" for t0, name in tools))
+    other = [n for n in names if tool_model(n) != MODELLED_TOOL]
+    if other:
+        warnings.append(f"{arm} arm: the recording says it held {', '.join(other)} (tool_type); baseplace models "
+                        f"the Classic large needle driver {MODELLED_TOOL} only, so scores and replays describe that "
+                        "instrument, not this one")
+    if len(tools) > 1:
+        warnings.append(f"{arm} arm: the instrument changes mid-recording (" + "; ".join(
+            f"at {t0:.1f} s to {name}" for t0, name in tools[1:]) + "): --split-at-setup-change reads one segment "
+                        "per instrument")
 
 
 def _model_check(arm: str, T_fk: np.ndarray, T_local: np.ndarray, warnings: list) -> str:
@@ -386,92 +417,4 @@ def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, notes: list, warn
         at = float(t[int(np.argmax(moved))] - t[0])
         warnings.append(f"{arm} arm: its remote centre moves {dp.max() * 1000:.1f} mm / {dz.max():.1f}° over the "
                         f"recording (first at {at:.1f} s): the set-up joints were moved; the recorded set-up is "
-                        "their median, split the recording where they moved")
-
-
-def write(path, arms: dict, placements: dict, *, T_camera_world=None, T_cart_world=None,
-          topics=("measured_cp", "local/measured_cp", "measured_js", "SUJ/local/measured_cp"), ros1: bool = False,
-          storage: str = "mcap", pose_type: str = "PoseStamped", joint_names: str = "2.3", prefix: str = "",
-          namespaces: dict | None = None, zero_stamps: bool = False, tilts: dict | None = None) -> dict:
-    """Write a dVRK bag of a recorded motion, for tests, benchmarks and the bundled example.
-
-    arms: arm → Trajectory in the world frame (the dVRK tool point); placements: arm → (X [m],
-    Y [m], Θ [rad], height [m]), or (n, 4) of them per sample (set-up joints that move), each
-    RCM at ``Trans(X, Y, height) · Rz(Θ)``, times R_tilt for the arms of ``tilts`` (arm → (3, 3)). ``measured_cp`` is
-    in the camera frame ``T_camera_world`` (default identity), the set-up joints' RCM in the cart
-    frame ``T_cart_world`` (default identity). Samples the arm cannot reach from its placement
-    are left out. ros1: a ROS 1 ``.bag`` (path is the file), else ROS 2 (path is the folder,
-    storage ``"mcap"`` or ``"sqlite3"``); pose_type ``"PoseStamped"`` or ``"TransformStamped"``;
-    joint_names ``"2.3"`` or ``"2.2"``; namespaces: arm → namespace (default PSM2 = left, PSM1 =
-    right) under ``prefix``; zero_stamps: header stamps left at zero. Returns arm → (q (n, 6),
-    t (n,)) as written.
-    """
-    from rosbags.typesys import Stores, get_typestore
-
-    from app.base_pose import base_transform
-
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    T_cw = np.eye(4) if T_camera_world is None else np.asarray(T_camera_world, dtype=float)
-    T_kw = np.eye(4) if T_cart_world is None else np.asarray(T_cart_world, dtype=float)
-    names = namespaces or {arm: ns for ns, arm in DEFAULT_ARM_MAP.items()}
-    out, messages = {}, []
-    for arm, traj in arms.items():
-        where = np.broadcast_to(np.asarray(placements[arm], dtype=float), (len(traj), 4))
-        T_wr = base_transform(where[:, :3], 0.0, (tilts or {}).get(arm))
-        T_wr[:, 2, 3] = where[:, 3]
-        T_wt = np.tile(np.eye(4), (len(traj), 1, 1))
-        T_wt[:, :3, :3], T_wt[:, :3, 3] = traj.rotations, traj.positions
-        q, ok = kin.ik(np.linalg.inv(T_wr) @ T_wt)
-        q, t, T_wt, T_wr = q[ok], np.asarray(traj.t)[ok], T_wt[ok], T_wr[ok]
-        out[arm] = (q, t)
-        ns = f"{prefix}/{names[arm]}"
-        per_topic = {"measured_cp": T_cw @ T_wt, "local/measured_cp": kin.fk(q), "SUJ/local/measured_cp": T_kw @ T_wr}
-        for topic in topics:
-            full = f"{prefix}/SUJ/{names[arm]}/local/measured_cp" if topic.startswith("SUJ/") else f"{ns}/{topic}"
-            messages += [(ti, full, "js" if topic == "measured_js" else "pose",
-                          q[k] if topic == "measured_js" else per_topic[topic][k]) for k, ti in enumerate(t)]
-    messages.sort(key=lambda m: m[0])
-    _write_messages(Path(path), messages, store, ros1, storage, pose_type, JOINT_NAMES[joint_names], zero_stamps)
-    return out
-
-
-def _write_messages(path: Path, messages, store, ros1, storage, pose_type, joint_names, zero_stamps) -> None:
-    from rosbags import rosbag1, rosbag2
-
-    T = store.types
-    pkg = "/msg"  # rosbags names ROS 1 types as ROS 2 does
-    Header, Time = T[f"std_msgs{pkg}/Header"], T["builtin_interfaces/msg/Time"]
-    Pose, PoseStamped = T[f"geometry_msgs{pkg}/Pose"], T[f"geometry_msgs{pkg}/PoseStamped"]
-    Point, Quaternion = T[f"geometry_msgs{pkg}/Point"], T[f"geometry_msgs{pkg}/Quaternion"]
-    Transform, TransformStamped = T[f"geometry_msgs{pkg}/Transform"], T[f"geometry_msgs{pkg}/TransformStamped"]
-    Vector3, JointState = T[f"geometry_msgs{pkg}/Vector3"], T[f"sensor_msgs{pkg}/JointState"]
-    pose_msg = PoseStamped if pose_type == "PoseStamped" else TransformStamped
-
-    def header(t_s):
-        ns = 0 if zero_stamps else _EPOCH_NS + int(round(t_s * 1e9))
-        kw = {"seq": 0} if ros1 else {}
-        return Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id="", **kw)
-
-    def message(t_s, kind, value):
-        if kind == "js":
-            return JointState(header=header(t_s), name=list(joint_names), position=np.asarray(value, dtype=float),
-                              velocity=np.zeros(0), effort=np.zeros(0))
-        qx, qy, qz, qw = Rotation.from_matrix(value[:3, :3]).as_quat()
-        p = value[:3, 3]
-        if pose_msg is PoseStamped:
-            return PoseStamped(header=header(t_s), pose=Pose(position=Point(x=p[0], y=p[1], z=p[2]),
-                                                              orientation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
-        return TransformStamped(header=header(t_s), child_frame_id="", transform=Transform(
-            translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
-
-    serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
-    writer = (rosbag1.Writer(path) if ros1 else
-              rosbag2.Writer(path, version=9, storage_plugin=rosbag2.StoragePlugin[storage.upper()]))
-    with writer:
-        connections = {}
-        for t_s, topic, kind, value in messages:
-            msgtype = JointState.__msgtype__ if kind == "js" else pose_msg.__msgtype__
-            if topic not in connections:
-                connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
-            writer.write(connections[topic], _EPOCH_NS + int(round(t_s * 1e9)),
-                         serialize(message(t_s, kind, value), msgtype))
+                        "their median; --split-at-setup-change reads one segment per set-up")

@@ -27,6 +27,7 @@ import numpy as np
 from app.logs import rosbag
 from app.logs._table import Rows, csv_frame
 from app.logs.recording import LogFormatError
+from app.logs.timeline import Series
 
 _POSE_FIELDS = {"pose": ("pose/position/{}", "xyz", "pose/orientation/{}", "xyzw"),
                 "transform": ("transform/translation/{}", "xyz", "transform/rotation/{}", "xyzw")}
@@ -73,8 +74,8 @@ def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
         keep = sub.keep
         for reason, n in sub.drop_reasons.items():
             rows.drop_reasons[reason] = rows.drop_reasons.get(reason, 0) + n
-        s = rosbag.Series(t=list(t[filled & rows.keep][keep]), rows=list(values[keep]), names=names)
-        series[(arm, kind)] = s
+        t_ns = np.round(t[filled & rows.keep][keep] * 1e9).astype(np.int64)
+        series[(arm, kind)] = Series(topic, t_ns, t_ns, values[keep], names)  # one clock: the export's
     if not any(kind in rosbag.KINDS for _, kind in series):
         raise rosbag.no_topics_error(path, arm_map, "the columns hold " + ", ".join(found))
     read_ = rosbag.assemble(path, series)

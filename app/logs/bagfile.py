@@ -1,0 +1,513 @@
+"""ROS bag containers, streamed: ROS 2 MCAP and sqlite3 (a bag folder, with or without its
+metadata.yaml, or one storage file) and ROS 1 ``.bag`` (indexed or not).
+
+:func:`open_bag` gives a :class:`BagFile`; its :meth:`BagFile.blocks` yields the messages of
+the wanted channels a :class:`Block` at a time (a chunk, or a batch of rows): their channel,
+receive time and where their bytes lie, as arrays. Only one block is held at a time, so
+memory is bounded whatever the bag's size, and nothing is built per message.
+
+A file that ends early (a recorder killed, a full disk: no MCAP summary or end magic, a ROS 1
+bag without its index, a chunk cut off) is read up to its last whole message, and
+:attr:`BagFile.damage` says where it ends; so does a chunk that fails its checksum.
+"""
+
+from __future__ import annotations
+
+import bz2
+import sqlite3
+import struct
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from app.logs import _bagscan
+from app.logs.recording import LogFormatError
+
+SUFFIXES = (".bag", ".mcap", ".db3")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+BLOCK_BYTES = 8 * 2**20  # read this much of a file at a time
+SQL_BATCH = 50_000  # rows of a sqlite3 bag fetched at a time
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A topic as the bag declares it: name, message type (``pkg/msg/Type``) and whether its
+    messages are ROS 1 serialised (else CDR)."""
+
+    topic: str
+    msgtype: str
+    ros1: bool
+
+
+@dataclass
+class Block:
+    """Messages of one part of a bag, in file order: channel (n,) (keys of BagFile.channels),
+    receive time t_ns (n,) [ns], and each message's bytes, ``buf[start:start + size]``."""
+
+    channel: np.ndarray
+    t_ns: np.ndarray
+    buf: np.ndarray
+    start: np.ndarray
+    size: np.ndarray
+
+
+@dataclass
+class Damage:
+    """Where a storage file stops being readable: the file, why, and at which byte."""
+
+    file: Path
+    why: str
+    at_byte: int
+    size: int
+
+
+@dataclass
+class BagFile:
+    """An opened bag: its storage files, the channels seen so far, what was damaged.
+
+    ``notes`` are facts about the container (a missing metadata.yaml, no index); ``damage``
+    lists the files that end early. ``first_ns``/``last_ns`` bound the receive times of every
+    message read, wanted or not.
+    """
+
+    path: Path
+    files: list[Path]
+    notes: list[str] = field(default_factory=list)
+    damage: list[Damage] = field(default_factory=list)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    first_ns: int | None = None
+    last_ns: int | None = None
+    _keys: dict = field(default_factory=dict, init=False, repr=False)  # (topic, type, ros1) → key
+    _ids: dict = field(default_factory=dict, init=False, repr=False)  # (file, its id) → key, −1: not wanted
+    _done_bytes: int = field(default=0, init=False, repr=False)
+
+    @property
+    def total_bytes(self) -> int:
+        return sum(f.stat().st_size for f in self.files)
+
+    @property
+    def fraction(self) -> float:
+        """How much of the bag has been read, 0 … 1."""
+        total = self.total_bytes
+        return min(1.0, self._done_bytes / total) if total else 1.0
+
+    def blocks(self, wanted: Callable[[Channel], bool], progress: Callable[[float], None] | None = None
+               ) -> Iterator[Block]:
+        """The messages of the channels for which ``wanted(channel)`` is true, a block at a
+        time; ``progress(fraction)`` after each block."""
+        done = 0
+        for f in self.files:
+            size = f.stat().st_size
+            reader = {".mcap": _mcap_blocks, ".db3": _sqlite_blocks, ".bag": _ros1_blocks}[_suffix(f)]
+            for block, at in reader(self, f, wanted):
+                self._done_bytes = done + min(at, size)
+                if len(block.t_ns):
+                    yield block
+                if progress is not None:
+                    progress(self.fraction)
+            done += size
+            self._done_bytes = done
+        if progress is not None:
+            progress(1.0)
+
+    def channel(self, file: Path, local_id: int, channel: Channel, wanted) -> None:
+        """Register a file's channel id; its key is shared by every file with that channel."""
+        key = self._keys.setdefault((channel.topic, channel.msgtype, channel.ros1), len(self._keys))
+        self.channels[key] = channel
+        self._ids[(file, local_id)] = key if wanted(channel) else -1
+
+    def keys(self, file: Path, local: np.ndarray) -> np.ndarray:
+        """(n,) the keys of a file's channel ids, −1 for a channel not wanted or never declared."""
+        if not len(local):
+            return np.zeros(0, np.int64)
+        table = np.array([self._ids.get((file, c), -1) for c in range(int(local.max()) + 1)], dtype=np.int64)
+        return table[local]
+
+    def seen(self, t_ns: np.ndarray) -> None:
+        """Receive times [ns] of messages read, wanted or not."""
+        if len(t_ns):
+            lo, hi = int(t_ns.min()), int(t_ns.max())
+            self.first_ns = lo if self.first_ns is None else min(self.first_ns, lo)
+            self.last_ns = hi if self.last_ns is None else max(self.last_ns, hi)
+
+
+def is_bag(path: Path) -> bool:
+    """A ROS bag file, or a ROS 2 bag folder (metadata.yaml, or storage files only)."""
+    path = Path(path)
+    if path.is_dir():
+        return (path / "metadata.yaml").is_file() or any(_suffix(p) in (".mcap", ".db3") for p in path.iterdir())
+    return _suffix(path) in SUFFIXES
+
+
+def _suffix(path: Path) -> str:
+    """The storage suffix of a file, under a file-level compression suffix (``.mcap.zstd``)."""
+    suffixes = [s.lower() for s in Path(path).suffixes]
+    if suffixes and suffixes[-1] in (".zstd", ".lz4") and len(suffixes) > 1:
+        suffixes.pop()
+    return suffixes[-1] if suffixes else ""
+
+
+def open_bag(path) -> BagFile:
+    """A bag folder (its metadata.yaml's files, or without one every storage file it holds)
+    or one storage file. Raises LogFormatError for a folder without storage files."""
+    path = Path(path)
+    if not path.is_dir():
+        return BagFile(path, [path])
+    meta = path / "metadata.yaml"
+    found = sorted(p for p in path.iterdir() if p.is_file() and _suffix(p) in (".mcap", ".db3"))
+    if not meta.is_file():
+        if not found:
+            raise LogFormatError(f"{path}: a folder with neither metadata.yaml nor .mcap or .db3 files")
+        return BagFile(path, found, notes=[f"{path.name}: no metadata.yaml (the recorder did not finish, or it was "
+                                           f"lost): read the storage files the folder holds, "
+                                           f"{', '.join(p.name for p in found)}"])
+    import yaml
+
+    try:
+        info = (yaml.safe_load(meta.read_text()) or {}).get("rosbag2_bagfile_information") or {}
+    except (yaml.YAMLError, OSError, AttributeError) as exc:
+        raise LogFormatError(f"{meta}: not a readable metadata.yaml ({exc})") from None
+    listed = [path / name for name in info.get("relative_file_paths") or []]
+    bag = BagFile(path, [p for p in listed if p.is_file()] or found)
+    missing = [p.name for p in listed if not p.is_file()]
+    if missing:
+        bag.notes.append(f"{path.name}: metadata.yaml lists {', '.join(missing)}, which the folder does not hold; "
+                         f"read {', '.join(p.name for p in bag.files) or 'nothing'}")
+    if not bag.files:
+        raise LogFormatError(f"{path}: metadata.yaml lists no storage file the folder holds")
+    return bag
+
+
+# ---------------------------------------------------------------------------------------- reading files
+
+
+def _open_stream(path: Path):
+    """A file, or its decompressed stream for file-level compression (``.zstd``, ``.lz4``)."""
+    low = path.name.lower()
+    if low.endswith(".zstd"):
+        from backports import zstd
+
+        return zstd.open(path, "rb")
+    if low.endswith(".lz4"):
+        import lz4.frame
+
+        return lz4.frame.open(path, "rb")
+    return path.open("rb")
+
+
+class _Stream:
+    """A storage file read a block at a time, past its magic: each :meth:`scan` gives the whole
+    records of the next block (as the container's scanner lists them) and keeps the rest."""
+
+    def __init__(self, path: Path, magic: bytes, what: str, scan, record_size):
+        self.path, self.scan_fn, self.record_size = path, scan, record_size
+        try:
+            self.file = path.open("rb")
+            self.stream = _open_stream(path) if path.name.lower().endswith((".zstd", ".lz4")) else self.file
+            head = self.stream.read(len(magic))
+        except OSError as exc:
+            raise LogFormatError(f"{path}: cannot read ({exc})") from None
+        if head != magic:
+            self.close()
+            why = "it is empty" if not head else f"its first bytes are not {what}'s"
+            raise LogFormatError(f"{path}: not a {what} file ({why})")
+        self.rest = b""
+        self.offset = len(magic)  # where rest starts, in the (decompressed) file
+        self.eof = False
+        self.broken = ""  # why a compressed stream broke off
+
+    def scan(self):
+        """(buf, the scanner's arrays) of the next block's whole records; None at the end."""
+        if self.eof:
+            return None
+        need = BLOCK_BYTES
+        if len(self.rest) >= 16:  # one record longer than a block: read it whole at once
+            need = max(need, self.record_size(self.rest) - len(self.rest))
+        try:
+            more = self.stream.read(need)
+        except (OSError, EOFError, ValueError) as exc:  # a compressed file cut off mid-frame
+            more, self.broken = b"", f"its compression stream breaks off ({exc})"
+        self.eof = not more
+        data = self.rest + more
+        buf = np.frombuffer(data, np.uint8)
+        found = self.scan_fn(buf, 0, len(buf))
+        stop = int(found[-1])
+        self.rest, self.offset = data[stop:], self.offset + stop
+        return buf, found[:-1]
+
+    @property
+    def position(self) -> int:
+        """Bytes of the file on disk read so far."""
+        try:
+            return self.file.tell()
+        except (OSError, ValueError):
+            return 0
+
+    def close(self) -> None:
+        if self.stream is not self.file:
+            self.stream.close()
+        self.file.close()
+
+
+def _string(raw, pos: int) -> tuple[str, int]:
+    n = struct.unpack_from("<I", raw, pos)[0]
+    return bytes(raw[pos + 4: pos + 4 + n]).decode("utf-8", "replace"), pos + 4 + n
+
+
+def _empty(buf) -> Block:
+    z = np.zeros(0, np.int64)
+    return Block(z, z, buf, z, z)
+
+
+def _decompress(compression: str, data: bytes, partial: bool) -> bytes:
+    """A chunk's records; for a cut-off chunk (partial), as much as its bytes give."""
+    if compression in ("", "none"):
+        return data
+    if compression == "zstd":
+        from backports import zstd
+
+        return zstd.ZstdDecompressor().decompress(data) if partial else zstd.decompress(data)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameDecompressor().decompress(data) if partial else lz4.frame.decompress(data)
+    if compression == "bz2":
+        return bz2.BZ2Decompressor().decompress(data) if partial else bz2.decompress(data)
+    raise ValueError(f"unknown compression {compression!r}")
+
+
+def _chunk_records(bag, path, at: int, compression: str, data: bytes, crc: int, partial: bool) -> bytes | None:
+    """A chunk's decompressed records, or None (and a bag.damage entry) when it cannot be read."""
+    try:
+        inner = _decompress(compression, data, partial)
+    except Exception as exc:  # a corrupt chunk: say so, read on
+        bag.damage.append(Damage(path, f"a chunk cannot be decompressed ({compression}: {exc}); its messages are "
+                                 "lost", at, path.stat().st_size))
+        return None
+    if crc and not partial and zlib.crc32(inner) != crc:
+        bag.damage.append(Damage(path, "a chunk fails its checksum; its messages are lost", at,
+                                 path.stat().st_size))
+        return None
+    return inner
+
+
+# MCAP (https://mcap.dev/spec): the magic, then records (an opcode byte, a uint64 length, the
+# content), chunks of records in the data section, which a Data End record closes.
+_SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _FOOTER, _DATA_END = 0x03, 0x04, 0x05, 0x06, 0x02, 0x0F
+
+
+def _mcap_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
+    s = _Stream(path, MCAP_MAGIC, "MCAP", _bagscan.mcap_records,
+                lambda rest: 9 + struct.unpack_from("<Q", rest, 1)[0])
+    schemas: dict[int, str] = {}
+    try:
+        while (got := s.scan()) is not None:
+            buf, (ops, starts, lengths) = got
+            end = np.flatnonzero((ops == _DATA_END) | (ops == _FOOTER))
+            n = int(end[0]) if len(end) else len(ops)
+            for k in np.flatnonzero((ops[:n] == _SCHEMA) | (ops[:n] == _CHANNEL)):
+                _mcap_declaration(bag, path, buf, int(ops[k]), int(starts[k]), schemas, wanted)
+            for k in np.flatnonzero(ops[:n] == _CHUNK):
+                yield _mcap_chunk(bag, path, buf, int(starts[k]), int(lengths[k]), schemas, wanted), s.position
+            loose = np.flatnonzero(ops[:n] == _MESSAGE)
+            yield _mcap_messages(bag, path, buf, starts[loose], lengths[loose]), s.position
+            if len(end):
+                return
+        rest = np.frombuffer(s.rest, np.uint8)
+        if len(rest) > 9 and rest[0] == _CHUNK:  # a chunk cut off: its whole records are intact
+            try:
+                yield _mcap_chunk(bag, path, rest, 9, len(rest) - 9, schemas, wanted, partial=True), s.position
+            except struct.error:  # cut inside the chunk's own header: nothing of it is readable
+                pass
+        bag.damage.append(Damage(path, s.broken or "no summary or end magic: the recorder stopped before closing "
+                                 "it, or the disk filled", s.offset, path.stat().st_size))
+    finally:
+        s.close()
+
+
+def _mcap_declaration(bag, path, buf, op: int, at: int, schemas: dict, wanted) -> None:
+    """A Schema (id, name, …) or Channel (id, schema id, topic, message encoding, …) record."""
+    raw = memoryview(buf)
+    if op == _SCHEMA:
+        schemas[struct.unpack_from("<H", raw, at)[0]] = _string(raw, at + 2)[0]
+        return
+    cid, sid = struct.unpack_from("<HH", raw, at)
+    topic, p = _string(raw, at + 4)
+    encoding, _ = _string(raw, p)
+    bag.channel(path, cid, Channel(topic, schemas.get(sid, ""), encoding == "ros1"), wanted)
+
+
+def _mcap_messages(bag, path, buf, starts, lengths) -> Block:
+    """The wanted ones of the Message records at starts (channel uint16, sequence uint32, log
+    and publish times uint64, then the data)."""
+    if not len(starts):
+        return _empty(buf)
+    head = buf[starts[:, None] + np.arange(14)]
+    local = head[:, :2].copy().view("<u2").ravel()
+    t_ns = head[:, 6:14].copy().view("<u8").ravel().astype(np.int64)
+    bag.seen(t_ns)
+    channel = bag.keys(path, local)
+    keep = channel >= 0
+    return Block(channel[keep], t_ns[keep], buf, starts[keep] + 22, lengths[keep] - 22)
+
+
+def _mcap_chunk(bag, path, buf, at: int, n: int, schemas, wanted, partial: bool = False) -> Block:
+    """The messages of the Chunk record whose content is buf[at:at + n] (start and end times,
+    uncompressed size and CRC, compression, then the records)."""
+    raw = memoryview(buf)
+    crc = struct.unpack_from("<I", raw, at + 24)[0]
+    compression, p = _string(raw, at + 28)
+    size = struct.unpack_from("<Q", raw, p)[0]
+    inner = _chunk_records(bag, path, at, compression, bytes(raw[p + 8: min(p + 8 + size, at + n)]), crc, partial)
+    if inner is None:
+        return _empty(buf)
+    chunk = np.frombuffer(inner, np.uint8)
+    ops, starts, lengths, _ = _bagscan.mcap_records(chunk, 0, len(chunk))
+    for k in np.flatnonzero((ops == _SCHEMA) | (ops == _CHANNEL)):
+        _mcap_declaration(bag, path, chunk, int(ops[k]), int(starts[k]), schemas, wanted)
+    m = ops == _MESSAGE
+    return _mcap_messages(bag, path, chunk, starts[m], lengths[m])
+
+
+# ROS 1 (http://wiki.ros.org/Bags/Format/2.0): the magic, then records (a header of fields and
+# the data); chunks hold connection and message data records; the index follows them.
+_R1_MESSAGE, _R1_HEADER, _R1_CHUNK, _R1_CONNECTION = 0x02, 0x03, 0x05, 0x07
+
+
+def _ros1_size(rest: bytes) -> int:
+    h = struct.unpack_from("<I", rest, 0)[0]
+    return 8 + h + (struct.unpack_from("<I", rest, 4 + h)[0] if len(rest) >= 8 + h else 0)
+
+
+def _ros1_header(raw, start: int, length: int) -> dict[str, bytes]:
+    """A ROS 1 record header's (or connection data's) fields, name → value bytes."""
+    out, p, end = {}, start, start + length
+    while p + 4 <= end:
+        n = struct.unpack_from("<I", raw, p)[0]
+        name, _, value = bytes(raw[p + 4: p + 4 + n]).partition(b"=")
+        out[name.decode("ascii", "replace")] = value
+        p += 4 + n
+    return out
+
+
+def _ros1_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
+    s = _Stream(path, ROS1_MAGIC, "ROS 1 bag", _bagscan.ros1_records, _ros1_size)
+    index_pos = None
+    try:
+        while (got := s.scan()) is not None:
+            buf, found = got
+            op, hs, hl = found[:3]
+            for k in np.flatnonzero(op == _R1_HEADER):
+                index_pos = struct.unpack("<Q", _ros1_header(buf, int(hs[k]), int(hl[k]))["index_pos"])[0]
+            for block in _ros1_records(bag, path, buf, found, wanted):
+                yield block, s.position
+        rest = np.frombuffer(s.rest, np.uint8)
+        cut = bool(len(rest))
+        if cut and len(rest) >= 8:  # a chunk cut off by the file's end: its whole records are intact
+            h = struct.unpack_from("<I", rest, 0)[0]
+            if 8 + h <= len(rest) and _ros1_header(rest, 4, h).get("op") == bytes([_R1_CHUNK]):
+                yield _ros1_chunk(bag, path, rest, 4, h, 8 + h, len(rest) - 8 - h, wanted, partial=True), s.position
+    finally:
+        s.close()
+    size = path.stat().st_size
+    if index_pos == 0:
+        bag.notes.append(f"{path.name}: the bag has no index (the recorder did not close it): every chunk it holds "
+                         "was read in file order")
+    if cut or index_pos == 0 or (index_pos or 0) > size:
+        bag.damage.append(Damage(path, "a chunk cut off by the file's end" if cut else
+                                 "no index: the recorder stopped before closing it", s.offset, size))
+
+
+def _ros1_records(bag, path, buf, found, wanted) -> Iterator[Block]:
+    """Blocks of the chunks and loose message data records among one scan's records."""
+    op, hs, hl, ds, dl, conn, t_ns = found
+    for k in np.flatnonzero((op == _R1_CONNECTION) | (op == _R1_CHUNK)):
+        args = int(hs[k]), int(hl[k]), int(ds[k]), int(dl[k])
+        if op[k] == _R1_CONNECTION:
+            _ros1_connection(bag, path, buf, *args, wanted)
+        else:
+            yield _ros1_chunk(bag, path, buf, *args, wanted)
+    m = op == _R1_MESSAGE
+    if m.any():
+        yield _ros1_messages(bag, path, buf, conn[m], t_ns[m], ds[m], dl[m])
+
+
+def _ros1_connection(bag, path, buf, hs, hl, ds, dl, wanted) -> None:
+    head, body = _ros1_header(buf, hs, hl), _ros1_header(buf, ds, dl)
+    msgtype = body.get("type", b"").decode("ascii", "replace")
+    if msgtype.count("/") == 1:  # pkg/Type → pkg/msg/Type, as ROS 2 names it
+        pkg, _, name = msgtype.partition("/")
+        msgtype = f"{pkg}/msg/{name}"
+    conn = struct.unpack("<I", head["conn"])[0]
+    bag.channel(path, conn, Channel(head.get("topic", b"").decode("utf-8", "replace"), msgtype, True), wanted)
+
+
+def _ros1_messages(bag, path, buf, conn, t_ns, ds, dl) -> Block:
+    bag.seen(t_ns)
+    channel = bag.keys(path, conn)
+    keep = channel >= 0
+    return Block(channel[keep], t_ns[keep], buf, ds[keep], dl[keep])
+
+
+def _ros1_chunk(bag, path, buf, hs, hl, ds, dl, wanted, partial: bool = False) -> Block:
+    head = _ros1_header(buf, hs, hl)
+    compression = head.get("compression", b"none").decode("ascii", "replace")
+    inner = _chunk_records(bag, path, hs, compression, bytes(buf[ds: ds + dl]), 0, partial)
+    if inner is None:
+        return _empty(buf)
+    chunk = np.frombuffer(inner, np.uint8)
+    found = _bagscan.ros1_records(chunk, 0, len(chunk))[:-1]
+    op, chs, chl, cds, cdl, conn, t_ns = found
+    for k in np.flatnonzero(op == _R1_CONNECTION):
+        _ros1_connection(bag, path, chunk, int(chs[k]), int(chl[k]), int(cds[k]), int(cdl[k]), wanted)
+    m = op == _R1_MESSAGE
+    return _ros1_messages(bag, path, chunk, conn[m], t_ns[m], cds[m], cdl[m]) if m.any() else _empty(chunk)
+
+
+def _sqlite_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
+    """A ROS 2 sqlite3 storage file: its topics table, then its messages table in batches."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(16)
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot read ({exc})") from None
+    if head != b"SQLite format 3\x00":
+        why = "it is empty" if not head else "its first bytes are not sqlite's"
+        raise LogFormatError(f"{path}: not a sqlite3 file ({why})")
+    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    size = path.stat().st_size
+    try:
+        try:
+            topics = con.execute("SELECT id, name, type, serialization_format FROM topics").fetchall()
+            total = con.execute("SELECT COUNT(*) FROM messages").fetchone()[0] or 1
+        except sqlite3.DatabaseError as exc:
+            raise LogFormatError(f"{path}: not a ROS 2 sqlite3 bag ({exc})") from None
+        for tid, topic, msgtype, fmt in topics:
+            bag.channel(path, tid, Channel(topic, msgtype, fmt == "ros1"), wanted)
+        ids = [tid for tid, *_ in topics if bag.keys(path, np.array([tid]))[0] >= 0]
+        if not ids:
+            return
+        cursor = con.execute(f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN "
+                             f"({','.join('?' * len(ids))}) ORDER BY id", ids)
+        done = 0
+        while True:
+            try:
+                rows = cursor.fetchmany(SQL_BATCH)
+            except sqlite3.DatabaseError as exc:  # a damaged file: what came before stands
+                bag.damage.append(Damage(path, f"sqlite: {exc}", int(size * done / total), size))
+                return
+            if not rows:
+                return
+            done += len(rows)
+            tid, t_ns, data = zip(*rows)
+            sizes = np.fromiter(map(len, data), np.int64, len(data))
+            t = np.asarray(t_ns, dtype=np.int64)
+            bag.seen(t)
+            yield Block(bag.keys(path, np.asarray(tid, dtype=np.int64)), t, np.frombuffer(b"".join(data), np.uint8),
+                        np.cumsum(sizes) - sizes, sizes), int(size * done / total)
+    finally:
+        con.close()
