@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import functools
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -506,13 +506,14 @@ class PairReplay:
     threshold: float
     port_separation: float
     bases: dict
+    breaks: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # where either arm's recording breaks
 
     def summary(self) -> dict:
         from app.logs.recording import sample_weights
         from app.replay import longest_run, lowest_apart
 
         d = self.distance.distance
-        w = sample_weights(self.t)
+        w = sample_weights(self.t, self.breaks)
         below = d < self.threshold
         run, length = longest_run(below, w)
         i = int(np.argmin(d))
@@ -543,5 +544,13 @@ def pair_replay(left, right, base_left, base_right, base_z: float, threshold: fl
     q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance, tilts.get("right"))
     dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside, tilts=tilts)
     bases = {"left": BasePose.from_array(base_left).to_dict(), "right": BasePose.from_array(base_right).to_dict()}
+    breaks = np.union1d(_breaks_at(left.breaks, il), _breaks_at(right.breaks, ir)).astype(int)
     return PairReplay(np.asarray(left.t, dtype=float)[il], dist, float(threshold),
-                      port_separation(base_left, base_right), bases)
+                      port_separation(base_left, base_right), bases, breaks)
+
+
+def _breaks_at(breaks, idx: np.ndarray) -> np.ndarray:
+    """The positions of idx (increasing sample indices) where a new stretch of the trajectory
+    (after one of its breaks) starts."""
+    piece = np.searchsorted(np.asarray(breaks, dtype=int), idx, side="right")
+    return np.flatnonzero(np.diff(piece) != 0) + 1

@@ -11,7 +11,7 @@ by side, e.g. the middle of the range against the optimum.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,6 +66,7 @@ class Replay:
     velocity: np.ndarray
     jumps: int
     tilt: np.ndarray | None = None
+    breaks: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # the trajectory's (Trajectory.breaks)
 
     @property
     def near_limit(self) -> np.ndarray:
@@ -78,7 +79,7 @@ class Replay:
         The LM / AM thresholds default to the LOW_PERCENTILE of this replay's own reachable
         samples; compare_replays passes the optimum's, so both placements use the same ones.
         """
-        w = sample_weights(self.t)
+        w = sample_weights(self.t, self.breaks)
         total_time = float(w.sum())
 
         def share(mask) -> float:
@@ -158,7 +159,8 @@ def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.D
     return Replay(t=t, base=base, base_z=float(base_z), q=q, reachable=parts.reachable, margins=margins,
                   min_margin=margins[np.arange(len(t)), min_joint], min_joint=min_joint,
                   joint_margin=parts.joint_margin, lm=parts.lm, am=parts.am, total=parts.total, velocity=velocity,
-                  jumps=int(jump.sum()), tilt=None if tilt is None else np.asarray(tilt, dtype=float))
+                  jumps=int(jump.sum()), tilt=None if tilt is None else np.asarray(tilt, dtype=float),
+                  breaks=np.asarray(getattr(trajectory, "breaks", ()), dtype=int))
 
 
 def compare_replays(a: Replay, b: Replay, names=("current", "optimum")) -> dict:

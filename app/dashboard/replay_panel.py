@@ -220,10 +220,12 @@ class ReplayPanel:
         if not out:
             self.g_status.content = "⚠ No arm of this recording to replay."
             return False
-        # One timeline for all arms, the union of their sample times: at any time each arm's
-        # sample is the one searchsorted would give, and the contacts are those of that pair.
+        # One timeline for all arms, the union of their sample times: at any time each arm shows
+        # its last sample (held through a gap in its recording, never one from after it), and
+        # the contacts are those of that pair.
         timeline = np.unique(np.concatenate([cur.t for cur, _ in out.values()]))
-        index = {arm: np.minimum(np.searchsorted(cur.t, timeline), len(cur.t) - 1) for arm, (cur, _) in out.items()}
+        index = {arm: np.clip(np.searchsorted(cur.t, timeline, side="right") - 1, 0, len(cur.t) - 1)
+                 for arm, (cur, _) in out.items()}
         with self._lock:
             self.replays, self._frames, self._key = out, (timeline, index), key
         self._show_summary()
@@ -375,7 +377,9 @@ class ReplayPanel:
                 state = "playing" if self._playing.is_set() else "paused"
                 self.g_play.hint = f"{state} at {self.time:.1f} s, {self.fps:.2g} frames/s" + (
                     f" (paced to the slowest page: {self.pacer.last_ack_s:.2f} s to take a frame)"
-                    if self.pacer.interval_s > 1.5 / PLAY_FPS else "")
+                    if self.pacer.interval_s > 1.5 / PLAY_FPS else "") + "".join(
+                    f"; {arm} arm: no data from {a:.1f} to {b:.1f} s (a gap in the recording), held where it was"
+                    for arm, (a, b) in _gaps_at(replays, self.time).items())
             return True
         finally:
             d.draw_lock.release()
@@ -388,8 +392,10 @@ class ReplayPanel:
         step = max(1, i // PATH_SEGMENTS)
         idx = np.arange(0, i + 1, step)
         p = traj.positions[idx]
-        seg = np.stack([p[:-1], p[1:]], axis=1)
-        c = _score_colours(cur.total[idx[1:]])
+        # No segment across a break (a new recording, a gap in one): the tool never went there so.
+        across = np.diff(np.searchsorted(traj.breaks, idx, side="right")) != 0
+        seg = np.stack([p[:-1], p[1:]], axis=1)[~across]
+        c = _score_colours(cur.total[idx[1:]][~across])
         self.dash.server.scene.add_line_segments(f"/replay/path/{arm}", seg, np.stack([c, c], axis=1),
                                                  thickness=2.0, thickness_units="screen")
 
@@ -467,6 +473,16 @@ class FramePacer:
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _gaps_at(replays: dict, t: float) -> dict:
+    """arm → (start, end) [s] of the break in its recording that time t lies in."""
+    out = {}
+    for arm, (cur, _) in replays.items():
+        k = int(np.searchsorted(cur.t, t, side="right"))
+        if k in set(cur.breaks.tolist()) and 0 < k < len(cur.t):
+            out[arm] = (float(cur.t[k - 1]), float(cur.t[k]))
+    return out
 
 
 def _pose(r: replay.Replay, i: int) -> np.ndarray:

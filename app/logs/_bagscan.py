@@ -105,3 +105,18 @@ def ros1_records(buf, pos, end):
             f = field + size
         p += 8 + h + d_len[k]
     return ops, h_start, h_len, d_start, d_len, conn, t_ns, p
+
+
+@numba.njit(**_OPTS)
+def gather(buf, starts, sizes):
+    """The byte ranges ``buf[starts[k]:starts[k] + sizes[k]]`` laid end to end: (bytes, where
+    each range starts in them)."""
+    out = np.empty(sizes.sum(), np.uint8)
+    at = np.empty(len(starts), np.int64)
+    p = 0
+    for k in range(len(starts)):
+        s, n = starts[k], sizes[k]
+        out[p:p + n] = buf[s:s + n]
+        at[k] = p
+        p += n
+    return out, at

@@ -31,6 +31,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 BLOCK_BYTES = 8 * 2**20  # read this much of a file at a time
 SQL_BATCH = 50_000  # rows of a sqlite3 bag fetched at a time
+BATCH_MESSAGES = 65_536  # messages handed on at a time: their numbers are decoded together
 
 
 @dataclass(frozen=True)
@@ -95,10 +96,14 @@ class BagFile:
         total = self.total_bytes
         return min(1.0, self._done_bytes / total) if total else 1.0
 
-    def blocks(self, wanted: Callable[[Channel], bool], progress: Callable[[float], None] | None = None
-               ) -> Iterator[Block]:
-        """The messages of the channels for which ``wanted(channel)`` is true, a block at a
-        time; ``progress(fraction)`` after each block."""
+    def blocks(self, wanted: Callable[[Channel], bool], progress: Callable[[float], None] | None = None,
+               batch: int = BATCH_MESSAGES) -> Iterator[Block]:
+        """The messages of the channels for which ``wanted(channel)`` is true, in file order, at
+        least ``batch`` at a time (but the last): each block's bytes hold its messages only, so
+        the chunks they came from, and the other topics in them, are let go at once.
+        ``progress(fraction)`` as the files are read."""
+        pending: list[Block] = []
+        count = 0
         done = 0
         for f in self.files:
             size = f.stat().st_size
@@ -106,11 +111,18 @@ class BagFile:
             for block, at in reader(self, f, wanted):
                 self._done_bytes = done + min(at, size)
                 if len(block.t_ns):
-                    yield block
+                    buf, start = _bagscan.gather(block.buf, block.start, block.size)
+                    pending.append(Block(block.channel, block.t_ns, buf, start, block.size))
+                    count += len(block.t_ns)
+                if count >= batch:
+                    yield _merged(pending)
+                    pending, count = [], 0
                 if progress is not None:
                     progress(self.fraction)
             done += size
             self._done_bytes = done
+        if pending:
+            yield _merged(pending)
         if progress is not None:
             progress(1.0)
 
@@ -133,6 +145,16 @@ class BagFile:
             lo, hi = int(t_ns.min()), int(t_ns.max())
             self.first_ns = lo if self.first_ns is None else min(self.first_ns, lo)
             self.last_ns = hi if self.last_ns is None else max(self.last_ns, hi)
+
+
+def _merged(blocks: list[Block]) -> Block:
+    """Compact blocks (each buf holding just its messages) as one."""
+    if len(blocks) == 1:
+        return blocks[0]
+    offsets = np.cumsum([0] + [len(b.buf) for b in blocks[:-1]])
+    start = np.concatenate([b.start + o for b, o in zip(blocks, offsets)])
+    return Block(np.concatenate([b.channel for b in blocks]), np.concatenate([b.t_ns for b in blocks]),
+                 np.concatenate([b.buf for b in blocks]), start, np.concatenate([b.size for b in blocks]))
 
 
 def is_bag(path: Path) -> bool:

@@ -27,8 +27,9 @@ OWN_TOPICS = ("measured_cp", "local/measured_cp", "measured_js")
 class Topic:
     """One topic to write: its name and type (``pkg/msg/Type``); per message the header stamp
     [ns] (0: unset), the receive time [ns], and the values (a pose: x, y, z, qx, qy, qz, qw;
-    joint values in the order of ``names``) or ``texts`` (std_msgs/String); ``order`` sorts
-    the messages into the file as they reached the recorder (default: their receive times)."""
+    joint values in the order of ``names``), ``texts`` (std_msgs/String), or one serialised
+    ``payload`` for every message (a topic the reader skips); ``order`` sorts the messages into
+    the file as they reached the recorder (default: their receive times)."""
 
     name: str
     msgtype: str
@@ -37,6 +38,7 @@ class Topic:
     values: np.ndarray | None = None
     names: tuple | None = None
     texts: list | None = None
+    payload: bytes | None = None
     order: np.ndarray | None = None
 
 
@@ -166,6 +168,8 @@ def _serialised(topic: Topic, store, ros1: bool) -> list:
     """Each message of the topic as bytes."""
     T = store.types
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+    if topic.payload is not None:
+        return [topic.payload] * len(topic.recv_ns)
     if topic.msgtype == rosmsg.STRING:
         return [bytes(serialize(T[rosmsg.STRING](data=text), rosmsg.STRING)) for text in topic.texts]
     header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="",

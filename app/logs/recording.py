@@ -36,15 +36,20 @@ class Trajectory:
 
     def durations(self) -> np.ndarray:
         """(n,) the time each sample stands for [s] (:func:`sample_weights`)."""
-        return sample_weights(self.t)
+        return sample_weights(self.t, self.breaks)
 
 
-def sample_weights(t) -> np.ndarray:
-    """Time each sample of times t (n,) [s] stands for: half of each neighbouring interval [s]."""
+def sample_weights(t, breaks=()) -> np.ndarray:
+    """Time each sample of times t (n,) [s] stands for: half of each neighbouring interval [s].
+    Across a break (the index of a sample that starts a new stretch: a new recording, or the
+    end of a gap in one) the interval counts as the median one: a gap's length is no sample's."""
     t = np.asarray(t, dtype=float)
     if len(t) < 2:
         return np.ones(len(t))
     d = np.diff(t)
+    breaks = np.asarray(breaks, dtype=int)
+    if len(breaks):
+        d[breaks - 1] = np.median(d)
     return np.concatenate([[d[0] / 2], (d[:-1] + d[1:]) / 2, [d[-1] / 2]])
 
 

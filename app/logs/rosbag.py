@@ -58,6 +58,8 @@ RCM_MOVED_DEG = 2.0
 #: Our PSM model against the robot's own forward kinematics: above this it is not their PSM.
 MODEL_TOLERANCE_M = 0.001
 MODEL_TOLERANCE_DEG = 1.0
+MODEL_CHECK_SAMPLES = 20_000  # the model check's percentiles, over this many samples at most
+FK_BATCH = 50_000  # forward kinematics in batches: its per-joint frames take 900 bytes a sample
 LOST_WARNING = 0.01  # an arm losing more than this share of its samples is warned about
 #: The instrument baseplace models (kinematics.py), as tool_type names its model number.
 MODELLED_TOOL = "400006"
@@ -128,14 +130,15 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
                    bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining}")
         progress = lambda f: bar.update(round(100 * f) - bar.n)  # noqa: E731
     parts: dict = {}  # channel key → lists of decoded arrays
+    like: dict = {}  # channel key → its first decoded block with joint names
     try:
         for block in bag.blocks(lambda ch: feed(ch.topic, arm_map) is not None, progress):
-            for key in np.unique(block.channel):
-                ch = bag.channels[int(key)]
+            for key in np.unique(block.channel).tolist():
                 m = block.channel == key
-                got = parts.setdefault(int(key), [])
-                like = next((d for _, d in got if d.names), None)  # the topic's joint names
-                got.append((block.t_ns[m], _decode(path, ch, block, m, like)))
+                d = _decode(path, bag.channels[key], block, m, like.get(key))
+                if d.names:
+                    like.setdefault(key, d)
+                parts.setdefault(key, []).append((block.t_ns[m], d))
     except LogFormatError:
         raise
     except Exception as exc:  # a container too damaged to read at all
@@ -193,7 +196,8 @@ def _series(ch: bagfile.Channel, chunks: list) -> Series:
 def _poses(rows: np.ndarray) -> np.ndarray:
     """(n, 4, 4) from rows [x, y, z, qx, qy, qz, qw] (quaternions checked by timeline.clean)."""
     q = rows[:, 3:]
-    T = np.tile(np.eye(4), (len(rows), 1, 1))
+    T = np.zeros((len(rows), 4, 4))
+    T[:, 3, 3] = 1.0
     T[:, :3, :3] = Rotation.from_quat(q / np.linalg.norm(q, axis=1, keepdims=True)).as_matrix()
     T[:, :3, 3] = rows[:, :3]
     return T
@@ -285,8 +289,9 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
     tool = None
     if TOOL in have:
         c = have[TOOL]
-        tool = np.array(c.texts, dtype=object)[timeline.hold(c.t_ns, t_ns)]
-        none = np.array([not x.strip() or x.strip().upper() == "ERROR" for x in tool])
+        at = timeline.hold(c.t_ns, t_ns)
+        tool = np.array(c.texts, dtype=object)[at]
+        none = np.array([not x.strip() or x.strip().upper() == "ERROR" for x in c.texts], bool)[at]
         _lost(lost, f"{arm} arm samples: no instrument mounted ({c.topic} empty or ERROR)", keep & none)
         keep &= ~none
         if c.t_ns[0] > t_ns[0] + tol:
@@ -318,11 +323,11 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
         notes.append(_suj_note(arm, c, t_ns))
     local = data.get("local/measured_cp")
     if "measured_js" in data:
-        T_fk = kin.fk(data["measured_js"])
+        q = data["measured_js"]
         if local is not None:
-            notes.append(_model_check(arm, T_fk, local, warnings))
+            notes.append(_model_check(arm, q, local, warnings))
         else:
-            local = T_fk
+            local = np.concatenate([kin.fk(part) for part in np.array_split(q, max(1, len(q) // FK_BATCH))])
     cp, suj = data.get("measured_cp"), data.get(SUJ)
     own_source = "local poses" if "local/measured_cp" in data else "joint values"
     if suj is not None and local is not None:  # the cart frame: RCM on the cart, tool from the RCM
@@ -387,8 +392,11 @@ def _instrument_lines(arm: str, tools: list, notes: list, warnings: list) -> Non
                         "per instrument")
 
 
-def _model_check(arm: str, T_fk: np.ndarray, T_local: np.ndarray, warnings: list) -> str:
-    """fk(measured_js) against local/measured_cp: a note, and a warning when they disagree."""
+def _model_check(arm: str, q: np.ndarray, T_local: np.ndarray, warnings: list) -> str:
+    """fk(measured_js) against local/measured_cp, over at most MODEL_CHECK_SAMPLES spread over
+    the recording: a note, and a warning when they disagree."""
+    every = slice(None, None, max(1, -(-len(q) // MODEL_CHECK_SAMPLES)))
+    T_fk, T_local = kin.fk(q[every]), T_local[every]
     dp = np.linalg.norm(T_fk[:, :3, 3] - T_local[:, :3, 3], axis=1) * 1000
     R = np.einsum("nji,njk->nik", T_fk[:, :3, :3], T_local[:, :3, :3])
     dr = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)))

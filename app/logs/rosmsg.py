@@ -40,8 +40,10 @@ class Decoded:
 def _take(buf: np.ndarray, at: np.ndarray, width: int, big: np.ndarray | None = None) -> np.ndarray:
     """(n, width) bytes of buf from each offset (clipped into buf: callers mask what lies
     outside a message); with ``big``, each row's bytes reversed where it is True."""
-    at = np.clip(at, 0, max(len(buf) - width, 0))
-    rows = buf[at[:, None] + np.arange(width)] if len(buf) >= width else np.zeros((len(at), width), np.uint8)
+    if len(buf) < width:
+        return np.zeros((len(at), width), np.uint8)
+    windows = np.lib.stride_tricks.as_strided(buf, (len(buf) - width + 1, width), (1, 1), writeable=False)
+    rows = windows[np.clip(at, 0, len(buf) - width)]  # a view of buf: only the rows taken are copied
     if big is not None and big.any():
         rows[big] = rows[big, ::-1]
     return rows
@@ -63,16 +65,19 @@ def _header(buf, start, ros1: bool):
     """(body start, big-endian flags, stamp [ns] (n,), position after the header's frame id,
     relative to the body) of each message: a ROS 2 message's 4-byte encapsulation (its second
     byte is 1 for little-endian CDR) comes before its body; a ROS 1 header has a sequence number."""
+    head = _take(buf, start, 16).copy()  # ROS 2: encapsulation, sec, nanosec, frame id length; ROS 1: seq first
     if ros1:
-        body, big = start, np.zeros(len(start), bool)
-        sec, nsec, n = (_uint32(buf, body + k, big) for k in (4, 8, 12))
-        return body, big, sec * 1_000_000_000 + nsec, 16 + n
-    body = start + 4
-    big = (_take(buf, start + 1, 1)[:, 0] & 1) == 0
-    sec = _uint32(buf, body, big)
+        big = np.zeros(len(start), bool)
+    else:
+        big = (head[:, 1] & 1) == 0
+        if big.any():  # each 4-byte field reversed in place
+            head[big, 4:] = head[big, 4:].reshape(-1, 3, 4)[:, :, ::-1].reshape(-1, 12)
+    fields = head.view("<u4").astype(np.int64)
+    sec, nsec, n = fields[:, 1], fields[:, 2], fields[:, 3]
+    if ros1:
+        return start, big, sec * 1_000_000_000 + nsec, 16 + n
     sec = np.where(sec >= 2**31, sec - 2**32, sec)  # int32
-    nsec, n = _uint32(buf, body + 4, big), _uint32(buf, body + 8, big)
-    return body, big, sec * 1_000_000_000 + nsec, 12 + n
+    return start + 4, big, sec * 1_000_000_000 + nsec, 12 + n
 
 
 def _align(p, k: int, ros1: bool):

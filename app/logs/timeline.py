@@ -13,13 +13,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from app.logs._table import QUATERNION_TOLERANCE
 
 MATCH_TOLERANCE_S = 0.02  # an arm's own topics: a message further than this from the sample is not its match
-CLOCK_JUMP_S = 1.0  # a stamp step this far from the receive times' step is a clock jump, not transport delay
 GAP_SAMPLES = 10  # a step longer than this many median sample intervals is a gap in the recording
+CLOCK_JUMP_S = 1.0  # a stamp step this far from the receive times' step is a clock jump, not transport delay
 
 
 @dataclass
@@ -159,16 +159,27 @@ def hold(t_from: np.ndarray, t_to: np.ndarray) -> np.ndarray:
 
 def interpolate_poses(t_from: np.ndarray, rows: np.ndarray, t_to: np.ndarray) -> np.ndarray:
     """(n, 4, 4) poses at t_to from a slower pose topic (rows x, y, z, qx, qy, qz, qw at the
-    increasing times t_from): positions linear and rotations spherical between its samples,
-    held before its first and after its last."""
-    t = np.clip(t_to, t_from[0], t_from[-1])
-    R = Rotation.from_quat(rows[:, 3:] / np.linalg.norm(rows[:, 3:], axis=1, keepdims=True))
-    T = np.tile(np.eye(4), (len(t_to), 1, 1))
-    if len(t_from) == 1:
-        T[:, :3, :3], T[:, :3, 3] = R.as_matrix()[0], rows[0, :3]
-        return T
-    T[:, :3, :3] = Slerp(t_from, R)(t).as_matrix()
-    T[:, :3, 3] = np.column_stack([np.interp(t, t_from, rows[:, k]) for k in range(3)])
+    increasing times t_from): positions linear and rotations spherical (slerp) between its
+    samples, held before its first and after its last."""
+    q = rows[:, 3:] / np.linalg.norm(rows[:, 3:], axis=1, keepdims=True)
+    i = np.clip(np.searchsorted(t_from, t_to, side="right") - 1, 0, max(len(t_from) - 2, 0))
+    j = np.minimum(i + 1, len(t_from) - 1)
+    span = (t_from[j] - t_from[i]).astype(float)
+    a = np.clip(np.divide(t_to - t_from[i], span, out=np.zeros(len(t_to)), where=span > 0), 0.0, 1.0)[:, None]
+    q0, q1 = q[i], q[j]
+    dot = np.sum(q0 * q1, axis=1, keepdims=True)
+    q1 = np.where(dot < 0, -q1, q1)  # the shorter way round
+    angle = np.arccos(np.clip(np.abs(dot), 0.0, 1.0))
+    sin = np.sin(angle)
+    near = sin < 1e-9  # (nearly) the same rotation: linear weights are exact enough
+    safe = np.where(near, 1.0, sin)
+    w0 = np.where(near, 1.0 - a, np.sin((1.0 - a) * angle) / safe)
+    w1 = np.where(near, a, np.sin(a * angle) / safe)
+    qt = w0 * q0 + w1 * q1
+    T = np.zeros((len(t_to), 4, 4))
+    T[:, 3, 3] = 1.0
+    T[:, :3, :3] = Rotation.from_quat(qt / np.linalg.norm(qt, axis=1, keepdims=True)).as_matrix()
+    T[:, :3, 3] = (1.0 - a) * rows[i, :3] + a * rows[j, :3]
     return T
 
 
