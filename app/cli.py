@@ -30,13 +30,23 @@ def _cmd_urdf(args) -> None:
 
 
 def _cmd_score(args) -> None:
-    from app import move, pattern, scoring
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
     settings = Settings(alpha=args.alpha, weighting=args.weighting,
                         **({} if args.base_z is None else {"base_z": args.base_z}))
-    recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, _frame_options(args))
+    groups = _setup_groups(_load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args,
+                                      _frame_options(args)), args)
+    for recs in groups:
+        if len(groups) > 1:
+            print(f"== {recs[0].source}")
+        _score(recs, args, settings)
+
+
+def _score(recs, args, settings) -> None:
+    """score's lines for one group of recordings (app.cli._setup_groups)."""
+    from app import move, pattern, scoring
+
     recorded = _recorded_setup(recs)
     settings = move.with_recorded_tilts(settings, recorded)
     for arm in _arms(args):
@@ -95,6 +105,9 @@ def _add_log_options(p) -> None:
                         "to the dVRK's usual PSM1=right, PSM2=left)")
     p.add_argument("--allow-masters", action="store_true",
                    help="accept master console (MTM) column groups as arms (they are the surgeon's hands, not PSMs)")
+    p.add_argument("--split-at-setup-change", action="store_true",
+                   help="read a recording whose set-up joints moved or whose instrument changed (a ROS bag) as "
+                        "segments, one per set-up; score and replay then take each at its own recorded set-up")
     g = p.add_argument_group("recording frame (give at most one; default: world for files marked "
                              "'# frame: world', exact for ROS bags that fix it, else auto)")
     g.add_argument("--frame", choices=("world", "camera", "auto", "exact"), default=None,
@@ -186,11 +199,24 @@ def _load_logs(paths, args, options: dict, frame_of=None):
         place = {"frame_of": frame_of} if frame_of is not None else {k: options[k] for k in ("frame", "rotate",
                                                                                             "transform")}
         rec = logs.load(path, **read, **place)
-        for w in rec.warnings:
-            _warn(args, w)
+        parts = logs.split(rec) if getattr(args, "split_at_setup_change", False) else [rec]
+        if len(parts) > 1:
+            print(f"{rec.source}: {len(parts)} set-ups, read as " + ", ".join(r.source for r in parts),
+                  file=sys.stderr)
+        for r in parts:
+            for w in r.warnings:
+                _warn(args, w)
         frame_of = frame_of or rec
-        recs.append(rec)
+        recs += parts
     return recs
+
+
+def _setup_groups(recs, args) -> list[list]:
+    """The recordings to take one at a time: each segment of a split recording on its own
+    (each at its own recorded set-up), else all together."""
+    if getattr(args, "split_at_setup_change", False) and len(recs) > 1:
+        return [[r] for r in recs]
+    return [recs]
 
 
 def _arms(args) -> tuple[str, ...]:
@@ -717,7 +743,6 @@ def _clearance(text: str):
 
 
 def _cmd_replay(args) -> None:
-    from app import move, replay
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
@@ -734,13 +759,23 @@ def _cmd_replay(args) -> None:
     options = _frame_options(args)
     if not any(options[k] is not None for k in ("frame", "rotate", "transform")):
         options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
-    recs = _load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options)
+    groups = _setup_groups(_load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options), args)
+    recommended = _recommended(result) if result is not None else {}
+    _wait_for_kernels(args)
+    for recs in groups:
+        if len(groups) > 1:
+            print(f"== {recs[0].source}")
+        _replay_group(recs, args, settings, recommended)
+
+
+def _replay_group(recs, args, settings, recommended) -> None:
+    """replay's lines for one group of recordings (app.cli._setup_groups)."""
+    from app import move, replay
+
     recorded = _recorded_setup(recs)
     settings = move.with_recorded_tilts(settings, recorded)
     given = (args.x, args.y, args.theta_deg)
     by_default = given == (None, None, None)
-    recommended = _recommended(result) if result is not None else {}
-    _wait_for_kernels(args)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
         height = settings.base_z
@@ -847,6 +882,8 @@ def _cmd_serve(args) -> None:
         read_options=_read_options(args, frame.pop("tool_point")),
         frame_options=frame,
         study_dir=args.study,
+        data_dir=args.data,
+        split=args.split_at_setup_change,
     )
 
 
@@ -944,6 +981,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=8080)
     p.add_argument("--study", type=_path, default=None,
                    help="a study folder (baseplace study --out DIR): its operators and their optima")
+    p.add_argument("--data", type=_path, default=None, metavar="DIR",
+                   help="a folder of recordings (bags, CSV, JIGSAWS) the page may open from this machine's disk, "
+                        "with no upload limit; nothing outside it is listed or opened")
     _add_log_options(p)
     p.set_defaults(func=_cmd_serve)
     return ap

@@ -21,6 +21,7 @@ from app import logs, move, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls, NumberGuard
+from app.dashboard.data_panel import DataPanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
 from app.dashboard.setup_view import SetupViewPanel
@@ -39,6 +40,7 @@ from app.dashboard.state import (
 )
 from app.dashboard.study_panel import StudyPanel
 from app.dashboard.worker import Worker
+from app.datafolder import DataFolder
 from app.settings import Settings
 
 log = logging.getLogger("baseplace.dashboard")
@@ -57,8 +59,9 @@ class Dashboard:
     ``submit_view()`` and ``current_pair()``.
     """
 
-    def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None):
-        """study: an app.study.StudyResults to browse (``serve --study``), or None."""
+    def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None, data=None):
+        """study: an app.study.StudyResults to browse (``serve --study``), or None; data: an
+        app.datafolder.DataFolder whose recordings to offer (``serve --data``), or None."""
         scoring.compile_in_background()  # a first run after install compiles while the page loads
         self.session = session
         self.server = viser.ViserServer(host=host, port=port, label="baseplace")
@@ -84,6 +87,7 @@ class Dashboard:
         self.replay = ReplayPanel(self)
         self.setup = SetupViewPanel(self, self.server.gui, ARM_COLOURS)
         self.study = StudyPanel(self, study) if study is not None else None
+        self.data = DataPanel(self, data) if data is not None else None
         self.guard = NumberGuard([*self.controls.numbers(), *self.clearance.numbers()])
         self.live = Worker("live", self._compute_view, self._on_view, self._on_error, self._on_live_progress)
         self.pair_view = None  # state.PairView of the newest view with both arms, once computed
@@ -100,7 +104,7 @@ class Dashboard:
 
     def workers(self) -> list:
         """Every background worker of this dashboard."""
-        return [self.live, self.pairs, self.opt] + ([self.study.worker] if self.study is not None else [])
+        return [self.live, self.pairs, self.opt] + [p.worker for p in (self.study, self.data) if p is not None]
 
     def wait_idle(self, timeout: float = 120.0) -> bool:
         """Block until no worker has anything to do and the replay has carried out its requests:
@@ -153,13 +157,13 @@ class Dashboard:
             try:
                 self.view = self.read_view()
             except ValueError as exc:  # a recording dropped between two callbacks, a malformed port region
-                self._notify("Could not update", str(exc), error=True)
+                self.notify("Could not update", str(exc), error=True)
                 with self._status_lock:
                     self._show_status(f"⚠ {exc}  \nShowing the last good result.", 0.0)
                 return self.live.generation
             if not self.view.arms:
-                self._notify("Nothing to show", f"{self.view.recording} has no {self.controls.g_arm.value} arm.",
-                             error=True)
+                self.notify("Nothing to show", f"{self.view.recording} has no {self.controls.g_arm.value} arm.",
+                            error=True)
                 return self.live.generation
             return self.live.submit(self.view)
 
@@ -169,7 +173,7 @@ class Dashboard:
         control's: ``submit``)."""
         why = self.guard.admit(handle) if self.guard.guards(handle) else None
         if why is not None:
-            self._notify("Value refused", f"{why}; it is back at its last good value.", error=True)
+            self.notify("Value refused", f"{why}; it is back at its last good value.", error=True)
             log.warning("refused: %s", why)
             return
         if submit:
@@ -186,11 +190,11 @@ class Dashboard:
             try:
                 recorded = self.session.recorded_setup(c.g_recording.value, self.view.frame)
             except ValueError as exc:
-                self._notify("Could not place the robots", str(exc), error=True)
+                self.notify("Could not place the robots", str(exc), error=True)
                 return
             if recorded is None:
-                self._notify("No recorded set-up", f"{c.g_recording.value} does not say where its arms were (a ROS "
-                             "bag with local poses, joint values or set-up joints does); the robots stay.")
+                self.notify("No recorded set-up", f"{c.g_recording.value} does not say where its arms were (a ROS "
+                            "bag with local poses, joint values or set-up joints does); the robots stay.")
                 return
             bases, base_z = {**bases, **recorded[0]}, recorded[1]
         outside = []
@@ -204,16 +208,16 @@ class Dashboard:
                 outside.append(f"{c.g_base_z.label} = {base_z:g}")
             c.g_base_z.value = min(max(base_z, c.g_base_z.min), c.g_base_z.max)
         if outside:
-            self._notify("The recorded set-up lies outside the controls",
-                         "; ".join(outside) + ": the sliders hold the nearest values, not the recorded set-up.",
-                         error=True)
+            self.notify("The recorded set-up lies outside the controls",
+                        "; ".join(outside) + ": the sliders hold the nearest values, not the recorded set-up.",
+                        error=True)
 
     def submit_optimum(self) -> int:
         with self._submit_lock:
             try:
                 view = self.read_view()
             except ValueError as exc:
-                self._notify("Could not optimise", str(exc), error=True)
+                self.notify("Could not optimise", str(exc), error=True)
                 return self.opt.generation
             budget = self.controls.g_budget.value
             with self._status_lock:
@@ -229,16 +233,22 @@ class Dashboard:
         try:
             name, dropped = self.session.add_upload(f.name, f.content)
         except (logs.LogFormatError, ValueError) as exc:
-            self._notify("Could not read the recording", str(exc), error=True, client=event.client)
+            more = f" {self.open_instead()}" if isinstance(exc, state.UploadTooLarge) else ""
+            self.notify("Could not read the recording", str(exc) + more, error=True, client=event.client)
             return
+        self.recording_added(name, dropped, event.client)
+
+    def recording_added(self, name: str, dropped: list, client=None) -> None:
+        """A recording the user brought (an upload, a file opened from the data folder) is in the
+        session: choose it, start at its recorded set-up where it has one, and say what it holds."""
         self.controls.g_recording.options = self.session.names()
         self.controls.g_recording.value = name  # a new, unique name: triggers submit_view through on_update
         if self.session.recorded_setup(name) is not None:  # a bag that says where its arms were: start there
             self.controls.g_robots_at.value = "recorded set-up"
-        self._notify("Recording loaded", f"{name}: " + self.session.recording(name)[0].summary(), client=event.client)
+        self.notify("Recording loaded", f"{name}: " + self.session.recording(name)[0].summary(), client=client)
         if dropped:
-            self._notify("Older uploads dropped", f"At most {MAX_UPLOADS} uploads are kept; dropped: "
-                         + ", ".join(dropped), client=event.client)
+            self.notify("Older recordings dropped", f"At most {MAX_UPLOADS} uploaded or opened recordings are kept; "
+                        "dropped: " + ", ".join(dropped), client=client)
 
     def _refuse_oversized_upload(self, client_id, message: FileTransferStartUpload) -> None:
         if message.size_bytes <= MAX_UPLOAD_BYTES:
@@ -246,10 +256,18 @@ class Dashboard:
         getattr(self.server.gui, "_current_file_upload_states", {}).pop(message.transfer_uuid, None)
         client = self.server.get_clients().get(client_id)
         if client is not None:
-            self._notify("Could not read the recording",
-                         f"{display_name(message.filename)}: {message.size_bytes / 2**20:.1f} MB is over the "
-                         f"{MAX_UPLOAD_BYTES // 2**20} MB upload limit; nothing of it was kept.",
-                         error=True, client=client)
+            self.notify("Could not read the recording",
+                        f"{display_name(message.filename)}: {message.size_bytes / 2**20:.1f} MB is over the "
+                        f"{MAX_UPLOAD_BYTES // 2**20} MB upload limit; nothing of it was kept. {self.open_instead()}",
+                        error=True, client=client)
+
+    def open_instead(self) -> str:
+        """How to open a recording too large to upload."""
+        if self.data is not None:
+            return (f"Copy it into the data folder, {self.data.folder.root}, and open it from \"Open from the data "
+                    "folder\" (large bags load from disk with a progress bar).")
+        return ("Start the dashboard with `baseplace serve --data DIR`, DIR a folder that holds it, and open it from "
+                "\"Open from the data folder\".")
 
     def _on_export(self, event) -> None:
         opt = self.optimum
@@ -259,10 +277,10 @@ class Dashboard:
             data = export_zip(opt)
         except Exception as exc:
             log.exception("export failed")
-            self._notify("Export failed", str(exc), error=True, client=event.client)
+            self.notify("Export failed", str(exc), error=True, client=event.client)
             return
         event.client.send_file_download(export_filename(opt), data, save_immediately=True)
-        self._notify("Exported", f"{export_filename(opt)}: the optimum for {opt.recording}.", client=event.client)
+        self.notify("Exported", f"{export_filename(opt)}: the optimum for {opt.recording}.", client=event.client)
 
     def _on_voxel_click(self, event) -> None:
         res = self.last_result
@@ -302,7 +320,7 @@ class Dashboard:
 
     # ------------------------------------------------------------------ worker results (worker threads)
 
-    def _notify(self, title: str, body: str, error: bool = False, client=None) -> None:
+    def notify(self, title: str, body: str, error: bool = False, client=None) -> None:
         clients = [client] if client is not None else list(self.server.get_clients().values())
         for c in clients:
             c.add_notification(title, body, color="red" if error else "blue", auto_close_seconds=None if error else 6.0)
@@ -316,7 +334,7 @@ class Dashboard:
     def _on_error(self, generation, request, exc) -> None:
         msg = str(exc) or type(exc).__name__
         live = isinstance(request, View)
-        self._notify("Could not update" if live else "Optimisation failed", msg, error=True)
+        self.notify("Could not update" if live else "Optimisation failed", msg, error=True)
         with self._status_lock:
             if not live:
                 self._optimising = None
@@ -386,7 +404,7 @@ class Dashboard:
         fresh = [w for w in result.warnings if (view.recording, view.frame, w) not in self._warned]
         if fresh:  # once per recording and frame, not on every slider move
             self._warned.update((view.recording, view.frame, w) for w in fresh)
-            self._notify(f"Check the recording {view.recording}", "\n\n".join(fresh), error=True)
+            self.notify(f"Check the recording {view.recording}", "\n\n".join(fresh), error=True)
         with self._status_lock:
             if self._optimising is None:
                 self._show_status(f"Up to date ({result.seconds:.2f} s): {result.view.recording}", 1.0)
@@ -396,7 +414,7 @@ class Dashboard:
         self.redraw()
 
     def _on_pair_error(self, generation, request, exc) -> None:
-        self._notify("Could not check the two arms", str(exc) or type(exc).__name__, error=True)
+        self.notify("Could not check the two arms", str(exc) or type(exc).__name__, error=True)
 
     def _optimum_for(self, view: View, compute: bool = True):
         """The optimum to draw for the recording on screen: this session's own optimisation of
@@ -424,7 +442,7 @@ class Dashboard:
             result.pair.warnings() if result.pair else []
         )
         if warnings:
-            self._notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
+            self.notify(f"Check the optimum for {result.recording}", "\n\n".join(warnings), error=True)
 
     # ------------------------------------------------------------------ drawing
 
@@ -555,11 +573,13 @@ class Dashboard:
 
 
 def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 8080, read_options=None,
-         frame_options=None, study_dir=None) -> None:
+         frame_options=None, study_dir=None, data_dir=None, split: bool = False) -> None:
     """Serve the dashboard until interrupted (options: see :class:`~app.dashboard.state.Session`);
-    study_dir: a study folder (baseplace study) whose operators and optima to show instead."""
+    study_dir: a study folder (baseplace study) whose operators and optima to show instead;
+    data_dir: a folder whose recordings the page may open (app.datafolder)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     scoring.compile_in_background()  # beside reading the logs
+    data = DataFolder(data_dir) if data_dir is not None else None
     results = None
     if study_dir is not None:
         from app import study
@@ -567,8 +587,9 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
         results = study.load_results(study_dir)
         session = study_session(results, read_options)
     else:
-        session = Session(train_paths, test_paths, read_options=read_options, frame_options=frame_options)
-    dash = Dashboard(session, host, port, study=results)
+        session = Session(train_paths, test_paths, read_options=read_options, frame_options=frame_options,
+                          split=split)
+    dash = Dashboard(session, host, port, study=results, data=data)
     print(f"baseplace dashboard: http://{host}:{dash.server.get_port()}", flush=True)
     try:
         while True:

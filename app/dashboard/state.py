@@ -423,6 +423,20 @@ def frame_options(frame: str, as_loaded: dict) -> dict:
     return {"frame": frame}
 
 
+class UploadTooLarge(logs.LogFormatError):
+    """An upload over MAX_UPLOAD_BYTES: nothing of it is read."""
+
+
+def _setups(rec: logs.Recording, place: dict) -> list[tuple[logs.Recording, dict]]:
+    """(segment, its AS_LOADED place options) per set-up of a recording in its log frame: each
+    placed with the whole recording's transform, so their set-ups are in one world frame."""
+    whole = logs.place(rec, **place)
+    parts = logs.split(rec)
+    if len(parts) == 1:
+        return [(rec, place)]
+    return [(part, {"transform": whole.transform}) for part in parts]
+
+
 def _place(entry: _Entry, frame: str) -> Placed:
     train = logs.place(entry.train, **frame_options(frame, entry.place))
     test = logs.place(entry.test, frame_of=train) if entry.test is not None else None
@@ -499,11 +513,12 @@ class Session:
     """Recordings available to the dashboard and cached working patterns."""
 
     def __init__(self, train_paths=(), test_paths=(), sample_dir: Path = SAMPLE_LOGS, read_options=None,
-                 frame_options=None, names=None):
+                 frame_options=None, names=None, split: bool = False):
         """read_options: logs.read keyword arguments; frame_options: logs.place keyword
         arguments for the given recordings' AS_LOADED frame (default: each file's own), one
         dict for all or a list with one per recording; names: the recordings' names (default:
-        their file or folder names)."""
+        their file or folder names); split: each set-up of a recording (app.logs.split) becomes
+        a recording of its own, ``<name> [set-up k]``, all in the whole recording's frame."""
         self._lock = threading.Lock()
         self._entries: OrderedDict[str, _Entry] = OrderedDict()
         self._uploads: list[str] = []  # upload names, oldest first
@@ -515,7 +530,7 @@ class Session:
         self._pairs = _Cache("pairs", 16)  # both arms' clearance at the current bases
         self._collision_maps = _Cache("collision_maps", 16)
         self._pair_optima = _Cache("pair_optima", 8)  # an optimum's pair at another α
-        read = read_options or {}
+        read = self._read = dict(read_options or {})
         places = frame_options if isinstance(frame_options, list) else [frame_options] * len(train_paths)
         if train_paths:
             for i, path in enumerate(train_paths):
@@ -524,7 +539,10 @@ class Session:
                 test = logs.read(test_paths[i], **read) if i < len(test_paths) and test_paths[i] else None
                 place = {k: v for k, v in (places[i] or {}).items() if v is not None}
                 name = names[i] if names else Path(rec.source).name or f"recording {i + 1}"
-                self._add(self._unique(name), rec, test, place)
+                parts = _setups(rec, place) if split else [(rec, place)]
+                for k, (part, where) in enumerate(parts):
+                    self._add(self._unique(name if len(parts) == 1 else f"{name} [set-up {k + 1}]"), part,
+                              test, where)
         else:
             for d in sorted(p for p in Path(sample_dir).iterdir() if (p / "train").is_dir()):
                 test = logs.read(d / "test") if (d / "test").is_dir() else None
@@ -548,7 +566,7 @@ class Session:
         return f"{name} ({k})"
 
     def add_upload(self, filename: str, content: bytes) -> tuple[str, list[str]]:
-        """Read an uploaded recording. Returns (its display name, names of uploads dropped to
+        """Read an uploaded recording. Returns (its display name, names of recordings dropped to
         stay within MAX_UPLOADS). Raises LogFormatError on bad or oversized files.
 
         Every upload gets a name of its own (``upload: probe.csv (2)`` for a second
@@ -556,19 +574,39 @@ class Session:
         """
         safe = display_name(filename)
         if len(content) > MAX_UPLOAD_BYTES:
-            raise logs.LogFormatError(f"{safe}: {len(content) / 2**20:.1f} MB is over the "
-                                      f"{MAX_UPLOAD_BYTES // 2**20} MB upload limit")
+            raise UploadTooLarge(f"{safe}: {len(content) / 2**20:.1f} MB is over the {MAX_UPLOAD_BYTES // 2**20} MB "
+                                 "upload limit")
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / safe
             path.write_bytes(content)
             try:
-                rec = logs.read(path)
-                _place(_Entry(rec, None, {}), AS_LOADED)  # a frame problem shows now, not in the first view
+                rec = self._checked_read(path)
             except logs.LogFormatError as exc:  # name the file as the user knows it
                 raise logs.LogFormatError(str(exc).replace(str(path), safe)) from None
         rec.source = safe
+        return self._add_new(f"upload: {safe}", rec)
+
+    def add_from_disk(self, path: Path, name: str, progress=None) -> tuple[str, list[str]]:
+        """Read a recording from the server's disk (``serve --data``: the path already checked to
+        lie in the data folder). progress: a callable given the fraction read (a ROS bag).
+        Returns (its display name, names of recordings dropped), as add_upload."""
+        return self._add_new(f"disk: {name}", self._checked_read(path, progress))
+
+    def _checked_read(self, path: Path, progress=None) -> logs.Recording:
+        """logs.read with the session's options, and placed once: a frame problem shows now, not
+        in the first view."""
+        # The lab's options (arm map, tool point, …) apply; a format or units given for the
+        # files named at start describe those files only.
+        options = {k: v for k, v in self._read.items() if k not in ("format", "units")}
+        rec = logs.read(path, **options, **({"progress": progress} if progress is not None else {}))
+        _place(_Entry(rec, None, {}), AS_LOADED)
+        return rec
+
+    def _add_new(self, name: str, rec: logs.Recording) -> tuple[str, list[str]]:
+        """Add a recording the user brought (an upload, a file opened from disk) under a name of
+        its own; beyond MAX_UPLOADS of them, the oldest is dropped."""
         with self._lock:
-            name = self._unique(f"upload: {safe}")
+            name = self._unique(name)
             self._add(name, rec, None, {})
             self._uploads.append(name)
             dropped = self._uploads[:-MAX_UPLOADS] if len(self._uploads) > MAX_UPLOADS else []

@@ -29,7 +29,12 @@ too. Logs of the jaw tip (AMBF-based simulators, some planners) need ``tool_poin
 The package: :mod:`~app.logs.recording` (the types), one reader module per format
 (:mod:`~app.logs.baseplace_csv`, :mod:`~app.logs.dvrk_csv`, :mod:`~app.logs.jigsaws`,
 :mod:`~app.logs.rosbag`, :mod:`~app.logs.topics_csv`), each giving a :class:`~app.logs._table.FileRead`;
-:mod:`~app.logs.reading` (``read``, ``load``) and :mod:`~app.logs.placement` (``place``).
+:mod:`~app.logs.reading` (``read``, ``load``), :mod:`~app.logs.placement` (``place``) and
+:mod:`~app.logs.segments` (``split``: one recording as segments, one per set-up). The bag
+reader's parts: :mod:`~app.logs.bagfile` (the containers, streamed), :mod:`~app.logs.rosmsg`
+(the messages, decoded many at a time), :mod:`~app.logs.timeline` (each topic's faults, the
+topics onto the arm's samples), :mod:`~app.logs.instruments` (``tool_type``);
+:mod:`~app.logs.bagwrite` writes bags (tests, benchmarks, the bundled example).
 """
 
 from app.logs.baseplace_csv import write as write_baseplace_csv
@@ -44,6 +49,7 @@ from app.logs.recording import (
     concatenate,
     tool_point_offset,
 )
+from app.logs.segments import split
 
 __all__ = ["ARMS", "FORMATS", "TOOL_POINTS", "LogFormatError", "Recording", "Trajectory", "concatenate", "load",
-           "place", "read", "tool_point_offset", "write_baseplace_csv"]
+           "place", "read", "split", "tool_point_offset", "write_baseplace_csv"]

@@ -41,7 +41,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
-from app.logs import bagfile, rosmsg, timeline
+from app.logs import bagfile, instruments, rosmsg, segments, timeline
 from app.logs._table import FileRead
 from app.logs.recording import ARMS, LogFormatError, Trajectory
 from app.logs.timeline import MATCH_TOLERANCE_S, Series
@@ -52,17 +52,12 @@ SUJ = "SUJ/local/measured_cp"
 TOOL = "tool_type"
 JOINT_NAMES = {"2.3": ("yaw", "pitch", "insertion", "roll", "wrist_pitch", "wrist_yaw"),
                "2.2": kin.JOINT_NAMES}
-#: The RCM moving more than this over the recording: the set-up joints moved.
-RCM_MOVED_M = 0.005
-RCM_MOVED_DEG = 2.0
 #: Our PSM model against the robot's own forward kinematics: above this it is not their PSM.
 MODEL_TOLERANCE_M = 0.001
 MODEL_TOLERANCE_DEG = 1.0
 MODEL_CHECK_SAMPLES = 20_000  # the model check's percentiles, over this many samples at most
 FK_BATCH = 50_000  # forward kinematics in batches: its per-joint frames take 900 bytes a sample
 LOST_WARNING = 0.01  # an arm losing more than this share of its samples is warned about
-#: The instrument baseplace models (kinematics.py), as tool_type names its model number.
-MODELLED_TOOL = "400006"
 
 #: A topic baseplace reads: ``[<namespace>]/<ARM>/<kind>`` or ``[<namespace>]/SUJ/<ARM>/local/measured_cp``.
 TOPIC = re.compile(r"^(?P<prefix>.*?)/(?:(?P<suj>SUJ/)(?P<suj_arm>PSM\d+|ECM)/local/measured_cp|"
@@ -314,7 +309,9 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
     if tool is not None:
         tool = tool[keep]
         tools = [(float(t[k]), str(tool[k])) for k in np.r_[0, np.flatnonzero(tool[1:] != tool[:-1]) + 1]]
-        _instrument_lines(arm, tools, notes, warnings)
+        more_notes, more_warnings = instruments.lines(arm, tools)
+        notes += more_notes
+        warnings += more_warnings
     data = {k: (_joints(have[k], v[keep], f"{path}: {arm} arm {have[k].topic}") if k == "measured_js"
                 else _poses(v[keep])) for k, v in rows.items()}
     if SUJ in have:
@@ -368,30 +365,6 @@ def _gap_note(arm: str, t: np.ndarray, breaks: np.ndarray) -> str:
             f"({where}): no motion is taken across a gap (replays stop at it)")
 
 
-def tool_model(name: str) -> str:
-    """The model number in a ``tool_type`` value (``LARGE_NEEDLE_DRIVER:400006[..]``, or 2.0's
-    ``LARGE_NEEDLE_DRIVER_400006``); "" when it names none."""
-    m = re.search(r"(\d{6})", name)
-    return m[1] if m else ""
-
-
-def _instrument_lines(arm: str, tools: list, notes: list, warnings: list) -> None:
-    """Notes of the instruments an arm held, warnings where baseplace does not model one or
-    where it changed mid-recording."""
-    names = list(dict.fromkeys(name for _, name in tools))
-    notes.append(f"{arm} arm: instrument{'s' * (len(names) > 1)} (tool_type) " + ", ".join(
-        f"{name} from {t0:.1f} s" for t0, name in tools))
-    other = [n for n in names if tool_model(n) != MODELLED_TOOL]
-    if other:
-        warnings.append(f"{arm} arm: the recording says it held {', '.join(other)} (tool_type); baseplace models "
-                        f"the Classic large needle driver {MODELLED_TOOL} only, so scores and replays describe that "
-                        "instrument, not this one")
-    if len(tools) > 1:
-        warnings.append(f"{arm} arm: the instrument changes mid-recording (" + "; ".join(
-            f"at {t0:.1f} s to {name}" for t0, name in tools[1:]) + "): --split-at-setup-change reads one segment "
-                        "per instrument")
-
-
 def _model_check(arm: str, q: np.ndarray, T_local: np.ndarray, warnings: list) -> str:
     """fk(measured_js) against local/measured_cp, over at most MODEL_CHECK_SAMPLES spread over
     the recording: a note, and a warning when they disagree."""
@@ -412,7 +385,7 @@ def _model_check(arm: str, q: np.ndarray, T_local: np.ndarray, warnings: list) -
 
 def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, notes: list, warnings: list) -> None:
     """The spread of the RCM over the recording (a note), and a warning when it moves (the
-    set-up joints were moved)."""
+    set-up joints were moved: app.logs.segments)."""
     p = T_log_rcm[:, :3, 3]
     dp = np.linalg.norm(p - np.median(p, axis=0), axis=1)
     z = T_log_rcm[:, :3, 2]
@@ -420,9 +393,9 @@ def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, notes: list, warn
     dz = np.degrees(np.arccos(np.clip(z @ (z_med / np.linalg.norm(z_med)), -1.0, 1.0)))
     notes.append(f"{arm} arm: remote centre within {dp.max() * 1000:.2f} mm and {dz.max():.2f}° of its median over "
                  "the recording")
-    moved = (dp > RCM_MOVED_M) | (dz > RCM_MOVED_DEG)
-    if moved.any():
-        at = float(t[int(np.argmax(moved))] - t[0])
+    spans = segments.setups(t, T_log_rcm)
+    if len(spans) > 1:
+        at = ", ".join(f"{t[b - 1]:.1f} s" for _, b in spans[:-1])
         warnings.append(f"{arm} arm: its remote centre moves {dp.max() * 1000:.1f} mm / {dz.max():.1f}° over the "
-                        f"recording (first at {at:.1f} s): the set-up joints were moved; the recorded set-up is "
-                        "their median; --split-at-setup-change reads one segment per set-up")
+                        f"recording ({len(spans)} set-ups; moved at {at}): the set-up joints were moved; the recorded "
+                        "set-up is their median; --split-at-setup-change reads one segment per set-up")
