@@ -22,3 +22,28 @@ def tiny_budget():
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(state.BUDGETS, "tiny", TINY_BUDGET)
         yield "tiny"
+
+
+@pytest.fixture(scope="session")
+def motion50():
+    """600 samples per arm at 50 Hz (operator_a's motion, re-timed), each reachable from its
+    placement: (arm → Trajectory in the world frame, arm → (X, Y, Θ, height)), for writing bags."""
+    import numpy as np
+
+    from app import kinematics as kin
+    from app import logs
+    from app.base_pose import base_transform
+    from app.logs.recording import Trajectory
+    from app.resources import SAMPLE_LOGS
+
+    placements = {"left": (-0.02, 0.03, np.radians(-30.0), 0.13), "right": (-0.02, -0.03, np.radians(210.0), 0.13)}
+    rec = logs.load(SAMPLE_LOGS / "operator_a" / "train")
+    arms = {}
+    for arm, t in rec.arms.items():
+        T = np.tile(np.eye(4), (len(t), 1, 1))
+        T[:, :3, :3], T[:, :3, 3] = t.rotations, t.positions
+        x, y, theta, z = placements[arm]
+        _, ok = kin.ik(np.linalg.inv(base_transform(np.array([x, y, theta]), z)) @ T)
+        idx = np.flatnonzero(ok)[:600]
+        arms[arm] = Trajectory(np.arange(600) / 50.0, t.positions[idx], t.rotations[idx])
+    return arms, placements

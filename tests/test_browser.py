@@ -40,12 +40,31 @@ def _free_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def server_url(tmp_path_factory):
+def data_dir(tmp_path_factory, motion50):
+    """serve --data DIR: a bag (its set-up joints at 5 Hz) and a log in DIR; beside DIR a secret,
+    which a link in DIR points to."""
+    import os
+
+    from app.logs import bagwrite
+
+    root = tmp_path_factory.mktemp("lab")
+    data, secret = root / "data", root / "secret"
+    (data / "lab").mkdir(parents=True)
+    secret.mkdir()
+    (secret / "notes.csv").write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,0,0,0,0,1\n")
+    bagwrite.write(data / "lab" / "run", *motion50, suj_rate_hz=5.0)
+    (data / "probe.csv.gz").write_bytes((SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes())
+    os.symlink(secret, data / "shared")
+    return data
+
+
+@pytest.fixture(scope="module")
+def server_url(tmp_path_factory, data_dir):
     port = _free_port()
     ARTIFACTS.mkdir(exist_ok=True)
     log_path = ARTIFACTS / "server.log"
     log_file = open(log_path, "w")  # a file, not a pipe: a full pipe would block the server
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--data", str(data_dir)],
                             cwd=tmp_path_factory.mktemp("elsewhere"),  # data comes from the package, not the cwd
                             stdout=log_file, stderr=subprocess.STDOUT, text=True)
     url = None
@@ -511,3 +530,33 @@ def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(pa
         np.testing.assert_allclose(segs[k, 1], ghost, atol=1e-6)
         assert np.hypot(*(segs[k, 1, :2] - segs[k, 0, :2])) > 0.005  # the bag's set-up is deliberately off
     page.screenshot(path=str(ARTIFACTS / "dashboard_bag_moves.png"))
+
+
+def test_a_bag_opens_from_the_data_folder_through_the_picker(page, scene_watcher, data_dir):
+    """serve --data: the picker lists what lies in DIR and nothing beside it, a bag opens from
+    disk and the robots stand at its recorded set-up; a path typed out of DIR is refused."""
+    from app import logs
+
+    row = page.get_by_text(f"In {data_dir.name}/", exact=True).first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    row.locator("input").first.click()
+    listed = page.get_by_role("option").all_inner_texts()
+    assert listed == ["lab/run/", "probe.csv.gz"], listed  # not the link out, not the secret
+    page.get_by_role("option", name="lab/run/", exact=True).click()
+    page.get_by_role("button", name="Open", exact=True).click()
+    _wait_text(page, r"^Opened disk: lab/run\.$", timeout_s=120)
+    _wait_text(page, r"Up to date .*: disk: lab/run$", timeout_s=120)
+    recorded = logs.load(data_dir / "lab" / "run").placements
+    height = np.mean([r["height_m"] for r in recorded.values()])
+    at = {f"/robots/{arm}": (r["x"], r["y"], height) for arm, r in recorded.items()}
+    assert _until(page, lambda: all(np.allclose(scene_watcher.positions.get(name, (np.nan,) * 3), xyz, atol=1e-6)
+                                    for name, xyz in at.items()))
+    path = page.get_by_text("Path in the folder", exact=True).first.locator(
+        "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator("input").first
+    for attempt, why in (("../secret/notes.csv", "'..' would lead out"), ("shared/notes.csv", "it is a link that leads out")):
+        path.fill(attempt)
+        path.press("Enter")
+        page.get_by_role("button", name="Open", exact=True).click()
+        _wait_text(page, re.escape(f"{attempt}: refused, {why}"), timeout_s=60)
+    assert "Traceback" not in page.content()
+    page.screenshot(path=str(ARTIFACTS / "dashboard_data_folder.png"))

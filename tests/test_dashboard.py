@@ -774,3 +774,41 @@ def test_a_bad_number_typed_into_any_box_is_refused_restored_and_never_computed(
     refused = [r for r in caplog.records if "refused" in r.getMessage()]
     assert len(refused) == reached >= 5 * len(handles) - 1  # each refused, said once
     assert not [r for r in caplog.records if r.exc_info], [r.getMessage() for r in caplog.records if r.exc_info]
+
+
+@pytest.mark.slow
+def test_a_bag_opens_from_the_data_folder_and_nothing_outside_it(tmp_path, motion50):
+    """serve --data: the bag is listed, opens from disk with its progress, and the robots start at
+    its recorded set-up; a path out of the folder is refused and nothing changes."""
+    from app.datafolder import DataFolder
+    from app.logs import bagwrite
+
+    data, secret = tmp_path / "data", tmp_path / "secret"
+    data.mkdir()
+    secret.mkdir()
+    (secret / "s.csv").write_text("t,arm,x,y,z,qx,qy,qz,qw\n")
+    bagwrite.write(data / "lab_bag", *motion50, suj_rate_hz=5.0)
+    d = server.Dashboard(state.Session(), port=_free_port(), data=DataFolder(data))
+    try:
+        assert d.wait_idle(120)
+        p = d.data
+        assert p.g_pick.options == ("lab_bag/",) and p.g_path.value == "lab_bag/"
+        seen = []
+        real = d.session.add_from_disk
+        d.session.add_from_disk = lambda path, name, progress: real(
+            path, name, progress=lambda f: seen.append(f) or progress(f))
+        p.worker.submit((p.g_path.value, None))
+        assert d.wait_idle(120)
+        assert p.g_status.content == "Opened disk: lab_bag." and p.g_progress.value == 100.0
+        assert seen and seen[-1] == 1.0 and seen == sorted(seen)
+        assert d.controls.g_recording.value == "disk: lab_bag" and d.controls.g_robots_at.value == "recorded set-up"
+        rec = d.session.recording("disk: lab_bag")[0]
+        assert rec.samples == {"left": (600, 600), "right": (600, 600)} and rec.frame == "exact"
+        names = d.session.names()
+        for attempt in ("../secret/s.csv", str(secret / "s.csv")):
+            p.worker.submit((attempt, None))
+            assert d.wait_idle(60)
+            assert p.g_status.content.startswith(f"⚠ {attempt}: refused") and d.session.names() == names
+        assert str(data) in d.open_instead() and "Open from the data folder" in d.open_instead()
+    finally:
+        d.stop()

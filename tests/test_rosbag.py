@@ -142,7 +142,7 @@ def test_a_bag_without_the_topics_or_corrupt_is_refused_by_name(tmp_path, operat
     good, _ = _write(tmp_path, operator, name="garbage")
     mcap = next(good.glob("*.mcap"))
     mcap.write_bytes(b"PK\x03\x04" + bytes(200))  # a zip renamed: not a bag at all
-    with pytest.raises(logs.LogFormatError, match=rf"{mcap.name}: not a MCAP file \(its first bytes are not MCAP's"):
+    with pytest.raises(logs.LogFormatError, match=rf"{mcap.name}: not an MCAP file \(its first bytes are not MCAP's"):
         logs.load(good)
     with pytest.raises(logs.LogFormatError, match="ROS bags are in metres"):
         logs.load(path, units="mm")
@@ -450,3 +450,184 @@ def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_pa
         np.testing.assert_allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), expected[:3, :3], atol=1e-9)
     finally:
         d.stop()
+
+
+# ---------------------------------------------------------------------------------------- issue 33: no sample lost
+
+
+def _exact_replay(rec, written, atol=1e-9):
+    """Each arm's samples are written ones, and the motion replayed at the recorded set-up
+    gives back their joint values."""
+    for arm, traj in rec.arms.items():
+        q, t = written[arm]
+        idx = np.searchsorted(t, traj.t - 1e-9)
+        np.testing.assert_allclose(t[idx], traj.t, atol=1e-9)
+        p = rec.placements[arm]
+        r = replay.replay(traj, (p["x"], p["y"], np.radians(p["theta_deg"])), p["height_m"])
+        assert r.reachable.all(), arm
+        np.testing.assert_allclose(r.q, q[idx], atol=atol)
+
+
+@pytest.mark.parametrize("suj_rate_hz", [1.0, 5.0, 50.0, None], ids=["suj-1Hz", "suj-5Hz", "suj-50Hz", "no-suj"])
+def test_slower_set_up_joints_keep_every_sample(tmp_path, motion50, suj_rate_hz):
+    """Arm topics at 50 Hz, the set-up joints at 1 Hz to the arm's own rate (or none): every
+    one of the 600 samples per arm is kept, and replays to the bag's joint values."""
+    arms, placements = motion50
+    topics = ("measured_cp", "local/measured_cp", "measured_js") + (() if suj_rate_hz is None else (rosbag.SUJ,))
+    written = bagwrite.write(tmp_path / "bag", arms, placements, T_camera_world=T_CAMERA_WORLD,
+                             T_cart_world=T_CART_WORLD, topics=topics, suj_rate_hz=suj_rate_hz)
+    rec = logs.load(tmp_path / "bag")
+    assert rec.samples == {"left": (600, 600), "right": (600, 600)}
+    assert rec.rows_dropped == 0 and not rec.warnings, (rec.drop_reasons, rec.warnings)
+    assert rec.frame_source == ("local poses" if suj_rate_hz is None else "setup joints")
+    if suj_rate_hz is not None:
+        assert any("set-up joints (/SUJ/PSM2/local/measured_cp" in n and "interpolated onto the arm's samples at "
+                   "50 Hz" in n for n in rec.notes), rec.notes
+    _exact_replay(rec, written)
+
+
+@pytest.mark.slow
+def test_five_minutes_at_100_hz_with_the_suj_at_10_hz_keep_all_30000_samples(tmp_path, motion50):
+    arms, placements = motion50
+    n = 30_000
+    long = {arm: Trajectory(np.arange(n) / 100.0, t.positions[np.arange(n) % 600],
+                            t.rotations[np.arange(n) % 600]) for arm, t in arms.items()}
+    written = bagwrite.write(tmp_path / "bag", long, placements, suj_rate_hz=10.0)
+    rec = logs.load(tmp_path / "bag")
+    assert rec.samples == {"left": (n, n), "right": (n, n)} and not rec.warnings
+    _exact_replay(rec, written)
+
+
+def _topics(motion50, **kwargs):
+    arms, placements = motion50
+    return bagwrite.motion_topics(arms, placements, suj_rate_hz=5.0, **kwargs)
+
+
+def _topic(topics, name):
+    return next(t for t in topics if t.name == name)
+
+
+def test_recorder_faults_are_mended_or_counted_never_silent(tmp_path, motion50):
+    """Out of order, duplicated, a stamp clock that jumps, a clock that jumps back for every
+    topic, NaN and a quaternion that is no rotation, in one bag: every sample not broken is
+    kept and exact; the broken ones are counted by topic and reason."""
+    topics, written = _topics(motion50)
+    cp, js = _topic(topics, "/PSM1/measured_cp"), _topic(topics, "/PSM1/measured_js")
+    local = _topic(topics, "/PSM2/local/measured_cp")
+    cp.order = cp.recv_ns.astype(float)
+    cp.order[[100, 101]] = cp.order[[101, 100]]  # arrived in the other order
+    js.stamp_ns = js.stamp_ns.copy()
+    js.stamp_ns[300:] += 3600 * 10**9  # the robot PC's clock stepped an hour
+    dup = np.sort(np.r_[np.arange(len(local.recv_ns)), [7, 200, 201]])
+    local.stamp_ns, local.recv_ns, local.values = local.stamp_ns[dup], local.recv_ns[dup] + 1000, local.values[dup]
+    left_cp = _topic(topics, "/PSM2/measured_cp")
+    left_cp.values = left_cp.values.copy()
+    left_cp.values[50, 0] = np.nan
+    left_cp.values[51, 3:] *= 3.0
+    for t in topics:  # the recorder's own clock goes back 5 s after 8 s, for every topic alike
+        late = t.recv_ns > t.recv_ns[0] + 8 * 10**9
+        t.order = (t.recv_ns if t.order is None else t.order).astype(float)
+        t.stamp_ns = np.where(late & (t.stamp_ns > 0), t.stamp_ns - 5 * 10**9, t.stamp_ns)
+        t.recv_ns = np.where(late, t.recv_ns - 5 * 10**9, t.recv_ns)
+    bagwrite.write_topics(tmp_path / "bag", topics)
+    rec = logs.load(tmp_path / "bag")
+    assert rec.samples == {"left": (598, 600), "right": (600, 600)}
+    assert rec.drop_reasons == {
+        "/PSM2/local/measured_cp: a duplicate (the same stamp and values as the one before)": 3,
+        "/PSM2/measured_cp: a NaN or infinite value": 1,
+        "/PSM2/measured_cp: a quaternion of norm far from 1 (up to 3): not a rotation": 1}
+    notes = "\n".join(rec.notes)
+    assert "/PSM1/measured_cp: 2 messages out of stamp order, sorted into place" in notes
+    assert "/PSM1/measured_js: its stamps jump by +3600.000 s" in notes
+    assert "jump back 5.000 s" in notes and not rec.warnings  # 2 of 600 lost: under 1 %
+    _exact_replay(rec, written)
+
+
+def test_losing_more_than_one_percent_of_an_arm_is_warned(tmp_path, motion50):
+    topics, _ = _topics(motion50)
+    js = _topic(topics, "/PSM1/measured_js")
+    keep = np.ones(len(js.recv_ns), bool)
+    keep[::25] = False  # 4 % of the joint messages never reached the recorder
+    js.stamp_ns, js.recv_ns, js.values = js.stamp_ns[keep], js.recv_ns[keep], js.values[keep]
+    bagwrite.write_topics(tmp_path / "bag", topics)
+    rec = logs.load(tmp_path / "bag")
+    assert rec.samples["right"] == (576, 600)
+    assert rec.drop_reasons["right arm samples: no /PSM1/measured_js message within 10 ms"] == 24
+    assert any(w.startswith("right arm: 24 of its 600 samples (4.0%) were dropped (24 right arm samples: no "
+                            "/PSM1/measured_js message within 10 ms)") for w in rec.warnings), rec.warnings
+
+
+def test_a_gap_is_noted_and_breaks_the_motion(tmp_path, motion50):
+    topics, written = _topics(motion50, topics=("measured_cp", "local/measured_cp", "measured_js"))
+    for t in topics:  # 0.6 s (30 samples) of nothing, on every topic
+        keep = ~((t.recv_ns >= t.recv_ns[0] + 4 * 10**9) & (t.recv_ns < t.recv_ns[0] + int(4.6e9)))
+        t.stamp_ns, t.recv_ns, t.values = t.stamp_ns[keep], t.recv_ns[keep], t.values[keep]
+    bagwrite.write_topics(tmp_path / "bag", topics)
+    rec = logs.load(tmp_path / "bag")
+    assert any("left arm: 1 gap longer than 10 samples (3.98–4.60 s)" in n for n in rec.notes), rec.notes
+    for arm, traj in rec.arms.items():
+        assert traj.breaks.tolist() == [200] and len(traj) == 570
+        assert traj.durations().sum() == pytest.approx(569 * 0.02)  # the gap's 0.62 s is no sample's
+        p = rec.placements[arm]
+        r = replay.replay(traj, (p["x"], p["y"], np.radians(p["theta_deg"])), p["height_m"])
+        assert np.isnan(r.velocity[199]).all() and not np.isnan(r.velocity[198]).any()  # no rate across it
+        assert r.summary()["duration_s"] == pytest.approx(569 * 0.02)
+
+
+def test_the_instrument_is_read_and_an_empty_one_drops_its_samples(tmp_path, motion50):
+    lnd, prograsp = "LARGE_NEEDLE_DRIVER:400006[..]", "PROGRASP_FORCEPS:420093[..]"
+    topics, written = _topics(motion50, tools={"left": [(0.0, lnd), (4.0, ""), (5.0, prograsp)], "right": lnd})
+    bagwrite.write_topics(tmp_path / "bag", topics)
+    rec = logs.load(tmp_path / "bag")
+    assert rec.samples["left"] == (550, 600) and rec.samples["right"] == (600, 600)
+    assert rec.drop_reasons == {"left arm samples: no instrument mounted (/PSM2/tool_type empty or ERROR)": 50}
+    assert [name for _, name in rec.instruments["left"]] == [lnd, prograsp]
+    assert rec.instruments["right"] == [(0.0, lnd)]
+    assert any("left arm: the recording says it held PROGRASP_FORCEPS:420093[..] (tool_type)" in w
+               for w in rec.warnings)
+    assert any("left arm: the instrument changes mid-recording (at 5.0 s to PROGRASP" in w for w in rec.warnings)
+    parts = logs.split(rec)
+    assert [p.instruments["left"][0][1] for p in parts] == [lnd, prograsp]
+    assert [len(p.arms["left"]) for p in parts] == [200, 350] and [len(p.arms["right"]) for p in parts] == [250, 350]
+    assert not any("the recording says it held" in w for w in parts[0].warnings)  # the first held the modelled one
+    assert any("PROGRASP_FORCEPS" in w for w in parts[1].warnings)
+
+
+def test_two_set_ups_split_into_segments_each_at_its_own_set_up(tmp_path, motion50, capsys):
+    """The cart's arms pushed 3 cm and turned 10° after 6 s: two segments, each with its own
+    set-up exactly, the half second the set-up joints (at 2 Hz) took to move in neither."""
+    from app import cli
+
+    arms, placements = motion50
+    moved = {}
+    for arm, (x, y, theta, z) in placements.items():
+        where = np.tile([x, y, theta, z], (600, 1))
+        where[300:, 0] += 0.03
+        where[300:, 2] += np.radians(10.0)
+        moved[arm] = where
+    path = tmp_path / "bag"
+    written = bagwrite.write(path, arms, moved, suj_rate_hz=2.0)
+    rec = logs.load(path)
+    assert any("2 set-ups; moved at" in w for w in rec.warnings)
+    parts = logs.split(rec)
+    assert len(parts) == 2 and [p.source for p in parts] == [f"{path} [set-up 1]", f"{path} [set-up 2]"]
+    for arm in ("left", "right"):
+        a, b = (p.placements[arm] for p in parts)
+        assert (b["x"] - a["x"], b["y"] - a["y"]) == pytest.approx((0.03, 0.0), abs=1e-6)  # each set-up exact
+        assert b["theta_deg"] - a["theta_deg"] == pytest.approx(10.0, abs=1e-6)
+        t_in = np.concatenate([p.arms[arm].t for p in parts])
+        left_out = np.setdiff1d(np.round(written[arm][1], 6), np.round(t_in, 6))
+        assert 0 < len(left_out) <= 25 and np.all((left_out > 5.5) & (left_out < 6.0))  # the ramp, no more
+        for p in parts:  # every sample where the set-up joints stood still replays exactly at its set-up
+            q, t = written[arm]
+            idx = np.searchsorted(t, p.arms[arm].t - 1e-9)
+            still = np.abs(moved[arm][idx, 0] - moved[arm][idx[0], 0]) < 1e-12
+            still &= (t[idx] < 5.5) | (t[idx] >= 6.0)
+            pl = p.placements[arm]
+            r = replay.replay(p.arms[arm], (pl["x"], pl["y"], np.radians(pl["theta_deg"])), pl["height_m"])
+            assert still.mean() > 0.95
+            np.testing.assert_allclose(r.q[still], q[idx][still], atol=1e-9)
+    assert not any("remote centre moves" in w for p in parts for w in p.warnings)
+    assert cli.main(["score", str(path), "--split-at-setup-change"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("== ") == 2 and out.count("the recorded set-up") == 4

@@ -235,8 +235,8 @@ class _Stream:
             raise LogFormatError(f"{path}: cannot read ({exc})") from None
         if head != magic:
             self.close()
-            why = "it is empty" if not head else f"its first bytes are not {what}'s"
-            raise LogFormatError(f"{path}: not a {what} file ({why})")
+            why = "it is empty" if not head else f"its first bytes are not {what.split(' ', 1)[1]}'s"
+            raise LogFormatError(f"{path}: not {what} file ({why})")
         self.rest = b""
         self.offset = len(magic)  # where rest starts, in the (decompressed) file
         self.eof = False
@@ -323,7 +323,7 @@ _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _FOOTER, _DATA_END = 0x03, 0x04, 0x05, 0x06
 
 
 def _mcap_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
-    s = _Stream(path, MCAP_MAGIC, "MCAP", _bagscan.mcap_records,
+    s = _Stream(path, MCAP_MAGIC, "an MCAP", _bagscan.mcap_records,
                 lambda rest: 9 + struct.unpack_from("<Q", rest, 1)[0])
     schemas: dict[int, str] = {}
     try:
@@ -417,7 +417,7 @@ def _ros1_header(raw, start: int, length: int) -> dict[str, bytes]:
 
 
 def _ros1_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
-    s = _Stream(path, ROS1_MAGIC, "ROS 1 bag", _bagscan.ros1_records, _ros1_size)
+    s = _Stream(path, ROS1_MAGIC, "a ROS 1 bag", _bagscan.ros1_records, _ros1_size)
     index_pos = None
     try:
         while (got := s.scan()) is not None:

@@ -149,7 +149,7 @@ def write_topics(path, topics: list[Topic], *, ros1: bool = False, storage: str 
     else:
         writer = rosbag2.Writer(Path(path), version=9, storage_plugin=rosbag2.StoragePlugin[storage.upper()])
         if compression:
-            writer.set_compression(rosbag2.Writer.CompressionMode.STORAGE, rosbag2.Writer.CompressionFormat.ZSTD)
+            writer.set_compression(rosbag2.CompressionMode.STORAGE, rosbag2.CompressionFormat.ZSTD)
     rows, keys, recv = [], [], []
     for k, topic in enumerate(topics):
         rows.append(_serialised(topic, store, ros1))

@@ -14,7 +14,8 @@ PSM2 = left), the topics read are:
   (``std_msgs/String``, latched: the instrument, e.g. ``LARGE_NEEDLE_DRIVER:400006[..]``).
 
 The arm's samples are those of its first own topic (in that order); its other own topics
-are matched to them by stamp (within :data:`~app.logs.timeline.MATCH_TOLERANCE_S`); the
+are matched to them by stamp (within :data:`~app.logs.timeline.MATCH_TOLERANCE_S` and half
+a sample interval, so no message stands in for a missing neighbour); the
 set-up joints are interpolated onto them and ``tool_type`` held, so neither ever thins the
 arm's samples. Each topic is cleaned first (:func:`app.logs.timeline.clean`: duplicates,
 stamps out of order, clock jumps, NaN and non-unit quaternions). Whatever is dropped is
@@ -215,7 +216,8 @@ def assemble(path: Path, series: dict) -> BagRead:
     cleaned = {key: timeline.clean(s, pose=key[1] not in ("measured_js", TOOL)) for key, s in series.items()}
     if not any(len(c.t_ns) for c in cleaned.values()):
         raise LogFormatError(f"{path}: the bag has the topics baseplace reads, but no usable message on them")
-    start = min(int(c.t_ns[0]) for c in cleaned.values() if len(c.t_ns))  # one clock for all arms, from 0 s
+    own = [c for (_, kind), c in cleaned.items() if kind in KINDS and len(c.t_ns)]
+    start = min(int(c.t_ns[0]) for c in own or cleaned.values() if len(c.t_ns))  # one clock for all arms, from 0 s
     arms, rcm, notes, warnings, sources, dropped, own = {}, {}, [], [], set(), {}, set()
     instruments, samples = {}, {}
     for c in cleaned.values():
@@ -273,12 +275,12 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
             if not r.startswith(("a duplicate", "the stamp of"))}  # the messages that were samples
     keep = np.ones(len(t_ns), bool)
     rows = {kinds[0]: master.values}
-    tol = int(MATCH_TOLERANCE_S * 1e9)
+    # Within half a sample interval at most: a message missing is never stood in for by its neighbour's.
+    tol = int(min(MATCH_TOLERANCE_S * 1e9, np.median(np.diff(t_ns)) / 2 if len(t_ns) > 1 else np.inf))
     for kind in kinds[1:]:
         c = have[kind]
         idx = timeline.match(c.t_ns, t_ns, tol)
-        _lost(lost, f"{arm} arm samples: no {c.topic} message within {MATCH_TOLERANCE_S * 1000:.0f} ms",
-              keep & (idx < 0))
+        _lost(lost, f"{arm} arm samples: no {c.topic} message within {tol / 1e6:.3g} ms", keep & (idx < 0))
         keep &= idx >= 0
         rows[kind] = c.values[np.maximum(idx, 0)]
     tool = None
@@ -301,7 +303,7 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
                         "the working pattern, scores and replays are computed on the rest")
     if not kept:
         notes.append(f"{arm} arm: no sample has every one of {', '.join(have[k].topic for k in kinds)} "
-                     f"within {MATCH_TOLERANCE_S * 1000:.0f} ms")
+                     f"within {tol / 1e6:.3g} ms")
         return None
     t_ns = t_ns[keep]
     t = (t_ns - start) / 1e9

@@ -41,24 +41,42 @@ def setups(t: np.ndarray, T_rcm: np.ndarray) -> list[tuple[int, int]]:
             out.append((i, n))
             break
         j = i + int(np.argmax(moved))
-        out.append((i, j))
+        out.append((i, max(_still_until(t, p, z, i, j), i + 1)))
         i = _settled(t, p, z, j)
     return out
 
 
+def _off(p, z, window: slice, k: int) -> np.ndarray:
+    """Which samples of the window lie further than STILL_M / STILL_DEG from sample k's RCM."""
+    return (np.linalg.norm(p[window] - p[k], axis=1) > STILL_M) | (_angle_deg(z[window], z[k]) > STILL_DEG)
+
+
 def _settled(t, p, z, k: int) -> int:
-    """The first sample from k on where the remote centre stays still for SETTLE_S (len(t) if
-    it never does)."""
+    """The first sample from k on where the remote centre stays still for SETTLE_S after it
+    (len(t) if it never does)."""
     n = len(t)
     while k < n:
         end = int(np.searchsorted(t, t[k] + SETTLE_S, side="right"))
         if end >= n and t[-1] - t[k] < SETTLE_S:
             return n
-        off = (np.linalg.norm(p[k:end] - p[k], axis=1) > STILL_M) | (_angle_deg(z[k:end], z[k]) > STILL_DEG)
+        off = _off(p, z, slice(k, end), k)
         if not off.any():
             return k
         k += max(1, int(np.argmax(off)))
     return n
+
+
+def _still_until(t, p, z, start: int, j: int) -> int:
+    """Where the set-up that left its place at sample j ended: one past the last sample before
+    j whose remote centre had been still for SETTLE_S before it (or since start)."""
+    k = j - 1
+    while k > start:
+        begin = max(int(np.searchsorted(t, t[k] - SETTLE_S, side="left")), start)
+        off = _off(p, z, slice(begin, k + 1), k)
+        if not off.any():
+            return k + 1
+        k = begin + int(np.flatnonzero(off)[-1]) - 1  # before the last sample that was elsewhere
+    return start + 1
 
 
 def split(rec: Recording) -> list[Recording]:

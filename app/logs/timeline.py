@@ -89,7 +89,7 @@ def clean(s: Series, pose: bool) -> Cleaned:
     t = np.where(zero, recv, t)
     t = _mend_clock(s.topic, t, recv, notes)
     order = np.argsort(t, kind="stable")
-    late = int(np.count_nonzero(t < np.maximum.accumulate(t)))
+    late = int(np.count_nonzero(order != np.arange(len(t))))  # the messages that move
     if late:
         notes.append(f"{s.topic}: {late} message{'s' * (late != 1)} out of stamp order, sorted into place")
     t, values = t[order], values[order]
@@ -122,8 +122,8 @@ def _mend_clock(topic: str, t: np.ndarray, recv: np.ndarray, notes: list) -> np.
     alone = (np.abs(ds - dr) > jump) & (np.abs(dr) <= jump)  # the stamp clock jumped, the receive clock did not
     shift = np.where(alone, dr - ds, 0)
     for k in np.flatnonzero(alone)[:3]:
-        notes.append(f"{topic}: its stamps jump by {ds[k] / 1e9:+.3f} s after {(t[k] - t[0]) / 1e9:.2f} s while "
-                     "the bag's receive times run on: the later stamps follow the receive times")
+        notes.append(f"{topic}: its stamps jump by {(ds[k] - dr[k]) / 1e9:+.3f} s after {(t[k] - t[0]) / 1e9:.2f} s "
+                     "while the bag's receive times run on: the later stamps follow the receive times")
     if alone.sum() > 3:
         notes.append(f"{topic}: {int(alone.sum()) - 3} more such jumps, mended the same way")
     t = t + np.r_[0, np.cumsum(shift)]
@@ -132,7 +132,7 @@ def _mend_clock(topic: str, t: np.ndarray, recv: np.ndarray, notes: list) -> np.
     if back.any():
         step = int(np.median(ds[ds > 0])) if (ds > 0).any() else 0
         for k in np.flatnonzero(back)[:3]:
-            notes.append(f"{topic}: its stamps and the receive times jump back {-ds[k] / 1e9:.3f} s after "
+            notes.append(f"{topic}: its stamps and the receive times jump back {(step - ds[k]) / 1e9:.3f} s after "
                          f"{(t[k] - t[0]) / 1e9:.2f} s (one clock for both): the later messages are moved on by the "
                          "jump")
         t = t + np.r_[0, np.cumsum(np.where(back, step - ds, 0))]
