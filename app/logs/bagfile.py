@@ -211,9 +211,7 @@ def _open_stream(path: Path):
     """A file, or its decompressed stream for file-level compression (``.zstd``, ``.lz4``)."""
     low = path.name.lower()
     if low.endswith(".zstd"):
-        from backports import zstd
-
-        return zstd.open(path, "rb")
+        return _zstd().open(path, "rb")
     if low.endswith(".lz4"):
         import lz4.frame
 
@@ -285,13 +283,21 @@ def _empty(buf) -> Block:
     return Block(z, z, buf, z, z)
 
 
+def _zstd():
+    """Python's zstd module (3.14), or its backport."""
+    try:
+        from compression import zstd
+    except ImportError:
+        from backports import zstd
+    return zstd
+
+
 def _decompress(compression: str, data: bytes, partial: bool) -> bytes:
     """A chunk's records; for a cut-off chunk (partial), as much as its bytes give."""
     if compression in ("", "none"):
         return data
     if compression == "zstd":
-        from backports import zstd
-
+        zstd = _zstd()
         return zstd.ZstdDecompressor().decompress(data) if partial else zstd.decompress(data)
     if compression == "lz4":
         import lz4.frame
