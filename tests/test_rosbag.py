@@ -631,3 +631,23 @@ def test_two_set_ups_split_into_segments_each_at_its_own_set_up(tmp_path, motion
     assert cli.main(["score", str(path), "--split-at-setup-change"]) == 0
     out = capsys.readouterr().out
     assert out.count("== ") == 2 and out.count("the recorded set-up") == 4
+
+
+def test_the_dashboard_offers_each_set_up_as_a_recording_in_one_frame(tmp_path, motion50):
+    """serve --split-at-setup-change: each set-up is a recording of its own, placed with the
+    whole recording's transform, so their recorded set-ups compare."""
+    from app.dashboard import state
+
+    arms, placements = motion50
+    moved = {arm: np.tile([x, y, theta, z], (600, 1)) for arm, (x, y, theta, z) in placements.items()}
+    for where in moved.values():
+        where[300:, 1] += 0.02
+    bagwrite.write(tmp_path / "bag", arms, moved)
+    session = state.Session([tmp_path / "bag"], split=True)
+    assert session.names() == ["bag [set-up 1]", "bag [set-up 2]"]
+    (a, height_a), (b, height_b) = (session.recorded_setup(n) for n in session.names())
+    for arm in ("left", "right"):
+        assert (b[arm][0] - a[arm][0], b[arm][1] - a[arm][1]) == pytest.approx((0.0, 0.02), abs=1e-6)
+    whole = logs.load(tmp_path / "bag")
+    for name in session.names():
+        np.testing.assert_allclose(session.recording(name)[0].transform, whole.transform, atol=1e-12)
