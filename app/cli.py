@@ -203,6 +203,9 @@ def _load_logs(paths, args, options: dict, frame_of=None):
         if len(parts) > 1:
             print(f"{rec.source}: {len(parts)} set-ups, read as " + ", ".join(r.source for r in parts),
                   file=sys.stderr)
+        if rec.drop_reasons:  # said, however few: nothing is dropped without a word
+            print(f"{rec.source}: dropped " + "; ".join(f"{n} {why}" for why, n in rec.drop_reasons.items()),
+                  file=sys.stderr)
         for r in parts:
             for w in r.warnings:
                 _warn(args, w)

@@ -507,7 +507,7 @@ def _topic(topics, name):
     return next(t for t in topics if t.name == name)
 
 
-def test_recorder_faults_are_mended_or_counted_never_silent(tmp_path, motion50):
+def test_recorder_faults_are_mended_or_counted_never_silent(tmp_path, motion50, capsys):
     """Out of order, duplicated, a stamp clock that jumps, a clock that jumps back for every
     topic, NaN and a quaternion that is no rotation, in one bag: every sample not broken is
     kept and exact; the broken ones are counted by topic and reason."""
@@ -541,6 +541,13 @@ def test_recorder_faults_are_mended_or_counted_never_silent(tmp_path, motion50):
     assert "/PSM1/measured_js: its stamps jump by +3600.000 s" in notes
     assert "jump back 5.000 s" in notes and not rec.warnings  # 2 of 600 lost: under 1 %
     _exact_replay(rec, written)
+    info = rec.frame_info()  # result.json's record of the recording
+    assert info["samples"]["left"] == {"kept": 598, "of": 600} and info["dropped"] == rec.drop_reasons
+    from app import cli
+
+    assert cli.main(["analyze", str(tmp_path / "bag"), "--arm", "left"]) == 0
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'bag'}: dropped 3 /PSM2/local/measured_cp: a duplicate" in err  # said, however few
 
 
 def test_losing_more_than_one_percent_of_an_arm_is_warned(tmp_path, motion50):

@@ -345,6 +345,8 @@ def _mcap_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]
             yield _mcap_messages(bag, path, buf, starts[loose], lengths[loose]), s.position
             if len(end):
                 return
+        if s.rest == MCAP_MAGIC:  # whole, without a Data End or Footer record: nothing is missing
+            return
         rest = np.frombuffer(s.rest, np.uint8)
         if len(rest) > 9 and rest[0] == _CHUNK:  # a chunk cut off: its whole records are intact
             try:

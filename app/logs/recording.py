@@ -151,6 +151,10 @@ class Recording:
                 "estimate": self.estimate.to_dict() if self.estimate is not None else None}
         if self.rcm and self.frame != "log":
             info["recorded_placement"] = self.placements
+        if self.samples:  # a bag's: what was kept of each arm, and what was dropped why
+            info["samples"] = {arm: {"kept": kept, "of": of} for arm, (kept, of) in self.samples.items()}
+        if self.drop_reasons:
+            info["dropped"] = dict(self.drop_reasons)
         return info
 
 

@@ -143,9 +143,9 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
         if bar is not None:
             bar.close()
     series = {}
-    for key, chunks in parts.items():
+    for key in list(parts):  # each topic's blocks let go as soon as they are one Series
         ch = bag.channels[key]
-        series[feed(ch.topic, arm_map)] = _series(ch, chunks)
+        series[feed(ch.topic, arm_map)] = _series(ch, parts.pop(key))
     if not any(kind in KINDS for _, kind in series):
         found = sorted({ch.topic for ch in bag.channels.values()})
         raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
@@ -212,12 +212,16 @@ def _joints(c: timeline.Cleaned, values: np.ndarray, what: str) -> np.ndarray:
 def assemble(path: Path, series: dict) -> BagRead:
     """The recording from each (arm, kind) → Series: every topic cleaned, the arm's own topics
     matched on its samples, the set-up joints and the instrument brought onto them, gaps found,
-    and the frame fixed from what they hold (SUJ poses, local poses or joint values)."""
-    cleaned = {key: timeline.clean(s, pose=key[1] not in ("measured_js", TOOL)) for key, s in series.items()}
+    and the frame fixed from what they hold (SUJ poses, local poses or joint values). Each
+    Series is taken out of ``series`` as it is cleaned, so that only one copy is held."""
+    cleaned = {}
+    for key in list(series):
+        cleaned[key] = timeline.clean(series.pop(key), pose=key[1] not in ("measured_js", TOOL))
     if not any(len(c.t_ns) for c in cleaned.values()):
         raise LogFormatError(f"{path}: the bag has the topics baseplace reads, but no usable message on them")
-    own = [c for (_, kind), c in cleaned.items() if kind in KINDS and len(c.t_ns)]
-    start = min(int(c.t_ns[0]) for c in own or cleaned.values() if len(c.t_ns))  # one clock for all arms, from 0 s
+    arm_topics = [c for (_, kind), c in cleaned.items() if kind in KINDS and len(c.t_ns)]
+    # One clock for all arms, from 0 s at the arms' first own message (a latched tool_type may come earlier).
+    start = min(int(c.t_ns[0]) for c in arm_topics or cleaned.values() if len(c.t_ns))
     arms, rcm, notes, warnings, sources, dropped, own = {}, {}, [], [], set(), {}, set()
     instruments, samples = {}, {}
     for c in cleaned.values():
