@@ -547,7 +547,8 @@ def test_recorder_faults_are_mended_or_counted_never_silent(tmp_path, motion50, 
 
     assert cli.main(["analyze", str(tmp_path / "bag"), "--arm", "left"]) == 0
     err = capsys.readouterr().err
-    assert f"{tmp_path / 'bag'}: dropped 3 /PSM2/local/measured_cp: a duplicate" in err  # said, however few
+    assert err.startswith(f"{tmp_path / 'bag'}: dropped 1 /PSM2/measured_cp: a NaN")  # said, however few
+    assert "; 3 /PSM2/local/measured_cp: a duplicate" in err
 
 
 def test_losing_more_than_one_percent_of_an_arm_is_warned(tmp_path, motion50):
