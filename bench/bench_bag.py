@@ -82,8 +82,19 @@ def read(path: str) -> None:
     kept = sum(k for k, _ in rec.samples.values())
     of = sum(n for _, n in rec.samples.values())
     assert rec.frame == "exact", rec.frame
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(json.dumps({"seconds": dt, "kept": kept, "of": of, "peak_mb": peak, "rows": rec.rows_read}))
+    print(json.dumps({"seconds": dt, "kept": kept, "of": of, "peak_mb": peak_rss_mb(), "rows": rec.rows_read}))
+
+
+def peak_rss_mb() -> float:
+    """This process's peak RSS [MB]: Linux's VmHWM, which starts anew at exec (ru_maxrss keeps
+    the high-water mark of the process it was forked from: here, the writer's)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def main() -> None:

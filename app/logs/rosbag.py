@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import re
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +57,7 @@ JOINT_NAMES = {"2.3": ("yaw", "pitch", "insertion", "roll", "wrist_pitch", "wris
 MODEL_TOLERANCE_M = 0.001
 MODEL_TOLERANCE_DEG = 1.0
 MODEL_CHECK_SAMPLES = 20_000  # the model check's percentiles, over this many samples at most
-FK_BATCH = 50_000  # forward kinematics in batches: its per-joint frames take 900 bytes a sample
+FK_BATCH = 50_000  # samples to a batch of poses (FK's per-joint frames take 900 bytes a sample)
 LOST_WARNING = 0.01  # an arm losing more than this share of its samples is warned about
 
 #: A topic baseplace reads: ``[<namespace>]/<ARM>/<kind>`` or ``[<namespace>]/SUJ/<ARM>/local/measured_cp``.
@@ -125,16 +125,13 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
         bar = tqdm(total=100, desc=f"reading {path.name}", unit="%", file=sys.stderr, leave=False,
                    bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining}")
         progress = lambda f: bar.update(round(100 * f) - bar.n)  # noqa: E731
-    parts: dict = {}  # channel key → lists of decoded arrays
-    like: dict = {}  # channel key → its first decoded block with joint names
+    topics: dict[int, _Topic] = {}  # channel key → its messages so far
     try:
         for block in bag.blocks(lambda ch: feed(ch.topic, arm_map) is not None, progress):
             for key in np.unique(block.channel).tolist():
                 m = block.channel == key
-                d = _decode(path, bag.channels[key], block, m, like.get(key))
-                if d.names:
-                    like.setdefault(key, d)
-                parts.setdefault(key, []).append((block.t_ns[m], d))
+                topic = topics.setdefault(key, _Topic(bag.channels[key]))
+                topic.add(block.t_ns[m], _decode(path, bag.channels[key], block, m, topic.like))
     except LogFormatError:
         raise
     except Exception as exc:  # a container too damaged to read at all
@@ -142,10 +139,8 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
     finally:
         if bar is not None:
             bar.close()
-    series = {}
-    for key in list(parts):  # each topic's blocks let go as soon as they are one Series
-        ch = bag.channels[key]
-        series[feed(ch.topic, arm_map)] = _series(ch, parts.pop(key))
+    series = {feed(topic.channel.topic, arm_map): topic.series() for topic in topics.values()}
+    del topics
     if not any(kind in KINDS for _, kind in series):
         found = sorted({ch.topic for ch in bag.channels.values()})
         raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
@@ -166,27 +161,53 @@ def _decode(path: Path, ch: bagfile.Channel, block: bagfile.Block, m: np.ndarray
     return rosmsg.decode(ch.msgtype, ch.ros1, block.buf, block.start[m], block.size[m], like)
 
 
-def _series(ch: bagfile.Channel, chunks: list) -> Series:
-    """One topic's decoded blocks as one Series; messages the decoder could not read dropped
-    and counted (a JointState naming other joints than its first message too)."""
-    recv = np.concatenate([t for t, _ in chunks])
-    stamp = np.concatenate([d.stamp_ns for _, d in chunks])
-    ok = np.concatenate([d.ok for _, d in chunks])
-    names = next((d.names for _, d in chunks if d.names), None)
-    other = np.concatenate([d.other_names for _, d in chunks]) if ch.msgtype == rosmsg.JOINT_STATE else \
-        np.zeros(len(ok), bool)
-    width = max((d.values.shape[1] for _, d in chunks if d.ok.any()), default=0)
-    values = np.concatenate([d.values if d.values.shape[1] == width else np.full((len(d.ok), width), np.nan)
-                             for _, d in chunks])
-    texts = [x for _, d in chunks for x in d.texts] if ch.msgtype == rosmsg.STRING else None
-    keep = ok & ~other
-    unreadable = {}
-    if (~ok).any():
-        unreadable["not a readable message of its type"] = int((~ok).sum())
-    if (ok & other).any():
-        unreadable[f"names other joints than its first message ({', '.join(names or ())})"] = int((ok & other).sum())
-    return Series(ch.topic, stamp[keep], recv[keep], values[keep], names,
-                  [x for x, k in zip(texts, keep) if k] if texts is not None else None, unreadable)
+class _Topic:
+    """One topic's messages, gathered block by block into arrays that grow by a quarter as they
+    fill: a long bag's numbers are never held twice, nor in many pieces. The messages the
+    decoder could not read (a JointState naming other joints than the topic's first message
+    too) are dropped as they come, and counted."""
+
+    def __init__(self, channel: bagfile.Channel):
+        self.channel = channel
+        self.like: rosmsg.Decoded | None = None  # the first block with the topic's joint names
+        self.n = 0
+        self.t_ns = self.recv_ns = self.values = None
+        self.texts = [] if channel.msgtype == rosmsg.STRING else None
+        self.unreadable: dict = {}
+
+    def add(self, recv_ns: np.ndarray, d: rosmsg.Decoded) -> None:
+        if d.names and self.like is None:
+            self.like = d
+        keep = d.ok & ~d.other_names if d.other_names is not None else d.ok
+        _lost(self.unreadable, "not a readable message of its type", ~d.ok)
+        if d.other_names is not None:
+            names = ", ".join(self.like.names) if self.like is not None else ""
+            _lost(self.unreadable, f"names other joints than its first message ({names})", d.ok & d.other_names)
+        if self.texts is not None:
+            self.texts += [x for x, k in zip(d.texts, keep) if k]
+        m = int(keep.sum())
+        if self.t_ns is None or (self.n == 0 and self.values.shape[1] != d.values.shape[1]):
+            width = self.like.values.shape[1] if self.like is not None else d.values.shape[1]
+            self.t_ns, self.recv_ns, self.values = np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, width))
+        if self.n + m > len(self.t_ns):
+            cap = max(self.n + m, int(1.25 * len(self.t_ns)), 4096)
+            for name in ("t_ns", "recv_ns", "values"):
+                old = getattr(self, name)
+                new = np.empty((cap, *old.shape[1:]), old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        self.t_ns[self.n: self.n + m] = d.stamp_ns[keep]
+        self.recv_ns[self.n: self.n + m] = recv_ns[keep]
+        if m:
+            self.values[self.n: self.n + m] = d.values[keep]
+        self.n += m
+
+    def series(self) -> Series:
+        """The topic as a Series (its arrays trimmed to the messages; the buffers let go)."""
+        n, names = self.n, self.like.names if self.like is not None else None
+        arrays = [a[:n].copy() if a is not None else np.zeros(0) for a in (self.t_ns, self.recv_ns, self.values)]
+        self.t_ns = self.recv_ns = self.values = None
+        return Series(self.channel.topic, *arrays, names, self.texts, self.unreadable)
 
 
 def _poses(rows: np.ndarray) -> np.ndarray:
@@ -237,6 +258,8 @@ def assemble(path: Path, series: dict) -> BagRead:
                              f"({', '.join(KINDS)}): no samples")
             continue
         got = _arm(path, arm, have, kinds, start, notes, warnings, dropped)
+        for key in [k for k in cleaned if k[0] == arm]:  # its numbers are in the trajectory now
+            cleaned[key] = replace(cleaned[key], t_ns=cleaned[key].t_ns[:0], values=cleaned[key].values[:0])
         if got is None:
             continue
         traj, T_log_rcm, source, tools, samples[arm] = got
@@ -286,7 +309,8 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
         idx = timeline.match(c.t_ns, t_ns, tol)
         _lost(lost, f"{arm} arm samples: no {c.topic} message within {tol / 1e6:.3g} ms", keep & (idx < 0))
         keep &= idx >= 0
-        rows[kind] = c.values[np.maximum(idx, 0)]
+        same = len(idx) == len(c.t_ns) and np.array_equal(idx, np.arange(len(idx)))  # one message a sample
+        rows[kind] = c.values if same else c.values[np.maximum(idx, 0)]
     tool = None
     if TOOL in have:
         c = have[TOOL]
@@ -318,34 +342,52 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
         more_notes, more_warnings = instruments.lines(arm, tools)
         notes += more_notes
         warnings += more_warnings
-    data = {k: (_joints(have[k], v[keep], f"{path}: {arm} arm {have[k].topic}") if k == "measured_js"
-                else _poses(v[keep])) for k, v in rows.items()}
-    if SUJ in have:
-        c = have[SUJ]
-        data[SUJ] = timeline.interpolate_poses(c.t_ns, c.values, t_ns)
-        notes.append(_suj_note(arm, c, t_ns))
-    local = data.get("local/measured_cp")
-    if "measured_js" in data:
-        q = data["measured_js"]
-        if local is not None:
-            notes.append(_model_check(arm, q, local, warnings))
-        else:
-            local = np.concatenate([kin.fk(part) for part in np.array_split(q, max(1, len(q) // FK_BATCH))])
-    cp, suj = data.get("measured_cp"), data.get(SUJ)
-    own_source = "local poses" if "local/measured_cp" in data else "joint values"
-    if suj is not None and local is not None:  # the cart frame: RCM on the cart, tool from the RCM
-        T_log_tip, T_log_rcm, source = suj @ local, suj, "setup joints"
-    elif cp is not None and local is not None:  # the camera frame: RCM = measured_cp · local⁻¹
-        T_log_tip, T_log_rcm, source = cp, cp @ np.linalg.inv(local), own_source
-    elif cp is not None:
-        T_log_tip, T_log_rcm, source = cp, None, ""
-    else:  # the arm's own RCM frame
-        T_log_tip, T_log_rcm, source = local, np.tile(np.eye(4), (len(local), 1, 1)), own_source
+    if not keep.all():
+        rows = {k: v[keep] for k, v in rows.items()}
+    q = _joints(have["measured_js"], rows["measured_js"], f"{path}: {arm} arm {have['measured_js'].topic}") \
+        if "measured_js" in rows else None
+    if q is not None and "local/measured_cp" in rows:
+        notes.append(_model_check(arm, q, rows["local/measured_cp"], warnings))
+    suj = have.get(SUJ)
+    positions, rotations, T_log_rcm, source = _tool_and_rcm(rows, q, suj, t_ns)
+    if source == "setup joints":
+        notes.append(_suj_note(arm, suj, t_ns))
     breaks = timeline.gaps(t)
     if len(breaks):
         notes.append(_gap_note(arm, t, breaks))
-    traj = Trajectory(t, T_log_tip[:, :3, 3].copy(), T_log_tip[:, :3, :3].copy(), breaks)
-    return traj, T_log_rcm, source, tools, (kept, of)
+    return Trajectory(t, positions, rotations, breaks), T_log_rcm, source, tools, (kept, of)
+
+
+def _tool_and_rcm(rows: dict, q, suj, t_ns: np.ndarray):
+    """(positions (n, 3), rotations (n, 3, 3) of the tool, T_log_rcm (n, 4, 4) or None, the frame
+    source) from an arm's aligned rows (kind → (n, k)), its joint values q (n, 6) or None and its
+    cleaned set-up joints or None; FK_BATCH samples at a time, so that no whole (n, 4, 4) but
+    T_log_rcm is ever held."""
+    n = len(t_ns)
+    local = "local/measured_cp" in rows or q is not None
+    source = "local poses" if "local/measured_cp" in rows else "joint values"
+    if suj is not None and local:  # the cart frame: RCM on the cart, tool from the RCM
+        source = "setup joints"
+    elif "measured_cp" in rows and not local:
+        source = ""
+    T_log_rcm = None if source == "" else np.empty((n, 4, 4))
+    positions, rotations = np.empty((n, 3)), np.empty((n, 3, 3))
+    for begin in range(0, n, FK_BATCH):
+        sl = slice(begin, min(n, begin + FK_BATCH))
+        T_rcm_tip = (_poses(rows["local/measured_cp"][sl]) if "local/measured_cp" in rows
+                     else kin.fk(q[sl]) if q is not None else None)
+        if source == "setup joints":
+            T_log_rcm[sl] = timeline.interpolate_poses(suj.t_ns, suj.values, t_ns[sl])
+            T_log_tip = T_log_rcm[sl] @ T_rcm_tip
+        elif "measured_cp" in rows:  # the camera frame: RCM = measured_cp · local⁻¹
+            T_log_tip = _poses(rows["measured_cp"][sl])
+            if T_log_rcm is not None:
+                T_log_rcm[sl] = T_log_tip @ np.linalg.inv(T_rcm_tip)
+        else:  # the arm's own RCM frame
+            T_log_tip = T_rcm_tip
+            T_log_rcm[sl] = np.eye(4)
+        positions[sl], rotations[sl] = T_log_tip[:, :3, 3], T_log_tip[:, :3, :3]
+    return positions, rotations, T_log_rcm, source
 
 
 def _lost(dropped: dict, reason: str, mask) -> None:
@@ -371,11 +413,11 @@ def _gap_note(arm: str, t: np.ndarray, breaks: np.ndarray) -> str:
             f"({where}): no motion is taken across a gap (replays stop at it)")
 
 
-def _model_check(arm: str, q: np.ndarray, T_local: np.ndarray, warnings: list) -> str:
-    """fk(measured_js) against local/measured_cp, over at most MODEL_CHECK_SAMPLES spread over
-    the recording: a note, and a warning when they disagree."""
+def _model_check(arm: str, q: np.ndarray, local_rows: np.ndarray, warnings: list) -> str:
+    """fk(measured_js) against local/measured_cp (rows x, y, z, qx, qy, qz, qw), over at most
+    MODEL_CHECK_SAMPLES spread over the recording: a note, and a warning when they disagree."""
     every = slice(None, None, max(1, -(-len(q) // MODEL_CHECK_SAMPLES)))
-    T_fk, T_local = kin.fk(q[every]), T_local[every]
+    T_fk, T_local = kin.fk(q[every]), _poses(local_rows[every])
     dp = np.linalg.norm(T_fk[:, :3, 3] - T_local[:, :3, 3], axis=1) * 1000
     R = np.einsum("nji,njk->nik", T_fk[:, :3, :3], T_local[:, :3, :3])
     dr = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)))

@@ -83,17 +83,20 @@ def clean(s: Series, pose: bool) -> Cleaned:
                 worst = norm[off][np.argmax(np.abs(norm[off] - 1.0))]
                 _count(dropped, f"a quaternion of norm far from 1 (up to {worst:.3g}): not a rotation", off)
             keep &= ~off
-    t, recv, values = t[keep], recv[keep], values[keep]
-    texts = [x for x, k in zip(texts, keep) if k] if texts is not None else None
+    # A long bag's numbers are large: each step copies them only where it changes something.
+    if not keep.all():
+        t, recv, values = t[keep], recv[keep], values[keep]
+        texts = [x for x, k in zip(texts, keep) if k] if texts is not None else None
     zero = t == 0
-    t = np.where(zero, recv, t)
+    if zero.any():
+        t = np.where(zero, recv, t)
     t = _mend_clock(s.topic, t, recv, notes)
-    order = np.argsort(t, kind="stable")
-    late = int(np.count_nonzero(order != np.arange(len(t))))  # the messages that move
-    if late:
+    if np.any(np.diff(t) < 0):
+        order = np.argsort(t, kind="stable")
+        late = int(np.count_nonzero(order != np.arange(len(t))))  # the messages that move
         notes.append(f"{s.topic}: {late} message{'s' * (late != 1)} out of stamp order, sorted into place")
-    t, values = t[order], values[order]
-    texts = [texts[i] for i in order] if texts is not None else None
+        t, values = t[order], values[order]
+        texts = [texts[i] for i in order] if texts is not None else None
     repeat = np.r_[False, np.diff(t) == 0]
     if repeat.any():
         same = repeat.copy()
@@ -120,6 +123,9 @@ def _mend_clock(topic: str, t: np.ndarray, recv: np.ndarray, notes: list) -> np.
     jump = int(CLOCK_JUMP_S * 1e9)
     ds, dr = np.diff(t), np.diff(recv)
     alone = (np.abs(ds - dr) > jump) & (np.abs(dr) <= jump)  # the stamp clock jumped, the receive clock did not
+    back = ds < -jump
+    if not alone.any() and not back.any():
+        return t
     shift = np.where(alone, dr - ds, 0)
     for k in np.flatnonzero(alone)[:3]:
         notes.append(f"{topic}: its stamps jump by {(ds[k] - dr[k]) / 1e9:+.3f} s after {(t[k] - t[0]) / 1e9:.2f} s "
