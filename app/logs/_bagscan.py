@@ -49,17 +49,15 @@ def mcap_records(buf, pos, end):
     return ops, starts, lengths, p
 
 
-@numba.njit(**_OPTS)
-def _ros1_field(buf, field, size, name0, name1, name2, name3, n):
-    """Whether the header field at ``field`` (``size`` bytes, ``name=value``) is named by the
-    first n of name0…name3 (character codes)."""
+@numba.njit(inline="always", **_OPTS)
+def _named(buf, field, size, c0, c1, c2, c3, n):
+    """Whether the header field at ``field`` (``size`` bytes, ``name=value``) has the n-letter
+    name c0…c3 (character codes; n is 2 or 4)."""
     if size < n + 1 or buf[field + n] != 61:  # '='
         return False
-    names = (name0, name1, name2, name3)
-    for i in range(n):
-        if buf[field + i] != names[i]:
-            return False
-    return True
+    if buf[field] != c0 or buf[field + 1] != c1:
+        return False
+    return n == 2 or (buf[field + 2] == c2 and buf[field + 3] == c3)
 
 
 @numba.njit(**_OPTS)
@@ -96,11 +94,11 @@ def ros1_records(buf, pos, end):
             field = f + 4
             if field + size > f_end:
                 break
-            if _ros1_field(buf, field, size, 111, 112, 0, 0, 2) and size == 4:  # op=
+            if _named(buf, field, size, 111, 112, 0, 0, 2) and size == 4:  # op=
                 ops[k] = buf[field + 3]
-            elif _ros1_field(buf, field, size, 99, 111, 110, 110, 4) and size == 9:  # conn=
+            elif _named(buf, field, size, 99, 111, 110, 110, 4) and size == 9:  # conn=
                 conn[k] = _u32(buf, field + 5)
-            elif _ros1_field(buf, field, size, 116, 105, 109, 101, 4) and size == 13:  # time=
+            elif _named(buf, field, size, 116, 105, 109, 101, 4) and size == 13:  # time=
                 t_ns[k] = _u32(buf, field + 5) * 1_000_000_000 + _u32(buf, field + 9)
             f = field + size
         p += 8 + h + d_len[k]
@@ -110,13 +108,17 @@ def ros1_records(buf, pos, end):
 @numba.njit(**_OPTS)
 def gather(buf, starts, sizes):
     """The byte ranges ``buf[starts[k]:starts[k] + sizes[k]]`` laid end to end: (bytes, where
-    each range starts in them)."""
-    out = np.empty(sizes.sum(), np.uint8)
+    each range starts in them). Plain loops: they compile in a fraction of a second."""
+    total = 0
+    for k in range(len(sizes)):
+        total += sizes[k]
+    out = np.empty(total, np.uint8)
     at = np.empty(len(starts), np.int64)
     p = 0
     for k in range(len(starts)):
-        s, n = starts[k], sizes[k]
-        out[p:p + n] = buf[s:s + n]
         at[k] = p
-        p += n
+        s = starts[k]
+        for j in range(sizes[k]):
+            out[p + j] = buf[s + j]
+        p += sizes[k]
     return out, at

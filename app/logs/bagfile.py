@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from app.logs import _bagscan
 from app.logs.recording import LogFormatError
 
 SUFFIXES = (".bag", ".mcap", ".db3")
@@ -111,7 +110,7 @@ class BagFile:
             for block, at in reader(self, f, wanted):
                 self._done_bytes = done + min(at, size)
                 if len(block.t_ns):
-                    buf, start = _bagscan.gather(block.buf, block.start, block.size)
+                    buf, start = _kernels().gather(block.buf, block.start, block.size)
                     pending.append(Block(block.channel, block.t_ns, buf, start, block.size))
                     count += len(block.t_ns)
                 if count >= batch:
@@ -145,6 +144,14 @@ class BagFile:
             lo, hi = int(t_ns.min()), int(t_ns.max())
             self.first_ns = lo if self.first_ns is None else min(self.first_ns, lo)
             self.last_ns = hi if self.last_ns is None else max(self.last_ns, hi)
+
+
+def _kernels():
+    """The record scanners (numba, app.logs._bagscan): imported when a bag is first read, not
+    with app.logs, whose CSV readers never need them."""
+    from app.logs import _bagscan
+
+    return _bagscan
 
 
 def _merged(blocks: list[Block]) -> Block:
@@ -329,7 +336,7 @@ _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _FOOTER, _DATA_END = 0x03, 0x04, 0x05, 0x06
 
 
 def _mcap_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
-    s = _Stream(path, MCAP_MAGIC, "an MCAP", _bagscan.mcap_records,
+    s = _Stream(path, MCAP_MAGIC, "an MCAP", _kernels().mcap_records,
                 lambda rest: 9 + struct.unpack_from("<Q", rest, 1)[0])
     schemas: dict[int, str] = {}
     try:
@@ -396,7 +403,7 @@ def _mcap_chunk(bag, path, buf, at: int, n: int, schemas, wanted, partial: bool 
     if inner is None:
         return _empty(buf)
     chunk = np.frombuffer(inner, np.uint8)
-    ops, starts, lengths, _ = _bagscan.mcap_records(chunk, 0, len(chunk))
+    ops, starts, lengths, _ = _kernels().mcap_records(chunk, 0, len(chunk))
     for k in np.flatnonzero((ops == _SCHEMA) | (ops == _CHANNEL)):
         _mcap_declaration(bag, path, chunk, int(ops[k]), int(starts[k]), schemas, wanted)
     m = ops == _MESSAGE
@@ -425,7 +432,7 @@ def _ros1_header(raw, start: int, length: int) -> dict[str, bytes]:
 
 
 def _ros1_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
-    s = _Stream(path, ROS1_MAGIC, "a ROS 1 bag", _bagscan.ros1_records, _ros1_size)
+    s = _Stream(path, ROS1_MAGIC, "a ROS 1 bag", _kernels().ros1_records, _ros1_size)
     index_pos = None
     try:
         while (got := s.scan()) is not None:
@@ -490,7 +497,7 @@ def _ros1_chunk(bag, path, buf, hs, hl, ds, dl, wanted, partial: bool = False) -
     if inner is None:
         return _empty(buf)
     chunk = np.frombuffer(inner, np.uint8)
-    found = _bagscan.ros1_records(chunk, 0, len(chunk))[:-1]
+    found = _kernels().ros1_records(chunk, 0, len(chunk))[:-1]
     op, chs, chl, cds, cdl, conn, t_ns = found
     for k in np.flatnonzero(op == _R1_CONNECTION):
         _ros1_connection(bag, path, chunk, int(chs[k]), int(chl[k]), int(cds[k]), int(cdl[k]), wanted)

@@ -126,8 +126,17 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
                    bar_format="{desc} {percentage:3.0f}%|{bar:20}| {elapsed}<{remaining}")
         progress = lambda f: bar.update(round(100 * f) - bar.n)  # noqa: E731
     topics: dict[int, _Topic] = {}  # channel key → its messages so far
+    skipped: list[str] = []
+
+    def wanted(ch: bagfile.Channel) -> bool:
+        fed = feed(ch.topic, arm_map)
+        if fed is not None and fed[1] == TOOL and ch.msgtype != rosmsg.STRING:  # the instrument is a nicety
+            skipped.append(f"{ch.topic} is {ch.msgtype}, not std_msgs/String: the instrument is not read from it")
+            return False
+        return fed is not None
+
     try:
-        for block in bag.blocks(lambda ch: feed(ch.topic, arm_map) is not None, progress):
+        for block in bag.blocks(wanted, progress):
             for key in np.unique(block.channel).tolist():
                 m = block.channel == key
                 topic = topics.setdefault(key, _Topic(bag.channels[key]))
@@ -145,7 +154,7 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
         found = sorted({ch.topic for ch in bag.channels.values()})
         raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
     out = assemble(path, series)
-    out.notes = bag.notes + out.notes
+    out.notes = bag.notes + list(dict.fromkeys(skipped)) + out.notes
     for d in bag.damage:
         held = (bag.last_ns - bag.first_ns) / 1e9 if bag.first_ns is not None else 0.0
         out.warnings.insert(0, f"{d.file.name}: the file ends early, at byte {d.at_byte:,} of {d.size:,} ({d.why}): "
