@@ -553,7 +553,8 @@ def test_a_bag_opens_from_the_data_folder_through_the_picker(page, scene_watcher
                                     for name, xyz in at.items()))
     path = page.get_by_text("Path in the folder", exact=True).first.locator(
         "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator("input").first
-    for attempt, why in (("../secret/notes.csv", "'..' would lead out"), ("shared/notes.csv", "it is a link that leads out")):
+    for attempt, why in (("../secret/notes.csv", "'..' would lead out"),
+                         ("shared/notes.csv", "it is a link that leads out")):
         path.fill(attempt)
         path.press("Enter")
         page.get_by_role("button", name="Open", exact=True).click()

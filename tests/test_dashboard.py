@@ -454,7 +454,7 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     time.sleep(0.4)
     assert r.time == paused_at and r.g_play.label == "Play"
     assert r.g_time.value == pytest.approx(paused_at, abs=1e-3)
-    j = min(int(np.searchsorted(cur.t, paused_at)), len(cur.t) - 1)
+    j = max(int(np.searchsorted(cur.t, paused_at, side="right")) - 1, 0)  # the last sample at or before it
     np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6], cur.q[j] if cur.reachable[j] else
                                dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)
     assert {"/replay/path/left", "/replay/path/right"} <= _nodes(dash, "/replay/path/")
@@ -812,3 +812,27 @@ def test_a_bag_opens_from_the_data_folder_and_nothing_outside_it(tmp_path, motio
         assert str(data) in d.open_instead() and "Open from the data folder" in d.open_instead()
     finally:
         d.stop()
+
+
+def test_the_replay_path_never_bridges_a_break_and_a_gap_holds_the_arm(dash):
+    """operator_a's training folder is nine recordings laid end to end: its path is drawn in
+    nine pieces, never across from one recording's end to the next's start; inside a gap of a
+    recording the arm is where it last was, and the play hint says so."""
+    r = dash.replay
+    r.seek(1e9)  # to the end: the whole path
+    assert r.wait_idle(60)
+    traj = r._trajectory("left")
+    assert len(traj.breaks) == 8
+    segs = dash.server.scene._handle_from_node_name["/replay/path/left"].points  # (k, 2, 3) float32
+    sample = lambda p: np.argmin(np.linalg.norm(traj.positions[:, None] - p[None], axis=2), axis=0)  # noqa: E731
+    piece = np.searchsorted(traj.breaks, np.column_stack([sample(segs[:, 0]), sample(segs[:, 1])]), side="right")
+    assert len(segs) > 100 and np.all(piece[:, 0] == piece[:, 1])  # each segment within one recording
+    cur, _ = r.replays["left"]
+    gapped = replace(cur, breaks=np.array([100]))
+    mid = 0.5 * (cur.t[99] + cur.t[100])
+    assert replay_panel._gaps_at({"left": (gapped, None)}, mid) == {"left": (cur.t[99], cur.t[100])}
+    assert replay_panel._gaps_at({"left": (gapped, None)}, cur.t[50]) == {}
+    r.seek(mid)
+    assert r.wait_idle(30)
+    np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6],
+                               cur.q[99] if cur.reachable[99] else dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)

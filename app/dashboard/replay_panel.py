@@ -350,7 +350,8 @@ class ReplayPanel:
         try:
             with self._lock:
                 replays, (timeline, index), contacts = dict(self.replays), self._frames, dict(self._contacts)
-            k = min(int(np.searchsorted(timeline, self.time)), len(timeline) - 1)
+            # The last moment at or before the replay time: where the arms were (through a gap: last).
+            k = max(int(np.searchsorted(timeline, self.time, side="right")) - 1, 0)
             slow = force or time.monotonic() - self._slow_at >= SLOW_UPDATE_S
             with d.server.atomic():
                 ghosts_drawn = True
