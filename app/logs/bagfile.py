@@ -70,8 +70,8 @@ class BagFile:
     """An opened bag: its storage files, the channels seen so far, what was damaged.
 
     ``notes`` are facts about the container (a missing metadata.yaml, no index); ``damage``
-    lists the files that end early. ``first_ns``/``last_ns`` bound the receive times of every
-    message read, wanted or not.
+    lists the files that end early. ``first_ns``/``last_ns`` bound the receive times of the
+    messages read (of every topic in MCAP and ROS 1 files, of the wanted ones in sqlite3).
     """
 
     path: Path

@@ -20,7 +20,6 @@ from app.logs import rosmsg
 from app.logs.rosbag import DEFAULT_ARM_MAP, JOINT_NAMES, SUJ, TOOL
 
 EPOCH_NS = 1_765_000_000 * 10**9  # written bags' clock starts here (2025-12-06), as a recorder's would
-OWN_TOPICS = ("measured_cp", "local/measured_cp", "measured_js")
 
 
 @dataclass
