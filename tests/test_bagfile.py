@@ -111,3 +111,18 @@ def test_reading_reports_its_progress(tmp_path, motion50):
     seen = []
     logs.read(path, progress=seen.append)
     assert seen[-1] == 1.0 and all(0.0 <= f <= 1.0 for f in seen) and seen == sorted(seen)
+
+
+def test_a_file_compressed_whole_reads_as_its_bag(tmp_path, motion50):
+    """rosbag2's file-level compression (``bag_0.mcap.zstd``), in a folder or alone."""
+    from backports import zstd
+
+    path, written = _write(tmp_path, motion50)
+    mcap = next(path.glob("*.mcap"))
+    packed = tmp_path / "packed"
+    packed.mkdir()
+    (packed / f"{mcap.name}.zstd").write_bytes(zstd.compress(mcap.read_bytes()))
+    for source in (packed, packed / f"{mcap.name}.zstd"):
+        rec = logs.load(source)
+        assert rec.samples == {"left": (600, 600), "right": (600, 600)} and not rec.warnings
+        _replays_exactly(rec, written)
