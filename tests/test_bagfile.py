@@ -115,8 +115,7 @@ def test_reading_reports_its_progress(tmp_path, motion50):
 
 def test_a_file_compressed_whole_reads_as_its_bag(tmp_path, motion50):
     """rosbag2's file-level compression (``bag_0.mcap.zstd``), in a folder or alone."""
-    from backports import zstd
-
+    zstd = bagfile._zstd()  # Python's own from 3.14, else the backport
     path, written = _write(tmp_path, motion50)
     mcap = next(path.glob("*.mcap"))
     packed = tmp_path / "packed"
