@@ -399,8 +399,17 @@ def test_dragging_alpha_moves_the_ghosts_to_the_exact_optimum(page, scene_watche
 def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
     _wait_text(page, r"Up to date|Optimum found")  # replay needs no optimum: the test runs alone too
     page.get_by_text("Replay", exact=True).first.click()  # the folder starts collapsed
-    page.get_by_role("button", name="Play").click()
     time_slider = _slider(page, "Time [s]")
+    # Before Play, the time slider spans the recording, and the timeline's x axis is seconds.
+    assert _until(page, lambda: float(time_slider.get_attribute("aria-valuemax")) > 10.0, timeout_s=60)
+    plot = page.locator(".uplot").first
+    plot.scroll_into_view_if_needed()
+    box = plot.locator(".u-over").bounding_box()
+    page.mouse.move(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
+    at = plot.locator(".u-legend .u-series").first.locator(".u-value").inner_text()
+    assert re.fullmatch(r"-?\d+(\.\d+)?", at.strip()), at  # a number of seconds, not "12:05am"
+    assert float(at) > 1.0
+    page.get_by_role("button", name="Play").click()
     link = "/robots/left/"
 
     def joint_frames():

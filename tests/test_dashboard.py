@@ -836,3 +836,23 @@ def test_the_replay_path_never_bridges_a_break_and_a_gap_holds_the_arm(dash):
     assert r.wait_idle(30)
     np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6],
                                cur.q[99] if cur.reachable[99] else dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)
+
+
+def test_the_timeline_shows_both_arms_in_seconds_with_bands_as_the_text_says_before_play(dash):
+    """Before Play: the time slider spans the recording, the timeline's x axis is seconds (not
+    uPlot's dates), both arms are on it, and each arm's band averages to the near-limit share
+    that the status text gives."""
+    r = dash.replay
+    assert r.g_play.label == "Play" and dash.wait_idle(60)
+    cur = r.replays["left"][0]
+    assert r.g_time.min == pytest.approx(cur.t[0]) and r.g_time.max == pytest.approx(cur.t[-1])
+    assert r.g_timeline.scales["x"]["time"] is False
+    labels = [sr["label"] for sr in r.g_timeline.series]
+    assert {"left here", "right here", "left near a limit", "right near a limit"} <= set(labels)
+    t = np.asarray(r.g_timeline.data[0])
+    assert t[0] >= cur.t[0] and t[-1] <= cur.t[-1] and np.all(np.diff(t) > 0)  # seconds of the recording
+    for arm in ("left", "right"):
+        band = np.asarray(r.g_timeline.data[labels.index(f"{arm} near a limit")])
+        said = float(re.search(rf"\*\*{arm}\*\*: near a limit ([\d.]+)% of the time", r.g_status.content).group(1))
+        assert said > 0 and 100 * band.mean() == pytest.approx(said, abs=0.15), arm  # the text rounds to 0.1 %
+        assert 100 * band.mean() == pytest.approx(100 * r.replays[arm][0].summary()["near_limit_share"], abs=0.05)

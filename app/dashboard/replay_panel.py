@@ -23,6 +23,8 @@ import viser
 from app import clearance, logs, replay
 from app import kinematics as kin
 from app.dashboard.controls import refusal
+from app.dashboard.scene import ARM_COLOURS
+from app.logs.recording import sample_weights
 
 log = logging.getLogger("baseplace.dashboard")
 
@@ -57,8 +59,10 @@ class ReplayPanel:
             self.g_worst = gui.add_button("Jump to the worst moment")
             self.g_status = gui.add_markdown("Press Play to replay the recorded motion on the arms.")
             self.g_timeline = gui.add_uplot((np.zeros(2), np.zeros(2)), ({"label": "time [s]"}, {"label": "score"}),
-                                            title="Joint margin, LM and AM over time", aspect=1.6,
-                                            scales={"y": {"auto": False, "range": [0.0, 1.05]}})
+                                            title="Score over time, and near a joint limit", aspect=1.6,
+                                            # Seconds of the recording on x, not a date (uPlot's default).
+                                            scales={"x": {"time": False}, "y": {"auto": False, "range": [0.0, 1.05]}},
+                                            axes=({"label": "time [s]"}, {"label": "score ÷ best"}))
         self._timeline_t = np.zeros(2)
         self._timeline: list = []
         self._lock = threading.Lock()
@@ -102,6 +106,14 @@ class ReplayPanel:
 
     def jump_to_worst(self) -> None:
         self._request("worst")
+
+    def refresh(self) -> None:
+        """Bring the replays, the timeline and the time slider's range up to the view and the
+        ghosts as drawn, without moving the arms: they are right before Play too."""
+        with self._cond:
+            if ("prepare",) in self._requests:  # one pending is enough: it reads the view when it runs
+                return
+        self._request("prepare")
 
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until every request so far has been carried out (for tests)."""
@@ -154,6 +166,9 @@ class ReplayPanel:
         # scene messages it would wait for the page to draw.
         self.dash.server.flush()
         self._playing.set()
+
+    def _do_prepare(self) -> None:
+        self._prepare()
 
     def _do_seek(self, t: float, note: str | None = None) -> None:
         if self._prepare():
@@ -276,30 +291,17 @@ class ReplayPanel:
                          f"{c['current']['unreachable_share']:.1%} / {c['optimum']['unreachable_share']:.1%}; "
                          f"over the dVRK's velocity limits {c['current']['over_velocity_share']:.1%} / "
                          f"{c['optimum']['over_velocity_share']:.1%}")
-        self.g_status.content = ("  \n".join(lines) + f"  \nTimeline: the {next(iter(self.replays))} arm; solid: "
-                                 "here, dashed: the optimum; shaded: a joint near a limit here; red: now.")
+        self.g_status.content = ("  \n".join(lines) + "  \nTimeline: each arm's score per moment, out of its best "
+                                 "(solid: here, dashed: at the optimum); a band: the share of that moment's time a "
+                                 "joint is near a limit here; red: now.")
 
     def _draw_timeline(self) -> None:
-        """JM, LM and AM over time at the current base (solid) and the optimum (dashed), the
-        stretches near a limit at the current base shaded, and a marker at the replay time."""
-        cur, opt = next(iter(self.replays.values()))
-        t = _bins(cur.t, cur.total)[0]
-        data, series = [t], [{"label": "time [s]"}]
-        for name, r, dash in (("here", cur, None), ("optimum", opt, [5, 4])):
-            if r is None:
-                continue
-            for part, colour in (("JM", "#336bbf"), ("LM", "#3a9a5b"), ("AM", "#8b5bb8")):
-                v = {"JM": r.joint_margin, "LM": r.lm, "AM": r.am}[part]
-                data.append(_bins(r.t, np.where(r.reachable, v, 0.0))[1])
-                series.append({"label": f"{part} {name}", "stroke": colour, "width": 1,
-                               **({"dash": dash} if dash else {})})
-        near = _bins(cur.t, cur.near_limit.any(axis=1).astype(float))[1] > 0
-        data.append(np.where(near, 1.0, np.nan))
-        series.append({"label": "near a limit (here)", "stroke": "rgba(217,130,43,0.0)",
-                       "fill": "rgba(217,130,43,0.25)"})
-        data.append(np.full(len(t), np.nan))  # the replay time, moved by _show
-        series.append({"label": "now", "stroke": "rgba(0,0,0,0)", "points": {"show": True, "size": 9,
-                                                                              "fill": "#d62728"}})
+        """Both arms' score over time, here and at the optimum, their stretches near a joint
+        limit as bands, and a marker at the replay time (:func:`timeline_data`)."""
+        t, columns, series = timeline_data(self.replays)
+        data = [t, *columns, np.full(len(t), np.nan)]  # the last: the replay time, moved by _show
+        series = [*series, {"label": "now", "stroke": "rgba(0,0,0,0)",
+                            "points": {"show": True, "size": 9, "fill": "#d62728"}}]
         self._timeline_t = t
         self._timeline = [np.asarray(d, dtype=np.float64) for d in data]
         self.g_timeline.series = tuple(series)
@@ -496,11 +498,41 @@ def _poses(r: replay.Replay) -> np.ndarray:
     return np.where(r.reachable[:, None], r.q, kin.Q_MID)
 
 
-def _bins(t: np.ndarray, v: np.ndarray, n: int = TIMELINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """Means of v over n equal runs of samples: a timeline of any length in n points."""
-    step = max(1, len(t) // n)
-    m = len(t) // step * step
-    return t[:m].reshape(-1, step).mean(axis=1), v[:m].reshape(-1, step).mean(axis=1)
+def timeline_data(replays: dict, n: int = TIMELINE_POINTS) -> tuple[np.ndarray, list, list]:
+    """The timeline of replays (arm → (Replay here, Replay at the optimum or None)) in n equal
+    stretches of time: (their centres (n,) [s], columns, uPlot series). Per arm, its score per
+    sample over its best, 3 (a line here, dashed at the optimum), and a band whose height is
+    the share of the stretch's time a joint is near a limit here (so the band's mean over the
+    timeline is the summary's near-limit share); time-weighted (replay sample weights); NaN
+    where the arm has no sample (a gap)."""
+    t0 = min(float(cur.t[0]) for cur, _ in replays.values())
+    t1 = max(float(cur.t[-1]) for cur, _ in replays.values())
+    edges = np.linspace(t0, max(t1, t0 + 1e-9), n + 1)
+    columns, series = [], [{"label": "time [s]"}]
+    for arm, (cur, opt) in replays.items():
+        colour = "rgb({}, {}, {})".format(*ARM_COLOURS[arm])
+        for name, r, dash in (("here", cur, None), ("at the optimum", opt, [5, 4])):
+            if r is not None:
+                columns.append(_binned(r, np.where(r.reachable, r.total, 0.0) / 3.0, edges, share=False))
+                series.append({"label": f"{arm} {name}", "stroke": colour, "width": 1.5,
+                               **({"dash": dash} if dash else {})})
+        columns.append(_binned(cur, cur.near_limit.any(axis=1).astype(float), edges, share=True))
+        series.append({"label": f"{arm} near a limit", "stroke": "rgba(0,0,0,0)",
+                       "fill": "rgba({}, {}, {}, 0.25)".format(*ARM_COLOURS[arm])})
+    return 0.5 * (edges[:-1] + edges[1:]), columns, series
+
+
+def _binned(r: replay.Replay, v: np.ndarray, edges: np.ndarray, share: bool) -> np.ndarray:
+    """Per stretch between edges: the time-weighted mean of v (NaN where no sample is), or
+    with ``share`` the time v holds over the stretch's length (0 where no sample is)."""
+    w = sample_weights(r.t, r.breaks)
+    k = np.clip(np.searchsorted(edges, r.t, side="right") - 1, 0, len(edges) - 2)
+    weight = np.bincount(k, weights=w, minlength=len(edges) - 1)
+    total = np.bincount(k, weights=w * v, minlength=len(edges) - 1)
+    if share:
+        return np.clip(total / np.diff(edges), 0.0, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(weight > 0, total / weight, np.nan)
 
 
 def _score_colours(score: np.ndarray) -> np.ndarray:

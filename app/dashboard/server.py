@@ -551,6 +551,7 @@ class Dashboard:
             if self.study is not None:
                 self.study.draw()
             self.controls.g_scene.content = sc.text(res) + self.setup.text()
+        self.replay.refresh()  # its timeline and time range follow what is drawn, before Play too
 
     def _ghosts_for(self, opt, view: View, pv, placements: dict):
         """The GhostSet a worker computed for what is on screen now, or None (not yet: no ghost
