@@ -475,6 +475,10 @@ def test_upload_of_a_bad_file_notifies_and_a_good_one_is_selected(page, tmp_path
     bad.write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,0,0,0,0,1\n0.1,left,0,0,zero,0,0,0,1\n")
     page.set_input_files("input[type=file]", str(bad))
     _wait_text(page, r"broken\.csv: line 3: non-numeric value in column 'z'", timeout_s=30)
+    shot = tmp_path / "screenshot.png"
+    shot.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(256))  # a file picked by mistake: said in plain words
+    page.set_input_files("input[type=file]", str(shot))
+    _wait_text(page, r"screenshot\.png: not a recording baseplace reads \(it is a PNG image\).*ROS bags", timeout_s=30)
     good = SAMPLE_LOGS / "operator_b" / "test" / "needle_threading_layout3.csv.gz"
     page.set_input_files("input[type=file]", str(good))
     _wait_text(page, r"Recording loaded", timeout_s=60)

@@ -856,3 +856,34 @@ def test_the_timeline_shows_both_arms_in_seconds_with_bands_as_the_text_says_bef
         said = float(re.search(rf"\*\*{arm}\*\*: near a limit ([\d.]+)% of the time", r.g_status.content).group(1))
         assert said > 0 and 100 * band.mean() == pytest.approx(said, abs=0.15), arm  # the text rounds to 0.1 %
         assert 100 * band.mean() == pytest.approx(100 * r.replays[arm][0].summary()["near_limit_share"], abs=0.05)
+
+
+def test_notifications_close_by_themselves_and_never_stack_up(dash):
+    class Notice:
+        def __init__(self, page, title, options):
+            self.page, self.title, self.options = page, title, options
+
+        def remove(self):
+            self.page.open.discard(self)
+
+    class Page:
+        client_id = 10_001
+
+        def __init__(self):
+            self.open = set()
+
+        def add_notification(self, title, body, **options):
+            n = Notice(self, title, options)
+            self.open.add(n)
+            return n
+
+    page = Page()
+    for k in range(5):
+        dash.notify(f"notice {k}", "body", error=k % 2 == 1, client=page)
+    assert sorted(n.title for n in page.open) == ["notice 2", "notice 3", "notice 4"]  # the oldest closed
+    assert all(n.options["auto_close_seconds"] == (server.ERROR_NOTICE_S if n.title == "notice 3" else
+                                                   server.NOTICE_S) for n in page.open)
+    dash.notify("notice 3", "body", error=True, client=page)  # the same again: it replaces itself
+    assert sorted(n.title for n in page.open) == ["notice 2", "notice 3", "notice 4"]
+    dash._on_disconnect(page)
+    assert page.client_id not in dash._notices

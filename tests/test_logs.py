@@ -211,8 +211,12 @@ def test_missing_path_and_unreadable(tmp_path):
     with pytest.raises(LogFormatError, match="no such file"):
         logs.load(tmp_path / "nope.csv")
     (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00garbage")
-    with pytest.raises(LogFormatError, match="not a text file|unknown format"):
+    with pytest.raises(LogFormatError, match="not a recording baseplace reads|unknown format"):
         logs.load(tmp_path / "bin.csv")
+    (tmp_path / "shot.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))  # a screenshot, uploaded by mistake
+    with pytest.raises(LogFormatError, match=r"shot\.png: not a recording baseplace reads \(it is a PNG image\)\. "
+                                             r"It reads baseplace CSV .* and ROS bags \(\.mcap, \.db3, \.bag"):
+        logs.load(tmp_path / "shot.png")
     (tmp_path / "bad.csv.gz").write_bytes(b"\x1f\x8b" + b"nonsense")
     with pytest.raises(LogFormatError, match="gzip"):
         logs.load(tmp_path / "bad.csv.gz")

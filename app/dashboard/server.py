@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 
 import numpy as np
 import viser
@@ -44,6 +45,8 @@ from app.datafolder import DataFolder
 from app.settings import Settings
 
 log = logging.getLogger("baseplace.dashboard")
+MAX_NOTICES = 3  # notifications a page shows at once
+NOTICE_S, ERROR_NOTICE_S = 6.0, 20.0  # each closes by itself after this long [s]
 
 class Dashboard:
     """Scene, GUI and workers of one server. Handles live here; callbacks only submit work.
@@ -73,6 +76,8 @@ class Dashboard:
         self._status_lock = threading.Lock()  # the status line and the progress bar change together
         self._optimising: View | None = None  # the view of the optimisation in flight
         self._warned: set = set()  # (recording, frame, warning) already notified
+        self._notices: dict = {}  # client id → deque of ((title, body), NotificationHandle) shown
+        self._notice_lock = threading.Lock()
         self._started_s = time.perf_counter()
         self._first_view_logged = False
         self._drawn_maps: dict = {}  # arm → what its map image was drawn from
@@ -96,6 +101,7 @@ class Dashboard:
         self.opt = Worker("optimise", self._compute_optimum, self._on_optimum, self._on_error,
                           self._on_opt_progress, self._on_opt_cancelled)
         self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
         # viser buffers a whole upload before on_upload fires; refuse an oversized one as soon as
         # the browser announces its size. (viser has no public hook for this: the handler sits
         # beside viser's own on the websocket, and drops the transfer viser just registered.)
@@ -312,6 +318,10 @@ class Dashboard:
     def _on_connect(self, client) -> None:
         self.setup.point_camera(client)  # the usual view, or the set-up view when it is on
 
+    def _on_disconnect(self, client) -> None:
+        with self._notice_lock:
+            self._notices.pop(client.client_id, None)
+
     def reset_camera(self, client) -> None:
         c = np.asarray(self.view.workspace_center)
         client.camera.up_direction = (0.0, 0.0, 1.0)
@@ -321,9 +331,21 @@ class Dashboard:
     # ------------------------------------------------------------------ worker results (worker threads)
 
     def notify(self, title: str, body: str, error: bool = False, client=None) -> None:
+        """A notification on one page (client) or on every page. Each closes by itself (an
+        error after longer); a page shows at most MAX_NOTICES, the oldest closed for a new one,
+        and the same notice again replaces itself instead of stacking."""
         clients = [client] if client is not None else list(self.server.get_clients().values())
         for c in clients:
-            c.add_notification(title, body, color="red" if error else "blue", auto_close_seconds=None if error else 6.0)
+            with self._notice_lock:
+                shown = self._notices.setdefault(c.client_id, deque())
+                for old in [n for n in shown if n[0] == (title, body)]:
+                    shown.remove(old)
+                    old[1].remove()
+                while len(shown) >= MAX_NOTICES:
+                    shown.popleft()[1].remove()  # one the page closed already is removed again: harmless
+                shown.append(((title, body), c.add_notification(
+                    title, body, color="red" if error else "blue",
+                    auto_close_seconds=ERROR_NOTICE_S if error else NOTICE_S)))
 
     def _show_status(self, text: str, fraction: float) -> None:
         """Status line and progress bar, always together (call with _status_lock held)."""

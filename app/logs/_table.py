@@ -15,6 +15,13 @@ from scipy.spatial.transform import Rotation
 from app.logs.recording import LogFormatError, Trajectory
 
 QUATERNION_TOLERANCE = 0.01  # |‖q‖ - 1| above this is an error; below, normalised
+#: What baseplace reads, as a refusal says it (app.logs's formats).
+FORMATS_IN_WORDS = ("baseplace CSV (t, arm, x, y, z and an orientation), a dVRK CSV export (*_position_x … "
+                    "columns), JIGSAWS kinematics (.txt), a CSV export of dVRK topics (PlotJuggler's), and ROS bags "
+                    "(.mcap, .db3, .bag, or a bag folder); CSV and text may be gzipped")
+#: The first bytes of files people upload by mistake.
+_BINARY_KINDS = ((b"\x89PNG", "a PNG image"), (b"\xff\xd8\xff", "a JPEG image"), (b"%PDF", "a PDF document"),
+                 (b"PK\x03\x04", "a zip archive (unzip it first)"), (b"GIF8", "a GIF image"))
 ROTATION_TOLERANCE = 1e-3  # max |RᵀR - I| accepted for rotation matrices
 
 
@@ -43,7 +50,10 @@ def read_text(path: Path) -> str:
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise LogFormatError(f"{path}: not a text file (byte {exc.start} is not UTF-8)") from exc
+        kind = next((what for magic, what in _BINARY_KINDS if raw.startswith(magic)), None)
+        why = f"it is {kind}" if kind else f"it is not text: byte {exc.start} is not UTF-8"
+        raise LogFormatError(f"{path}: not a recording baseplace reads ({why}). It reads {FORMATS_IN_WORDS}") \
+            from exc
 
 
 def declares_world_frame(text: str) -> bool:

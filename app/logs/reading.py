@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from app.logs import baseplace_csv, dvrk_csv, jigsaws, rosbag, topics_csv
-from app.logs._table import FileRead, declares_world_frame, is_number, read_text
+from app.logs._table import FORMATS_IN_WORDS, FileRead, declares_world_frame, is_number, read_text
 from app.logs.placement import place
 from app.logs.recording import ARMS, LogFormatError, Recording, Trajectory, concatenate, tool_point_offset
 
@@ -176,10 +176,8 @@ def _detect(path: Path, text: str) -> str:
     fields = first.split()
     if len(fields) > 1 and all(is_number(f) for f in fields):
         return "jigsaws"
-    raise LogFormatError(
-        f"{path}: unknown format (line 1 is neither a baseplace CSV header with t, arm, x, y, z, "
-        "a dVRK export header with *_position_x columns, nor JIGSAWS numbers)"
-    )
+    raise LogFormatError(f"{path}: unknown format: line 1 is none of the headers or numbers baseplace reads. It reads "
+                         f"{FORMATS_IN_WORDS}")
 
 
 def _read_file(path: Path, format, on_bad_row, arm_map, allow_masters) -> FileRead:
