@@ -408,6 +408,24 @@ def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, n
     return out, np.where(np.isfinite(out), arg, -1)
 
 
+#: The URDF's links as the staff at the cart name them.
+LINK_WORDS = {"psm_base_link": "base", "outer_yaw_link": "yaw joint", "outer_pitch_link": "pitch arm",
+              "pitch_back_link": "rear parallelogram bar", "pitch_top_link": "top parallelogram bar",
+              "outer_insertion_link": "insertion stage", "tool_main_link": "instrument shaft",
+              "tool_wrist_link": "wrist", "tool_wrist_yaw_link": "wrist", "jaw_1_link": "jaws", "jaw_2_link": "jaws"}
+
+
+def closest_words(summary: dict) -> str:
+    """A PairReplay summary's closest approach in words: "the arms overlap by 8.0 cm (the left
+    arm's insertion stage and the right arm's insertion stage) at 6:46 (406.6 s)" when the
+    capsules overlap (a negative clearance), else "the arms come within 1.2 cm (…) at …"."""
+    d, t = summary["min_clearance_m"], summary["min_clearance_at_s"]
+    left, right = (LINK_WORDS.get(n, n.removesuffix("_link").replace("_", " ")) for n in summary["closest_links"])
+    how = f"overlap by {-d * 100:.1f} cm" if d < 0 else f"come within {d * 100:.1f} cm"
+    return (f"the arms {how} (the left arm's {left} and the right arm's {right}) at {int(t // 60)}:{t % 60:04.1f} "
+            f"({t:.1f} s)")
+
+
 def port_separation(base_left, base_right) -> float:
     """Distance between the two ports [m] (both at the base height, so in the X–Y plane)."""
     bl, br = np.asarray(base_left, dtype=float), np.asarray(base_right, dtype=float)

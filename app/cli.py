@@ -506,6 +506,8 @@ def _answer_lines(placement) -> list[str]:
 
 
 def _print_pair(both) -> None:
+    from app import clearance
+
     d = both.to_dict()
     print(f"[both arms] {d['message']}")
     for arm, b in d["bases"].items():
@@ -516,8 +518,7 @@ def _print_pair(both) -> None:
     c = d["clearance"]
     print(f"  summed {d['total']:.2f} (alone {d['unconstrained']['total']:.2f}, given up {d['score_lost']:.2f}, "
           f"{d['score_lost_pct']:.2f} %); ports {d['port_separation_m'] * 100:.1f} cm apart; "
-          f"minimum clearance {c['min_clearance_m'] * 100:.2f} cm at {c['min_clearance_at_s']:.1f} s "
-          f"({c['closest_links'][0]} / {c['closest_links'][1]}), closer than {c['threshold_m'] * 100:.1f} cm "
+          f"minimum clearance: {clearance.closest_words(c)}; closer than {c['threshold_m'] * 100:.1f} cm "
           f"{100 * c['below_threshold_share']:.1f} % of the time")
     for arm, ts in both.tolerance.items():
         for t in ts:

@@ -13,7 +13,7 @@ from string import Template
 
 import numpy as np
 
-from app import replay
+from app import clearance, replay
 from app.base_pose import BasePose, body_direction
 from app.files import json_default, write_atomic
 from app.optimize import ArmResult
@@ -152,8 +152,7 @@ def placement_figure(settings: Settings, pair):
     close.text((bl["x"] + br["x"]) / 2, (bl["y"] + br["y"]) / 2, f" {d['port_separation_m'] * 100:.1f} cm",
                fontsize=8, va="center")
     c = d["clearance"]
-    clear = (f"the arms never closer than {c['min_clearance_m'] * 100:.1f} cm outside the patient over the recording"
-             if c else "clearance not checked")
+    clear = (f"outside the patient, {clearance.closest_words(c)}" if c else "clearance not checked")
     fig.suptitle(f"Ports {d['port_separation_m'] * 100:.1f} cm apart; {clear}"
                  + ("" if d["feasible"] else " (NO FEASIBLE PAIR: the single-arm optima)"), fontsize=10)
     wide.set_title("Both arms from above (faint: over the recording)", fontsize=9)
@@ -188,8 +187,7 @@ def _pair_html(pair, png: bytes | None) -> str:
                      f"{u['x'] * 100:.1f}, {u['y'] * 100:.1f}, {u['theta_deg']:.1f}"])
     rows.append(["port separation", f"{d['port_separation_m'] * 100:.1f} cm", ""])
     if c:
-        rows.append(["minimum clearance (outside the patient)", f"{c['min_clearance_m'] * 100:.2f} cm "
-                     f"at {c['min_clearance_at_s']:.1f} s ({c['closest_links'][0]} / {c['closest_links'][1]})", ""])
+        rows.append(["closest approach (outside the patient)", clearance.closest_words(c), ""])
         rows.append(
             [f"time closer than {c['threshold_m'] * 100:.1f} cm", f"{100 * c['below_threshold_share']:.1f} %", ""]
         )

@@ -431,3 +431,19 @@ def test_optimize_cli_writes_the_pair_and_the_placement_figure(tmp_path, capsys)
     cli.main(["optimize", str(SAMPLE_LOGS / "operator_c" / "train"), "--samples", "300", "--grid", "12",
               "--epochs", "3", "--no-pair", "--out", str(out)])
     assert "pair" not in json.loads((out / "result.json").read_text())
+
+
+def test_the_closest_approach_is_said_in_words():
+    over = {"min_clearance_m": -0.08, "min_clearance_at_s": 406.6,
+            "closest_links": ["outer_insertion_link", "outer_insertion_link"]}
+    assert clearance.closest_words(over) == ("the arms overlap by 8.0 cm (the left arm's insertion stage and the right "
+                                             "arm's insertion stage) at 6:46.6 (406.6 s)")
+    near = {"min_clearance_m": 0.012, "min_clearance_at_s": 3.9, "closest_links": ["tool_main_link", "pitch_top_link"]}
+    assert clearance.closest_words(near) == ("the arms come within 1.2 cm (the left arm's instrument shaft and the "
+                                             "right arm's top parallelogram bar) at 0:03.9 (3.9 s)")
+    import yourdfpy
+
+    from app.resources import URDF_PATH
+
+    links = {link.name for link in yourdfpy.URDF.load(str(URDF_PATH)).robot.links}
+    assert set(clearance.LINK_WORDS) <= links  # every word names a drawn link

@@ -14,6 +14,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from app import clearance
 from app.dashboard import replay_panel, server, state
 
 TINY = "tiny"  # conftest.tiny_budget
@@ -555,7 +556,8 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
     _settled(dash)
     pv = dash.pair_view
     assert pv is not None and pv.view == dash.last_result.view and set(pv.maps) == {"left", "right"}
-    assert "Over the training recording the arms come within" in dash.clearance.g_readout.content
+    said = clearance.closest_words(pv.summary)  # in words: an overlap is "overlap by", never a negative distance
+    assert f"Over the training recording {said}" in dash.clearance.g_readout.content and "-" not in said.split("(")[0]
     assert {"/ports/left/region", "/ports/right/region", "/ports/left/separation"} <= _nodes(dash, "/ports/")
     for arm in ("left", "right"):  # the maps' shading: each arm's bases against the other at its base
         xs, ys, grid = pv.maps[arm]

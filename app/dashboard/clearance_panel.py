@@ -137,14 +137,11 @@ class ClearancePanel:
                  + "; " + ", ".join(f"{arm} port {'inside' if ok else '⚠ outside'} its region"
                                     for arm, ok in inside.items())]
         if threshold is None:
-            lines.append(f"Clearance not checked; over the recording the arms come within "
-                         f"{sm['min_clearance_m'] * 100:.1f} cm.")
+            lines.append(f"Clearance not checked; over the recording {clearance.closest_words(sm)}.")
         else:
             bad = sm["min_clearance_m"] < threshold
-            lines.append(f"Over the training recording the arms come within **{sm['min_clearance_m'] * 100:.1f} cm** "
-                         f"({sm['closest_links'][0]} / {sm['closest_links'][1]}) at {sm['min_clearance_at_s']:.1f} s"
-                         f"{' ⚠' if bad else ' ✓'}; closer than {threshold * 100:.1f} cm "
-                         f"{100 * sm['below_threshold_share']:.1f} % of the time.")
+            lines.append(f"Over the training recording {clearance.closest_words(sm)}{' ⚠' if bad else ' ✓'}; closer "
+                         f"than {threshold * 100:.1f} cm {100 * sm['below_threshold_share']:.1f} % of the time.")
         self._lines_before_pose = lines
         self._lines_after_pose = [f"Score maps: hatched bases come within the clearance of the other arm at its "
                                   f"current base (checked at {pv.moments} moments of the recording); the dotted "
