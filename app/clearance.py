@@ -417,7 +417,7 @@ LINK_WORDS = {"psm_base_link": "base", "outer_yaw_link": "yaw joint", "outer_pit
 
 def closest_words(summary: dict) -> str:
     """A PairReplay summary's closest approach in words: "the arms overlap by 8.0 cm (the left
-    arm's insertion stage and the right arm's insertion stage) at 6:46 (406.6 s)" when the
+    arm's insertion stage and the right arm's insertion stage) at 6:46.6 (406.6 s)" when the
     capsules overlap (a negative clearance), else "the arms come within 1.2 cm (…) at …"."""
     d, t = summary["min_clearance_m"], summary["min_clearance_at_s"]
     left, right = (LINK_WORDS.get(n, n.removesuffix("_link").replace("_", " ")) for n in summary["closest_links"])
