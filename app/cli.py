@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from app import recommendation
 from app.base_pose import BasePose
 from app.files import write_atomic
 from app.progress import Progress
@@ -398,14 +399,16 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
         "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},
         "warnings": [w for r in recs + test_recs for w in r.warnings],
     }
-    # The replay compares the middle of the range with the placement recommended: the pair's when there is one.
-    chosen = {arm: (tuple(both.bases[arm]) if both is not None and both.feasible
-                    else tuple(r.refined.to_array()))
-              for arm, r in results.items()}
+    # The replay compares the middle of the range with the placement recommended.
+    rec = recommendation.recommend(results, both, settings)
+    chosen = {arm: tuple(b) for arm, b in rec.arrays.items()}
     replays = {arm: (_replay(recs, arm, settings, settings.ranges[arm].center),
                      _replay(recs, arm, settings, chosen[arm])) for arm in results}
     if _recorded_setup(recs):  # the recording says where the arms were: how to get from there
-        provenance["move"] = _setup_moves(recs, results, both, chosen, patterns, settings)
+        recorded = recs[0].placements
+        trajectories = {arm: _trajectory(recs, arm) for arm in rec.bases if arm in recorded}
+        provenance["move"] = move.recommended_moves(recorded, rec.bases, rec.scores,
+                                                    {arm: p[0] for arm, p in patterns.items()}, trajectories, settings)
     return _Run(results, provenance, replays, both, patterns, trajs, settings)
 
 
@@ -420,27 +423,6 @@ class _Run:
     patterns: dict
     trajectories: dict
     settings: object
-
-
-def _setup_moves(recs, results, both, chosen, patterns, settings) -> dict:
-    """app.move.setup_moves from the recorded set-up to the recommendation, with the exact score
-    at both and the recorded motion replayed at both."""
-    from app import move, optimize
-
-    recorded = recs[0].placements
-    recommended = {arm: BasePose.from_array(chosen[arm]) for arm in results if arm in recorded}
-    scores = {}
-    for arm in recommended:
-        r = recorded[arm]
-        at_recorded = optimize.Scorer(patterns[arm][0], settings.replace(base_z=r["height_m"]), arm)(
-            BasePose.from_dict(r).to_array()[None])[0]
-        here = both.scores[arm] if both is not None and both.feasible else results[arm].refined.exact
-        scores[arm] = (at_recorded, here)
-    moves = move.setup_moves(recorded, recommended, settings.base_z, scores)
-    for arm, m in moves.items():
-        m["replay"] = move.replay_comparison(_trajectory(recs, arm), recorded[arm], recommended[arm], settings.base_z,
-                                             min_shaft_distance=settings.min_shaft_distance, tilt=settings.tilt(arm))
-    return moves
 
 
 def _trajectory(recs, arm):
@@ -489,8 +471,14 @@ def _print_result(arm, r) -> None:
               f"reachability at the optimum {q['reachability']:.0%}")
 
 
-def _answer_lines(placement) -> list[str]:
-    """The answer, as soon as it is known (before the surrogates)."""
+def _answer_lines(placement, settings) -> list[str]:
+    """The answer, as soon as it is known (before the surrogates); then the recommendation once
+    the pair robust to the cart error is placed."""
+    if placement.pair is not None and placement.pair.robust is not None:
+        rec = recommendation.recommend(placement.arms, placement.pair, settings)
+        t = placement.timings_s["answer"] + placement.timings_s.get("robust_pair", 0.0)
+        return [f"recommendation ({t:.1f} s; the surrogates follow): {rec.headline()}"] + [
+            f"  {rec.arm_line(arm)}" for arm in rec.bases]
     t = placement.timings_s["answer"]
     lines = [f"answer (exact, {t:.1f} s{'' if placement.complete else '; the surrogates follow'}):"]
     for arm, r in placement.arms.items():
@@ -541,7 +529,8 @@ def _cmd_optimize(args) -> None:
     try:
         run = run_optimization(
             args.logs, args.test, _arms(args), settings, args, progress=bar,
-            on_answer=lambda placement: [tqdm.write(line, file=sys.stdout) for line in _answer_lines(placement)])
+            on_answer=lambda placement: [tqdm.write(line, file=sys.stdout)
+                                         for line in _answer_lines(placement, settings)])
     finally:
         bar.close()
     results, provenance, replays, both, settings = run.results, run.provenance, run.replays, run.pair, run.settings
@@ -553,12 +542,14 @@ def _cmd_optimize(args) -> None:
         _print_pair(both)
         for w in both.warnings():
             _warn(args, w)
-    if "move" in provenance:
-        from app import move
-
-        print("your recorded set-up → the recommendation:")
-        for line in move.move_lines(provenance["move"]):
-            print(f"  {line}")
+    rec = report.recommendation(settings, results, provenance, both)
+    print(f"RECOMMENDATION: {rec.headline()}")
+    for line in [rec.arm_line(arm) for arm in rec.bases] + rec.room_lines() + list(rec.notes):
+        print(f"  {line}")
+    if rec.moves:
+        print("  from your recorded set-up:")
+        for line in rec.instructions():
+            print(f"    {line}")
     paths = report.write_outputs(args.out, settings, results, title=", ".join(map(str, args.logs)),
                                  provenance=provenance, replays=replays, pair=both)
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
@@ -706,8 +697,9 @@ def _add_optimize_options(p) -> None:
                    help="report how far off each placement may be with its score within these fractions of the "
                         "best, e.g. '0.01,0.02' or '1%%,2%%' (default 1 %% and 2 %%)")
     p.add_argument("--robust", type=_cart_error, default=None, metavar="R_CM,THETA_DEG",
-                   help="also find the base whose worst exact score with the cart up to R_CM cm and ±THETA_DEG° "
-                        "off is highest, e.g. '1,5'; '0,0': off")
+                   help="the cart error the recommendation is robust to: every constraint holds with the cart up "
+                        "to R_CM cm and ±THETA_DEG° off, its worst exact score highest (default '1,5'; '0,0': a "
+                        "placement as exact as you can)")
     _add_weighting_option(p, default=None)
     p.add_argument("--answer-only", action="store_true",
                    help="only the exact answer (seconds): skip the paper's surrogates (Table I, surrogate optimum, "
@@ -764,7 +756,7 @@ def _cmd_replay(args) -> None:
     if not any(options[k] is not None for k in ("frame", "rotate", "transform")):
         options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
     groups = _setup_groups(_load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options), args)
-    recommended = _recommended(result) if result is not None else {}
+    recommended = recommendation.from_result(result) if result is not None else {}
     _wait_for_kernels(args)
     for recs in groups:
         if len(groups) > 1:
@@ -816,15 +808,6 @@ def _replay_group(recs, args, settings, recommended) -> None:
         print("your recorded set-up → the recommendation:")
         for line in move.move_lines(moves):
             print(f"  {line}")
-
-
-def _recommended(result: dict) -> dict:
-    """arm → BasePose a result.json recommends: the pair's bases where both arms were placed
-    together under the constraints, else each arm's refined optimum."""
-    pair = result.get("pair")
-    if isinstance(pair, dict) and pair.get("feasible"):
-        return {arm: BasePose.from_dict(b) for arm, b in pair["bases"].items()}
-    return {arm: BasePose.from_dict(a["refined"]) for arm, a in result["arms"].items()}
 
 
 def _cmd_study(args) -> None:

@@ -42,6 +42,28 @@ def setup_moves(recorded: dict, recommended: dict, base_z: float, scores: dict |
     return out
 
 
+def recommended_moves(recorded: dict, bases: dict, scores: dict, patterns: dict, trajectories: dict,
+                      settings) -> dict:
+    """:func:`setup_moves` from the recorded set-up (arm → Recording.placements entry) to the
+    recommendation (arm → BasePose ``bases`` with their exact ``scores``), with the exact score at
+    the recorded set-up (on its own height, from the arm's training WorkingPattern in
+    ``patterns``) and the recorded motion (arm → Trajectory) replayed at both (``replay``)."""
+    from app import optimize
+
+    recommended = {arm: b for arm, b in bases.items() if arm in recorded}
+    both = {}
+    for arm in recommended:
+        r = recorded[arm]
+        at_recorded = optimize.Scorer(patterns[arm], settings.replace(base_z=r["height_m"]), arm)(
+            BasePose.from_dict(r).to_array()[None])[0]
+        both[arm] = (at_recorded, scores[arm])
+    moves = setup_moves(recorded, recommended, settings.base_z, both)
+    for arm, m in moves.items():
+        m["replay"] = replay_comparison(trajectories[arm], recorded[arm], recommended[arm], settings.base_z,
+                                        min_shaft_distance=settings.min_shaft_distance, tilt=settings.tilt(arm))
+    return moves
+
+
 def recorded_tilts(recorded: dict) -> dict:
     """arm → R_tilt (3 × 3 rows) of a recorded set-up (arm → Recording.placements entry) for the
     arms tilted more than TILT_WARNING_DEG: the ``base_tilt`` settings that score them as
@@ -67,8 +89,10 @@ def move_lines(moves: dict) -> list[str]:
     """The moves in words, one line per arm, then a line per warning."""
     lines, warnings = [], []
     for arm, m in moves.items():
-        steps = [f"{abs(v):.1f} cm towards {'+' if v > 0 else '−'}{axis}" for v, axis in
-                 ((m["dx_cm"], "x"), (m["dy_cm"], "y")) if abs(v) >= 0.05]
+        steps = [f"{abs(v):.1f} cm {words[v > 0]}" for v, words in
+                 ((m["dx_cm"], ("along the table towards −x", "along the table towards +x")),
+                  (m["dy_cm"], ("towards the right arm's side (−y)", "towards the left arm's side (+y)")))
+                 if abs(v) >= 0.05]
         where = " and ".join(steps) + f" ({m['distance_cm']:.1f} cm in all)" if steps else "stays where it is"
         sense = "counter-clockwise" if m["dtheta_deg"] > 0 else "clockwise"
         turn = (f"turn the arm {abs(m['dtheta_deg']):.1f}° {sense} seen from above" if abs(m["dtheta_deg"]) >= 0.05

@@ -565,7 +565,7 @@ def _finish(result: PairResult, search: _Search, timings: dict, t_start: float, 
     return result
 
 
-def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, levels) -> dict:
+def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, levels, error=None) -> dict:
     """arm → one :class:`app.tolerance.Tolerance` per level for a feasible pair of ``bases``
     (arm → (3,)) with exact ``scores`` (arm → float).
 
@@ -574,7 +574,10 @@ def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, le
     separation when both disks' edges face each other (the radii shrink to fit it), and the
     clearance over the recording at every combination of TOLERANCE_DIRECTIONS points of each
     disk's edge and its Θ interval's ends (where the worst fails, both disks and Θ intervals
-    shrink by a common factor, found by bisection). See TOLERANCE_SAMPLES for the samples."""
+    shrink by a common factor, found by bisection). With ``error`` (app.robust.CartError: a pair
+    robust to it keeps the clearance over it) each arm's region is first cut to the error (its
+    radius and ±Θ_err), and grows from there as far as the clearance allows, so that one arm's
+    wide region never shrinks the other's below the error. See TOLERANCE_SAMPLES for the samples."""
     s = search.s
     out = {"left": [], "right": []}
     samples = _tolerance_samples(search, bases) if s.clearance is not None else None
@@ -591,21 +594,51 @@ def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, le
         if s.port_separation > 0 and reach > room:
             t = {arm: tol.shrunk(v, max(room, 0.0) / reach, "the port separation", theta=False) for arm, v in t.items()}
         if s.clearance is not None and not _clear_off_mark(search, t, samples):
-            # A pair on its clearance limit fails at the smallest factor too: no bisection then.
-            lo, hi = 2.0 ** -TOLERANCE_BISECTIONS, 1.0
-            if not _clear_off_mark(search, _shrunk(t, lo), samples):
-                lo = hi = 0.0
-            while hi - lo > 2.0 ** -TOLERANCE_BISECTIONS:
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if _clear_off_mark(search, _shrunk(t, mid), samples) else (lo, mid)
-            t = _shrunk(t, lo)
+            turned = None if error is None else {arm: _within(v, error) for arm, v in t.items()}
+            if turned is not None and _clear_off_mark(search, turned, samples):
+                f = _bisect(lambda f, n=turned, w=t: _clear_off_mark(search, _between(n, w, f), samples), known=0.0)
+                t = _between(turned, t, f)
+            else:
+                start = turned or t
+                t = _shrunk(start, _bisect(lambda f, s0=start: _clear_off_mark(search, _shrunk(s0, f), samples)))
         for arm in out:
             out[arm].append(t[arm])
     return out
 
 
+def _bisect(holds, known: float | None = None) -> float:
+    """The largest factor in [0, 1] (to 2⁻ᵀᴼᴸᴱᴿᴬᴺᶜᴱ_ᴮᴵˢᴱᶜᵀᴵᴼᴺˢ) at which ``holds(factor)``, given that it
+    fails at 1; ``known``: a factor where it holds already (else the smallest is tried, and a pair
+    on its limit that fails there too gets 0 without bisection)."""
+    lo, hi = (2.0 ** -TOLERANCE_BISECTIONS, 1.0) if known is None else (known, 1.0)
+    if known is None and not holds(lo):
+        return 0.0
+    while hi - lo > 2.0 ** -TOLERANCE_BISECTIONS:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if holds(mid) else (lo, mid)
+    return lo
+
+
 def _shrunk(t: dict, factor: float) -> dict:
     return {arm: tol.shrunk(v, factor, "the clearance") for arm, v in t.items()}
+
+
+def _within(t: tol.Tolerance, error) -> tol.Tolerance:
+    """t cut to a cart error (app.robust.CartError): its radius to the error's, its Θ interval to
+    ±Θ_err around its base."""
+    h = np.radians(error.theta_deg)
+    lo, hi = max(t.theta_rad[0], t.base[2] - h), min(t.theta_rad[1], t.base[2] + h)
+    r = min(t.radius_m, error.radius_m)
+    # The radius is what the port is placed by: "score" stays what limits it unless it was cut.
+    return replace(t, radius_m=r, theta_rad=(lo, hi), limited_by="the clearance" if r < t.radius_m else t.limited_by)
+
+
+def _between(narrow: dict, wide: dict, f: float) -> dict:
+    """The tolerances a fraction f of the way from ``narrow``'s radii and Θ intervals to ``wide``'s."""
+    return {arm: replace(narrow[arm], radius_m=(1 - f) * narrow[arm].radius_m + f * wide[arm].radius_m,
+                         theta_rad=tuple((1 - f) * a + f * b for a, b in zip(narrow[arm].theta_rad,
+                                                                             wide[arm].theta_rad)))
+            for arm in narrow}
 
 
 def _edge(t: tol.Tolerance, scale: float = 1.0) -> np.ndarray:
@@ -748,6 +781,14 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
                          float(robust.worst(scorers[arm], b, report)[0]))
     mine = {arm: at(arm, result.bases[arm]) for arm in scorers}
     theirs = {arm: at(arm, nominal.bases[arm]) for arm in scorers}
+    if result.feasible:
+        # How far off the robust pair may be with the score on its marks as the reference: the
+        # constraints hold over the cart error by construction; the score's level may bind first.
+        t0 = time.perf_counter()
+        result = replace(result, tolerance=pair_tolerance(_nominal_search(trajectories, result.bases, s),
+                                                          result.bases, {a: v[0] for a, v in mine.items()},
+                                                          scorers, s.tolerance_levels, error))
+        result.timings_s["tolerance"] = time.perf_counter() - t0
     return RobustPair(error, result, {a: v[0] for a, v in mine.items()}, {a: v[1] for a, v in mine.items()},
                       {a: v[0] for a, v in theirs.items()}, {a: v[1] for a, v in theirs.items()},
                       nominal.feasible and _holds_under_error(trajectories, nominal.bases, s, error))
@@ -756,11 +797,18 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
 def _holds_under_error(trajectories: dict, bases: dict, settings: Settings, error) -> bool:
     """Whether a pair of bases (arm → (3,)) keeps the separation, the regions and the clearance over
     both arms' cart-error sets, checked as the robust search checks them."""
+    search = _nominal_search(trajectories, bases, settings, error)
+    bl, br = (np.asarray(bases[arm], dtype=float) for arm in ("left", "right"))
+    return bool(search.static_ok(bl[None], br[None])[0]) and search.holds_under_error(bl, br)
+
+
+def _nominal_search(trajectories: dict, bases: dict, settings: Settings, error=None) -> _Search:
+    """The constraint checks of one pair of bases (arm → (3,)), searching on the samples where
+    it comes closest; over a cart error's sets with ``error``."""
     capsules = clearance.model()
     il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
     arms = [_Arm(arm, trajectories[arm], index, np.asarray(bases[arm], dtype=float)[None], np.zeros(1), settings,
                  capsules) for arm, index in (("left", il), ("right", ir))]
     search = _Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")}, error)
     search.use_samples(_search_samples(search.full(bases["left"], bases["right"]).distance.distance))
-    bl, br = (np.asarray(bases[arm], dtype=float) for arm in ("left", "right"))
-    return bool(search.static_ok(bl[None], br[None])[0]) and search.holds_under_error(bl, br)
+    return search

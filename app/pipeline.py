@@ -5,7 +5,9 @@
 1. **The answer** (seconds): each arm's exact optimum (:func:`app.optimize.answer_arm`: an
    exact coarse grid, refined exactly) and, with both arms, the pair under the clearance and
    port constraints (:func:`app.pair.optimize_pair`). ``on_answer`` receives it at once; with a
-   cart error the pair robust to it follows (:func:`app.pair.robust_pair`, ``PairResult.robust``).
+   cart error the pair robust to it follows (:func:`app.pair.robust_pair`, ``PairResult.robust``),
+   and ``on_answer`` receives the answer again with it: it is the recommendation
+   (app.recommendation).
 2. **The paper's surrogates** (unless ``surrogates=False``): sampling, LASSO, SVR and the MLP
    (Table I), the surrogate optimum, the exact grid check and the test-task comparison
    (:func:`app.optimize.optimize_arms`). The recommendation stays exact: the best of the
@@ -61,6 +63,8 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
         on_answer(Placement(answers, pair, complete=not surrogates, timings_s=dict(timings)))
     # The pair robust to the cart error comes after the answer (seconds more), before the surrogates.
     pair = _robust(pair, answers, patterns, trajectories, settings, progress, cancel, timings)
+    if on_answer is not None and surrogates and pair is not None and pair.robust is not None:
+        on_answer(Placement(answers, pair, complete=False, timings_s=dict(timings)))
     if not surrogates:
         timings["total"] = time.perf_counter() - t0
         for arm in answers if progress is not None else ():

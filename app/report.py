@@ -14,6 +14,7 @@ from string import Template
 import numpy as np
 
 from app import clearance, replay
+from app import recommendation as recommend_
 from app.base_pose import BasePose, body_direction
 from app.files import json_default, write_atomic
 from app.optimize import ArmResult
@@ -29,6 +30,15 @@ def all_warnings(results: dict[str, ArmResult], provenance: dict | None = None, 
 
 
 REPLAY_NAMES = ("range centre", "optimum")
+#: What a score is, in a line, for anyone who reads one.
+SCORE_MEANING = ("A score sums, over the surgeon's habitual poses, how far each stays from its joint limits and "
+                 "from losing dexterity; higher is better, and it only compares placements of the same recording.")
+
+
+def recommendation(settings: Settings, results: dict[str, ArmResult], provenance: dict | None = None, pair=None):
+    """The app.recommendation.Recommendation of a result, with the move from the recorded set-up
+    (provenance's ``move``) where there is one."""
+    return recommend_.recommend(results, pair, settings).with_moves((provenance or {}).get("move") or {})
 
 
 def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: dict | None = None,
@@ -38,13 +48,17 @@ def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: d
     provenance: ``sources`` (the recordings), ``frames`` (each one's frame_info) and
     ``warnings`` (the recordings' own), as :func:`app.cli.run_optimization` gives them;
     replays: arm → (Replay at the middle of the range, Replay at the optimum); pair: the
-    app.pair.PairResult of both arms together, if computed.
+    app.pair.PairResult of both arms together, if computed. ``recommendation``: the one placement
+    to set up (:func:`recommendation`); ``notice`` (provenance's, e.g. a dashboard export's): what
+    the file is for, where it may differ from what was on screen.
     """
     timings = {f"{arm}.{k}": round(v, 3) for arm, r in results.items() for k, v in r.timings_s.items()}
     timings["total"] = round(sum(timings.values()), 3)
     provenance = provenance or {}
     return {
         "settings": settings.to_dict(),
+        **({"notice": provenance["notice"]} if provenance.get("notice") else {}),
+        "recommendation": recommendation(settings, results, provenance, pair).to_dict(),
         "warnings": all_warnings(results, provenance, pair),
         "arms": {arm: r.to_dict() for arm, r in results.items()},
         "timings_s": timings,
@@ -55,9 +69,9 @@ def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: d
     }
 
 
-def contour_png(result: ArmResult) -> bytes:
+def contour_png(result: ArmResult, rec=None) -> bytes:
     """The score map of :func:`contour_figure` as PNG bytes."""
-    return _png(contour_figure(result))
+    return _png(contour_figure(result, rec))
 
 
 def _png(fig) -> bytes:
@@ -217,8 +231,10 @@ def _pair_html(pair, png: bytes | None) -> str:
     )
 
 
-def contour_figure(result: ArmResult):
-    """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6).
+def contour_figure(result: ArmResult, rec=None):
+    """Score contours over X–Y at fixed Θ with the optimum marked (paper Fig. 6); with ``rec``
+    (app.recommendation.Recommendation) the recommended base and its room are what is marked, the
+    arm's own optimum a small cross.
 
     Drawn on a bare :class:`~matplotlib.figure.Figure`, never pyplot: pyplot keeps global
     state and is not safe from the dashboard's worker threads.
@@ -231,12 +247,23 @@ def contour_figure(result: ArmResult):
     ax = fig.subplots()
     cs = ax.contourf(c["x"], c["y"], c["exact"], levels=20, cmap="viridis")
     fig.colorbar(cs, ax=ax, label="exact score")
-    ax.plot(result.refined.x, result.refined.y, marker="*", color="#ff4d4d", markersize=14,
-            markeredgecolor="white", linestyle="none", label="optimum")
-    thresholds = sorted(t.threshold for t in result.tolerance if np.isclose(np.radians(c["theta_deg"]), t.base[2]))
-    if thresholds and np.nanmax(c["exact"]) > thresholds[0]:  # the level contours, where the region is drawn
-        ax.contour(c["x"], c["y"], c["exact"], levels=thresholds, colors="white", linewidths=0.6)
-    _draw_tolerance(ax, result.tolerance, "white")
+    mine = rec is not None and result.arm in rec.bases and not np.allclose(
+        rec.bases[result.arm].to_array(), result.refined.to_array())
+    if mine:
+        b = rec.bases[result.arm]
+        ax.plot(result.refined.x, result.refined.y, marker="x", color="white", markersize=8, linestyle="none",
+                label="this arm alone")
+        ax.plot(b.x, b.y, marker="*", color="#ff4d4d", markersize=14, markeredgecolor="white", linestyle="none",
+                label=f"recommended (Θ {b.theta_deg:.1f}°)")
+        tolerances = rec.tolerance.get(result.arm, [])
+    else:
+        ax.plot(result.refined.x, result.refined.y, marker="*", color="#ff4d4d", markersize=14,
+                markeredgecolor="white", linestyle="none", label="recommended" if rec is not None else "optimum")
+        tolerances = result.tolerance
+        thresholds = sorted(t.threshold for t in tolerances if np.isclose(np.radians(c["theta_deg"]), t.base[2]))
+        if thresholds and np.nanmax(c["exact"]) > thresholds[0]:  # the level contours, where the region is drawn
+            ax.contour(c["x"], c["y"], c["exact"], levels=thresholds, colors="white", linewidths=0.6)
+    _draw_tolerance(ax, tolerances, "white")
     ax.set_xlabel("X [m]")
     ax.set_ylabel("Y [m]")
     # At most 5 ticks, short labels: on narrow ranges matplotlib's defaults run together.
@@ -273,26 +300,18 @@ def table_html(rows: list[list[str]], header: list[str], cls: str = "") -> str:
     return f"<table class='{cls}'><tr>{head}</tr>{body}</table>" if cls else f"<table><tr>{head}</tr>{body}</table>"
 
 
-def _placement(r: ArmResult, pair=None) -> str:
-    ref = r.refined
-    if pair is not None and pair.feasible:
-        b = pair.to_dict()["bases"][r.arm]
-        return (
-            f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
-            f"X = {b['x'] * 100:.1f} cm, Y = {b['y'] * 100:.1f} cm and turn the arm to Θ = {b['theta_deg']:.1f}°. "
-            f"Exact score {b['exact']:.1f} (alone, this arm's best is {ref.exact:.1f} at "
-            f"X = {ref.x * 100:.1f} cm, "
-            f"Y = {ref.y * 100:.1f} cm, Θ = {ref.theta_deg:.1f}°)."
-            + _tolerance_html(pair.tolerance.get(r.arm, []), r.arm)
-            + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "")
-            + "</div>"
-        )
+def _placement(r: ArmResult, rec) -> str:
+    """An arm's recommended placement in words, against its own best (rec: the recommendation)."""
+    ref, b = r.refined, rec.bases[r.arm]
+    alone = np.allclose(b.to_array(), ref.to_array())
     return (
         f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
-        f"X = {ref.x * 100:.1f} cm, Y = {ref.y * 100:.1f} cm and turn the arm to "
-        f"Θ = {ref.theta_deg:.1f}°. Exact score {ref.exact:.1f}; "
-        f"{r.reachability:.0%} of the working-pattern poses are reachable there."
-        + _tolerance_html(r.tolerance, r.arm, r.robust)
+        f"X = {b.x * 100:.1f} cm, Y = {b.y * 100:.1f} cm and turn the arm to Θ = {b.theta_deg:.1f}°. "
+        f"Exact score {rec.scores[r.arm]:.1f}"
+        + (f"; {r.reachability:.0%} of the working-pattern poses are reachable there." if alone else
+           f" (alone, this arm's best is {ref.exact:.1f} at X = {ref.x * 100:.1f} cm, Y = {ref.y * 100:.1f} cm, "
+           f"Θ = {ref.theta_deg:.1f}°).")
+        + _tolerance_html(rec.tolerance.get(r.arm, []), r.arm, r.robust if rec.kind == recommend_.EACH_ARM else None)
         + (" <b>⚠ Not trustworthy as it stands: see the warnings above.</b>" if r.warnings else "") + "</div>"
     )
 
@@ -338,19 +357,11 @@ def move_figure(settings: Settings, moves: dict):
     return fig
 
 
-def recommended(results: dict[str, ArmResult], pair=None) -> dict:
-    """arm → (base (3,): X [m], Y [m], Θ [rad], exact score, tolerances): the placement the report
-    recommends, the pair's where both arms were placed together, else each arm's own."""
-    if pair is not None and pair.feasible:
-        return {arm: (np.asarray(pair.bases[arm]), pair.scores[arm], pair.tolerance.get(arm, [])) for arm in results}
-    return {arm: (r.refined.to_array(), r.refined.exact, r.tolerance) for arm, r in results.items()}
-
-
 def setup_figure(settings: Settings, placements: dict, moves: dict | None = None):
     """The set-up sheet's top-down figure in cm, readable from across a room: each port with its
     arm's heading, its tolerance disk (the first level) and coordinates, the ports' separation,
     the workspace box, and the move from the recorded set-up where there is one. placements:
-    :func:`recommended`."""
+    arm → (base (3,), exact score, tolerances), the recommendation's."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Circle, Rectangle
 
@@ -370,7 +381,7 @@ def setup_figure(settings: Settings, placements: dict, moves: dict | None = None
         ax.annotate("", xy=(x + body[0], y + body[1]), xytext=(x, y),
                     arrowprops=dict(arrowstyle="-|>", color=colour, lw=3))
         ax.plot(x + body[0], y + body[1], alpha=0.0)  # annotations do not widen the axes: the tip does
-        tol = f"\n{_tolerance_cell(tols[0])} ({tols[0].level:.0%})" if tols else ""
+        tol = f"\n{recommend_.room_cell(tols[0])} ({tols[0].level:.0%})" if tols else ""
         # The label beyond the arrow's tip: the arms point away from the table, so it stays clear of both.
         ax.text(x + 2.0 * body[0], y + 2.0 * body[1], f"{arm.upper()}\nX {x:.1f}  Y {y:.1f} cm\nΘ {np.degrees(t):.1f}°"
                 + tol, ha="center", va="center", fontsize=12, fontweight="bold", color=colour)
@@ -396,36 +407,31 @@ def setup_figure(settings: Settings, placements: dict, moves: dict | None = None
     return fig
 
 
-def _tolerance_cell(t) -> str:
-    """A tolerance in a few characters: "± 1.4 cm, ±6°", or what leaves no room."""
-    if t.radius_m < 1e-4:
-        return f"no room ({t.limited_by.removeprefix('the ')})"
-    return f"± {t.radius_m * 100:.1f} cm, ±{min(t.theta_margin_deg):.0f}°"
-
-
-def _sheet_html(settings: Settings, results: dict[str, ArmResult], pair, moves: dict | None, title: str,
-                generated: str) -> str:
-    """The one-page set-up sheet: what to place where, how precisely, and a line to sign. With
-    print CSS it is all that prints."""
-    placements = recommended(results, pair)
-    png = _png(setup_figure(settings, placements, moves))
+def _sheet_html(settings: Settings, rec, title: str, generated: str, notice: str = "") -> str:
+    """The one-page set-up sheet of the recommendation (app.recommendation.Recommendation): what to
+    place where, how precisely, how to get there from the recorded set-up, and a line to sign.
+    With print CSS it is all that prints, on one A4 page."""
+    placements = {arm: (b.to_array(), rec.scores[arm], rec.tolerance.get(arm, [])) for arm, b in rec.bases.items()}
+    png = _png(setup_figure(settings, placements, rec.moves))
     levels = settings.tolerance_levels
     rows = []
     for arm, (b, score, tols) in placements.items():
         by = {t.level: t for t in tols}
         rows.append([f"{arm} arm", f"{b[0] * 100:.1f}", f"{b[1] * 100:.1f}", f"{np.degrees(b[2]):.1f}",
                      f"{settings.base_z:.3f}"]
-                    + [_tolerance_cell(by[lv]) if lv in by else "—" for lv in levels] + [f"{score:.1f}"])
+                    + [recommend_.room_cell(by[lv]) if lv in by else "—" for lv in levels] + [f"{score:.1f}"])
     header = ["", "port X [cm]", "port Y [cm]", "Θ [°]", "base height [m]"] + \
-        [f"tolerance ({lv:.0%})" for lv in levels] + ["score"]
-    words = "".join(f"<li>{html.escape(t.sentence(arm))}.</li>" for arm, (_, _, ts) in placements.items()
-                    for t in ts[:1])
+        [f"room ({lv:.0%})" for lv in levels] + ["score"]
+    words = "".join(f"<li>{html.escape(line)}</li>" for line in rec.instructions() + rec.room_lines()
+                    + list(rec.notes))
     for arm in [a for a in placements if settings.tilt(a) is not None]:  # the mount the scores assume
         tilt = float(np.degrees(np.arccos(np.clip(settings.tilt(arm)[2, 2], -1.0, 1.0))))
         words += f"<li>{arm} arm: on its recorded mount, tilted {tilt:.1f}° from vertical (scored so).</li>"
     return (
         "<section class='setup-sheet'>"
         "<h2>Set-up sheet</h2>"
+        + (f"<p class='warn'><b>⚠ {html.escape(notice)}</b></p>" if notice else "")
+        + f"<p class='headline'>{html.escape(rec.headline())} {html.escape(SCORE_MEANING)}</p>"
         f"<p class='sheet-head'><b>Operator:</b> {html.escape(title)} · <b>Date:</b> {html.escape(generated)} · "
         f"<b>Settings:</b> <code>{settings.digest()}</code></p>"
         f"<img class='setup' alt='set-up from above' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
@@ -479,6 +485,7 @@ def _frames_html(provenance: dict | None) -> str:
 def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[str, bytes], title: str,
                 provenance: dict | None = None, replays: dict | None = None,
                 replay_pngs: dict[str, bytes] | None = None, pair=None, pair_png: bytes | None = None) -> str:
+    rec = recommendation(settings, results, provenance, pair)
     t1 = [[f"{arm} arm", name, f"{v['rmse']:.2f}", f"{v['sd']:.2f}"]
           for arm, r in results.items() for name, v in r.regressors.items()]
     t2 = []
@@ -501,7 +508,7 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
     generated = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     return Template((STATIC / "report_template.html").read_text()).substitute(
         title=html.escape(title),
-        sheet=_sheet_html(settings, results, pair, (provenance or {}).get("move"), title, generated),
+        sheet=_sheet_html(settings, rec, title, generated, (provenance or {}).get("notice", "")),
         warnings=_warnings_box(all_warnings(results, provenance, pair)),
         frames=_frames_html(provenance),
         css=(STATIC / "report.css").read_text(),
@@ -509,7 +516,7 @@ def report_html(settings: Settings, results: dict[str, ArmResult], pngs: dict[st
         version=ver,
         pair=(_move_html(provenance.get("move"), settings) if provenance else "")
         + (_pair_html(pair, pair_png) if pair is not None else ""),
-        placements="".join(_placement(r, pair) for r in results.values()),
+        placements="".join(_placement(r, rec) for r in results.values()),
         table1=table_html(t1, ["arm", "model", "RMSE", "SD of residuals"]) if t1 else (
             "<p class='note'>The surrogates were not run (answer only): the placement is the exact answer, an "
             "exact grid refined exactly.</p>"),
@@ -531,7 +538,8 @@ def write_outputs(out_dir, settings: Settings, results: dict[str, ArmResult], ti
     """
     out = Path(out_dir)
     data = json.dumps(result_dict(settings, results, provenance, replays, pair), indent=1, default=json_default)
-    pngs = {arm: contour_png(r) for arm, r in results.items()}
+    rec = recommendation(settings, results, provenance, pair)
+    pngs = {arm: contour_png(r, rec) for arm, r in results.items()}
     replay_pngs = {arm: _png(replay_figure(arm, both)) for arm, both in (replays or {}).items()}
     pair_png = _png(placement_figure(settings, pair)) if pair is not None else None
     page = report_html(settings, results, pngs, title or str(out), provenance, replays, replay_pngs, pair, pair_png)

@@ -131,10 +131,11 @@ class Settings:
     # How far off a placement may be (app.tolerance): the region where the exact score stays
     # within each of these fractions of the optimum.
     tolerance_levels: tuple[float, ...] = TOLERANCE_LEVELS
-    # The robust optimum (app.robust): with a cart error of robust_radius [m] and ±robust_theta_deg
-    # [°] (both 0: none), also the base whose worst exact score over that error is highest.
-    robust_radius: float = 0.0
-    robust_theta_deg: float = 0.0
+    # The cart error (app.robust): robust_radius [m] and ±robust_theta_deg [°] (both 0: none). With
+    # one, the recommendation is the placement whose every constraint holds over it, its worst
+    # exact score highest (issue 34: nobody places a cart exactly, so the default has room).
+    robust_radius: float = 0.01
+    robust_theta_deg: float = 5.0
     # How a visited representative pose counts (app.pattern.WorkingPattern.weights): "voxel"
     # (the paper: 1 each) or "time" (by its share of the recording's time).
     weighting: str = "voxel"

@@ -599,27 +599,55 @@ def test_a_malformed_port_region_is_named_and_a_good_one_is_used(dash):
 
 
 @pytest.mark.slow
-def test_at_another_alpha_the_pair_is_placed_again_under_the_constraints(dash):
+def test_after_alpha_changes_the_panel_the_set_up_view_and_the_export_agree_and_say_they_differ(dash):
+    import io
+    import json
+    import zipfile
+
     from app import clearance
 
     _optimise(dash)
     opt = dash.optimum
-    assert opt.pair is not None and opt.pair.feasible
+    rec = opt.recommendation
+    assert rec.kind == "robust pair" and rec.error is not None  # the default cart error: 1 cm, ±5°
     dash.controls.g_alpha.value = 0.9
     _settled(dash)
-    again = dash.pair_view.optimum_pair
+    again = dash.pair_view.optimum_pair  # the preview of placing it again, in the details only
     assert again is not None and again.feasible
     s = opt.settings.replace(alpha=0.9)
-    for arm in ("left", "right"):
-        assert dash.scene.ghost_frames[arm].position[:2] == pytest.approx(tuple(again.bases[arm][:2]), abs=1e-9)
-        own = opt.arms[arm].grid_optimum(0.9)  # the unconstrained side: each arm's grid optimum at 0.9
-        assert again.unconstrained["scores"][arm] == pytest.approx(own.exact, rel=1e-9)
-    rec = dash.session.placed(opt.recording, opt.view.frame).train
-    rep = clearance.pair_replay(rec.arm("left"), rec.arm("right"), again.bases["left"], again.bases["right"],
+    rec_d = dash.session.placed(opt.recording, opt.view.frame).train
+    rep = clearance.pair_replay(rec_d.arm("left"), rec_d.arm("right"), again.bases["left"], again.bases["right"],
                                 s.base_z)
     assert rep.distance.distance.min() >= s.clearance
-    assert clearance.port_separation(again.bases["left"], again.bases["right"]) >= s.port_separation
-    assert "the ghosts show the pair placed again" in dash.controls.g_optimum.content
+    # The ghosts, the box, the Set-up view and the export: one recommendation, the α = 0.5 one …
+    for arm in ("left", "right"):
+        b = rec.bases[arm]
+        assert dash.scene.ghost_frames[arm].position[:2] == pytest.approx((b.x, b.y), abs=1e-9)
+    box = dash.controls.g_recommendation.content
+    assert all(f"X {b.x * 100:.1f} cm, Y {b.y * 100:.1f} cm" in box for b in rec.bases.values())
+    # … and each says the controls differ.
+    assert "Not for the settings on screen" in box and "α 0.50 (on screen: 0.90)" in box
+    assert dash.controls.g_place_again.visible
+    dash.setup.toggle()
+    try:
+        labels = [dash.server.scene._handle_from_node_name[f"/setup/label_{arm}"].text for arm in ("left", "right")]
+        for arm, text in zip(("left", "right"), labels):
+            b = rec.bases[arm]
+            assert f"X {b.x * 100:.1f} cm  Y {b.y * 100:.1f} cm" in text
+        assert not dash.scene.robot_frames["left"].visible and not dash.scene.pattern_frames[0].visible
+    finally:
+        dash.setup.toggle()
+    assert dash.scene.robot_frames["left"].visible and dash.scene.pattern_frames[0].visible
+    with zipfile.ZipFile(io.BytesIO(state.export_zip(opt, dash.read_view()))) as z:
+        result, page = json.loads(z.read("result.json")), z.read("report.html").decode()
+    assert "α 0.50 (on screen: 0.90)" in result["notice"] and "on screen: 0.90" in page
+    for arm, b in result["recommendation"]["bases"].items():
+        assert (b["x"], b["y"]) == pytest.approx((rec.bases[arm].x, rec.bases[arm].y), abs=1e-12)
+    # Back at the α it was computed for: current again, nothing to say.
+    dash.controls.g_alpha.value = 0.5
+    _settled(dash)
+    assert "Not for the settings on screen" not in dash.controls.g_recommendation.content
+    assert not dash.controls.g_place_again.visible and not state.export_notice(opt, dash.read_view())
 
 
 @pytest.fixture

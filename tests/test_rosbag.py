@@ -270,8 +270,9 @@ def test_a_move_is_said_in_cm_and_degrees_from_the_recorded_set_up():
     assert (m["dx_cm"], m["dy_cm"], m["dz_cm"]) == pytest.approx((-2.3, 1.0, 1.0))
     assert m["distance_cm"] == pytest.approx(np.hypot(2.3, 1.0)) and m["dtheta_deg"] == pytest.approx(-165.0)
     line, warning = move.move_lines({"left": m})
-    assert line == ("left arm: the port moves 2.3 cm towards −x and 1.0 cm towards +y (2.5 cm in all); turn the arm "
-                    "165.0° clockwise seen from above; raise the port 1.0 cm. Score 700.0 → 735.0 (+5.0 %).")
+    assert line == ("left arm: the port moves 2.3 cm along the table towards −x and 1.0 cm towards the left arm's side "
+                    "(+y) (2.5 cm in all); turn the arm 165.0° clockwise seen from above; raise the port 1.0 cm. "
+                    "Score 700.0 → 735.0 (+5.0 %).")
     assert "tilted 7.0° from vertical" in warning
 
 
@@ -304,7 +305,22 @@ def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_bud
             g = d.drawn_ghosts[arm].base
             np.testing.assert_allclose(segs[k, 0, :2], bases[arm][:2], atol=1e-6)
             np.testing.assert_allclose(segs[k, 1, :2], (g.x, g.y), atol=1e-6)
-        assert "Your recorded set-up → the ghosts" in c.g_optimum.content and "the port moves" in c.g_optimum.content
+        box = c.g_recommendation.content
+        assert "From your recorded set-up" in box and "the port moves" in box
+        # The export carries the same move, in result.json and on the sheet.
+        import io
+        import json
+        import zipfile
+
+        with zipfile.ZipFile(io.BytesIO(state.export_zip(d.optimum, d.read_view()))) as z:
+            result, page = json.loads(z.read("result.json")), z.read("report.html").decode()
+        rec = result["recommendation"]
+        assert set(rec["move"]) == {"left", "right"} and "notice" not in result
+        for arm, b in rec["bases"].items():
+            g = d.drawn_ghosts[arm].base
+            assert (b["x"], b["y"]) == pytest.approx((g.x, g.y), abs=1e-9)
+            assert rec["move"][arm]["to"]["x"] == pytest.approx(g.x, abs=1e-9)
+        assert rec["instructions"][0].split(".")[0] in page.replace("&#x27;", "'")
         c.g_robots_at.value = "range centre"
         assert d.wait_idle(60)
         for arm, centre in state.range_centres().items():

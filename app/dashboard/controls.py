@@ -81,15 +81,20 @@ class Controls:
                                                      "that records it), the middle of each arm's range, or as set")
             self.g_scores = gui.add_markdown("")
         with gui.add_folder("Optimise"):
+            self.g_recommendation = gui.add_markdown("No recommendation yet: press Optimise.")
+            self.g_place_again = gui.add_button("Place again", visible=False, color="orange",
+                                                hint="optimise again for the settings on screen")
             self.g_budget = gui.add_dropdown("Budget", options=tuple(BUDGETS), initial_value=tuple(BUDGETS)[0])
-            self.g_robust = gui.add_vector2("Robust to cart error [cm, °]", (0.0, 0.0), step=0.1, min=(0.0, 0.0),
-                                            max=(5.0, 30.0), hint="also find the base whose worst score with the cart "
-                                                                  "this far off is highest; 0, 0: off")
+            self.g_robust = gui.add_vector2("Cart error [cm, °]", (view.cart_error[0] * 100, view.cart_error[1]),
+                                            step=0.1, min=(0.0, 0.0), max=(5.0, 30.0),
+                                            hint="how far off the cart may be placed: the recommendation keeps every "
+                                                 "constraint that far off, its worst score highest; 0, 0: exact")
             self.g_optimise = gui.add_button("Optimise", icon=viser.Icon.PLAYER_PLAY)
             self.g_cancel = gui.add_button("Cancel", disabled=True, color="red")
             self.g_export = gui.add_button("Export result", disabled=True, icon=viser.Icon.DOWNLOAD)
             self.g_reset = gui.add_button("Reset view")
-            self.g_optimum = gui.add_markdown("No optimisation yet.")
+            with gui.add_folder("Details", expand_by_default=False):  # for engineers: each arm alone, surrogates
+                self.g_optimum = gui.add_markdown("No optimisation yet.")
         with gui.add_folder("Score maps"):
             blank = np.full((10, 10, 3), 255, np.uint8)
             self.g_maps = {arm: gui.add_image(blank, label=f"{arm} arm") for arm in logs.ARMS}

@@ -5,8 +5,32 @@ from __future__ import annotations
 
 import numpy as np
 
-from app import move
+from app import report
 from app.dashboard.state import OptimumResult, View
+
+
+def recommendation_text(opt: OptimumResult, view: View, running: bool) -> str:
+    """The Optimise panel's box: the one placement to set up (OptimumResult.recommendation), its
+    room, its move from the recorded set-up, what a score means, and, where the controls on screen
+    differ from what it was computed for, that they do. running: the optimisation goes on."""
+    rec = opt.recommendation
+    lines = [f"**Recommendation** for **{opt.recording}**: {rec.headline()}"]
+    s = opt.settings
+    if running and s.cart_error is not None and opt.pair is not None and opt.pair.robust is None:
+        lines.append(f"⏳ Placing the pair robust to {s.robust_radius * 100:g} cm and ±{s.robust_theta_deg:g}° of "
+                     "cart error; until then this is the nominal pair, with no room for it.")
+    lines += [f"> {rec.arm_line(arm)}" for arm in rec.bases]
+    lines += [f"⚠ {line}" for line in rec.room_lines()]
+    if rec.moves:
+        lines.append("From your recorded set-up (grey rings, arrows at the ports):")
+        lines += [f"- {line}" for line in rec.instructions()]
+    diff = opt.stale(view)
+    if diff:
+        lines.append("⚠ **Not for the settings on screen**: computed for " + "; ".join(diff) + ". The ghosts, the "
+                     "Set-up view and Export show this recommendation. Press **Place again** for the settings on "
+                     "screen.")
+    lines.append(f"<small>{report.SCORE_MEANING}</small>")
+    return "\n\n".join(lines)
 
 
 def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> str:
@@ -95,16 +119,6 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
                  else "the ghosts show that optimum, not one for the settings on screen")
         head += "  \n⚠ Computed with " + "; ".join(diff) + f" — {where}. Optimise again for the current view."
     return head + "\n\n" + "\n\n".join(lines)
-
-
-def moves_text(moves: dict) -> str:
-    """The Optimise panel's lines on the recorded set-up: how to get from it to the ghosts
-    (app.move.setup_moves), or "" without one."""
-    if not moves:
-        return ""
-    return ("**Your recorded set-up → the ghosts** (arrows at the ports):  \n"
-            + "  \n".join(move.move_lines(moves)))
-
 
 
 def tolerance_text(tolerances: dict) -> str:

@@ -21,6 +21,9 @@ ARM_COLOURS = {"left": (60, 130, 230), "right": (240, 140, 40)}
 GHOST_RGBA = {"left": (0.35, 0.65, 1.0, 0.35), "right": (1.0, 0.65, 0.3, 0.35)}
 TABLE_Z = -0.08  # floor grid under the workspace [m]
 APPROACH_ARROW_M = 0.12  # length of the mean-approach arrows [m]
+MOVE_RGB = (45, 45, 45)  # the move arrows: dark, unlike the arms' approach arrows
+RECORDED_RGB = (150, 150, 150)  # the recorded ports' rings
+MOVE_LIFT_M = 0.02  # the move arrows float this far above the port plane, over the ghosts' bases
 
 
 def _cube(edge: float) -> tuple[np.ndarray, np.ndarray]:
@@ -100,12 +103,15 @@ class Scene:
         sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
         self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=view.workspace_size,
                                         wireframe=True, position=view.workspace_center)
+        # Parents of the working pattern and the reach dots, so that the Set-up view hides them at once.
+        self.pattern_frames = [sc.add_frame(name, show_axes=False) for name in ("/pattern", "/reach")]
         self.heat = None
         self.unvisited = None
         self.arrows = None  # the frame /pattern/arrows (its shafts and heads: _add_arrows)
         self._arrow_shafts = None  # one instance per arrow
         self.approach_arrows = None
         self.move_arrows = None  # recorded set-up → the ghosts
+        self.recorded_ports: dict = {}  # arm → the grey ring at its recorded port
         self.tolerance_nodes: dict = {}  # arm → (filled disk, rings) on the floor under its ghost
         self.reach_points: dict = {}
         self._drawn_reach: dict = {}  # arm → (pattern, parts) its points show
@@ -177,19 +183,34 @@ class Scene:
         self.approach_arrows = self.server.scene.add_arrows("/frame/approach", segs, cols, shaft_radius=0.002,
                                                             head_radius=0.006, head_length=0.015)
 
+    def show_pattern(self, visible: bool) -> None:
+        """The working pattern (heat map, voxels, arrows) and the reach dots, shown or hidden."""
+        for frame in self.pattern_frames:
+            frame.visible = visible
+
     def draw_moves(self, moves: dict) -> None:
-        """An arrow per arm from its recorded port to the ghost's, on the ghost's port plane:
-        moves is app.move.setup_moves (from/to with x, y [m]; to with height_m); removed when empty."""
+        """A grey ring at each arm's recorded port and a thick dark arrow from it to the ghost's,
+        just above the ghost's port plane (clear of its meshes): moves is app.move.setup_moves
+        (from/to with x, y [m]; to with height_m); removed when empty."""
+        for arm in [a for a in self.recorded_ports if a not in moves]:
+            self.recorded_ports.pop(arm).remove()
         if not moves:
             if self.move_arrows is not None:
                 self.move_arrows.remove()
                 self.move_arrows = None
             return
-        segs = np.array([[[m["from"]["x"], m["from"]["y"], m["to"]["height_m"]],
-                          [m["to"]["x"], m["to"]["y"], m["to"]["height_m"]]] for m in moves.values()])
-        cols = np.array([ARM_COLOURS[a] for a in moves], dtype=np.uint8)
-        self.move_arrows = self.server.scene.add_arrows("/moves", segs, cols, shaft_radius=0.0015, head_radius=0.005,
-                                                        head_length=0.01)
+        z = {arm: m["to"]["height_m"] + MOVE_LIFT_M for arm, m in moves.items()}
+        segs = np.array([[[m["from"]["x"], m["from"]["y"], z[arm]], [m["to"]["x"], m["to"]["y"], z[arm]]]
+                         for arm, m in moves.items()])
+        cols = np.tile(np.array([MOVE_RGB], dtype=np.uint8), (len(moves), 1))
+        self.move_arrows = self.server.scene.add_arrows("/moves", segs, cols, shaft_radius=0.004, head_radius=0.012,
+                                                        head_length=0.025)
+        a = np.linspace(0.0, 2 * np.pi, 33)
+        for arm, m in moves.items():
+            ring = np.column_stack([m["from"]["x"] + 0.015 * np.cos(a), m["from"]["y"] + 0.015 * np.sin(a),
+                                    np.full(len(a), z[arm])])
+            self.recorded_ports[arm] = self.server.scene.add_line_segments(
+                f"/recorded_ports/{arm}", np.stack([ring[:-1], ring[1:]], axis=1), RECORDED_RGB, line_width=4.0)
 
     def draw_tolerance(self, tolerances: dict) -> None:
         """Under each ghost, on the floor: its tolerance disk at the first level (filled, faint) and

@@ -18,7 +18,7 @@ import viser
 from scipy.spatial.transform import Rotation
 from viser._messages import FileTransferStartUpload
 
-from app import logs, move, scoring
+from app import logs, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls, NumberGuard
@@ -37,6 +37,7 @@ from app.dashboard.state import (
     default_view,
     display_name,
     export_filename,
+    export_notice,
     export_zip,
 )
 from app.dashboard.study_panel import StudyPanel
@@ -146,6 +147,7 @@ class Dashboard:
             h.on_update(lambda _: self.redraw())
         c.g_upload.on_upload(self._on_upload)
         c.g_optimise.on_click(lambda _: self.submit_optimum())
+        c.g_place_again.on_click(lambda _: self.submit_optimum())
         c.g_cancel.on_click(lambda _: self.opt.cancel())
         c.g_export.on_click(self._on_export)
         c.g_reset.on_click(lambda _: self.setup.toggle() if self.setup.on else
@@ -280,13 +282,15 @@ class Dashboard:
         if opt is None:
             return
         try:
-            data = export_zip(opt)
+            data = export_zip(opt, self.read_view())
         except Exception as exc:
             log.exception("export failed")
             self.notify("Export failed", str(exc), error=True, client=event.client)
             return
         event.client.send_file_download(export_filename(opt), data, save_immediately=True)
-        self.notify("Exported", f"{export_filename(opt)}: the optimum for {opt.recording}.", client=event.client)
+        notice = export_notice(opt, self.read_view())
+        self.notify("Exported", f"{export_filename(opt)}: the recommendation for {opt.recording}."
+                    + (f" ⚠ {notice}" if notice else ""), error=bool(notice), client=event.client)
 
     def _on_voxel_click(self, event) -> None:
         res = self.last_result
@@ -513,7 +517,8 @@ class Dashboard:
             scores = []
             for arm in logs.ARMS:
                 av = res.arms.get(arm)
-                sc.robot_frames[arm].visible = av is not None
+                # The Set-up view shows the placement alone: the ghosts, no robot in a replay pose.
+                sc.robot_frames[arm].visible = av is not None and not self.setup.on
                 self.controls.g_maps[arm].visible = av is not None
                 ghost = ghosts.arms.get(arm) if (ghosts is not None and av is not None) else None
                 sc.ghost_frames[arm].visible = ghost is not None
@@ -554,21 +559,24 @@ class Dashboard:
                         coupling, tols)
                     self._drawn_maps[arm] = (arrays, key)
             self.drawn_ghosts = posed
-            moves = move.setup_moves(res.recorded, {arm: g.base for arm, g in posed.items()},
-                                     next(iter(posed.values())).base_z) if res.recorded and posed else {}
+            # The move is the recommendation's, with the ghosts that show it.
+            moves = {arm: m for arm, m in opt.recommendation.moves.items() if arm in posed} if posed and opt else {}
             sc.draw_moves(moves)
             tolerances = {arm: ts for arm, ts in tolerances.items() if arm in posed}
             sc.draw_tolerance(tolerances)
             self.setup.draw(posed, tolerances, moves)
+            sc.show_pattern(not self.setup.on)
             self.controls.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)
             self.controls.g_frame_note.content = f"Frame: {res.frame_note}"
             sc.draw_approach(res.approach)
             shown = self.optimum if self.optimum is not None else opt
             if shown is not None:
+                running = self._optimising is not None
+                self.controls.g_recommendation.content = readouts.recommendation_text(shown, view, running)
+                self.controls.g_place_again.visible = bool(shown.stale(view)) and not running
                 self.controls.g_optimum.content = readouts.optimum_text(
-                    shown, view, self._optimising is not None, state.pair_at_view_alpha(shown, view, pv)) + (
-                    "\n\n" + readouts.moves_text(moves) if moves else "") + (
+                    shown, view, running, state.pair_at_view_alpha(shown, view, pv)) + (
                     "\n\n" + readouts.tolerance_text(tolerances) if tolerances else "")
             if self.study is not None:
                 self.study.draw()

@@ -16,6 +16,7 @@ SETUP_FOV_RAD = np.radians(8.0)  # a narrow field from far above: close to ortho
 SETUP_VIEW_M = 0.5  # the width of table in view
 LABEL_SCALE = 2.2  # labels this many times viser's screen font size
 HEADING_M = 0.08  # the arrow along each arm's body direction
+FRAME_MARGIN_M = 0.4  # room around the ports for their labels
 
 
 class SetupViewPanel:
@@ -26,18 +27,20 @@ class SetupViewPanel:
         self.on = False
         self._nodes: list = []
         self._labels = 0
+        self._focus = None  # (centre (3,), width [m]) of the ports last drawn: where the camera looks
         with gui.add_folder("Set-up"):
             self.g_toggle = gui.add_button("Set-up view", hint="a top-down view of the placement for the room: "
                                                                "ports, directions, tolerance, separation")
         self.g_toggle.on_click(lambda _: self.toggle())
 
     def toggle(self) -> None:
-        """On or off, for every connected page; then the labels are drawn (or removed)."""
+        """On or off, for every connected page: the labels are drawn (or removed), then each page's
+        camera is framed on the ports."""
         self.on = not self.on
         self.g_toggle.label = "Leave set-up view" if self.on else "Set-up view"
+        self.dash.redraw()
         for client in self.dash.server.get_clients().values():
             self.point_camera(client)
-        self.dash.redraw()
 
     def point_camera(self, client) -> None:
         """A page's camera: straight down over the workspace centre with the set-up view on, else
@@ -46,8 +49,9 @@ class SetupViewPanel:
             client.camera.fov = USUAL_FOV_RAD
             self.dash.reset_camera(client)
             return
-        c = np.asarray(self.dash.view.workspace_center)
-        height = SETUP_VIEW_M / (2 * np.tan(SETUP_FOV_RAD / 2))
+        c, width = self._focus if self._focus is not None else (np.asarray(self.dash.view.workspace_center),
+                                                                SETUP_VIEW_M)
+        height = width / (2 * np.tan(SETUP_FOV_RAD / 2))
         client.camera.fov = float(SETUP_FOV_RAD)
         client.camera.up_direction = (0.0, 0.0, 1.0)
         # A hair off the vertical: looking exactly along "up" leaves the camera's roll undefined.
@@ -61,8 +65,14 @@ class SetupViewPanel:
             node.remove()
         self._nodes, self._labels = [], 0
         if not self.on or not ghosts:
+            self._focus = None
             return
         sc = self.dash.server.scene
+        ports = np.array([[g.base.x, g.base.y, g.base_z] for g in ghosts.values()]
+                         + [[m["from"]["x"], m["from"]["y"], m["to"]["height_m"]] for m in moves.values()])
+        # The ports, their labels beyond the heading arrows and the rings all in view.
+        spread = float(np.ptp(ports[:, :2], axis=0).max())
+        self._focus = (ports.mean(axis=0), max(SETUP_VIEW_M, spread + FRAME_MARGIN_M))
         for arm, g in ghosts.items():
             b, z = g.base, g.base_z
             body = np.append(b.body_direction(), 0.0)
@@ -74,8 +84,9 @@ class SetupViewPanel:
                 lines.append(f"± {t.radius_m * 100:.1f} cm, ±{min(t.theta_margin_deg):.0f}° ({t.level:.0%})"
                              if t.radius_m > 1e-4 else f"no room: {t.limited_by}")
             m = moves.get(arm)
-            if m is not None:
-                lines.append(f"move {m['distance_cm']:.1f} cm, turn {m['dtheta_deg']:+.1f}°")
+            if m is not None:  # from the grey ring: the recorded port
+                sense = "counter-clockwise" if m["dtheta_deg"] > 0 else "clockwise"
+                lines.append(f"from the grey ring: {m['distance_cm']:.1f} cm, turn {abs(m['dtheta_deg']):.1f}° {sense}")
             where = tuple(port + 1.6 * HEADING_M * body)  # beyond the arrow's tip, clear of the other arm
             self._nodes.append(sc.add_label(f"/setup/label_{arm}", "\n".join(lines), position=where,
                                             font_screen_scale=LABEL_SCALE, anchor="center-center"))

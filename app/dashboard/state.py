@@ -20,11 +20,12 @@ import zipfile
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import clearance, frames, logs, move, optimize, pair, pattern, pipeline, report, scoring
+from app import clearance, frames, logs, move, optimize, pair, pattern, pipeline, recommendation, report, scoring
 from app import kinematics as kin
 from app.base_pose import BasePose
 from app.clearance import CLEARANCE, PORT_SEPARATION
@@ -110,8 +111,9 @@ class View:
     port_separation: float = PORT_SEPARATION
     port_regions: tuple = ()
     pose_rank: int = 0  # the representative pose the robots and ghosts are drawn in (0: the most visited)
-    # The robust optimum's cart error (radius [m], Θ [°]; (0, 0): none): an optimisation setting only.
-    cart_error: tuple = (0.0, 0.0)
+    # The cart error the recommendation is robust to (radius [m], Θ [°]; (0, 0): none): an
+    # optimisation setting only.
+    cart_error: tuple = (Settings.robust_radius, Settings.robust_theta_deg)
     weighting: str = "voxel"  # how a visited representative pose counts (app.pattern.WEIGHTINGS)
     # The arms' tilted mounts, ((arm, R_tilt rows), …): a recorded set-up's (Session.mount); () upright.
     base_tilt: tuple = ()
@@ -215,41 +217,26 @@ def pair_at_view_alpha(opt, view: View, pv):
     return pv.optimum_pair if pv is not None else None
 
 
-def ghost_placements(opt, view: View, pv) -> dict:
-    """Where the ghosts of ``opt`` stand while ``view`` is on screen (pv: the view's PairView or
-    None): arm → (BasePose, exact score, from_pair) for the view's arms that opt placed. The pair
-    optimum holds at the α it was computed for; at another α the ghosts show the pair placed
-    again there (once the clearance worker has), else each arm's own exact optimum at the view's
-    α (of its exact candidates). Empty when opt is None or of another recording. Pure: no
-    scoring."""
+def ghost_placements(opt, view: View, pv=None) -> dict:
+    """Where the ghosts of ``opt`` stand while ``view`` is on screen: arm → (BasePose, exact
+    score, from_pair) of its recommendation (app.recommendation) for the view's arms, whatever
+    the controls say since (the panels say when they differ: OptimumResult.stale). Empty when
+    opt is None or of another recording. pv is not used: the ghosts are the one recommendation.
+    Pure: no scoring."""
     if opt is None or opt.recording != view.recording:
         return {}
-    here = pair_at_view_alpha(opt, view, pv)
-    out = {}
-    for arm in view.arms:
-        r = opt.arms.get(arm)
-        if r is None:
-            continue
-        if here is not None and here.feasible:
-            out[arm] = (BasePose.from_array(here.bases[arm]), float(here.scores[arm]), True)
-        else:
-            g = r.optimum_at(view.alpha)
-            out[arm] = (g.base, g.exact, False)
-    return out
+    rec = opt.recommendation
+    from_pair = rec.kind != recommendation.EACH_ARM
+    return {arm: (rec.bases[arm], float(rec.scores[arm]), from_pair) for arm in view.arms if arm in rec.bases}
 
 
 def ghost_tolerance(opt, placements: dict) -> dict:
     """arm → the tolerances (app.tolerance.Tolerance, one per level) of the ghosts at
-    ``placements`` (:func:`ghost_placements`): the pair's when the ghost is the pair's, else the
-    arm's; only where they were computed for that very base (an optimum at another α has none)."""
-    out = {}
-    for arm, (base, _, from_pair) in placements.items():
-        r = opt.arms[arm]
-        ts = opt.pair.tolerance.get(arm, []) if from_pair and opt.pair is not None else r.tolerance
-        ts = [t for t in ts if np.allclose(t.base, base.to_array(), rtol=0, atol=1e-12)]
-        if ts:
-            out[arm] = ts
-    return out
+    ``placements`` (:func:`ghost_placements`): the recommendation's, where it has them."""
+    if not placements:
+        return {}
+    rec = opt.recommendation
+    return {arm: list(rec.tolerance[arm]) for arm in placements if rec.tolerance.get(arm)}
 
 
 #: The score maps' collision shading: this many bases per axis, checked at this many moments
@@ -307,6 +294,24 @@ class OptimumResult:
     @property
     def recording(self) -> str:
         return self.view.recording
+
+    @cached_property
+    def recommendation(self):
+        """The one placement to set up (app.recommendation.Recommendation), with its move from
+        the recorded set-up (provenance's ``move``)."""
+        return report.recommendation(self.settings, self.arms, self.provenance, self.pair)
+
+    def stale(self, view: View) -> list[str]:
+        """How the controls on screen differ from what the recommendation was computed for, α
+        included (empty: it is current)."""
+        out = self.differences(view)
+        if view.recording == self.recording and not np.isclose(view.alpha, self.settings.alpha):
+            out.insert(0, f"α {self.settings.alpha:.2f} (on screen: {view.alpha:.2f})")
+        cart = (self.settings.robust_radius, self.settings.robust_theta_deg)
+        if not np.allclose(view.cart_error, cart):
+            out.append(f"cart error {cart[0] * 100:g} cm, ±{cart[1]:g}° (on screen: {view.cart_error[0] * 100:g} cm, "
+                       f"±{view.cart_error[1]:g}°)")
+        return out
 
     def differences(self, view: View) -> list[str]:
         """How ``view`` differs from the settings this optimum was computed with (empty: it does
@@ -856,8 +861,15 @@ class Session:
             patterns[arm] = (wp, wpt)
 
         def result(placement) -> OptimumResult:
+            provenance = dict(placed.provenance(view.recording))
+            if placed.train.rcm:  # the recording says where its arms were: the move from there
+                rec = recommendation.recommend(placement.arms, placement.pair, settings)
+                recorded = placed.train.placements
+                provenance["move"] = move.recommended_moves(
+                    recorded, rec.bases, rec.scores, {arm: p[0] for arm, p in patterns.items()},
+                    {arm: placed.train.arm(arm) for arm in rec.bases if arm in recorded}, settings)
             return OptimumResult(view, settings, placement.arms, {arm: p[0] for arm, p in patterns.items()},
-                                 placement.pair, placed.provenance(view.recording), complete=placement.complete)
+                                 placement.pair, provenance, complete=placement.complete)
 
         placement = pipeline.optimize(
             patterns, {arm: placed.train.arm(arm) for arm in patterns}, settings, cancel=cancel,
@@ -866,11 +878,27 @@ class Session:
         return result(placement)
 
 
-def export_zip(opt: OptimumResult) -> bytes:
-    """result.json, contour PNGs and report.html of an optimisation, zipped for download."""
+def export_notice(opt: OptimumResult, view: View | None) -> str:
+    """What an export of ``opt`` is for, where the controls on screen (``view``) differ from
+    what it was computed for; "" where they do not."""
+    diff = opt.stale(view) if view is not None else []
+    if not diff:
+        return ""
+    return ("This is the recommendation computed for " + "; ".join(diff)
+            + ". It is not one for the settings on screen when it was exported: optimise again for those.")
+
+
+def export_zip(opt: OptimumResult, view: View | None = None) -> bytes:
+    """result.json, contour PNGs and report.html of an optimisation, zipped for download; with the
+    move from the recorded set-up where there is one, and (view: the controls on screen) a
+    notice on the sheet and in result.json where they differ from the optimisation's."""
     buf = io.BytesIO()
+    provenance = dict(opt.provenance)
+    notice = export_notice(opt, view)
+    if notice:
+        provenance["notice"] = notice
     with tempfile.TemporaryDirectory() as tmp:
-        paths = report.write_outputs(tmp, opt.settings, opt.arms, title=opt.recording, provenance=opt.provenance,
+        paths = report.write_outputs(tmp, opt.settings, opt.arms, title=opt.recording, provenance=provenance,
                                      pair=opt.pair)
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             for p in paths.values():
