@@ -459,8 +459,7 @@ def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_pa
         assert d.optimum.settings.tilt("right") is None
         assert d.wait_idle(60)
         ghost = d.scene.ghost_frames["left"]
-        b = d.optimum.pair.bases["left"] if d.optimum.pair is not None and d.optimum.pair.feasible \
-            else d.optimum.arms["left"].refined.to_array()
+        b = d.optimum.recommendation.bases["left"].to_array()  # the ghosts show the recommendation
         w, x, y, z = ghost.wxyz
         expected = base_transform(b, d.optimum.settings.base_z, tilts["left"])
         np.testing.assert_allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), expected[:3, :3], atol=1e-9)
