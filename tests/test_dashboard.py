@@ -283,7 +283,7 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
         assert "set-up view, 3 labels" in dash.controls.g_scene.content
         page = SimpleNamespace(camera=SimpleNamespace())  # what a connected page's camera is set to
         dash.setup.point_camera(page)
-        c = np.asarray(dash.view.workspace_center)
+        c = np.mean([[g.base.x, g.base.y, g.base_z] for g in ghosts.values()], axis=0)  # framed on the ports
         look = np.asarray(page.camera.look_at) - np.asarray(page.camera.position)
         assert np.asarray(page.camera.look_at) == pytest.approx(c)
         assert np.degrees(np.arccos(-look[2] / np.linalg.norm(look))) < 0.1  # straight down
@@ -380,17 +380,16 @@ def test_the_recording_frame_control_places_the_data_and_says_how(dash):
 
 
 @pytest.mark.slow
-def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
+def test_the_ghost_stays_at_the_recommendation_as_the_alpha_slider_moves(dash):
     _optimise(dash)
-    dash.controls.g_arm.value = "left"  # one arm: its own optimum (both arms: the pair, next test)
+    dash.controls.g_arm.value = "left"  # one arm on screen: the recommendation's left port
     assert dash.live.wait_idle(60)
-    opt = dash.optimum.arms["left"]
+    opt, rec = dash.optimum.arms["left"], dash.optimum.recommendation
     assert opt.alpha == pytest.approx(0.5)
-    # At the optimisation's own α the ghost is the pair's: its tolerance is the pair's, in the panel.
-    both = dash.optimum.pair
-    assert both.tolerance["left"][0].sentence("left") in dash.controls.g_optimum.content
-    assert state.ghost_tolerance(dash.optimum, {"left": (opt.refined.base, opt.refined.exact, False)}) == \
-        {"left": opt.tolerance}  # an arm's own optimum: its own tolerance
+    # The ghost's tolerance is the recommendation's, in the panel.
+    assert rec.tolerance["left"][0].sentence("left") in dash.controls.g_optimum.content
+    placed = state.ghost_placements(dash.optimum, dash.view)
+    assert state.ghost_tolerance(dash.optimum, placed) == {"left": rec.tolerance["left"]}
     with dash.draw_lock:
         dash.scene.draw_tolerance({"left": opt.tolerance})
         disk, rings = dash.scene.tolerance_nodes["left"]
@@ -399,28 +398,16 @@ def test_ghosts_follow_the_alpha_slider_to_the_exact_optimum(dash):
         assert len(rings.points) == 72 * len([t for t in opt.tolerance if t.radius_m > 0])
         dash.scene.draw_tolerance({})
         assert not dash.scene.tolerance_nodes
-    at = {}
+    b = rec.bases["left"]
     for alpha in (1.0, 0.2):
         dash.controls.g_alpha.value = alpha
         assert dash.live.wait_idle(60)
-        assert "left" not in dash.scene.tolerance_nodes  # computed for the optimum at 0.5 only: not drawn here
-        g = opt.grid_optimum(alpha)
         pos, wxyz = dash.scene.ghost_frames["left"].position, dash.scene.ghost_frames["left"].wxyz
-        assert pos[:2] == pytest.approx((g.x, g.y), abs=1e-9)
-        assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) == pytest.approx(g.theta_deg, abs=1e-6)
-        assert f"exact optimum at α = {alpha:.2f}" in dash.controls.g_optimum.content
-        at[alpha] = tuple(pos)
-    assert at[1.0] != at[0.2]
-    dash.controls.g_alpha.value = 0.5  # the optimisation's own α: the pair optimum (both arms placed together)
-    assert dash.live.wait_idle(60)
-    both = dash.optimum.pair
-    assert both is not None and both.feasible
-    assert dash.scene.ghost_frames["left"].position[:2] == pytest.approx(tuple(both.bases["left"][:2]), abs=1e-9)
-    assert "follow the α slider" not in dash.controls.g_optimum.content
-    assert "Both arms together" in dash.controls.g_optimum.content
-    # The pair's own tolerance, under its constraints: a disk only where it leaves room.
-    assert both.tolerance["left"][0].sentence("left") in dash.controls.g_optimum.content
-    assert ("left" in dash.scene.tolerance_nodes) == (both.tolerance["left"][0].radius_m > 0)
+        assert pos[:2] == pytest.approx((b.x, b.y), abs=1e-9)
+        assert np.degrees(2 * np.arctan2(wxyz[3], wxyz[0])) % 360 == pytest.approx(b.theta_deg % 360, abs=1e-6)
+        g = opt.grid_optimum(alpha)  # each arm alone at this α: in the details only
+        assert f"exact optimum at α = {alpha:.2f}: left X {g.x * 100:.1f} cm" in dash.controls.g_optimum.content
+        assert f"α 0.50 (on screen: {alpha:.2f})" in dash.controls.g_recommendation.content
 
 
 @pytest.mark.slow

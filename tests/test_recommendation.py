@@ -63,5 +63,5 @@ def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_all
     short = [arm for arm, ts in rec.tolerance.items() if ts[0].radius_m < s.robust_radius - 5e-5]
     lines = rec.room_lines()
     assert len(lines) == len(short) and all(any(f"the {arm} " in line for line in lines) for arm in short)
-    for arm, ts in rec.tolerance.items():  # every constraint holds over the cart error: never "no room"
+    for ts in rec.tolerance.values():  # every constraint holds over the cart error: never "no room"
         assert ts[0].radius_m > 0.0 and (ts[0].limited_by == "score" or ts[0].radius_m >= s.robust_radius - 5e-5)

@@ -198,10 +198,11 @@ def test_the_cli_reads_a_bag_and_records_its_exact_frame_and_set_up(tmp_path, op
         assert got == pytest.approx({k: v for k, v in p.items() if k != "R_tilt"}, abs=1e-9)
     assert result["settings"]["frame"] is None  # the default for a bag: exact, redone from the bag itself
     out = capsys.readouterr().out
-    assert "your recorded set-up → the recommendation:" in out
+    assert "RECOMMENDATION:" in out and "from your recorded set-up:" in out
+    assert result["recommendation"]["move"] == result["move"]
     for arm in ("left", "right"):
         m = result["move"][arm]
-        to = result["pair"]["bases"][arm] if result["pair"]["feasible"] else result["arms"][arm]["refined"]
+        to = result["recommendation"]["bases"][arm]
         assert m["dx_cm"] == pytest.approx((to["x"] - placements[arm]["x"]) * 100, abs=1e-9)
         assert m["score_recommended"] == pytest.approx(to["exact"], rel=1e-12)
         assert set(m["replay"]) >= {"recorded set-up", "recommendation"}

@@ -76,11 +76,7 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
         shown = "; ".join(f"{arm} X {g.x * 100:.1f} cm, Y {g.y * 100:.1f} cm, Θ {g.theta_deg:.1f}°, "
                           f"exact {g.exact:.1f}"
                           for arm, g in ((a, r.optimum_at(view.alpha)) for a, r in opt.arms.items()))
-        if opt.pair is None or set(view.arms) != {"left", "right"}:
-            head += (f"  \nThe ghosts follow the α slider: they show the exact optimum at α = {view.alpha:.2f} "
-                     f"({shown}).")
-        else:
-            head += f"  \nEach arm alone, the exact optimum at α = {view.alpha:.2f}: {shown}."
+        head += f"  \nEach arm alone, the exact optimum at α = {view.alpha:.2f}: {shown}."
         head += (f" The exact grid's two score parts serve every α; the refined optimum below (and Table I) "
                  f"are at α = {opt.view.alpha:.2f}.")
     if opt.pair is not None:
@@ -95,12 +91,11 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
             if not np.isclose(view.alpha, opt.settings.alpha):
                 again = pair_here
                 if again is None:
-                    head += (f"  \n⚠ Placing the pair at α = {view.alpha:.2f}…; until then the ghosts show each "
-                             "arm's own exact optimum, without the two-arm constraints.")
+                    head += f"  \n⏳ Placing the pair at α = {view.alpha:.2f} for a preview…"
                 else:
                     a = again.to_dict()
-                    head += (f"  \nAt α = {view.alpha:.2f} the ghosts show the pair placed again from the exact "
-                             "grid candidates: " + "; ".join(
+                    head += (f"  \nAt α = {view.alpha:.2f} the pair would be (placed again from the exact grid "
+                             "candidates, a preview: Place again makes a recommendation of it): " + "; ".join(
                                  f"{arm} X {b['x'] * 100:.1f} cm, Y {b['y'] * 100:.1f} cm, Θ {b['theta_deg']:.1f}°"
                                  for arm, b in a["bases"].items())
                              + f" (given up {a['score_lost_pct']:.1f} %)." + ("" if a["feasible"] else
