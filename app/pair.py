@@ -143,6 +143,9 @@ class RobustPair:
     nominal_exact: dict
     nominal_worst: dict
     nominal_holds: bool
+    # Where no pair is robust: the nominal pair's smallest clearance [m] with both arms anywhere on
+    # their error points (clearance_under_error), what the clearance would have to be lowered to.
+    nominal_clearance_m: float | None = None
 
     @property
     def gives_up(self) -> float:
@@ -160,7 +163,9 @@ class RobustPair:
                 "bases": {arm: pose(self.pair.bases[arm], self.exact[arm], self.worst[arm]) for arm in self.exact},
                 "nominal": {"bases": {arm: {"exact": self.nominal_exact[arm], "worst": self.nominal_worst[arm]}
                                       for arm in self.exact},
-                            "worst": sum(self.nominal_worst.values()), "holds_under_error": self.nominal_holds},
+                            "worst": sum(self.nominal_worst.values()), "holds_under_error": self.nominal_holds,
+                            **({"clearance_under_error_m": self.nominal_clearance_m}
+                               if self.nominal_clearance_m is not None else {})},
                 "worst": sum(self.worst.values()), "gives_up": self.gives_up, "gains": self.gains,
                 "clearance": self.pair.clearance, "warnings": self.pair.warnings()}
 
@@ -680,17 +685,34 @@ def _clear_under(search: _Search, off_left: np.ndarray, off_right: np.ndarray, s
     """Whether every combination of the left arm at ``off_left`` (k, 3) and the right at
     ``off_right`` (l, 3) keeps the clearance on ``samples``, and (with ``verify``) the worst one
     on every sample."""
+    return _worst_clearance(search, off_left, off_right, samples, verify, search.s.clearance) >= search.s.clearance
+
+
+def _worst_clearance(search: _Search, off_left: np.ndarray, off_right: np.ndarray, samples: np.ndarray,
+                     verify: bool = True, stop_below: float = -np.inf) -> float:
+    """The smallest clearance [m] over every combination of the left arm at ``off_left`` (k, 3)
+    and the right at ``off_right`` (l, 3) on ``samples``, and (with ``verify``) of the worst
+    combination on every sample; a combination stops at its first sample below ``stop_below``
+    (its value is then below it, not its minimum)."""
     rows = {arm.arm: arm.packed(off, samples).astype(np.float32)
             for arm, off in ((search.left, off_left), (search.right, off_right))}
     pairs = np.stack(np.meshgrid(np.arange(len(off_left)), np.arange(len(off_right)), indexing="ij"),
                      axis=-1).reshape(-1, 2)
-    values = _pair_clearance(rows["left"], rows["right"], search.radius, pairs, search.s.clearance)
-    if values.min() < search.s.clearance:
-        return False
-    if not verify:
-        return True
+    values = _pair_clearance(rows["left"], rows["right"], search.radius, pairs, stop_below)
+    worst = float(values.min())
+    if worst < stop_below or not verify:
+        return worst
     i, j = pairs[int(np.argmin(values))]
-    return bool(search.full(off_left[i], off_right[j]).distance.distance.min() >= search.s.clearance)
+    return min(worst, float(search.full(off_left[i], off_right[j]).distance.distance.min()))
+
+
+def clearance_under_error(trajectories: dict, bases: dict, settings: Settings, error) -> float:
+    """The smallest clearance [m] of a pair of bases (arm → (3,)) with each arm anywhere on its
+    cart error's points (:func:`error_points`), over the recording: the worst combination on the
+    samples where the pair comes closest and a spread, then on every sample."""
+    search = _nominal_search(trajectories, bases, settings)
+    return _worst_clearance(search, error_points(bases["left"], error), error_points(bases["right"], error),
+                            _tolerance_samples(search, bases))
 
 
 def _violations(search: _Search, free: clearance.PairReplay, bl, br) -> list[str]:
@@ -789,9 +811,12 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
                                                           result.bases, {a: v[0] for a, v in mine.items()},
                                                           scorers, s.tolerance_levels, error))
         result.timings_s["tolerance"] = time.perf_counter() - t0
+    holds = nominal.feasible and _holds_under_error(trajectories, nominal.bases, s, error)
+    # Where none is robust: how far the clearance would have to come down for the nominal pair.
+    below = (clearance_under_error(trajectories, nominal.bases, s, error)
+             if not result.feasible and nominal.feasible and s.clearance is not None else None)
     return RobustPair(error, result, {a: v[0] for a, v in mine.items()}, {a: v[1] for a, v in mine.items()},
-                      {a: v[0] for a, v in theirs.items()}, {a: v[1] for a, v in theirs.items()},
-                      nominal.feasible and _holds_under_error(trajectories, nominal.bases, s, error))
+                      {a: v[0] for a, v in theirs.items()}, {a: v[1] for a, v in theirs.items()}, holds, below)
 
 
 def _holds_under_error(trajectories: dict, bases: dict, settings: Settings, error) -> bool:

@@ -37,6 +37,9 @@ class Recommendation:
     worst: dict = field(default_factory=dict)
     notes: tuple = ()
     moves: dict = field(default_factory=dict)
+    # arm → the radius [m] at the first level around the arm's own optimum: whether the score's
+    # shape, rather than the constraints, is what leaves little room.
+    own_room_m: dict = field(default_factory=dict)
 
     def with_moves(self, moves: dict) -> Recommendation:
         return replace(self, moves=dict(moves))
@@ -80,6 +83,9 @@ class Recommendation:
             if t.limited_by == "score":
                 why = (f"the {arm} arm's score falls by {t.level:.0%} within {t.radius_m * 100:.1f} cm of its mark "
                        f"(at the same Θ)")
+                own = self.own_room_m.get(arm)
+                if own is not None and own < goal - 5e-5:
+                    why += f", as it does within {own * 100:.1f} cm of the arm's own best: the score's shape"
                 if arm in self.worst and self.scores[arm]:
                     drop = 1.0 - self.worst[arm] / self.scores[arm]
                     why += (f"; over the whole cart error it stays within {drop:.1%} (worst {self.worst[arm]:.1f}), "
@@ -127,6 +133,7 @@ def recommend(results: dict, pair, settings) -> Recommendation:
     app.pair.PairResult or None) at settings (app.settings.Settings, its α and cart error)."""
     error, alpha = settings.cart_error, float(settings.alpha)
     notes = []
+    own = {arm: r.tolerance[0].radius_m for arm, r in results.items() if r.tolerance}
     if pair is not None:
         rp = pair.robust
         if rp is not None and rp.pair.feasible:
@@ -134,13 +141,14 @@ def recommend(results: dict, pair, settings) -> Recommendation:
                          f"up {rp.gives_up:.1f} of the summed score on the marks against the nominal pair, which "
                          + ("keeps" if rp.nominal_holds else "does not keep") + " every constraint over that error.")
             return Recommendation(ROBUST_PAIR, alpha, _poses(rp.pair.bases), dict(rp.exact), dict(rp.pair.tolerance),
-                                  error, dict(rp.worst), tuple(notes))
+                                  error, dict(rp.worst), tuple(notes), own_room_m=own)
         if rp is not None:
             notes.append(f"No pair keeps every constraint with the cart {error.radius_m * 100:g} cm and "
-                         f"±{error.theta_deg:g}° off its mark ({rp.pair.message}); this is the nominal pair.")
+                         f"±{error.theta_deg:g}° off its mark ({rp.pair.message}) This is the nominal pair"
+                         + (": " + "; ".join(_relax(pair, rp, settings)) if pair.feasible else "") + ".")
         if pair.feasible:
             return Recommendation(PAIR, alpha, _poses(pair.bases), {a: float(v) for a, v in pair.scores.items()},
-                                  dict(pair.tolerance), None, {}, tuple(notes))
+                                  dict(pair.tolerance), None, {}, tuple(notes), own_room_m=own)
         notes.append(f"No pair meets the two-arm constraints: {pair.message} Each arm's own placement is shown; "
                      f"together they violate {'; '.join(pair.unconstrained_violations)}.")
     bases, scores, tolerance, worst = {}, {}, {}, {}
@@ -153,7 +161,26 @@ def recommend(results: dict, pair, settings) -> Recommendation:
     if worst:
         notes.append(f"Robust to {error.radius_m * 100:g} cm and ±{error.theta_deg:g}° of cart error: within it the "
                      "score stays at least the worst shown.")
-    return Recommendation(EACH_ARM, alpha, bases, scores, tolerance, error if worst else None, worst, tuple(notes))
+    return Recommendation(EACH_ARM, alpha, bases, scores, tolerance, error if worst else None, worst, tuple(notes),
+                          own_room_m=own)
+
+
+def _relax(pair, rp, settings) -> list[str]:
+    """What to relax, and by how much, for the nominal (feasible) ``pair`` to keep its
+    constraints over the cart error that no pair keeps them over (rp: app.pair.RobustPair)."""
+    from app import clearance
+
+    e, out = rp.error, []
+    sep = clearance.port_separation(pair.bases["left"], pair.bases["right"])
+    if settings.port_separation > 0 and sep < settings.port_separation + 2 * e.radius_m:
+        room = sep - 2 * e.radius_m
+        out.append(f"its ports are {sep * 100:.1f} cm apart, so the separation holds {e.radius_m * 100:g} cm off "
+                   + (f"only if lowered to {room * 100:.1f} cm" if room > 0 else "only if it is off"))
+    c = rp.nominal_clearance_m
+    if c is not None and settings.clearance is not None and c < settings.clearance:
+        out.append(f"off by the cart error its arms come within {c * 100:.1f} cm, so lower the clearance to that"
+                   if c > 0 else f"off by the cart error its arms overlap by {-c * 100:.1f} cm")
+    return out + [f"or place the cart more exactly than {e.radius_m * 100:g} cm and ±{e.theta_deg:g}°"]
 
 
 def from_result(d: dict) -> dict:

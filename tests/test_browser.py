@@ -100,6 +100,7 @@ class SceneWatcher:
         self.positions: dict[str, tuple] = {}  # node name → last position / wxyz the browser was sent
         self.orientations: dict[str, tuple] = {}
         self.points: dict[str, np.ndarray] = {}  # arrows and line segments: node name → (n, 2, 3) float32
+        self.texts: dict[str, str] = {}  # labels: node name → text
 
     def attach(self, page) -> None:
         page.on("websocket", lambda ws: ws.on("framereceived", self._on_frame))
@@ -129,6 +130,8 @@ class SceneWatcher:
                 self.orientations[m["name"]] = tuple(m["wxyz"])
             elif "name" in m and isinstance(m.get("props"), dict) and "virtual" in m:
                 self.nodes[m["name"]] = (m["type"], self._instances(m["props"], lengths))
+                if isinstance(m["props"].get("text"), str):
+                    self.texts[m["name"]] = m["props"]["text"]
                 ref = m["props"].get("points")
                 if m["type"] in ("ArrowMessage", "LineSegmentsMessage") and isinstance(ref, dict):
                     i = ref["__binary_index"]
@@ -275,8 +278,9 @@ def test_optimise_shows_ghost_robots_and_fills_the_panel(page):
     _choose(page, "Budget", ANSWER_ONLY)
     page.get_by_role("button", name="Optimise").click()
     _wait_text(page, r"Optimum found", timeout_s=240)
-    panel = page.get_by_text(re.compile(r"left arm.*X -?\d+\.\d cm")).first.inner_text()
-    assert "cm" in panel and "°" in panel
+    box = page.get_by_text(re.compile(r"left port: X -?\d+\.\d cm")).first.inner_text()
+    assert "room" in box and "°" in box  # the recommendation's box, first in the panel
+    page.get_by_text("Details", exact=True).first.click()  # the engineers' fold: each arm alone, the surrogates
     _wait_text(page, r"budget “answer only”")
     _wait_text(page, r"ghosts left, right", timeout_s=30)
     page.screenshot(path=str(ARTIFACTS / "dashboard_optimum.png"))
@@ -354,46 +358,56 @@ def _choose(page, label: str, option: str) -> None:
     page.get_by_role("option", name=option, exact=True).click()
 
 
-def test_dragging_alpha_moves_the_ghosts_to_the_exact_optimum(page, scene_watcher):
-    import numpy as np
+def _box_port(page, arm: str) -> tuple[float, float, float]:
+    """X [cm], Y [cm], Θ [°] of an arm's port as the recommendation's box prints them."""
+    text = page.get_by_text(re.compile(rf"{arm} port: X -?[\d.]+ cm")).first.inner_text()
+    return tuple(float(v) for v in re.search(rf"{arm} port: X (-?[\d.]+) cm, Y (-?[\d.]+) cm, Θ (-?[\d.]+)°",
+                                             text).groups())
 
-    from app.optimize import ANSWER_GRID
+
+def test_after_alpha_changes_the_box_the_set_up_view_and_the_export_agree_and_say_they_differ(
+        page, scene_watcher, tmp_path):
+    import json
+    import zipfile
 
     _wait_text(page, r"Optimum for operator_a \(α = 0\.00,")  # optimised at α = 0 (the α test's)
-    grid = ANSWER_GRID  # the exact grid of the answer the optimise test asked for
-    # One arm on screen: its ghost follows its own exact optimum (with both arms, the pair
-    # placed again at that α: tests/test_dashboard.py).
-    _choose(page, "Arm", "left")
-    _wait_text(page, r"Up to date")
+    ports = {arm: _box_port(page, arm) for arm in ("left", "right")}
+
+    def ghosts_at_box():  # the ghosts stand where the box says (to its rounding)
+        pos = {arm: scene_watcher.positions.get(f"/ghosts/{arm}") for arm in ports}
+        return all(p is not None and abs(p[0] * 100 - ports[a][0]) < 0.051 and abs(p[1] * 100 - ports[a][1]) < 0.051
+                   for a, p in pos.items())
+
+    assert _until(page, ghosts_at_box, timeout_s=30)
     thumb = _slider(page, "α (unvisited weight)")
     thumb.focus()
-    seen = {}
-    # The optimisation ran at α = 0 (the α test left it there): α = 1 and 0.1 are other α.
-    for keys, alpha in ((["End"], 1.0), (["Home"] + ["ArrowRight"] * 10, 0.1)):
-        for key in keys:
-            thumb.press(key)
-        assert thumb.get_attribute("aria-valuenow") == f"{alpha:g}"
-        _wait_text(page, rf"exact optimum at α = {alpha:.2f}", timeout_s=60)
-        text = page.get_by_text(re.compile(rf"exact optimum at α = {alpha:.2f}")).first.inner_text()
-        x, y, theta_deg, shown = (float(v) for v in re.search(
-            r"left X (-?[\d.]+) cm, Y (-?[\d.]+) cm, Θ (-?[\d.]+)°, exact ([\d.]+)", text).groups())
-        x, y, theta = x / 100, y / 100, np.radians(theta_deg)
-
-        def at_optimum(x=x, y=y, theta=theta):  # the ghost stands where the panel says (to the panel's rounding)
-            pos, wxyz = scene_watcher.positions.get("/ghosts/left"), scene_watcher.orientations.get("/ghosts/left")
-            return (pos is not None and wxyz is not None and abs(pos[0] - x) < 6e-4 and abs(pos[1] - y) < 6e-4
-                    and abs(2 * np.arctan2(wxyz[3], wxyz[0]) - theta) < np.radians(0.06))
-
-        assert _until(page, at_optimum, timeout_s=30), (scene_watcher.positions.get("/ghosts/left"), (x, y, theta))
-        pos, wxyz = scene_watcher.positions["/ghosts/left"], scene_watcher.orientations["/ghosts/left"]
-        best, here = _exact_scores("left", alpha, grid, (pos[0], pos[1], 2 * np.arctan2(wxyz[3], wxyz[0])))
-        # Scored here, independently: the ghost's base is at least as good as the whole grid's best.
-        assert here >= best - 1e-9 and here == pytest.approx(shown, abs=0.06), (here, best, shown)
-        seen[alpha] = scene_watcher.positions["/ghosts/left"]
-    assert seen[1.0] != seen[0.1]
-    page.screenshot(path=str(ARTIFACTS / "dashboard_alpha_ghosts.png"))
-    _choose(page, "Arm", "both")  # back to both arms for the tests after this one
-    _wait_text(page, r"Up to date")
+    thumb.press("End")
+    assert thumb.get_attribute("aria-valuenow") == "1"
+    # Every view of the recommendation says it is for α = 0, and it stays that one.
+    _wait_text(page, r"Not for the settings on screen", timeout_s=60)
+    _wait_text(page, r"α 0\.00 \(on screen: 1\.00\)")
+    assert page.get_by_role("button", name="Place again").is_visible()
+    assert {arm: _box_port(page, arm) for arm in ports} == ports and ghosts_at_box()
+    page.get_by_role("button", name="Set-up view").click()
+    _wait_text(page, r"set-up view, 3 labels")
+    assert _until(page, lambda: all(f"/setup/label_{arm}" in scene_watcher.texts for arm in ports))
+    for arm, (x, y, theta) in ports.items():
+        label = scene_watcher.texts[f"/setup/label_{arm}"]
+        assert f"X {x:.1f} cm  Y {y:.1f} cm" in label and f"Θ {theta:.1f}°" in label, label
+    page.screenshot(path=str(ARTIFACTS / "dashboard_setup_view_stale.png"))
+    page.get_by_role("button", name="Leave set-up view").click()
+    with page.expect_download(timeout=60_000) as info:
+        page.get_by_role("button", name="Export result").click()
+    info.value.save_as(tmp_path / "result.zip")
+    with zipfile.ZipFile(tmp_path / "result.zip") as z:
+        result, sheet = json.loads(z.read("result.json")), z.read("report.html").decode()
+    assert "α 0.00 (on screen: 1.00)" in result["notice"] and "on screen: 1.00" in sheet
+    for arm, (x, y, theta) in ports.items():
+        b = result["recommendation"]["bases"][arm]
+        assert (round(b["x"] * 100, 1), round(b["y"] * 100, 1), round(b["theta_deg"], 1)) == (x, y, theta)
+    thumb.focus()
+    thumb.press("Home")  # back at the α it was computed for: current again
+    assert _until(page, lambda: not page.get_by_text("Not for the settings on screen").count(), timeout_s=60)
 
 
 def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
@@ -434,7 +448,7 @@ def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
 def test_moving_one_port_onto_the_other_colours_the_arms_red(page, scene_watcher):
     _wait_text(page, r"Up to date|Optimum found")
     red = lambda: {n for n in scene_watcher.nodes if re.fullmatch(r"/clearance/robots/(left|right)/\d+", n)}  # noqa: E731
-    thumb = _slider(page, "left Y [m]")
+    thumb = _slider(page, "left Y [cm]")
     thumb.focus()
     thumb.press("Home")  # left port at y = -5 cm, 2 cm from the right one
     assert _until(page, lambda: len(red()) > 0, timeout_s=60), sorted(scene_watcher.nodes)[:40]
@@ -530,19 +544,41 @@ def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(pa
     _choose(page, "Budget", ANSWER_ONLY)
     page.get_by_role("button", name="Optimise").click()
     _wait_text(page, r"Optimum for upload: pick_place_setup\.mcap", timeout_s=240)
-    _wait_text(page, r"Your recorded set-up → the ghosts")
-    lines = page.get_by_text(re.compile(r"^Your recorded set-up → the ghosts")).first.evaluate(
-        "e => e.closest('div').innerText")
+    _wait_text(page, r"From your recorded set-up")
+    lines = page.get_by_text(re.compile(r"^From your recorded set-up")).first.evaluate(
+        "e => e.closest('div').parentElement.innerText")
     assert "left arm: the port moves" in lines and "right arm: the port moves" in lines, lines
-    # One arrow per arm on the floor of the ports, from the recorded port to its ghost's.
+    # One arrow per arm just above the ports, from the recorded port (a grey ring) to its ghost's.
+    from app.dashboard.scene import MOVE_LIFT_M
+
     assert _until(page, lambda: "/moves" in scene_watcher.points and len(scene_watcher.points["/moves"]) == 2)
     segs = scene_watcher.points["/moves"]
     for k, arm in enumerate(("left", "right")):
         ghost = scene_watcher.positions[f"/ghosts/{arm}"]
         np.testing.assert_allclose(segs[k, 0, :2], (recorded[arm]["x"], recorded[arm]["y"]), atol=1e-6)
-        np.testing.assert_allclose(segs[k, 1], ghost, atol=1e-6)
+        np.testing.assert_allclose(segs[k, 1], np.add(ghost, (0.0, 0.0, MOVE_LIFT_M)), atol=1e-6)
         assert np.hypot(*(segs[k, 1, :2] - segs[k, 0, :2])) > 0.005  # the bag's set-up is deliberately off
+        assert f"/recorded_ports/{arm}" in scene_watcher.nodes
     page.screenshot(path=str(ARTIFACTS / "dashboard_bag_moves.png"))
+    # The export carries the move: result.json's recommendation and the sheet's words.
+    import json
+    import zipfile
+
+    with page.expect_download(timeout=60_000) as info:
+        page.get_by_role("button", name="Export result").click()
+    path = ARTIFACTS / "bag_result.zip"
+    info.value.save_as(path)
+    with zipfile.ZipFile(path) as z:
+        result, sheet = json.loads(z.read("result.json")), z.read("report.html").decode()
+    rec = result["recommendation"]
+    assert set(rec["move"]) == {"left", "right"} and "notice" not in result
+    for arm in ("left", "right"):
+        assert rec["move"][arm]["from"]["x"] == pytest.approx(recorded[arm]["x"], abs=1e-9)
+        assert rec["move"][arm]["to"]["x"] == pytest.approx(scene_watcher.positions[f"/ghosts/{arm}"][0], abs=1e-6)
+    import html
+
+    for line in rec["instructions"]:
+        assert html.escape(line) in sheet
 
 
 def test_a_bag_opens_from_the_data_folder_through_the_picker(page, scene_watcher, data_dir):

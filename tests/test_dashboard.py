@@ -281,13 +281,40 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
         sep = np.hypot(ghosts["left"].base.x - ghosts["right"].base.x, ghosts["left"].base.y - ghosts["right"].base.y)
         assert f"ports {sep * 100:.1f} cm apart" in handles["/setup/separation"].text
         assert "set-up view, 3 labels" in dash.controls.g_scene.content
+        # No label covers another, a ghost's link (seen from above) or an arrow.
+        from app import clearance
+
+        boxes = dash.setup.boxes
+        assert set(boxes) == {"/setup/label_left", "/setup/label_right", "/setup/separation"}
+        names = sorted(boxes)
+        for i, a in enumerate(names):
+            w, h = setup_view.label_size(handles[a].text)
+            x0, y0, x1, y1 = boxes[a]
+            assert x1 - x0 >= w - 1e-12 and y1 - y0 >= h - 1e-12
+            assert (handles[a].position[0], handles[a].position[1]) == pytest.approx(((x0 + x1) / 2, (y0 + y1) / 2))
+            assert all(not setup_view.boxes_overlap(boxes[a], boxes[b]) for b in names[i + 1:])
+        m = clearance.model()
+        for g in ghosts.values():
+            segs = m.segments(g.q[None], g.base.to_array(), g.base_z, tilt=g.tilt)[0]
+            f = np.linspace(0, 1, 400)[None, :, None]
+            pts = segs[:, None, 0, :2] * (1 - f) + segs[:, None, 1, :2] * f  # dense along every link's axis
+            for x0, y0, x1, y1 in boxes.values():
+                dx = np.maximum(np.maximum(x0 - pts[..., 0], 0), pts[..., 0] - x1)
+                dy = np.maximum(np.maximum(y0 - pts[..., 1], 0), pts[..., 1] - y1)
+                assert (np.hypot(dx, dy) >= m.radius[:, None] - 1e-3).all()  # within a mm of the check's sampling
+        # The camera looks straight down on the ports and every label.
         page = SimpleNamespace(camera=SimpleNamespace())  # what a connected page's camera is set to
         dash.setup.point_camera(page)
-        c = np.mean([[g.base.x, g.base.y, g.base_z] for g in ghosts.values()], axis=0)  # framed on the ports
-        look = np.asarray(page.camera.look_at) - np.asarray(page.camera.position)
-        assert np.asarray(page.camera.look_at) == pytest.approx(c)
+        look_at = np.asarray(page.camera.look_at)
+        look = look_at - np.asarray(page.camera.position)
         assert np.degrees(np.arccos(-look[2] / np.linalg.norm(look))) < 0.1  # straight down
         assert page.camera.fov == pytest.approx(setup_view.SETUP_FOV_RAD)
+        half = -look[2] * np.tan(setup_view.SETUP_FOV_RAD / 2)  # half the table's height in view
+        for x0, y0, x1, y1 in boxes.values():
+            assert look_at[1] - half <= y0 and y1 <= look_at[1] + half and look_at[0] - half <= x0 <= x1 <= \
+                look_at[0] + half
+        for g in ghosts.values():
+            assert abs(g.base.y - look_at[1]) < half and abs(g.base.x - look_at[0]) < half
     finally:
         dash.setup.toggle()
     assert not _nodes(dash, "/setup/") and "set-up view" not in dash.controls.g_scene.content
@@ -551,7 +578,7 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
         assert grid.shape == (len(ys), len(xs)) and np.isfinite(grid).all()
     # The left port onto the right one: the drawn arms overlap, and turn red.
     right = dash.view.bases["right"]
-    dash.controls.g_base["left"][0].value, dash.controls.g_base["left"][1].value = right[0], -0.05
+    dash.controls.g_base["left"][0].value, dash.controls.g_base["left"][1].value = right[0] * 100, -5.0  # [cm]
     _settled(dash)
     red = lambda: {n for n in _nodes(dash, "/clearance/robots/") if re.fullmatch(r"/clearance/robots/\w+/\d+", n)}  # noqa: E731
     assert red() and "/clearance/robots/closest" in _nodes(dash, "/clearance/")
@@ -559,8 +586,8 @@ def test_both_arms_show_their_clearance_and_overlapping_bases_turn_red(dash):
     summary = dash.pair_view.summary
     assert summary["min_clearance_m"] < 0 and summary["below_threshold_share"] > 0.5
     # Far apart again: nothing red.
-    dash.controls.g_base["left"][1].value = 0.11
-    dash.controls.g_base["right"][1].value = -0.11
+    dash.controls.g_base["left"][1].value = 11.0
+    dash.controls.g_base["right"][1].value = -11.0
     _settled(dash)
     assert not red() and "/clearance/robots/closest" not in _nodes(dash, "/clearance/")
     # The closest moment seeks the replay there.

@@ -65,3 +65,23 @@ def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_all
     assert len(lines) == len(short) and all(any(f"the {arm} " in line for line in lines) for arm in short)
     for ts in rec.tolerance.values():  # every constraint holds over the cart error: never "no room"
         assert ts[0].radius_m > 0.0 and (ts[0].limited_by == "score" or ts[0].radius_m >= s.robust_radius - 5e-5)
+
+
+def test_where_no_pair_is_robust_it_says_which_constraint_to_relax_and_by_how_much():
+    from app.pair import PairResult, RobustPair
+    from app.settings import Settings
+
+    s = Settings()  # 1 cm and ±5° of cart error, ports ≥ 8 cm apart, clearance 1 cm
+    bases = {"left": np.array([0.0, 0.045, 0.0]), "right": np.array([0.0, -0.04, 3.1])}  # 8.5 cm apart
+    nominal = PairResult(True, bases, {"left": 700.0, "right": 600.0}, {}, [], None, {}, "the nominal pair")
+    none = PairResult(False, bases, {"left": 0.0, "right": 0.0}, {}, [], None, {}, "No feasible pair: none.")
+    rp = RobustPair(s.cart_error, none, {}, {}, {}, {}, False, nominal_clearance_m=0.004)
+    nominal.robust = rp
+    rec = recommendation.recommend({}, nominal, s)
+    assert rec.kind == recommendation.PAIR and rec.error is None
+    (note,) = rec.notes
+    assert "No pair keeps every constraint with the cart 1 cm and ±5° off its mark" in note
+    assert "its ports are 8.5 cm apart, so the separation holds 1 cm off only if lowered to 6.5 cm" in note
+    assert "its arms come within 0.4 cm, so lower the clearance to that" in note
+    assert note.endswith("or place the cart more exactly than 1 cm and ±5°.")
+    assert rp.to_dict()["nominal"]["clearance_under_error_m"] == 0.004

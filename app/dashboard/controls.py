@@ -70,10 +70,11 @@ class Controls:
             for arm in logs.ARMS:
                 r = s.ranges[arm]
                 x, y, t = view.bases[arm]
+                # In cm and degrees at the results' precision (0.1 cm, 0.1°); the View holds metres.
                 self.g_base[arm] = (
-                    gui.add_slider(f"{arm} X [m]", r.x[0], r.x[1], 0.001, x),
-                    gui.add_slider(f"{arm} Y [m]", r.y[0], r.y[1], 0.001, y),
-                    gui.add_slider(f"{arm} Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t),
+                    gui.add_slider(f"{arm} X [cm]", _cm(r.x[0]), _cm(r.x[1]), 0.1, _cm(x)),
+                    gui.add_slider(f"{arm} Y [cm]", _cm(r.y[0]), _cm(r.y[1]), 0.1, _cm(y)),
+                    gui.add_slider(f"{arm} Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.1, round(t, 1)),
                 )
                 self.g_theta_slice[arm] = gui.add_slider(f"{arm} map Θ [°]", r.theta_deg[0], r.theta_deg[1], 0.5, t)
             self.g_robots_at = gui.add_dropdown("Robots at", options=ROBOTS_AT, initial_value=robots_at,
@@ -128,7 +129,7 @@ class Controls:
             workspace_size=tuple(float(h.value) for h in self.g_size),
             voxel=float(self.g_voxel.value),
             base_z=float(self.g_base_z.value),
-            bases={a: tuple(float(h.value) for h in self.g_base[a]) for a in logs.ARMS},
+            bases={a: base_from_controls(*(float(h.value) for h in self.g_base[a])) for a in logs.ARMS},
             contour_theta_deg={a: float(self.g_theta_slice[a].value) for a in logs.ARMS},
             frame=frame,
             pose_rank=int(self.g_pose_rank.value),
@@ -141,6 +142,21 @@ class Controls:
     def enable_custom_frame(self) -> None:
         """The custom frame's controls are live only with the custom frame chosen."""
         self.g_up_axis.disabled = self.g_yaw.disabled = self.g_frame.value != "custom"
+
+
+def _cm(metres: float) -> float:
+    return round(100.0 * metres, 1)
+
+
+def base_from_controls(x_cm: float, y_cm: float, theta_deg: float) -> tuple[float, float, float]:
+    """A base as the View holds it (X [m], Y [m], Θ [°]) from the placement sliders' values."""
+    return x_cm / 100.0, y_cm / 100.0, theta_deg
+
+
+def base_to_controls(base) -> tuple[float, float, float]:
+    """The placement sliders' values (X [cm], Y [cm], Θ [°]) of a View's base."""
+    x, y, t = base
+    return 100.0 * x, 100.0 * y, t
 
 
 def refusal(handle) -> str | None:

@@ -70,9 +70,14 @@ def contour_image(av, optimum=None, title: str = "", coupling: dict | None = Non
         stale = optimum.get("stale", False)
         ax.plot(optimum["x"], optimum["y"], "*", color="none" if stale else "#ff4d4d",
                 markeredgecolor="#ff4d4d" if stale else "white", markersize=13,
-                label=f"optimum (Θ {optimum['theta_deg']:.0f}°)" + (", other settings" if stale else ""))
-    ax.set_xlabel("X [m]", fontsize=8)
-    ax.set_ylabel("Y [m]", fontsize=8)
+                label=f"recommended (Θ {optimum['theta_deg']:.0f}°)" + (", other settings" if stale else ""))
+    # Drawn in metres, labelled in cm: the units of the placement controls and the results.
+    from matplotlib.ticker import FuncFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v * 100:.0f}"))
+    ax.set_xlabel("X [cm]", fontsize=8)
+    ax.set_ylabel("Y [cm]", fontsize=8)
     ax.tick_params(labelsize=7)
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=6, loc="upper right")

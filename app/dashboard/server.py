@@ -21,7 +21,7 @@ from viser._messages import FileTransferStartUpload
 from app import logs, scoring
 from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
-from app.dashboard.controls import Controls, NumberGuard
+from app.dashboard.controls import Controls, NumberGuard, base_to_controls
 from app.dashboard.data_panel import DataPanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
@@ -206,8 +206,8 @@ class Dashboard:
                 return
             bases, base_z = {**bases, **recorded[0]}, recorded[1]
         outside = []
-        for arm, values in bases.items():
-            for h, v in zip(c.g_base[arm], values):
+        for arm, base in bases.items():
+            for h, v in zip(c.g_base[arm], base_to_controls(base)):
                 if not h.min <= v <= h.max:
                     outside.append(f"{h.label} = {v:g} (range {h.min:g} … {h.max:g})")
                 h.value = min(max(v, h.min), h.max)
