@@ -309,12 +309,14 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
         look = look_at - np.asarray(page.camera.position)
         assert np.degrees(np.arccos(-look[2] / np.linalg.norm(look))) < 0.1  # straight down
         assert page.camera.fov == pytest.approx(setup_view.SETUP_FOV_RAD)
+        # On a page of the default size, all of it in the part the GUI panel leaves free.
+        w_px, h_px = setup_view.DEFAULT_PAGE_PX
         half = -look[2] * np.tan(setup_view.SETUP_FOV_RAD / 2)  # half the table's height in view
-        for x0, y0, x1, y1 in boxes.values():
-            assert look_at[1] - half <= y0 and y1 <= look_at[1] + half and look_at[0] - half <= x0 <= x1 <= \
-                look_at[0] + half
-        for g in ghosts.values():
-            assert abs(g.base.y - look_at[1]) < half and abs(g.base.x - look_at[0]) < half
+        m_per_px = 2 * half / h_px
+        left, right = look_at[0] - half * w_px / h_px, look_at[0] + half * w_px / h_px - setup_view.PANEL_PX * m_per_px
+        for x0, y0, x1, y1 in list(boxes.values()) + [(g.base.x, g.base.y) * 2 for g in ghosts.values()]:
+            assert look_at[1] - half <= min(y0, y1) and max(y0, y1) <= look_at[1] + half
+            assert left <= min(x0, x1) and max(x0, x1) <= right
     finally:
         dash.setup.toggle()
     assert not _nodes(dash, "/setup/") and "set-up view" not in dash.controls.g_scene.content

@@ -327,10 +327,13 @@ class Dashboard:
             self._notices.pop(client.client_id, None)
 
     def reset_camera(self, client) -> None:
+        """The usual view: both robots whole, from the foot of the table, a little from the right
+        arm's side; the look-at shifted so that the scene sits left of the GUI panel (the page's
+        right is −y from here)."""
         c = np.asarray(self.view.workspace_center)
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        client.camera.position = tuple(c + np.array([-1.05, -0.15, 0.75]))
-        client.camera.look_at = tuple(c + np.array([0.0, 0.0, 0.12]))
+        client.camera.position = tuple(c + np.array([-1.55, -0.45, 1.05]))
+        client.camera.look_at = tuple(c + np.array([0.0, -0.14, 0.2]))
 
     # ------------------------------------------------------------------ worker results (worker threads)
 

@@ -23,7 +23,9 @@ LINE_SPACING = 1.3
 LABEL_PAD_M = 0.004
 LABEL_LIFT_M = 0.3
 HEADING_M = 0.08  # the arrow along each arm's body direction
-FRAME_MARGIN_M = 0.1  # room around the ports and labels in the Set-up view
+FRAME_MARGIN_M = 0.05  # room around the ports and labels in the Set-up view, each side
+PANEL_PX = 420  # viser's GUI panel (control_width "large") covers this much of a page's right side
+DEFAULT_PAGE_PX = (1500, 950)  # a page whose camera has not reported its size yet
 
 
 class SetupViewPanel:
@@ -34,7 +36,7 @@ class SetupViewPanel:
         self.on = False
         self._nodes: list = []
         self._labels = 0
-        self._focus = None  # (centre (3,), width [m]) of the ports last drawn: where the camera looks
+        self._focus = None  # (lo (2,), hi (2,), z) [m] of the ports and labels last drawn: what the camera frames
         self.boxes: dict = {}  # label node name → (x0, y0, x1, y1) [m] it covers, seen from above
         with gui.add_folder("Set-up"):
             self.g_toggle = gui.add_button("Set-up view", hint="a top-down view of the placement for the room: "
@@ -51,20 +53,27 @@ class SetupViewPanel:
             self.point_camera(client)
 
     def point_camera(self, client) -> None:
-        """A page's camera: straight down over the workspace centre with the set-up view on, else
+        """A page's camera: with the set-up view on, straight down on the ports and labels last
+        drawn (else the workspace), framed in the part of the page the GUI panel leaves free; else
         the dashboard's usual view."""
         if not self.on:
             client.camera.fov = USUAL_FOV_RAD
             self.dash.reset_camera(client)
             return
-        c, width = self._focus if self._focus is not None else (np.asarray(self.dash.view.workspace_center),
-                                                                SETUP_VIEW_M)
-        height = width / (2 * np.tan(SETUP_FOV_RAD / 2))
+        if self._focus is None:
+            c = np.asarray(self.dash.view.workspace_center)
+            lo, hi, z = c[:2] - SETUP_VIEW_M / 2, c[:2] + SETUP_VIEW_M / 2, float(c[2])
+        else:
+            lo, hi, z = self._focus
+        centre, view_height_m = frame_top_down(lo, hi, page_size(client))
+        height = view_height_m / (2 * np.tan(SETUP_FOV_RAD / 2))
         client.camera.fov = float(SETUP_FOV_RAD)
         client.camera.up_direction = (0.0, 0.0, 1.0)
         # A hair off the vertical: looking exactly along "up" leaves the camera's roll undefined.
-        client.camera.position = tuple(c + np.array([0.0, -1e-3 * height, height]))
-        client.camera.look_at = tuple(c)
+        # Seen so, +y is up the page and +x to the right.
+        target = np.array([centre[0], centre[1], z])
+        client.camera.position = tuple(target + np.array([0.0, -1e-3 * height, height]))
+        client.camera.look_at = tuple(target)
 
     def draw(self, ghosts: dict, tolerances: dict, moves: dict) -> None:
         """Inside the dashboard's redraw. ghosts: arm → state.Ghost as drawn; tolerances: arm →
@@ -112,11 +121,9 @@ class SetupViewPanel:
             self._nodes.append(sc.add_label(name, text, position=(centre[0], centre[1], top), font_size_mode="scene",
                                             font_scene_height=LABEL_LINE_M, anchor="center-center"))
             self._labels += 1
-        # The camera takes in the ports, the rings and every label, with a margin.
+        # The camera takes in the ports, the rings and every label.
         corners = np.vstack([ports[:, :2]] + [np.reshape(b, (2, 2)) for b in self.boxes.values()])
-        lo, hi = corners.min(axis=0), corners.max(axis=0)
-        self._focus = (np.append((lo + hi) / 2, ports[:, 2].mean()),
-                       max(SETUP_VIEW_M, float((hi - lo).max()) + FRAME_MARGIN_M))
+        self._focus = (corners.min(axis=0), corners.max(axis=0), float(ports[:, 2].mean()))
 
     def text(self) -> str:
         """What the set-up view shows, for the scene line."""
@@ -187,3 +194,24 @@ def obstacles(ghosts: dict, moves: dict, heading_m: float) -> tuple[np.ndarray, 
         segs += [np.array([[a, b]]), np.array([[a, a]])]
         radii += [np.array([0.012]), np.array([0.02])]
     return np.concatenate(segs), np.concatenate(radii)
+
+
+def page_size(client) -> tuple[int, int]:
+    """(width, height) [px] of a page's canvas as its camera reports it, else DEFAULT_PAGE_PX."""
+    try:
+        w, h = int(client.camera.image_width), int(client.camera.image_height)
+    except (AssertionError, AttributeError):  # viser asserts until the page has sent its camera
+        return DEFAULT_PAGE_PX
+    return (w, h) if w > 0 and h > 0 else DEFAULT_PAGE_PX
+
+
+def frame_top_down(lo, hi, page_px) -> tuple[np.ndarray, float]:
+    """Where a top-down camera looks (x, y) [m] and how much of the table's y it shows [m] so that
+    the box lo … hi (x, y) [m], with FRAME_MARGIN_M around it, fills the part of a page of
+    ``page_px`` (width, height) left of the GUI panel (+x is right on the page, +y up)."""
+    lo, hi = np.asarray(lo, dtype=float) - FRAME_MARGIN_M, np.asarray(hi, dtype=float) + FRAME_MARGIN_M
+    w, h = page_px
+    free = max(w - PANEL_PX, w / 2)
+    m_per_px = max((hi[0] - lo[0]) / free, (hi[1] - lo[1]) / h, SETUP_VIEW_M / h)
+    centre = (lo + hi) / 2 + np.array([(w - free) / 2 * m_per_px, 0.0])  # the box mid-way across the free part
+    return centre, m_per_px * h

@@ -1,0 +1,100 @@
+"""The README's screenshots, taken as a user sees the dashboard: `baseplace serve` on the sample
+logs in headless Chromium (Debian's, /usr/bin/chromium), 1500 × 950.
+
+    python docs/screenshots.py [--out static]
+
+Writes dashboard.png (the first view, up to date), recommendation.png (after Optimise with the
+"answer only" budget: the recommendation's box and its ghosts) and setup_view.png (the Set-up
+view of that recommendation), and prints how long each state took to reach.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CHROMIUM = "/usr/bin/chromium"
+TIMEOUT_MS = 300_000
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _serve(log: Path) -> tuple[subprocess.Popen, str]:
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)],
+                            stdout=log.open("w"), stderr=subprocess.STDOUT, cwd=tempfile.gettempdir())
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        m = re.search(r"baseplace dashboard: (http://\S+)", log.read_text())
+        if m:
+            return proc, m.group(1)
+        time.sleep(0.2)
+    proc.kill()
+    raise SystemExit("the server did not start:\n" + log.read_text())
+
+
+def main() -> None:
+    from playwright.sync_api import sync_playwright
+
+    from app.dashboard.state import ANSWER_ONLY
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("static"))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    log = Path(tempfile.mkdtemp()) / "server.log"
+    proc, url = _serve(log)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--enable-unsafe-swiftshader"])
+            page = browser.new_page(viewport={"width": 1500, "height": 950})
+            page.set_default_timeout(TIMEOUT_MS)
+            t0 = time.perf_counter()
+            page.goto(url)
+            wait = lambda pattern: page.get_by_text(re.compile(pattern)).first.wait_for()  # noqa: E731
+            wait(r"^Up to date")
+            # viser's notice that the page renders WebGL in software (as headless Chromium does) is
+            # not part of the dashboard: closed before any screenshot.
+            toast = page.get_by_text("Software WebGL rendering detected")
+            if toast.count():
+                toast.first.locator("xpath=ancestor::div[contains(@class,'mantine-Notification-root')][1]") \
+                    .get_by_role("button").first.click()
+            print(f"first view up to date: {time.perf_counter() - t0:.1f} s after the page opened")
+            page.wait_for_timeout(1500)  # the last frames of the scene
+            page.screenshot(path=str(args.out / "dashboard.png"))
+            row = page.get_by_text("Budget", exact=True).first.locator(
+                "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+            row.locator("input").first.click()
+            page.get_by_role("option", name=ANSWER_ONLY, exact=True).click()
+            t1 = time.perf_counter()
+            page.get_by_role("button", name="Optimise").click()
+            wait(r"the exact answer is shown|Optimum found")
+            print(f"Optimise: the answer shown after {time.perf_counter() - t1:.1f} s")
+            wait(r"Optimum found")
+            print(f"Optimise: the recommendation (robust pair) after {time.perf_counter() - t1:.1f} s")
+            page.get_by_text(re.compile(r"left port: X")).first.scroll_into_view_if_needed()
+            page.wait_for_timeout(1500)
+            page.screenshot(path=str(args.out / "recommendation.png"))
+            page.get_by_role("button", name="Set-up view").click()
+            wait(r"set-up view, 3 labels")
+            page.wait_for_timeout(2500)
+            page.screenshot(path=str(args.out / "setup_view.png"))
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    print(f"wrote {', '.join(str(args.out / n) for n in ('dashboard.png', 'recommendation.png', 'setup_view.png'))}")
+
+
+if __name__ == "__main__":
+    main()
