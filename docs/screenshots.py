@@ -1,7 +1,7 @@
 """The README's screenshots, taken as a user sees the dashboard: `baseplace serve` on the sample
 logs in headless Chromium (Debian's, /usr/bin/chromium), 1500 × 950.
 
-    python docs/screenshots.py [--out static]
+    python docs/screenshots.py [--out static] [--budget quick]
 
 Writes dashboard.png (the first view, up to date), recommendation.png (after Optimise with the
 "answer only" budget: the recommendation's box and its ghosts) and setup_view.png (the Set-up
@@ -46,11 +46,15 @@ def _serve(log: Path) -> tuple[subprocess.Popen, str]:
 def main() -> None:
     from playwright.sync_api import sync_playwright
 
-    from app.dashboard.state import ANSWER_ONLY
+    from app.dashboard.state import ANSWER_ONLY, BUDGETS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("static"))
+    ap.add_argument("--budget", default=ANSWER_ONLY, help="the Optimise budget (the start of its name will do)")
     args = ap.parse_args()
+    budget = next((b for b in BUDGETS if b.startswith(args.budget)), None)
+    if budget is None:
+        raise SystemExit(f"no budget {args.budget!r}: {', '.join(BUDGETS)}")
     args.out.mkdir(parents=True, exist_ok=True)
     log = Path(tempfile.mkdtemp()) / "server.log"
     proc, url = _serve(log)
@@ -75,13 +79,15 @@ def main() -> None:
             row = page.get_by_text("Budget", exact=True).first.locator(
                 "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
             row.locator("input").first.click()
-            page.get_by_role("option", name=ANSWER_ONLY, exact=True).click()
+            page.get_by_role("option", name=budget, exact=True).click()
             t1 = time.perf_counter()
             page.get_by_role("button", name="Optimise").click()
-            wait(r"the exact answer is shown|Optimum found")
-            print(f"Optimise: the answer shown after {time.perf_counter() - t1:.1f} s")
+            wait(r"left port: X")
+            print(f"Optimise ({budget}): the first answer in the box after {time.perf_counter() - t1:.1f} s")
+            wait(r"Place both arms here: every constraint holds with the cart")
+            print(f"Optimise ({budget}): the recommendation (robust pair) after {time.perf_counter() - t1:.1f} s")
             wait(r"Optimum found")
-            print(f"Optimise: the recommendation (robust pair) after {time.perf_counter() - t1:.1f} s")
+            print(f"Optimise ({budget}): 'Optimum found' after {time.perf_counter() - t1:.1f} s")
             page.get_by_text(re.compile(r"left port: X")).first.scroll_into_view_if_needed()
             page.wait_for_timeout(1500)
             page.screenshot(path=str(args.out / "recommendation.png"))

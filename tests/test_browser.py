@@ -209,10 +209,29 @@ def test_scene_has_robots_heat_map_and_arrows(page):
     page.screenshot(path=str(ARTIFACTS / "dashboard_loaded.png"))
 
 
+def _pixel(point, viewport) -> tuple[float, float]:
+    """Where a world point [m] appears on a page of ``viewport`` from the dashboard's usual camera
+    (the workspace centred on the origin): a pinhole of viser's default 50° vertical field."""
+    from app.dashboard.server import CAMERA_AT_M, CAMERA_FROM_M
+    from app.dashboard.setup_view import USUAL_FOV_RAD
+
+    f = CAMERA_AT_M - CAMERA_FROM_M
+    f = f / np.linalg.norm(f)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r = r / np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = np.asarray(point, dtype=float) - CAMERA_FROM_M
+    w, h = viewport["width"], viewport["height"]
+    t = np.tan(USUAL_FOV_RAD / 2) * (d @ f)
+    return (1 + (d @ r) / (t * w / h)) / 2 * w, (1 - (d @ u) / t) / 2 * h
+
+
 def test_clicking_a_voxel_shows_its_clusters(page):
     _wait_text(page, r"Up to date")
-    # The default camera looks at the workspace from the same place every time.
-    for x, y in [(750, 530), (745, 515), (755, 545), (760, 525), (740, 535)]:
+    # The default camera looks at the workspace from the same place every time: its centre's
+    # pixel, and a few around it.
+    cx, cy = _pixel(np.zeros(3), page.viewport_size)
+    for x, y in [(cx, cy), (cx - 5, cy - 15), (cx + 5, cy + 15), (cx + 10, cy - 5), (cx - 10, cy + 5)]:
         page.mouse.click(x, y)
         try:
             _wait_text(page, r"^Voxel \d+ at", timeout_s=3)
@@ -316,7 +335,7 @@ def test_a_browser_connecting_later_sees_the_same_state(page, server_url):
     late.set_default_timeout(PAGE_TIMEOUT_MS)
     late.goto(server_url)
     _wait_text(late, r"ghosts left, right", timeout_s=60)
-    _wait_text(late, r"Optimum for")
+    _wait_text(late, r"Recommendation for")
     first = _scene_line(page)
     assert _scene_line(late) == first
     late.screenshot(path=str(ARTIFACTS / "dashboard_second_client.png"))
@@ -418,11 +437,14 @@ def test_replay_plays_the_motion_and_pause_stops_it(page, scene_watcher):
     assert _until(page, lambda: float(time_slider.get_attribute("aria-valuemax")) > 10.0, timeout_s=60)
     plot = page.locator(".uplot").first
     plot.scroll_into_view_if_needed()
-    box = plot.locator(".u-over").bounding_box()
-    page.mouse.move(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
-    at = plot.locator(".u-legend .u-series").first.locator(".u-value").inner_text()
-    assert re.fullmatch(r"-?\d+(\.\d+)?", at.strip()), at  # a number of seconds, not "12:05am"
-    assert float(at) > 1.0
+
+    def time_at_middle() -> str:  # the plot redraws as the replays follow the view: hover it again each time
+        box = plot.locator(".u-over").bounding_box()
+        page.mouse.move(box["x"] + 0.5 * box["width"], box["y"] + 0.5 * box["height"])
+        return plot.locator(".u-legend .u-series").first.locator(".u-value").inner_text().strip()
+
+    assert _until(page, lambda: re.fullmatch(r"-?\d+(\.\d+)?", time_at_middle()) and float(time_at_middle()) > 1.0,
+                  timeout_s=30), plot.locator(".u-legend").inner_text()  # seconds, not "12:05am", nor 0 … 1
     page.get_by_role("button", name="Play").click()
     link = "/robots/left/"
 

@@ -48,6 +48,9 @@ from app.settings import Settings
 log = logging.getLogger("baseplace.dashboard")
 MAX_NOTICES = 3  # notifications a page shows at once
 NOTICE_S, ERROR_NOTICE_S = 6.0, 20.0  # each closes by itself after this long [s]
+#: The usual camera, from the workspace centre [m]: where it stands and where it looks.
+CAMERA_FROM_M = np.array([-1.55, -0.45, 1.05])
+CAMERA_AT_M = np.array([0.0, -0.14, 0.2])
 
 class Dashboard:
     """Scene, GUI and workers of one server. Handles live here; callbacks only submit work.
@@ -332,8 +335,8 @@ class Dashboard:
         right is −y from here)."""
         c = np.asarray(self.view.workspace_center)
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        client.camera.position = tuple(c + np.array([-1.55, -0.45, 1.05]))
-        client.camera.look_at = tuple(c + np.array([0.0, -0.14, 0.2]))
+        client.camera.position = tuple(c + CAMERA_FROM_M)
+        client.camera.look_at = tuple(c + CAMERA_AT_M)
 
     # ------------------------------------------------------------------ worker results (worker threads)
 
