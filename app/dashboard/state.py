@@ -55,9 +55,11 @@ def map_resolution(n_poses: int) -> int:
 
 #: Optimisation budgets offered in the GUI: "quick" for a live demonstration, "paper" = defaults.
 #: Optimise's budgets: the settings each changes. ANSWER_ONLY runs no surrogates at all.
-ANSWER_ONLY = "answer only (exact, seconds)"
+# The times in the names are measured in headless Chromium on the 2-core machine CI runs on
+# (docs/screenshots.py, operator_a, both arms, 2026-12-20): until "Optimum found".
+ANSWER_ONLY = "answer only (exact, ≈30 s)"
 BUDGETS = {
-    "quick (≈10 s per arm)": dict(samples=3000, grid=30, mlp_epochs=60, svr_max_train=1500, n_random=300),
+    "quick (≈45 s)": dict(samples=3000, grid=30, mlp_epochs=60, svr_max_train=1500, n_random=300),
     "paper (20,000 samples, 80³ grid)": {},
     ANSWER_ONLY: {},
 }
