@@ -408,11 +408,12 @@ def test_after_alpha_changes_the_box_the_set_up_view_and_the_export_agree_and_sa
     assert page.get_by_role("button", name="Place again").is_visible()
     assert {arm: _box_port(page, arm) for arm in ports} == ports and ghosts_at_box()
     page.get_by_role("button", name="Set-up view").click()
-    _wait_text(page, r"set-up view, 3 labels")
+    _wait_text(page, r"set-up view, 4 labels")  # the ports, their separation, and that it is not current
     assert _until(page, lambda: all(f"/setup/label_{arm}" in scene_watcher.texts for arm in ports))
     for arm, (x, y, theta) in ports.items():
         label = scene_watcher.texts[f"/setup/label_{arm}"]
         assert f"X {x:.1f} cm  Y {y:.1f} cm" in label and f"Θ {theta:.1f}°" in label, label
+    assert "α 0.00 (on screen: 1.00)" in scene_watcher.texts.get("/setup/stale", "")
     page.screenshot(path=str(ARTIFACTS / "dashboard_setup_view_stale.png"))
     page.get_by_role("button", name="Leave set-up view").click()
     with page.expect_download(timeout=60_000) as info:

@@ -650,6 +650,8 @@ def test_after_alpha_changes_the_panel_the_set_up_view_and_the_export_agree_and_
         for arm, text in zip(("left", "right"), labels):
             b = rec.bases[arm]
             assert f"X {b.x * 100:.1f} cm  Y {b.y * 100:.1f} cm" in text
+        stale = dash.server.scene._handle_from_node_name["/setup/stale"].text
+        assert "NOT FOR THE SETTINGS ON SCREEN" in stale and "α 0.50 (on screen: 0.90)" in stale
         assert not dash.scene.robot_frames["left"].visible and not dash.scene.pattern_frames[0].visible
     finally:
         dash.setup.toggle()

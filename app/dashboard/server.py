@@ -570,7 +570,7 @@ class Dashboard:
             sc.draw_moves(moves)
             tolerances = {arm: ts for arm, ts in tolerances.items() if arm in posed}
             sc.draw_tolerance(tolerances)
-            self.setup.draw(posed, tolerances, moves)
+            self.setup.draw(posed, tolerances, moves, opt.stale(view) if posed else [])
             sc.show_pattern(not self.setup.on)
             self.controls.g_scores.content = "  \n".join(scores)
             self.clearance.draw(res, pv, ghosts is not None and pv is not None and ghosts is pv.ghosts)

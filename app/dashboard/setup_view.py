@@ -75,9 +75,10 @@ class SetupViewPanel:
         client.camera.position = tuple(target + np.array([0.0, -1e-3 * height, height]))
         client.camera.look_at = tuple(target)
 
-    def draw(self, ghosts: dict, tolerances: dict, moves: dict) -> None:
+    def draw(self, ghosts: dict, tolerances: dict, moves: dict, stale: list | None = None) -> None:
         """Inside the dashboard's redraw. ghosts: arm → state.Ghost as drawn; tolerances: arm →
-        [app.tolerance.Tolerance] of those ghosts; moves: app.move.setup_moves to them. Each label
+        [app.tolerance.Tolerance] of those ghosts; moves: app.move.setup_moves to them; stale: how
+        the controls differ from what the recommendation was computed for (a warning label). Each label
         goes to the nearest place around its port where its box (:func:`label_size`) covers no
         ghost, arrow, ring or other label, seen from above (``boxes``)."""
         for node in self._nodes:
@@ -113,6 +114,9 @@ class SetupViewPanel:
         if {"left", "right"} <= set(ghosts):
             pl, pr = (np.array([ghosts[a].base.x, ghosts[a].base.y, ghosts[a].base_z]) for a in ("left", "right"))
             texts["/setup/separation"] = (f"ports {np.linalg.norm(pl[:2] - pr[:2]) * 100:.1f} cm apart", (pl + pr) / 2)
+        if stale:
+            texts["/setup/stale"] = ("⚠ NOT FOR THE SETTINGS ON SCREEN\ncomputed for " + "\n".join(stale),
+                                     ports.mean(axis=0))
         top = float(ports[:, 2].max()) + LABEL_LIFT_M
         for name, (text, anchor) in texts.items():
             size = label_size(text)
