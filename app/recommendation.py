@@ -86,6 +86,10 @@ class Recommendation:
                 own = self.own_room_m.get(arm)
                 if own is not None and own < goal - 5e-5:
                     why += f", as it does within {own * 100:.1f} cm of the arm's own best: the score's shape"
+                elif own is not None and self.kind != EACH_ARM:
+                    why += (f"; its own best has {own * 100:.1f} cm, but the two-arm constraints"
+                            + (" under the cart error" if self.error is not None else "")
+                            + " hold it where the score is steeper")
                 if arm in self.worst and self.scores[arm]:
                     drop = 1.0 - self.worst[arm] / self.scores[arm]
                     why += (f"; over the whole cart error it stays within {drop:.1%} (worst {self.worst[arm]:.1f}), "
