@@ -67,7 +67,7 @@ class PairResult:
     # arm → one app.tolerance.Tolerance per settings.tolerance_levels, under the pair's
     # constraints (pair_tolerance); empty when no pair is feasible.
     tolerance: dict = field(default_factory=dict)
-    # With the settings' cart error: the pair robust to it (robust_pair); JSON only (not read back).
+    # With the settings' cart error: the pair robust to it (robust_pair).
     robust: RobustPair | None = None
 
     @classmethod
@@ -84,7 +84,8 @@ class PairResult:
         return cls(d["feasible"], bases,
                    {arm: b["exact"] for arm, b in d["bases"].items()}, unconstrained, list(u["violations"]),
                    d["clearance"], d["constraints"], d["message"], d.get("pairs_checked", 0), d.get("timings_s", {}),
-                   limits, tolerance=tolerance)
+                   limits, tolerance=tolerance,
+                   robust=RobustPair.from_dict(d["robust"], d["constraints"]) if d.get("robust") else None)
 
     def warnings(self) -> list[str]:
         """What the report and the dashboard must flag: no feasible pair, or a pair base on a
@@ -167,7 +168,23 @@ class RobustPair:
                             **({"clearance_under_error_m": self.nominal_clearance_m}
                                if self.nominal_clearance_m is not None else {})},
                 "worst": sum(self.worst.values()), "gives_up": self.gives_up, "gains": self.gains,
-                "clearance": self.pair.clearance, "warnings": self.pair.warnings()}
+                "clearance": self.pair.clearance, "warnings": self.pair.warnings(),
+                "tolerance": {arm: [t.to_dict() for t in ts] for arm, ts in self.pair.tolerance.items()}}
+
+    @classmethod
+    def from_dict(cls, d: dict, constraints: dict) -> RobustPair:
+        """A RobustPair from its JSON (``to_dict``) and its pair's constraints; without footprints."""
+        bases = {arm: BasePose.from_dict(b).to_array() for arm, b in d["bases"].items()}
+        exact = {arm: float(b["exact"]) for arm, b in d["bases"].items()}
+        n = d["nominal"]
+        pair = PairResult(d["feasible"], bases, dict(exact), {}, [], d.get("clearance"), constraints, d["message"],
+                          tolerance={arm: [tol.Tolerance.from_dict(t, bases[arm]) for t in ts]
+                                     for arm, ts in d.get("tolerance", {}).items()})
+        return cls(robust.CartError(d["error"]["radius_cm"] / 100, d["error"]["theta_deg"]), pair, exact,
+                   {arm: float(b["worst"]) for arm, b in d["bases"].items()},
+                   {arm: float(b["exact"]) for arm, b in n["bases"].items()},
+                   {arm: float(b["worst"]) for arm, b in n["bases"].items()}, bool(n["holds_under_error"]),
+                   n.get("clearance_under_error_m"))
 
     def sentence(self) -> str:
         e = self.error

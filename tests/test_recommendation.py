@@ -65,6 +65,19 @@ def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_all
     assert len(lines) == len(short) and all(any(f"the {arm} " in line for line in lines) for arm in short)
     for ts in rec.tolerance.values():  # every constraint holds over the cart error: never "no room"
         assert ts[0].radius_m > 0.0 and (ts[0].limited_by == "score" or ts[0].radius_m >= s.robust_radius - 5e-5)
+    # Read back from result.json (a study's results, the dashboard's study panel): the same one.
+    import json
+
+    from app.files import json_default
+    from app.pair import PairResult
+
+    back = PairResult.from_dict(json.loads(json.dumps(placed.pair.to_dict(), default=json_default)))
+    again = recommendation.recommend(placed.arms, back, s)
+    assert again.kind == rec.kind and again.notes == rec.notes
+    for arm, b in rec.bases.items():
+        np.testing.assert_allclose(again.bases[arm].to_array(), b.to_array(), rtol=0, atol=1e-12)
+        assert again.worst[arm] == pytest.approx(rec.worst[arm], rel=1e-12)
+        assert [t.radius_m for t in again.tolerance[arm]] == pytest.approx([t.radius_m for t in rec.tolerance[arm]])
 
 
 def test_where_no_pair_is_robust_it_says_which_constraint_to_relax_and_by_how_much():
