@@ -14,7 +14,9 @@ from app.base_pose import BasePose, ScoredBase, base_transform
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
-QUICK = dict(samples=300, grid=12, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10)
+# No cart error: the robust pair is tests/test_robust.py's and test_recommendation.py's.
+QUICK = dict(samples=300, grid=12, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10,
+             robust_radius=0.0, robust_theta_deg=0.0)
 
 
 def _random_q(rng, n):

@@ -58,7 +58,8 @@ def test_errors_are_one_line(tmp_path, capsys):
 
 
 # A tiny budget: these tests check what the CLI does with settings and output, not accuracy.
-TINY = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=20, contour_resolution=10)
+TINY = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=20, contour_resolution=10,
+            robust_radius=0.0, robust_theta_deg=0.0)  # no cart error: the robust path is tested elsewhere
 
 
 def _unmarked_copy(tmp_path, shift=(0.31, -0.22, 0.05)) -> Path:

@@ -18,6 +18,7 @@ from app import clearance
 from app.dashboard import replay_panel, server, state
 
 TINY = "tiny"  # conftest.tiny_budget
+CART_ERROR = (1.0, 5.0)  # the default cart error [cm, °], as the Cart error control holds it
 
 
 def _free_port() -> int:
@@ -42,6 +43,11 @@ def _served(session):
     d = server.Dashboard(session, port=_free_port())
     assert d.wait_idle(120)
     c, p = d.controls, d.clearance
+    # The cart error off (the default is 1 cm, ±5°): the robust pair costs seconds per Optimise, and
+    # only the tests of the recommendation's robust path (CART_ERROR) need it.
+    c.g_robust.value = (0.0, 0.0)
+    d.submit_view()  # the control is read at Optimise only: the view on screen takes it now
+    assert d.wait_idle(120)
     inputs = [*c.live(), c.g_show_unvisited, c.g_show_arrows, c.g_budget, c.g_robust, c.g_robots_at, p.g_check,
               p.g_clearance,
               p.g_separation, *p.g_regions.values()]
@@ -58,6 +64,7 @@ def dash(_served):
         d.replay.toggle()
     for h, value in first:
         h.value = value
+    d.submit_view()  # the cart error is read at Optimise only: a test that set it leaves no trace
     assert d.wait_idle(120)
     assert d.last_result is not None and d.last_result.view == d.read_view()
     return d
@@ -234,7 +241,7 @@ def test_ghosts_keep_the_optimum_settings_and_the_panel_says_when_the_view_diffe
 
 @pytest.mark.slow
 def test_the_robust_control_gives_the_optimisation_its_cart_error(dash):
-    dash.controls.g_robust.value = (1.0, 5.0)
+    dash.controls.g_robust.value = CART_ERROR
     _optimise(dash)
     assert (dash.optimum.settings.robust_radius, dash.optimum.settings.robust_theta_deg) == (0.01, 5.0)
     for arm, r in dash.optimum.arms.items():
@@ -622,10 +629,11 @@ def test_after_alpha_changes_the_panel_the_set_up_view_and_the_export_agree_and_
 
     from app import clearance
 
+    dash.controls.g_robust.value = CART_ERROR
     _optimise(dash)
     opt = dash.optimum
     rec = opt.recommendation
-    assert rec.kind == "robust pair" and rec.error is not None  # the default cart error: 1 cm, ±5°
+    assert rec.kind == "robust pair" and rec.error is not None
     dash.controls.g_alpha.value = 0.9
     _settled(dash)
     again = dash.pair_view.optimum_pair  # the preview of placing it again, in the details only

@@ -117,9 +117,12 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
     for arm in ("left", "right"):
         rep = data["replay"][arm]
         assert set(rep) == {"range centre", "optimum"}
-        # At the placement recommended: both arms together (the single-arm optima collide).
+        # At the placement recommended: both arms together (the single-arm optima collide),
+        # robust to the default cart error.
         assert data["pair"]["feasible"] and data["pair"]["unconstrained"]["violations"]
-        assert rep["optimum"]["base"]["x"] == pytest.approx(data["pair"]["bases"][arm]["x"])
+        assert data["recommendation"]["kind"] == "robust pair"
+        assert rep["optimum"]["base"]["x"] == pytest.approx(data["recommendation"]["bases"][arm]["x"])
+        assert data["recommendation"]["bases"][arm]["x"] == pytest.approx(data["pair"]["robust"]["bases"][arm]["x"])
         assert 0 <= rep["optimum"]["near_limit_share"] <= 1 and rep["optimum"]["samples"] == 18900
 
 

@@ -27,11 +27,13 @@ def test_at_its_own_alpha_the_panel_gives_the_refined_placement_and_table_one(op
     assert "ghosts follow" not in text and "⚠ Computed with" not in text and "⏳" not in text
 
 
-def test_at_another_alpha_it_says_which_exact_optimum_the_ghosts_show(optimum):
+def test_at_another_alpha_the_details_give_each_arms_exact_optimum_there_and_the_box_says_it_differs(optimum):
     view = dataclasses.replace(optimum.view, alpha=0.9)
     text = readouts.optimum_text(optimum, view, running=False, pair_here=None)
     g = optimum.arms["left"].optimum_at(0.9)
-    assert f"they show the exact optimum at α = 0.90 (left {_where(g)}, exact {g.exact:.1f})" in text
+    assert f"Each arm alone, the exact optimum at α = 0.90: left {_where(g)}, exact {g.exact:.1f}" in text
+    box = readouts.recommendation_text(optimum, view, running=False)
+    assert "Not for the settings on screen" in box and "α 0.50 (on screen: 0.90)" in box
     assert f"are at α = {optimum.view.alpha:.2f}" in text
 
 

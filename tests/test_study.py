@@ -14,7 +14,10 @@ from app import cli, pipeline, study
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
-QUICK = dict(samples=300, grid=10, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10)
+# No cart error: the robust pair and bases cost seconds per job, and tests/test_robust.py and
+# test_recommendation.py test them.
+QUICK = dict(samples=300, grid=10, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10,
+             robust_radius=0.0, robust_theta_deg=0.0)
 
 
 def _manifest(tmp_path, operators, arms=("left", "right"), alphas=(0.3, 0.7), settings=QUICK, team=None):

@@ -66,7 +66,8 @@ def test_bad_team_inputs_are_refused(objective, own, message):
 @pytest.mark.slow
 def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_path, capsys):
     settings = tmp_path / "small.json"
-    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10, pair=False).to_dict()))
+    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10, pair=False, robust_radius=0.0,
+                                            robust_theta_deg=0.0).to_dict()))
     ops = ["operator_a", "operator_d"]
     assert cli.main(["compare", *[str(SAMPLE_LOGS / op) for op in ops], "--arm", "left", "--answer-only",
                      "--settings", str(settings), "--team", "--robust", "1,5", "--out", str(tmp_path)]) == 0
@@ -95,7 +96,9 @@ def test_compare_team_places_both_arms_keeping_the_clearance_over_every_operator
     from app import clearance
 
     settings = tmp_path / "small.json"
-    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10).to_dict()))
+    # No cart error: the robust team placement has its own test.
+    settings.write_text(json.dumps(Settings(grid=12, contour_resolution=10, robust_radius=0.0,
+                                            robust_theta_deg=0.0).to_dict()))
     ops = ["operator_a", "operator_d"]
     assert cli.main(["compare", *[str(SAMPLE_LOGS / op) for op in ops], "--answer-only", "--settings", str(settings),
                      "--team", "--out", str(tmp_path)]) == 0
