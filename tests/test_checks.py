@@ -64,7 +64,7 @@ def test_a_camera_log_forced_into_the_world_frame_gets_a_report_that_warns_first
              (("train", train), ("test", test))]
     tiny = tmp_path / "tiny.json"
     tiny.write_text(json.dumps(Settings(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=40,
-                                        contour_resolution=10).to_dict()))
+                                        contour_resolution=10, robust_radius=0.0, robust_theta_deg=0.0).to_dict()))
     assert cli.main(["optimize", str(paths[0]), "--test", str(paths[1]), "--arm", "left", "--frame", "world",
                      "--settings", str(tiny), "--out", str(tmp_path / "out")]) == 0
     err = capsys.readouterr().err

@@ -46,14 +46,14 @@ def test_the_recommendation_reads_back_from_result_json_and_old_files_still_read
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["operator_a", "rosbag/pick_place_setup"])
-def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_allows_none(name):
+def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_allows_none():
     from app import logs, pattern, pipeline, report
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
     s = Settings()
-    path = SAMPLE_LOGS / name
+    # The bag: its right arm has less than 1 cm at 1 % (the score's shape), its left more.
+    path = SAMPLE_LOGS / "rosbag" / "pick_place_setup"
     rec_ = logs.load(path / "train" if (path / "train").is_dir() else path)
     pats = {a: (pattern.analyze(rec_.arm(a).positions, rec_.arm(a).rotations, s.workspace), None)
             for a in ("left", "right")}

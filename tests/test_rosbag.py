@@ -454,6 +454,7 @@ def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_pa
         np.testing.assert_allclose(tool[:, :3, :3], av.pattern.rep_rotations[reps], atol=1e-9)
         # The optimisation scores on the same mount, and its ghost stands on it.
         d.controls.g_budget.value = state.ANSWER_ONLY
+        d.controls.g_robust.value = (0.0, 0.0)  # the mount is the subject: no cart error (seconds less)
         d.submit_optimum()
         assert d.opt.wait_idle(120) and d.optimum is not None
         np.testing.assert_allclose(d.optimum.settings.tilt("left"), tilts["left"], atol=1e-12)
