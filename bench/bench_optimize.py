@@ -1,12 +1,13 @@
 """The whole two-arm optimisation of one sample operator with default settings, as the CLI and
 the dashboard run it (app.pipeline.optimize): the answer first (both arms exact, and the pair
-under the constraints; with --robust also the pair robust to that cart error), then the paper's
+under the constraints, then the pair robust to the cart error), then the paper's
 surrogates. Time per stage, accuracy, and a check of the exact search against the whole exact grid.
 
 The arms' surrogate stages run at the same time (optimize.optimize_arms), so per-arm stage
-times overlap; the totals are wall times. With --robust R_CM,THETA_DEG (as the CLI's) each arm's
-answer also finds the base robust to that cart error, and the extra time of tolerance + robust is
-printed per arm. Run: python bench/bench_optimize.py [operator_a] [--robust 1,5]
+times overlap; the totals are wall times. With a cart error (the default 1 cm and ±5°, or
+--robust R_CM,THETA_DEG as the CLI's; 0,0 for none) each arm's answer also finds the base robust
+to it, and the extra time of tolerance + robust is printed per arm.
+Run: python bench/bench_optimize.py [operator_a] [--robust 0,0]
 """
 
 import argparse
