@@ -418,7 +418,7 @@ class Dashboard:
         clearance worker follow."""
         res = self.last_result
         if res is not None:
-            self._opt_ghosts = self.session.ghosts(result, res.view, self.current_pair(res.view))
+            self._opt_ghosts = self.session.ghosts(result, res.view)
         self.redraw()
         if res is not None:
             self.pairs.submit((res, self._optimum_for(res.view)))
@@ -514,7 +514,7 @@ class Dashboard:
             opt = self._optimum_for(view, compute=False)
             stale = bool(opt and opt.differences(view))
             pv = self.current_pair(view)
-            placements = state.ghost_placements(opt, view, pv)
+            placements = state.ghost_placements(opt, view)
             ghosts = self._ghosts_for(opt, view, pv, placements)
             # The tolerance drawn is that of the ghosts drawn: none without them.
             tolerances = state.ghost_tolerance(opt, {a: p for a, p in placements.items()

@@ -219,12 +219,11 @@ def pair_at_view_alpha(opt, view: View, pv):
     return pv.optimum_pair if pv is not None else None
 
 
-def ghost_placements(opt, view: View, pv=None) -> dict:
+def ghost_placements(opt, view: View) -> dict:
     """Where the ghosts of ``opt`` stand while ``view`` is on screen: arm → (BasePose, exact
     score, from_pair) of its recommendation (app.recommendation) for the view's arms, whatever
     the controls say since (the panels say when they differ: OptimumResult.stale). Empty when
-    opt is None or of another recording. pv is not used: the ghosts are the one recommendation.
-    Pure: no scoring."""
+    opt is None or of another recording. Pure: no scoring."""
     if opt is None or opt.recording != view.recording:
         return {}
     rec = opt.recommendation
@@ -262,7 +261,7 @@ class PairView:
     # The optimum's pair placed again at the view's α when it differs from the optimisation's
     # (app.pair.PairResult), else None.
     optimum_pair: object = None
-    ghosts: GhostSet | None = None  # the optimum's ghosts, the pair at this α included
+    ghosts: GhostSet | None = None  # the recommendation's ghosts, posed for this view
     # group ("robots", "ghosts") → app.clearance.Contacts of the arms as drawn (one moment), or None
     contacts: dict = field(default_factory=dict)
 
@@ -698,11 +697,11 @@ class Session:
             return {c.name: c.bytes for c in (self._placed, self._patterns, self._maps, self._poses, self._pairs,
                                               self._collision_maps, self._pair_optima)}
 
-    def ghosts(self, opt, view: View, pv=None) -> GhostSet | None:
+    def ghosts(self, opt, view: View) -> GhostSet | None:
         """The ghosts of ``opt`` while ``view`` is on screen (:func:`ghost_placements`), each
         posed in the view's ranked pose of the optimum's own pattern, scored from its base at
         the optimum's base height; None when there is nothing to draw."""
-        placements = ghost_placements(opt, view, pv)
+        placements = ghost_placements(opt, view)
         if not placements:
             return None
         arms = {}
@@ -830,7 +829,7 @@ class Session:
                 opt.arms, opt.patterns, {arm: train.arm(arm) for arm in opt.arms},
                 opt.settings.replace(alpha=float(view.alpha)), cancel=cancel))
         pv = PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
-        pv.ghosts = self.ghosts(opt, view, pv)
+        pv.ghosts = self.ghosts(opt, view)
         m, threshold = clearance.model(), settings.clearance
         pv.contacts["robots"] = clearance.contacts(
             m, result.arms["left"].q, bases["left"], result.arms["right"].q, bases["right"], z, threshold, inside,
