@@ -566,7 +566,7 @@ def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(pa
                                     for name, xyz in at.items())), {n: scene_watcher.positions.get(n) for n in at}
     _choose(page, "Budget", ANSWER_ONLY)
     page.get_by_role("button", name="Optimise").click()
-    _wait_text(page, r"Optimum for upload: pick_place_setup\.mcap", timeout_s=240)
+    _wait_text(page, r"Recommendation for upload: pick_place_setup\.mcap", timeout_s=240)
     _wait_text(page, r"From your recorded set-up")
     lines = page.get_by_text(re.compile(r"^From your recorded set-up")).first.evaluate(
         "e => e.closest('div').parentElement.innerText")
@@ -583,9 +583,12 @@ def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(pa
         assert np.hypot(*(segs[k, 1, :2] - segs[k, 0, :2])) > 0.005  # the bag's set-up is deliberately off
         assert f"/recorded_ports/{arm}" in scene_watcher.nodes
     page.screenshot(path=str(ARTIFACTS / "dashboard_bag_moves.png"))
-    # The export carries the move: result.json's recommendation and the sheet's words.
+    # The export carries the move: result.json's recommendation and the sheet's words. The
+    # optimisation's end first: until then Export writes the answer, and the ghosts may yet move.
     import json
     import zipfile
+
+    _wait_text(page, r"Optimum found for upload: pick_place_setup\.mcap", timeout_s=240)
 
     with page.expect_download(timeout=60_000) as info:
         page.get_by_role("button", name="Export result").click()
@@ -597,7 +600,8 @@ def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(pa
     assert set(rec["move"]) == {"left", "right"} and "notice" not in result
     for arm in ("left", "right"):
         assert rec["move"][arm]["from"]["x"] == pytest.approx(recorded[arm]["x"], abs=1e-9)
-        assert rec["move"][arm]["to"]["x"] == pytest.approx(scene_watcher.positions[f"/ghosts/{arm}"][0], abs=1e-6)
+        to = rec["move"][arm]["to"]["x"]
+        assert _until(page, lambda a=arm, x=to: abs(scene_watcher.positions[f"/ghosts/{a}"][0] - x) < 1e-6)
     import html
 
     for line in rec["instructions"]:
