@@ -19,7 +19,7 @@ import numba
 import numpy as np
 from llvmlite import binding as _llvm
 
-from app import kinematics as kin
+from app import arm_model
 
 
 def _prefer_512_bit_lanes() -> None:
@@ -37,13 +37,9 @@ def _prefer_512_bit_lanes() -> None:
 
 _prefer_512_bit_lanes()
 
-# Frozen into the kernels at compile time.
-_L = float(kin.WRIST_LENGTH)
-_SHAFT = float(kin.SHAFT_OFFSET)
-_QMIN = tuple(float(v) for v in kin.Q_MIN)
-_QMAX = tuple(float(v) for v in kin.Q_MAX)
-_QMID = tuple(float(v) for v in kin.Q_MID)
-_QHALF = tuple(float(v) for v in kin.Q_HALF_RANGE)
+# The arm's model is an argument (K: ArmModel.kernel, [wrist length, shaft offset, q_min (6),
+# q_max (6), q_mid (6), half range (6)]), never a global: numba freezes globals into its cache,
+# which would then go stale when the model changes, and one compile serves every model.
 _FM = {"contract", "arcp", "nsz", "reassoc"}  # no NaN/inf assumptions: masks rely on them
 _OPTS = dict(cache=True, fastmath=_FM, error_model="numpy")
 _PI = np.pi
@@ -181,10 +177,12 @@ def _base_rotation(theta, T):
 
 
 @numba.njit(**_OPTS)
-def _geometry(C, bx, by, bz, P, R, start, n, r_min, S):
+def _geometry(C, bx, by, bz, P, R, start, n, r_min, K, S):
     """Stage 1 for poses start … start + n − 1 (columns of P, R) seen from one base (C: its
-    R_base_world, :func:`_base_rotation`): rows _OK, _Q3, _Y, _X and _G of the scratch S."""
+    R_base_world, :func:`_base_rotation`) for the model K: rows _OK, _Q3, _Y, _X and _G of the
+    scratch S."""
     B = _B
+    L, shaft = K[0], K[1]  # scalars before the loop: loads from K might alias S inside it
     c00, c01, c02, c10, c11, c12, c20, c21, c22 = C
     for k in range(n):
         i = start + k
@@ -204,14 +202,14 @@ def _geometry(C, bx, by, bz, P, R, start, n, r_min, S):
         dot = px * r00 + py * r10 + pz * r20
         jx, jy, jz = px - dot * r00, py - dot * r10, pz - dot * r20
         nj = np.sqrt(jx * jx + jy * jy + jz * jz)
-        good = nj > _L
+        good = nj > L
         inv = 1.0 / nj if good else 0.0
         x50, x51, x52 = jx * inv, jy * inv, jz * inv
-        wx, wy, wz = px - _L * x50, py - _L * x51, pz - _L * x52
+        wx, wy, wz = px - L * x50, py - L * x51, pz - L * x52
         H = np.sqrt(wx * wx + wz * wz)
         r = np.sqrt(H * H + wy * wy)
         S[_OK * B + k] = 1.0 if good & (r >= r_min) & (H > 0.0) else 0.0
-        S[_Q3 * B + k] = r + _SHAFT
+        S[_Q3 * B + k] = r + shaft
         inv = 1.0 / (r * H) if H > 0.0 else 0.0  # one division for 1/r and 1/H
         inv_r, inv_H = H * inv, r * inv
         z30, z31, z32 = wx * inv_r, wy * inv_r, wz * inv_r
@@ -236,7 +234,7 @@ def _geometry(C, bx, by, bz, P, R, start, n, r_min, S):
         c4, s4 = -t00 * inv, -t10 * inv
         z50, z51, z52 = -s4 * a0 + c4 * b0, -s4 * a1, -s4 * a2 + c4 * b2
         z60, z61, z62 = -r00, -r10, -r20
-        e0, e1, e2 = _L * x50, _L * x51, _L * x52  # tool point minus wrist point
+        e0, e1, e2 = L * x50, L * x51, L * x52  # tool point minus wrist point
         # Linear columns: z1 × p, z2 × p, z3, z3 × e, z5 × e; the wrist-yaw column is 0.
         v10, v12 = -pz, px
         v20, v21, v22 = -b2 * py, b2 * px - b0 * pz, b0 * py
@@ -281,42 +279,48 @@ def _manipulability(n, S):
 
 
 @numba.njit(**_OPTS)
-def _joints(w, n, S):
-    """Stage 4: rows _Q (q1 … q6), the joint limits folded into row _OK, row _JM the margin."""
+def _joints(w, K, n, S):
+    """Stage 4: rows _Q (q1 … q6), the model K's joint limits folded into row _OK, row _JM the
+    margin."""
     B = _B
+    lo = (K[2], K[3], K[4], K[5], K[6], K[7])
+    hi = (K[8], K[9], K[10], K[11], K[12], K[13])
+    mid = (K[14], K[15], K[16], K[17], K[18], K[19])
+    inv = (1.0 / K[20], 1.0 / K[21], 1.0 / K[22], 1.0 / K[23], 1.0 / K[24], 1.0 / K[25])  # 1 / half range
     for k in range(n):
         q1, q2, q3 = S[_ANG * B + k], -S[(_ANG + 1) * B + k], S[_Q3 * B + k]
         q4, q5, q6 = S[(_ANG + 2) * B + k], S[(_ANG + 3) * B + k], S[(_ANG + 4) * B + k]
-        inside = ((_QMIN[0] <= q1) & (q1 <= _QMAX[0]) & (_QMIN[1] <= q2) & (q2 <= _QMAX[1])
-                  & (_QMIN[2] <= q3) & (q3 <= _QMAX[2]) & (_QMIN[3] <= q4) & (q4 <= _QMAX[3])
-                  & (_QMIN[4] <= q5) & (q5 <= _QMAX[4]) & (_QMIN[5] <= q6) & (q6 <= _QMAX[5]))
+        inside = ((lo[0] <= q1) & (q1 <= hi[0]) & (lo[1] <= q2) & (q2 <= hi[1])
+                  & (lo[2] <= q3) & (q3 <= hi[2]) & (lo[3] <= q4) & (q4 <= hi[3])
+                  & (lo[4] <= q5) & (q5 <= hi[4]) & (lo[5] <= q6) & (q6 <= hi[5]))
         S[_OK * B + k] = S[_OK * B + k] if inside else 0.0
         S[_JM * B + k] = (
-            w[0] * (1.0 - abs(q1 - _QMID[0]) / _QHALF[0]) + w[1] * (1.0 - abs(q2 - _QMID[1]) / _QHALF[1])
-            + w[2] * (1.0 - abs(q3 - _QMID[2]) / _QHALF[2]) + w[3] * (1.0 - abs(q4 - _QMID[3]) / _QHALF[3])
-            + w[4] * (1.0 - abs(q5 - _QMID[4]) / _QHALF[4]) + w[5] * (1.0 - abs(q6 - _QMID[5]) / _QHALF[5]))
+            w[0] * (1.0 - abs(q1 - mid[0]) * inv[0]) + w[1] * (1.0 - abs(q2 - mid[1]) * inv[1])
+            + w[2] * (1.0 - abs(q3 - mid[2]) * inv[2]) + w[3] * (1.0 - abs(q4 - mid[3]) * inv[3])
+            + w[4] * (1.0 - abs(q5 - mid[4]) * inv[4]) + w[5] * (1.0 - abs(q6 - mid[5]) * inv[5]))
         S[_Q * B + k], S[(_Q + 1) * B + k], S[(_Q + 2) * B + k] = q1, q2, q3
         S[(_Q + 3) * B + k], S[(_Q + 4) * B + k], S[(_Q + 5) * B + k] = q4, q5, q6
 
 
 @numba.njit(**_OPTS)
-def _block(C, bx, by, bz, P, R, start, n, r_min, w, S):
+def _block(C, bx, by, bz, P, R, start, n, r_min, w, K, S):
     """Every stage for poses start … start + n − 1 (n ≤ _B) into the scratch S (_ROWS · _B,)."""
-    _geometry(C, bx, by, bz, P, R, start, n, r_min, S)
+    _geometry(C, bx, by, bz, P, R, start, n, r_min, K, S)
     _angles(n, S)
     _manipulability(n, S)
-    _joints(w, n, S)
+    _joints(w, K, n, S)
 
 
 @numba.njit(parallel=True, **_OPTS)
-def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, out):
+def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, K, out):
     """out[m, 0] = Σ weights · score of poses 0 … n_first − 1 from base m, out[m, 1] = that of
     the rest (0 for an unreachable pose). The caller puts the visited poses first, so one pass
     gives both parts of S(α) = S_visited + α · S_unvisited and no α ever needs a rescoring.
 
     P (3, N) and R (9, N) (row-major rotation entries) hold the poses in the world frame,
     one pose per column so that the vectorised loops read contiguous lanes; tilt (9,) is the
-    mount's R_tilt, row-major (the identity for the paper's upright base).
+    mount's R_tilt, row-major (the identity for the paper's upright base); K the arm's model
+    (ArmModel.kernel).
     """
     N, M = P.shape[1], bases.shape[0]
     B = _B
@@ -330,7 +334,7 @@ def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, out):
             rest = 0.0
             for start in range(0, N, B):
                 n = min(B, N - start)
-                _block(C, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, S)
+                _block(C, bases[m, 0], bases[m, 1], base_z, P, R, start, n, r_min, w, K, S)
                 for k in range(n):
                     v = weights[start + k] * (S[_JM * B + k] + S[_MAN * B + k] + S[(_MAN + 1) * B + k]) \
                         if S[_OK * B + k] > 0.0 else 0.0
@@ -343,14 +347,14 @@ def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, out):
 
 
 @numba.njit(**_OPTS)
-def pose_terms(base, base_z, tilt, P, R, r_min, w, q, ok, jm, lm, am):
-    """Per-pose parts for one base (tilt as score_parts'), written into q (N, 6), ok, jm, lm, am (N,)."""
+def pose_terms(base, base_z, tilt, P, R, r_min, w, K, q, ok, jm, lm, am):
+    """Per-pose parts for one base (tilt, K as score_parts'), written into q (N, 6), ok, jm, lm, am (N,)."""
     B = _B
     S = np.zeros(_ROWS * B)
     C = _base_rotation(base[2], tilt)
     for start in range(0, P.shape[1], B):
         n = min(B, P.shape[1] - start)
-        _block(C, base[0], base[1], base_z, P, R, start, n, r_min, w, S)
+        _block(C, base[0], base[1], base_z, P, R, start, n, r_min, w, K, S)
         for k in range(n):
             ok[start + k] = S[_OK * B + k] > 0.0
             jm[start + k], lm[start + k], am[start + k] = S[_JM * B + k], S[_MAN * B + k], S[(_MAN + 1) * B + k]
@@ -526,8 +530,9 @@ def warm_up(launch, on_scoring=None) -> None:
     store = seg.astype(np.float32)  # the pair search keeps its segments in float32 (app.pair)
     radius = np.zeros(1)
     tilt = np.eye(3).ravel()
-    launch(score_parts, np.zeros((1, 3)), 0.0, tilt, P, R, np.ones(1), 1, 0.0, w, np.zeros((1, 2)))
-    launch(pose_terms, np.zeros(3), 0.0, tilt, P, R, 0.0, w, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
+    K = arm_model.default().kernel
+    launch(score_parts, np.zeros((1, 3)), 0.0, tilt, P, R, np.ones(1), 1, 0.0, w, K, np.zeros((1, 2)))
+    launch(pose_terms, np.zeros(3), 0.0, tilt, P, R, 0.0, w, K, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
            np.zeros(1), np.zeros(1), np.zeros(1))
     if on_scoring is not None:
         on_scoring()

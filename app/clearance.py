@@ -31,6 +31,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
+from app.arm_model import ArmModel
 from app.base_pose import BasePose, base_transform
 from app.resources import URDF_PATH
 
@@ -81,8 +82,10 @@ class CapsuleModel:
     root: str
 
     @classmethod
-    def from_urdf(cls, path: Path = URDF_PATH) -> CapsuleModel:
+    def from_urdf(cls, path=URDF_PATH) -> CapsuleModel:
+        """The capsules of a URDF: a path, or a file object (app.robot.urdf_source)."""
         robot = ET.parse(path).getroot()
+        path = path if isinstance(path, (str, Path)) else "the model's URDF"  # for the messages
         links, a, b, radius = [], [], [], []
         for link in robot.iter("link"):
             for visual in link.iter("visual"):
@@ -212,10 +215,24 @@ class CapsuleModel:
         return out
 
 
-@functools.lru_cache(maxsize=4)
-def model(path: Path = URDF_PATH) -> CapsuleModel:
-    """The capsule model of robots/psm.urdf (cached)."""
-    return CapsuleModel.from_urdf(path)
+@functools.lru_cache(maxsize=8)
+def model(arm: ArmModel | None = None) -> CapsuleModel:
+    """The capsule model of an arm as it is drawn (cached): robots/psm.urdf for the default
+    (Classic + 400006), else the URDF app.robot builds for the model."""
+    from app import robot
+
+    return CapsuleModel.from_urdf(robot.urdf_source(arm))
+
+
+def per_arm(capsules=None, models=None) -> dict:
+    """arm → CapsuleModel: ``capsules`` as given (one for both arms, or a dict per arm), else
+    each arm's :func:`model` of ``models`` (arm → ArmModel; an arm without one: the default)."""
+    if isinstance(capsules, dict):
+        return capsules
+    if capsules is not None:
+        return {"left": capsules, "right": capsules}
+    models = models or {}
+    return {arm: model(models.get(arm)) for arm in ("left", "right")}
 
 
 def outside(segments: np.ndarray, base_z: float) -> tuple[np.ndarray, np.ndarray]:
@@ -279,16 +296,18 @@ class ArmDistance:
 
 
 def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, inside: bool = False,
-                 capsules: CapsuleModel | None = None, chunk: int = 2048, tilts=None) -> ArmDistance:
+                 capsules=None, chunk: int = 2048, tilts=None, models=None) -> ArmDistance:
     """Minimum distance between the two arms' capsules, sample by sample.
 
     q_left, q_right: (n, 6) joint values; base_left, base_right: (X [m], Y [m], Θ [rad]);
     base_z: the ports' height [m]; inside: also the parts below the port plane (see the
-    module docstring); tilts: arm → its mount's R_tilt (3, 3) where tilted. Vectorised over
-    samples and capsule pairs (chunks of ``chunk`` samples bound the memory).
+    module docstring); tilts: arm → its mount's R_tilt (3, 3) where tilted; capsules, models: the
+    arms' capsules as :func:`per_arm` takes them. Vectorised over samples and capsule pairs (chunks
+    of ``chunk`` samples bound the memory).
     """
     tilts = tilts or {}
-    m = capsules or model()
+    caps = per_arm(capsules, models)
+    m, mr = caps["left"], caps["right"]
     q_left, q_right = np.atleast_2d(q_left), np.atleast_2d(q_right)
     if q_left.shape != q_right.shape or q_left.shape[1:] != (6,):
         raise ValueError(f"q_left and q_right must both be (n, 6), got {q_left.shape} and {q_right.shape}")
@@ -298,9 +317,9 @@ def arm_distance(q_left, base_left, q_right, base_right, base_z: float, *, insid
     for s in range(0, n, chunk):
         sl = slice(s, s + chunk)
         seg_l, keep_l = flagged(m, q_left[sl], base_left, base_z, inside, tilts.get("left"))
-        seg_r, keep_r = flagged(m, q_right[sl], base_right, base_z, inside, tilts.get("right"))
+        seg_r, keep_r = flagged(mr, q_right[sl], base_right, base_z, inside, tilts.get("right"))
         L[sl], R[sl] = seg_l, seg_r
-        dist[sl], k[sl] = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius)
+        dist[sl], k[sl] = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius, mr.radius)
     found = k >= 0
     il, ir = np.where(found, k // C, 0), np.where(found, k % C, 0)
     rows = np.arange(n)
@@ -326,13 +345,13 @@ def packed(seg: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([seg.reshape(seg.shape[:-2] + (6,)), keep[..., None]], axis=-1))
 
 
-def capsule_distances(seg_l, keep_l, seg_r, keep_r, radius, with_points: bool = False):
+def capsule_distances(seg_l, keep_l, seg_r, keep_r, r_left, r_right, with_points: bool = False):
     """Every capsule pair's distance (…, C, D) [m] between segments (…, C, 2, 3) and (…, D, 2, 3)
-    with their keep flags (…, C), (…, D): inf where either is not measured. With ``with_points``
-    also the closest points on the segments (…, C, D, 3) each."""
+    of radii r_left (C,), r_right (D,) with their keep flags (…, C), (…, D): inf where either is
+    not measured. With ``with_points`` also the closest points on the segments (…, C, D, 3) each."""
     d, c1, c2 = segment_distance(seg_l[..., :, None, 0, :], seg_l[..., :, None, 1, :], seg_r[..., None, :, 0, :],
                                  seg_r[..., None, :, 1, :], with_points=True)
-    d = np.where(keep_l[..., :, None] & keep_r[..., None, :], d - radius[:, None] - radius[None, :], np.inf)
+    d = np.where(keep_l[..., :, None] & keep_r[..., None, :], d - r_left[:, None] - r_right[None, :], np.inf)
     return (d, c1, c2) if with_points else d
 
 
@@ -361,20 +380,23 @@ class Contacts:
                 "line": self.closest[i] if len(c) else None}
 
 
-def contacts(m: CapsuleModel, q_left, base_left, q_right, base_right, base_z: float, threshold: float | None,
+def contacts(m, q_left, base_left, q_right, base_right, base_z: float, threshold: float | None,
              inside: bool = False, chunk: int = 1024, tilts=None) -> Contacts:
     """:class:`Contacts` of the arms posed q_left, q_right (n, 6) at bases (X [m], Y [m], Θ [rad])
     of height base_z [m]; threshold None: nothing is flagged close. The minimum comes from the
     compiled per-sample kernel; every capsule pair is measured only at the moments closer than
-    the threshold (in chunks of ``chunk``), the only ones with anything to flag. tilts: arm → its
+    the threshold (in chunks of ``chunk``), the only ones with anything to flag. m: the capsules,
+    one CapsuleModel for both arms or arm → CapsuleModel (:func:`per_arm`); tilts: arm → its
     mount's R_tilt where tilted."""
+    caps = per_arm(m)
     q_left, q_right = np.atleast_2d(q_left), np.atleast_2d(q_right)
-    n, C = len(q_left), len(m.links)
+    n, C = len(q_left), len(caps["left"].links)
     tilts = tilts or {}
-    full = {"left": m.segments(q_left, base_left, base_z, tilt=tilts.get("left")),
-            "right": m.segments(q_right, base_right, base_z, tilt=tilts.get("right"))}
+    full = {"left": caps["left"].segments(q_left, base_left, base_z, tilt=tilts.get("left")),
+            "right": caps["right"].segments(q_right, base_right, base_z, tilt=tilts.get("right"))}
     (seg_l, keep_l), (seg_r, keep_r) = (_measured(full[arm], base_z, inside) for arm in ("left", "right"))
-    dist, k = _sample_minimum(seg_l, keep_l, seg_r, keep_r, m.radius)
+    r_l, r_r = caps["left"].radius, caps["right"].radius
+    dist, k = _sample_minimum(seg_l, keep_l, seg_r, keep_r, r_l, r_r)
     k = np.maximum(k, 0)  # −1: nothing measured (dist inf); any pair names it
     pair = np.column_stack([k // C, k % C])
     close = np.zeros((n, C, C), dtype=bool)
@@ -383,14 +405,14 @@ def contacts(m: CapsuleModel, q_left, base_left, q_right, base_right, base_z: fl
         near = np.flatnonzero(dist < threshold)
         for s in range(0, len(near), chunk):
             idx = near[s : s + chunk]
-            d, c1, c2 = capsule_distances(seg_l[idx], keep_l[idx], seg_r[idx], keep_r[idx], m.radius, with_points=True)
+            d, c1, c2 = capsule_distances(seg_l[idx], keep_l[idx], seg_r[idx], keep_r[idx], r_l, r_r, with_points=True)
             close[idx] = d < threshold
             rows, a, b = np.arange(len(idx)), pair[idx, 0], pair[idx, 1]
             closest[idx] = np.stack([c1[rows, a, b], c2[rows, a, b]], axis=1)
-    return Contacts(m.links, dist, pair, close, full, closest)
+    return Contacts(caps["left"].links, dist, pair, close, full, closest)
 
 
-def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, np.ndarray]:
+def _sample_minimum(seg_l, keep_l, seg_r, keep_r, r_left, r_right) -> tuple[np.ndarray, np.ndarray]:
     """Per sample the smallest capsule distance and the index c · C + d of its pair (−1: none)."""
     from app import scoring
 
@@ -399,10 +421,10 @@ def _sample_minimum(seg_l, keep_l, seg_r, keep_r, radius) -> tuple[np.ndarray, n
         from app import _kernels
 
         out, arg = np.empty(n), np.empty(n, dtype=np.int64)
-        scoring.launch(_kernels.sample_clearance, packed(seg_l, keep_l), packed(seg_r, keep_r), radius, radius, out,
+        scoring.launch(_kernels.sample_clearance, packed(seg_l, keep_l), packed(seg_r, keep_r), r_left, r_right, out,
                        arg)
         return out, arg
-    flat = capsule_distances(seg_l, keep_l, seg_r, keep_r, radius).reshape(n, -1)
+    flat = capsule_distances(seg_l, keep_l, seg_r, keep_r, r_left, r_right).reshape(n, -1)
     arg = np.argmin(flat, axis=1)
     out = flat[np.arange(n), arg]
     return out, np.where(np.isfinite(out), arg, -1)
@@ -502,16 +524,18 @@ def align(t_left: np.ndarray, t_right: np.ndarray, tolerance_s: float = ALIGN_TO
 
 
 def arm_q(trajectory, base, base_z: float, index=None,
-          min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None) -> np.ndarray:
-    """Joint values (k, 6) of an arm at ``base`` (on a mount tilted by ``tilt`` where given)
-    following ``trajectory`` (at samples ``index``): ik, held at the joint limits where a pose is
-    out of reach (where the arm would stop)."""
+          min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None, model: ArmModel | None = None
+          ) -> np.ndarray:
+    """Joint values (k, 6) of an arm (its model: None, Classic + 400006) at ``base`` (on a mount
+    tilted by ``tilt`` where given) following ``trajectory`` (at samples ``index``): ik, held at
+    the joint limits where a pose is out of reach (where the arm would stop)."""
     from app import scoring
 
+    model = scoring.validate_model(model)
     idx = slice(None) if index is None else index
     parts = scoring.score_poses(np.asarray(base, dtype=float), trajectory.positions[idx], trajectory.rotations[idx],
-                                base_z, min_shaft_distance=min_shaft_distance, tilt=tilt)
-    return np.clip(parts.q, kin.Q_MIN, kin.Q_MAX)
+                                base_z, min_shaft_distance=min_shaft_distance, tilt=tilt, model=model)
+    return np.clip(parts.q, model.q_min, model.q_max)
 
 
 @dataclass(frozen=True)
@@ -552,15 +576,16 @@ class PairReplay:
 
 def pair_replay(left, right, base_left, base_right, base_z: float, threshold: float = CLEARANCE, *,
                 inside: bool = False, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE,
-                tilts=None) -> PairReplay:
+                tilts=None, models=None) -> PairReplay:
     """Both arms' trajectories (app.logs.Trajectory, world frame) replayed time-aligned at
     base_left and base_right (X [m], Y [m], Θ [rad]), on mounts tilted by tilts (arm → R_tilt
-    where tilted): the clearance at every moment."""
-    tilts = tilts or {}
+    where tilted), each arm its model (models: arm → ArmModel; missing: the default): the
+    clearance at every moment."""
+    tilts, models = tilts or {}, models or {}
     il, ir = align(left.t, right.t)
-    q_l = arm_q(left, base_left, base_z, il, min_shaft_distance, tilts.get("left"))
-    q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance, tilts.get("right"))
-    dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside, tilts=tilts)
+    q_l = arm_q(left, base_left, base_z, il, min_shaft_distance, tilts.get("left"), models.get("left"))
+    q_r = arm_q(right, base_right, base_z, ir, min_shaft_distance, tilts.get("right"), models.get("right"))
+    dist = arm_distance(q_l, base_left, q_r, base_right, base_z, inside=inside, tilts=tilts, models=models)
     bases = {"left": BasePose.from_array(base_left).to_dict(), "right": BasePose.from_array(base_right).to_dict()}
     breaks = np.union1d(_breaks_at(left.breaks, il), _breaks_at(right.breaks, ir)).astype(int)
     return PairReplay(np.asarray(left.t, dtype=float)[il], dist, float(threshold),

@@ -71,7 +71,8 @@ def _score(recs, args, settings) -> None:
         traj = _trajectory(recs, arm)
         wp = pattern.analyze(traj.positions, traj.rotations, _workspace(args), durations=traj.durations())
         _wait_for_kernels(args)
-        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height, tilt=settings.tilt(arm))
+        parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height, tilt=settings.tilt(arm),
+                                    model=settings.arm_model(arm))
         total = parts.final(wp.rep_visited, settings.alpha, wp.weights(settings.weighting))
         r = parts.reachable
         print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
@@ -439,7 +440,7 @@ def _replay(recs, arm, settings, base):
     from app import replay
 
     return replay.replay(_trajectory(recs, arm), base, settings.base_z, min_shaft_distance=settings.min_shaft_distance,
-                         tilt=settings.tilt(arm))
+                         tilt=settings.tilt(arm), model=settings.arm_model(arm))
 
 
 def _print_result(arm, r) -> None:

@@ -1,7 +1,8 @@
-"""Kinematics of the dVRK Classic PSM with the large needle driver (400006).
+"""Kinematics of a dVRK PSM with a standard-wrist instrument (app.arm_model.ArmModel).
 
 Pure functions of numpy arrays, batched over a leading axis n, float64, SI units
-(metres, radians). Frames: modified DH (Craig),
+(metres, radians); each takes the arm's model (default: the Classic PSM with the Classic
+large needle driver 400006). Frames: modified DH (Craig),
 ``T_i = Rx(alpha_i) · Tx(a_i) · Rz(theta_i) · Tz(d_i)``, with the base frame's
 origin at the remote centre of motion (RCM).
 
@@ -12,18 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Modified-DH rows (alpha [rad], a [m], theta offset [rad], d offset [m], prismatic).
-DH_ALPHA = np.array([np.pi / 2, -np.pi / 2, np.pi / 2, 0.0, -np.pi / 2, -np.pi / 2])
-DH_A = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0091])
-DH_THETA_OFFSET = np.array([np.pi / 2, -np.pi / 2, 0.0, 0.0, -np.pi / 2, -np.pi / 2])
-DH_D_OFFSET = np.array([0.0, 0.0, -0.4318, 0.4162, 0.0, 0.0])
-DH_PRISMATIC = np.array([False, False, True, False, False, False])
-
-#: Joint limits [rad, rad, m, rad, rad, rad].
-Q_MIN = np.array([-1.588, -0.925025, 0.0, -4.53786, -1.39626, -1.39626])
-Q_MAX = np.array([1.588, 0.925025, 0.24, 4.53786, 1.39626, 1.39626])
-Q_MID = 0.5 * (Q_MIN + Q_MAX)
-Q_HALF_RANGE = 0.5 * (Q_MAX - Q_MIN)
+from app import arm_model
+from app.arm_model import ArmModel
 
 JOINT_NAMES = (
     "outer_yaw",
@@ -33,18 +24,13 @@ JOINT_NAMES = (
     "outer_wrist_pitch",
     "outer_wrist_yaw",
 )
-JAW_LIMITS = (-0.698, 1.396)  # rad; the jaw is drawn, never scored
-JAW_LENGTH = 0.0102  # m, tool point to jaw tip
-
-#: Rotation from frame 6 to the tool point (no translation): tool z runs down the jaws.
-R_6_TOOL = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
-
-#: Distance between wrist-pitch and wrist-yaw axes [m].
-WRIST_LENGTH = float(DH_A[5])
-#: The wrist-pitch point sits at r = q3 - SHAFT_OFFSET from the RCM along the shaft [m].
-SHAFT_OFFSET = float(-(DH_D_OFFSET[2] + DH_D_OFFSET[3]))
+JAW_LENGTH = 0.0102  # m, tool point to jaw tip (drawn; the dVRK files do not give it)
 #: Default minimum distance from the RCM to the end of the shaft [m] (dVRK controller).
 DEFAULT_MIN_SHAFT_DISTANCE = 0.045
+
+
+def _model(model: ArmModel | None) -> ArmModel:
+    return arm_model.default() if model is None else model
 
 
 def _as_batch(x: np.ndarray, tail: tuple[int, ...], name: str) -> np.ndarray:
@@ -56,21 +42,22 @@ def _as_batch(x: np.ndarray, tail: tuple[int, ...], name: str) -> np.ndarray:
     return x
 
 
-def dh_transforms(q: np.ndarray) -> np.ndarray:
-    """Per-joint modified-DH transforms ``T_{i-1,i}``.
+def dh_transforms(q: np.ndarray, model: ArmModel | None = None) -> np.ndarray:
+    """Per-joint modified-DH transforms ``T_{i-1,i}`` of the model's rows.
 
     q: (n, 6) joint values. Returns (n, 6, 4, 4).
     """
+    m = _model(model)
     q = _as_batch(q, (6,), "q")
-    theta = np.where(DH_PRISMATIC, 0.0, q) + DH_THETA_OFFSET
-    d = np.where(DH_PRISMATIC, q, 0.0) + DH_D_OFFSET
-    ca, sa = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
+    theta = np.where(m.prismatic, 0.0, q) + m.theta0
+    d = np.where(m.prismatic, q, 0.0) + m.d0
+    ca, sa = np.cos(m.alpha), np.sin(m.alpha)
     ct, st = np.cos(theta), np.sin(theta)
     T = np.zeros(q.shape + (4, 4))
     # Rx(alpha) Tx(a) Rz(theta) Tz(d), multiplied out.
     T[..., 0, 0] = ct
     T[..., 0, 1] = -st
-    T[..., 0, 3] = DH_A
+    T[..., 0, 3] = m.a
     T[..., 1, 0] = ca * st
     T[..., 1, 1] = ca * ct
     T[..., 1, 2] = -sa
@@ -83,12 +70,13 @@ def dh_transforms(q: np.ndarray) -> np.ndarray:
     return T
 
 
-def fk_frames(q: np.ndarray) -> np.ndarray:
+def fk_frames(q: np.ndarray, model: ArmModel | None = None) -> np.ndarray:
     """Base-frame poses of DH frames 1…6 and of the tool point.
 
     q: (n, 6). Returns (n, 7, 4, 4): ``T_base_i`` for i = 1…6, then ``T_base_tool``.
     """
-    T_local = dh_transforms(q)
+    m = _model(model)
+    T_local = dh_transforms(q, m)
     n = T_local.shape[0]
     frames = np.empty((n, 7, 4, 4))
     T = np.broadcast_to(np.eye(4), (n, 4, 4))
@@ -96,35 +84,37 @@ def fk_frames(q: np.ndarray) -> np.ndarray:
         T = T @ T_local[:, i]
         frames[:, i] = T
     frames[:, 6] = frames[:, 5]
-    frames[:, 6, :3, :3] = frames[:, 5, :3, :3] @ R_6_TOOL
+    frames[:, 6, :3, :3] = frames[:, 5, :3, :3] @ m.R6_tool
     return frames
 
 
-def fk(q: np.ndarray) -> np.ndarray:
+def fk(q: np.ndarray, model: ArmModel | None = None) -> np.ndarray:
     """Tool-point poses ``T_base_tool`` (n, 4, 4) for joint values q (n, 6)."""
-    return fk_frames(q)[:, 6]
+    return fk_frames(q, model)[:, 6]
 
 
-def jacobian(q: np.ndarray) -> np.ndarray:
+def jacobian(q: np.ndarray, model: ArmModel | None = None) -> np.ndarray:
     """Geometric Jacobian of the tool point, (n, 6, 6).
 
     Rows are [v; ω] in base coordinates; v in m/s per unit joint rate
     (m/rad for revolute joints, m/m for the insertion).
     """
-    frames = fk_frames(q)
+    m = _model(model)
+    frames = fk_frames(q, m)
     p_tool = frames[:, 6, :3, 3]
     z = frames[:, :6, :3, 2]  # joint axes, (n, 6, 3)
     o = frames[:, :6, :3, 3]
     J = np.empty((frames.shape[0], 6, 6))
     lin = np.cross(z, p_tool[:, None, :] - o)
-    J[:, :3, :] = np.where(DH_PRISMATIC[None, :, None], z, lin).transpose(0, 2, 1)
-    J[:, 3:, :] = np.where(DH_PRISMATIC[None, :, None], 0.0, z).transpose(0, 2, 1)
+    J[:, :3, :] = np.where(m.prismatic[None, :, None], z, lin).transpose(0, 2, 1)
+    J[:, 3:, :] = np.where(m.prismatic[None, :, None], 0.0, z).transpose(0, 2, 1)
     return J
 
 
 def ik(
     T_base_tool: np.ndarray,
     min_shaft_distance: float = DEFAULT_MIN_SHAFT_DISTANCE,
+    model: ArmModel | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Closed-form inverse kinematics of the tool point.
 
@@ -134,10 +124,12 @@ def ik(
 
     Returns ``(q, ok)``: q (n, 6) joint values and ok (n,) bool. ``ok`` is False
     when the pose has no solution, the wrist is nearer the RCM than
-    ``min_shaft_distance`` or any joint leaves [Q_MIN, Q_MAX]; q is then still
+    ``min_shaft_distance`` or any joint leaves the model's limits; q is then still
     finite (zeros where undefined) and never clipped. The roll is returned in
     (-π, π], the in-limit value nearest the middle of its range.
     """
+    m = _model(model)
+    L = m.wrist_length
     T = _as_batch(T_base_tool, (4, 4), "T_base_tool")
     p = T[:, :3, 3]
     x_tool = T[:, :3, 0]
@@ -145,9 +137,9 @@ def ik(
     # plane normal to it, along the projection of the tool point (the RCM is the origin).
     proj = p - np.sum(p * x_tool, axis=1, keepdims=True) * x_tool
     proj_norm = np.linalg.norm(proj, axis=1)
-    solvable = proj_norm > WRIST_LENGTH
+    solvable = proj_norm > L
     x5 = proj / np.where(solvable, proj_norm, 1.0)[:, None]
-    p_wrist = p - WRIST_LENGTH * x5
+    p_wrist = p - L * x5
     r = np.linalg.norm(p_wrist, axis=1)
     solvable &= r > 0.0
     z3 = p_wrist / np.where(r > 0.0, r, 1.0)[:, None]
@@ -155,7 +147,7 @@ def ik(
     q = np.zeros((T.shape[0], 6))
     q[:, 0] = np.arctan2(z3[:, 0], -z3[:, 2])
     q[:, 1] = -np.arctan2(z3[:, 1], np.hypot(z3[:, 0], z3[:, 2]))
-    q[:, 2] = r + SHAFT_OFFSET
+    q[:, 2] = r + m.shaft_offset
     c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
     c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])
     R_03 = np.zeros((T.shape[0], 3, 3))
@@ -168,13 +160,15 @@ def ik(
     q[:, 4] = np.arctan2(R_3tool[:, 2, 0], np.hypot(R_3tool[:, 0, 0], R_3tool[:, 1, 0]))
     q[:, 5] = np.arctan2(-R_3tool[:, 2, 1], R_3tool[:, 2, 2])
     q[~solvable] = 0.0
-    ok = solvable & (r >= min_shaft_distance) & np.all((q >= Q_MIN) & (q <= Q_MAX), axis=1)
+    ok = solvable & (r >= min_shaft_distance) & np.all((q >= m.q_min) & (q <= m.q_max), axis=1)
     return q, ok
 
 
-def joint_margin(q: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Joint-margin score (n,) in [0, 1]: weighted mean of 1 - |q - q_mid| / half-range."""
+def joint_margin(q: np.ndarray, weights: np.ndarray | None = None, model: ArmModel | None = None) -> np.ndarray:
+    """Joint-margin score (n,) in [0, 1]: weighted mean of 1 - |q - q_mid| / half-range of the
+    model's limits."""
+    m = _model(model)
     q = _as_batch(q, (6,), "q")
-    margin = 1.0 - np.abs(q - Q_MID) / Q_HALF_RANGE
+    margin = 1.0 - np.abs(q - m.q_mid) / m.q_half_range
     w = np.full(6, 1.0 / 6.0) if weights is None else np.asarray(weights) / np.sum(weights)
     return margin @ w

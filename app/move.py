@@ -60,7 +60,8 @@ def recommended_moves(recorded: dict, bases: dict, scores: dict, patterns: dict,
     moves = setup_moves(recorded, recommended, settings.base_z, both)
     for arm, m in moves.items():
         m["replay"] = replay_comparison(trajectories[arm], recorded[arm], recommended[arm], settings.base_z,
-                                        min_shaft_distance=settings.min_shaft_distance, tilt=settings.tilt(arm))
+                                        min_shaft_distance=settings.min_shaft_distance, tilt=settings.tilt(arm),
+                                        model=settings.arm_model(arm))
     return moves
 
 
@@ -111,12 +112,12 @@ def move_lines(moves: dict) -> list[str]:
 
 
 def replay_comparison(trajectory, recorded: dict, recommended: BasePose, base_z: float, *,
-                      min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None) -> dict:
+                      min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None, model=None) -> dict:
     """The recorded motion replayed at the recorded set-up (its own height) and at the
-    recommendation (at base_z [m]), both on the arm's mount (tilt: its R_tilt where tilted):
-    app.replay.compare_replays under REPLAY_NAMES."""
+    recommendation (at base_z [m]), both on the arm's mount (tilt: its R_tilt where tilted) with
+    the arm's model (None: Classic + 400006): app.replay.compare_replays under REPLAY_NAMES."""
     here = replay.replay(trajectory, BasePose.from_dict(recorded).to_array(), recorded["height_m"],
-                         min_shaft_distance=min_shaft_distance, tilt=tilt)
+                         min_shaft_distance=min_shaft_distance, tilt=tilt, model=model)
     there = replay.replay(trajectory, recommended.to_array(), base_z, min_shaft_distance=min_shaft_distance,
-                          tilt=tilt)
+                          tilt=tilt, model=model)
     return replay.compare_replays(here, there, names=REPLAY_NAMES)

@@ -173,22 +173,24 @@ class ArmResult:
 
 class Scorer:
     """The exact score for one arm's pattern under the settings: at their α (call), or both
-    parts (``parts``); on the arm's mount (settings.tilt(arm)). arm may be left out only where
-    the settings tilt no arm."""
+    parts (``parts``); on the arm's mount (settings.tilt(arm)), for the arm's model
+    (settings.arm_model(arm)). arm may be left out only where the settings tilt no arm and set no
+    arm's model."""
 
     def __init__(self, pattern: WorkingPattern, settings: Settings, arm: str | None = None):
-        if arm is None and settings.base_tilt:
-            raise ValueError("Scorer: the settings tilt an arm's mount (base_tilt): say which arm this is")
+        if arm is None and (settings.base_tilt or settings.arm_models):
+            raise ValueError("Scorer: the settings tilt an arm's mount or set an arm's model: say which arm this is")
         self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
         self.weights = pattern.weights(settings.weighting)
         self.settings = settings
         self.tilt = None if arm is None else settings.tilt(arm)
+        self.model = settings.arm_model(arm)
 
     def parts(self, bases, progress=None, cancel=None):
         s = self.settings
         return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
                                    min_shaft_distance=s.min_shaft_distance, weights=self.weights,
-                                   progress=progress, cancel=cancel, tilt=self.tilt)
+                                   progress=progress, cancel=cancel, tilt=self.tilt, model=self.model)
 
     def __call__(self, bases, progress=None, cancel=None):
         return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)
@@ -196,7 +198,7 @@ class Scorer:
     def reachability(self, base) -> float:
         s = self.settings
         return scoring.reachability(base, self.p, self.R, s.base_z, min_shaft_distance=s.min_shaft_distance,
-                                    tilt=self.tilt)
+                                    tilt=self.tilt, model=self.model)
 
 
 #: Up to this many grid bases, the exact grid is the whole grid.

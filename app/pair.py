@@ -217,13 +217,15 @@ class _Arm:
     """One arm's side of the search: its candidate bases, their scores, and their capsule
     segments on the search samples (computed when first needed)."""
 
-    def __init__(self, arm, trajectory, index, bases, scores, settings: Settings, capsules):
+    def __init__(self, arm, trajectory, index, bases, scores, settings: Settings):
         self.arm, self.traj, self.index = arm, trajectory, index  # index: aligned samples of the recording
         self.bases, self.scores = np.asarray(bases, dtype=float), np.asarray(scores, dtype=float)
-        self.settings, self.capsules = settings, capsules
+        self.settings = settings
         self.tilt = settings.tilt(arm)  # the arm's mount
+        self.model = settings.arm_model(arm)  # its arm and instrument
+        self.capsules = clearance.model(self.model)
         self.samples = np.zeros(0, dtype=int)
-        self.seg = np.zeros((0, 0, len(capsules.links), 7))
+        self.seg = np.zeros((0, 0, len(self.capsules.links), 7))
         self.done = np.zeros(0, dtype=bool)
 
     def use_samples(self, samples: np.ndarray) -> None:
@@ -264,22 +266,23 @@ class _Arm:
 
     def q(self, base, samples) -> np.ndarray:
         s = self.settings
-        return clearance.arm_q(self.traj, base, s.base_z, samples, s.min_shaft_distance, self.tilt)
+        return clearance.arm_q(self.traj, base, s.base_z, samples, s.min_shaft_distance, self.tilt, self.model)
 
 
-def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: np.ndarray, pairs: np.ndarray, stop_below: float):
-    """The kernel, or its numpy equivalent (one pair at a time) where numba is missing."""
+def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: tuple, pairs: np.ndarray, stop_below: float):
+    """The kernel, or its numpy equivalent (one pair at a time) where numba is missing; radius:
+    the left and the right arm's capsule radii."""
     out = np.empty(len(pairs))
     if scoring.HAVE_NUMBA:
         from app import _kernels
 
-        scoring.launch(_kernels.pair_clearance, L, R, radius, radius, np.ascontiguousarray(pairs, dtype=np.int64),
+        scoring.launch(_kernels.pair_clearance, L, R, *radius, np.ascontiguousarray(pairs, dtype=np.int64),
                        float(stop_below), out)
         return out
     for k, (i, j) in enumerate(pairs):
         a, b = L[i], R[j]  # (T, C, 7): ends and keep flag
         out[k] = clearance.capsule_distances(a[..., :6].reshape(a.shape[:2] + (2, 3)), a[..., 6] > 0,
-                                             b[..., :6].reshape(b.shape[:2] + (2, 3)), b[..., 6] > 0, radius).min()
+                                             b[..., :6].reshape(b.shape[:2] + (2, 3)), b[..., 6] > 0, *radius).min()
     return out
 
 
@@ -289,7 +292,7 @@ class _Search:
     def __init__(self, left: _Arm, right: _Arm, settings: Settings, regions, error=None):
         self.left, self.right, self.s = left, right, settings
         self.regions = regions
-        self.radius = left.capsules.radius
+        self.radius = (left.capsules.radius, right.capsules.radius)
         self.checked = 0
         self.n_aligned = len(left.index)
         # With a cart error (app.robust.CartError) every constraint must hold over both arms'
@@ -373,7 +376,8 @@ class _Search:
         return clearance.pair_replay(self.left.traj, self.right.traj, bl, br, s.base_z,
                                      s.clearance if s.clearance is not None else clearance.CLEARANCE,
                                      inside=s.clearance_inside, min_shaft_distance=s.min_shaft_distance,
-                                     tilts={"left": self.left.tilt, "right": self.right.tilt})
+                                     tilts={"left": self.left.tilt, "right": self.right.tilt},
+                                     models={"left": self.left.model, "right": self.right.model})
 
     def use_samples(self, samples) -> None:
         """Search on these aligned samples, in this order (the kernel stops a pair at its first
@@ -437,7 +441,6 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
     s = settings
     report = (lambda f: progress(Progress("pair", "search", f))) if progress is not None else (lambda f: None)
     report(0.0)
-    capsules = clearance.model()
     il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
     scorers = {arm: side.value for arm, side in sides.items()}
     regions = {arm: s.port_region(arm) for arm in ("left", "right")}
@@ -448,7 +451,7 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
         best = candidate_indices(side.candidates, side.values, s.ranges[arm], top)
         bases = np.vstack([np.asarray(side.optimum, dtype=float)[None], side.candidates[best]])
         scores = np.concatenate([[side.optimum_value], side.values[best]])
-        arms[arm] = _Arm(arm, trajectories[arm], index, bases, scores, s, capsules)
+        arms[arm] = _Arm(arm, trajectories[arm], index, bases, scores, s)
     left, right = arms["left"], arms["right"]
     search = _Search(left, right, s, regions, error)
     if where is not None:
@@ -773,16 +776,16 @@ def clearance_map(arm_name: str, trajectory, index, bases, other_trajectory, oth
     other arm at ``other_base``, over the aligned ``samples`` of their recordings (index,
     other_index: clearance.align's pairing). For the dashboard's score-map shading; the
     compiled kernel, no early stop."""
-    capsules = clearance.model()
     other_name = "right" if arm_name == "left" else "left"
-    arm = _Arm(arm_name, trajectory, index, bases, np.zeros(len(bases)), settings, capsules)
+    arm = _Arm(arm_name, trajectory, index, bases, np.zeros(len(bases)), settings)
     other = _Arm(other_name, other_trajectory, other_index, np.asarray(other_base, dtype=float)[None], np.zeros(1),
-                 settings, capsules)
+                 settings)
     samples = np.asarray(samples, dtype=int)
     for a in (arm, other):
         a.use_samples(samples)
     pairs = np.column_stack([np.arange(len(bases)), np.zeros(len(bases), dtype=int)])
-    return _pair_clearance(arm.segments(pairs[:, 0]), other.segments([0]), capsules.radius, pairs, -np.inf)
+    return _pair_clearance(arm.segments(pairs[:, 0]), other.segments([0]), (arm.capsules.radius, other.capsules.radius),
+                           pairs, -np.inf)
 
 
 def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Settings, nominal: PairResult,
@@ -847,10 +850,9 @@ def _holds_under_error(trajectories: dict, bases: dict, settings: Settings, erro
 def _nominal_search(trajectories: dict, bases: dict, settings: Settings, error=None) -> _Search:
     """The constraint checks of one pair of bases (arm → (3,)), searching on the samples where
     it comes closest; over a cart error's sets with ``error``."""
-    capsules = clearance.model()
     il, ir = clearance.align(trajectories["left"].t, trajectories["right"].t)
-    arms = [_Arm(arm, trajectories[arm], index, np.asarray(bases[arm], dtype=float)[None], np.zeros(1), settings,
-                 capsules) for arm, index in (("left", il), ("right", ir))]
+    arms = [_Arm(arm, trajectories[arm], index, np.asarray(bases[arm], dtype=float)[None], np.zeros(1), settings)
+            for arm, index in (("left", il), ("right", ir))]
     search = _Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")}, error)
     search.use_samples(_search_samples(search.full(bases["left"], bases["right"]).distance.distance))
     return search

@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app import arm_model, scoring
 from app import kinematics as kin
-from app import scoring
+from app.arm_model import ArmModel
 from app.base_pose import BasePose
 from app.logs.recording import sample_weights
 
@@ -48,7 +49,8 @@ class Replay:
     0 where unreachable) the scores of :func:`app.scoring.score_poses`; velocity (n − 1, 6)
     the joint rates between consecutive samples [rad/s, m/s], the roll unwrapped, NaN where
     either sample is unreachable, the tool jumps (faster than JUMP_SPEED) or a new recording
-    starts (trajectory.breaks); jumps counts those gaps; tilt the mount's R_tilt (None: upright).
+    starts (trajectory.breaks); jumps counts those gaps; tilt the mount's R_tilt (None: upright);
+    model the arm's app.arm_model.ArmModel.
     """
 
     t: np.ndarray
@@ -67,6 +69,12 @@ class Replay:
     jumps: int
     tilt: np.ndarray | None = None
     breaks: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # the trajectory's (Trajectory.breaks)
+    model: ArmModel = field(default_factory=arm_model.default)
+
+    @property
+    def parked(self) -> np.ndarray:
+        """(n, 6) joint values to draw: q where reachable, else the middle of the model's range."""
+        return np.where(self.reachable[:, None], self.q, self.model.q_mid)
 
     @property
     def near_limit(self) -> np.ndarray:
@@ -96,6 +104,7 @@ class Replay:
         n_valid = int(valid.sum())
         return {
             "base": BasePose.from_array(self.base).to_dict(z=self.base_z),
+            "model": self.model.label,
             "samples": int(len(self.t)),
             "duration_s": total_time,
             "unreachable_share": share(~ok),
@@ -128,9 +137,10 @@ class Replay:
 
 
 def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE,
-           tilt=None) -> Replay:
+           tilt=None, model=None) -> Replay:
     """Replay a trajectory at ``base`` (X [m], Y [m], Θ [rad]) and height ``base_z`` [m], on a
-    mount tilted by ``tilt`` (3, 3) where given.
+    mount tilted by ``tilt`` (3, 3) where given, with the arm's model (app.arm_model.ArmModel;
+    None: Classic + 400006): its joint limits set the margins.
 
     Vectorised: one pass of the scoring kernel over all samples, then array arithmetic.
     """
@@ -140,10 +150,11 @@ def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.D
     if np.any(np.diff(t) < 0):
         raise ValueError("replay: the trajectory's times must not decrease")
     base = tuple(float(v) for v in np.asarray(base, dtype=float).ravel())
+    model = scoring.validate_model(model)
     parts = scoring.score_poses(np.array(base), trajectory.positions, trajectory.rotations, base_z,
-                                min_shaft_distance=min_shaft_distance, tilt=tilt)
+                                min_shaft_distance=min_shaft_distance, tilt=tilt, model=model)
     q = parts.q
-    margins = 1.0 - np.abs(q - kin.Q_MID) / kin.Q_HALF_RANGE
+    margins = 1.0 - np.abs(q - model.q_mid) / model.q_half_range
     min_joint = np.argmin(margins, axis=1)
     # Rates along the motion: unwrap the roll, which ik reports in (−π, π].
     q_path = q.copy()
@@ -160,7 +171,7 @@ def replay(trajectory, base, base_z: float, *, min_shaft_distance: float = kin.D
                   min_margin=margins[np.arange(len(t)), min_joint], min_joint=min_joint,
                   joint_margin=parts.joint_margin, lm=parts.lm, am=parts.am, total=parts.total, velocity=velocity,
                   jumps=int(jump.sum()), tilt=None if tilt is None else np.asarray(tilt, dtype=float),
-                  breaks=np.asarray(getattr(trajectory, "breaks", ()), dtype=int))
+                  breaks=np.asarray(getattr(trajectory, "breaks", ()), dtype=int), model=model)
 
 
 def compare_replays(a: Replay, b: Replay, names=("current", "optimum")) -> dict:

@@ -1,4 +1,6 @@
-"""The drawn PSM: robots/psm.urdf, generated from the DH model in :mod:`app.kinematics`.
+"""The drawn PSM: robots/psm.urdf, generated from the DH model in :mod:`app.kinematics` for the
+default arm (Classic + 400006); any other app.arm_model.ArmModel is drawn from a URDF built the
+same way (:func:`build_urdf`, :func:`load_urdf`), its shaft and wrist of that model's lengths.
 
 No licensed meshes ship with the project, so the arm is built from boxes and
 cylinders sized from the real dVRK Classic PSM (README: "The drawn PSM"). Every link on the
@@ -10,6 +12,8 @@ Regenerate the file with ``baseplace urdf`` after changing the kinematics.
 
 from __future__ import annotations
 
+import functools
+import io
 import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -17,7 +21,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from app import arm_model
 from app import kinematics as kin
+from app.arm_model import ArmModel
 from app.files import write_atomic
 from app.resources import URDF_PATH
 
@@ -77,23 +83,22 @@ def _transform(R=None, p=(0.0, 0.0, 0.0)) -> np.ndarray:
     return T
 
 
-def _joint_origin(i: int) -> np.ndarray:
-    """Fixed part of DH row i: Rx(α) Tx(a) Rz(θ0) Tz(d0); the joint then adds Rz(q) or Tz(q)."""
-    q = np.zeros(6)
-    return kin.dh_transforms(q)[0, i]
-
-
-def _frame_at_zero(i: int) -> np.ndarray:
-    return kin.fk_frames(np.zeros(6))[0, i]
-
-
 class _Builder:
-    def __init__(self) -> None:
-        self.robot = ET.Element("robot", name="dvrk_psm_large_needle_driver")
+    def __init__(self, model: ArmModel) -> None:
+        self.model = model
+        self.robot = ET.Element("robot", name=f"dvrk_{model.arm.lower()}_psm_{model.name.lower()}_{model.instrument}")
         for name, rgba in COLOURS.items():
             m = ET.SubElement(self.robot, "material", name=name)
             ET.SubElement(m, "color", rgba=_fmt(rgba))
         self.frames: dict[str, np.ndarray] = {}  # base-frame pose of each link at q = 0
+
+    def joint_origin(self, i: int) -> np.ndarray:
+        """Fixed part of DH row i: Rx(α) Tx(a) Rz(θ0) Tz(d0); the joint then adds Rz(q) or Tz(q)."""
+        return kin.dh_transforms(np.zeros(6), self.model)[0, i]
+
+    def at_zero(self, i: int) -> np.ndarray:
+        """T_base_i at q = 0 (i = 6: the tool point)."""
+        return kin.fk_frames(np.zeros(6), self.model)[0, i]
 
     def link(self, name: str, T_base_link: np.ndarray) -> ET.Element:
         self.frames[name] = T_base_link
@@ -139,9 +144,10 @@ class _Builder:
         ET.SubElement(v, "material", name=material)
 
 
-def build_urdf() -> str:
-    """The PSM URDF as a string (deterministic)."""
-    b = _Builder()
+def build_urdf(model: ArmModel | None = None) -> str:
+    """The PSM URDF of a model (default: Classic + 400006) as a string (deterministic)."""
+    m = arm_model.default() if model is None else model
+    b = _Builder(m)
     base = b.link("psm_base_link", np.eye(4))
     # Base bracket 0.17 × 0.40 × 0.23 m, 0.37–0.77 m behind the RCM along the yaw axis.
     b.box(base, (0, 0.37, 0), (0, 0.77, 0), (0.17, 0.23), "bracket")
@@ -149,9 +155,9 @@ def build_urdf() -> str:
     parent = "psm_base_link"
     links = {}
     for i, (joint, child) in enumerate(CHAIN):
-        links[child] = b.link(child, _frame_at_zero(i))
-        b.joint(joint, "prismatic" if kin.DH_PRISMATIC[i] else "revolute", parent, child,
-                _joint_origin(i), axis=(0, 0, 1), limits=(kin.Q_MIN[i], kin.Q_MAX[i]))
+        links[child] = b.link(child, b.at_zero(i))
+        b.joint(joint, "prismatic" if m.prismatic[i] else "revolute", parent, child,
+                b.joint_origin(i), axis=(0, 0, 1), limits=(m.q_min[i], m.q_max[i]))
         parent = child
         if i == 1:
             _add_parallelogram(b)
@@ -164,32 +170,32 @@ def build_urdf() -> str:
 
     ins = links["outer_insertion_link"]
     # Instrument housing 68 × 43 × 97 mm with the shaft adaptor at the frame 3 origin.
-    bottom = _frame_at_zero(2)[:3, 3]
+    bottom = b.at_zero(2)[:3, 3]
     top = bottom + np.array([0.0, 0.0, 0.097])
     b.box(ins, bottom, top, (0.068, 0.043), "housing")
     b.box(ins, bottom + (0, 0.0215, 0.02), bottom + (0, 0.0215, 0.08), (0.05, 0.03), "accent")
 
     shaft = links["tool_main_link"]
-    p_wrist = _frame_at_zero(3)[:3, 3]  # the wrist-pitch point
-    shaft_top = _frame_at_zero(2)[:3, 3]  # the shaft adaptor under the housing
+    p_wrist = b.at_zero(3)[:3, 3]  # the wrist-pitch point
+    shaft_top = b.at_zero(2)[:3, 3]  # the shaft adaptor under the housing
     b.cylinder(shaft, shaft_top, p_wrist, 0.0042, "shaft")
     b.box(shaft, shaft_top + (0.0042, 0, -0.03), shaft_top + (0.0042, 0, -0.01), (0.002, 0.004), "metal")
 
     wrist = links["tool_wrist_link"]
-    T5 = _frame_at_zero(4)
+    T5 = b.at_zero(4)
     z5 = T5[:3, 2]
     b.cylinder(wrist, p_wrist - 0.0045 * z5, p_wrist + 0.0045 * z5, 0.0042, "metal")
-    p_tool = _frame_at_zero(5)[:3, 3]
+    p_tool = b.at_zero(5)[:3, 3]
     b.box(wrist, p_wrist, p_tool, (0.003, 0.006), "metal")
-    z6 = _frame_at_zero(5)[:3, 2]
+    z6 = b.at_zero(5)[:3, 2]
     b.cylinder(links["tool_wrist_yaw_link"], p_tool - 0.003 * z6, p_tool + 0.003 * z6, 0.002, "metal")
 
-    T_tool = _frame_at_zero(6)
+    T_tool = b.at_zero(6)
     b.link("tool_point_link", T_tool)
-    b.joint("tool_point", "fixed", "tool_wrist_yaw_link", "tool_point_link", _transform(kin.R_6_TOOL))
+    b.joint("tool_point", "fixed", "tool_wrist_yaw_link", "tool_point_link", _transform(m.R6_tool))
     # The jaw opening is one actuated joint on a massless link; the two jaws mimic ±half of it.
     b.link("jaw_link", T_tool)
-    b.joint("jaw", "revolute", "tool_point_link", "jaw_link", np.eye(4), axis=(1, 0, 0), limits=kin.JAW_LIMITS)
+    b.joint("jaw", "revolute", "tool_point_link", "jaw_link", np.eye(4), axis=(1, 0, 0), limits=m.jaw)
     z_tool = T_tool[:3, 2]
     y_tool = T_tool[:3, 1]
     for k, sign in ((1, 1.0), (2, -1.0)):
@@ -207,13 +213,14 @@ def build_urdf() -> str:
 
 def _add_parallelogram(b: _Builder) -> None:
     """Back and top links of the remote-centre parallelogram, as mimics of outer_pitch."""
-    T_pitch = _frame_at_zero(1)
+    T_pitch = b.at_zero(1)
+    lo, hi = b.model.q_min[1], b.model.q_max[1]
     # The back link pivots at PITCH_PIVOT with the same axis as outer_pitch.
     T_back = _transform(T_pitch[:3, :3], PITCH_PIVOT)
     back = b.link("pitch_back_link", T_back)
     T_yaw_back = np.linalg.inv(b.frames["outer_yaw_link"]) @ T_back
     b.joint("outer_pitch_back", "revolute", "outer_yaw_link", "pitch_back_link", T_yaw_back,
-            axis=(0, 0, 1), limits=(kin.Q_MIN[1], kin.Q_MAX[1]), mimic=("outer_pitch", 1.0))
+            axis=(0, 0, 1), limits=(lo, hi), mimic=("outer_pitch", 1.0))
     top_corner = PITCH_PIVOT + np.array([0.0, 0.0, PARALLELOGRAM_HEIGHT])
     b.box(back, PITCH_PIVOT, top_corner, (0.06, 0.045), "arm")
     # The top link counter-rotates so it stays parallel to the yaw axis.
@@ -221,7 +228,7 @@ def _add_parallelogram(b: _Builder) -> None:
     top = b.link("pitch_top_link", T_top)
     b.joint("outer_pitch_top", "revolute", "pitch_back_link", "pitch_top_link",
             np.linalg.inv(T_back) @ T_top, axis=(0, 0, 1),
-            limits=(-kin.Q_MAX[1], -kin.Q_MIN[1]), mimic=("outer_pitch", -1.0))
+            limits=(-hi, -lo), mimic=("outer_pitch", -1.0))
     b.box(top, top_corner, (0.0, 0.0, PARALLELOGRAM_HEIGHT), (0.05, 0.04), "arm")
 
 
@@ -229,8 +236,24 @@ def write_urdf(path: Path = URDF_PATH) -> Path:
     return write_atomic(path, build_urdf())
 
 
-def load_urdf(path: Path = URDF_PATH):
-    """The PSM as a yourdfpy.URDF (meshes are primitives, so nothing else to load)."""
+def urdf_source(model: ArmModel | None = None):
+    """What a URDF reader opens for the model: the shipped robots/psm.urdf for the default,
+    else the built text as a file object (nothing is written to disk)."""
+    if model is None or model.is_default:
+        return URDF_PATH
+    return io.BytesIO(_built(model).encode("utf-8"))
+
+
+@functools.lru_cache(maxsize=8)
+def _built(model: ArmModel) -> str:
+    return build_urdf(model)
+
+
+def load_urdf(path: Path = URDF_PATH, model: ArmModel | None = None):
+    """The PSM as a yourdfpy.URDF (meshes are primitives, so nothing else to load): the file
+    at path, or the model's when one is given."""
     import yourdfpy
 
-    return yourdfpy.URDF.load(str(path), build_collision_scene_graph=False, load_meshes=False)
+    source = urdf_source(model) if model is not None else str(path)
+    return yourdfpy.URDF.load(source if not isinstance(source, Path) else str(source),
+                              build_collision_scene_graph=False, load_meshes=False)

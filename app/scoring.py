@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app import arm_model
 from app import kinematics as kin
+from app.arm_model import ArmModel
 from app.errors import Cancelled
 
 try:  # numba is optional: the numpy path is always available and tested
@@ -171,10 +173,10 @@ def _inverse_condition(JJt: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(lam[..., 0], 0.0, None) / lam[..., -1])
 
 
-def _pose_terms_numpy(T_base_tool, min_shaft_distance, w):
-    q, ok = kin.ik(T_base_tool, min_shaft_distance)
-    J = kin.jacobian(q)
-    jm = kin.joint_margin(q, w)
+def _pose_terms_numpy(T_base_tool, min_shaft_distance, w, model: ArmModel):
+    q, ok = kin.ik(T_base_tool, min_shaft_distance, model)
+    J = kin.jacobian(q, model)
+    jm = kin.joint_margin(q, w, model)
     Jv, Jw = J[:, :3], J[:, 3:]
     lm = _inverse_condition(Jv @ Jv.transpose(0, 2, 1))
     am = _inverse_condition(Jw @ Jw.transpose(0, 2, 1))
@@ -187,6 +189,15 @@ def _pose_terms_numpy(T_base_tool, min_shaft_distance, w):
 def _columns(positions, rotations):
     """Poses as columns for the kernel: (3, N) positions, (9, N) row-major rotations."""
     return np.ascontiguousarray(positions.T), np.ascontiguousarray(rotations.reshape(-1, 9).T)
+
+
+def validate_model(model) -> ArmModel:
+    """The arm's model (app.arm_model.ArmModel); None: the Classic PSM with 400006."""
+    if model is None:
+        return arm_model.default()
+    if not isinstance(model, ArmModel):
+        raise ValueError(f"model must be an app.arm_model.ArmModel, got {type(model).__name__}")
+    return model
 
 
 def _pick_backend(backend: str) -> str:
@@ -272,6 +283,7 @@ def score_bases(
     progress=None,
     cancel=None,
     tilt=None,
+    model: ArmModel | None = None,
 ) -> np.ndarray:
     """Final score of each base pose, or both of its parts.
 
@@ -283,7 +295,7 @@ def score_bases(
     score is linear in α; see :func:`combine`). weights (N,) ≥ 0: each pose's weight in
     its part (default 1; WorkingPattern.weights). progress(fraction) is called between
     chunks; cancel() returning True raises :class:`Cancelled`. tilt (3, 3): the mount's R_tilt
-    (None: upright).
+    (None: upright). model: the arm and instrument (app.arm_model.ArmModel; None: Classic + 400006).
     """
     bases = validate_bases(bases)
     positions, rotations = validate_poses(positions, rotations)
@@ -297,6 +309,7 @@ def score_bases(
         raise ValueError(f"weights must be {len(positions)} finite numbers ≥ 0, one per pose")
     w = _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights)
     tilt = validate_tilt(tilt)
+    model = validate_model(model)
     backend = _pick_backend(backend)
     M, N = len(bases), len(positions)
     out = np.zeros((M, 2))
@@ -318,10 +331,10 @@ def score_bases(
             chunk = bases[start : start + step]
             if backend == "numba":
                 launch(_kernels.score_parts, chunk, float(base_z), tilt, P_cols, R_cols, weights, n_visited,
-                       float(min_shaft_distance), w, out[start : start + step])
+                       float(min_shaft_distance), w, model.kernel, out[start : start + step])
             else:
                 T = _world_to_base(chunk, positions, rotations, base_z, tilt)
-                _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)
+                _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w, model)
                 out[start : start + step] = np.where(ok, jm + lm + am, 0.0).reshape(len(chunk), N) @ split
             if progress is not None:
                 progress(min(1.0, (start + len(chunk)) / M))
@@ -344,25 +357,27 @@ def score_poses(
     joint_weights=None,
     backend: str = "auto",
     tilt=None,
+    model: ArmModel | None = None,
 ) -> PoseScores:
     """Per-pose score parts for a single base (X [m], Y [m], Θ [rad]) on a mount tilted by ``tilt``
-    (3, 3) where given."""
+    (3, 3) where given, for the arm's model (None: Classic + 400006)."""
     base = validate_bases(base)
     if len(base) != 1:
         raise ValueError(f"score_poses takes one base, got {len(base)}")
     positions, rotations = validate_poses(positions, rotations)
     w = _validate_scalars(0.0, base_z, min_shaft_distance, joint_weights)
     tilt = validate_tilt(tilt)
+    model = validate_model(model)
     N = len(positions)
     if _pick_backend(backend) == "numba":
         q = np.zeros((N, 6))
         ok = np.zeros(N, dtype=bool)
         jm, lm, am = np.zeros(N), np.zeros(N), np.zeros(N)
         _kernels.pose_terms(base[0], float(base_z), tilt, *_columns(positions, rotations),
-                            float(min_shaft_distance), w, q, ok, jm, lm, am)
+                            float(min_shaft_distance), w, model.kernel, q, ok, jm, lm, am)
     else:
         T = _world_to_base(base, positions, rotations, base_z, tilt)
-        q, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w)
+        q, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w, model)
     zero = ~ok
     return PoseScores(
         joint_margin=np.where(zero, 0.0, jm),

@@ -144,6 +144,10 @@ class Settings:
     # component, so Θ stays the heading of the base's x axis. Set from a recording whose remote
     # centres are tilted (app.move.recorded_tilts).
     base_tilt: dict = field(default_factory=dict)
+    # Each arm's arm and instrument (app.arm_model.ArmModel; arm → model, or its dict, or the short
+    # form {"arm": "si", "instrument": "420006"}); an arm without one is the Classic PSM with the
+    # Classic large needle driver 400006, the paper's robot.
+    arm_models: dict = field(default_factory=dict)
 
     def __post_init__(self):
         ranges = {}
@@ -189,6 +193,7 @@ class Settings:
         if self.weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}, got {self.weighting!r}")
         self._check_base_tilt()
+        self._check_arm_models()
         self.cart_error  # noqa: B018 - raises on an error beyond what robust placement handles
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
@@ -254,6 +259,27 @@ class Settings:
 
         object.__setattr__(self, "base_tilt", _per_arm("base_tilt", self.base_tilt, "3 × 3 rotation rows", tilt))
 
+    def _check_arm_models(self) -> None:
+        from app.arm_model import ArmModel, ModelError
+
+        def model(arm, m):
+            try:
+                return ArmModel.from_dict(m)
+            except ModelError as exc:
+                raise ValueError(f"arm_models.{arm}: {exc}") from None
+
+        object.__setattr__(self, "arm_models", _per_arm("arm_models", self.arm_models, "arm model", model))
+
+    def arm_model(self, arm: str | None):
+        """The arm's app.arm_model.ArmModel (default: Classic + 400006; arm None: the default)."""
+        from app import arm_model
+
+        return self.arm_models.get(arm) or arm_model.default()
+
+    def models(self) -> dict:
+        """arm → ArmModel of both arms."""
+        return {arm: self.arm_model(arm) for arm in ("left", "right")}
+
     def tilt(self, arm: str):
         """The arm's R_tilt (3, 3), or None where it is upright (T_world_base = Trans · Rz(Θ))."""
         R = self.base_tilt.get(arm)
@@ -296,6 +322,7 @@ class Settings:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["ranges"] = {arm: asdict(r) for arm, r in self.ranges.items()}
+        d["arm_models"] = {arm: m.to_dict() for arm, m in self.arm_models.items()}
         return json.loads(json.dumps(d))  # tuples → lists, plain JSON types
 
     @classmethod

@@ -204,6 +204,7 @@ def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progres
     by_op = {op: clearance.pair_replay(trajectories[op]["left"], trajectories[op]["right"], result.bases["left"],
                                        result.bases["right"], settings.base_z, threshold,
                                        inside=settings.clearance_inside, min_shaft_distance=settings.min_shaft_distance,
-                                       tilts={arm: settings.tilt(arm) for arm in ("left", "right")}).summary()
+                                       tilts={arm: settings.tilt(arm) for arm in ("left", "right")},
+                                       models=settings.models()).summary()
              for op in ops}
     return TeamPair(teams["left"].objective, result, scores, {arm: dict(teams[arm].own) for arm in teams}, by_op)

@@ -20,7 +20,7 @@ import time
 t0 = time.perf_counter()
 import numpy as np
 from app import scoring, _kernels
-from app.kinematics import Q_MID, fk
+from app.kinematics import fk
 import sys
 sys.path.insert(0, "bench")
 from bench_scoring import scene

@@ -13,12 +13,15 @@ import numpy as np
 
 from app import kinematics as kin
 from app import scoring
+from app.arm_model import ArmModel
+
+CLASSIC = ArmModel.classic()
 
 
 def scene(n_poses: int, n_bases: int, seed: int = 0):
     """Poses a nominal base reaches (about 60 % reachable across the bases), bases around it."""
     rng = np.random.default_rng(seed)
-    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(n_poses, 6))
+    q = rng.uniform(CLASSIC.q_min, CLASSIC.q_max, size=(n_poses, 6))
     q[:, 2] = rng.uniform(0.07, 0.2, n_poses)
     T_world_base = np.eye(4)
     T_world_base[:3, 3] = [0.0, 0.0, 0.15]

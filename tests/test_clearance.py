@@ -10,9 +10,12 @@ from scipy.spatial.transform import Rotation
 
 from app import clearance, cli, logs, optimize, pair, pattern, robot, scoring
 from app import kinematics as kin
+from app.arm_model import ArmModel
 from app.base_pose import BasePose, ScoredBase, base_transform
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
+
+CLASSIC = ArmModel.classic()
 
 # No cart error: the robust pair is tests/test_robust.py's and test_recommendation.py's.
 QUICK = dict(samples=300, grid=12, mlp_epochs=3, svr_max_train=200, n_random=50, contour_resolution=10,
@@ -20,7 +23,7 @@ QUICK = dict(samples=300, grid=12, mlp_epochs=3, svr_max_train=200, n_random=50,
 
 
 def _random_q(rng, n):
-    return rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(n, 6))
+    return rng.uniform(CLASSIC.q_min, CLASSIC.q_max, size=(n, 6))
 
 
 # --------------------------------------------------------------------------- the capsule model
@@ -216,10 +219,10 @@ def test_pair_kernel_matches_the_numpy_path(monkeypatch):
             rows.append(clearance.packed(seg, keep))
         segs[side] = np.stack(rows).astype(np.float32)  # the search's store (app.pair), as the kernel gets it
     pairs = np.array([[i, j] for i in range(3) for j in range(3)])
-    got = pair._pair_clearance(segs["l"], segs["r"], m.radius, pairs, -np.inf)
+    got = pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
     monkeypatch.setattr(scoring, "HAVE_NUMBA", False)
     # float32 segment ends: the two paths round differently, to well under a micrometre
-    np.testing.assert_allclose(pair._pair_clearance(segs["l"], segs["r"], m.radius, pairs, -np.inf), got, atol=1e-6)
+    np.testing.assert_allclose(pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf), got, atol=1e-6)
 
 
 # --------------------------------------------------------------------------- ports
@@ -355,7 +358,7 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
 def _no_clearance_search(res, settings, pats, trajs):
     """A pair search's checks (separation, regions) for a pair_tolerance call on its own."""
     il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
-    arms = [pair._Arm(arm, trajs[arm], idx, res.bases[arm][None], np.zeros(1), settings, clearance.model())
+    arms = [pair._Arm(arm, trajs[arm], idx, res.bases[arm][None], np.zeros(1), settings)
             for arm, idx in (("left", il), ("right", ir))]
     return pair._Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")})
 

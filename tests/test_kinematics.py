@@ -4,6 +4,9 @@ import numpy as np
 import pytest
 
 from app import kinematics as kin
+from app.arm_model import ArmModel
+
+CLASSIC = ArmModel.classic()
 
 
 def _reference_fk(q):
@@ -40,18 +43,18 @@ def _reference_fk(q):
 
 
 def _random_q(n, rng, roll_below_pi=True, wrist_beyond_safety=True):
-    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(n, 6))
+    q = rng.uniform(CLASSIC.q_min, CLASSIC.q_max, size=(n, 6))
     if roll_below_pi:
         q[:, 3] = rng.uniform(-np.pi + 1e-9, np.pi - 1e-9, size=n)
     if wrist_beyond_safety:
-        lo = kin.DEFAULT_MIN_SHAFT_DISTANCE + kin.SHAFT_OFFSET + 1e-6
-        q[:, 2] = rng.uniform(lo, kin.Q_MAX[2], size=n)
+        lo = kin.DEFAULT_MIN_SHAFT_DISTANCE + CLASSIC.shaft_offset + 1e-6
+        q[:, 2] = rng.uniform(lo, CLASSIC.q_max[2], size=n)
     return q
 
 
 def test_fk_matches_reference_dh_product():
     rng = np.random.default_rng(0)
-    q = rng.uniform(kin.Q_MIN - 0.3, kin.Q_MAX + 0.3, size=(2000, 6))
+    q = rng.uniform(CLASSIC.q_min - 0.3, CLASSIC.q_max + 0.3, size=(2000, 6))
     T = kin.fk(q)
     ref = np.stack([_reference_fk(qi) for qi in q])
     assert np.abs(T - ref).max() < 1e-12
@@ -74,7 +77,7 @@ def test_ik_inverts_fk_everywhere_in_limits():
 def test_ik_roll_beyond_pi_returns_equivalent_roll_nearest_middle():
     rng = np.random.default_rng(2)
     q = _random_q(2000, rng, roll_below_pi=False)
-    q[:, 3] = rng.choice([-1, 1], 2000) * rng.uniform(np.pi + 1e-6, kin.Q_MAX[3], 2000)
+    q[:, 3] = rng.choice([-1, 1], 2000) * rng.uniform(np.pi + 1e-6, CLASSIC.q_max[3], 2000)
     q_ik, ok = kin.ik(kin.fk(q))
     assert ok.all()
     assert np.all(np.abs(q_ik[:, 3]) <= np.pi)
@@ -96,7 +99,7 @@ def test_ik_of_random_poses_is_consistent_or_rejected():
     assert np.isfinite(q).all()
     assert 0.001 < ok.mean() < 0.9
     assert np.abs(kin.fk(q[ok]) - T[ok]).max() < 1e-12
-    assert np.all((q[ok] >= kin.Q_MIN) & (q[ok] <= kin.Q_MAX))
+    assert np.all((q[ok] >= CLASSIC.q_min) & (q[ok] <= CLASSIC.q_max))
 
 
 def test_ik_reports_out_of_reach_and_limits():
@@ -136,10 +139,10 @@ def test_jacobian_matches_central_differences():
 
 
 def test_joint_margin_definition():
-    assert kin.joint_margin(kin.Q_MID)[0] == pytest.approx(1.0)
-    assert kin.joint_margin(kin.Q_MAX)[0] == pytest.approx(0.0)
-    q = kin.Q_MID.copy()
-    q[0] = kin.Q_MAX[0]  # one joint at its limit: mean of (0, 1, 1, 1, 1, 1)
+    assert kin.joint_margin(CLASSIC.q_mid)[0] == pytest.approx(1.0)
+    assert kin.joint_margin(CLASSIC.q_max)[0] == pytest.approx(0.0)
+    q = CLASSIC.q_mid.copy()
+    q[0] = CLASSIC.q_max[0]  # one joint at its limit: mean of (0, 1, 1, 1, 1, 1)
     assert kin.joint_margin(q)[0] == pytest.approx(5 / 6)
     w = np.array([6.0, 0, 0, 0, 0, 0])
     assert kin.joint_margin(q, w)[0] == pytest.approx(0.0)

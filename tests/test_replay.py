@@ -8,8 +8,11 @@ from scipy.spatial.transform import Rotation
 
 from app import cli, logs, replay, scoring
 from app import kinematics as kin
+from app.arm_model import ArmModel
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
+
+CLASSIC = ArmModel.classic()
 
 BASE, BASE_Z = (0.01, -0.02, np.radians(25.0)), 0.13
 
@@ -41,7 +44,7 @@ def test_per_sample_values_are_ik_and_score_poses():
     parts = scoring.score_poses(base, tr.positions, tr.rotations, BASE_Z)
     for name in ("joint_margin", "lm", "am", "total"):
         assert np.abs(getattr(r, name) - getattr(parts, name)).max() < 1e-12
-    np.testing.assert_allclose(r.margins, 1 - np.abs(r.q - kin.Q_MID) / kin.Q_HALF_RANGE)
+    np.testing.assert_allclose(r.margins, 1 - np.abs(r.q - CLASSIC.q_mid) / CLASSIC.q_half_range)
     assert ok.mean() > 0.9
 
 
@@ -49,7 +52,7 @@ def test_a_hand_made_motion_gives_the_expected_summary():
     """Five samples 1 s apart; the wrist pitch goes to within 10 % of its range of the upper
     limit at samples 2 and 3 (margins 0.1, 0.05), then back."""
     q = np.tile([0.2, -0.1, 0.12, 0.3, 0.0, 0.1], (5, 1))
-    pitch_max = kin.Q_MAX[4]
+    pitch_max = CLASSIC.q_max[4]
     q[:, 4] = [0.0, 0.5, pitch_max * 0.9, pitch_max * 0.95, 0.4]
     r = replay.replay(_trajectory(q, t=[0, 1, 2, 3, 4]), BASE, BASE_Z)
     assert r.reachable.all()

@@ -5,6 +5,9 @@ import pytest
 
 from app import kinematics as kin
 from app import robot
+from app.arm_model import ArmModel
+
+CLASSIC = ArmModel.classic()
 
 
 def test_committed_urdf_is_generated_from_the_kinematics():
@@ -17,8 +20,8 @@ def test_urdf_text_does_not_depend_on_the_last_bits_of_the_kinematics(monkeypatc
     reference = robot.build_urdf()
     for scale in (1 + 4e-16, 1 - 4e-16):
         dh, frames = kin.dh_transforms, kin.fk_frames
-        monkeypatch.setattr(kin, "dh_transforms", lambda q, dh=dh, k=scale: dh(q) * k)
-        monkeypatch.setattr(kin, "fk_frames", lambda q, fr=frames, k=scale: fr(q) * k + 1e-17)
+        monkeypatch.setattr(kin, "dh_transforms", lambda q, m=None, dh=dh, k=scale: dh(q, m) * k)
+        monkeypatch.setattr(kin, "fk_frames", lambda q, m=None, fr=frames, k=scale: fr(q, m) * k + 1e-17)
         assert robot.build_urdf() == reference
         monkeypatch.undo()
 
@@ -29,10 +32,10 @@ def test_urdf_joint_order_and_limits():
     assert urdf.base_link == "psm_base_link"
     for i, name in enumerate(kin.JOINT_NAMES):
         limit = urdf.joint_map[name].limit
-        assert (limit.lower, limit.upper) == pytest.approx((kin.Q_MIN[i], kin.Q_MAX[i]), abs=1e-12)
+        assert (limit.lower, limit.upper) == pytest.approx((CLASSIC.q_min[i], CLASSIC.q_max[i]), abs=1e-12)
     assert urdf.joint_map["outer_insertion"].type == "prismatic"
     assert (urdf.joint_map["jaw"].limit.lower, urdf.joint_map["jaw"].limit.upper) == pytest.approx(
-        kin.JAW_LIMITS, abs=1e-12
+        CLASSIC.jaw, abs=1e-12
     )
     mimics = {j.name: j.mimic.joint for j in urdf.robot.joints if j.mimic is not None}
     assert mimics == {"outer_pitch_back": "outer_pitch", "outer_pitch_top": "outer_pitch",
@@ -42,7 +45,7 @@ def test_urdf_joint_order_and_limits():
 def test_urdf_tool_point_equals_fk():
     urdf = robot.load_urdf()
     rng = np.random.default_rng(0)
-    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(300, 6))
+    q = rng.uniform(CLASSIC.q_min, CLASSIC.q_max, size=(300, 6))
     T_fk = kin.fk(q)
     for qi, Ti in zip(q, T_fk):
         urdf.update_cfg(np.r_[qi, 0.5])

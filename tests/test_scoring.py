@@ -8,6 +8,9 @@ from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
 from app import scoring
+from app.arm_model import ArmModel
+
+CLASSIC = ArmModel.classic()
 
 BACKENDS = ["numpy"] + (["numba"] if scoring.HAVE_NUMBA else [])
 
@@ -22,7 +25,7 @@ def _T_world_base(x, y, theta, z):
 def _scene(n_poses=120, n_bases=60, seed=0):
     """Poses reachable from a nominal base; bases scattered around it."""
     rng = np.random.default_rng(seed)
-    q = rng.uniform(kin.Q_MIN, kin.Q_MAX, size=(n_poses, 6))
+    q = rng.uniform(CLASSIC.q_min, CLASSIC.q_max, size=(n_poses, 6))
     q[:, 2] = rng.uniform(0.07, 0.2, n_poses)
     T_world = _T_world_base(0.05, -0.02, 0.3, 0.15) @ kin.fk(q)
     bases = np.column_stack([
@@ -49,7 +52,7 @@ def _loop_reference(bases, positions, rotations, visited, alpha, base_z):
             J = kin.jacobian(q)[0]
             lin = np.linalg.eigvalsh(J[:3] @ J[:3].T)
             ang = np.linalg.eigvalsh(J[3:] @ J[3:].T)
-            jm = np.mean(1 - np.abs(q[0] - kin.Q_MID) / kin.Q_HALF_RANGE)
+            jm = np.mean(1 - np.abs(q[0] - CLASSIC.q_mid) / CLASSIC.q_half_range)
             s = jm + np.sqrt(lin[0] / lin[-1]) + np.sqrt(ang[0] / ang[-1])
             total += (1.0 if v else alpha) * s
         out.append(total)
@@ -61,7 +64,7 @@ def test_hand_checked_case(backend):
     # q at the middle of every range: joint margin 1. Shaft straight down, tool point
     # 0.1135 m below the RCM: J_v J_vᵀ = diag(0.1135², 0.1135² + 0.0091², 1) and
     # J_ω J_ωᵀ = diag(2, 2, 1), so LM = 0.1135 and AM = 1/√2.
-    T = _T_world_base(0.1, -0.2, 0.5, 0.3) @ kin.fk(kin.Q_MID)
+    T = _T_world_base(0.1, -0.2, 0.5, 0.3) @ kin.fk(CLASSIC.q_mid)
     expected = 1.0 + 0.1135 + np.sqrt(0.5)
     base = [[0.1, -0.2, 0.5]]
     args = (T[:, :3, 3], T[:, :3, :3])
@@ -74,7 +77,7 @@ def test_hand_checked_case(backend):
     assert parts.joint_margin[0] == pytest.approx(1.0, abs=1e-12)
     assert parts.lm[0] == pytest.approx(0.1135, abs=1e-12)
     assert parts.am[0] == pytest.approx(np.sqrt(0.5), abs=1e-12)
-    np.testing.assert_allclose(parts.q[0], kin.Q_MID, atol=1e-12)
+    np.testing.assert_allclose(parts.q[0], CLASSIC.q_mid, atol=1e-12)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -111,7 +114,7 @@ def test_a_tilted_mount_scores_the_poses_its_own_forward_kinematics_reaches(back
     from app.base_pose import base_transform
 
     rng = np.random.default_rng(5)
-    q = rng.uniform(kin.Q_MIN * 0.8, kin.Q_MAX * 0.8, size=(80, 6))
+    q = rng.uniform(CLASSIC.q_min * 0.8, CLASSIC.q_max * 0.8, size=(80, 6))
     q[:, 2] = rng.uniform(0.08, 0.2, len(q))
     base = np.array([0.03, -0.01, 0.7])
     T_world = base_transform(base, 0.14, TILT) @ kin.fk(q)
@@ -189,7 +192,7 @@ def test_joint_weights_change_the_margin():
     w = np.array([1, 1, 0, 0, 0, 0.0])
     parts = scoring.score_poses(bases[0], p, R, 0.15, joint_weights=w)
     q = parts.q[parts.reachable]
-    expected = 1 - np.abs(q[:, :2] - kin.Q_MID[:2]) / kin.Q_HALF_RANGE[:2]
+    expected = 1 - np.abs(q[:, :2] - CLASSIC.q_mid[:2]) / CLASSIC.q_half_range[:2]
     np.testing.assert_allclose(parts.joint_margin[parts.reachable], expected.mean(axis=1), atol=1e-12)
 
 

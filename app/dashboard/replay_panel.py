@@ -21,7 +21,6 @@ import numpy as np
 import viser
 
 from app import clearance, logs, replay
-from app import kinematics as kin
 from app.dashboard.controls import refusal
 from app.dashboard.scene import ARM_COLOURS
 from app.logs.recording import sample_weights
@@ -265,7 +264,7 @@ class ReplayPanel:
             rs = {arm: pair[which] for arm, pair in self.replays.items()}
             if any(r is None for r in rs.values()):
                 continue
-            q = {arm: _poses(r)[index[arm]] for arm, r in rs.items()}
+            q = {arm: r.parked[index[arm]] for arm, r in rs.items()}
             out[group] = clearance.contacts(clearance.model(), q["left"], rs["left"].base, q["right"], rs["right"].base,
                                             rs["left"].base_z, pv.settings.clearance, pv.settings.clearance_inside,
                                             tilts={arm: r.tilt for arm, r in rs.items()})
@@ -359,9 +358,9 @@ class ReplayPanel:
                 ghosts_drawn = True
                 for arm, (cur, opt) in replays.items():
                     i = int(index[arm][k])
-                    d.scene.robots[arm].update_cfg(np.r_[_pose(cur, i), JAW])
+                    d.scene.robots[arm].update_cfg(np.r_[cur.parked[i], JAW])
                     if opt is not None and d.scene.ghost_frames[arm].visible:
-                        d.scene.ghosts[arm].update_cfg(np.r_[_pose(opt, i), JAW])
+                        d.scene.ghosts[arm].update_cfg(np.r_[opt.parked[i], JAW])
                     else:
                         ghosts_drawn = False
                     if slow:
@@ -486,16 +485,6 @@ def _gaps_at(replays: dict, t: float) -> dict:
         if k in set(cur.breaks.tolist()) and 0 < k < len(cur.t):
             out[arm] = (float(cur.t[k - 1]), float(cur.t[k]))
     return out
-
-
-def _pose(r: replay.Replay, i: int) -> np.ndarray:
-    """Joint values at sample i; mid-range where the pose cannot be reached (parked)."""
-    return r.q[i] if r.reachable[i] else kin.Q_MID.copy()
-
-
-def _poses(r: replay.Replay) -> np.ndarray:
-    """(n, 6) joint values as drawn: :func:`_pose` at every sample."""
-    return np.where(r.reachable[:, None], r.q, kin.Q_MID)
 
 
 def timeline_data(replays: dict, n: int = TIMELINE_POINTS) -> tuple[np.ndarray, list, list]:
