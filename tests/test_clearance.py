@@ -222,7 +222,8 @@ def test_pair_kernel_matches_the_numpy_path(monkeypatch):
     got = pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
     monkeypatch.setattr(scoring, "HAVE_NUMBA", False)
     # float32 segment ends: the two paths round differently, to well under a micrometre
-    np.testing.assert_allclose(pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf), got, atol=1e-6)
+    numpy_path = pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
+    np.testing.assert_allclose(numpy_path, got, atol=1e-6)
 
 
 # --------------------------------------------------------------------------- ports
