@@ -38,12 +38,15 @@ _TYPES = ("revolute", "revolute", "prismatic", "revolute", "revolute", "revolute
 # The dVRK's files write π/2 as 1.5708 (3.7e-6 rad short): such angles are read as multiples
 # of π/2, so that the chain is exactly the one the closed form solves.
 _SNAP_RAD = 1e-4
-#: A model fits a recording when fk(measured_js) comes this close to local/measured_cp (99th percentile) [mm].
-FIT_MM = 0.5
 
 
 class ModelError(ValueError):
     """An arm or instrument baseplace cannot model, or a file it cannot read, with why."""
+
+
+def family(generation: str) -> str:
+    """An instrument generation in words, what a user knows the shaft by: "Classic" or "S/Si"."""
+    return "Classic" if generation == "Classic" else "S/Si"
 
 
 @dataclass(frozen=True)
@@ -99,8 +102,7 @@ class Instrument:
 
     @property
     def family(self) -> str:
-        """The generation in words: what a user knows the shaft by."""
-        return "Classic" if self.generation == "Classic" else "S/Si"
+        return family(self.generation)
 
     def refusal(self) -> str | None:
         """Why this instrument cannot be modelled, or None."""

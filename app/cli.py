@@ -30,11 +30,29 @@ def _cmd_urdf(args) -> None:
     print(f"wrote {path}")
 
 
+def _cmd_instruments(args) -> None:
+    from app import arm_model
+
+    arms, tools = arm_model.catalogue()
+    print("arms (--arm-type):")
+    for key, a in arms.items():
+        print(f"  {key:<8} {a.description}: insertion offset {a.insertion_offset} m, yaw {a.yaw[0]:g} … "
+              f"{a.yaw[1]:g} rad, pitch {a.pitch[0]:g} … {a.pitch[1]:g} rad, insertion {a.insertion[0]:g} … "
+              f"{a.insertion[1]:g} m; takes {' and '.join(map(arm_model.family, a.fits))} instruments")
+    print("instruments (--instrument, by model number or name):")
+    for t in tools:
+        if t.refusal():
+            print(f"  {t.model}  {t.names[0]:<32} not modelled: {t.refusal().split(': ', 1)[-1]}")
+        else:
+            print(f"  {t.model}  {t.names[0]:<32} {t.family:<7} roll D {t.roll_d:.4f} m, "
+                  f"wrist {t.wrist_a * 1000:.1f} mm, pitch ±{t.pitch[1]:g}, yaw ±{t.yaw[1]:g} rad")
+
+
 def _cmd_score(args) -> None:
     from app.resources import SAMPLE_LOGS
     from app.settings import Settings
 
-    settings = Settings(alpha=args.alpha, weighting=args.weighting,
+    settings = Settings(alpha=args.alpha, weighting=args.weighting, arm_models=_models_from_args(args),
                         **({} if args.base_z is None else {"base_z": args.base_z}))
     groups = _setup_groups(_load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args,
                                       _frame_options(args)), args)
@@ -49,7 +67,7 @@ def _score(recs, args, settings) -> None:
     from app import move, pattern, scoring
 
     recorded = _recorded_setup(recs)
-    settings = move.with_recorded_tilts(settings, recorded)
+    settings = move.with_recorded_models(move.with_recorded_tilts(settings, recorded), recs)
     for arm in _arms(args):
         rng_ = settings.ranges[arm]
         # The recorded set-up where the recording has one (a ROS bag), else each arm's own range
@@ -75,7 +93,8 @@ def _score(recs, args, settings) -> None:
                                     model=settings.arm_model(arm))
         total = parts.final(wp.rep_visited, settings.alpha, wp.weights(settings.weighting))
         r = parts.reachable
-        print(f"[{arm} arm] {len(r)} representative poses ({int(wp.rep_visited.sum())} in visited voxels)")
+        print(f"[{arm} arm] {settings.arm_model(arm).label}: {len(r)} representative poses "
+              f"({int(wp.rep_visited.sum())} in visited voxels)")
         print(f"  base X = {x:.3f} m, Y = {y:.3f} m, Θ = {theta_deg:.1f}°, height {height:.3f} m")
         print(f"  reachable: {r.sum()} / {len(r)} ({r.mean():.0%})")
         if r.any():
@@ -121,6 +140,60 @@ def _add_log_options(p) -> None:
                    help="JSON file with a 4x4 log-to-world matrix (translations in metres)")
     p.add_argument("--tool-point", default=None, metavar="dvrk|jaw-tip|OFFSET",
                    help="the logged point: dvrk (measured_cp, default), jaw-tip, or an offset [m] along tool z")
+    g = p.add_argument_group("arm and instrument (default: the Classic PSM with the Classic large needle driver "
+                             "400006, or what a ROS bag's tool_type and motion tell; `baseplace instruments` lists them)")
+    g.add_argument("--arm-type", default=None, metavar="[ARM=]classic|si",
+                   help="the PSM generation, for both arms or per arm, e.g. si or left=si,right=classic")
+    g.add_argument("--instrument", default=None, metavar="[ARM=]MODEL",
+                   help="the instrument by model number or name, for both arms or per arm, e.g. 420006 or "
+                        "left=420006,right=420172")
+    g.add_argument("--dvrk-config", nargs="+", action="append", default=[], metavar="FILE",
+                   help="[left|right] ARM.json TOOL.json: the lab's own dVRK kinematic and tool files (both arms "
+                        "when no arm is named; repeatable)")
+
+
+def _per_arm_values(text: str | None, option: str) -> dict:
+    """{arm: value} of "VALUE" (both arms) or "left=V,right=W"."""
+    from app.logs import ARMS
+
+    if text is None:
+        return {}
+    out = {}
+    for item in text.split(","):
+        arm, sep, value = item.strip().rpartition("=")
+        if not sep:
+            out.update({a: value for a in ARMS})
+        elif arm in ARMS and value:
+            out[arm] = value
+        else:
+            raise CliError(f"{option} expects VALUE or left=VALUE,right=VALUE, got {item!r}")
+    return out
+
+
+def _models_from_args(args) -> dict:
+    """arm → app.arm_model.ArmModel of the arms the command line sets (--arm-type, --instrument,
+    --dvrk-config); empty when it sets none."""
+    from app.arm_model import ArmModel
+    from app.logs import ARMS
+
+    types = _per_arm_values(getattr(args, "arm_type", None), "--arm-type")
+    tools = _per_arm_values(getattr(args, "instrument", None), "--instrument")
+    files = {}
+    for item in getattr(args, "dvrk_config", None) or []:
+        arms, paths = (item[:1], item[1:]) if item[0] in ARMS else (ARMS, item)
+        if len(paths) != 2:
+            raise CliError(f"--dvrk-config expects [left|right] ARM.json TOOL.json, got {' '.join(item)}")
+        for arm in arms:
+            files[arm] = paths
+    out = {}
+    for arm in ARMS:
+        if arm in files:
+            if arm in types or arm in tools:
+                raise CliError(f"{arm} arm: give --dvrk-config or --arm-type/--instrument, not both")
+            out[arm] = ArmModel.from_dvrk(*map(Path, files[arm]))
+        elif arm in types or arm in tools:
+            out[arm] = ArmModel.of(types.get(arm, "classic"), tools.get(arm))
+    return out
 
 
 def _frame_options(args) -> dict:
@@ -187,7 +260,8 @@ def _read_options(args, tool_point) -> dict:
                 raise CliError(f"--arm-map expects PREFIX=left or PREFIX=right, got {item!r}")
             arm_map[prefix] = arm
     return {"format": args.format, "units": args.units, "tool_point": tool_point, "arm_map": arm_map,
-            "on_bad_row": "drop" if args.drop_bad_rows else "error", "allow_masters": args.allow_masters}
+            "on_bad_row": "drop" if args.drop_bad_rows else "error", "allow_masters": args.allow_masters,
+            "arm_models": _models_from_args(args)}
 
 
 def _load_logs(paths, args, options: dict, frame_of=None):
@@ -358,6 +432,9 @@ def _settings_from_args(args):
                        transform=None if frame["transform"] is None else frame["transform"].tolist())
     if args.tool_point is not None:
         changes["tool_point"] = frame["tool_point"]
+    models = _models_from_args(args)
+    if models:  # the command line wins, arm by arm
+        changes["arm_models"] = {**base.arm_models, **models}
     return base.replace(**changes) if changes else base
 
 
@@ -375,7 +452,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     from app import move, pattern, pipeline
 
     recs = _load_logs(train_paths, args, settings.frame_options())
-    settings = move.with_recorded_tilts(settings, _recorded_setup(recs))
+    settings = move.with_recorded_models(move.with_recorded_tilts(settings, _recorded_setup(recs)), recs)
     test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
     patterns, trajs = {}, {}
     for arm in arms:
@@ -545,7 +622,7 @@ def _cmd_optimize(args) -> None:
             _warn(args, w)
     rec = report.recommendation(settings, results, provenance, both)
     print(f"RECOMMENDATION: {rec.headline()}")
-    for line in [rec.arm_line(arm) for arm in rec.bases] + rec.room_lines() + list(rec.notes):
+    for line in [rec.models_line()] + [rec.arm_line(arm) for arm in rec.bases] + rec.room_lines() + list(rec.notes):
         print(f"  {line}")
     if rec.moves:
         print("  from your recorded set-up:")
@@ -770,7 +847,7 @@ def _replay_group(recs, args, settings, recommended) -> None:
     from app import move, replay
 
     recorded = _recorded_setup(recs)
-    settings = move.with_recorded_tilts(settings, recorded)
+    settings = move.with_recorded_models(move.with_recorded_tilts(settings, recorded), recs)
     given = (args.x, args.y, args.theta_deg)
     by_default = given == (None, None, None)
     for arm in _arms(args):
@@ -893,6 +970,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("urdf", help="regenerate robots/psm.urdf from the kinematics")
     p.add_argument("--out", type=_path, default=None)
     p.set_defaults(func=_cmd_urdf)
+
+    p = sub.add_parser("instruments", help="the dVRK arms and instruments baseplace models, from the dVRK's own list")
+    p.set_defaults(func=_cmd_instruments)
 
     p = sub.add_parser("score", help="exact score and reachability of one base placement")
     p.add_argument("logs", nargs="*", type=_path, help="recordings (default: sample operator_a, training logs)")

@@ -79,6 +79,29 @@ def with_recorded_tilts(settings, recorded: dict):
     return settings.replace(base_tilt=tilts) if tilts and not settings.base_tilt else settings
 
 
+def recorded_models(recs) -> dict:
+    """arm → the app.arm_model.ArmModel the recordings say it had (a bag's tool_type, joint values
+    and local poses: app.logs.instruments.choose); ValueError where two recordings disagree."""
+    out, where = {}, {}
+    for rec in recs:
+        for arm, m in rec.models.items():
+            if arm in out and out[arm] != m:
+                raise ValueError(f"{arm} arm: the recordings disagree on its arm and instrument ({out[arm].label} in "
+                                 f"{where[arm]}, {m.label} in {rec.source}): read them apart, or give the model "
+                                 "(--arm-type, --instrument or --dvrk-config)")
+            out[arm], where[arm] = m, rec.source
+    return out
+
+
+def with_recorded_models(settings, recs):
+    """The settings with each arm's model as the recordings say it (:func:`recorded_models`) where
+    the settings set none for it; unchanged where the recordings say nothing but the default."""
+    found = {arm: m for arm, m in recorded_models(recs).items() if arm not in settings.arm_models}
+    if not any(not m.is_default for m in found.values()):
+        return settings
+    return settings.replace(arm_models={**settings.arm_models, **found})
+
+
 def tilt_note(arm: str, r: dict, settings) -> str:
     """How an arm's recorded tilt is scored, in words."""
     if settings.tilt(arm) is not None:

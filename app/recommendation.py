@@ -40,6 +40,7 @@ class Recommendation:
     # arm → the radius [m] at the first level around the arm's own optimum: whether the score's
     # shape, rather than the constraints, is what leaves little room.
     own_room_m: dict = field(default_factory=dict)
+    models: dict = field(default_factory=dict)  # arm → the label of the arm and instrument it is scored for
 
     def with_moves(self, moves: dict) -> Recommendation:
         return replace(self, moves=dict(moves))
@@ -103,6 +104,14 @@ class Recommendation:
             out.append(f"{why}: {relax}.")
         return out
 
+    def models_line(self) -> str:
+        """'Scored for the left arm: Classic PSM + LARGE_NEEDLE_DRIVER 400006; the right arm: …'."""
+        labels = [self.models[arm] for arm in self.bases if arm in self.models]
+        if len(set(labels)) == 1:
+            return f"Scored for {'both arms' if len(labels) > 1 else f'the {next(iter(self.bases))} arm'}: {labels[0]}."
+        return "Scored for " + "; ".join(f"the {arm} arm: {self.models[arm]}" for arm in self.bases
+                                         if arm in self.models) + "."
+
     def instructions(self) -> list[str]:
         """From the recorded set-up, in plain words (app.move.move_lines); empty without one."""
         return move.move_lines(self.moves) if self.moves else []
@@ -114,7 +123,8 @@ class Recommendation:
                        for arm, b in self.bases.items()},
              "tolerance": {arm: [t.to_dict() for t in ts] for arm, ts in self.tolerance.items()},
              "cart_error": None if self.error is None else self.error.to_dict(),
-             "headline": self.headline(), "notes": list(self.notes), "room": self.room_lines()}
+             "headline": self.headline(), "notes": list(self.notes), "room": self.room_lines(),
+             "models": dict(self.models)}
         if self.moves:
             d["move"] = self.moves
             d["instructions"] = self.instructions()
@@ -134,7 +144,13 @@ def room_cell(t: tol.Tolerance) -> str:
 
 def recommend(results: dict, pair, settings) -> Recommendation:
     """The recommendation of an optimisation: results (arm → app.optimize.ArmResult), pair (its
-    app.pair.PairResult or None) at settings (app.settings.Settings, its α and cart error)."""
+    app.pair.PairResult or None) at settings (app.settings.Settings, its α, cart error and each
+    arm's model, which it names)."""
+    rec = _recommend(results, pair, settings)
+    return replace(rec, models={arm: settings.arm_model(arm).label for arm in rec.bases})
+
+
+def _recommend(results: dict, pair, settings) -> Recommendation:
     error, alpha = settings.cart_error, float(settings.alpha)
     notes = []
     own = {arm: r.tolerance[0].radius_m for arm, r in results.items() if r.tolerance}

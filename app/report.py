@@ -60,7 +60,7 @@ def result_dict(settings: Settings, results: dict[str, ArmResult], provenance: d
         **({"notice": provenance["notice"]} if provenance.get("notice") else {}),
         "recommendation": recommendation(settings, results, provenance, pair).to_dict(),
         "warnings": all_warnings(results, provenance, pair),
-        "arms": {arm: r.to_dict() for arm, r in results.items()},
+        "arms": {arm: {**r.to_dict(), "model": settings.arm_model(arm).to_dict()} for arm, r in results.items()},
         "timings_s": timings,
         **{k: provenance[k] for k in ("sources", "frames", "move") if k in provenance},
         **({"replay": {arm: replay.compare_replays(*both, names=REPLAY_NAMES) for arm, both in replays.items()}}
@@ -305,7 +305,8 @@ def _placement(r: ArmResult, rec) -> str:
     ref, b = r.refined, rec.bases[r.arm]
     alone = np.allclose(b.to_array(), ref.to_array())
     return (
-        f"<div class='placement'><b>{r.arm.capitalize()} arm:</b> put the remote centre (port) at "
+        f"<div class='placement'><b>{r.arm.capitalize()} arm</b> ({html.escape(rec.models.get(r.arm, ''))}): "
+        f"put the remote centre (port) at "
         f"X = {b.x * 100:.1f} cm, Y = {b.y * 100:.1f} cm and turn the arm to Θ = {b.theta_deg:.1f}°. "
         f"Exact score {rec.scores[r.arm]:.1f}"
         + (f"; {r.reachability:.0%} of the working-pattern poses are reachable there." if alone else
@@ -422,8 +423,8 @@ def _sheet_html(settings: Settings, rec, title: str, generated: str, notice: str
                     + [recommend_.room_cell(by[lv]) if lv in by else "—" for lv in levels] + [f"{score:.1f}"])
     header = ["", "port X [cm]", "port Y [cm]", "Θ [°]", "base height [m]"] + \
         [f"room ({lv:.0%})" for lv in levels] + ["score"]
-    words = "".join(f"<li>{html.escape(line)}</li>" for line in rec.instructions() + rec.room_lines()
-                    + list(rec.notes))
+    words = "".join(f"<li>{html.escape(line)}</li>" for line in [rec.models_line()] + rec.instructions()
+                    + rec.room_lines() + list(rec.notes))
     for arm in [a for a in placements if settings.tilt(a) is not None]:  # the mount the scores assume
         tilt = float(np.degrees(np.arccos(np.clip(settings.tilt(arm)[2, 2], -1.0, 1.0))))
         words += f"<li>{arm} arm: on its recorded mount, tilted {tilt:.1f}° from vertical (scored so).</li>"

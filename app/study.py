@@ -20,6 +20,9 @@ Manifest::
                                      # with "pair", one job per α placing both arms for the team
     [settings]                       # any app.settings.Settings field
     samples = 20000
+    [settings.arm_models.left]       # optional: an arm's arm and instrument (default Classic + 400006;
+    arm = "si"                       # a bag's tool_type and motion tell it otherwise)
+    instrument = "420006"
     [[operators]]
     name = "operator_a"
     train = ["sample_logs/operator_a/train"]   # files or folders, relative to the manifest
@@ -186,12 +189,13 @@ def make_jobs(manifest: Manifest) -> list[Job]:
         settings = manifest.settings.replace(**op.frame)
         try:
             opts = settings.frame_options()
-            read = {"tool_point": opts["tool_point"]}
+            read = {"tool_point": opts["tool_point"], "arm_models": settings.arm_models}
             place = {k: opts[k] for k in ("frame", "rotate", "transform")}
             train = [logs.load(p, **read, **place) for p in op.train]
             test = [logs.load(p, **read, frame_of=train[0]) for p in op.test]
             if len(train) == 1 and train[0].rcm:  # a recorded set-up: its tilted mounts are scored as recorded
                 settings = move.with_recorded_tilts(settings, train[0].placements)
+            settings = move.with_recorded_models(settings, train + test)
             trajs = {arm: logs.concatenate([r.arm(arm) for r in train if arm in r.arms]) for arm in logs.ARMS
                      if any(arm in r.arms for r in train)}
             pats = {}

@@ -7,6 +7,7 @@ from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
 from app import logs, replay
+from app.arm_model import ArmModel
 from app.base_pose import base_transform
 from app.logs import bagwrite, rosbag
 from app.logs.recording import Trajectory
@@ -77,7 +78,8 @@ def test_a_ros2_mcap_bag_gives_the_recorded_set_up_exactly(tmp_path, operator):
     up_world = rec.transform[:3, :3] @ T_CART_WORLD[:3, 2]  # the cart's up, which is world up
     assert np.degrees(np.arccos(np.clip(up_world[2], -1, 1))) < 0.01
     _assert_exact(rec, operator, written)
-    assert any("our PSM model against the robot's" in n and "0.00 mm / 0.00° 99th" in n for n in rec.notes)
+    assert any("scored as Classic PSM + LARGE_NEEDLE_DRIVER 400006 (the recorded motion (no tool_type))" in n
+               and "0.00 mm / 0.00° 99th" in n for n in rec.notes), rec.notes
     assert any("left arm: remote centre within 0.00 mm and 0.00°" in n for n in rec.notes)
     assert not rec.warnings
     single = logs.load(next(path.glob("*.mcap")))  # the .mcap file alone, as uploaded
@@ -166,14 +168,15 @@ def test_our_model_disagreeing_with_the_robots_is_warned(tmp_path, operator, mon
     path, _ = _write(tmp_path, operator, topics=("measured_cp", "local/measured_cp", "measured_js"))
     real = kin.fk
 
-    def other_tool(q):  # a tool 3 mm longer than the large needle driver
-        T = real(q)
+    def other_tool(q, model=None):  # a tool 3 mm longer than any of the dVRK's list
+        T = real(q, model)
         T[:, :3, 3] += 0.003 * T[:, :3, 2]
         return T
 
-    monkeypatch.setattr(rosbag.kin, "fk", other_tool)
+    monkeypatch.setattr(kin, "fk", other_tool)
     rec = logs.load(path)
-    assert any("baseplace's PSM is not this PSM" in w and "3.00 mm" in w for w in rec.warnings), rec.warnings
+    assert any("3.00 mm" in w and "more than 1 mm" in w and "no instrument of the dVRK's list fits it either" in w
+               for w in rec.warnings), rec.warnings
 
 
 @pytest.mark.slow
@@ -337,7 +340,7 @@ def _topics_csv(bag, path, monkeypatch, transform=False, skip_every=0):
 
     captured = {}
     real = rosbag.assemble
-    monkeypatch.setattr(rosbag, "assemble", lambda p, series: captured.update(series) or real(p, series))
+    monkeypatch.setattr(rosbag, "assemble", lambda p, series, models=None: captured.update(series) or real(p, series, models))
     logs.read(bag)
     monkeypatch.setattr(rosbag, "assemble", real)
     namespace = {arm: ns for ns, arm in rosbag.DEFAULT_ARM_MAP.items()}
@@ -608,14 +611,14 @@ def test_the_instrument_is_read_and_an_empty_one_drops_its_samples(tmp_path, mot
     assert rec.drop_reasons == {"left arm samples: no instrument mounted (/PSM2/tool_type empty or ERROR)": 50}
     assert [name for _, name in rec.instruments["left"]] == [lnd, prograsp]
     assert rec.instruments["right"] == [(0.0, lnd)]
-    assert any("left arm: the recording says it held PROGRASP_FORCEPS:420093[..] (tool_type)" in w
-               for w in rec.warnings)
+    assert rec.models["left"] == ArmModel.classic("400006") and rec.models["right"] == ArmModel.classic()
     assert any("left arm: the instrument changes mid-recording (at 5.0 s to PROGRASP" in w for w in rec.warnings)
     parts = logs.split(rec)
     assert [p.instruments["left"][0][1] for p in parts] == [lnd, prograsp]
     assert [len(p.arms["left"]) for p in parts] == [200, 350] and [len(p.arms["right"]) for p in parts] == [250, 350]
-    assert not any("the recording says it held" in w for w in parts[0].warnings)  # the first held the modelled one
-    assert any("PROGRASP_FORCEPS" in w for w in parts[1].warnings)
+    # Each segment is scored with its own instrument, on the recording's arm.
+    assert [p.models["left"] for p in parts] == [ArmModel.classic(), ArmModel.classic("420093")]
+    assert any("left arm: this segment scored as Classic PSM + PROGRASP_FORCEPS 420093" in n for n in parts[1].notes)
 
 
 def test_two_set_ups_split_into_segments_each_at_its_own_set_up(tmp_path, motion50, capsys):

@@ -45,13 +45,14 @@ def write(path, arms: dict, placements: dict, *, T_camera_world=None, T_cart_wor
           topics=("measured_cp", "local/measured_cp", "measured_js", SUJ), ros1: bool = False,
           storage: str = "mcap", pose_type: str = "PoseStamped", joint_names: str = "2.3", prefix: str = "",
           namespaces: dict | None = None, zero_stamps: bool = False, tilts: dict | None = None,
-          suj_rate_hz: float | None = None, tools: dict | None = None, compression: str | None = None) -> dict:
+          suj_rate_hz: float | None = None, tools: dict | None = None, compression: str | None = None,
+          models: dict | None = None) -> dict:
     """Write a dVRK bag of a recorded motion: :func:`motion_topics`, then :func:`write_topics`.
     Returns arm → (q (n, 6), t (n,)) as written."""
     written, out = motion_topics(arms, placements, T_camera_world=T_camera_world, T_cart_world=T_cart_world,
                                  topics=topics, pose_type=pose_type, joint_names=joint_names, prefix=prefix,
                                  namespaces=namespaces, zero_stamps=zero_stamps, tilts=tilts,
-                                 suj_rate_hz=suj_rate_hz, tools=tools)
+                                 suj_rate_hz=suj_rate_hz, tools=tools, models=models)
     write_topics(path, written, ros1=ros1, storage=storage, compression=compression)
     return out
 
@@ -60,7 +61,7 @@ def motion_topics(arms: dict, placements: dict, *, T_camera_world=None, T_cart_w
                   topics=("measured_cp", "local/measured_cp", "measured_js", SUJ), pose_type: str = "PoseStamped",
                   joint_names: str = "2.3", prefix: str = "", namespaces: dict | None = None,
                   zero_stamps: bool = False, tilts: dict | None = None, suj_rate_hz: float | None = None,
-                  tools: dict | None = None) -> tuple[list[Topic], dict]:
+                  tools: dict | None = None, models: dict | None = None) -> tuple[list[Topic], dict]:
     """The dVRK topics of a motion: ([Topic], arm → (q (n, 6), t (n,)) as written).
 
     arms: arm → Trajectory in the world frame (the dVRK tool point; t [s] from 0); placements:
@@ -74,7 +75,8 @@ def motion_topics(arms: dict, placements: dict, *, T_camera_world=None, T_cart_w
     [(t [s], value)] changes, published (latched) at the first sample and at each change.
     pose_type ``"PoseStamped"`` or ``"TransformStamped"``; joint_names ``"2.3"`` or ``"2.2"``;
     namespaces: arm → namespace (default PSM2 = left, PSM1 = right) under ``prefix``;
-    zero_stamps: header stamps left at zero.
+    zero_stamps: header stamps left at zero; models: arm → the app.arm_model.ArmModel its joint
+    values and local poses are of (default: Classic + 400006).
     """
     from app.base_pose import base_transform
 
@@ -90,13 +92,14 @@ def motion_topics(arms: dict, placements: dict, *, T_camera_world=None, T_cart_w
         T_wr = _rcm(base_transform, where_all, tilt)
         T_wt = np.tile(np.eye(4), (len(traj), 1, 1))
         T_wt[:, :3, :3], T_wt[:, :3, 3] = traj.rotations, traj.positions
-        q, ok = kin.ik(np.linalg.inv(T_wr) @ T_wt)
+        model = (models or {}).get(arm)
+        q, ok = kin.ik(np.linalg.inv(T_wr) @ T_wt, model=model)
         q, t, T_wt, T_wr = q[ok], t_all[ok], T_wt[ok], T_wr[ok]
         out[arm] = (q, t)
         ns = f"{prefix}/{names[arm]}"
         stamp = EPOCH_NS + np.round(t * 1e9).astype(np.int64)
         head = np.zeros_like(stamp) if zero_stamps else stamp
-        values = {"measured_cp": _rows(T_cw @ T_wt), "local/measured_cp": _rows(kin.fk(q)), "measured_js": q}
+        values = {"measured_cp": _rows(T_cw @ T_wt), "local/measured_cp": _rows(kin.fk(q, model)), "measured_js": q}
         for topic in topics:
             if topic == SUJ:
                 continue

@@ -34,11 +34,12 @@ def load(
     arm_map: dict[str, str] | None = None,
     allow_masters: bool = False,
     progress=None,
+    arm_models: dict | None = None,
 ) -> Recording:
     """Read a recording (a file, or a folder whose recordings are concatenated) into the
     world frame: :func:`read`, then :func:`place`. See those for the options."""
     rec = read(path, format=format, units=units, tool_point=tool_point, on_bad_row=on_bad_row, arm_map=arm_map,
-               allow_masters=allow_masters, progress=progress)
+               allow_masters=allow_masters, progress=progress, arm_models=arm_models)
     return place(rec, frame=frame, rotate=rotate, transform=transform, frame_of=frame_of)
 
 
@@ -52,6 +53,7 @@ def read(
     arm_map: dict[str, str] | None = None,
     allow_masters: bool = False,
     progress=None,
+    arm_models: dict | None = None,
 ) -> Recording:
     """Read a recording in its own (log) frame.
 
@@ -63,7 +65,10 @@ def read(
     ``{"PSML": "left", "PSMR": "right"}``, and namespace → arm for ROS bags
     (:mod:`app.logs.rosbag`, default ``{"PSM1": "right", "PSM2": "left"}``); master (MTM)
     groups are refused as arms unless ``allow_masters``. progress: for a ROS bag, a callable
-    given the fraction read, or None for a bar on stderr when it is a terminal.
+    given the fraction read, or None for a bar on stderr when it is a terminal. arm_models: arm →
+    the app.arm_model.ArmModel the user gave; a bag's joint values are read with it (and checked
+    against it), else with the model the bag tells (app.logs.instruments.choose): the recording's
+    ``models``.
     """
     if format is not None and format not in FORMATS:
         raise LogFormatError(f"unknown format {format!r}; expected one of {', '.join(FORMATS)}")
@@ -79,7 +84,7 @@ def read(
             raise LogFormatError(f"{path}: no such file or folder")
         if units != "m":
             raise LogFormatError(f"{path}: ROS bags are in metres (REP 103); drop units={units!r}")
-        bag = rosbag.read(path, arm_map=arm_map, progress=progress)
+        bag = rosbag.read(path, arm_map=arm_map, progress=progress, arm_models=arm_models)
         files, source, parts = [path], str(path), [bag]
     elif path.is_dir():
         files = sorted(p for p in path.iterdir() if p.is_file() and _looks_like_log(p))
@@ -92,7 +97,7 @@ def read(
         raise LogFormatError(f"{path}: no such file or folder")
 
     if bag is None:
-        parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters) for f in files]
+        parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters, arm_models) for f in files]
         topics = [f for f, p in zip(files, parts) if isinstance(p, rosbag.BagRead)]
         if topics and len(files) > 1:  # its frame and set-up are its own: one recording, not a part of one
             raise LogFormatError(f"{source}: {topics[0].name} is a topics CSV (a bag's export); read it on its own, "
@@ -137,6 +142,7 @@ def read(
         frame_source=bag.source if bag is not None else "",
         instruments=bag.instruments if bag is not None else {},
         samples=bag.samples if bag is not None else {},
+        models=bag.models if bag is not None else {},
     )
 
 
@@ -180,12 +186,12 @@ def _detect(path: Path, text: str) -> str:
                          f"{FORMATS_IN_WORDS}")
 
 
-def _read_file(path: Path, format, on_bad_row, arm_map, allow_masters) -> FileRead:
+def _read_file(path: Path, format, on_bad_row, arm_map, allow_masters, arm_models=None) -> FileRead:
     text = read_text(path)
     fmt = format or _detect(path, text)
     if not text.strip():
         raise LogFormatError(f"{path}: empty file")
     reader = {"baseplace": baseplace_csv.read, "jigsaws": jigsaws.read,
               "dvrk": functools.partial(dvrk_csv.read, arm_map=arm_map, allow_masters=allow_masters),
-              "topics": functools.partial(topics_csv.read, arm_map=arm_map)}[fmt]
+              "topics": functools.partial(topics_csv.read, arm_map=arm_map, arm_models=arm_models)}[fmt]
     return replace(reader(path, text, on_bad_row), format=fmt, world_frame=declares_world_frame(text))

@@ -95,6 +95,9 @@ class Recording:
     # [(from t [s], name)] in time order; and a bag's samples per arm: arm → (kept, of).
     instruments: dict = field(default_factory=dict)
     samples: dict = field(default_factory=dict)
+    # The arm and instrument a bag says each arm had (app.logs.instruments.choose): arm →
+    # app.arm_model.ArmModel; empty for the CSV formats, which do not say.
+    models: dict = field(default_factory=dict)
 
     @property
     def placements(self) -> dict:

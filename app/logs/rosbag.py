@@ -54,9 +54,6 @@ TOOL = "tool_type"
 JOINT_NAMES = {"2.3": ("yaw", "pitch", "insertion", "roll", "wrist_pitch", "wrist_yaw"),
                "2.2": kin.JOINT_NAMES}
 #: Our PSM model against the robot's own forward kinematics: above this it is not their PSM.
-MODEL_TOLERANCE_M = 0.001
-MODEL_TOLERANCE_DEG = 1.0
-MODEL_CHECK_SAMPLES = 20_000  # the model check's percentiles, over this many samples at most
 FK_BATCH = 50_000  # samples to a batch of poses (FK's per-joint frames take 900 bytes a sample)
 LOST_WARNING = 0.01  # an arm losing more than this share of its samples is warned about
 
@@ -100,7 +97,8 @@ class BagRead(FileRead):
     """A bag's FileRead, plus what fixes its frame: arm → (n, 4, 4) T_log_rcm per sample, world
     up in log coordinates (None: not fixed), and the source (``"setup joints"``, ``"local
     poses"``, ``"joint values"``, or ``""``); each arm's instruments as ``tool_type`` names
-    them, arm → [(from t [s], name)] in time order; and each arm's samples, arm → (kept, of)."""
+    them, arm → [(from t [s], name)] in time order; each arm's samples, arm → (kept, of); and the
+    arm and instrument each arm is scored with, arm → app.arm_model.ArmModel (app.logs.instruments.choose)."""
 
     rcm: dict = field(default_factory=dict)
     up_log: np.ndarray | None = None
@@ -108,13 +106,15 @@ class BagRead(FileRead):
     warnings: list = field(default_factory=list)
     instruments: dict = field(default_factory=dict)
     samples: dict = field(default_factory=dict)
+    models: dict = field(default_factory=dict)
 
 
-def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
+def read(path: Path, arm_map: dict | None = None, progress=None, arm_models: dict | None = None) -> BagRead:
     """Read a dVRK bag. arm_map: namespace → arm (default DEFAULT_ARM_MAP); progress: a
     callable given the fraction read (0 … 1), or None for a bar on stderr when it is a
-    terminal. Raises LogFormatError naming the file and what it holds when the needed topics
-    are missing, or when the bag cannot be read at all."""
+    terminal; arm_models: arm → the app.arm_model.ArmModel the user gave (it wins over what the
+    bag tells, and is checked against it). Raises LogFormatError naming the file and what it
+    holds when the needed topics are missing, or when the bag cannot be read at all."""
     path = Path(path)
     arm_map = checked_arm_map(arm_map)
     bag = bagfile.open_bag(path)
@@ -153,7 +153,7 @@ def read(path: Path, arm_map: dict | None = None, progress=None) -> BagRead:
     if not any(kind in KINDS for _, kind in series):
         found = sorted({ch.topic for ch in bag.channels.values()})
         raise no_topics_error(path, arm_map, "the bag holds " + (", ".join(found) if found else "no topics"))
-    out = assemble(path, series)
+    out = assemble(path, series, arm_models)
     out.notes = bag.notes + list(dict.fromkeys(skipped)) + out.notes
     for d in bag.damage:
         held = (bag.last_ns - bag.first_ns) / 1e9 if bag.first_ns is not None else 0.0
@@ -239,9 +239,10 @@ def _joints(c: timeline.Cleaned, values: np.ndarray, what: str) -> np.ndarray:
                          f"{', '.join(JOINT_NAMES['2.3'])} (from 2.3.0) or {', '.join(JOINT_NAMES['2.2'])}")
 
 
-def assemble(path: Path, series: dict) -> BagRead:
+def assemble(path: Path, series: dict, arm_models: dict | None = None) -> BagRead:
     """The recording from each (arm, kind) → Series: every topic cleaned, the arm's own topics
-    matched on its samples, the set-up joints and the instrument brought onto them, gaps found,
+    matched on its samples, the set-up joints and the instrument brought onto them, each arm's
+    model chosen (arm_models: the user's, arm → ArmModel; app.logs.instruments.choose), gaps found,
     and the frame fixed from what they hold (SUJ poses, local poses or joint values). Each
     Series is taken out of ``series`` as it is cleaned, so that only one copy is held."""
     cleaned = {}
@@ -253,7 +254,7 @@ def assemble(path: Path, series: dict) -> BagRead:
     # One clock for all arms, from 0 s at the arms' first own message (a latched tool_type may come earlier).
     start = min(int(c.t_ns[0]) for c in arm_topics or cleaned.values() if len(c.t_ns))
     arms, rcm, notes, warnings, sources, dropped, own = {}, {}, [], [], set(), {}, set()
-    instruments, samples = {}, {}
+    instruments, samples, models = {}, {}, {}
     for c in cleaned.values():
         notes += c.notes
         for reason, n in c.dropped.items():
@@ -266,12 +267,12 @@ def assemble(path: Path, series: dict) -> BagRead:
                 notes.append(f"{arm} arm: {', '.join(c.topic for c in have.values())} but none of its own topics "
                              f"({', '.join(KINDS)}): no samples")
             continue
-        got = _arm(path, arm, have, kinds, start, notes, warnings, dropped)
+        got = _arm(path, arm, have, kinds, start, notes, warnings, dropped, (arm_models or {}).get(arm))
         for key in [k for k in cleaned if k[0] == arm]:  # its numbers are in the trajectory now
             cleaned[key] = replace(cleaned[key], t_ns=cleaned[key].t_ns[:0], values=cleaned[key].values[:0])
         if got is None:
             continue
-        traj, T_log_rcm, source, tools, samples[arm] = got
+        traj, T_log_rcm, source, tools, samples[arm], models[arm] = got
         arms[arm] = traj
         sources.add(source)
         if tools:
@@ -298,13 +299,13 @@ def assemble(path: Path, series: dict) -> BagRead:
         up = z / np.linalg.norm(z)
     rows = sum(c.read for c in cleaned.values())
     return BagRead(arms, rows, dropped, notes, "rosbag", False, rcm=rcm, up_log=up, source=source, warnings=warnings,
-                   instruments=instruments, samples=samples)
+                   instruments=instruments, samples=samples, models=models)
 
 
-def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
+def _arm(path, arm, have, kinds, start, notes, warnings, dropped, forced=None):
     """One arm's trajectory from its cleaned topics: (Trajectory, T_log_rcm (n, 4, 4) or None,
-    frame source, instruments [(from t [s], name)], (samples kept, of)), or None when no
-    sample is left."""
+    frame source, instruments [(from t [s], name)], (samples kept, of), its ArmModel), or None
+    when no sample is left. forced: the user's model for it, or None."""
     master = have[kinds[0]]
     t_ns = master.t_ns
     lost = {f"{master.topic}: {r}": n for r, n in master.dropped.items()
@@ -355,22 +356,28 @@ def _arm(path, arm, have, kinds, start, notes, warnings, dropped):
         rows = {k: v[keep] for k, v in rows.items()}
     q = _joints(have["measured_js"], rows["measured_js"], f"{path}: {arm} arm {have['measured_js'].topic}") \
         if "measured_js" in rows else None
-    if q is not None and "local/measured_cp" in rows:
-        notes.append(_model_check(arm, q, rows["local/measured_cp"], warnings))
+    local = rows.get("local/measured_cp")
+    every = slice(None, None, max(1, -(-len(t_ns) // instruments.CHECK_SAMPLES)))
+    model, more_notes, more_warnings = instruments.choose(
+        arm, tools, None if q is None else q[every], None if q is None or local is None else _poses(local[every]),
+        forced)
+    notes += more_notes
+    warnings += more_warnings
     suj = have.get(SUJ)
-    positions, rotations, T_log_rcm, source = _tool_and_rcm(rows, q, suj, t_ns)
+    positions, rotations, T_log_rcm, source = _tool_and_rcm(rows, q, suj, t_ns, model)
     if source == "setup joints":
         notes.append(_suj_note(arm, suj, t_ns))
     breaks = timeline.gaps(t)
     if len(breaks):
         notes.append(_gap_note(arm, t, breaks))
-    return Trajectory(t, positions, rotations, breaks), T_log_rcm, source, tools, (kept, of)
+    return Trajectory(t, positions, rotations, breaks), T_log_rcm, source, tools, (kept, of), model
 
 
-def _tool_and_rcm(rows: dict, q, suj, t_ns: np.ndarray):
+def _tool_and_rcm(rows: dict, q, suj, t_ns: np.ndarray, model):
     """(positions (n, 3), rotations (n, 3, 3) of the tool, T_log_rcm (n, 4, 4) or None, the frame
-    source) from an arm's aligned rows (kind → (n, k)), its joint values q (n, 6) or None and its
-    cleaned set-up joints or None; FK_BATCH samples at a time, so that no whole (n, 4, 4) but
+    source) from an arm's aligned rows (kind → (n, k)), its joint values q (n, 6) or None (fk of
+    its model: app.arm_model.ArmModel) and its cleaned set-up joints or None; FK_BATCH samples at
+    a time, so that no whole (n, 4, 4) but
     T_log_rcm is ever held."""
     n = len(t_ns)
     local = "local/measured_cp" in rows or q is not None
@@ -384,7 +391,7 @@ def _tool_and_rcm(rows: dict, q, suj, t_ns: np.ndarray):
     for begin in range(0, n, FK_BATCH):
         sl = slice(begin, min(n, begin + FK_BATCH))
         T_rcm_tip = (_poses(rows["local/measured_cp"][sl]) if "local/measured_cp" in rows
-                     else kin.fk(q[sl]) if q is not None else None)
+                     else kin.fk(q[sl], model) if q is not None else None)
         if source == "setup joints":
             T_log_rcm[sl] = timeline.interpolate_poses(suj.t_ns, suj.values, t_ns[sl])
             T_log_tip = T_log_rcm[sl] @ T_rcm_tip
@@ -420,24 +427,6 @@ def _gap_note(arm: str, t: np.ndarray, breaks: np.ndarray) -> str:
     where = ", ".join(f"{t[b - 1]:.2f}–{t[b]:.2f} s" for b in breaks[:5]) + (" …" if len(breaks) > 5 else "")
     return (f"{arm} arm: {len(breaks)} gap{'s' * (len(breaks) != 1)} longer than {timeline.GAP_SAMPLES} samples "
             f"({where}): no motion is taken across a gap (replays stop at it)")
-
-
-def _model_check(arm: str, q: np.ndarray, local_rows: np.ndarray, warnings: list) -> str:
-    """fk(measured_js) against local/measured_cp (rows x, y, z, qx, qy, qz, qw), over at most
-    MODEL_CHECK_SAMPLES spread over the recording: a note, and a warning when they disagree."""
-    every = slice(None, None, max(1, -(-len(q) // MODEL_CHECK_SAMPLES)))
-    T_fk, T_local = kin.fk(q[every]), _poses(local_rows[every])
-    dp = np.linalg.norm(T_fk[:, :3, 3] - T_local[:, :3, 3], axis=1) * 1000
-    R = np.einsum("nji,njk->nik", T_fk[:, :3, :3], T_local[:, :3, :3])
-    dr = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)))
-    med, p99 = (np.median(dp), np.median(dr)), (np.percentile(dp, 99), np.percentile(dr, 99))
-    text = (f"{arm} arm: our PSM model against the robot's (fk(measured_js) vs local/measured_cp): "
-            f"{med[0]:.2f} mm / {med[1]:.2f}° median, {p99[0]:.2f} mm / {p99[1]:.2f}° 99th percentile")
-    if p99[0] > MODEL_TOLERANCE_M * 1000 or p99[1] > MODEL_TOLERANCE_DEG:
-        warnings.append(text + f": more than {MODEL_TOLERANCE_M * 1000:g} mm / {MODEL_TOLERANCE_DEG:g}°. Another "
-                        "tool than the large needle driver, another tool-point convention or other kinematics: "
-                        "baseplace's PSM is not this PSM, and its scores do not describe it")
-    return text
 
 
 def _check_rcm(arm: str, t: np.ndarray, T_log_rcm: np.ndarray, notes: list, warnings: list) -> None:

@@ -121,11 +121,15 @@ def split(rec: Recording) -> list[Recording]:
                    f"than {MIN_SAMPLES} samples) are in no segment" if left_out else ""))
         warnings = [w for w in rec.warnings if not any(  # what the split settles, said again per segment below
             w.startswith(f"{arm} arm: {what}") for arm in rec.arms
-            for what in ("its remote centre moves", "the instrument changes", "the recording says it held"))]
+            for what in ("its remote centre moves", "the instrument changes"))]
+        models, notes = dict(rec.models), list(rec.notes) + [note]
         for arm, tools in instruments.items():
             warnings += logs_instruments.lines(arm, tools)[1]
+            if arm in models:
+                models[arm], said = logs_instruments.for_segment(arm, tools, models[arm])
+                notes += said
         out.append(replace(rec, arms=arms, rcm=rcm, instruments=instruments, source=f"{rec.source} [set-up {k + 1}]",
-                           notes=list(rec.notes) + [note], warnings=warnings,
+                           notes=notes, warnings=warnings, models=models,
                            samples={arm: (len(v), len(v)) for arm, v in arms.items()}))
     return out
 

@@ -47,7 +47,7 @@ def _topic_field(column: str) -> tuple[str, str] | None:
     return (m["topic"], m["field"]) if m and rosbag.TOPIC.match(m["topic"]) else None
 
 
-def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
+def read(path: Path, text: str, on_bad_row, arm_map, arm_models=None) -> rosbag.BagRead:
     frame, first = csv_frame(path, text)
     arm_map = rosbag.checked_arm_map(arm_map)
     columns: dict[str, dict[str, str]] = {}  # topic → field → column
@@ -78,7 +78,7 @@ def read(path: Path, text: str, on_bad_row, arm_map) -> rosbag.BagRead:
         series[(arm, kind)] = Series(topic, t_ns, t_ns, values[keep], names)  # one clock: the export's
     if not any(kind in rosbag.KINDS for _, kind in series):
         raise rosbag.no_topics_error(path, arm_map, "the columns hold " + ", ".join(found))
-    read_ = rosbag.assemble(path, series)
+    read_ = rosbag.assemble(path, series, arm_models)
     read_.drop_reasons = {**rows.drop_reasons, **read_.drop_reasons}
     read_.rows_read = len(frame)
     return read_
