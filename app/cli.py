@@ -141,7 +141,8 @@ def _add_log_options(p) -> None:
     p.add_argument("--tool-point", default=None, metavar="dvrk|jaw-tip|OFFSET",
                    help="the logged point: dvrk (measured_cp, default), jaw-tip, or an offset [m] along tool z")
     g = p.add_argument_group("arm and instrument (default: the Classic PSM with the Classic large needle driver "
-                             "400006, or what a ROS bag's tool_type and motion tell; `baseplace instruments` lists them)")
+                             "400006, or what a ROS bag's tool_type and motion tell; `baseplace instruments` lists "
+                             "them)")
     g.add_argument("--arm-type", default=None, metavar="[ARM=]classic|si",
                    help="the PSM generation, for both arms or per arm, e.g. si or left=si,right=classic")
     g.add_argument("--instrument", default=None, metavar="[ARM=]MODEL",

@@ -340,7 +340,8 @@ def _topics_csv(bag, path, monkeypatch, transform=False, skip_every=0):
 
     captured = {}
     real = rosbag.assemble
-    monkeypatch.setattr(rosbag, "assemble", lambda p, series, models=None: captured.update(series) or real(p, series, models))
+    monkeypatch.setattr(rosbag, "assemble",
+                        lambda p, series, models=None: captured.update(series) or real(p, series, models))
     logs.read(bag)
     monkeypatch.setattr(rosbag, "assemble", real)
     namespace = {arm: ns for ns, arm in rosbag.DEFAULT_ARM_MAP.items()}
