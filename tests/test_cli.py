@@ -38,6 +38,35 @@ def test_score_reports_reachability(capsys):
     assert len(by_time) == len(by_voxel) == 2 and by_time != pytest.approx(by_voxel, rel=1e-6)
 
 
+def test_the_arm_and_instrument_are_chosen_per_arm_and_named(tmp_path, capsys):
+    from app.arm_model import ArmModel
+
+    args = cli.build_parser().parse_args(["score", TEST_LOGS, "--arm-type", "left=si", "--instrument",
+                                          "left=420172,right=420006"])
+    assert cli._models_from_args(args) == {"left": ArmModel.si("420172"), "right": ArmModel.classic("420006")}
+    assert cli.main(["score", TEST_LOGS, "--arm", "left", "--arm-type", "si"]) == 0
+    si = capsys.readouterr().out
+    assert "[left arm] Si PSM + LARGE_NEEDLE_DRIVER 420006:" in si
+    assert cli.main(["score", TEST_LOGS, "--arm", "left"]) == 0
+    classic = capsys.readouterr().out
+    assert "[left arm] Classic PSM + LARGE_NEEDLE_DRIVER 400006:" in classic
+    score = lambda out: float(re.search(r"score \(α = 0.5\): ([0-9.]+)", out)[1])  # noqa: E731
+    assert score(si) != pytest.approx(score(classic), rel=1e-3)  # the Si's limits give other margins
+    arm_json, tool_json = tmp_path / "PSM_Si.json", tmp_path / "LARGE_NEEDLE_DRIVER_420006.json"
+    arm_json.write_text(json.dumps({"DH": {"joints": [r for r in ArmModel.si().to_dict()["rows"][:3]]}}))
+    tool_json.write_text(json.dumps({"DH": {"joints": ArmModel.si().to_dict()["rows"][3:]},
+                                     "jaw": {"qmin": -0.349066, "qmax": 1.39626}}))
+    assert cli.main(["score", TEST_LOGS, "--arm", "left", "--dvrk-config", "left", str(arm_json), str(tool_json)]) == 0
+    assert capsys.readouterr().out == si
+    for argv, why in ((["--instrument", "400117"], "snake-like"), (["--arm-type", "si", "--instrument", "400006"],
+                                                                   "does not fit the Si"),
+                      (["--instrument", "upper=420006"], "--instrument expects VALUE or left=VALUE"),
+                      (["--dvrk-config", str(arm_json)], "--dvrk-config expects")):
+        assert cli.main(["score", TEST_LOGS, *argv]) == 2
+        err = capsys.readouterr().err
+        assert why in err and "Traceback" not in err, err
+
+
 def test_errors_are_one_line(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,arm,x,y,z,qx,qy,qz,qw\n0,left,0,0,zz,0,0,0,1\n")

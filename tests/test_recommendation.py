@@ -1,5 +1,7 @@
 """The one recommendation (app.recommendation): what it picks, its room in words, and result.json."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -98,3 +100,23 @@ def test_where_no_pair_is_robust_it_says_which_constraint_to_relax_and_by_how_mu
     assert "its arms come within 0.4 cm, so lower the clearance to that" in note
     assert note.endswith("or place the cart more exactly than 1 cm and ±5°.")
     assert rp.to_dict()["nominal"]["clearance_under_error_m"] == 0.004
+
+
+def test_the_recommendation_names_the_arm_and_instrument_of_each_placement():
+    from app.arm_model import ArmModel
+    from app.pair import PairResult
+    from app.settings import Settings
+
+    bases = {"left": np.array([0.0, 0.045, 0.0]), "right": np.array([0.0, -0.04, 3.1])}
+    pair = PairResult(True, bases, {"left": 700.0, "right": 600.0}, {}, [], None, {}, "the pair")
+    rec = recommendation.recommend({}, pair, Settings(robust_radius=0.0, robust_theta_deg=0.0))
+    assert rec.models_line() == "Scored for both arms: Classic PSM + LARGE_NEEDLE_DRIVER 400006."
+    s = Settings(robust_radius=0.0, robust_theta_deg=0.0, arm_models={"left": ArmModel.si("420172")})
+    rec = recommendation.recommend({}, pair, s)
+    assert rec.models_line() == ("Scored for the left arm: Si PSM + MARYLAND_BIPOLAR_FORCEPS 420172; "
+                                 "the right arm: Classic PSM + LARGE_NEEDLE_DRIVER 400006.")
+    assert rec.to_dict()["models"]["left"] == "Si PSM + MARYLAND_BIPOLAR_FORCEPS 420172"
+    # The settings carry the model through result.json and back.
+    back = Settings.from_dict(json.loads(json.dumps(s.to_dict())))
+    assert back.arm_model("left") == ArmModel.si("420172") and back.arm_model("right") == ArmModel.classic()
+    assert back.digest() == s.digest() != Settings(robust_radius=0.0, robust_theta_deg=0.0).digest()

@@ -680,3 +680,79 @@ def test_the_dashboard_offers_each_set_up_as_a_recording_in_one_frame(tmp_path, 
     whole = logs.load(tmp_path / "bag")
     for name in session.names():
         np.testing.assert_allclose(session.recording(name)[0].transform, whole.transform, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- arms and instruments
+
+
+def _model_bag(tmp_path, arms, placements, model, tool=None, name="bag"):
+    """A bag of the motion as an arm of ``model`` records it (joint values, local poses and the
+    set-up joints), with ``tool_type`` where given."""
+    topics, written = bagwrite.motion_topics(arms, placements, suj_rate_hz=5.0, models={a: model for a in arms},
+                                             tools={a: tool for a in arms} if tool else None)
+    bagwrite.write_topics(tmp_path / name, topics)
+    return tmp_path / name, written
+
+
+def _replayed(rec, arm, model):
+    p = rec.placements[arm]
+    return replay.replay(rec.arms[arm], (p["x"], p["y"], np.radians(p["theta_deg"])), p["height_m"], model=model)
+
+
+def test_an_s_instrument_on_a_classic_arm_is_told_by_tool_type_and_by_its_motion(tmp_path, motion50):
+    model = ArmModel.classic("420006")  # 5.08 cm more shaft than the 400006 the default models
+    path, written = _model_bag(tmp_path, *motion50, model, tool="LARGE_NEEDLE_DRIVER:420006[12..]")
+    rec = logs.load(path)
+    assert rec.models == {"left": model, "right": model}
+    assert any("left arm: scored as Classic PSM + LARGE_NEEDLE_DRIVER 420006 (tool_type" in n
+               and "0.00 mm / 0.00° 99th percentile" in n for n in rec.notes), rec.notes
+    assert not any("more than 1 mm" in w for w in rec.warnings), rec.warnings
+    for arm, (q, _) in written.items():
+        r = _replayed(rec, arm, rec.models[arm])
+        assert r.reachable.all() and np.abs(r.q - q).max() < 1e-9
+    # Without tool_type the geometry that fits the motion tells the instrument.
+    untyped = logs.load(_model_bag(tmp_path, *motion50, model, name="untyped")[0])
+    assert untyped.models["left"] == model
+    assert any("the recorded motion fits an S/Si instrument (0.4670 m roll D, 9.1 mm wrist) on the Classic arm" in n
+               for n in untyped.notes), untyped.notes
+    # The user's 400006 wins, and the warning says what fits instead.
+    forced = logs.load(path, arm_models={"left": ArmModel.classic(), "right": ArmModel.classic()})
+    assert forced.models["left"] == ArmModel.classic()
+    assert any("left arm: scored as Classic PSM + LARGE_NEEDLE_DRIVER 400006 (as given)" in w and "50.80 mm" in w
+               and "fits an S/Si instrument (0.4670 m roll D, 9.1 mm wrist) on the Classic arm to 0.00 mm" in w
+               and "--instrument 420006" in w for w in forced.warnings), forced.warnings
+
+
+def test_an_si_arm_beyond_the_classic_limits_is_scored_and_replayed_as_an_si(tmp_path):
+    from app import optimize, pattern
+    from app.settings import Settings
+
+    si = ArmModel.si()
+    s = np.linspace(0.0, 1.0, 500)
+    q = np.column_stack([2.2 * np.sin(2 * np.pi * s), 1.1 * np.sin(np.pi * s), 0.12 + 0.15 * np.sin(np.pi * s) ** 2,
+                         0.3 * np.sin(6 * s), 0.4 * np.cos(5 * s), 0.3 * np.sin(4 * s)])
+    placement = (-0.02, 0.03, np.radians(-30.0), 0.13)
+    T = base_transform(np.array(placement[:3]), placement[3]) @ kin.fk(q, si)
+    arms = {"left": Trajectory(s * 10.0, T[:, :3, 3], T[:, :3, :3])}
+    path, written = _model_bag(tmp_path, arms, {"left": placement}, si, tool="LARGE_NEEDLE_DRIVER:420006[12..]")
+    assert len(written["left"][0]) == 500
+    rec = logs.load(path)
+    assert rec.models == {"left": si}
+    assert any("left arm: joint values beyond the Classic PSM's limits (yaw up to 2.200 rad" in n
+               and "an Si arm" in n for n in rec.notes), rec.notes
+    on_si = _replayed(rec, "left", si)
+    assert on_si.reachable.all() and (on_si.total > 0).all() and np.abs(on_si.q - q).max() < 1e-9
+    assert _replayed(rec, "left", ArmModel.classic()).reachable.mean() < 0.5  # the Classic cannot follow it
+    # Scored on the Si model: the settings take it from the recording.
+    settings = Settings(arm_models=rec.models)
+    traj = rec.arms["left"]
+    wp = pattern.analyze(traj.positions, traj.rotations, settings.workspace, durations=traj.durations())
+    p = rec.placements["left"]
+    at = np.array([[p["x"], p["y"], np.radians(p["theta_deg"])]])
+    on_model = optimize.Scorer(wp, settings.replace(base_z=p["height_m"]), "left").reachability(at[0])
+    on_classic = optimize.Scorer(wp, Settings(base_z=p["height_m"]), "left").reachability(at[0])
+    assert on_model > on_classic
+    # Read as a Classic arm, the motion is said not to be reachable on it.
+    classic = logs.load(path, arm_models={"left": ArmModel.classic("420006")})
+    assert any("beyond the Classic PSM's limits" in w and "not reachable on the Classic model" in w
+               for w in classic.warnings), classic.warnings

@@ -116,6 +116,12 @@ def test_job_keys_follow_what_the_result_depends_on(tmp_path):
                            manifest.settings.replace(samples=301))
     changed = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(other)}
     assert all(changed[k] != keys[k] for k in keys)
+    # Another arm and instrument is another result: another key (its settings name the model).
+    si = study.Manifest(manifest.name, manifest.operators, manifest.units, manifest.alphas,
+                        manifest.settings.replace(arm_models={"left": {"arm": "si", "instrument": "420006"}}))
+    on_si = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(si)}
+    assert all(on_si[k] != keys[k] for k in keys if k[1] == "left")
+    assert all(on_si[k] == keys[k] for k in keys if k[1] == "right")
 
 
 @pytest.mark.cluster
