@@ -237,14 +237,15 @@ class ArmModel:
         return cls.of("si", instrument)
 
     @classmethod
-    def from_dvrk(cls, arm_json, tool_json) -> ArmModel:
+    def from_dvrk(cls, arm_json, tool_json, names: tuple[str, str] | None = None) -> ArmModel:
         """The model of a lab's own files: the arm's (joints 1–3; ``PSM.json``, ``psm.json``,
         ``PSM_Si.json`` …) and the instrument's (joints 4–6, jaw, ``tooltip_offset``). Each a path,
         JSON text (comments allowed, as the dVRK writes them) or a parsed dict. Reads
         ``"DH": {"joints": …}`` and 2019's ``"DH": {"links": …}``, ``tooltip_offset`` and
-        ``tooltip-offset``. Raises :class:`ModelError` naming the file and what is wrong."""
-        arm_name, arm = _read_dvrk(arm_json, "arm file")
-        tool_name, tool = _read_dvrk(tool_json, "instrument file")
+        ``tooltip-offset``. names: the files' names where they are given as text or dicts (an
+        upload). Raises :class:`ModelError` naming the file and what is wrong."""
+        arm_name, arm = _read_dvrk(arm_json, names[0] if names else "arm file")
+        tool_name, tool = _read_dvrk(tool_json, names[1] if names else "instrument file")
         arm_rows = _rows(arm, arm_name)
         tool_rows = _rows(tool, tool_name)
         if len(arm_rows) < 3:

@@ -50,7 +50,7 @@ def _served(session):
     assert d.wait_idle(120)
     inputs = [*c.live(), c.g_show_unvisited, c.g_show_arrows, c.g_budget, c.g_robust, c.g_robots_at, p.g_check,
               p.g_clearance,
-              p.g_separation, *p.g_regions.values()]
+              p.g_separation, *p.g_regions.values(), *d.models.g_type.values(), *d.models.g_tool.values()]
     yield d, [(h, h.value) for h in inputs]
     d.stop()
 
@@ -265,6 +265,71 @@ def test_the_weighting_control_weighs_the_live_scores_and_maps_by_time(dash):
                                                @ av.parts.total), rel=1e-12)
         assert av.score != pytest.approx(voxel.arms[arm].score, rel=1e-6)
         assert not np.allclose(av.contour, voxel.arms[arm].contour)
+
+
+def test_the_arm_and_instrument_panel_rescores_and_redraws_each_arm(dash):
+    from app.arm_model import ArmModel, find_instrument
+    from app.dashboard.model_panel import instrument_label
+
+    before = dash.last_result.arms["left"]
+    m = dash.models
+    m.g_type["left"].value = "Si"  # its instrument becomes the S/Si large needle driver, the Si's
+    assert dash.wait_idle(120)
+    res = dash.last_result
+    assert res.view.model("left") == ArmModel.si() and res.view.model("right") == ArmModel.classic()
+    assert res.view.settings().arm_model("left") == ArmModel.si()  # what Optimise and Export take
+    assert res.arms["left"].score == pytest.approx(_exact_score(res, "left", ArmModel.si()), rel=1e-12)
+    assert res.arms["left"].score != pytest.approx(before.score, rel=1e-6)  # the Si's joint ranges: other margins
+    assert res.arms["right"].score == pytest.approx(_exact_score(res, "right", ArmModel.classic()), rel=1e-12)
+    drawn = dash.scene.robots["left"]._urdf  # the robot drawn is the Si: its joint limits
+    assert drawn.joint_map["outer_insertion"].limit.upper == pytest.approx(0.29)
+    assert drawn.joint_map["outer_yaw"].limit.upper == pytest.approx(2.964)
+    assert dash.scene.robots["right"]._urdf.joint_map["outer_insertion"].limit.upper == pytest.approx(0.24)
+    assert "**left** Si PSM + LARGE_NEEDLE_DRIVER 420006" in m.g_status.content
+    m.g_tool["left"].value = instrument_label(find_instrument("420194"))
+    assert dash.wait_idle(120)
+    assert dash.last_result.view.model("left") == ArmModel.si("420194")
+    assert m.g_tool["left"].options == tuple(o for o in m.g_tool["left"].options if "(S/Si)" in o)  # the Si's only
+
+
+def test_a_bag_sets_the_arm_and_instrument_it_says(dash, tmp_path, motion50):
+    """A Classic arm with an S/Si large needle driver (tool_type says so): chosen, the panel shows
+    it, the robots are drawn with the longer shaft and scored with it."""
+    from app import robot
+    from app.arm_model import ArmModel
+    from app.logs import bagwrite
+
+    model = ArmModel.classic("420006")
+    topics, _ = bagwrite.motion_topics(*motion50, suj_rate_hz=5.0, models={"left": model, "right": model},
+                                       tools={"left": "LARGE_NEEDLE_DRIVER:420006[12..]",
+                                              "right": "LARGE_NEEDLE_DRIVER:420006[12..]"})
+    bagwrite.write_topics(tmp_path / "s_tools", topics)
+    name, dropped = dash.session.add_from_disk(tmp_path / "s_tools", "s_tools")
+    dash.recording_added(name, dropped)
+    assert dash.wait_idle(120)
+    res = dash.last_result
+    assert res.view.recording == name and dict(res.view.arm_models) == {"left": model, "right": model}
+    assert dash.models.g_tool["left"].value == "420006 LARGE_NEEDLE_DRIVER (S/Si)"
+    assert dash.models.g_type["right"].value == "Classic"
+    def shaft(urdf) -> float:
+        return next(v for v in urdf.link_map["tool_main_link"].visuals if v.geometry.cylinder is not None
+                    ).geometry.cylinder.length
+
+    for arm in ("left", "right"):
+        assert res.arms[arm].score == pytest.approx(_exact_score(res, arm, model), rel=1e-12)
+        drawn = shaft(dash.scene.robots[arm]._urdf)
+        assert drawn == pytest.approx(shaft(robot.load_urdf(model=model)), abs=1e-12)
+        assert drawn - shaft(robot.load_urdf()) == pytest.approx(0.0508, abs=1e-9)  # the S/Si shaft is longer
+
+
+def _exact_score(res, arm, model):
+    """An arm's exact score at its base on screen, for a model, straight from app.scoring."""
+    from app import scoring
+
+    av = res.arms[arm]
+    exact = scoring.score_poses(np.array([av.base[0], av.base[1], np.radians(av.base[2])]), av.pattern.rep_positions,
+                                av.pattern.rep_rotations, res.view.base_z, model=model)
+    return exact.final(av.pattern.rep_visited, res.view.alpha)
 
 
 @pytest.mark.slow

@@ -11,6 +11,8 @@ and at the pose on screen (during a replay: at the replay time).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import trimesh
 
@@ -35,8 +37,10 @@ def parse_region(text: str) -> tuple[tuple[float, float], ...] | None:
     return tuple(pts)
 
 
-def _capsule_mesh(length: float, radius: float):
-    m = trimesh.creation.capsule(height=max(length, 1e-6), radius=radius * 1.04, count=[10, 10])
+@functools.lru_cache(maxsize=256)
+def _capsule_mesh(length_dmm: int, radius: float):
+    """A capsule's mesh of a length in tenths of a millimetre (each arm model has its own lengths)."""
+    m = trimesh.creation.capsule(height=max(length_dmm * 1e-4, 1e-6), radius=radius * 1.04, count=[10, 10])
     return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
 
 
@@ -70,11 +74,9 @@ class ClearancePanel:
                               for arm in ("left", "right")}
             self.g_closest = gui.add_button("Show the closest moment", disabled=True)
             self.g_readout = gui.add_markdown("Both arms on screen: the clearance shows here.")
-        self.m = clearance.model()
-        self._meshes = [
-            _capsule_mesh(float(np.linalg.norm(b - a)), r) for a, b, r in zip(self.m.a, self.m.b, self.m.radius)
-        ]
-        self._red: dict[str, dict] = {"robots": {}, "ghosts": {}}  # group → {(arm, capsule): handle}
+        # The capsules' radii are every arm model's (only their lengths follow the model).
+        self.radius = clearance.model().radius
+        self._red: dict[str, dict] = {"robots": {}, "ghosts": {}}  # group → {(arm, capsule): (handle, length)}
         self._lines: dict = {}
         self._floor: dict = {}
         self.closest_t: float | None = None  # None: no clearance drawn for the view on screen
@@ -180,14 +182,16 @@ class ClearancePanel:
         want = {} if moment is None else moment["close"]
         handles = self._red[group]
         for key in [k for k in handles if k not in want]:
-            handles.pop(key).remove()
+            handles.pop(key)[0].remove()
         for (arm, c), seg in want.items():
-            v, f = self._meshes[c]
+            length = round(float(np.linalg.norm(seg[1] - seg[0])) * 1e4)
             pos, wxyz = tuple(0.5 * (seg[0] + seg[1])), _z_to(seg[1] - seg[0])
-            h = handles.get((arm, c))
-            if h is None:
-                handles[(arm, c)] = sc.add_mesh_simple(f"/clearance/{group}/{arm}/{c}", v, f, color=RED, opacity=0.55,
-                                                       position=pos, wxyz=wxyz, cast_shadow=False, receive_shadow=False)
+            h, drawn = handles.get((arm, c), (None, None))
+            if h is None or drawn != length:  # new, or the arm's model changed its length: re-added by name
+                v, f = _capsule_mesh(length, float(self.radius[c]))
+                handles[(arm, c)] = (sc.add_mesh_simple(f"/clearance/{group}/{arm}/{c}", v, f, color=RED, opacity=0.55,
+                                                        position=pos, wxyz=wxyz, cast_shadow=False,
+                                                        receive_shadow=False), length)
             else:
                 h.position, h.wxyz = pos, wxyz
         if moment is not None and moment["line"] is not None:

@@ -190,10 +190,10 @@ class ReplayPanel:
         """The view and optimum the replays must come from, as a hashable key."""
         d = self.dash
         view = d.view
-        ghosts = tuple(sorted((arm, (g.base, g.base_z, None if g.tilt is None else tuple(map(tuple, g.tilt))))
+        ghosts = tuple(sorted((arm, (g.base, g.base_z, None if g.tilt is None else tuple(map(tuple, g.tilt)), g.model))
                               for arm, g in d.drawn_ghosts.items()))
         return (view.recording, view.frame, view.arms, tuple(view.bases[a] for a in view.arms), view.base_z,
-                self.g_source.value, ghosts, view.base_tilt)
+                self.g_source.value, ghosts, view.base_tilt, view.arm_models)
 
     def _prepare(self) -> bool:
         """(Re)compute the replays if the view or the optimum changed, and their contacts if the
@@ -210,8 +210,8 @@ class ReplayPanel:
         return True
 
     def _prepare_replays(self, key) -> bool:
-        recording, frame, arms, bases, base_z, source, ghosts, mounts = key
-        mounts = dict(mounts)
+        recording, frame, arms, bases, base_z, source, ghosts, mounts, models = key
+        mounts, models = dict(mounts), dict(models)
         try:
             placed = self.dash.session.placed(recording, frame)
         except ValueError as exc:
@@ -227,9 +227,9 @@ class ReplayPanel:
             traj = rec.arms.get(arm)
             if traj is None or not len(traj):
                 continue
-            cur = replay.replay(traj, (x, y, np.radians(t)), base_z, tilt=mounts.get(arm))
+            cur = replay.replay(traj, (x, y, np.radians(t)), base_z, tilt=mounts.get(arm), model=models.get(arm))
             g = ghost.get(arm)
-            opt = replay.replay(traj, g[0].to_array(), g[1], tilt=g[2]) if g else None
+            opt = replay.replay(traj, g[0].to_array(), g[1], tilt=g[2], model=g[3]) if g else None
             out[arm] = (cur, opt)
         if not out:
             self.g_status.content = "⚠ No arm of this recording to replay."
@@ -265,7 +265,8 @@ class ReplayPanel:
             if any(r is None for r in rs.values()):
                 continue
             q = {arm: r.parked[index[arm]] for arm, r in rs.items()}
-            out[group] = clearance.contacts(clearance.model(), q["left"], rs["left"].base, q["right"], rs["right"].base,
+            caps = clearance.per_arm(models={arm: r.model for arm, r in rs.items()})
+            out[group] = clearance.contacts(caps, q["left"], rs["left"].base, q["right"], rs["right"].base,
                                             rs["left"].base_z, pv.settings.clearance, pv.settings.clearance_inside,
                                             tilts={arm: r.tilt for arm, r in rs.items()})
         return out
@@ -402,7 +403,7 @@ class ReplayPanel:
                                                  thickness=2.0, thickness_units="screen")
 
     def _trajectory(self, arm: str) -> logs.Trajectory | None:
-        recording, frame, _, _, _, source, _, _ = self._key
+        recording, frame, _, _, _, source, _, _, _ = self._key
         placed = self.dash.session.placed(recording, frame)
         rec = placed.test if source == SOURCES[1] else placed.train
         return rec.arms.get(arm) if rec is not None else None

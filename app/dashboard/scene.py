@@ -7,10 +7,11 @@ show. Call them inside the dashboard's draw lock and ``server.atomic()``.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import trimesh
 import viser
-import yourdfpy
 from scipy.spatial.transform import Rotation
 from viser.extras import ViserUrdf
 
@@ -61,11 +62,12 @@ def _z_to(u: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def _matte_psm():
-    """The PSM's URDF (a yourdfpy.URDF of its own: each robot poses its own) with every link's
-    colour as a non-metallic material. viser sends the links as glTF, and a glTF mesh without a
-    material is fully metallic: lit by the environment map alone, black under plain lights."""
-    psm = yourdfpy.URDF.load(str(robot.URDF_PATH))
+def _matte_psm(model=None):
+    """The PSM's URDF of an arm model (app.arm_model.ArmModel; None: the default) as a yourdfpy.URDF
+    of its own (each robot poses its own), with every link's colour as a non-metallic material.
+    viser sends the links as glTF, and a glTF mesh without a material is fully metallic: lit by
+    the environment map alone, black under plain lights."""
+    psm = robot.load_urdf(model=model)
     for mesh in psm.scene.geometry.values():
         mesh.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
             baseColorFactor=mesh.visual.main_color, metallicFactor=0.0, roughnessFactor=0.8))
@@ -119,13 +121,31 @@ class Scene:
         self.robot_frames: dict = {}
         self.ghosts: dict[str, ViserUrdf] = {}
         self.ghost_frames: dict = {}
+        self.models: dict = {}  # ("robots" | "ghosts", arm) → the ArmModel drawn
         for arm in logs.ARMS:
             self.robot_frames[arm] = sc.add_frame(f"/robots/{arm}", show_axes=False)
-            self.robots[arm] = ViserUrdf(self.server, _matte_psm(), root_node_name=f"/robots/{arm}")
             self.ghost_frames[arm] = sc.add_frame(f"/ghosts/{arm}", show_axes=False, visible=False)
-            self.ghosts[arm] = ViserUrdf(self.server, robot.URDF_PATH, root_node_name=f"/ghosts/{arm}",
-                                         mesh_color_override=GHOST_RGBA[arm])
+            self.draw_model("robots", arm, view.model(arm))
+            self.draw_model("ghosts", arm, view.model(arm))
             self.place(self.robot_frames[arm], view.bases[arm], view.base_z, view.tilt(arm))
+
+    def draw_model(self, group: str, arm: str, model) -> ViserUrdf:
+        """The robot (group "robots") or ghost ("ghosts") of an arm drawn as its model
+        (app.arm_model.ArmModel): re-added under its frame when the model changed, so that the
+        shaft and wrist are that arm's and instrument's."""
+        handles = self.robots if group == "robots" else self.ghosts
+        if self.models.get((group, arm)) != model:
+            if arm in handles:
+                with warnings.catch_warnings():  # ViserUrdf.remove() also removes what its frames took along
+                    warnings.filterwarnings("ignore", "Attempted to remove already removed node")
+                    handles[arm].remove()
+            if group == "robots":
+                handles[arm] = ViserUrdf(self.server, _matte_psm(model), root_node_name=f"/robots/{arm}")
+            else:
+                handles[arm] = ViserUrdf(self.server, robot.load_urdf(model=model), root_node_name=f"/ghosts/{arm}",
+                                         mesh_color_override=GHOST_RGBA[arm])
+            self.models[(group, arm)] = model
+        return handles[arm]
 
     @staticmethod
     def place(frame, base_xy_theta_deg, base_z: float, tilt=None) -> None:

@@ -23,6 +23,7 @@ from app.dashboard import figures, readouts, state
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls, NumberGuard, base_to_controls
 from app.dashboard.data_panel import DataPanel
+from app.dashboard.model_panel import ModelPanel
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
 from app.dashboard.setup_view import SetupViewPanel
@@ -60,10 +61,10 @@ class Dashboard:
     browser shows is always one consistent, current state.
 
     The 3D nodes are the :class:`~app.dashboard.scene.Scene`'s (``scene``). The panels
-    (clearance_panel, replay_panel, study_panel) use only public members: ``server``,
-    ``session``, ``scene``, the other panels (``clearance``, ``replay``), ``view``,
-    ``last_result``, ``drawn_ghosts``, ``draw_lock`` (held while drawing), ``redraw()``,
-    ``submit_view()`` and ``current_pair()``.
+    (clearance_panel, model_panel, replay_panel, study_panel) use only public members:
+    ``server``, ``session``, ``scene``, ``controls``, the other panels (``clearance``,
+    ``models``, ``replay``), ``view``, ``last_result``, ``drawn_ghosts``, ``draw_lock`` (held
+    while drawing), ``redraw()``, ``notify()``, ``submit_view()`` and ``current_pair()``.
     """
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None, data=None):
@@ -93,6 +94,7 @@ class Dashboard:
                                  robots_at="recorded set-up" if recorded else "range centre")
         self._wire_gui()
         self.clearance = ClearancePanel(self, ARM_COLOURS)
+        self.models = ModelPanel(self)
         self.replay = ReplayPanel(self)
         self.setup = SetupViewPanel(self, self.server.gui, ARM_COLOURS)
         self.study = StudyPanel(self, study) if study is not None else None
@@ -159,7 +161,7 @@ class Dashboard:
     # ------------------------------------------------------------------ callbacks: state only
 
     def read_view(self) -> View:
-        return self.controls.read_view(self.session, self.clearance.read())
+        return self.controls.read_view(self.session, {**self.clearance.read(), **self.models.read()})
 
     def submit_view(self) -> int:
         # viser runs callbacks on many threads: reading the controls and submitting is one
@@ -532,14 +534,14 @@ class Dashboard:
                     sc.remove_reach(arm)
                     continue
                 sc.place(sc.robot_frames[arm], av.base, view.base_z, view.tilt(arm))
-                sc.robots[arm].update_cfg(np.r_[av.q, 0.35])
+                sc.draw_model("robots", arm, view.model(arm)).update_cfg(np.r_[av.q, 0.35])
                 sc.draw_reach(arm, av)
                 if ghost is not None:
                     # The optimum's own pattern and base height, not the view's: the ghost is
                     # the placement that was optimised, posed as it was scored.
                     sc.place(sc.ghost_frames[arm], (ghost.base.x, ghost.base.y, ghost.base.theta_deg), ghost.base_z,
                              ghost.tilt)
-                    sc.ghosts[arm].update_cfg(np.r_[ghost.q, 0.35])
+                    sc.draw_model("ghosts", arm, ghost.model).update_cfg(np.r_[ghost.q, 0.35])
                     posed[arm] = ghost
                 reach = av.parts.reachable.mean() if len(av.parts.reachable) else 0.0
                 scores.append(f"**{arm}**: score {av.score:.1f}, reachable {av.parts.reachable.sum()}/"

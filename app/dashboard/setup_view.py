@@ -184,9 +184,9 @@ def obstacles(ghosts: dict, moves: dict, heading_m: float) -> tuple[np.ndarray, 
     arrow, the move arrows and the recorded ports' rings."""
     from app import clearance
 
-    m = clearance.model()
     segs, radii = [], []
     for g in ghosts.values():
+        m = clearance.model(g.model)
         segs.append(m.segments(np.asarray(g.q, dtype=float)[None], g.base.to_array(), g.base_z, tilt=g.tilt)[0])
         radii.append(m.radius)
         port = np.array([g.base.x, g.base.y, g.base_z])

@@ -25,8 +25,21 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import clearance, frames, logs, move, optimize, pair, pattern, pipeline, recommendation, report, scoring
-from app import kinematics as kin
+from app import (
+    arm_model,
+    clearance,
+    frames,
+    logs,
+    move,
+    optimize,
+    pair,
+    pattern,
+    pipeline,
+    recommendation,
+    report,
+    scoring,
+)
+from app.arm_model import ArmModel
 from app.base_pose import BasePose
 from app.clearance import CLEARANCE, PORT_SEPARATION
 from app.errors import Cancelled
@@ -119,6 +132,9 @@ class View:
     weighting: str = "voxel"  # how a visited representative pose counts (app.pattern.WEIGHTINGS)
     # The arms' tilted mounts, ((arm, R_tilt rows), …): a recorded set-up's (Session.mount); () upright.
     base_tilt: tuple = ()
+    # Each arm's arm and instrument, ((arm, app.arm_model.ArmModel), …): the Arm and instrument
+    # panel's; an arm left out is the default (Classic + 400006).
+    arm_models: tuple = ()
 
     def __post_init__(self):
         fix = lambda name, value: object.__setattr__(self, name, value)
@@ -131,6 +147,7 @@ class View:
         fix("pose_rank", int(self.pose_rank))
         fix("cart_error", tuple(float(v) for v in self.cart_error))
         fix("base_tilt", tuple((a, tuple(tuple(float(c) for c in row) for row in R)) for a, R in self.base_tilt))
+        fix("arm_models", tuple(sorted(dict(self.arm_models).items())))
 
     def settings(self, **changes) -> Settings:
         """The optimisation settings of this view, with ``changes`` (e.g. a budget) applied."""
@@ -139,8 +156,13 @@ class View:
             voxel=self.voxel, base_z=self.base_z, clearance=self.clearance, port_separation=self.port_separation,
             port_regions={arm: [list(v) for v in vs] for arm, vs in self.port_regions},
             robust_radius=self.cart_error[0], robust_theta_deg=self.cart_error[1], weighting=self.weighting,
-            base_tilt={arm: [list(row) for row in R] for arm, R in self.base_tilt}, **changes,
+            base_tilt={arm: [list(row) for row in R] for arm, R in self.base_tilt},
+            arm_models=dict(self.arm_models), **changes,
         )
+
+    def model(self, arm: str):
+        """The arm's app.arm_model.ArmModel on screen."""
+        return dict(self.arm_models).get(arm) or arm_model.default()
 
     def tilt(self, arm: str):
         """The arm's R_tilt (3, 3) on screen, or None (upright)."""
@@ -174,13 +196,16 @@ def ranked_pose(wp: pattern.WorkingPattern, rank: int) -> int:
     return int(order[min(int(rank), len(order) - 1)])
 
 
-def shown_pose(wp: pattern.WorkingPattern, parts: scoring.PoseScores, rank: int) -> tuple[np.ndarray, str]:
-    """The joint values (6,) an arm is drawn with: the ranked pose's, or mid-range (parked)
-    where that pose is unreachable from the base; and a note saying so."""
+def shown_pose(wp: pattern.WorkingPattern, parts: scoring.PoseScores, rank: int,
+               model: ArmModel | None = None) -> tuple[np.ndarray, str]:
+    """The joint values (6,) an arm (of ``model``; None: the default) is drawn with: the ranked
+    pose's, or the middle of its joint ranges (parked) where that pose is unreachable from the
+    base; and a note saying so."""
     i = ranked_pose(wp, rank)
     if len(parts.reachable) and parts.reachable[i]:
         return parts.q[i], ""
-    return kin.Q_MID.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
+    m = model or arm_model.default()
+    return m.q_mid.copy(), " — the shown pose is unreachable from here (arm parked at mid-range)"
 
 
 @dataclass(frozen=True)
@@ -193,6 +218,7 @@ class Ghost:
     base_z: float
     q: np.ndarray
     tilt: np.ndarray | None = None  # the optimum's mount (its settings' R_tilt), None: upright
+    model: ArmModel = field(default_factory=arm_model.default)  # the optimum's arm and instrument
 
 
 @dataclass(frozen=True)
@@ -654,6 +680,12 @@ class Session:
         tilts = move.recorded_tilts(train.placements) if train.rcm else {}
         return tuple(sorted((arm, tuple(tuple(row) for row in R)) for arm, R in tilts.items()))
 
+    def recorded_models(self, name: str) -> tuple:
+        """The arms and instruments a recording says it had (a ROS bag: app.logs.instruments.choose),
+        as View.arm_models holds them; () where it says nothing but the default."""
+        models = self._entry(name).train.models
+        return tuple(sorted((arm, m) for arm, m in models.items() if not m.is_default))
+
     def recorded_setup(self, name: str, frame: str = AS_LOADED) -> tuple[dict, float] | None:
         """The recording's own set-up as the base controls hold it: (arm → (X [m], Y [m], Θ [°],
         turned into the arm's range), the mean recorded height [m]); None when it has none."""
@@ -707,8 +739,9 @@ class Session:
         arms = {}
         for arm, (base, _, _) in placements.items():
             wp, z, tilt = opt.patterns[arm], opt.settings.base_z, opt.settings.tilt(arm)
-            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, z, tilt=tilt)
-            arms[arm] = Ghost(base, z, shown_pose(wp, parts, view.pose_rank)[0], tilt)
+            model = opt.settings.arm_model(arm)
+            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, z, tilt=tilt, model=model)
+            arms[arm] = Ghost(base, z, shown_pose(wp, parts, view.pose_rank, model)[0], tilt, model)
         return GhostSet(opt, placements, view.pose_rank, arms)
 
     def compute_view(self, view: View, cancel, progress, on_patterns=None, optimum=None) -> ViewResult:
@@ -746,24 +779,26 @@ class Session:
             theta = np.radians(theta_deg)
 
             weights = wp.weights(view.weighting)
+            model = view.model(arm)
 
-            def score_map(wp=wp, xs=xs, ys=ys, theta=theta, weights=weights, arm=arm):
+            def score_map(wp=wp, xs=xs, ys=ys, theta=theta, weights=weights, arm=arm, model=model):
                 XX, YY = np.meshgrid(xs, ys, indexing="xy")
                 bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
                 return scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, 0.0, z,
-                                           min_shaft_distance=r_min, parts=True, weights=weights,
-                                           cancel=cancel, tilt=settings.tilt(arm)).reshape(len(ys), len(xs), 2)
+                                           min_shaft_distance=r_min, parts=True, weights=weights, cancel=cancel,
+                                           tilt=settings.tilt(arm), model=model).reshape(len(ys), len(xs), 2)
 
-            key = (placed.digest, arm, ws)
+            key = (placed.digest, arm, ws, model)
             map_parts = self._cached(self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y),
                                                         view.weighting), score_map)
             bx, by, bt = view.bases[arm]
-            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda wp=wp, b=(bx, by, bt), arm=arm: (
-                scoring.score_poses(np.array([b[0], b[1], np.radians(b[2])]), wp.rep_positions, wp.rep_rotations, z,
-                                    min_shaft_distance=r_min, tilt=settings.tilt(arm))))
+            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min),
+                                 lambda wp=wp, b=(bx, by, bt), arm=arm, model=model: scoring.score_poses(
+                                     np.array([b[0], b[1], np.radians(b[2])]), wp.rep_positions, wp.rep_rotations, z,
+                                     min_shaft_distance=r_min, tilt=settings.tilt(arm), model=model))
             out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
                                (bx, by, bt), parts.final(wp.rep_visited, view.alpha, weights), parts,
-                               *shown_pose(wp, parts, view.pose_rank))
+                               *shown_pose(wp, parts, view.pose_rank, model))
         ghosts = self.ghosts(optimum, view)
         progress("done", 1.0)
         recorded = {a: p for a, p in placed.train.placements.items() if a in view.arms} if placed.train.rcm else {}
@@ -790,11 +825,13 @@ class Session:
                  for arm in trajs}
         z, inside = settings.base_z, settings.clearance_inside
         threshold = settings.clearance if settings.clearance is not None else CLEARANCE
-        key = (placed.digest, view.bases["left"], view.bases["right"], z, settings.min_shaft_distance, inside)
+        models = settings.models()  # the models are chosen on screen: in every key
+        key = (placed.digest, view.bases["left"], view.bases["right"], z, settings.min_shaft_distance, inside,
+               models["left"], models["right"])
         tilts = {arm: settings.tilt(arm) for arm in trajs}  # the mounts follow the recording (placed.digest)
         rep = self._cached(self._pairs, key + (threshold,), lambda: clearance.pair_replay(
             trajs["left"], trajs["right"], bases["left"], bases["right"], z, threshold, inside=inside,
-            min_shaft_distance=settings.min_shaft_distance, tilts=tilts))
+            min_shaft_distance=settings.min_shaft_distance, tilts=tilts, models=models))
         il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
         # Moments spread over the recording, the same whatever the bases: each map then depends
         # on the other arm's base only, and moving one arm recomputes one map.
@@ -816,7 +853,7 @@ class Session:
                                           settings, moments).reshape(len(ys), len(xs))
 
             mkey = (placed.digest, arm, view.bases[other], z, settings.min_shaft_distance, inside,
-                    float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y))
+                    float(view.contour_theta_deg[arm]), tuple(rng_.x), tuple(rng_.y), models["left"], models["right"])
             maps[arm] = (xs, ys, self._cached(self._collision_maps, mkey, compute))
             progress("both arms: clearance", 0.5 if arm == "left" else 1.0)
         again = None
@@ -830,15 +867,16 @@ class Session:
                 opt.settings.replace(alpha=float(view.alpha)), cancel=cancel))
         pv = PairView(view, rep, rep.summary(), settings, maps, len(moments), again)
         pv.ghosts = self.ghosts(opt, view)
-        m, threshold = clearance.model(), settings.clearance
+        threshold = settings.clearance
         pv.contacts["robots"] = clearance.contacts(
-            m, result.arms["left"].q, bases["left"], result.arms["right"].q, bases["right"], z, threshold, inside,
-            tilts=tilts)
+            clearance.per_arm(models=models), result.arms["left"].q, bases["left"], result.arms["right"].q,
+            bases["right"], z, threshold, inside, tilts=tilts)
         g = pv.ghosts.arms if pv.ghosts is not None else {}
         if set(g) == {"left", "right"}:
             pv.contacts["ghosts"] = clearance.contacts(
-                m, g["left"].q, g["left"].base.to_array(), g["right"].q, g["right"].base.to_array(),
-                g["left"].base_z, threshold, inside, tilts={arm: g[arm].tilt for arm in g})
+                clearance.per_arm(models={arm: g[arm].model for arm in g}), g["left"].q, g["left"].base.to_array(),
+                g["right"].q, g["right"].base.to_array(), g["left"].base_z, threshold, inside,
+                tilts={arm: g[arm].tilt for arm in g})
         return pv
 
     def compute_optimum(self, request: tuple[View, str], cancel, progress, on_answer=None) -> OptimumResult:
@@ -932,4 +970,4 @@ def default_view(session: Session, name: str | None = None) -> View:
         bases, base_z = {**bases, **recorded[0]}, recorded[1]
     thetas = {arm: bases[arm][2] for arm in logs.ARMS}
     return View(name, arms, s.alpha, s.workspace_center, s.workspace_size, s.voxel, base_z, bases, thetas,
-                base_tilt=session.mount(name))
+                base_tilt=session.mount(name), arm_models=session.recorded_models(name))

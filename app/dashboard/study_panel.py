@@ -54,7 +54,7 @@ class StudyPanel:
         self._optima: dict = {}
         self._everyone: tuple | None = None  # (request, {(operator, arm): Ghost}, team label) from the worker
         self._asked = None
-        self._ghosts: dict = {}  # (operator, arm) → (frame handle, ViserUrdf)
+        self._ghosts: dict = {}  # (operator, arm) → (frame handle, ViserUrdf, its ArmModel)
         self.worker = Worker("study", self._pose_everyone, self._on_everyone, self._on_error)
         self.g_alpha.on_update(lambda _: dash.submit_view())  # the optimum on screen is the study's at this α
         self.g_all.on_update(lambda _: self.follow(dash.view))
@@ -112,10 +112,10 @@ class StudyPanel:
                 paired = pair is not None and pair.feasible
                 base = BasePose.from_array(pair.bases[arm]) if paired else r.refined.base
                 wp = self.dash.session.pattern(op.name, arm, settings.workspace)
-                tilt = settings.tilt(arm)
+                tilt, model = settings.tilt(arm), settings.arm_model(arm)
                 parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z,
-                                            tilt=tilt)
-                out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0], tilt)
+                                            tilt=tilt, model=model)
+                out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank, model)[0], tilt, model)
             if cancel():
                 raise Cancelled("superseded")
         team = self.results.team(alpha) if on else {}
@@ -126,10 +126,10 @@ class StudyPanel:
                 continue
             base = BasePose.from_dict(both[1]["bases"][arm] if paired else t["base"])
             wp = self.dash.session.pattern(recording, arm, settings.workspace)
-            tilt = settings.tilt(arm)
+            tilt, model = settings.tilt(arm), settings.arm_model(arm)
             parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z,
-                                        tilt=tilt)
-            out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank)[0], tilt)
+                                        tilt=tilt, model=model)
+            out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank, model)[0], tilt, model)
         objectives = sorted({t["objective"] for _, t in team.values()})
         return out, f"Team placement ({', '.join(objectives)})"
 
@@ -149,16 +149,18 @@ class StudyPanel:
         want, team_label = done[1:] if current else ({}, "")
         sc = self.dash.server.scene
         for key in [k for k in self._ghosts if k not in want]:
-            frame, _ = self._ghosts.pop(key)
+            frame = self._ghosts.pop(key)[0]
             frame.remove()  # and with it every node of the ghost under it
         for (name, arm), g in want.items():
+            if (name, arm) in self._ghosts and self._ghosts[(name, arm)][2] != g.model:  # drawn for another model
+                self._ghosts.pop((name, arm))[0].remove()
             if (name, arm) not in self._ghosts:
                 node = f"/study/{name}: {arm}"  # one level: no implicit parent left behind on removal
                 frame = sc.add_frame(node, show_axes=False)
-                urdf = ViserUrdf(self.dash.server, robot.URDF_PATH, root_node_name=node,
+                urdf = ViserUrdf(self.dash.server, robot.load_urdf(model=g.model), root_node_name=node,
                                  mesh_color_override=(*_rgb(self.colours[name]), 0.45))
-                self._ghosts[(name, arm)] = (frame, urdf)
-            frame, urdf = self._ghosts[(name, arm)]
+                self._ghosts[(name, arm)] = (frame, urdf, g.model)
+            frame, urdf, _ = self._ghosts[(name, arm)]
             self.dash.scene.place(frame, (g.base.x, g.base.y, g.base.theta_deg), g.base_z, g.tilt)
             urdf.update_cfg(np.r_[g.q, 0.35])
         shown = sorted({name for name, _ in want if name != TEAM})
