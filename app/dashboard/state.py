@@ -681,9 +681,10 @@ class Session:
         return tuple(sorted((arm, tuple(tuple(row) for row in R)) for arm, R in tilts.items()))
 
     def recorded_models(self, name: str) -> tuple:
-        """The arms and instruments a recording says it had (a ROS bag: app.logs.instruments.choose),
-        as View.arm_models holds them; () where it says nothing but the default."""
-        models = self._entry(name).train.models
+        """The arms and instruments of a recording, as View.arm_models holds them: what it says it
+        had (a ROS bag: app.logs.instruments.choose), else what the command line gave (``serve
+        --arm-type``, ``--instrument``, ``--dvrk-config``); () where that is the default."""
+        models = {**self._read.get("arm_models", {}), **self._entry(name).train.models}
         return tuple(sorted((arm, m) for arm, m in models.items() if not m.is_default))
 
     def recorded_setup(self, name: str, frame: str = AS_LOADED) -> tuple[dict, float] | None:
