@@ -37,6 +37,18 @@ def test_at_another_alpha_the_details_give_each_arms_exact_optimum_there_and_the
     assert f"are at α = {optimum.view.alpha:.2f}" in text
 
 
+def test_the_box_names_the_model_and_says_when_the_one_on_screen_differs(optimum):
+    from app.arm_model import ArmModel
+
+    box = readouts.recommendation_text(optimum, optimum.view, running=False)
+    assert "Scored for the left arm: Classic PSM + LARGE_NEEDLE_DRIVER 400006." in box
+    assert "Not for the settings on screen" not in box
+    si = dataclasses.replace(optimum.view, arm_models=(("left", ArmModel.si()),))
+    box = readouts.recommendation_text(optimum, si, running=False)
+    assert ("Not for the settings on screen**: computed for the left arm as Classic PSM + LARGE_NEEDLE_DRIVER 400006 "
+            "(on screen: Si PSM + LARGE_NEEDLE_DRIVER 420006)") in box
+
+
 def test_an_answer_still_running_and_a_result_of_another_recording_are_said(optimum):
     answer = dataclasses.replace(optimum, complete=False)
     assert "⏳ The exact answer." in readouts.optimum_text(answer, optimum.view, running=True, pair_here=None)

@@ -20,6 +20,7 @@ def recommendation_text(opt: OptimumResult, view: View, running: bool) -> str:
         lines.append(f"⏳ Placing the pair robust to {s.robust_radius * 100:g} cm and ±{s.robust_theta_deg:g}° of "
                      "cart error; until then this is the nominal pair, with no room for it.")
     lines += [f"> {rec.arm_line(arm)}" for arm in rec.bases]
+    lines.append(rec.models_line())
     lines += [f"⚠ {line}" for line in rec.room_lines()]
     if rec.moves:
         lines.append("From your recorded set-up (grey rings, arrows at the ports):")

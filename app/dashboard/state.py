@@ -368,6 +368,9 @@ class OptimumResult:
         if not np.allclose(view.workspace_center, mine.workspace_center):
             out.append("workspace centre ({}) m (on screen: ({}) m)".format(
                 ", ".join(f"{v:g}" for v in mine.workspace_center), ", ".join(f"{v:g}" for v in view.workspace_center)))
+        for arm in mine.arms:
+            if view.model(arm) != mine.model(arm):
+                out.append(f"the {arm} arm as {mine.model(arm).label} (on screen: {view.model(arm).label})")
         return out
 
 
