@@ -428,6 +428,7 @@ def test_an_oversized_upload_is_refused_when_announced(dash):
 def test_uploads_are_named_by_file_and_bounded(session):
     good = (state.SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
     other = (state.SAMPLE_LOGS / "operator_c" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    earlier = [n for n in session.names() if n.startswith(("upload:", "disk:"))]  # other tests' (the module's session)
     a, _ = session.add_upload("probe.csv.gz", good)
     b, _ = session.add_upload("probe.csv.gz", other)  # same name, different content
     assert a == "upload: probe.csv.gz" and b == "upload: probe.csv.gz (2)"
@@ -441,8 +442,8 @@ def test_uploads_are_named_by_file_and_bounded(session):
     dropped = []
     for k in range(state.MAX_UPLOADS):
         dropped += session.add_upload(f"more{k}.csv.gz", good)[1]
-    assert dropped[:2] == [a, b]
-    uploads = [n for n in session.names() if n.startswith("upload:")]
+    assert dropped[:len(earlier) + 2] == earlier + [a, b]
+    uploads = [n for n in session.names() if n.startswith(("upload:", "disk:"))]
     assert len(uploads) == state.MAX_UPLOADS and a not in uploads
     with pytest.raises(ValueError, match="uploads beyond the last"):
         session.recording(a)
