@@ -172,6 +172,11 @@ def _snap(v: float) -> float:
     return k * math.pi / 2 if abs(v - k * math.pi / 2) < _SNAP_RAD else float(v)
 
 
+def _column(field: str, dtype=np.float64):
+    """A cached read-only (6,) array of one field of an ArmModel's DH rows."""
+    return functools.cached_property(lambda self: _frozen([getattr(r, field) for r in self.rows], dtype))
+
+
 @dataclass(frozen=True)
 class ArmModel:
     """One arm with its instrument: what every score, replay and drawing of that arm is for.
@@ -325,35 +330,14 @@ class ArmModel:
     def is_default(self) -> bool:
         return self == default()
 
-    @functools.cached_property
-    def alpha(self) -> np.ndarray:
-        return _frozen([r.alpha for r in self.rows])
-
-    @functools.cached_property
-    def a(self) -> np.ndarray:
-        return _frozen([r.A for r in self.rows])
-
-    @functools.cached_property
-    def theta0(self) -> np.ndarray:
-        return _frozen([r.theta0 for r in self.rows])
-
-    @functools.cached_property
-    def d0(self) -> np.ndarray:
-        return _frozen([r.d0 for r in self.rows])
-
-    @functools.cached_property
-    def prismatic(self) -> np.ndarray:
-        out = np.array([r.prismatic for r in self.rows])
-        out.flags.writeable = False
-        return out
-
-    @functools.cached_property
-    def q_min(self) -> np.ndarray:
-        return _frozen([r.qmin for r in self.rows])
-
-    @functools.cached_property
-    def q_max(self) -> np.ndarray:
-        return _frozen([r.qmax for r in self.rows])
+    # The rows' fields as read-only (6,) arrays, for the vectorised kinematics.
+    alpha = _column("alpha")  # [rad]
+    a = _column("A")  # [m]
+    theta0 = _column("theta0")  # θ at q = 0 [rad]
+    d0 = _column("d0")  # d at q = 0 [m]
+    prismatic = _column("prismatic", bool)
+    q_min = _column("qmin")  # [rad, rad, m, rad, rad, rad]
+    q_max = _column("qmax")
 
     @functools.cached_property
     def q_mid(self) -> np.ndarray:
@@ -413,8 +397,8 @@ class ArmModel:
             raise ModelError(f"arm model: bad or missing field ({exc})") from None
 
 
-def _frozen(values) -> np.ndarray:
-    out = np.array(values, dtype=np.float64)
+def _frozen(values, dtype=np.float64) -> np.ndarray:
+    out = np.array(values, dtype=dtype)
     out.flags.writeable = False
     return out
 

@@ -14,6 +14,7 @@ instrument panel open).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import re
 import socket
 import subprocess
@@ -32,18 +33,26 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _serve(log: Path, *options: str) -> tuple[subprocess.Popen, str]:
+@contextlib.contextmanager
+def _served(*options: str):
+    """`baseplace serve` with options, on a free port, for the block: yields its URL."""
+    log = Path(tempfile.mkdtemp()) / "server.log"
     port = _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), *options],
                             stdout=log.open("w"), stderr=subprocess.STDOUT, cwd=tempfile.gettempdir())
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        m = re.search(r"baseplace dashboard: (http://\S+)", log.read_text())
-        if m:
-            return proc, m.group(1)
-        time.sleep(0.2)
-    proc.kill()
-    raise SystemExit("the server did not start:\n" + log.read_text())
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None:
+            m = re.search(r"baseplace dashboard: (http://\S+)", log.read_text())
+            if m:
+                break
+            time.sleep(0.2)
+        else:
+            raise SystemExit("the server did not start:\n" + log.read_text())
+        yield m.group(1)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
 
 
 def main() -> None:
@@ -86,9 +95,7 @@ def _open(browser, url: str):
 
 
 def _si_view(browser, out: Path) -> None:
-    log = Path(tempfile.mkdtemp()) / "server.log"
-    proc, url = _serve(log, "--arm-type", "left=si", "--instrument", "right=420006")
-    try:
+    with _served("--arm-type", "left=si", "--instrument", "right=420006") as url:
         page, wait = _open(browser, url)
         page.get_by_text("Arm and instrument", exact=True).first.click()
         wait(r"Scored for:")
@@ -96,16 +103,11 @@ def _si_view(browser, out: Path) -> None:
         page.wait_for_timeout(2500)
         page.screenshot(path=str(out / "si_arm.png"))
         page.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=20)
     print(f"wrote {out / 'si_arm.png'}")
 
 
 def _main_views(browser, out: Path, budget: str) -> None:
-    log = Path(tempfile.mkdtemp()) / "server.log"
-    proc, url = _serve(log)
-    try:
+    with _served() as url:
         page, wait = _open(browser, url)
         page.wait_for_timeout(1500)  # the last frames of the scene
         page.screenshot(path=str(out / "dashboard.png"))
@@ -129,9 +131,6 @@ def _main_views(browser, out: Path, budget: str) -> None:
         page.wait_for_timeout(2500)
         page.screenshot(path=str(out / "setup_view.png"))
         page.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=20)
     print(f"wrote {', '.join(str(out / n) for n in ('dashboard.png', 'recommendation.png', 'setup_view.png'))}")
 
 
