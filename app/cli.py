@@ -265,12 +265,16 @@ def _read_options(args, tool_point) -> dict:
             "arm_models": _models_from_args(args)}
 
 
-def _load_logs(paths, args, options: dict, frame_of=None):
+def _load_logs(paths, args, options: dict, frame_of=None, models=None):
     """Recordings of all paths in one world frame: the first one placed by ``options`` (or
-    into ``frame_of``'s frame), the others into the first one's. Warnings go to stderr."""
+    into ``frame_of``'s frame), the others into the first one's; a bag read with ``models`` (arm →
+    ArmModel, e.g. a --settings file's with the command line's; default: the command line's).
+    Warnings go to stderr."""
     from app import logs
 
     read = _read_options(args, options["tool_point"])
+    if models is not None:
+        read["arm_models"] = dict(models)
     recs = []
     for path in paths:
         place = {"frame_of": frame_of} if frame_of is not None else {k: options[k] for k in ("frame", "rotate",
@@ -452,9 +456,10 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     given ones, with a recorded set-up's tilted mounts (app.move.with_recorded_tilts)."""
     from app import move, pattern, pipeline
 
-    recs = _load_logs(train_paths, args, settings.frame_options())
+    recs = _load_logs(train_paths, args, settings.frame_options(), models=settings.arm_models)
     settings = move.with_recorded_models(move.with_recorded_tilts(settings, _recorded_setup(recs)), recs)
-    test_recs = _load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0]) if test_paths else []
+    test_recs = (_load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0], models=settings.arm_models)
+                 if test_paths else [])
     patterns, trajs = {}, {}
     for arm in arms:
         if progress is not None:
@@ -831,10 +836,13 @@ def _cmd_replay(args) -> None:
     settings = Settings.load(args.result) if args.result else Settings()
     if args.base_z is not None:
         settings = settings.replace(base_z=args.base_z)
+    if _models_from_args(args):  # the command line wins, arm by arm
+        settings = settings.replace(arm_models={**settings.arm_models, **_models_from_args(args)})
     options = _frame_options(args)
     if not any(options[k] is not None for k in ("frame", "rotate", "transform")):
         options.update({k: v for k, v in settings.frame_options().items() if k != "tool_point"})
-    groups = _setup_groups(_load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options), args)
+    groups = _setup_groups(_load_logs(args.logs or [SAMPLE_LOGS / "operator_a" / "train"], args, options,
+                                      models=settings.arm_models), args)
     recommended = recommendation.from_result(result) if result is not None else {}
     _wait_for_kernels(args)
     for recs in groups:
@@ -872,7 +880,8 @@ def _replay_group(recs, args, settings, recommended) -> None:
             comparison = {name: here.summary()}
         rows = replay.comparison_rows(comparison)
         widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
-        print(f"[{arm} arm] {here.t[-1] - here.t[0]:.1f} s, {len(here.t)} samples, base height {height:.3f} m"
+        print(f"[{arm} arm] {settings.arm_model(arm).label}: {here.t[-1] - here.t[0]:.1f} s, {len(here.t)} samples, "
+              f"base height {height:.3f} m"
               + (f" (the recommendation's {settings.base_z:.3f} m)"
                  if arm in recommended and abs(height - settings.base_z) >= 5e-4 else ""))
         for r in rows:

@@ -115,5 +115,11 @@ def test_cli_replay_puts_the_optimum_beside_the_given_base(tmp_path, capsys):
     assert "range centre" in out and "optimum" in out and "time with a joint within 10 % of a limit" in out
     assert "worst moments at the optimum" in out
     assert cli.main(["replay", log, "--arm", "left", "--x", "-0.02", "--y", "0.03", "--theta-deg", "-30"]) == 0
-    assert "given base" in capsys.readouterr().out
+    classic = capsys.readouterr().out
+    assert "given base" in classic and "[left arm] Classic PSM + LARGE_NEEDLE_DRIVER 400006: " in classic
+    # The arm from the command line wins over the result's settings, and its limits give other margins.
+    assert cli.main(["replay", log, "--arm", "left", "--x", "-0.02", "--y", "0.03", "--theta-deg", "-30",
+                     "--result", str(tmp_path / "result.json"), "--arm-type", "si"]) == 0
+    si = capsys.readouterr().out
+    assert "[left arm] Si PSM + LARGE_NEEDLE_DRIVER 420006: " in si
     assert cli.main(["replay", log, "--result", str(tmp_path / "missing.json")]) == 2
