@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from app import cli, logs, mlp, optimize, pattern, scoring, surrogates
+from app.arm_model import ArmModel
 from app.base_pose import BasePose, ScoredBase
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
@@ -103,11 +104,16 @@ def test_cli_optimize_writes_results_that_round_trip(tmp_path):
         assert set(a["random"]) >= {"n", "mean", "sd", "optimum_percentile", "improvement_pct"}
         assert set(a["regressors"]) == {"lasso", "svr", "mlp"} and "reachability" in a
         assert (out / f"contour_{arm}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        # Every result names the arm and instrument it was scored for, the default included.
+        assert ArmModel.from_dict(a["model"]) == ArmModel.classic()
+        assert data["recommendation"]["models"][arm] == "Classic PSM + LARGE_NEEDLE_DRIVER 400006"
     assert data["timings_s"]["total"] > 0
     s = Settings.load(out / "result.json")
     assert s.alpha == 0.3 and s == Settings(**SMALL).replace(alpha=0.3)
     html = (out / "report.html").read_text()
-    assert "Left arm:" in html and "data:image/png;base64" in html and "Table II" in html
+    assert "<b>Left arm</b> (Classic PSM + LARGE_NEEDLE_DRIVER 400006): put the remote centre" in html
+    assert "data:image/png;base64" in html and "Table II" in html
+    assert "Scored for both arms: Classic PSM + LARGE_NEEDLE_DRIVER 400006." in html  # the set-up sheet says it
     assert "Set-up sheet" in html and s.digest() in html and "Signature" in html
     for arm in ("left", "right"):  # each arm's tolerance and the pair's, one per level
         assert [t["level"] for t in data["arms"][arm]["tolerance"]] == list(s.tolerance_levels)
