@@ -739,14 +739,19 @@ def _team(inputs: dict, settings, objective: str) -> tuple[dict, object]:
     """(arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
     patterns by arm, trajectories by arm, the settings used)), for the arms every operator has;
     the team pair (app.team.TeamPair) when those are both arms and the settings place the pair,
-    else None). One placement serves one mount: operators recorded on differently tilted mounts
-    are refused."""
+    else None). One placement serves one mount and one arm model: operators recorded on differently
+    tilted mounts, or whose arms or instruments differ, are refused."""
     from app import team
 
     mounts = {op: s.base_tilt for op, (_, _, _, s) in inputs.items()}
     if len({repr(sorted(m.items())) for m in mounts.values()}) > 1:
         raise CliError("--team: the operators' recordings stand on differently tilted mounts (" + "; ".join(
             f"{op}: {', '.join(m) or 'upright'}" for op, m in mounts.items()) + "); one team placement needs one mount")
+    models = {op: s.models() for op, (_, _, _, s) in inputs.items()}
+    if len({tuple(sorted(m.items())) for m in models.values()}) > 1:
+        raise CliError("--team: the operators' arms or instruments differ (" + "; ".join(
+            f"{op}: " + ", ".join(f"{a} {m.label}" for a, m in ms.items()) for op, ms in models.items())
+            + "); one team placement is for one arm model")
     settings = next(iter(inputs.values()))[3]
     arms = set.intersection(*(set(results) for results, _, _, _ in inputs.values()))
     patterns = {op: {arm: p[0] for arm, p in pats.items()} for op, (_, pats, _, _) in inputs.items()}

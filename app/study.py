@@ -207,13 +207,15 @@ def make_jobs(manifest: Manifest) -> list[Job]:
                     wpt = pattern.analyze(tt.positions, tt.rotations, settings.workspace, durations=tt.durations())
                 pats[arm] = (wp, wpt)
             error = None
-            team_inputs[op.name] = (pats, trajs, settings.base_tilt)
+            team_inputs[op.name] = (pats, trajs, settings.base_tilt, settings.arm_models)
         except (logs.LogFormatError, ValueError, OSError) as exc:
             trajs, pats, error = {}, {}, f"{type(exc).__name__}: {exc}"
         for unit in manifest.units:
             arms = ("left", "right") if unit == "pair" else (unit,)
             for alpha in manifest.alphas:
-                s = settings.replace(alpha=alpha, pair=unit == "pair").to_dict()
+                # Only the unit's own arms' models: a left job's key does not follow the right arm's.
+                s = settings.replace(alpha=alpha, pair=unit == "pair",
+                                     arm_models={a: m for a, m in settings.arm_models.items() if a in arms}).to_dict()
                 if error is None and not all(a in pats for a in arms):
                     missing = [a for a in arms if a not in pats]
                     jobs.append(Job(op.name, unit, alpha, _failed_key(op.name, unit, alpha), None,
@@ -233,25 +235,35 @@ def _team_jobs(manifest: Manifest, inputs: dict) -> list[Job]:
     """With ``manifest.team``: per arm of the study and α, one job placing that arm for every
     operator whose recordings loaded and have it, and with "pair" one job per α placing both arms
     (the team pair, its clearance over every operator's recording). inputs: operator →
-    (arm → (train, test) patterns, arm → training trajectory, the mounts' base_tilt). One
-    placement serves one mount: operators on differently tilted mounts give a failed job."""
+    (arm → (train, test) patterns, arm → training trajectory, the mounts' base_tilt, the arms'
+    models). One placement serves one mount and one arm model: operators on differently tilted
+    mounts, or whose arms or instruments differ, give a failed job."""
     if not manifest.team:
         return []
     jobs = []
     for unit in [u for u in ("left", "right", "pair") if u in manifest.units]:
         arms = ("left", "right") if unit == "pair" else (unit,)
-        have = {op: (pats, trajs) for op, (pats, trajs, _) in inputs.items() if all(a in pats for a in arms)}
-        mounts = {repr(sorted(tilt.items())): tilt for op, (_, _, tilt) in inputs.items() if op in have}
+        have = {op: (pats, trajs) for op, (pats, trajs, _, _) in inputs.items() if all(a in pats for a in arms)}
+        mounts = {repr(sorted(tilt.items())): tilt for op, (_, _, tilt, _) in inputs.items() if op in have}
+        models = {tuple(sorted((a, m) for a, m in ms.items() if a in arms)): {a: m for a, m in ms.items() if a in arms}
+                  for op, (_, _, _, ms) in inputs.items() if op in have}
         for alpha in manifest.alphas:
             key_unit = f"{TEAM}:{unit}:{manifest.team}"
-            if not have or len(mounts) > 1:
-                why = ("no operator's recordings have " + ("both arms" if unit == "pair" else f"a {unit} arm")
-                       if not have else "the operators' recordings stand on differently tilted mounts: one team "
-                       "placement needs one mount")
+            if not have or len(mounts) > 1 or len(models) > 1:
+                if not have:
+                    why = "no operator's recordings have " + ("both arms" if unit == "pair" else f"a {unit} arm")
+                elif len(mounts) > 1:
+                    why = ("the operators' recordings stand on differently tilted mounts: one team placement needs "
+                           "one mount")
+                else:
+                    said = ["; ".join(f"{a} {m.label}" for a, m in ms.items()) or "the default"
+                            for ms in models.values()]
+                    why = (f"the operators' arms or instruments differ ({' / '.join(sorted(said))}): one team "
+                           "placement is for one arm model")
                 jobs.append(Job(TEAM, unit, alpha, _failed_key(TEAM, key_unit, alpha), None, f"ValueError: {why}"))
                 continue
-            s = manifest.settings.replace(alpha=alpha, pair=unit == "pair",
-                                          base_tilt=next(iter(mounts.values()))).to_dict()
+            s = manifest.settings.replace(alpha=alpha, pair=unit == "pair", base_tilt=next(iter(mounts.values())),
+                                          arm_models=next(iter(models.values()))).to_dict()
             patterns = {op: {a: pats[a][0] for a in arms} for op, (pats, _) in have.items()}
             trajs = {op: {a: t[a] for a in arms} for op, (_, t) in have.items()} if unit == "pair" else {}
             key_patterns = {f"{op}:{a}": (wp,) for op, by_arm in patterns.items() for a, wp in by_arm.items()}

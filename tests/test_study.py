@@ -209,6 +209,19 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
 
 
 @pytest.mark.slow
+def test_a_team_of_operators_on_other_arms_or_instruments_is_a_failed_job_that_says_so():
+    from app.arm_model import ArmModel
+
+    manifest = study.Manifest("m", (), ("left", "right"), (0.5,), Settings(), team="worst")
+    pats = {"left": (None, None), "right": (None, None)}
+    inputs = {"a": (pats, {}, {}, {}), "b": (pats, {}, {}, {"left": ArmModel.si()})}
+    jobs = {j.unit: j for j in study._team_jobs(manifest, inputs)}
+    assert jobs["left"].payload is None
+    assert ("the operators' arms or instruments differ (left Si PSM + LARGE_NEEDLE_DRIVER 420006 / the default): "
+            "one team placement is for one arm model") in jobs["left"].error
+    assert "arms or instruments differ" not in (jobs["right"].error or "")  # the right arms are alike
+
+
 def test_a_team_job_gives_the_team_placement_of_the_operators_answers(tmp_path):
     from app import logs, optimize, pattern, team
 
