@@ -99,6 +99,7 @@ def _si_view(browser, out: Path) -> None:
         page, wait = _open(browser, url)
         page.get_by_text("Arm and instrument", exact=True).first.click()
         wait(r"Scored for:")
+        page.wait_for_timeout(1000)  # the folder's opening animation: then its last line is where it stays
         page.get_by_text(re.compile(r"Scored for:")).first.scroll_into_view_if_needed()
         page.wait_for_timeout(2500)
         page.screenshot(path=str(out / "si_arm.png"))
