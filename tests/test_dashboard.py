@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from app import clearance
-from app.dashboard import replay_panel, server, state
+from app.dashboard import model_panel, replay_panel, server, state
 
 TINY = "tiny"  # conftest.tiny_budget
 CART_ERROR = (1.0, 5.0)  # the default cart error [cm, °], as the Cart error control holds it
@@ -290,6 +290,36 @@ def test_the_arm_and_instrument_panel_rescores_and_redraws_each_arm(dash):
     assert dash.wait_idle(120)
     assert dash.last_result.view.model("left") == ArmModel.si("420194")
     assert m.g_tool["left"].options == tuple(o for o in m.g_tool["left"].options if "(S/Si)" in o)  # the Si's only
+
+
+def test_the_labs_own_dvrk_files_uploaded_one_after_the_other_choose_the_arm(dash, monkeypatch):
+    import json
+
+    from app.arm_model import ArmModel
+
+    said = []
+    monkeypatch.setattr(dash, "notify", lambda title, body, error=False, client=None: said.append((body, error)))
+    m, rows = dash.models, ArmModel.si("420194").to_dict()["rows"]
+    arm_file = "// PSM_Si.json\n" + json.dumps({"DH": {"joints": rows[:3]}})
+    tool_file = json.dumps({"DH": {"links": rows[3:]}, "jaw": {"qmin": -0.349066, "qmax": 1.39626}})
+    m.add_file("left", "MEGA_NEEDLE_DRIVER_420194.json", tool_file.encode())
+    assert said[-1] == ("left arm: MEGA_NEEDLE_DRIVER_420194.json read as the tool file; now upload the arm's "
+                        "kinematic file", False)
+    m.add_file("left", "PSM_Si.json", arm_file.encode())
+    assert dash.wait_idle(120)
+    got = dash.last_result.view.model("left")
+    assert got.rows == ArmModel.si("420194").rows and got.instrument == "420194" and got.arm == "Si"
+    assert got.source == "PSM_Si.json + MEGA_NEEDLE_DRIVER_420194.json"
+    assert m.g_tool["left"].value == model_panel.FROM_FILES
+    assert dash.last_result.arms["left"].score == pytest.approx(_exact_score(dash.last_result, "left", got), rel=1e-12)
+    # A file that cannot be used is named, and nothing changes.
+    for name, content, why in (("notes.txt", b"not json", "notes.txt: not JSON"),
+                               ("scene.json", b'{"objects": []}', 'scene.json: no "DH" joints'),
+                               ("snake.json", json.dumps({"DH": {"joints": rows[3:] + rows[4:]}}).encode(),
+                                "5 wrist joints")):
+        m.add_file("left", name, content)
+        assert said[-1][1] and why in said[-1][0], said[-1]
+    assert dash.wait_idle(60) and dash.last_result.view.model("left") == got
 
 
 def test_a_bag_sets_the_arm_and_instrument_it_says(dash, tmp_path, motion50):

@@ -57,7 +57,9 @@ class ModelPanel:
         for arm in logs.ARMS:
             self.g_type[arm].on_update(lambda _, arm=arm: self._type_changed(arm))
             self.g_tool[arm].on_update(lambda _: self._changed())
-            self.g_upload[arm].on_upload(lambda event, arm=arm: self._on_upload(arm, event))
+            self.g_upload[arm].on_upload(
+                lambda event, arm=arm: self.add_file(arm, self.g_upload[arm].value.name,
+                                                     self.g_upload[arm].value.content, event.client))
 
     @staticmethod
     def _label(m: ArmModel) -> str:
@@ -107,30 +109,39 @@ class ModelPanel:
         self.g_status.content = self._status(dict(self.read()["arm_models"]))
         self.dash.submit_view()
 
-    def _on_upload(self, arm: str, event) -> None:
-        f = self.g_upload[arm].value
+    def add_file(self, arm: str, name: str, content: bytes, client=None) -> None:
+        """A dVRK JSON file uploaded for an arm (the upload button's, told apart by its prismatic
+        joint: the arm's kinematic file, else the tool's); with both, the arm's model is theirs
+        and chosen. A file that cannot be used is named in a notification, and nothing changes."""
         try:
-            if len(f.content) > MAX_JSON_BYTES:
-                raise ModelError(f"{f.name}: {len(f.content):,} bytes; a dVRK JSON file is a few kB")
-            data = json.loads(arm_model.strip_comments(f.content.decode("utf-8", errors="replace")))
+            if len(content) > MAX_JSON_BYTES:
+                raise ModelError(f"{name}: {len(content):,} bytes; a dVRK JSON file is a few kB")
+            try:
+                data = json.loads(arm_model.strip_comments(content.decode("utf-8", errors="replace")))
+            except ValueError as exc:
+                raise ModelError(f"{name}: not JSON ({exc})") from None
             dh = data.get("DH") if isinstance(data, dict) else None
             joints = dh.get("joints", dh.get("links")) if isinstance(dh, dict) else None
             if not isinstance(joints, list):
-                raise ModelError(f"{f.name}: no \"DH\" joints: not a dVRK kinematic or tool file")
+                raise ModelError(f"{name}: no \"DH\" joints: not a dVRK kinematic or tool file")
             kind = "arm" if any(isinstance(j, dict) and j.get("type") == "prismatic" for j in joints) else "tool"
-            self.files[arm][kind] = (f.name, data)
+            self.files[arm][kind] = (name, data)
             if set(self.files[arm]) == {"arm", "tool"}:
                 (arm_name, arm_data), (tool_name, tool_data) = self.files[arm]["arm"], self.files[arm]["tool"]
-                m = self.uploaded[arm] = ArmModel.from_dvrk(arm_data, tool_data, names=(arm_name, tool_name))
+                try:
+                    m = self.uploaded[arm] = ArmModel.from_dvrk(arm_data, tool_data, names=(arm_name, tool_name))
+                except ModelError:
+                    del self.files[arm][kind]  # the pair stays the last good one's
+                    raise
                 self.g_tool[arm].options = instrument_options(ARM_TYPES[self.g_type[arm].value], True)
                 self.g_tool[arm].value = FROM_FILES
-                self.dash.notify("Arm and instrument", f"{arm} arm: {m.label} from {m.source}", client=event.client)
+                self.dash.notify("Arm and instrument", f"{arm} arm: {m.label} from {m.source}", client=client)
             else:
                 missing = "the instrument's tool file" if kind == "arm" else "the arm's kinematic file"
-                self.dash.notify("Arm and instrument", f"{arm} arm: {f.name} read as the {kind} file; now "
-                                 f"upload {missing}", client=event.client)
-        except (ModelError, ValueError) as exc:  # json's errors are ValueErrors too
-            self.dash.notify("Could not use the dVRK file", str(exc), error=True, client=event.client)
+                self.dash.notify("Arm and instrument", f"{arm} arm: {name} read as the {kind} file; now "
+                                 f"upload {missing}", client=client)
+        except ModelError as exc:
+            self.dash.notify("Could not use the dVRK file", str(exc), error=True, client=client)
             log.warning("dVRK file refused: %s", exc)
         self.g_status.content = self._status(dict(self.read()["arm_models"]))
 
