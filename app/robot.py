@@ -254,6 +254,5 @@ def load_urdf(path: Path = URDF_PATH, model: ArmModel | None = None):
     at path, or the model's when one is given."""
     import yourdfpy
 
-    source = urdf_source(model) if model is not None else str(path)
-    return yourdfpy.URDF.load(source if not isinstance(source, Path) else str(source),
-                              build_collision_scene_graph=False, load_meshes=False)
+    source = str(path) if model is None or model.is_default else urdf_source(model)
+    return yourdfpy.URDF.load(source, build_collision_scene_graph=False, load_meshes=False)

@@ -61,12 +61,9 @@ def _fits(f) -> bool:
 
 def geometry_words(m: ArmModel) -> str:
     """What a fit tells: "an S/Si instrument (0.4670 m roll D, 9.1 mm wrist) on the Classic arm"."""
-    tool = arm_model.find_instrument(m.instrument) if m.generation else None
-    family = tool.family if tool else "an"
-    roll_d = m.rows[3].d0
-    article = "a" if family == "Classic" else "an"
-    return (f"{article} {family} instrument ({roll_d:.4f} m roll D, {m.wrist_length * 1000:.1f} mm wrist) on the "
-            f"{m.arm} arm")
+    kind = "a Classic instrument" if m.generation == "Classic" else "an S/Si instrument" if m.generation \
+        else "an instrument"
+    return f"{kind} ({m.rows[3].d0:.4f} m roll D, {m.wrist_length * 1000:.1f} mm wrist) on the {m.arm} arm"
 
 
 def beyond_classic(q: np.ndarray | None) -> str:
@@ -90,17 +87,14 @@ def choose(arm: str, tools: list, q: np.ndarray | None, T_local: np.ndarray | No
     """The model an arm of a bag is scored with, and (notes, warnings) saying why.
 
     tools: [(from t [s], tool_type)] (the first names the instrument); q (n, 6) measured_js or
-    None; T_local (n, 4, 4) local/measured_cp or None (both thinned to CHECK_SAMPLES here);
+    None; T_local (n, 4, 4) local/measured_cp or None (the caller thins both to CHECK_SAMPLES:
+    the whole recording's poses need not be held);
     forced: the user's model (--instrument, --arm-type, --dvrk-config), which always wins and is
     still checked. Otherwise: the arm type from the joint values (beyond the Classic limits: the
     Si), the instrument from tool_type, and where local poses are recorded the catalogue geometry
     that fits them, arm and instrument both.
     """
     notes, warnings = [], []
-    if q is not None and len(q) > CHECK_SAMPLES:
-        every = slice(None, None, -(-len(q) // CHECK_SAMPLES))
-        q = q[every]
-        T_local = T_local[every] if T_local is not None else None
     over = beyond_classic(q)
     arm_types = ("si",) if over else ("classic", "si")
     if over:
