@@ -30,17 +30,16 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from app import _kernels, robot, scoring
 from app import kinematics as kin
 from app.arm_model import ArmModel
 from app.base_pose import BasePose, base_transform
+from app.logs.recording import sample_weights
+from app.ports import CLEARANCE, port_separation
+from app.replay import longest_run, lowest_apart
 from app.resources import URDF_PATH
+from app.validation import validate_tilt
 
-#: Default minimum clearance between the two arms' capsules over the recording [m].
-CLEARANCE = 0.01
-#: Default minimum distance between the two ports (RCMs) [m]: Intuitive Surgical's port
-#: placement guidance for the da Vinci S / Si puts robotic ports 8–10 cm apart (a hand's
-#: breadth) to avoid external arm collisions; we take the lower end. See README "Two arms".
-PORT_SEPARATION = 0.08
 #: The joints ``q`` columns drive, in kinematics order, and the jaw.
 ACTUATED = ("outer_yaw", "outer_pitch", "outer_insertion", "outer_roll", "outer_wrist_pitch", "outer_wrist_yaw")
 JAW = "jaw"
@@ -187,17 +186,13 @@ class CapsuleModel:
         mount tilted by ``tilt`` (3, 3) where given.
         Compiled where numba is (the pair search calls this for every candidate); the same
         numbers as :meth:`link_poses` to rounding (tests/test_clearance.py)."""
-        from app import scoring
-
         if scoring.HAVE_NUMBA:
-            from app import _kernels
-
             q = np.atleast_2d(np.asarray(q, dtype=float))
             arrays, source, scale, shift = self._tree
             values = np.ascontiguousarray(np.column_stack([q, np.full(len(q), float(jaw))])[:, source] * scale + shift)
             bases = np.array(np.broadcast_to(np.asarray(base, dtype=float), (len(q), 3)), order="C")  # one signature
             out = np.empty((len(q), len(self.links), 2, 3))
-            scoring.launch(_kernels.capsule_segments, values, bases, float(base_z), scoring.validate_tilt(tilt),
+            scoring.launch(_kernels.capsule_segments, values, bases, float(base_z), validate_tilt(tilt),
                            *arrays, out)
             return out
         return self.segments_numpy(q, base, base_z, jaw, tilt)
@@ -219,8 +214,6 @@ class CapsuleModel:
 def model(arm: ArmModel | None = None) -> CapsuleModel:
     """The capsule model of an arm as it is drawn (cached): robots/psm.urdf for the default
     (Classic + 400006), else the URDF app.robot builds for the model."""
-    from app import robot
-
     return CapsuleModel.from_urdf(robot.urdf_source(arm))
 
 
@@ -414,12 +407,8 @@ def contacts(m, q_left, base_left, q_right, base_right, base_z: float, threshold
 
 def _sample_minimum(seg_l, keep_l, seg_r, keep_r, r_left, r_right) -> tuple[np.ndarray, np.ndarray]:
     """Per sample the smallest capsule distance and the index c · C + d of its pair (−1: none)."""
-    from app import scoring
-
     n = seg_l.shape[0]
     if scoring.HAVE_NUMBA:
-        from app import _kernels
-
         out, arg = np.empty(n), np.empty(n, dtype=np.int64)
         scoring.launch(_kernels.sample_clearance, packed(seg_l, keep_l), packed(seg_r, keep_r), r_left, r_right, out,
                        arg)
@@ -446,48 +435,6 @@ def closest_words(summary: dict) -> str:
     how = f"overlap by {-d * 100:.1f} cm" if d < 0 else f"come within {d * 100:.1f} cm"
     return (f"the arms {how} (the left arm's {left} and the right arm's {right}) at {int(t // 60)}:{t % 60:04.1f} "
             f"({t:.1f} s)")
-
-
-def port_separation(base_left, base_right) -> float:
-    """Distance between the two ports [m] (both at the base height, so in the X–Y plane)."""
-    bl, br = np.asarray(base_left, dtype=float), np.asarray(base_right, dtype=float)
-    return float(np.hypot(bl[0] - br[0], bl[1] - br[1]))
-
-
-class PortRegion:
-    """An allowed port region: a simple polygon (k ≥ 3 vertices, X–Y [m]) at base height."""
-
-    def __init__(self, vertices):
-        v = np.asarray(vertices, dtype=float)
-        if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
-            raise ValueError(f"a port region needs at least 3 finite (x, y) vertices, got {np.shape(vertices)}")
-        area = 0.5 * np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1])
-        if abs(area) < 1e-8:
-            raise ValueError("a port region must enclose an area (its vertices are collinear)")
-        self.vertices = v
-
-    @classmethod
-    def from_range(cls, rng_) -> PortRegion:
-        """The X–Y rectangle of a base range (app.settings.BaseRange)."""
-        (x0, x1), (y0, y1) = rng_.x, rng_.y
-        return cls([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
-
-    def contains(self, xy, tol: float = 1e-9) -> np.ndarray:
-        """(n,) bool: points (n, 2) inside or on the boundary (within ``tol`` m)."""
-        from matplotlib.path import Path as MplPath
-
-        xy = np.atleast_2d(np.asarray(xy, dtype=float))[:, :2]
-        inside = MplPath(self.vertices, closed=False).contains_points(xy)
-        # On an edge counts as inside: matplotlib leaves boundary points to rounding.
-        a = self.vertices
-        d = np.roll(a, -1, axis=0) - a  # (k, 2) edges
-        rel = xy[:, None] - a[None]  # (n, k, 2)
-        t = np.clip(np.einsum("nki,ki->nk", rel, d) / np.einsum("ki,ki->k", d, d), 0.0, 1.0)
-        edge = np.linalg.norm(rel - t[..., None] * d, axis=-1).min(axis=1)
-        return inside | (edge <= tol)
-
-    def to_list(self) -> list[list[float]]:
-        return self.vertices.tolist()
 
 
 # --------------------------------------------------------------------------- along a recording
@@ -529,8 +476,6 @@ def arm_q(trajectory, base, base_z: float, index=None,
     """Joint values (k, 6) of an arm (its model: None, Classic + 400006) at ``base`` (on a mount
     tilted by ``tilt`` where given) following ``trajectory`` (at samples ``index``): ik, held at
     the joint limits where a pose is out of reach (where the arm would stop)."""
-    from app import scoring
-
     model = scoring.validate_model(model)
     idx = slice(None) if index is None else index
     parts = scoring.score_poses(np.asarray(base, dtype=float), trajectory.positions[idx], trajectory.rotations[idx],
@@ -551,8 +496,6 @@ class PairReplay:
     breaks: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # where either arm's recording breaks
 
     def summary(self) -> dict:
-        from app.logs.recording import sample_weights
-        from app.replay import longest_run, lowest_apart
 
         d = self.distance.distance
         w = sample_weights(self.t, self.breaks)

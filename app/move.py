@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from app import kinematics as kin
-from app import replay
+from app import optimize, replay
 from app.base_pose import BasePose
 
 #: The paper's base is upright. A recorded RCM tilted more than this is scored on its tilted
@@ -48,8 +48,6 @@ def recommended_moves(recorded: dict, bases: dict, scores: dict, patterns: dict,
     recommendation (arm → BasePose ``bases`` with their exact ``scores``), with the exact score at
     the recorded set-up (on its own height, from the arm's training WorkingPattern in
     ``patterns``) and the recorded motion (arm → Trajectory) replayed at both (``replay``)."""
-    from app import optimize
-
     recommended = {arm: b for arm, b in bases.items() if arm in recorded}
     both = {}
     for arm in recommended:

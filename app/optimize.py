@@ -26,12 +26,12 @@ from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
 
 from app import checks, robust, scoring, surrogates
 from app import tolerance as tol
 from app.base_pose import BasePose, ScoredBase
 from app.errors import Cancelled
+from app.grid import grid_bases, local_maxima, normalise, refine, uniform_bases
 from app.pattern import WorkingPattern
 from app.progress import DONE, Progress
 from app.settings import BaseRange, Settings
@@ -56,31 +56,6 @@ STAGE_WEIGHTS = {
     "exact grid": 10.0,
     "done": 0.0,
 }
-
-
-def normalise(bases: np.ndarray, rng_: BaseRange) -> np.ndarray:
-    """(M, 3) bases (X [m], Y [m], Θ [rad]) → [-1, 1]³ over the range."""
-    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
-    return 2.0 * (bases - lo) / (hi - lo) - 1.0
-
-
-def denormalise(u: np.ndarray, rng_: BaseRange) -> np.ndarray:
-    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
-    return lo + (np.asarray(u) + 1.0) * 0.5 * (hi - lo)
-
-
-def uniform_bases(n: int, rng_: BaseRange, rng: np.random.Generator) -> np.ndarray:
-    return rng.uniform(rng_.lower, rng_.upper, size=(n, 3))
-
-
-def grid_axes(rng_: BaseRange, n: int) -> list[np.ndarray]:
-    return [np.linspace(lo, hi, n) for lo, hi in zip(rng_.lower, rng_.upper)]
-
-
-def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
-    """Regular n³ grid of bases, (n³, 3), X slowest and Θ fastest."""
-    ax = grid_axes(rng_, n)
-    return np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
 # --------------------------------------------------------------------------- results
@@ -232,27 +207,6 @@ def exact_candidates(pred_parts: np.ndarray, grid: int, i_opt: int) -> np.ndarra
     return np.unique(np.concatenate(picks))
 
 
-def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4, points: int = 9):
-    """Local exact refinement: a points³ grid around the best pose, shrinking each round.
-
-    Starts at one grid step of the global grid; never leaves the range; never returns a
-    pose worse than ``start``.
-    """
-    lo, hi = np.array(rng_.lower), np.array(rng_.upper)
-    step = (hi - lo) / (grid - 1)
-    best = np.asarray(start, float)
-    best_score = float(score(best[None])[0])
-    for _ in range(rounds):
-        axes = [np.clip(np.linspace(b - s, b + s, points), a, z) for b, s, a, z in zip(best, step, lo, hi)]
-        cand = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        sc = score(cand)
-        i = int(np.argmax(sc))
-        if sc[i] > best_score:
-            best, best_score = cand[i], float(sc[i])
-        step = step * 2.0 / (points - 1)
-    return best, best_score
-
-
 #: The answer (:func:`answer_arm`): the exact score on an ANSWER_GRID³ grid of the range …
 ANSWER_GRID = 32
 #: … then exact refinement of its best local maxima: ANSWER_STARTS at the settings' α, and
@@ -263,14 +217,6 @@ ANSWER_ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
 #: results are reported to 0.1): the placement a user saw first does not move a millimetre for
 #: nothing, nor does the pair search run again.
 ANSWER_KEPT_WITHIN = 0.05
-
-
-def local_maxima(values: np.ndarray, shape: tuple, k: int) -> np.ndarray:
-    """Flat indices of the k best local maxima (over 3×3×3 neighbourhoods) of values (n,) laid
-    out on a grid of that shape, best first."""
-    v = values.reshape(shape)
-    peaks = np.flatnonzero((v == ndimage.maximum_filter(v, size=3, mode="nearest")).ravel())
-    return peaks[np.argsort(-values[peaks], kind="stable")[:k]]
 
 
 class _Recorded:

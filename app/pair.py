@@ -21,10 +21,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from app import checks, clearance, robust, scoring
+from app import _kernels, checks, clearance, optimize, ports, robust, scoring
 from app import tolerance as tol
 from app.base_pose import BasePose
+from app.cart_error import CartError
 from app.errors import Cancelled
+from app.grid import grid_bases
 from app.optimize import Scorer
 from app.progress import DONE, Progress
 from app.settings import Settings
@@ -116,7 +118,7 @@ class PairResult:
                               "total": self.unconstrained_total, "violations": self.unconstrained_violations},
             "score_lost": lost,
             "score_lost_pct": 100.0 * lost / self.unconstrained_total if self.unconstrained_total else 0.0,
-            "port_separation_m": clearance.port_separation(self.bases["left"], self.bases["right"]),
+            "port_separation_m": ports.port_separation(self.bases["left"], self.bases["right"]),
             "clearance": self.clearance,
             "constraints": self.constraints,
             "pairs_checked": self.pairs_checked,
@@ -129,7 +131,7 @@ class PairResult:
 
 @dataclass
 class RobustPair:
-    """Both arms robust to a cart error (app.robust.CartError, each arm off its mark by up to it,
+    """Both arms robust to a cart error (app.cart_error.CartError, each arm off its mark by up to it,
     independently): the pair whose summed worst exact score over the arms' error sets is highest,
     with every constraint holding over both error sets (:func:`robust_pair`), against the nominal
     pair. ``pair``'s scores are the worst over the search set (app.robust.SEARCH_RING); the
@@ -137,7 +139,7 @@ class RobustPair:
     report set) at the robust pair, the same at the nominal pair, and whether the nominal pair
     keeps every constraint over the error (``nominal_holds``)."""
 
-    error: robust.CartError
+    error: CartError
     pair: PairResult
     exact: dict
     worst: dict
@@ -180,7 +182,7 @@ class RobustPair:
         pair = PairResult(d["feasible"], bases, dict(exact), {}, [], d.get("clearance"), constraints, d["message"],
                           tolerance={arm: [tol.Tolerance.from_dict(t, bases[arm]) for t in ts]
                                      for arm, ts in d.get("tolerance", {}).items()})
-        return cls(robust.CartError(d["error"]["radius_cm"] / 100, d["error"]["theta_deg"]), pair, exact,
+        return cls(CartError(d["error"]["radius_cm"] / 100, d["error"]["theta_deg"]), pair, exact,
                    {arm: float(b["worst"]) for arm, b in d["bases"].items()},
                    {arm: float(b["exact"]) for arm, b in n["bases"].items()},
                    {arm: float(b["worst"]) for arm, b in n["bases"].items()}, bool(n["holds_under_error"]),
@@ -274,8 +276,6 @@ def _pair_clearance(L: np.ndarray, R: np.ndarray, radius: tuple, pairs: np.ndarr
     the left and the right arm's capsule radii."""
     out = np.empty(len(pairs))
     if scoring.HAVE_NUMBA:
-        from app import _kernels
-
         scoring.launch(_kernels.pair_clearance, L, R, *radius, np.ascontiguousarray(pairs, dtype=np.int64),
                        float(stop_below), out)
         return out
@@ -295,7 +295,7 @@ class _Search:
         self.radius = (left.capsules.radius, right.capsules.radius)
         self.checked = 0
         self.n_aligned = len(left.index)
-        # With a cart error (app.robust.CartError) every constraint must hold over both arms'
+        # With a cart error (app.cart_error.CartError) every constraint must hold over both arms'
         # error sets: their points (error_points) for the regions and the clearance.
         self.error = error
 
@@ -374,7 +374,7 @@ class _Search:
         """The clearance of a pair on every aligned sample."""
         s = self.s
         return clearance.pair_replay(self.left.traj, self.right.traj, bl, br, s.base_z,
-                                     s.clearance if s.clearance is not None else clearance.CLEARANCE,
+                                     s.clearance if s.clearance is not None else ports.CLEARANCE,
                                      inside=s.clearance_inside, min_shaft_distance=s.min_shaft_distance,
                                      tilts={"left": self.left.tilt, "right": self.right.tilt},
                                      models={"left": self.left.model, "right": self.right.model})
@@ -433,7 +433,7 @@ def search_pair(sides: dict, trajectories: dict, settings: Settings, progress=No
     the messages (default "at T s");
     lost_in_words(lost, unconstrained total): what the constraints cost, in words (default:
     "L of the summed score (P %)"); optima: what the sides' optima are, to begin a sentence;
-    error: an app.robust.CartError over which every constraint must hold (:meth:`_Search.static_ok`,
+    error: an app.cart_error.CartError over which every constraint must hold (:meth:`_Search.static_ok`,
     :meth:`_Search.holds_under_error`); the result then has no tolerance (the error set is its own).
     """
     t_start = time.perf_counter()
@@ -599,7 +599,7 @@ def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, le
     separation when both disks' edges face each other (the radii shrink to fit it), and the
     clearance over the recording at every combination of TOLERANCE_DIRECTIONS points of each
     disk's edge and its Θ interval's ends (where the worst fails, both disks and Θ intervals
-    shrink by a common factor, found by bisection). With ``error`` (app.robust.CartError: a pair
+    shrink by a common factor, found by bisection). With ``error`` (app.cart_error.CartError: a pair
     robust to it keeps the clearance over it) each arm's region is first cut to the error (its
     radius and ±Θ_err), and grows from there as far as the clearance allows, so that one arm's
     wide region never shrinks the other's below the error. See TOLERANCE_SAMPLES for the samples."""
@@ -614,7 +614,7 @@ def pair_tolerance(search: _Search, bases: dict, scores: dict, scorers: dict, le
                               reference=scores[arm])
             edge = _edge(v, 1.05)[:, :2]
             t[arm] = replace(v, limited_by=f"the {arm} port region") if not region.contains(edge).all() else v
-        room = clearance.port_separation(bases["left"], bases["right"]) - s.port_separation
+        room = ports.port_separation(bases["left"], bases["right"]) - s.port_separation
         reach = t["left"].radius_m + t["right"].radius_m
         if s.port_separation > 0 and reach > room:
             t = {arm: tol.shrunk(v, max(room, 0.0) / reach, "the port separation", theta=False) for arm, v in t.items()}
@@ -649,7 +649,7 @@ def _shrunk(t: dict, factor: float) -> dict:
 
 
 def _within(t: tol.Tolerance, error) -> tol.Tolerance:
-    """t cut to a cart error (app.robust.CartError): its radius to the error's, its Θ interval to
+    """t cut to a cart error (app.cart_error.CartError): its radius to the error's, its Θ interval to
     ±Θ_err around its base."""
     h = np.radians(error.theta_deg)
     lo, hi = max(t.theta_rad[0], t.base[2] - h), min(t.theta_rad[1], t.base[2] + h)
@@ -694,7 +694,7 @@ def _clear_off_mark(search: _Search, t: dict, samples: np.ndarray) -> bool:
 
 
 def error_points(base, error) -> np.ndarray:
-    """(27, 3) the points of a cart error (app.robust.CartError) around ``base`` (3,) at which
+    """(27, 3) the points of a cart error (app.cart_error.CartError) around ``base`` (3,) at which
     the pair's constraints are checked: the centre and TOLERANCE_DIRECTIONS points of the disk's
     edge, each at −Θ_err, 0 and +Θ_err."""
     return np.asarray(base, dtype=float)[None] + error.offsets(TOLERANCE_DIRECTIONS, thetas=3)
@@ -738,7 +738,7 @@ def clearance_under_error(trajectories: dict, bases: dict, settings: Settings, e
 def _violations(search: _Search, free: clearance.PairReplay, bl, br) -> list[str]:
     """The constraints a pair of bases breaks, in words."""
     s, out = search.s, []
-    sep = clearance.port_separation(bl, br)
+    sep = ports.port_separation(bl, br)
     if s.port_separation > 0 and sep < s.port_separation:
         out.append(f"the port separation ({sep * 100:.1f} cm < {s.port_separation * 100:.1f} cm)")
     for arm, b in (("left", bl), ("right", br)):
@@ -795,8 +795,6 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
     worst over the search set for the start, the arm's robust base, and the refinement), with the
     separation, the regions and the clearance checked over both error sets. results and
     patterns as :func:`optimize_pair`; nominal: the nominal pair it is compared with."""
-    from app import optimize
-
     s, error = settings, settings.cart_error
     if error is None:
         raise ValueError("a robust pair needs a cart error (robust_radius, robust_theta_deg)")
@@ -804,7 +802,7 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
     sides, scorers = {}, {}
     for arm in ("left", "right"):
         r, score = results[arm], Scorer(patterns[arm], s, arm)
-        grid = optimize.grid_bases(s.ranges[arm], n)
+        grid = grid_bases(s.ranges[arm], n)
         known = r.candidates is not None and len(r.candidates) >= len(grid) and np.array_equal(r.candidates[:len(grid)],
                                                                                               grid)
         total = scoring.combine(r.candidate_parts[:len(grid)], s.alpha) if known else score(grid)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from sklearn.metrics.pairwise import euclidean_distances
 
-from app.scoring import validate_poses
+from app.validation import validate_poses
 
 MAX_VOXELS = 100_000
 DEFAULT_BANDWIDTHS = (0.2, 0.35, 0.6)  # rad, in the local rotation-vector chart

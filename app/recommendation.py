@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from app import move
+from app import move, ports
 from app import tolerance as tol
 from app.base_pose import BasePose
 
@@ -23,7 +23,7 @@ ROBUST_PAIR, PAIR, EACH_ARM = "robust pair", "pair", "each arm"
 @dataclass(frozen=True)
 class Recommendation:
     """The recommended placement at α ``alpha``: arm → BasePose ``bases`` with their exact
-    ``scores`` on the mark, and with a cart error (app.robust.CartError) the ``worst`` exact score
+    ``scores`` on the mark, and with a cart error (app.cart_error.CartError) the ``worst`` exact score
     over it; ``tolerance``: arm → [app.tolerance.Tolerance] (the settings' levels; empty where it
     was not computed); ``notes``: what it is and what it could not keep, in words; ``moves``:
     app.move.setup_moves from the recorded set-up (empty without one)."""
@@ -188,10 +188,9 @@ def _recommend(results: dict, pair, settings) -> Recommendation:
 def _relax(pair, rp, settings) -> list[str]:
     """What to relax, and by how much, for the nominal (feasible) ``pair`` to keep its
     constraints over the cart error that no pair keeps them over (rp: app.pair.RobustPair)."""
-    from app import clearance
 
     e, out = rp.error, []
-    sep = clearance.port_separation(pair.bases["left"], pair.bases["right"])
+    sep = ports.port_separation(pair.bases["left"], pair.bases["right"])
     if settings.port_separation > 0 and sep < settings.port_separation + 2 * e.radius_m:
         room = sep - 2 * e.radius_m
         out.append(f"its ports are {sep * 100:.1f} cm apart, so the separation holds {e.radius_m * 100:g} cm off "

@@ -13,7 +13,7 @@ from string import Template
 
 import numpy as np
 
-from app import clearance, replay
+from app import clearance, move, replay
 from app import recommendation as recommend_
 from app.base_pose import BasePose, body_direction
 from app.files import json_default, write_atomic
@@ -449,7 +449,6 @@ def _move_html(moves: dict | None, settings: Settings) -> str:
     on the recorded motion the time near a joint limit and unreachable at both placements."""
     if not moves:
         return ""
-    from app import move
 
     rows = []
     for arm, m in moves.items():

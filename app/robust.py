@@ -4,7 +4,7 @@ over the cart-error set — a disk of radius R in X, Y and ±Θ_err in Θ — is
 From an exact grid of the arm's range with its scores (the answer's, :func:`app.optimize.answer_arm`):
 the worst over the error set is a minimum filter with that footprint (cells of the grid; a base
 near the range's edge takes the edge's value for what lies beyond it); its best local maxima and the nominal
-optimum are refined exactly (:func:`app.optimize.refine`) on the worst over a set of points of the
+optimum are refined exactly (:func:`app.grid.refine`) on the worst over a set of points of the
 error (SEARCH_RING); the robust base, and the nominal optimum for comparison, are then scored on a
 denser set (REPORT_RINGS).
 """
@@ -18,6 +18,8 @@ import numpy as np
 from scipy import ndimage
 
 from app.base_pose import BasePose
+from app.cart_error import CartError
+from app.grid import local_maxima, refine
 
 STARTS = 2  # local maxima of the filtered grid refined exactly, and the nominal optimum
 # 3 rounds end at 1/8 of a grid step (under 0.5 mm and 0.3° on the default ranges). 5 rounds
@@ -28,39 +30,6 @@ SEARCH_RING = 12  # the refinement's error set: the centre and 12 points of the 
 REPORT_RINGS = (1 / 3, 2 / 3, 1.0)  # the reported worst: the centre and 3 rings of 24 points, × 7 Θ
 REPORT_RING = 24
 REPORT_THETAS = 7
-
-
-@dataclass(frozen=True)
-class CartError:
-    """The cart-error set: every base within ``radius_m`` of the mark in X, Y and within
-    ±``theta_deg`` of its Θ."""
-
-    radius_m: float
-    theta_deg: float
-
-    def __post_init__(self):
-        for name in ("radius_m", "theta_deg"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"robust: the cart error's {name} must be a number ≥ 0, got {v!r}")
-        if self.radius_m > 0.05 or self.theta_deg > 30:
-            raise ValueError(f"robust: a cart error of {self.radius_m * 100:g} cm, ±{self.theta_deg:g}° is beyond "
-                             "5 cm, ±30°: place the cart more carefully, or widen the range")
-        if self.radius_m == 0 and self.theta_deg == 0:
-            raise ValueError("robust: the cart error is zero (give a radius or an angle)")
-
-    def offsets(self, ring: int, rings=(1.0,), thetas: int = 3) -> np.ndarray:
-        """(K, 3) offsets (dX [m], dY [m], dΘ [rad]) of the set: the centre and ``ring`` points on
-        each of ``rings`` (fractions of the radius), at ``thetas`` Θ offsets from −Θ_err to +Θ_err."""
-        a = np.linspace(0.0, 2 * np.pi, ring, endpoint=False)
-        xy = [np.zeros((1, 2))] + ([] if self.radius_m == 0 else
-                                   [f * self.radius_m * np.column_stack([np.cos(a), np.sin(a)]) for f in rings])
-        xy = np.vstack(xy)
-        th = np.radians(np.linspace(-self.theta_deg, self.theta_deg, thetas if self.theta_deg > 0 else 1))
-        return np.column_stack([np.repeat(xy, len(th), axis=0), np.tile(th, len(xy))])
-
-    def to_dict(self) -> dict:
-        return {"radius_cm": 100 * self.radius_m, "theta_deg": self.theta_deg}
 
 
 @dataclass(frozen=True)
@@ -112,7 +81,7 @@ def worst_case(score, error: CartError):
 
 def filtered_worst(values: np.ndarray, shape: tuple, rng_, error: CartError) -> np.ndarray:
     """(n³,) a grid's worst over the error set: its exact ``values`` (n³,) laid out as ``shape``
-    (app.optimize.grid_bases of the BaseRange rng_) through a minimum filter of that footprint."""
+    (app.grid.grid_bases of the BaseRange rng_) through a minimum filter of that footprint."""
     lo, hi = np.array(rng_.lower), np.array(rng_.upper)
     steps = (hi - lo) / (np.array(shape) - 1)
     return ndimage.minimum_filter(np.asarray(values).reshape(shape), footprint=footprint(error, steps),
@@ -133,16 +102,14 @@ def footprint(error: CartError, steps) -> np.ndarray:
 def robust_optimum(score, grid: np.ndarray, values: np.ndarray, shape: tuple, rng_, error: CartError,
                    nominal) -> RobustResult:
     """The robust base. score: (M, 3) → (M,) exact at the result's α; grid (n³, 3) with its exact
-    ``values`` (n³,), laid out as ``shape`` (X slowest, Θ fastest: app.optimize.grid_bases);
+    ``values`` (n³,), laid out as ``shape`` (X slowest, Θ fastest: app.grid.grid_bases);
     rng_: the arm's BaseRange; nominal: (3,) the nominal optimum."""
-    from app import optimize
-
-    starts = optimize.local_maxima(filtered_worst(values, shape, rng_, error), shape, STARTS)
+    starts = local_maxima(filtered_worst(values, shape, rng_, error), shape, STARTS)
     robust_score = worst_case(score, error)
     nominal = np.asarray(nominal, dtype=float)
     best, best_worst = None, -np.inf
     for start in [grid[i] for i in starts] + [nominal]:
-        b, w = optimize.refine(robust_score, start, rng_, shape[0], rounds=REFINE_ROUNDS, points=REFINE_POINTS)
+        b, w = refine(robust_score, start, rng_, shape[0], rounds=REFINE_ROUNDS, points=REFINE_POINTS)
         if w > best_worst:
             best, best_worst = b, w
     report = error.offsets(REPORT_RING, REPORT_RINGS, REPORT_THETAS)

@@ -15,6 +15,7 @@ points along +y. The right range mirrors the left about y = 0 (Θ → 180° − 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
@@ -22,9 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from app.clearance import CLEARANCE, PORT_SEPARATION, PortRegion
+from app import arm_model, frames, logs
+from app.arm_model import ArmModel, ModelError
+from app.cart_error import CartError
 from app.files import read_json
 from app.pattern import WEIGHTINGS, Workspace
+from app.ports import CLEARANCE, PORT_SEPARATION, PortRegion
 from app.tolerance import LEVELS as TOLERANCE_LEVELS
 from app.tolerance import check_level
 
@@ -224,8 +228,6 @@ class Settings:
         self._check_frame()
 
     def _check_frame(self) -> None:
-        from app import frames, logs
-
         given = [k for k in ("frame", "rotate", "transform") if getattr(self, k) is not None]
         if len(given) > 1:
             raise ValueError(f"settings: give one of frame, rotate, transform, not {' and '.join(given)}")
@@ -248,8 +250,6 @@ class Settings:
         object.__setattr__(self, "port_regions", _per_arm("port_regions", self.port_regions, "[[x, y], …]", region))
 
     def _check_base_tilt(self) -> None:
-        from app import frames
-
         def tilt(arm, R):
             R = frames.check_rotation(R, f"base_tilt.{arm}")
             if abs(R[1, 0]) > 1e-6:
@@ -260,8 +260,6 @@ class Settings:
         object.__setattr__(self, "base_tilt", _per_arm("base_tilt", self.base_tilt, "3 × 3 rotation rows", tilt))
 
     def _check_arm_models(self) -> None:
-        from app.arm_model import ArmModel, ModelError
-
         def model(arm, m):
             try:
                 return ArmModel.from_dict(m)
@@ -272,8 +270,6 @@ class Settings:
 
     def arm_model(self, arm: str | None):
         """The arm's app.arm_model.ArmModel (default: Classic + 400006; arm None: the default)."""
-        from app import arm_model
-
         return self.arm_models.get(arm) or arm_model.default()
 
     def models(self) -> dict:
@@ -286,7 +282,7 @@ class Settings:
         return None if R is None else np.array(R)
 
     def port_region(self, arm: str):
-        """The arm's allowed port region (app.clearance.PortRegion): as set, else its base range."""
+        """The arm's allowed port region (app.ports.PortRegion): as set, else its base range."""
         v = self.port_regions.get(arm)
         return PortRegion(v) if v is not None else PortRegion.from_range(self.ranges[arm])
 
@@ -296,8 +292,7 @@ class Settings:
 
     @property
     def cart_error(self):
-        """The robust optimum's app.robust.CartError, or None (robust_radius and robust_theta_deg 0)."""
-        from app.robust import CartError
+        """The robust optimum's app.cart_error.CartError, or None (robust_radius and robust_theta_deg 0)."""
 
         if self.robust_radius == 0 and self.robust_theta_deg == 0:
             return None
@@ -315,7 +310,6 @@ class Settings:
     def digest(self) -> str:
         """12 hex digits that name these settings (SHA-256 of their JSON): what a printed set-up
         sheet carries so that it can be matched to its result.json."""
-        import hashlib
 
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 

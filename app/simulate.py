@@ -20,8 +20,9 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from app.base_pose import base_transform
 from app.files import write_atomic
-from app.logs import Trajectory, write_baseplace_csv
+from app.logs import Trajectory, bagwrite, write_baseplace_csv
 
 RATE_HZ = 30.0
 TASKS = ("pick_place", "peg_board", "needle_threading")
@@ -199,8 +200,6 @@ def write_bag_example(path) -> Path:
     """A dVRK ROS 2 bag (MCAP) of :func:`bag_example_motion` at BAG_EXAMPLE_SETUP, as a lab's
     recorder writes it: measured_cp in the tilted endoscope frame of the camera example,
     local/measured_cp, measured_js and the set-up joints' RCM on the cart. README: "ROS bags"."""
-    from app.base_pose import base_transform
-    from app.logs import bagwrite
 
     setup = {arm: (x, y, np.radians(t), z) for arm, (x, y, t, z) in BAG_EXAMPLE_SETUP.items()}
     pose = CAMERA_EXAMPLE_POSE

@@ -48,8 +48,13 @@ from pathlib import Path
 
 import numpy as np
 
+from app import logs, move, optimize, pattern, pipeline, team
 from app.base_pose import body_direction
 from app.files import json_default, read_json, write_atomic
+from app.optimize import ArmResult
+from app.pair import PairResult
+from app.report import table_html
+from app.resources import STATIC
 from app.settings import Settings
 from app.team import OBJECTIVES
 
@@ -182,8 +187,6 @@ def job_key(unit: str, settings: dict, patterns: dict, trajectories: dict) -> st
 def make_jobs(manifest: Manifest) -> list[Job]:
     """The study's jobs, with patterns computed here, where the recordings are. An operator
     whose recordings fail to load gives failed jobs carrying the error; the others go on."""
-    from app import logs, move, pattern
-
     jobs, team_inputs = [], {}
     for op in manifest.operators:
         settings = manifest.settings.replace(**op.frame)
@@ -284,7 +287,6 @@ def run_job(payload: dict) -> dict:
     import numba
     import torch
 
-    from app import pipeline
 
     numba.set_num_threads(1)  # one core per worker process: the cluster spreads the jobs
     torch.set_num_threads(1)
@@ -311,8 +313,6 @@ def _run_team_job(payload: dict, settings: Settings, t0: float) -> dict:
     """A team job: each operator's exact answer for the arm (or both), then the team's base per
     arm (app.team), and for "pair" the team pair; record["team"] is the arm's TeamResult JSON, or
     for "pair" {"left": …, "right": …, "pair": the TeamPair JSON}."""
-    from app import optimize, team
-
     unit, patterns = payload["unit"], payload["patterns"]
     arms = ("left", "right") if unit == "pair" else (unit,)
     teams = {}
@@ -579,7 +579,6 @@ def study_html(manifest: Manifest, table) -> str:
     import base64
     import io
 
-    from app.report import table_html
 
     parts = [f"<h1>Study: {html.escape(manifest.name)}</h1>",
              (f"<p class='note'>{len(manifest.operators)} operators × {len(manifest.units)} arm(s) × "
@@ -620,7 +619,6 @@ def study_html(manifest: Manifest, table) -> str:
         parts.append("<h2>How far apart the operators' optima are</h2><p class='note'>The paper's point: "
                      "placements are operator-specific.</p>"
                      + table_html(dist, ["arm", "α", "operator", "operator", "ΔXY [cm]", "ΔΘ [°]"]))
-    from app.resources import STATIC
 
     css = (STATIC / "report.css").read_text()
     return (
@@ -662,8 +660,6 @@ class StudyResults:
     def optimum(self, operator: str, alpha: float):
         """(settings, {arm: ArmResult}, PairResult or None) of an operator at α: the pair job's
         arms and pair if there is one, else the single-arm jobs; None if nothing finished."""
-        from app.optimize import ArmResult
-        from app.pair import PairResult
 
         pair = self.records.get((operator, "pair", alpha))
         if pair is not None:

@@ -1,6 +1,6 @@
 """The paper's three surrogates of the score (§III-C, Table I) as scikit-learn estimators.
 
-Each maps normalised bases X (M, 3) in [-1, 1]³ (:func:`app.optimize.normalise`) to the
+Each maps normalised bases X (M, 3) in [-1, 1]³ (:func:`app.grid.normalise`) to the
 K = 2 parts of the score, Y (M, 2) = (S_visited, S_unvisited), so that one fitted model
 serves every α (:func:`app.scoring.combine`); a 1-D y (M,) works too and predicts 1-D.
 

@@ -13,8 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app import clearance, optimize, ports, scoring
+from app import pair as pair_search
 from app.base_pose import BasePose
-from app.robust import CartError, RobustResult, robust_optimum
+from app.cart_error import CartError
+from app.grid import grid_bases, local_maxima, refine
+from app.logs import concatenate
+from app.robust import RobustResult, robust_optimum
 
 OBJECTIVES = ("worst", "mean")
 STARTS = 3
@@ -64,10 +69,8 @@ def from_answers(arm: str, results: dict, patterns: dict, settings, objective: s
     whose refined score is their own optimum) and training pattern (operator → WorkingPattern),
     each operator's exact answer grid reused where the result holds it; with the settings'
     cart error also the team's robust optimum."""
-    from app import optimize, scoring
-
     n = min(optimize.ANSWER_GRID, settings.grid)
-    grid = optimize.grid_bases(settings.ranges[arm], n)
+    grid = grid_bases(settings.ranges[arm], n)
     scorers, own, known = {}, {}, {}
     for op, r in results.items():
         scorers[op] = optimize.Scorer(patterns[op], settings, arm)
@@ -92,10 +95,8 @@ def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "w
     """The team's base for ``arm``. scorers: operator → exact score function ((M, 3) bases →
     (M,)); own: operator → that operator's own optimum score (> 0); rng_: the arm's BaseRange;
     n: grid points per axis; grid_scores: operator → (n³,) exact scores on
-    ``app.optimize.grid_bases(rng_, n)`` where known (else they are computed); cart_error: also
+    ``app.grid_bases(rng_, n)`` where known (else they are computed); cart_error: also
     the team's robust optimum, the base whose worst objective over that error is highest."""
-    from app import optimize
-
     objective_values(np.zeros((1, 1)), objective)  # validates the name before any scoring
     if not scorers:
         raise ValueError("a team placement needs at least one operator")
@@ -103,7 +104,7 @@ def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "w
     if bad:
         raise ValueError(f"{arm} arm: the own optimum of {', '.join(bad)} scores 0: nothing is reachable there")
     ops = list(scorers)
-    grid = optimize.grid_bases(rng_, n)
+    grid = grid_bases(rng_, n)
     known = grid_scores or {}
     ratios = np.stack([(known[op] if op in known else scorers[op](grid)) / own[op] for op in ops])
     values = objective_values(ratios, objective)
@@ -112,8 +113,8 @@ def team_placement(arm: str, scorers: dict, own: dict, rng_, objective: str = "w
         return objective_values(np.stack([scorers[op](bases) / own[op] for op in ops]), objective)
 
     best, best_value = None, -np.inf
-    for i in optimize.local_maxima(values, (n,) * 3, STARTS):
-        b, v = optimize.refine(team_score, grid[i], rng_, n)
+    for i in local_maxima(values, (n,) * 3, STARTS):
+        b, v = refine(team_score, grid[i], rng_, n)
         if v > best_value:
             best, best_value = b, v
     scores = {op: float(scorers[op](best[None])[0]) for op in ops}
@@ -168,9 +169,6 @@ def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progres
     with the clearance over every operator's recording: their aligned samples are laid end to
     end (app.logs.concatenate), so the search checks each operator's motion as its own.
     """
-    from app import clearance, optimize
-    from app import pair as pair_search
-    from app.logs import concatenate
 
     ops = list(teams["left"].own)
     if set(ops) != set(teams["right"].own) or set(ops) - set(trajectories):
@@ -200,7 +198,7 @@ def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progres
                                      lost_in_words=lost_in_words, optima="The team's bases of the two arms")
     scores = {arm: {op: float(optimize.Scorer(patterns[op][arm], settings, arm)(result.bases[arm][None])[0])
                     for op in ops} for arm in ("left", "right")}
-    threshold = settings.clearance if settings.clearance is not None else clearance.CLEARANCE
+    threshold = settings.clearance if settings.clearance is not None else ports.CLEARANCE
     by_op = {op: clearance.pair_replay(trajectories[op]["left"], trajectories[op]["right"], result.bases["left"],
                                        result.bases["right"], settings.base_z, threshold,
                                        inside=settings.clearance_inside, min_shaft_distance=settings.min_shaft_distance,

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from app import logs, optimize, pattern
+from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 from app.simulate import SAMPLE_OPERATORS
@@ -33,7 +34,7 @@ def main() -> None:
         for arm in ("left", "right"):
             tr = train.arm(arm)
             wp = pattern.analyze(tr.positions, tr.rotations, settings.workspace)
-            grid = optimize.grid_bases(settings.ranges[arm], settings.grid)
+            grid = grid_bases(settings.ranges[arm], settings.grid)
             full = optimize.Scorer(wp, settings).parts(grid)
             t0 = time.perf_counter()
             default = optimize.answer_arm(arm, wp, settings)

@@ -15,6 +15,7 @@ import time
 from dataclasses import replace
 
 from app import cli, logs, optimize, pattern, pipeline, scoring
+from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -86,7 +87,7 @@ def main() -> None:
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.
     for arm, r in done.arms.items():
-        grid = optimize.grid_bases(settings.ranges[arm], settings.grid)
+        grid = grid_bases(settings.ranges[arm], settings.grid)
         full = optimize.Scorer(patterns[arm][0], settings).parts(grid)
         alphas = (0.0, 0.25, 0.5, 0.75, 1.0)
         gaps = [scoring.combine(full, a).max() - r.grid_optimum(a).exact for a in alphas]

@@ -8,10 +8,11 @@ import pytest
 from scipy.optimize import minimize_scalar
 from scipy.spatial.transform import Rotation
 
-from app import clearance, cli, logs, optimize, pair, pattern, robot, scoring
+from app import clearance, cli, logs, optimize, pair, pattern, ports, robot, scoring
 from app import kinematics as kin
 from app.arm_model import ArmModel
 from app.base_pose import BasePose, ScoredBase, base_transform
+from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -230,15 +231,15 @@ def test_pair_kernel_matches_the_numpy_path(monkeypatch):
 
 
 def test_port_regions_contain_their_inside_and_edges_only():
-    concave = clearance.PortRegion([(0, 0), (0.1, 0), (0.1, 0.1), (0.05, 0.03), (0, 0.1)])
+    concave = ports.PortRegion([(0, 0), (0.1, 0), (0.1, 0.1), (0.05, 0.03), (0, 0.1)])
     inside = concave.contains([(0.02, 0.02), (0.1, 0.05), (0.05, 0.0), (0, 0)])
     assert inside.all()  # including points on edges and corners
     assert not concave.contains([(0.05, 0.08), (0.11, 0.05), (-0.001, 0.05)]).any()  # the notch, outside
     with pytest.raises(ValueError, match="at least 3"):
-        clearance.PortRegion([(0, 0), (1, 1)])
+        ports.PortRegion([(0, 0), (1, 1)])
     with pytest.raises(ValueError, match="collinear"):
-        clearance.PortRegion([(0, 0), (1, 1), (2, 2)])
-    assert clearance.port_separation((0, 0, 1.0), (0.03, 0.04, -2.0)) == pytest.approx(0.05)
+        ports.PortRegion([(0, 0), (1, 1), (2, 2)])
+    assert ports.port_separation((0, 0, 1.0), (0.03, 0.04, -2.0)) == pytest.approx(0.05)
 
 
 def test_pair_settings_are_validated_and_round_trip():
@@ -302,7 +303,7 @@ def _forced_result(r, base, wp, settings):
     import copy
 
     out = copy.copy(r)
-    grid = optimize.grid_bases(settings.ranges[r.arm], 3)
+    grid = grid_bases(settings.ranges[r.arm], 3)
     out.candidates = grid
     out.candidate_parts = optimize.Scorer(wp, settings).parts(grid)
     out.refined = ScoredBase(BasePose.from_array(base), 0.0)
@@ -315,7 +316,7 @@ def test_the_pair_optimum_meets_every_constraint_on_the_whole_recording(operator
     res = pair.optimize_pair(results, pats, trajs, s)
     assert res.feasible
     bl, br = res.bases["left"], res.bases["right"]
-    assert clearance.port_separation(bl, br) >= s.port_separation
+    assert ports.port_separation(bl, br) >= s.port_separation
     for arm, b in res.bases.items():
         assert s.port_region(arm).contains(b[None, :2])[0]
         assert res.scores[arm] == pytest.approx(float(optimize.Scorer(pats[arm], s)(b[None])[0]), rel=1e-12)
@@ -346,7 +347,7 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
         assert s.port_region(arm).contains(edge[:, :2]).all()
         assert (optimize.Scorer(pats[arm], s)(edge) >= t.threshold).all()
     # A separation asked just below the ports' own: both disks shrink until their edges keep it.
-    sep = clearance.port_separation(res.bases["left"], res.bases["right"])
+    sep = ports.port_separation(res.bases["left"], res.bases["right"])
     tight = free.replace(port_separation=sep - 0.004)
     room = pair.pair_tolerance(_no_clearance_search(res, tight, pats, trajs), res.bases, res.scores,
                                {arm: optimize.Scorer(pats[arm], tight) for arm in pats}, tight.tolerance_levels)
@@ -374,7 +375,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
              for arm, t in trajs.items()}
     spread = {}
     for arm, r in results.items():
-        grid = optimize.grid_bases(s.ranges[arm], 3)[::2]  # 14 bases over the whole range
+        grid = grid_bases(s.ranges[arm], 3)[::2]  # 14 bases over the whole range
         spread[arm] = _forced_result(r, _base(r.refined), pats[arm], s)
         spread[arm].candidates, spread[arm].candidate_parts = grid, optimize.Scorer(pats[arm], s).parts(grid)
     res = pair.optimize_pair(spread, pats, first, s, top=12)
@@ -388,7 +389,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
     feasible = []
     for (bl, sl) in zip(*cands["left"]):
         for (br, sr) in zip(*cands["right"]):
-            if clearance.port_separation(bl, br) < s.port_separation:
+            if ports.port_separation(bl, br) < s.port_separation:
                 continue
             rep = clearance.pair_replay(first["left"], first["right"], bl, br, s.base_z)
             if rep.distance.distance.min() >= s.clearance:
@@ -402,7 +403,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
 
 def test_pair_candidates_are_the_best_bases_and_the_best_of_every_cell():
     rng_ = Settings().ranges["left"]
-    bases = optimize.grid_bases(rng_, 10)
+    bases = grid_bases(rng_, 10)
     total = -np.linalg.norm(bases[:, :2] - [0.0, 0.03], axis=1)  # best near one point
     idx = pair.candidate_indices(bases, total, rng_, top=5, cells=(2, 2, 1))
     assert len(set(idx)) == len(idx)

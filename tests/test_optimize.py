@@ -8,6 +8,7 @@ import pytest
 from app import cli, logs, mlp, optimize, pattern, scoring, surrogates
 from app.arm_model import ArmModel
 from app.base_pose import BasePose, ScoredBase
+from app.grid import grid_bases, refine
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -82,7 +83,7 @@ def test_refine_never_gets_worse_and_stays_inside():
         return -np.sum((b - np.array([1.2, 0.5, 0.3])) ** 2, axis=1)
 
     start = np.array([0.9, 0.4, 0.2])
-    best, val = optimize.refine(score, start, r, grid=10)
+    best, val = refine(score, start, r, grid=10)
     assert val >= score(start[None])[0]
     assert best[0] <= 1.0 and best[0] == pytest.approx(1.0)
 
@@ -239,7 +240,7 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
     at_own = r.grid_optimum(s.alpha)
     for key in ("x", "y", "theta_deg", "exact"):
         assert getattr(at_own, key) == pytest.approx(getattr(r.grid_exact_best, key), rel=1e-12, abs=1e-12)
-    grid = optimize.grid_bases(s.ranges["left"], s.grid)
+    grid = grid_bases(s.ranges["left"], s.grid)
     for alpha in (0.0, 1.0):
         exact = optimize.Scorer(wp, s.replace(alpha=alpha))(grid)
         best = grid[int(np.argmax(exact))]
@@ -255,7 +256,7 @@ def test_the_optimum_at_an_alpha_is_the_refined_one_at_its_own_and_the_exact_can
     assert r.optimum_at(r.alpha) == r.refined
     other = r.optimum_at(0.0)
     assert other == r.grid_optimum(0.0) and other.exact >= optimize.Scorer(wp, Settings(**SMALL, alpha=0.0))(
-        optimize.grid_bases(Settings(**SMALL).ranges["left"], 12)).max() - 1e-9
+        grid_bases(Settings(**SMALL).ranges["left"], 12)).max() - 1e-9
     stored = optimize.ArmResult.from_dict("left", r.to_dict(), r.alpha)  # as a study stores it: no grid
     assert stored.optimum_at(0.0) == stored.refined
 
@@ -267,7 +268,7 @@ def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_
     s = Settings(**{**SMALL, "grid": 45})  # 91,125 bases
     r = optimize.optimize_arm("left", wp, s)
     assert len(r.candidates) < 0.5 * s.grid**3 and r.grid_exact_best.checked == len(r.candidates)
-    grid = optimize.grid_bases(s.ranges["left"], s.grid)
+    grid = grid_bases(s.ranges["left"], s.grid)
     full = optimize.Scorer(wp, s).parts(grid)
     for alpha in (0.0, 0.5, 1.0):
         total = full[:, 0] + alpha * full[:, 1]
@@ -310,7 +311,7 @@ def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patte
     least the whole grid's best at every α, and its candidates give that at once."""
     wp, _ = patterns
     s = Settings(**dict(SMALL, grid=20))
-    grid = optimize.grid_bases(s.ranges["left"], s.grid)
+    grid = grid_bases(s.ranges["left"], s.grid)
     full = optimize.Scorer(wp, s).parts(grid)
     stages = []
     r = optimize.answer_arm("left", wp, s, progress=lambda p: stages.append(p.label))

@@ -7,7 +7,7 @@ import pytest
 
 from app import recommendation
 from app.base_pose import BasePose
-from app.robust import CartError
+from app.cart_error import CartError
 from app.tolerance import Ellipse, Tolerance
 
 

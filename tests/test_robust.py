@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from app import cli, logs, optimize, pattern, robust
+from app.cart_error import CartError
+from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -23,9 +25,9 @@ def _landscape(b):
 
 
 def test_the_robust_base_beats_every_grid_base_on_its_worst_score():
-    error = robust.CartError(0.01, 5.0)
+    error = CartError(0.01, 5.0)
     n = 17
-    grid = optimize.grid_bases(RANGE, n)
+    grid = grid_bases(RANGE, n)
     values = _landscape(grid)
     nominal = SPIKE
     res = robust.robust_optimum(_landscape, grid, values, (n,) * 3, RANGE, error, nominal)
@@ -43,7 +45,7 @@ def test_the_robust_base_beats_every_grid_base_on_its_worst_score():
 
 
 def test_the_footprint_is_the_error_set_on_the_grid():
-    f = robust.footprint(robust.CartError(0.01, 4.0), (0.005, 0.005, np.radians(2.0)))
+    f = robust.footprint(CartError(0.01, 4.0), (0.005, 0.005, np.radians(2.0)))
     assert f.shape == (5, 5, 5) and f[2, 2, 2] and f[0, 2, 0] and f[4, 2, 4]
     assert not f[0, 0, 2]  # (1 cm, 1 cm) is outside the 1 cm disk
     assert f.sum() == 13 * 5  # the disk's 13 cells at each of 5 Θ cells
@@ -53,7 +55,7 @@ def test_the_footprint_is_the_error_set_on_the_grid():
                                                     (0.2, 5.0, "beyond"), (float("nan"), 1.0, "≥ 0")])
 def test_bad_cart_errors_are_refused(radius, theta, message):
     with pytest.raises(ValueError, match=message):
-        robust.CartError(radius, theta)
+        CartError(radius, theta)
 
 
 def test_robust_1cm_5deg_on_a_sample_operator_holds_up_on_50_points_of_the_set(tmp_path, capsys):
@@ -128,7 +130,7 @@ def test_the_robust_pair_keeps_every_constraint_over_both_arms_cart_errors_where
     # The nominal pair, pushed the same way, does not keep the clearance: the robust pair is needed.
     assert not r["nominal"]["holds_under_error"]
     assert min(closest(nominal, facing(nominal, (tl, tr))) for tl in (-5.0, 5.0) for tr in (-5.0, 5.0)) < s.clearance
-    report = robust.CartError(0.01, 5.0).offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
+    report = CartError(0.01, 5.0).offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
     for arm in ("left", "right"):  # every reported score reproduces
         tr = rec.arm(arm)
         score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from app import cli, logs, optimize, pattern, team
+from app.cart_error import CartError
+from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
 from app.settings import BaseRange, Settings
 
@@ -23,7 +25,7 @@ def test_the_team_base_is_the_best_worst_ratio_on_a_fine_grid_and_the_mean_diffe
                "c": _hill([0.0, -0.03, -0.1], 80.0)}
     own = {"a": 100.0, "b": 50.0, "c": 80.0}
     res = team.team_placement("left", scorers, own, RANGE, "worst", n=12)
-    fine = optimize.grid_bases(RANGE, 41)
+    fine = grid_bases(RANGE, 41)
     brute = np.min([scorers[k](fine) / own[k] for k in scorers], axis=0)
     assert res.value >= brute.max() - 1e-9  # refined beyond the fine grid's best
     assert res.value == pytest.approx(min(res.scores[k] / own[k] for k in own), rel=1e-12)
@@ -41,14 +43,14 @@ def test_the_teams_robust_base_has_the_best_worst_case_objective_against_brute_f
 
     scorers = {"a": _hill([-0.02, 0.0, 0.0], 100.0), "b": _hill([0.03, 0.01, 0.2], 50.0)}
     own = {"a": 100.0, "b": 50.0}
-    error = robust.CartError(0.01, 5.0)
+    error = CartError(0.01, 5.0)
     res = team.team_placement("left", scorers, own, RANGE, "worst", n=12, cart_error=error)
     r = res.robust
     assert r is not None and r.nominal == res.base and r.worst >= r.nominal_worst - 1e-12
     objective = lambda b: np.min([scorers[k](b) / own[k] for k in scorers], axis=0)  # noqa: E731
     offsets = error.offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
     inner = RANGE.__class__(x=(-0.04, 0.04), y=(-0.04, 0.04), theta_deg=(-25.0, 25.0))  # the error set inside
-    brute = robust.worst(objective, optimize.grid_bases(inner, 15), offsets).max()
+    brute = robust.worst(objective, grid_bases(inner, 15), offsets).max()
     assert r.worst >= brute - 1e-3
     for k, loss in res.losses(res.robust_scores).items():
         assert loss == pytest.approx(1 - scorers[k](r.base.to_array()[None])[0] / own[k], rel=1e-9)

@@ -16,7 +16,7 @@ import functools
 import numpy as np
 import trimesh
 
-from app import clearance
+from app import clearance, ports
 
 RED = (225, 35, 35)
 CIRCLE_SEGMENTS = 72
@@ -33,7 +33,7 @@ def parse_region(text: str) -> tuple[tuple[float, float], ...] | None:
         raise ValueError(f"port region {text!r}: expected 'x, y; x, y; …' in cm") from None
     if any(len(p) != 2 for p in pts):
         raise ValueError(f"port region {text!r}: each vertex is two numbers, 'x, y'")
-    clearance.PortRegion(pts)  # at least 3 finite vertices around an area
+    ports.PortRegion(pts)  # at least 3 finite vertices around an area
     return tuple(pts)
 
 
@@ -66,9 +66,9 @@ class ClearancePanel:
         gui = dash.server.gui
         with gui.add_folder("Two arms"):
             self.g_check = gui.add_checkbox("Check the clearance", True)
-            self.g_clearance = gui.add_slider("Minimum clearance [cm]", 0.0, 5.0, 0.1, clearance.CLEARANCE * 100)
+            self.g_clearance = gui.add_slider("Minimum clearance [cm]", 0.0, 5.0, 0.1, ports.CLEARANCE * 100)
             self.g_separation = gui.add_slider("Minimum port separation [cm]", 0.0, 20.0, 0.5,
-                                               clearance.PORT_SEPARATION * 100)
+                                               ports.PORT_SEPARATION * 100)
             self.g_regions = {arm: gui.add_text(f"{arm} port region [cm]", "",
                                                 hint="x, y; x, y; … (at least 3 vertices); empty: the arm's base range")
                               for arm in ("left", "right")}
@@ -131,7 +131,7 @@ class ClearancePanel:
         g = pv.contacts.get("ghosts") if ghosts_are_pairs else None
         ghosts = self.show_contacts("ghosts", None if g is None else g.at(0))
         sm = pv.summary
-        sep = clearance.port_separation(bases["left"], bases["right"])
+        sep = ports.port_separation(bases["left"], bases["right"])
         sep_ok = s.port_separation <= 0 or sep >= s.port_separation
         inside = {arm: bool(s.port_region(arm).contains(np.array(bases[arm][:2])[None])[0]) for arm in bases}
         lines = [f"**Current bases**: ports {sep * 100:.1f} cm apart "

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from app import clearance
+
 USUAL_FOV_RAD = np.radians(50.0)  # viser's default field of view
 SETUP_FOV_RAD = np.radians(8.0)  # a narrow field from far above: close to orthographic
 SETUP_VIEW_M = 0.5  # the width of table in view
@@ -182,8 +184,6 @@ def obstacles(ghosts: dict, moves: dict, heading_m: float) -> tuple[np.ndarray, 
     """What a label must not cover, as capsules (N, 2, 3) world segments and radii (N,) [m]: each
     ghost's links (app.clearance's capsule model of the URDF, in its drawn pose), its heading
     arrow, the move arrows and the recorded ports' rings."""
-    from app import clearance
-
     segs, radii = [], []
     for g in ghosts.values():
         m = clearance.model(g.model)

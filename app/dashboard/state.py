@@ -41,8 +41,8 @@ from app import (
 )
 from app.arm_model import ArmModel
 from app.base_pose import BasePose
-from app.clearance import CLEARANCE, PORT_SEPARATION
 from app.errors import Cancelled
+from app.ports import CLEARANCE, PORT_SEPARATION
 from app.progress import DONE
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings

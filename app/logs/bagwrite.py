@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
+from app.base_pose import base_transform
 from app.logs import rosmsg
 from app.logs.rosbag import DEFAULT_ARM_MAP, JOINT_NAMES, SUJ, TOOL
 
@@ -78,8 +79,6 @@ def motion_topics(arms: dict, placements: dict, *, T_camera_world=None, T_cart_w
     zero_stamps: header stamps left at zero; models: arm → the app.arm_model.ArmModel its joint
     values and local poses are of (default: Classic + 400006).
     """
-    from app.base_pose import base_transform
-
     T_cw = np.eye(4) if T_camera_world is None else np.asarray(T_camera_world, dtype=float)
     T_kw = np.eye(4) if T_cart_world is None else np.asarray(T_cart_world, dtype=float)
     names = namespaces or {arm: ns for ns, arm in DEFAULT_ARM_MAP.items()}
