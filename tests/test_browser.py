@@ -6,7 +6,6 @@ Screenshots go to test-artifacts/. Without /usr/bin/chromium the tests skip, exc
 
 import os
 import re
-import socket
 import subprocess
 import sys
 import time
@@ -15,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
+from tests.helpers import free_port
 
 pytestmark = pytest.mark.browser
 
@@ -31,12 +32,6 @@ if not CHROMIUM.exists():
     pytest.skip("Debian's chromium is not installed", allow_module_level=True)
 
 playwright = pytest.importorskip("playwright.sync_api")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +55,7 @@ def data_dir(tmp_path_factory, motion50):
 
 @pytest.fixture(scope="module")
 def server_url(tmp_path_factory, data_dir):
-    port = _free_port()
+    port = free_port()
     ARTIFACTS.mkdir(exist_ok=True)
     log_path = ARTIFACTS / "server.log"
     log_file = open(log_path, "w")  # a file, not a pipe: a full pipe would block the server
@@ -357,13 +352,13 @@ def _exact_scores(arm: str, alpha: float, grid: int, base):
     on the grid³ of the arm's range, and the exact score at ``base`` (X [m], Y [m], Θ [rad])."""
     import numpy as np
 
-    from app import logs, optimize, pattern, scoring
+    from app import logs, pattern, scoring
     from app.settings import Settings
 
     s = Settings()
     traj = logs.load(SAMPLE_LOGS / "operator_a" / "train").arm(arm)
     wp = pattern.analyze(traj.positions, traj.rotations, s.workspace)
-    bases = np.vstack([optimize.grid_bases(s.ranges[arm], grid), np.asarray(base, float)[None]])
+    bases = np.vstack([grid_bases(s.ranges[arm], grid), np.asarray(base, float)[None]])
     total = scoring.score_bases(bases, wp.rep_positions, wp.rep_rotations, wp.rep_visited, alpha, s.base_z)
     return float(total[:-1].max()), float(total[-1])
 

@@ -10,7 +10,7 @@ from app import checks, cli, logs
 from app.base_pose import BasePose, ScoredBase
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
-from tests.test_frames import camera_pose, in_camera_frame
+from tests.helpers import camera_pose, in_camera_frame
 
 S = Settings()
 

@@ -4,9 +4,7 @@ A real Viser server runs on a free port; the scene is read off viser's own node 
 (the nodes every browser receives) and the GUI off its handles.
 """
 
-import asyncio
 import re
-import socket
 import threading
 import time
 from dataclasses import replace
@@ -16,15 +14,23 @@ import pytest
 
 from app import clearance
 from app.dashboard import model_panel, replay_panel, server, state
+from app.dashboard.viser_adapter import (
+    FileTransferStartUpload,
+    accept_unknown_clients,
+    deliver,
+    gui_props,
+    gui_update,
+    gui_uuid,
+    node,
+    scene_nodes,
+    set_gui_value_silently,
+    uploads_in_flight,
+    urdf_of,
+)
+from tests.helpers import free_port
 
 TINY = "tiny"  # conftest.tiny_budget
 CART_ERROR = (1.0, 5.0)  # the default cart error [cm, °], as the Cart error control holds it
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +46,7 @@ def _tiny(tiny_budget):
 @pytest.fixture(scope="module")
 def _served(session):
     """One dashboard for the module, and its controls' first values."""
-    d = server.Dashboard(session, port=_free_port())
+    d = server.Dashboard(session, port=free_port())
     assert d.wait_idle(120)
     c, p = d.controls, d.clearance
     # The cart error off (the default is 1 cm, ±5°): the robust pair costs seconds per Optimise, and
@@ -71,7 +77,7 @@ def dash(_served):
 
 
 def _nodes(d, prefix: str) -> set[str]:
-    return {n for n in d.server.scene._handle_from_node_name if n.startswith(prefix)}
+    return {n for n in scene_nodes(d.server) if n.startswith(prefix)}
 
 
 def _optimise(d, budget=TINY):
@@ -85,12 +91,12 @@ def test_the_robots_links_are_sent_as_matte_colours_lit_without_an_environment_m
     import json
     import struct
 
-    nodes = dash.server.scene._handle_from_node_name
-    links = [h for n, h in nodes.items() if n.startswith("/robots/left/") and hasattr(h._impl.props, "glb_data")]
+    nodes = scene_nodes(dash.server)
+    links = [h for n, h in nodes.items() if n.startswith("/robots/left/") and hasattr(gui_props(h), "glb_data")]
     assert len(links) >= 10  # every visual of the PSM
     colours = set()
     for h in links:
-        glb = h._impl.props.glb_data
+        glb = gui_props(h).glb_data
         gltf = json.loads(glb[20:20 + struct.unpack("<I", glb[12:16])[0]])  # the JSON chunk
         (material,) = gltf["materials"]
         pbr = material["pbrMetallicRoughness"]
@@ -104,7 +110,7 @@ def test_the_robots_links_are_sent_as_matte_colours_lit_without_an_environment_m
 def test_the_orientation_arrows_start_at_the_representative_poses_along_their_tool_axes(dash):
     from app.dashboard import scene
 
-    nodes = dash.server.scene._handle_from_node_name
+    nodes = scene_nodes(dash.server)
     shafts, heads = nodes["/pattern/arrows/shafts"], nodes["/pattern/arrows/heads"]
     patterns = [av.pattern for av in dash.last_result.arms.values()]
     tails = np.concatenate([p.rep_positions[p.rep_visited] for p in patterns])
@@ -137,7 +143,7 @@ def test_an_empty_workspace_removes_the_heat_map_and_the_arrows(dash):
     assert "No recorded pose lies inside the workspace box" in dash.controls.g_legend.content
     dash.controls.g_center.value = (0.0, 0.0, 0.0)  # and back: drawn again
     assert dash.live.wait_idle(60)
-    heat = dash.server.scene._handle_from_node_name["/pattern/heat"]
+    heat = node(dash.server, "/pattern/heat")
     drawn = int(re.search(r"heat map (\d+) voxels", dash.controls.g_scene.content).group(1))
     assert len(heat.batched_positions) == drawn > 20
 
@@ -174,11 +180,11 @@ def test_reading_the_controls_and_submitting_is_one_step(dash):
 
     dash.read_view = slow_read
     try:
-        dash.controls.g_alpha._impl.value = 0.2  # as viser sets it before running the callback
+        set_gui_value_silently(dash.controls.g_alpha, 0.2)  # as viser sets it before running the callback
         a = threading.Thread(target=dash.submit_view)
         a.start()
         assert first_read.wait(5)
-        dash.controls.g_alpha._impl.value = 0.9  # a second client moves the slider meanwhile
+        set_gui_value_silently(dash.controls.g_alpha, 0.9)  # a second client moves the slider meanwhile
         b = threading.Thread(target=dash.submit_view)
         b.start()
         a.join()
@@ -281,10 +287,10 @@ def test_the_arm_and_instrument_panel_rescores_and_redraws_each_arm(dash):
     assert res.arms["left"].score == pytest.approx(_exact_score(res, "left", ArmModel.si()), rel=1e-12)
     assert res.arms["left"].score != pytest.approx(before.score, rel=1e-6)  # the Si's joint ranges: other margins
     assert res.arms["right"].score == pytest.approx(_exact_score(res, "right", ArmModel.classic()), rel=1e-12)
-    drawn = dash.scene.robots["left"]._urdf  # the robot drawn is the Si: its joint limits
+    drawn = urdf_of(dash.scene.robots["left"])  # the robot drawn is the Si: its joint limits
     assert drawn.joint_map["outer_insertion"].limit.upper == pytest.approx(0.29)
     assert drawn.joint_map["outer_yaw"].limit.upper == pytest.approx(2.964)
-    assert dash.scene.robots["right"]._urdf.joint_map["outer_insertion"].limit.upper == pytest.approx(0.24)
+    assert urdf_of(dash.scene.robots["right"]).joint_map["outer_insertion"].limit.upper == pytest.approx(0.24)
     assert "**left** Si PSM + LARGE_NEEDLE_DRIVER 420006" in m.g_status.content
     m.g_tool["left"].value = instrument_label(find_instrument("420194"))
     assert dash.wait_idle(120)
@@ -347,7 +353,7 @@ def test_a_bag_sets_the_arm_and_instrument_it_says(dash, tmp_path, motion50):
 
     for arm in ("left", "right"):
         assert res.arms[arm].score == pytest.approx(_exact_score(res, arm, model), rel=1e-12)
-        drawn = shaft(dash.scene.robots[arm]._urdf)
+        drawn = shaft(urdf_of(dash.scene.robots[arm]))
         assert drawn == pytest.approx(shaft(robot.load_urdf(model=model)), abs=1e-12)
         assert drawn - shaft(robot.load_urdf()) == pytest.approx(0.0508, abs=1e-9)  # the S/Si shaft is longer
 
@@ -375,7 +381,7 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
     try:
         assert {"/setup/label_left", "/setup/label_right", "/setup/heading_left", "/setup/separation"} <= \
             _nodes(dash, "/setup/")
-        handles = dash.server.scene._handle_from_node_name
+        handles = scene_nodes(dash.server)
         for arm, g in ghosts.items():
             text = handles[f"/setup/label_{arm}"].text
             assert f"X {g.base.x * 100:.1f} cm  Y {g.base.y * 100:.1f} cm" in text
@@ -439,17 +445,14 @@ def test_a_result_is_never_shown_as_another_recordings(dash):
 
 
 def test_an_oversized_upload_is_refused_when_announced(dash):
-    from viser._messages import FileTransferStartUpload
-
-    uuid = dash.controls.g_upload._impl.uuid
+    uuid = gui_uuid(dash.controls.g_upload)
     msg = FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid="t-big", filename="../../big.csv",
                                   mime_type="text/csv", part_count=25, size_bytes=25 * 2**20)
     ok = FileTransferStartUpload(source_component_uuid=uuid, transfer_uuid="t-ok", filename="fine.csv",
                                  mime_type="text/csv", part_count=1, size_bytes=1000)
-    ws = dash.server._websock_server
     for m in (msg, ok):  # through viser's own dispatch: its handler, then ours
-        asyncio.run_coroutine_threadsafe(ws._handle_incoming_message(0, m), dash.server.get_event_loop()).result(5)
-    transfers = dash.server.gui._current_file_upload_states
+        deliver(dash.server, m)
+    transfers = uploads_in_flight(dash.server)
     assert "t-big" not in transfers  # nothing of it will be buffered
     assert "t-ok" in transfers
     transfers.pop("t-ok")
@@ -484,7 +487,7 @@ def test_uploads_are_named_by_file_and_bounded(session):
 @pytest.mark.slow
 def test_the_recording_frame_control_places_the_data_and_says_how(dash):
     assert dash.controls.g_frame_note.content.startswith("Frame: world frame as marked")
-    assert dash.server.scene._handle_from_node_name["/frame/approach"] is not None
+    assert node(dash.server, "/frame/approach") is not None
     dash.controls.g_frame.value = "camera"  # wrong for these world-frame files: up = −z flips them over
     assert dash.live.wait_idle(60)
     assert "camera convention" in dash.controls.g_frame_note.content
@@ -554,9 +557,9 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     cur, opt = r.replays["left"]
     assert opt is not None  # the ghost follows the optimum's replay
     i = int(np.searchsorted(cur.t, r.time))
-    before = (dash.scene.robots["left"]._urdf.cfg.copy(), dash.scene.ghosts["left"]._urdf.cfg.copy())
+    before = (urdf_of(dash.scene.robots["left"]).cfg.copy(), urdf_of(dash.scene.ghosts["left"]).cfg.copy())
     time.sleep(0.5)
-    after = (dash.scene.robots["left"]._urdf.cfg.copy(), dash.scene.ghosts["left"]._urdf.cfg.copy())
+    after = (urdf_of(dash.scene.robots["left"]).cfg.copy(), urdf_of(dash.scene.ghosts["left"]).cfg.copy())
     assert not np.allclose(before[0], after[0]) and not np.allclose(before[1], after[1])
     assert r.fps >= 20 and r.g_time.value > 1.5
     assert i < len(cur.t)
@@ -575,8 +578,8 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     assert r.time == paused_at and r.g_play.label == "Play"
     assert r.g_time.value == pytest.approx(paused_at, abs=1e-3)
     j = max(int(np.searchsorted(cur.t, paused_at, side="right")) - 1, 0)  # the last sample at or before it
-    np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6], cur.q[j] if cur.reachable[j] else
-                               dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)
+    np.testing.assert_allclose(urdf_of(dash.scene.robots["left"]).cfg[:6], cur.q[j] if cur.reachable[j] else
+                               urdf_of(dash.scene.robots["left"]).cfg[:6], atol=1e-12)
     assert {"/replay/path/left", "/replay/path/right"} <= _nodes(dash, "/replay/path/")
     r.jump_to_worst()
     assert r.wait_idle(30)
@@ -750,11 +753,11 @@ def test_after_alpha_changes_the_panel_the_set_up_view_and_the_export_agree_and_
     assert dash.controls.g_place_again.visible
     dash.setup.toggle()
     try:
-        labels = [dash.server.scene._handle_from_node_name[f"/setup/label_{arm}"].text for arm in ("left", "right")]
+        labels = [node(dash.server, f"/setup/label_{arm}").text for arm in ("left", "right")]
         for arm, text in zip(("left", "right"), labels):
             b = rec.bases[arm]
             assert f"X {b.x * 100:.1f} cm  Y {b.y * 100:.1f} cm" in text
-        stale = dash.server.scene._handle_from_node_name["/setup/stale"].text
+        stale = node(dash.server, "/setup/stale").text
         assert "NOT FOR THE SETTINGS ON SCREEN" in stale and "α 0.50 (on screen: 0.90)" in stale
         assert not dash.scene.robot_frames["left"].visible and not dash.scene.pattern_frames[0].visible
     finally:
@@ -787,7 +790,7 @@ def compile_held(monkeypatch):
 def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, compile_held):
     from app import scoring
 
-    d = server.Dashboard(session, port=_free_port())
+    d = server.Dashboard(session, port=free_port())
     try:
         deadline = time.monotonic() + 120
         while scoring.COMPILE_NOTE not in d.controls.g_status.content and time.monotonic() < deadline:
@@ -869,8 +872,8 @@ def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
     dash.redraw()
     for arm in ("left", "right"):
         assert dash.scene.ghost_frames[arm].visible
-        np.testing.assert_allclose(dash.scene.ghosts[arm]._urdf.cfg[:6], expected[arm], atol=1e-12)
-        np.testing.assert_allclose(dash.scene.robots[arm]._urdf.cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
+        np.testing.assert_allclose(urdf_of(dash.scene.ghosts[arm]).cfg[:6], expected[arm], atol=1e-12)
+        np.testing.assert_allclose(urdf_of(dash.scene.robots[arm]).cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
     assert dash.pair_view is not None and dash.pair_view.view == view
     assert "Clearance as drawn" in dash.clearance.g_readout.content
 
@@ -881,19 +884,15 @@ def test_a_bad_number_typed_into_any_box_is_refused_restored_and_never_computed(
     at its last good value; the log holds one-line warnings and no traceback."""
     import logging
 
-    from viser._messages import GuiUpdateMessage
-
     handles = [*dash.controls.numbers(), *dash.clearance.numbers()]
     submitted = []
     real_submit = dash.live.submit
     dash.live.submit = lambda view: submitted.append(view) or real_submit(view)
-    ws = dash.server._websock_server
     # A page that typed it: viser runs the callbacks of a known client only.
-    monkeypatch.setattr(dash.server.gui, "_resolve_client", lambda client_id: object())
+    accept_unknown_clients(monkeypatch, dash.server)
 
     def send(h, value):
-        msg = GuiUpdateMessage(h._impl.uuid, {"value": value})
-        asyncio.run_coroutine_threadsafe(ws._handle_incoming_message(0, msg), dash.server.get_event_loop()).result(10)
+        deliver(dash.server, gui_update(h, value))
 
     def restored(h, good) -> bool:  # the callbacks run on viser's thread pool: wait for their effect
         deadline = time.monotonic() + 30
@@ -940,7 +939,7 @@ def test_a_bag_opens_from_the_data_folder_and_nothing_outside_it(tmp_path, motio
     secret.mkdir()
     (secret / "s.csv").write_text("t,arm,x,y,z,qx,qy,qz,qw\n")
     bagwrite.write(data / "lab_bag", *motion50, suj_rate_hz=5.0)
-    d = server.Dashboard(state.Session(), port=_free_port(), data=DataFolder(data))
+    d = server.Dashboard(state.Session(), port=free_port(), data=DataFolder(data))
     try:
         assert d.wait_idle(120)
         p = d.data
@@ -975,7 +974,7 @@ def test_the_replay_path_never_bridges_a_break_and_a_gap_holds_the_arm(dash):
     assert r.wait_idle(60)
     traj = r._trajectory("left")
     assert len(traj.breaks) == 8
-    segs = dash.server.scene._handle_from_node_name["/replay/path/left"].points  # (k, 2, 3) float32
+    segs = node(dash.server, "/replay/path/left").points  # (k, 2, 3) float32
     sample = lambda p: np.argmin(np.linalg.norm(traj.positions[:, None] - p[None], axis=2), axis=0)  # noqa: E731
     piece = np.searchsorted(traj.breaks, np.column_stack([sample(segs[:, 0]), sample(segs[:, 1])]), side="right")
     assert len(segs) > 100 and np.all(piece[:, 0] == piece[:, 1])  # each segment within one recording
@@ -986,8 +985,8 @@ def test_the_replay_path_never_bridges_a_break_and_a_gap_holds_the_arm(dash):
     assert replay_panel._gaps_at({"left": (gapped, None)}, cur.t[50]) == {}
     r.seek(mid)
     assert r.wait_idle(30)
-    np.testing.assert_allclose(dash.scene.robots["left"]._urdf.cfg[:6],
-                               cur.q[99] if cur.reachable[99] else dash.scene.robots["left"]._urdf.cfg[:6], atol=1e-12)
+    drawn = urdf_of(dash.scene.robots["left"]).cfg[:6]
+    np.testing.assert_allclose(drawn, cur.q[99] if cur.reachable[99] else drawn, atol=1e-12)
 
 
 def test_the_timeline_shows_both_arms_in_seconds_with_bands_as_the_text_says_before_play(dash):

@@ -8,6 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from app import checks, frames, logs
 from app.resources import SAMPLE_LOGS
+from tests.helpers import camera_pose, in_camera_frame
 
 OPERATORS = ("operator_a", "operator_b", "operator_c", "operator_d")
 
@@ -18,18 +19,6 @@ def _angle_deg(a, b) -> float:
 
 def _rotation_angle_deg(R) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
-
-
-def camera_pose(tilt_deg: float, yaw_deg: float) -> np.ndarray:
-    """R_camera_world of an endoscope looking down into the scene, tilted from the vertical."""
-    R_world_camera = (Rotation.from_euler("z", yaw_deg, degrees=True)
-                      * Rotation.from_euler("x", 180.0 - tilt_deg, degrees=True)).as_matrix()
-    return R_world_camera.T
-
-
-def in_camera_frame(rec: logs.Recording, R_cam_world, offset=(0.02, -0.05, 0.3)) -> dict:
-    return {arm: logs.Trajectory(t.t, t.positions @ R_cam_world.T + np.asarray(offset), R_cam_world @ t.rotations)
-            for arm, t in rec.arms.items()}
 
 
 @pytest.fixture(scope="module")

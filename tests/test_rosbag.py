@@ -9,6 +9,7 @@ from app import kinematics as kin
 from app import logs, replay
 from app.arm_model import ArmModel
 from app.base_pose import base_transform
+from app.dashboard.viser_adapter import node
 from app.logs import bagwrite, rosbag
 from app.logs.recording import Trajectory
 from app.resources import SAMPLE_LOGS
@@ -304,7 +305,7 @@ def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_bud
         c.g_budget.value = tiny_budget
         d.submit_optimum()
         assert d.wait_idle(300) and d.optimum is not None
-        segs = d.server.scene._handle_from_node_name["/moves"].points  # (arms, 2, 3): recorded port → ghost port
+        segs = node(d.server, "/moves").points  # (arms, 2, 3): recorded port → ghost port
         for k, arm in enumerate(("left", "right")):
             g = d.drawn_ghosts[arm].base
             np.testing.assert_allclose(segs[k, 0, :2], bases[arm][:2], atol=1e-6)

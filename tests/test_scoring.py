@@ -9,32 +9,12 @@ from scipy.spatial.transform import Rotation
 from app import kinematics as kin
 from app import scoring
 from app.arm_model import ArmModel
+from tests.helpers import T_world_base as _T_world_base
+from tests.helpers import scoring_scene as _scene
 
 CLASSIC = ArmModel.classic()
 
 BACKENDS = ["numpy"] + (["numba"] if scoring.HAVE_NUMBA else [])
-
-
-def _T_world_base(x, y, theta, z):
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("z", theta).as_matrix()
-    T[:3, 3] = [x, y, z]
-    return T
-
-
-def _scene(n_poses=120, n_bases=60, seed=0):
-    """Poses reachable from a nominal base; bases scattered around it."""
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(CLASSIC.q_min, CLASSIC.q_max, size=(n_poses, 6))
-    q[:, 2] = rng.uniform(0.07, 0.2, n_poses)
-    T_world = _T_world_base(0.05, -0.02, 0.3, 0.15) @ kin.fk(q)
-    bases = np.column_stack([
-        0.05 + rng.uniform(-0.08, 0.08, n_bases),
-        -0.02 + rng.uniform(-0.08, 0.08, n_bases),
-        0.3 + rng.uniform(-0.6, 0.6, n_bases),
-    ])
-    visited = rng.random(n_poses) < 0.6
-    return bases, T_world[:, :3, 3], T_world[:, :3, :3], visited
 
 
 def _loop_reference(bases, positions, rotations, visited, alpha, base_z):
@@ -277,7 +257,7 @@ def test_two_threads_score_at_once_under_the_workqueue_layer():
 
     code = """
 import threading, numpy as np, numba
-from tests.test_scoring import _scene
+from tests.helpers import scoring_scene as _scene
 from app import scoring
 bases, p, R, visited = _scene(n_poses=120, n_bases=6000, seed=4)
 ref = scoring.score_bases(bases, p, R, visited, 0.5, 0.15)

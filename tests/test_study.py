@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from app import cli, pipeline, study
+from app.dashboard.viser_adapter import node, scene_nodes
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
@@ -190,7 +191,7 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
         assert "From the study test" in d.controls.g_optimum.content
         d.study.g_all.value = True
         assert d.wait_idle(60)
-        nodes = set(d.server.scene._handle_from_node_name)
+        nodes = set(scene_nodes(d.server))
         assert {f"/study/{op}: {arm}" for op in ("operator_a", "operator_b", "team") for arm in ("left", "right")} \
             <= nodes
         assert "operator_a" in d.study.g_legend.content and "operator_b" in d.study.g_legend.content
@@ -198,12 +199,12 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
         _, team_pair = results.team_pair(0.5)
         assert team_pair["feasible"] and set(results.team(0.5)) == {"left", "right"}
         for arm in ("left", "right"):  # the team pair's bases, which keep the clearance for both operators
-            frame = d.server.scene._handle_from_node_name[f"/study/team: {arm}"]
+            frame = node(d.server, f"/study/team: {arm}")
             b = team_pair["bases"][arm]
             assert tuple(frame.position[:2]) == pytest.approx((b["x"], b["y"]), abs=1e-9)
         d.study.g_all.value = False
         assert d.wait_idle(60)
-        assert not {n for n in d.server.scene._handle_from_node_name if n.startswith("/study/")}
+        assert not {n for n in scene_nodes(d.server) if n.startswith("/study/")}
     finally:
         d.stop()
 

@@ -16,10 +16,9 @@ from collections import deque
 import numpy as np
 import viser
 from scipy.spatial.transform import Rotation
-from viser._messages import FileTransferStartUpload
 
-from app import logs, scoring
-from app.dashboard import figures, readouts, state
+from app import logs, scoring, study
+from app.dashboard import figures, readouts, state, viser_adapter
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls, NumberGuard, base_to_controls
 from app.dashboard.data_panel import DataPanel
@@ -111,7 +110,7 @@ class Dashboard:
         # viser buffers a whole upload before on_upload fires; refuse an oversized one as soon as
         # the browser announces its size. (viser has no public hook for this: the handler sits
         # beside viser's own on the websocket, and drops the transfer viser just registered.)
-        self.server._websock_server.register_handler(FileTransferStartUpload, self._refuse_oversized_upload)
+        viser_adapter.on_upload_announced(self.server, self._refuse_oversized_upload)
         self.submit_view()
 
     def workers(self) -> list:
@@ -263,10 +262,10 @@ class Dashboard:
             self.notify("Older recordings dropped", f"At most {MAX_UPLOADS} uploaded or opened recordings are kept; "
                         "dropped: " + ", ".join(dropped), client=client)
 
-    def _refuse_oversized_upload(self, client_id, message: FileTransferStartUpload) -> None:
+    def _refuse_oversized_upload(self, client_id, message: viser_adapter.FileTransferStartUpload) -> None:
         if message.size_bytes <= MAX_UPLOAD_BYTES:
             return
-        getattr(self.server.gui, "_current_file_upload_states", {}).pop(message.transfer_uuid, None)
+        viser_adapter.drop_upload(self.server, message.transfer_uuid)
         client = self.server.get_clients().get(client_id)
         if client is not None:
             self.notify("Could not read the recording",
@@ -621,8 +620,6 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
     data = DataFolder(data_dir) if data_dir is not None else None
     results = None
     if study_dir is not None:
-        from app import study
-
         results = study.load_results(study_dir)
         session = study_session(results, read_options)
     else:
