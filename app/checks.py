@@ -61,7 +61,7 @@ def range_limit_warnings(arm: str, pose, settings, what: str = "the optimum's") 
 def result_warnings(arm: str, result, settings) -> list[str]:
     """Low reachability, an optimum on a range limit, and improvements that mean nothing.
 
-    result: an :class:`app.optimize.ArmResult`; settings: the :class:`app.settings.Settings`
+    result: an :class:`app.arm_result.ArmResult`; settings: the :class:`app.settings.Settings`
     it was computed with (its base range and grid step).
     """
     out = []

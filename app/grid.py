@@ -11,6 +11,10 @@ from scipy import ndimage
 
 from app.settings import BaseRange
 
+#: The exact coarse grid the answer scores (app.optimize.answer_arm), and the robust, team and pair
+#: searches with it: ANSWER_GRID³ bases over the range.
+ANSWER_GRID = 32
+
 
 def normalise(bases: np.ndarray, rng_: BaseRange) -> np.ndarray:
     """(M, 3) bases (X [m], Y [m], Θ [rad]) → [-1, 1]³ over the range."""

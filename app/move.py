@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from app import kinematics as kin
-from app import optimize, replay
+from app import replay
 from app.base_pose import BasePose
+from app.scorer import Scorer
 
 #: The paper's base is upright. A recorded RCM tilted more than this is scored on its tilted
 #: mount (recorded_tilts: Settings.base_tilt); one tilted less, as upright.
@@ -52,7 +53,7 @@ def recommended_moves(recorded: dict, bases: dict, scores: dict, patterns: dict,
     both = {}
     for arm in recommended:
         r = recorded[arm]
-        at_recorded = optimize.Scorer(patterns[arm], settings.replace(base_z=r["height_m"]), arm)(
+        at_recorded = Scorer(patterns[arm], settings.replace(base_z=r["height_m"]), arm)(
             BasePose.from_dict(r).to_array()[None])[0]
         both[arm] = (at_recorded, scores[arm])
     moves = setup_moves(recorded, recommended, settings.base_z, both)

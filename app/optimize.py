@@ -23,21 +23,24 @@ from __future__ import annotations
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from app import checks, robust, scoring, surrogates
+from app import checks, maps, robust, scoring, surrogates
 from app import tolerance as tol
+from app.arm_result import ArmResult
 from app.base_pose import BasePose, ScoredBase
 from app.errors import Cancelled
-from app.grid import grid_bases, local_maxima, normalise, refine, uniform_bases
+from app.grid import ANSWER_GRID, grid_bases, local_maxima, normalise, refine, uniform_bases
 from app.pattern import WorkingPattern
 from app.progress import DONE, Progress
+from app.scorer import Scorer
 from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
 MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLPs train in child processes
+
+
 #: The stages of the exact answer (answer_arm): the first ones of STAGE_WEIGHTS.
 ANSWER_STAGES = ("answer grid", "answer refinement", "tolerance", "robust optimum")
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
@@ -58,129 +61,13 @@ STAGE_WEIGHTS = {
 }
 
 
-# --------------------------------------------------------------------------- results
-
-
-@dataclass
-class ArmResult:
-    """One arm's optimisation. From :func:`answer_arm` (``surrogates`` False) it holds the
-    exact answer alone: ``optimum`` is None, ``regressors`` empty and the contour has no
-    predicted map; :func:`optimize_arm` adds the paper's surrogate pipeline."""
-
-    arm: str
-    optimum: ScoredBase | None  # surrogate optimum (with predicted)
-    refined: ScoredBase  # the recommended base (with start: where its refinement began)
-    grid_exact_best: ScoredBase  # (with checked: the bases the exact grid scored)
-    regressors: dict  # name → {rmse, sd}
-    best_model: str | None
-    reachability: float  # at the refined optimum, training pattern
-    contour: dict  # theta_deg, x (R,), y (R,), exact (R, R), predicted (R, R) or None
-    random: dict | None = None
-    timings_s: dict = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)  # app.checks.result_warnings
-    alpha: float = 0.5  # the α of the optimum, Table I and the contour
-    # How far off the refined base may be, one per settings.tolerance_levels (app.tolerance).
-    tolerance: list[tol.Tolerance] = field(default_factory=list)
-    # With settings.cart_error: the robust base against the refined one (app.robust); else None.
-    robust: robust.RobustResult | None = None
-    # The exactly scored bases (the answer's grid and refinements, the surrogate stage's
-    # exact_candidates) with both parts of their score, so the exact optimum at any α is one
-    # argmax away (grid_optimum); not in JSON.
-    candidates: np.ndarray | None = field(default=None, repr=False)  # (K, 3)
-    candidate_parts: np.ndarray | None = field(default=None, repr=False)  # (K, 2)
-
-    @property
-    def surrogates(self) -> bool:
-        """Whether the paper's surrogates ran (Table I, surrogate optimum), or this is the answer alone."""
-        return self.optimum is not None
-
-    def optimum_at(self, alpha: float) -> ScoredBase:
-        """The arm's own exact optimum at weight ``alpha``, what every view of the result
-        shows: the refined optimum at the result's α (and where no exact grid was kept, as in
-        a study's result), else the best exact candidate at ``alpha`` (:meth:`grid_optimum`)."""
-        if np.isclose(alpha, self.alpha) or self.candidates is None:
-            return self.refined
-        return self.grid_optimum(alpha)
-
-    def grid_optimum(self, alpha: float) -> ScoredBase:
-        """The best exactly scored candidate at weight ``alpha`` (a grid base, or a refined one
-        at one of ANSWER_ALPHAS), scored at ``alpha``."""
-        if self.candidates is None:
-            raise ValueError(f"{self.arm} arm: the result holds no exact grid")
-        total = scoring.combine(self.candidate_parts, alpha)
-        i = int(np.argmax(total))
-        return ScoredBase(BasePose.from_array(self.candidates[i]), float(total[i]), alpha=float(alpha))
-
-    @classmethod
-    def from_dict(cls, arm: str, d: dict, alpha: float) -> ArmResult:
-        """An ArmResult from its JSON (``to_dict`` plus ``contour`` and ``timings_s``, as a
-        study job stores it). It holds no exact grid: ``grid_optimum`` is not available."""
-        c = d.get("contour") or {}
-        contour = {k: (np.asarray(v, dtype=float) if isinstance(v, list) else v) for k, v in c.items()}
-        optimum = ScoredBase.from_dict(d["optimum"]) if d.get("optimum") else None
-        return cls(arm=arm, optimum=optimum, refined=ScoredBase.from_dict(d["refined"]),
-                   grid_exact_best=ScoredBase.from_dict(d["grid_exact_best"]),
-                   regressors=d.get("regressors", {}), best_model=d.get("best_model"), reachability=d["reachability"],
-                   contour=contour, random=d.get("random"), timings_s=d.get("timings_s", {}),
-                   warnings=list(d.get("warnings", [])), alpha=float(alpha),
-                   tolerance=[tol.Tolerance.from_dict(t, BasePose.from_dict(d["refined"]).to_array())
-                              for t in d.get("tolerance", [])],
-                   robust=robust.RobustResult.from_dict(d["robust"]) if d.get("robust") else None)
-
-    def to_dict(self) -> dict:
-        d = {
-            "optimum": None if self.optimum is None else self.optimum.to_dict(),
-            "refined": self.refined.to_dict(),
-            "grid_exact_best": self.grid_exact_best.to_dict(),
-            "regressors": self.regressors,
-            "best_model": self.best_model,
-            "surrogates": self.surrogates,
-            "reachability": self.reachability,
-            "warnings": self.warnings,
-            "tolerance": [t.to_dict() for t in self.tolerance],
-        }
-        if self.random is not None:
-            d["random"] = self.random
-        if self.robust is not None:
-            d["robust"] = self.robust.to_dict()
-        return d
-
-
-class Scorer:
-    """The exact score for one arm's pattern under the settings: at their α (call), or both
-    parts (``parts``); on the arm's mount (settings.tilt(arm)), for the arm's model
-    (settings.arm_model(arm)). arm may be left out only where the settings tilt no arm and set no
-    arm's model."""
-
-    def __init__(self, pattern: WorkingPattern, settings: Settings, arm: str | None = None):
-        if arm is None and (settings.base_tilt or settings.arm_models):
-            raise ValueError("Scorer: the settings tilt an arm's mount or set an arm's model: say which arm this is")
-        self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
-        self.weights = pattern.weights(settings.weighting)
-        self.settings = settings
-        self.tilt = None if arm is None else settings.tilt(arm)
-        self.model = settings.arm_model(arm)
-
-    def parts(self, bases, progress=None, cancel=None):
-        s = self.settings
-        return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
-                                   min_shaft_distance=s.min_shaft_distance, weights=self.weights,
-                                   progress=progress, cancel=cancel, tilt=self.tilt, model=self.model)
-
-    def __call__(self, bases, progress=None, cancel=None):
-        return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)
-
-    def reachability(self, base) -> float:
-        s = self.settings
-        return scoring.reachability(base, self.p, self.R, s.base_z, min_shaft_distance=s.min_shaft_distance,
-                                    tilt=self.tilt, model=self.model)
-
-
 #: Up to this many grid bases, the exact grid is the whole grid.
 EXACT_FULL_GRID = 65_536
 #: Beyond it: for each of these α, the surrogate's best bases …
 EXACT_ALPHAS = np.linspace(0.0, 1.0, 11)
 EXACT_TOP = 4_096
+
+
 #: … plus every k-th grid point along each axis, so that a surrogate wrong somewhere
 #: cannot hide a region from the exact check.
 EXACT_COARSE = 20
@@ -207,12 +94,13 @@ def exact_candidates(pred_parts: np.ndarray, grid: int, i_opt: int) -> np.ndarra
     return np.unique(np.concatenate(picks))
 
 
-#: The answer (:func:`answer_arm`): the exact score on an ANSWER_GRID³ grid of the range …
-ANSWER_GRID = 32
+#: The answer (:func:`answer_arm`): the exact score on an ANSWER_GRID³ grid of the range (app.grid) …
 #: … then exact refinement of its best local maxima: ANSWER_STARTS at the settings' α, and
 #: one at each of ANSWER_ALPHAS, so that the exact optimum at any α is at hand (grid_optimum).
 ANSWER_STARTS = 4
 ANSWER_ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
 #: The surrogate stage replaces the answer only with a base better by more than this (score;
 #: results are reported to 0.1): the placement a user saw first does not move a millimetre for
 #: nothing, nor does the pair search run again.
@@ -281,7 +169,7 @@ def answer_arm(arm: str, pattern: WorkingPattern, settings: Settings, progress=N
     timings["answer_refine"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    contour = contour_data(score, None, rng_, best[2], settings.contour_resolution)
+    contour = maps.contour(score, None, rng_, best[2], settings.contour_resolution)
     timings["contour"] = time.perf_counter() - t0
     stage("tolerance", 0.0)
     t0 = time.perf_counter()
@@ -330,6 +218,127 @@ def robust_at(score, settings: Settings, rng_: BaseRange, nominal, grid=None, to
     return robust.robust_optimum(score, grid, total, (n,) * 3, rng_, error, nominal)
 
 
+class _Stages:
+    """One arm's optimisation in progress: its progress reports, cancel checks and stage timings [s]."""
+
+    def __init__(self, arm: str, progress, cancel):
+        self.arm, self.progress, self.cancel = arm, progress, cancel
+        self.timings: dict = {}
+
+    def report(self, name: str):
+        """progress(fraction) for the stage ``name``."""
+        def report(fraction):
+            if self.progress is not None:
+                self.progress(Progress(self.arm, name, float(fraction)))
+        return report
+
+    def check(self) -> None:
+        if self.cancel is not None and self.cancel():
+            raise Cancelled("optimisation cancelled")
+
+    def timed(self, name: str, t0: float) -> None:
+        self.timings[name] = time.perf_counter() - t0
+
+
+def _dataset(run: _Stages, score: Scorer, rng_: BaseRange, rng, settings: Settings):
+    """Dataset D (paper §III-C): settings.samples uniform bases with both parts of their exact
+    score, so the surrogates serve every α: (X normalised (M, 3), Y parts (M, 2), y at α (M,),
+    held-out indices, training indices)."""
+    t0 = time.perf_counter()
+    bases = uniform_bases(settings.samples, rng_, rng)
+    Y = score.parts(bases, progress=run.report("sampling scores"), cancel=run.cancel)
+    y = scoring.combine(Y, settings.alpha)
+    X = normalise(bases, rng_)
+    n_hold = max(1, int(round(settings.holdout_fraction * len(X))))
+    perm = rng.permutation(len(X))
+    run.timed("sampling", t0)
+    return X, Y, y, perm[:n_hold], perm[n_hold:]
+
+
+def _fit_surrogates(run: _Stages, settings: Settings, X, Y, y, hold, train, mlp_subprocess: bool):
+    """LASSO, SVR and the MLP fitted on the training part, and Table I (held-out RMSE and SD at
+    the settings' α): (table, the best model's name, name → fitted model)."""
+    models = {
+        "lasso": surrogates.lasso(settings.lasso_alpha),
+        "svr": surrogates.SubsampledSVR(C=settings.svr_c, epsilon=settings.svr_epsilon,
+                                        max_train=settings.svr_max_train, random_state=settings.seed),
+        "mlp": surrogates.mlp(hidden=settings.mlp_hidden, lr=settings.mlp_lr, epochs=settings.mlp_epochs,
+                              batch=settings.mlp_batch, random_state=settings.seed, subprocess=mlp_subprocess),
+    }
+    table = {}
+    for name, model in models.items():
+        run.check()
+        t0 = time.perf_counter()
+        run.report(f"fitting {name}")(0.0)
+        if name == "mlp":
+            model.fit(X[train], Y[train], progress=run.report("fitting mlp"), cancel=run.cancel)
+        else:
+            model.fit(X[train], Y[train])
+        run.report(f"fitting {name}")(1.0)
+        resid = scoring.combine(model.predict(X[hold]), settings.alpha) - y[hold]  # Table I at the chosen α
+        table[name] = {"rmse": float(np.sqrt(np.mean(resid**2))), "sd": float(np.std(resid))}
+        run.timed(f"fit_{name}", t0)
+    best = min(table, key=lambda k: table[k]["rmse"])
+    return table, best, models
+
+
+def _surrogate_search(run: _Stages, model, rng_: BaseRange, settings: Settings):
+    """The surrogate over the settings.grid³ grid, both parts predicted (so any α): (grid (G, 3),
+    predicted parts (G, 2), predicted score at α (G,), index of its optimum)."""
+    t0 = time.perf_counter()
+    grid = grid_bases(rng_, settings.grid)
+    pred_parts = np.empty((len(grid), 2))
+    report = run.report("surrogate grid search")
+    for start in range(0, len(grid), GRID_CHUNK):
+        run.check()
+        pred_parts[start : start + GRID_CHUNK] = model.predict(normalise(grid[start : start + GRID_CHUNK], rng_))
+        report(min(1.0, (start + GRID_CHUNK) / len(grid)))
+    pred = scoring.combine(pred_parts, settings.alpha)
+    run.timed("grid_surrogate", t0)
+    return grid, pred_parts, pred, int(np.argmax(pred))
+
+
+def _exact_grid(run: _Stages, score: Scorer, grid, pred_parts, i_opt: int, settings: Settings):
+    """The exact score of the grid bases that can hold the optimum (:func:`exact_candidates`):
+    (their indices, their parts (K, 2), their score at α (K,), the index of the best)."""
+    t0 = time.perf_counter()
+    cand = exact_candidates(pred_parts, settings.grid, i_opt)
+    cand_parts = score.parts(grid[cand], progress=run.report("exact grid"), cancel=run.cancel)
+    exact = scoring.combine(cand_parts, settings.alpha)
+    run.timed("grid_exact", t0)
+    return cand, cand_parts, exact, int(cand[int(np.argmax(exact))])
+
+
+def _refined(run: _Stages, score: Scorer, starts: dict, rng_: BaseRange, grid: int, answer: ArmResult | None):
+    """Exact refinement from each start (name → base), the better kept; the answer's refined base
+    stays unless beaten by more than ANSWER_KEPT_WITHIN: (base (3,), exact score, start's name)."""
+    t0 = time.perf_counter()
+    run.check()
+    refined = {name: refine(score, b, rng_, grid) for name, b in starts.items()}
+    best = max(refined, key=lambda k: refined[k][1])
+    if answer is not None and refined[best][1] <= answer.refined.exact + ANSWER_KEPT_WITHIN:
+        best = answer.refined.start
+        refined[best] = (answer.refined.to_array(), answer.refined.exact)
+    run.timed("refine", t0)
+    return (*refined[best], best)
+
+
+def _how_far_off(run: _Stages, score: Scorer, settings: Settings, rng_: BaseRange, base, exact: float,
+                 answer: ArmResult | None):
+    """The tolerance at the refined base and its robust alternative, or the answer's where its
+    base was kept (answer None otherwise): (tolerances, RobustResult or None)."""
+    if answer is not None:
+        return answer.tolerance, answer.robust
+    t0 = time.perf_counter()
+    tolerance = tol.tolerances(score, base, settings.tolerance_levels, reference=exact)
+    run.timed("tolerance", t0)
+    t0 = time.perf_counter()
+    robust_result = robust_at(score, settings, rng_, base)
+    if robust_result is not None:
+        run.timed("robust", t0)
+    return tolerance, robust_result
+
+
 def optimize_arm(
     arm: str,
     pattern: WorkingPattern,
@@ -352,109 +361,23 @@ def optimize_arm(
     rng_ = settings.ranges[arm]
     rng = np.random.default_rng(settings.seed)
     score = Scorer(pattern, settings, arm)
-    timings = {}
+    run = _Stages(arm, progress, cancel)
 
-    def stage(name):
-        def report(fraction):
-            if progress is not None:
-                progress(Progress(arm, name, float(fraction)))
-        return report
-
-    def check():
-        if cancel is not None and cancel():
-            raise Cancelled("optimisation cancelled")
-
-    alpha = settings.alpha
-
-    # 1. Dataset D: both parts of the score, so the surrogates serve every α.
-    t0 = time.perf_counter()
-    bases = uniform_bases(settings.samples, rng_, rng)
-    Y = score.parts(bases, progress=stage("sampling scores"), cancel=cancel)
-    y = scoring.combine(Y, alpha)
-    X = normalise(bases, rng_)
-    n_hold = max(1, int(round(settings.holdout_fraction * len(X))))
-    perm = rng.permutation(len(X))
-    hold, train = perm[:n_hold], perm[n_hold:]
-    timings["sampling"] = time.perf_counter() - t0
-
-    # 2. Regressors, Table I.
-    models = {
-        "lasso": surrogates.lasso(settings.lasso_alpha),
-        "svr": surrogates.SubsampledSVR(C=settings.svr_c, epsilon=settings.svr_epsilon,
-                                        max_train=settings.svr_max_train, random_state=settings.seed),
-        "mlp": surrogates.mlp(hidden=settings.mlp_hidden, lr=settings.mlp_lr, epochs=settings.mlp_epochs,
-                              batch=settings.mlp_batch, random_state=settings.seed, subprocess=mlp_subprocess),
-    }
-    table = {}
-    for name, model in models.items():
-        check()
-        t0 = time.perf_counter()
-        stage(f"fitting {name}")(0.0)
-        if name == "mlp":
-            model.fit(X[train], Y[train], progress=stage("fitting mlp"), cancel=cancel)
-        else:
-            model.fit(X[train], Y[train])
-        stage(f"fitting {name}")(1.0)
-        resid = scoring.combine(model.predict(X[hold]), alpha) - y[hold]  # Table I at the chosen α
-        table[name] = {"rmse": float(np.sqrt(np.mean(resid**2))), "sd": float(np.std(resid))}
-        timings[f"fit_{name}"] = time.perf_counter() - t0
-    best_name = min(table, key=lambda k: table[k]["rmse"])
-    best_model = models[best_name]
-
-    # 3. Surrogate optimum on the grid (both parts predicted, so any α), then exact checks.
-    t0 = time.perf_counter()
-    grid = grid_bases(rng_, settings.grid)
-    pred_parts = np.empty((len(grid), 2))
-    report = stage("surrogate grid search")
-    for start in range(0, len(grid), GRID_CHUNK):
-        check()
-        pred_parts[start : start + GRID_CHUNK] = best_model.predict(normalise(grid[start : start + GRID_CHUNK], rng_))
-        report(min(1.0, (start + GRID_CHUNK) / len(grid)))
-    pred = scoring.combine(pred_parts, alpha)
-    i_opt = int(np.argmax(pred))
+    X, Y, y, hold, train = _dataset(run, score, rng_, rng, settings)
+    table, best_name, models = _fit_surrogates(run, settings, X, Y, y, hold, train, mlp_subprocess)
+    grid, pred_parts, pred, i_opt = _surrogate_search(run, models[best_name], rng_, settings)
     b_opt = grid[i_opt]
     exact_opt = float(score(b_opt[None])[0])
-    timings["grid_surrogate"] = time.perf_counter() - t0
-
+    cand, cand_parts, exact_grid, i_best = _exact_grid(run, score, grid, pred_parts, i_opt, settings)
+    b_ref, exact_ref, refined_from = _refined(run, score, {"surrogate optimum": b_opt, "exact grid best": grid[i_best]},
+                                              rng_, settings.grid, answer)
     t0 = time.perf_counter()
-    cand = exact_candidates(pred_parts, settings.grid, i_opt)
-    cand_parts = score.parts(grid[cand], progress=stage("exact grid"), cancel=cancel)
-    exact_grid = scoring.combine(cand_parts, alpha)
-    i_best = int(cand[int(np.argmax(exact_grid))])
-    timings["grid_exact"] = time.perf_counter() - t0
-
-    # Refine from the surrogate's optimum and from the exact grid's best; keep the better.
-    t0 = time.perf_counter()
-    check()
-    starts = {"surrogate optimum": b_opt, "exact grid best": grid[i_best]}
-    refined = {name: refine(score, b, rng_, settings.grid) for name, b in starts.items()}
-    refined_from = max(refined, key=lambda k: refined[k][1])
-    if answer is not None:
-        f = answer.refined
-        if refined[refined_from][1] <= f.exact + ANSWER_KEPT_WITHIN:
-            refined_from = f.start
-            refined[refined_from] = (f.to_array(), f.exact)
-    b_ref, exact_ref = refined[refined_from]
-    timings["refine"] = time.perf_counter() - t0
-
-    # 4. Contour data at the optimum's Θ, and how far off the optimum may be.
-    t0 = time.perf_counter()
-    contour = contour_data(score, best_model, rng_, b_ref[2], settings.contour_resolution)
-    timings["contour"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    if answer is not None and refined_from == answer.refined.start:
-        tolerance = answer.tolerance
-    else:
-        tolerance = tol.tolerances(score, b_ref, settings.tolerance_levels, reference=exact_ref)
-        timings["tolerance"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    if answer is not None and refined_from == answer.refined.start:
-        robust_result = answer.robust
-    else:
-        robust_result = robust_at(score, settings, rng_, b_ref)
-        if robust_result is not None:
-            timings["robust"] = time.perf_counter() - t0
-
+    contour = maps.contour(score, models[best_name], rng_, b_ref[2], settings.contour_resolution)
+    run.timed("contour", t0)
+    kept_answer = answer is not None and refined_from == answer.refined.start
+    tolerance, robust_result = _how_far_off(run, score, settings, rng_, b_ref, exact_ref,
+                                            answer if kept_answer else None)
+    with_answer = answer is not None
     result = ArmResult(
         arm=arm,
         optimum=ScoredBase(BasePose.from_array(b_opt), exact_opt, predicted=float(pred[i_opt])),
@@ -464,22 +387,21 @@ def optimize_arm(
         best_model=best_name,
         reachability=score.reachability(b_ref),
         contour=contour,
-        timings_s=timings if answer is None else {**answer.timings_s, **timings},
-        alpha=alpha,
-        candidates=grid[cand] if answer is None else np.concatenate([answer.candidates, grid[cand]]),
-        candidate_parts=cand_parts if answer is None else np.concatenate([answer.candidate_parts, cand_parts]),
+        timings_s={**answer.timings_s, **run.timings} if with_answer else run.timings,
+        alpha=settings.alpha,
+        candidates=np.concatenate([answer.candidates, grid[cand]]) if with_answer else grid[cand],
+        candidate_parts=np.concatenate([answer.candidate_parts, cand_parts]) if with_answer else cand_parts,
         tolerance=tolerance,
         robust=robust_result,
     )
-
-    # 5. Validation on unseen test tasks, Table II.
-    if test_pattern is not None:
+    if test_pattern is not None:  # validation on unseen test tasks, Table II
         t0 = time.perf_counter()
-        check()
+        run.check()
         result.random = validate(b_ref, test_pattern, settings, arm, rng)
-        timings["validation"] = time.perf_counter() - t0
+        run.timed("validation", t0)
+        result.timings_s["validation"] = run.timings["validation"]
     result.warnings = checks.result_warnings(arm, result, settings)
-    stage(DONE)(1.0)
+    run.report(DONE)(1.0)
     return result
 
 
@@ -546,16 +468,3 @@ def validate(base, test_pattern: WorkingPattern, settings: Settings, arm: str, r
         "improvement_pct": float(100.0 * (at_opt - mean) / mean) if mean > 0 else float("nan"),
         "reachability": score.reachability(base),
     }
-
-
-def contour_data(score, model, rng_: BaseRange, theta: float, resolution: int) -> dict:
-    """Exact and predicted scores over an X–Y grid at fixed Θ [rad]."""
-    xs = np.linspace(*rng_.x, resolution)
-    ys = np.linspace(*rng_.y, resolution)
-    XX, YY = np.meshgrid(xs, ys, indexing="xy")  # rows follow y
-    bases = np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
-    exact = score(bases).reshape(XX.shape)
-    predicted = None
-    if model is not None:
-        predicted = scoring.combine(model.predict(normalise(bases, rng_)), score.settings.alpha).reshape(XX.shape)
-    return {"theta_deg": float(np.degrees(theta)), "x": xs, "y": ys, "exact": exact, "predicted": predicted}

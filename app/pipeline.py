@@ -1,11 +1,17 @@
 """One optimisation for the CLI, the dashboard and studies: the answer first, the paper after.
 
+From recordings to patterns (:func:`recorded_settings`, :func:`working_patterns`): the settings
+take the recorded set-up's tilted mounts and the recorded arm models; each arm's training
+recordings are laid end to end and analysed, with its test recordings. After the optimisation,
+:func:`replays` and :func:`recorded_moves` give the recorded motion at the placement and the
+moves from the recorded set-up to it.
+
 :func:`optimize` places the arms of an operator's working patterns:
 
 1. **The answer** (seconds): each arm's exact optimum (:func:`app.optimize.answer_arm`: an
    exact coarse grid, refined exactly) and, with both arms, the pair under the clearance and
    port constraints (:func:`app.pair.optimize_pair`). ``on_answer`` receives it at once; with a
-   cart error the pair robust to it follows (:func:`app.pair.robust_pair`, ``PairResult.robust``),
+   cart error the pair robust to it follows (:func:`app.robust_pair.robust_pair`, ``PairResult.robust``),
    and ``on_answer`` receives the answer again with it: it is the recommendation
    (app.recommendation).
 2. **The paper's surrogates** (unless ``surrogates=False``): sampling, LASSO, SVR and the MLP
@@ -22,10 +28,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from app import logs, move, pattern, recommendation, replay, robust_pair
 from app import optimize as opt
 from app import pair as pair_search
-from app.optimize import ArmResult
-from app.pair import PairResult
+from app.arm_result import ArmResult
+from app.pair_result import PairResult
 from app.progress import DONE, Progress
 from app.settings import Settings
 
@@ -95,7 +102,7 @@ def _robust(pair, results, patterns, trajectories, settings, progress, cancel, t
     t0 = time.perf_counter()
     if progress is not None:
         progress(Progress("pair", "robust pair", 1.0))  # the bar has the pair's share full: the status says it
-    robust = pair_search.robust_pair(results, {arm: p[0] for arm, p in patterns.items()},
+    robust = robust_pair.robust_pair(results, {arm: p[0] for arm, p in patterns.items()},
                                      {arm: trajectories[arm] for arm in results}, settings, pair, cancel)
     timings["robust_pair"] = time.perf_counter() - t0
     return replace(pair, robust=robust)
@@ -105,3 +112,62 @@ def _moved(answer: ArmResult, result: ArmResult) -> bool:
     """Whether the surrogate stage found a better base than the answer's."""
     a, b = answer.refined, result.refined
     return b.exact > a.exact and not np.allclose(a.to_array(), b.to_array())
+
+
+def recorded_settings(settings: Settings, train: list, test: list = ()) -> Settings:
+    """The settings for recordings (app.logs.Recording): a single recorded set-up's tilted mounts
+    (unless the settings tilt the arms themselves) and the arm models the recordings say, where the
+    settings set none (ValueError where two recordings disagree)."""
+    if len(train) == 1 and train[0].rcm:
+        settings = move.with_recorded_tilts(settings, train[0].placements)
+    return move.with_recorded_models(settings, list(train) + list(test))
+
+
+def arm_trajectory(recordings: list, arm: str):
+    """The arm's motion over several recordings laid end to end (app.logs.concatenate), or None
+    where none has the arm."""
+    have = [r.arm(arm) for r in recordings if arm in r.arms]
+    return logs.concatenate(have) if have else None
+
+
+def working_patterns(train: list, test: list, arms, settings: Settings, progress=None) -> tuple[dict, dict]:
+    """(arm → (training WorkingPattern, test pattern or None), arm → training Trajectory) of the
+    recordings; progress gets Progress(arm, "working pattern", 0 then 1). ValueError names an arm
+    no training recording has."""
+    patterns, trajectories = {}, {}
+    for arm in arms:
+        traj = arm_trajectory(train, arm)
+        if traj is None:
+            raise ValueError(f"no recording has a {arm} arm (use --arm to pick another)")
+        if progress is not None:
+            progress(Progress(arm, "working pattern", 0.0))
+        trajectories[arm] = traj
+        tt = arm_trajectory(test, arm)
+        patterns[arm] = tuple(None if t is None else pattern.analyze(t.positions, t.rotations, settings.workspace,
+                                                                     durations=t.durations()) for t in (traj, tt))
+        if progress is not None:
+            progress(Progress(arm, "working pattern", 1.0))
+    return patterns, trajectories
+
+
+def replays(placement: Placement, trajectories: dict, settings: Settings) -> dict:
+    """arm → (the training motion replayed at the middle of the arm's range, at the placement
+    recommended: the pair's where both arms were placed together) (app.replay.Replay)."""
+    chosen = recommendation.recommend(placement.arms, placement.pair, settings).arrays
+
+    def at(arm, base):
+        return replay.replay(trajectories[arm], base, settings.base_z, min_shaft_distance=settings.min_shaft_distance,
+                             tilt=settings.tilt(arm), model=settings.arm_model(arm))
+
+    return {arm: (at(arm, settings.ranges[arm].center), at(arm, tuple(chosen[arm]))) for arm in placement.arms}
+
+
+def recorded_moves(placement: Placement, patterns: dict, train, settings: Settings) -> dict | None:
+    """The moves from the recorded set-up of the training recording ``train`` (app.logs.Recording)
+    to the recommendation (app.move.recommended_moves), or None where it records no set-up."""
+    if not train.rcm:
+        return None
+    rec = recommendation.recommend(placement.arms, placement.pair, settings)
+    recorded = train.placements
+    return move.recommended_moves(recorded, rec.bases, rec.scores, {arm: p[0] for arm, p in patterns.items()},
+                                  {arm: train.arm(arm) for arm in rec.bases if arm in recorded}, settings)

@@ -143,8 +143,8 @@ def room_cell(t: tol.Tolerance) -> str:
 
 
 def recommend(results: dict, pair, settings) -> Recommendation:
-    """The recommendation of an optimisation: results (arm → app.optimize.ArmResult), pair (its
-    app.pair.PairResult or None) at settings (app.settings.Settings, its α, cart error and each
+    """The recommendation of an optimisation: results (arm → app.arm_result.ArmResult), pair (its
+    app.pair_result.PairResult or None) at settings (app.settings.Settings, its α, cart error and each
     arm's model, which it names)."""
     rec = _recommend(results, pair, settings)
     return replace(rec, models={arm: settings.arm_model(arm).label for arm in rec.bases})
@@ -187,7 +187,7 @@ def _recommend(results: dict, pair, settings) -> Recommendation:
 
 def _relax(pair, rp, settings) -> list[str]:
     """What to relax, and by how much, for the nominal (feasible) ``pair`` to keep its
-    constraints over the cart error that no pair keeps them over (rp: app.pair.RobustPair)."""
+    constraints over the cart error that no pair keeps them over (rp: app.pair_result.RobustPair)."""
 
     e, out = rp.error, []
     sep = ports.port_separation(pair.bases["left"], pair.bases["right"])

@@ -6,7 +6,7 @@ Every representative tool pose (given in the world frame) is solved with the clo
 IK; a reachable pose scores ``joint_margin + lm + am`` (0 … 3), an unreachable one 0.
 The final score sums pose scores with weight 1 for visited voxels and α for unvisited ones.
 
-Two backends compute the same numbers: a vectorised numba kernel (:mod:`app._kernels`, the
+Two backends compute the same numbers: a vectorised numba kernel (:mod:`app._score_kernels`, the
 default when numba imports; it compiles in the background from :func:`compile_in_background`
 and runs on a thread of its own, :func:`launch`) and a pure-numpy path built on
 :mod:`app.kinematics` (``backend="numpy"``).
@@ -30,7 +30,8 @@ from app.validation import validate_bases, validate_poses, validate_tilt
 try:  # numba is optional: the numpy path is always available and tested
     import numba
 
-    from app import _kernels
+    from app import _clearance_kernels
+    from app import _score_kernels as _kernels
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     _kernels = None
 
@@ -178,7 +179,9 @@ _compile_error: BaseException | None = None
 def _compile() -> None:
     global _compile_error
     try:
-        _kernels.warm_up(launch, on_scoring=_compiled.set)
+        _kernels.warm_up(launch)
+        _compiled.set()  # a first score need not wait for the clearance kernels (their callers wait on numba's lock)
+        _clearance_kernels.warm_up(launch)
     except BaseException as exc:  # re-raised in the waiting thread
         if not _compiled.is_set():  # a clearance kernel's failure shows where it is called
             _compile_error = exc

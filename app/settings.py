@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from app import arm_model, frames, logs
-from app.arm_model import ArmModel, ModelError
+from app.arm_model import ArmModel
 from app.cart_error import CartError
+from app.dvrk_catalogue import ModelError
 from app.files import read_json
 from app.pattern import WEIGHTINGS, Workspace
 from app.ports import CLEARANCE, PORT_SEPARATION, PortRegion

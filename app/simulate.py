@@ -20,9 +20,10 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from app import bagwrite
 from app.base_pose import base_transform
 from app.files import write_atomic
-from app.logs import Trajectory, bagwrite, write_baseplace_csv
+from app.logs import Trajectory, write_baseplace_csv
 
 RATE_HZ = 30.0
 TASKS = ("pick_place", "peg_board", "needle_threading")

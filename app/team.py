@@ -13,13 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app import clearance, optimize, ports, scoring
+from app import clearance, ports, scoring
 from app import pair as pair_search
 from app.base_pose import BasePose
 from app.cart_error import CartError
-from app.grid import grid_bases, local_maxima, refine
+from app.grid import ANSWER_GRID, grid_bases, local_maxima, refine
 from app.logs import concatenate
 from app.robust import RobustResult, robust_optimum
+from app.scorer import Scorer
 
 OBJECTIVES = ("worst", "mean")
 STARTS = 3
@@ -65,15 +66,15 @@ class TeamResult:
 
 
 def from_answers(arm: str, results: dict, patterns: dict, settings, objective: str = "worst") -> TeamResult:
-    """The team's base for ``arm`` from each operator's result (operator → app.optimize.ArmResult,
+    """The team's base for ``arm`` from each operator's result (operator → app.arm_result.ArmResult,
     whose refined score is their own optimum) and training pattern (operator → WorkingPattern),
     each operator's exact answer grid reused where the result holds it; with the settings'
     cart error also the team's robust optimum."""
-    n = min(optimize.ANSWER_GRID, settings.grid)
+    n = min(ANSWER_GRID, settings.grid)
     grid = grid_bases(settings.ranges[arm], n)
     scorers, own, known = {}, {}, {}
     for op, r in results.items():
-        scorers[op] = optimize.Scorer(patterns[op], settings, arm)
+        scorers[op] = Scorer(patterns[op], settings, arm)
         own[op] = r.refined.exact
         if r.candidates is not None and len(r.candidates) >= len(grid) and \
                 np.array_equal(r.candidates[:len(grid)], grid):
@@ -136,7 +137,7 @@ class TeamPair:
     that operator's recording at the pair (their own times)."""
 
     objective: str
-    pair: object  # app.pair.PairResult
+    pair: object  # app.pair_result.PairResult
     scores: dict
     own: dict
     clearance: dict
@@ -196,7 +197,7 @@ def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progres
              for arm, t in teams.items()}
     result = pair_search.search_pair(sides, combined, settings, progress, cancel, where=where,
                                      lost_in_words=lost_in_words, optima="The team's bases of the two arms")
-    scores = {arm: {op: float(optimize.Scorer(patterns[op][arm], settings, arm)(result.bases[arm][None])[0])
+    scores = {arm: {op: float(Scorer(patterns[op][arm], settings, arm)(result.bases[arm][None])[0])
                     for op in ops} for arm in ("left", "right")}
     threshold = settings.clearance if settings.clearance is not None else ports.CLEARANCE
     by_op = {op: clearance.pair_replay(trajectories[op]["left"], trajectories[op]["right"], result.bases["left"],

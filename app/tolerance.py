@@ -13,9 +13,9 @@ From it:
   the region looks like when it is not round.
 
 Everything is exact scoring: ``score`` is any function (M, 3) bases → (M,) exact scores, e.g.
-:class:`app.optimize.Scorer`. ``allowed`` (optional, (M, 3) → (M,) bool) is a constraint every
+:class:`app.scorer.Scorer`. ``allowed`` (optional, (M, 3) → (M,) bool) is a constraint every
 base of the region must meet too (a pair's port regions). The pair's joint constraints
-(separation, clearance over the recording) are :func:`app.pair.pair_tolerance`'s.
+(separation, clearance over the recording) are :func:`app.pair_tolerance.pair_tolerance`'s.
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ import numpy as np
 from app import logs, optimize, pattern
 from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 from app.simulate import SAMPLE_OPERATORS
 
@@ -35,7 +36,7 @@ def main() -> None:
             tr = train.arm(arm)
             wp = pattern.analyze(tr.positions, tr.rotations, settings.workspace)
             grid = grid_bases(settings.ranges[arm], settings.grid)
-            full = optimize.Scorer(wp, settings).parts(grid)
+            full = Scorer(wp, settings).parts(grid)
             t0 = time.perf_counter()
             default = optimize.answer_arm(arm, wp, settings)
             seconds.append(time.perf_counter() - t0)

@@ -24,8 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app import logs
-from app.logs import bagwrite
+from app import bagwrite, logs
 from app.logs.recording import Trajectory
 from app.resources import SAMPLE_LOGS
 

@@ -14,16 +14,18 @@ import argparse
 import time
 from dataclasses import replace
 
-from app import cli, logs, optimize, pattern, pipeline, scoring
+from app import logs, pattern, pipeline, scoring
+from app.cli import options as cli_options
 from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 
 
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("operator", nargs="?", default="operator_a")
-    p.add_argument("--robust", type=cli._cart_error, default=None, metavar="R_CM,THETA_DEG")
+    p.add_argument("--robust", type=cli_options.cart_error_arg, default=None, metavar="R_CM,THETA_DEG")
     args = p.parse_args()
     op = args.operator
     settings = Settings()
@@ -88,7 +90,7 @@ def main() -> None:
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.
     for arm, r in done.arms.items():
         grid = grid_bases(settings.ranges[arm], settings.grid)
-        full = optimize.Scorer(patterns[arm][0], settings).parts(grid)
+        full = Scorer(patterns[arm][0], settings).parts(grid)
         alphas = (0.0, 0.25, 0.5, 0.75, 1.0)
         gaps = [scoring.combine(full, a).max() - r.grid_optimum(a).exact for a in alphas]
         first = [scoring.combine(full, a).max() - answer.arms[arm].grid_optimum(a).exact for a in alphas]

@@ -19,7 +19,7 @@ import gc
 
 import numpy as np
 
-from app.dashboard import state
+from app.dashboard import cache, state, views
 
 CEILING_MB = 1536  # README "Memory"
 GROWTH_MB = 50
@@ -44,7 +44,7 @@ def main() -> None:
     start = rss_mb()
     peak, half = start, None
     every = max(1, args.views // max(1, args.optimisations))
-    quick = next(iter(state.BUDGETS))
+    quick = next(iter(views.BUDGETS))
     n_opt = 0
     for k in range(args.views):
         view = state.default_view(session, names[(k // 25) % len(names)])
@@ -69,7 +69,7 @@ def main() -> None:
     print(f"rss: start {start:.0f} MB, after {after:.0f} MB, growth over the last half {after - half:.0f} MB "
           f"(peak {peak:.0f} MB)")
     held = session.cache_bytes()
-    print(f"caches: {sum(held.values()) / 2**20:.0f} MB of {state.CACHE_BYTES / 2**20:.0f} MB ("
+    print(f"caches: {sum(held.values()) / 2**20:.0f} MB of {cache.CACHE_BYTES / 2**20:.0f} MB ("
           + ", ".join(f"{k} {v / 2**20:.1f}" for k, v in held.items()) + ")")
     print(f"ceiling {CEILING_MB} MB: peak {'under' if peak < CEILING_MB else 'OVER'} it; growth over the last half "
           f"{'within' if after - half <= GROWTH_MB else 'OVER'} {GROWTH_MB} MB")

@@ -8,8 +8,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from app import study
-from app.dashboard.state import BUDGETS
+from app import study, study_manifest
+from app.dashboard.views import BUDGETS
 from app.resources import SAMPLE_LOGS
 
 
@@ -18,7 +18,7 @@ def main() -> None:
     quick = next(v for k, v in BUDGETS.items() if k.startswith("quick"))
     ops = [{"name": f"operator_{n}", "train": [str(SAMPLE_LOGS / f"operator_{n}" / "train")],
             "test": [str(SAMPLE_LOGS / f"operator_{n}" / "test")]} for n in "abcd"]
-    manifest = study.Manifest.from_dict({"name": "bench", "arms": ["left", "right"], "alphas": [0.5],
+    manifest = study_manifest.Manifest.from_dict({"name": "bench", "arms": ["left", "right"], "alphas": [0.5],
                                          "settings": quick, "operators": ops}, Path("."))
     with tempfile.TemporaryDirectory() as tmp:
         serial = study.run_study(manifest, Path(tmp) / "serial", serial=True)

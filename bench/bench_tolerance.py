@@ -12,8 +12,9 @@ import sys
 
 import numpy as np
 
-from app import logs, optimize, pattern, pipeline
+from app import logs, pattern, pipeline
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 from app.simulate import SAMPLE_OPERATORS
 
@@ -39,7 +40,7 @@ def main() -> None:
         pats = {arm: (pattern.analyze(t.positions, t.rotations, settings.workspace), None) for arm, t in trajs.items()}
         placement = pipeline.optimize(pats, trajs, settings, surrogates=False)
         for arm, r in placement.arms.items():
-            score = optimize.Scorer(pats[arm][0], settings)
+            score = Scorer(pats[arm][0], settings)
             for t in r.tolerance:
                 ratio = check(score, t)
                 worst = min(worst, ratio)
@@ -51,7 +52,7 @@ def main() -> None:
         p = placement.pair
         if p is not None and p.feasible:
             for arm, ts in p.tolerance.items():
-                score = optimize.Scorer(pats[arm][0], settings)
+                score = Scorer(pats[arm][0], settings)
                 for t in ts:
                     ratio = check(score, t) if t.radius_m > 0 else float("nan")
                     worst = min(worst, ratio) if t.radius_m > 0 else worst

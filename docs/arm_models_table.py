@@ -18,6 +18,7 @@ import numpy as np
 from app import logs, optimize, pattern
 from app.arm_model import ArmModel
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 
 MODELS = (ArmModel.classic(), ArmModel.classic("420006"), ArmModel.si())
@@ -47,7 +48,7 @@ def main() -> None:
                 else:
                     d = np.hypot(r.x - first.x, r.y - first.y) * 100
                     moved = f"{d:.1f} cm, {abs(r.theta_deg - first.theta_deg):.0f}°"
-                    at_first = float(optimize.Scorer(wp, s, arm)(first.base.to_array()[None])[0])
+                    at_first = float(Scorer(wp, s, arm)(first.base.to_array()[None])[0])
                     lost = f"{at_first:.1f} ({(at_first - r.exact) / r.exact:+.1%})"
                 print(f"| {op.removeprefix('operator_')} {arm} | {m.arm} + {m.instrument} | {r.x * 100:.1f}, "
                       f"{r.y * 100:.1f}, {r.theta_deg:.1f} | {r.exact:.1f} | {moved} | {lost} |", flush=True)

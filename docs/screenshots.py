@@ -58,7 +58,7 @@ def _served(*options: str):
 def main() -> None:
     from playwright.sync_api import sync_playwright
 
-    from app.dashboard.state import ANSWER_ONLY, BUDGETS
+    from app.dashboard.views import ANSWER_ONLY, BUDGETS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("static"))

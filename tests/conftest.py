@@ -3,7 +3,7 @@
 import pytest
 
 from app import scoring
-from app.dashboard import state
+from app.dashboard import views
 
 #: The smallest optimisation budget that still asserts real things (dashboard and worker tests).
 TINY_BUDGET = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_random=20, contour_resolution=10)
@@ -20,7 +20,7 @@ def compiled_kernels():
 def tiny_budget():
     """The name of a "tiny" entry (TINY_BUDGET) in the dashboard's budgets, for this module."""
     with pytest.MonkeyPatch.context() as mp:
-        mp.setitem(state.BUDGETS, "tiny", TINY_BUDGET)
+        mp.setitem(views.BUDGETS, "tiny", TINY_BUDGET)
         yield "tiny"
 
 

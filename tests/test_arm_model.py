@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from app import arm_model, robot, scoring
+from app import arm_model, dvrk_catalogue, robot, scoring
 from app import kinematics as kin
-from app.arm_model import ArmModel, ModelError
+from app.arm_model import ArmModel
+from app.dvrk_catalogue import ModelError
 from app.resources import ROBOTS
 
 MODELS = arm_model.standard_models()
@@ -67,7 +68,7 @@ def _random_q(model: ArmModel, n: int, rng) -> np.ndarray:
 
 
 def test_the_catalogue_holds_every_instrument_of_the_dvrk_list():
-    arms, tools = arm_model.catalogue()
+    arms, tools = dvrk_catalogue.catalogue()
     assert set(arms) == {"classic", "si"}
     assert len(tools) == 49  # index.json's 54 entries, its versions and _GEARED variants merged
     assert sum(t.generation == "Classic" for t in tools) == 27
@@ -224,6 +225,7 @@ def test_fk_of_every_instrument_on_both_arms_is_the_cisst_dh_product():
         assert np.abs(kin.fk(q, m) - ref).max() < 1e-12, m.label
 
 
+@pytest.mark.slow
 def test_ik_round_trips_20000_configurations_of_every_model():
     rng = np.random.default_rng(1)
     for m in MODELS:

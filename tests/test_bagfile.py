@@ -5,8 +5,8 @@ read up to where they end, with a warning that says where."""
 import numpy as np
 import pytest
 
-from app import logs, replay
-from app.logs import bagfile, bagwrite
+from app import bagwrite, logs, replay
+from app.logs import bagfile
 from app.logs.recording import Trajectory
 
 

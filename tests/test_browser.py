@@ -40,7 +40,7 @@ def data_dir(tmp_path_factory, motion50):
     which a link in DIR points to."""
     import os
 
-    from app.logs import bagwrite
+    from app import bagwrite
 
     root = tmp_path_factory.mktemp("lab")
     data, secret = root / "data", root / "secret"
@@ -284,7 +284,7 @@ def test_an_empty_workspace_leaves_no_stale_heat_map_in_the_browser(page, scene_
 
 
 def test_optimise_shows_ghost_robots_and_fills_the_panel(page):
-    from app.dashboard.state import ANSWER_ONLY
+    from app.dashboard.views import ANSWER_ONLY
 
     _wait_text(page, r"Up to date")
     # The exact answer, without the surrogates: the same ghosts and panel in seconds (the
@@ -547,7 +547,7 @@ def test_a_second_upload_under_the_same_name_is_shown_at_once(page, scene_watche
 
 def test_a_ros_bag_starts_at_its_recorded_set_up_and_optimise_draws_the_moves(page, scene_watcher):
     from app import logs
-    from app.dashboard.state import ANSWER_ONLY
+    from app.dashboard.views import ANSWER_ONLY
 
     bag = SAMPLE_LOGS / "rosbag" / "pick_place_setup" / "pick_place_setup.mcap"
     recorded = logs.load(bag).placements  # independently of the server: arm → x, y [m], theta_deg, height_m

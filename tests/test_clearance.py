@@ -8,12 +8,26 @@ import pytest
 from scipy.optimize import minimize_scalar
 from scipy.spatial.transform import Rotation
 
-from app import clearance, cli, logs, optimize, pair, pattern, ports, robot, scoring
+from app import (
+    capsules,
+    clearance,
+    cli,
+    logs,
+    optimize,
+    pair,
+    pair_checks,
+    pair_tolerance,
+    pattern,
+    ports,
+    robot,
+    scoring,
+)
 from app import kinematics as kin
 from app.arm_model import ArmModel
 from app.base_pose import BasePose, ScoredBase, base_transform
 from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 
 CLASSIC = ArmModel.classic()
@@ -34,7 +48,7 @@ def test_every_drawn_primitive_lies_inside_its_links_capsule():
     """Read the visuals with yourdfpy (not our parser); every corner and rim point of every box
     and cylinder is within its capsule's radius of its segment."""
     u = robot.load_urdf()
-    m = clearance.model()
+    m = capsules.model()
     checked = 0
     for link in u.robot.links:
         caps = [i for i, ln in enumerate(m.links) if ln == link.name]
@@ -63,11 +77,11 @@ def test_every_drawn_primitive_lies_inside_its_links_capsule():
 def test_link_poses_follow_the_urdf_and_the_kinematics():
     rng = np.random.default_rng(3)
     q = _random_q(rng, 6)
-    m = clearance.model()
+    m = capsules.model()
     poses = m.link_poses(q, jaw=0.4)
     u = robot.load_urdf()
     for i in range(len(q)):
-        u.update_cfg({**dict(zip(clearance.ACTUATED, q[i])), "jaw": 0.4})
+        u.update_cfg({**dict(zip(capsules.ACTUATED, q[i])), "jaw": 0.4})
         for name, T in poses.items():
             assert np.abs(u.get_transform(name, u.base_link) - T[i]).max() < 1e-9, name
     frames = kin.fk_frames(q)
@@ -80,7 +94,7 @@ def test_the_compiled_segments_are_the_urdf_link_poses_carried_to_the_world():
     by hand from link_poses (yourdfpy-checked above) and T_world_base, per sample and for one base."""
     rng = np.random.default_rng(5)
     q = _random_q(rng, 40)
-    m = clearance.model()
+    m = capsules.model()
     bases = np.column_stack([rng.uniform(-0.1, 0.1, 40), rng.uniform(-0.1, 0.1, 40), rng.uniform(-np.pi, np.pi, 40)])
     tilted = Rotation.from_euler("YX", [20.0, -7.0], degrees=True).as_matrix()  # a recorded set-up's mount
     for base, tilt in ((bases, None), (bases[7], None), (bases, tilted)):
@@ -140,7 +154,7 @@ def test_arm_distance_equals_brute_force_on_random_configurations(inside, monkey
     """Both arms at random joints and bases 6–20 cm apart; the minimum over all capsule
     pairs, each by brute force, minus the radii, cut at the port plane as documented."""
     rng = np.random.default_rng(11 + inside)
-    m = clearance.model()
+    m = capsules.model()
     n, base_z = 12, 0.13
     q_l, q_r = _random_q(rng, n), _random_q(rng, n)
     base_l = np.array([0.0, 0.05, np.radians(-20)])
@@ -169,7 +183,7 @@ def test_contacts_flag_exactly_the_capsule_pairs_closer_than_the_threshold(insid
     threshold (pair by pair, with segment_distance, itself checked against brute force above),
     the minimum of arm_distance, and its closest points."""
     rng = np.random.default_rng(5 + inside)
-    m = clearance.model()
+    m = capsules.model()
     n, base_z, threshold = 40, 0.13, 0.02
     q_l, q_r = _random_q(rng, n), _random_q(rng, n)
     base_l = np.array([0.0, 0.04, np.radians(-20)])
@@ -211,7 +225,7 @@ def test_cutting_at_the_port_plane_keeps_what_is_above():
 
 def test_pair_kernel_matches_the_numpy_path(monkeypatch):
     rng = np.random.default_rng(5)
-    m = clearance.model()
+    m = capsules.model()
     segs = {}
     for side, base in (("l", (0.0, 0.04, -0.3)), ("r", (0.0, -0.05, 3.5))):
         rows = []
@@ -220,10 +234,10 @@ def test_pair_kernel_matches_the_numpy_path(monkeypatch):
             rows.append(clearance.packed(seg, keep))
         segs[side] = np.stack(rows).astype(np.float32)  # the search's store (app.pair), as the kernel gets it
     pairs = np.array([[i, j] for i in range(3) for j in range(3)])
-    got = pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
+    got = pair_checks.pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
     monkeypatch.setattr(scoring, "HAVE_NUMBA", False)
     # float32 segment ends: the two paths round differently, to well under a micrometre
-    numpy_path = pair._pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
+    numpy_path = pair_checks.pair_clearance(segs["l"], segs["r"], (m.radius, m.radius), pairs, -np.inf)
     np.testing.assert_allclose(numpy_path, got, atol=1e-6)
 
 
@@ -305,7 +319,7 @@ def _forced_result(r, base, wp, settings):
     out = copy.copy(r)
     grid = grid_bases(settings.ranges[r.arm], 3)
     out.candidates = grid
-    out.candidate_parts = optimize.Scorer(wp, settings).parts(grid)
+    out.candidate_parts = Scorer(wp, settings).parts(grid)
     out.refined = ScoredBase(BasePose.from_array(base), 0.0)
     return out
 
@@ -319,7 +333,7 @@ def test_the_pair_optimum_meets_every_constraint_on_the_whole_recording(operator
     assert ports.port_separation(bl, br) >= s.port_separation
     for arm, b in res.bases.items():
         assert s.port_region(arm).contains(b[None, :2])[0]
-        assert res.scores[arm] == pytest.approx(float(optimize.Scorer(pats[arm], s)(b[None])[0]), rel=1e-12)
+        assert res.scores[arm] == pytest.approx(float(Scorer(pats[arm], s)(b[None])[0]), rel=1e-12)
     # An independent check: the numpy capsule distances over every sample.
     rep = clearance.pair_replay(trajs["left"], trajs["right"], bl, br, s.base_z)
     assert rep.distance.distance.min() >= s.clearance
@@ -330,6 +344,7 @@ def test_the_pair_optimum_meets_every_constraint_on_the_whole_recording(operator
     assert res.unconstrained_violations and d["score_lost"] > 0
 
 
+@pytest.mark.slow
 def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
     s, results, pats, trajs = operator_a
     free = s.replace(clearance=None, port_separation=0.0)
@@ -343,14 +358,14 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
     for arm in ("left", "right"):
         t = res.tolerance[arm][0]
         assert t.score == pytest.approx(res.scores[arm]) and t.radius_m > 0
-        edge = pair._edge(t)
+        edge = pair_tolerance.disk_edge(t)
         assert s.port_region(arm).contains(edge[:, :2]).all()
-        assert (optimize.Scorer(pats[arm], s)(edge) >= t.threshold).all()
+        assert (Scorer(pats[arm], s)(edge) >= t.threshold).all()
     # A separation asked just below the ports' own: both disks shrink until their edges keep it.
     sep = ports.port_separation(res.bases["left"], res.bases["right"])
     tight = free.replace(port_separation=sep - 0.004)
-    room = pair.pair_tolerance(_no_clearance_search(res, tight, pats, trajs), res.bases, res.scores,
-                               {arm: optimize.Scorer(pats[arm], tight) for arm in pats}, tight.tolerance_levels)
+    room = pair_tolerance.pair_tolerance(_no_clearance_search(res, tight, pats, trajs), res.bases, res.scores,
+                               {arm: Scorer(pats[arm], tight) for arm in pats}, tight.tolerance_levels)
     for k in range(len(tight.tolerance_levels)):
         r = room["left"][k].radius_m + room["right"][k].radius_m
         assert r == pytest.approx(0.004, abs=1e-9)
@@ -360,9 +375,9 @@ def test_without_constraints_the_pair_is_the_two_single_arm_optima(operator_a):
 def _no_clearance_search(res, settings, pats, trajs):
     """A pair search's checks (separation, regions) for a pair_tolerance call on its own."""
     il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
-    arms = [pair._Arm(arm, trajs[arm], idx, res.bases[arm][None], np.zeros(1), settings)
+    arms = [pair_checks.Arm(arm, trajs[arm], idx, res.bases[arm][None], np.zeros(1), settings)
             for arm, idx in (("left", il), ("right", ir))]
-    return pair._Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")})
+    return pair_checks.Search(*arms, settings, {arm: settings.port_region(arm) for arm in ("left", "right")})
 
 
 @pytest.mark.slow
@@ -377,7 +392,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
     for arm, r in results.items():
         grid = grid_bases(s.ranges[arm], 3)[::2]  # 14 bases over the whole range
         spread[arm] = _forced_result(r, _base(r.refined), pats[arm], s)
-        spread[arm].candidates, spread[arm].candidate_parts = grid, optimize.Scorer(pats[arm], s).parts(grid)
+        spread[arm].candidates, spread[arm].candidate_parts = grid, Scorer(pats[arm], s).parts(grid)
     res = pair.optimize_pair(spread, pats, first, s, top=12)
     cands = {}
     for arm, r in spread.items():
@@ -385,7 +400,7 @@ def test_the_search_returns_the_best_feasible_candidate_pair(operator_a, monkeyp
         best = pair.candidate_indices(r.candidates, total, s.ranges[arm], 12)
         refined = _base(results[arm].refined)
         cands[arm] = (np.vstack([refined[None], r.candidates[best]]),
-                      np.concatenate([optimize.Scorer(pats[arm], s)(refined[None]), total[best]]))
+                      np.concatenate([Scorer(pats[arm], s)(refined[None]), total[best]]))
     feasible = []
     for (bl, sl) in zip(*cands["left"]):
         for (br, sr) in zip(*cands["right"]):
@@ -412,6 +427,7 @@ def test_pair_candidates_are_the_best_bases_and_the_best_of_every_cell():
     assert len(cells) == 4  # every quarter of the range has its best base among the candidates
 
 
+@pytest.mark.slow
 def test_an_impossible_separation_says_the_separation_binds(operator_a):
     s, results, pats, trajs = operator_a
     res = pair.optimize_pair(results, pats, trajs, s.replace(port_separation=0.5))

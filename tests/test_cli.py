@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from app import cli
+from app.cli import options as cli_options
+from app.cli import progress as cli_progress
 from app.progress import Progress
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
@@ -43,7 +45,7 @@ def test_the_arm_and_instrument_are_chosen_per_arm_and_named(tmp_path, capsys):
 
     args = cli.build_parser().parse_args(["score", TEST_LOGS, "--arm-type", "left=si", "--instrument",
                                           "left=420172,right=420006"])
-    assert cli._models_from_args(args) == {"left": ArmModel.si("420172"), "right": ArmModel.classic("420006")}
+    assert cli_options.models_from_args(args) == {"left": ArmModel.si("420172"), "right": ArmModel.classic("420006")}
     assert cli.main(["score", TEST_LOGS, "--arm", "left", "--arm-type", "si"]) == 0
     si = capsys.readouterr().out
     assert "[left arm] Si PSM + LARGE_NEEDLE_DRIVER 420006:" in si
@@ -145,7 +147,7 @@ def test_progress_on_a_terminal_is_a_live_bar_with_eta():
             return True
 
     term = Terminal()
-    bar = cli._Progress(term)
+    bar = cli_progress.ProgressBars(term)
     for k in range(11):
         bar(Progress("left", "exact grid", k / 10))
         time.sleep(0.02)

@@ -12,8 +12,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from app import clearance
-from app.dashboard import model_panel, replay_panel, server, state
+from app import capsules, clearance, live, resources
+from app.dashboard import (
+    export,
+    frame_pacer,
+    model_panel,
+    recordings,
+    replay_drawing,
+    server,
+    state,
+    views,
+)
 from app.dashboard.viser_adapter import (
     FileTransferStartUpload,
     accept_unknown_clients,
@@ -274,8 +283,9 @@ def test_the_weighting_control_weighs_the_live_scores_and_maps_by_time(dash):
 
 
 def test_the_arm_and_instrument_panel_rescores_and_redraws_each_arm(dash):
-    from app.arm_model import ArmModel, find_instrument
+    from app.arm_model import ArmModel
     from app.dashboard.model_panel import instrument_label
+    from app.dvrk_catalogue import find_instrument
 
     before = dash.last_result.arms["left"]
     m = dash.models
@@ -331,9 +341,8 @@ def test_the_labs_own_dvrk_files_uploaded_one_after_the_other_choose_the_arm(das
 def test_a_bag_sets_the_arm_and_instrument_it_says(dash, tmp_path, motion50):
     """A Classic arm with an S/Si large needle driver (tool_type says so): chosen, the panel shows
     it, the robots are drawn with the longer shaft and scored with it."""
-    from app import robot
+    from app import bagwrite, robot
     from app.arm_model import ArmModel
-    from app.logs import bagwrite
 
     model = ArmModel.classic("420006")
     topics, _ = bagwrite.motion_topics(*motion50, suj_rate_hz=5.0, models={"left": model, "right": model},
@@ -390,7 +399,6 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
         assert f"ports {sep * 100:.1f} cm apart" in handles["/setup/separation"].text
         assert "set-up view, 3 labels" in dash.controls.g_scene.content
         # No label covers another, a ghost's link (seen from above) or an arrow.
-        from app import clearance
 
         boxes = dash.setup.boxes
         assert set(boxes) == {"/setup/label_left", "/setup/label_right", "/setup/separation"}
@@ -401,7 +409,7 @@ def test_the_setup_view_labels_the_ghosts_ports_from_straight_above(dash):
             assert x1 - x0 >= w - 1e-12 and y1 - y0 >= h - 1e-12
             assert (handles[a].position[0], handles[a].position[1]) == pytest.approx(((x0 + x1) / 2, (y0 + y1) / 2))
             assert all(not setup_view.boxes_overlap(boxes[a], boxes[b]) for b in names[i + 1:])
-        m = clearance.model()
+        m = capsules.model()
         for g in ghosts.values():
             segs = m.segments(g.q[None], g.base.to_array(), g.base_z, tilt=g.tilt)[0]
             f = np.linspace(0, 1, 400)[None, :, None]
@@ -440,7 +448,7 @@ def test_a_result_is_never_shown_as_another_recordings(dash):
     assert "Optimum for **operator_a**" in dash.controls.g_optimum.content
     assert "not the recording on screen" in dash.controls.g_optimum.content
     assert dash.controls.g_export.label == "Export result (operator_a)"
-    assert state.export_filename(dash.optimum) == "baseplace_operator_a.zip"
+    assert export.export_filename(dash.optimum) == "baseplace_operator_a.zip"
     assert "Scene: operator_b" in dash.controls.g_scene.content
 
 
@@ -459,8 +467,8 @@ def test_an_oversized_upload_is_refused_when_announced(dash):
 
 
 def test_uploads_are_named_by_file_and_bounded(session):
-    good = (state.SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
-    other = (state.SAMPLE_LOGS / "operator_c" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    good = (resources.SAMPLE_LOGS / "operator_a" / "test" / "peg_board_layout3.csv.gz").read_bytes()
+    other = (resources.SAMPLE_LOGS / "operator_c" / "test" / "peg_board_layout3.csv.gz").read_bytes()
     earlier = [n for n in session.names() if n.startswith(("upload:", "disk:"))]  # other tests' (the module's session)
     a, _ = session.add_upload("probe.csv.gz", good)
     b, _ = session.add_upload("probe.csv.gz", other)  # same name, different content
@@ -473,11 +481,11 @@ def test_uploads_are_named_by_file_and_bounded(session):
     assert session.add_upload("C:\\Users\\me\\trial.csv.gz", good)[0] == "upload: trial.csv.gz"
     assert session.pattern(c, "left", ws) is pa  # the same content shares one cached pattern
     dropped = []
-    for k in range(state.MAX_UPLOADS):
+    for k in range(recordings.MAX_UPLOADS):
         dropped += session.add_upload(f"more{k}.csv.gz", good)[1]
     assert dropped[:len(earlier) + 2] == earlier + [a, b]
     uploads = [n for n in session.names() if n.startswith(("upload:", "disk:"))]
-    assert len(uploads) == state.MAX_UPLOADS and a not in uploads
+    assert len(uploads) == recordings.MAX_UPLOADS and a not in uploads
     with pytest.raises(ValueError, match="uploads beyond the last"):
         session.recording(a)
     # a name once used is never given to other content
@@ -523,8 +531,8 @@ def test_the_ghost_stays_at_the_recommendation_as_the_alpha_slider_moves(dash):
     assert opt.alpha == pytest.approx(0.5)
     # The ghost's tolerance is the recommendation's, in the panel.
     assert rec.tolerance["left"][0].sentence("left") in dash.controls.g_optimum.content
-    placed = state.ghost_placements(dash.optimum, dash.view)
-    assert state.ghost_tolerance(dash.optimum, placed) == {"left": rec.tolerance["left"]}
+    placed = views.ghost_placements(dash.optimum, dash.view)
+    assert views.ghost_tolerance(dash.optimum, placed) == {"left": rec.tolerance["left"]}
     with dash.draw_lock:
         dash.scene.draw_tolerance({"left": opt.tolerance})
         disk, rings = dash.scene.tolerance_nodes["left"]
@@ -565,7 +573,7 @@ def test_replay_plays_the_recorded_motion_on_both_arms_and_pauses(dash):
     assert i < len(cur.t)
     # Paced as for a slow page (a frame every 4 s), the clock runs on between frames (woken, as by
     # a page's answer): the pause still shows the paused moment, not the last frame's.
-    r.pacer.interval_s = replay_panel.MAX_INTERVAL_S
+    r.pacer.interval_s = frame_pacer.MAX_INTERVAL_S
     deadline = time.time() + 20
     while time.time() < deadline and r.time < r.g_time.value + 0.2:
         r._wake.set()
@@ -596,7 +604,7 @@ class _Page:
         self.asked, self.answer = threading.Event(), threading.Event()
 
     def get_item(self, key: str, timeout: float | None = None):
-        assert key == replay_panel.ACK_KEY
+        assert key == frame_pacer.ACK_KEY
         self.asked.set()
         if self.fails is not None:
             raise self.fails
@@ -635,19 +643,19 @@ def test_the_replay_sends_a_frame_only_once_every_page_has_taken_the_one_before(
     now = [0.0]
     wake = threading.Event()
     slow, quick = _Page(1), _Page(2)
-    pacer = replay_panel.FramePacer(_Pages(slow, quick), 10.0, wake, clock=lambda: now[0])
+    pacer = frame_pacer.FramePacer(_Pages(slow, quick), 10.0, wake, clock=lambda: now[0])
     assert pacer.ready(0.0) and pacer.interval_s == pytest.approx(0.1)
     # A page still busy with the last frame (it took 1 s to answer) halves the rate or so ...
     sent_at = now[0]
-    assert _frame(pacer, wake, (slow, quick), now, late_s=1.0) == pytest.approx(0.1 * replay_panel.SLOW_DOWN)
+    assert _frame(pacer, wake, (slow, quick), now, late_s=1.0) == pytest.approx(0.1 * frame_pacer.SLOW_DOWN)
     assert pacer.last_ack_s == pytest.approx(1.0)
     assert pacer.ready(sent_at + pacer.interval_s) and not pacer.ready(sent_at + 0.1)
     for _ in range(3):
         _frame(pacer, wake, (slow, quick), now, late_s=2.0)
-    assert pacer.interval_s == pytest.approx(0.1 * replay_panel.SLOW_DOWN ** 4)
+    assert pacer.interval_s == pytest.approx(0.1 * frame_pacer.SLOW_DOWN ** 4)
     for _ in range(4):  # ... up to a cap: a page that never keeps up still sees the motion
         _frame(pacer, wake, (slow, quick), now, late_s=5.0)
-    assert pacer.interval_s == replay_panel.MAX_INTERVAL_S
+    assert pacer.interval_s == frame_pacer.MAX_INTERVAL_S
     # Prompt answers bring it back to the full rate, and no faster.
     for _ in range(40):
         _frame(pacer, wake, (slow, quick), now)
@@ -659,10 +667,10 @@ def test_a_page_that_left_or_blocks_its_storage_never_holds_the_replay():
     now = [0.0]
     wake = threading.Event()
     gone = _Page(1, fails=RuntimeError("the client disconnected before returning a response"))
-    pacer = replay_panel.FramePacer(_Pages(gone), 30.0, wake, clock=lambda: now[0])
+    pacer = frame_pacer.FramePacer(_Pages(gone), 30.0, wake, clock=lambda: now[0])
     pacer.sent(now[0])
     assert wake.wait(5) and pacer.ready(now[0] + pacer.interval_s)
-    pacer = replay_panel.FramePacer(_Pages(), 30.0, wake, clock=lambda: now[0])  # no page at all
+    pacer = frame_pacer.FramePacer(_Pages(), 30.0, wake, clock=lambda: now[0])  # no page at all
     pacer.sent(now[0])
     assert pacer.ready(now[0] + 1 / 30) and pacer.wait_s(now[0]) == pytest.approx(1 / 30)
     pacer.close()
@@ -763,7 +771,7 @@ def test_after_alpha_changes_the_panel_the_set_up_view_and_the_export_agree_and_
     finally:
         dash.setup.toggle()
     assert dash.scene.robot_frames["left"].visible and dash.scene.pattern_frames[0].visible
-    with zipfile.ZipFile(io.BytesIO(state.export_zip(opt, dash.read_view()))) as z:
+    with zipfile.ZipFile(io.BytesIO(export.export_zip(opt, dash.read_view()))) as z:
         result, page = json.loads(z.read("result.json")), z.read("report.html").decode()
     assert "α 0.50 (on screen: 0.90)" in result["notice"] and "on screen: 0.90" in page
     for arm, b in result["recommendation"]["bases"].items():
@@ -772,7 +780,7 @@ def test_after_alpha_changes_the_panel_the_set_up_view_and_the_export_agree_and_
     dash.controls.g_alpha.value = 0.5
     _settled(dash)
     assert "Not for the settings on screen" not in dash.controls.g_recommendation.content
-    assert not dash.controls.g_place_again.visible and not state.export_notice(opt, dash.read_view())
+    assert not dash.controls.g_place_again.visible and not export.export_notice(opt, dash.read_view())
 
 
 @pytest.fixture
@@ -847,7 +855,7 @@ def test_an_optimisation_shows_the_exact_answer_while_the_surrogates_run(dash, m
 def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
     """No IK, scoring, replay or clearance in a redraw: the ghosts' poses and the contacts come
     from the workers, and the ghost stands in the optimum's ranked pose scored from its base."""
-    from app import clearance, replay, scoring
+    from app import clearance, maps, move, pair, pipeline, replay, scoring
     from app import kinematics as kin
 
     _optimise(dash)
@@ -859,16 +867,26 @@ def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
     for arm, g in dash.drawn_ghosts.items():
         wp = opt.patterns[arm]
         parts = scoring.score_poses(g.base.to_array(), wp.rep_positions, wp.rep_rotations, g.base_z)
-        expected[arm] = state.shown_pose(wp, parts, 2)[0]
+        expected[arm] = live.shown_pose(wp, parts, 2)[0]
     assert set(expected) == {"left", "right"}
 
-    def computed(*args, **kwargs):
-        raise AssertionError("computed in a redraw")
+    called = []  # the panels draw on viser's and the replay's threads too: record, then raise
 
-    for module, name in ((scoring, "score_poses"), (scoring, "score_bases"), (kin, "ik"), (replay, "replay"),
-                         (clearance, "contacts"), (clearance, "pair_replay"), (clearance, "flagged")):
-        monkeypatch.setattr(module, name, computed)
-    monkeypatch.setattr(dash.session, "pattern", computed)
+    def computing(name):
+        def computed(*args, **kwargs):
+            called.append(name)
+            raise AssertionError(f"{name} computed in a redraw")
+        return computed
+
+    for module, names in ((scoring, ("score_poses", "score_bases")), (kin, ("ik",)), (replay, ("replay",)),
+                          (clearance, ("contacts", "pair_replay", "flagged", "align")),
+                          (live, ("pose_scores", "posed", "pair_clearance", "arm_contacts", "port_checks", "pair_at",
+                                  "replays", "replay_contacts")),
+                          (maps, ("score_map", "contour")), (pair, ("collision_map", "optimize_pair")),
+                          (pipeline, ("optimize",)), (move, ("setup_moves",)),
+                          (dash.session, ("pattern", "compute_view", "compute_pair", "compute_optimum"))):
+        for name in names:
+            monkeypatch.setattr(module, name, computing(name))
     dash.redraw()
     for arm in ("left", "right"):
         assert dash.scene.ghost_frames[arm].visible
@@ -876,6 +894,21 @@ def test_a_redraw_only_draws_what_the_workers_computed(dash, monkeypatch):
         np.testing.assert_allclose(urdf_of(dash.scene.robots[arm]).cfg[:6], dash.last_result.arms[arm].q, atol=1e-12)
     assert dash.pair_view is not None and dash.pair_view.view == view
     assert "Clearance as drawn" in dash.clearance.g_readout.content
+    # Every panel: the Set-up view, the clearance readout, the replay stepping through its frames.
+    dash.setup.toggle()
+    try:
+        dash.redraw()
+        assert dash.setup.on and "set-up view" in dash.controls.g_scene.content
+    finally:
+        dash.setup.toggle()
+    dash.redraw()
+    r = dash.replay
+    assert r.wait_idle(30)
+    cur, _ = r.replays["left"]
+    for t in (cur.t[0], cur.t[len(cur.t) // 2], cur.t[-1]):
+        r.seek(float(t))
+        assert r.wait_idle(30)
+    assert called == [], called
 
 
 def test_a_bad_number_typed_into_any_box_is_refused_restored_and_never_computed(dash, caplog, monkeypatch):
@@ -931,8 +964,8 @@ def test_a_bad_number_typed_into_any_box_is_refused_restored_and_never_computed(
 def test_a_bag_opens_from_the_data_folder_and_nothing_outside_it(tmp_path, motion50):
     """serve --data: the bag is listed, opens from disk with its progress, and the robots start at
     its recorded set-up; a path out of the folder is refused and nothing changes."""
+    from app import bagwrite
     from app.datafolder import DataFolder
-    from app.logs import bagwrite
 
     data, secret = tmp_path / "data", tmp_path / "secret"
     data.mkdir()
@@ -981,8 +1014,8 @@ def test_the_replay_path_never_bridges_a_break_and_a_gap_holds_the_arm(dash):
     cur, _ = r.replays["left"]
     gapped = replace(cur, breaks=np.array([100]))
     mid = 0.5 * (cur.t[99] + cur.t[100])
-    assert replay_panel._gaps_at({"left": (gapped, None)}, mid) == {"left": (cur.t[99], cur.t[100])}
-    assert replay_panel._gaps_at({"left": (gapped, None)}, cur.t[50]) == {}
+    assert replay_drawing.gaps_at({"left": (gapped, None)}, mid) == {"left": (cur.t[99], cur.t[100])}
+    assert replay_drawing.gaps_at({"left": (gapped, None)}, cur.t[50]) == {}
     r.seek(mid)
     assert r.wait_idle(30)
     drawn = urdf_of(dash.scene.robots["left"]).cfg[:6]

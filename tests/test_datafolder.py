@@ -5,8 +5,8 @@ import os
 
 import pytest
 
+from app import bagwrite
 from app.datafolder import DataFolder, DataFolderError
-from app.logs import bagwrite
 
 
 @pytest.fixture()

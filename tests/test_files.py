@@ -9,9 +9,9 @@ import threading
 import numpy as np
 import pytest
 
-from app import files, logs, report, robot
+from app import files, logs, report, report_figures, robot
+from app.arm_result import ArmResult
 from app.base_pose import BasePose, ScoredBase
-from app.optimize import ArmResult
 from app.settings import Settings
 
 
@@ -91,7 +91,7 @@ def test_contour_png_is_drawn_without_pyplot_and_from_threads():
 
     def draw():
         try:
-            pngs.append(report.contour_png(_arm_result()))
+            pngs.append(report_figures.contour_png(_arm_result()))
         except Exception as exc:  # pragma: no cover - the failure being tested for
             errors.append(exc)
 
@@ -110,7 +110,7 @@ def test_contour_tick_labels_never_run_together_on_a_narrow_range():
     r.contour["x"] = np.linspace(0.01234, 0.01301, 12)  # < 1 mm wide
     r.contour["y"] = np.linspace(-0.0412, -0.0405, 12)
     r.refined = ScoredBase(BasePose(0.0127, -0.0409, r.refined.base.theta), r.refined.exact)
-    fig = report.contour_figure(r)
+    fig = report_figures.contour_figure(r)
     renderer = FigureCanvasAgg(fig).get_renderer()
     fig.draw(renderer)
     for axis in (fig.axes[0].xaxis, fig.axes[0].yaxis):

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from app import logs, pattern, pipeline, recommendation
-from app.optimize import Scorer
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 
 #: arm → (X [m], Y [m], Θ [rad]), exact score at α = 0.5.

@@ -5,11 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from app import cli, logs, mlp, optimize, pattern, scoring, surrogates
+from app import arm_result, cli, logs, mlp, optimize, pattern, scoring, surrogates
 from app.arm_model import ArmModel
 from app.base_pose import BasePose, ScoredBase
 from app.grid import grid_bases, refine
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import BaseRange, Settings
 
 SMALL = dict(samples=600, grid=12, mlp_epochs=15, svr_max_train=300, n_random=60, contour_resolution=12)
@@ -36,7 +37,7 @@ def test_optimum_refinement_ranges_and_validation(patterns):
     assert r.refined.exact >= r.optimum.exact
     assert r.refined.exact >= r.grid_exact_best.exact  # refinement also starts from the exact grid best
     # the exact score at the reported optimum is what the scorer says
-    again = optimize.Scorer(wp, s)(np.array([[r.refined.x, r.refined.y, np.radians(r.refined.theta_deg)]]))
+    again = Scorer(wp, s)(np.array([[r.refined.x, r.refined.y, np.radians(r.refined.theta_deg)]]))
     assert again[0] == pytest.approx(r.refined.exact, rel=1e-12)
     assert set(r.regressors) == {"lasso", "svr", "mlp"}
     assert r.regressors["lasso"]["rmse"] > r.regressors[r.best_model]["rmse"]
@@ -47,6 +48,7 @@ def test_optimum_refinement_ranges_and_validation(patterns):
     assert any(st == "left: sampling scores" for st, _ in stages)
 
 
+@pytest.mark.slow
 def test_reproducible_with_a_seed(patterns):
     wp, _ = patterns
     s = Settings(**SMALL, seed=3)
@@ -232,6 +234,7 @@ def test_the_mlps_hand_written_steps_are_autograd_and_torch_adam():
     assert min(moved) > 1e-3  # the comparison is of trained nets, not of two initialisations
 
 
+@pytest.mark.slow
 def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
     wp, _ = patterns
     s = Settings(**SMALL)
@@ -242,7 +245,7 @@ def test_the_exact_grid_optimum_at_any_alpha_is_one_argmax_away(patterns):
         assert getattr(at_own, key) == pytest.approx(getattr(r.grid_exact_best, key), rel=1e-12, abs=1e-12)
     grid = grid_bases(s.ranges["left"], s.grid)
     for alpha in (0.0, 1.0):
-        exact = optimize.Scorer(wp, s.replace(alpha=alpha))(grid)
+        exact = Scorer(wp, s.replace(alpha=alpha))(grid)
         best = grid[int(np.argmax(exact))]
         got = r.grid_optimum(alpha)
         assert (got.x, got.y, np.radians(got.theta_deg)) == pytest.approx(tuple(best), abs=1e-12)
@@ -255,12 +258,13 @@ def test_the_optimum_at_an_alpha_is_the_refined_one_at_its_own_and_the_exact_can
     r = optimize.answer_arm("left", wp, Settings(**SMALL))
     assert r.optimum_at(r.alpha) == r.refined
     other = r.optimum_at(0.0)
-    assert other == r.grid_optimum(0.0) and other.exact >= optimize.Scorer(wp, Settings(**SMALL, alpha=0.0))(
+    assert other == r.grid_optimum(0.0) and other.exact >= Scorer(wp, Settings(**SMALL, alpha=0.0))(
         grid_bases(Settings(**SMALL).ranges["left"], 12)).max() - 1e-9
-    stored = optimize.ArmResult.from_dict("left", r.to_dict(), r.alpha)  # as a study stores it: no grid
+    stored = arm_result.ArmResult.from_dict("left", r.to_dict(), r.alpha)  # as a study stores it: no grid
     assert stored.optimum_at(0.0) == stored.refined
 
 
+@pytest.mark.slow
 def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_grid_optimum(patterns):
     """Beyond EXACT_FULL_GRID bases only the surrogate's candidates are scored exactly; with a
     deliberately weak surrogate (600 samples) they still hold the whole grid's optimum."""
@@ -269,7 +273,7 @@ def test_on_a_large_grid_the_exact_check_of_the_surrogates_candidates_finds_the_
     r = optimize.optimize_arm("left", wp, s)
     assert len(r.candidates) < 0.5 * s.grid**3 and r.grid_exact_best.checked == len(r.candidates)
     grid = grid_bases(s.ranges["left"], s.grid)
-    full = optimize.Scorer(wp, s).parts(grid)
+    full = Scorer(wp, s).parts(grid)
     for alpha in (0.0, 0.5, 1.0):
         total = full[:, 0] + alpha * full[:, 1]
         assert r.grid_optimum(alpha).exact == pytest.approx(total.max(), rel=1e-12), alpha
@@ -292,6 +296,7 @@ def test_the_mlp_trains_the_same_in_a_child_process_and_can_be_cancelled_there()
         surrogates.TorchMLPRegressor(hidden=(8,), epochs=10_000, subprocess=True).fit(X, Y, cancel=lambda: True)
 
 
+@pytest.mark.slow
 def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
     wp, wpt = patterns
     s = Settings(**SMALL)
@@ -306,19 +311,20 @@ def test_both_arms_side_by_side_give_what_one_after_the_other_gives(patterns):
         optimize.optimize_arms({"left": (wp, wpt), "right": (wp, None)}, s, cancel=lambda: True)
 
 
+@pytest.mark.slow
 def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patterns):
     """On a grid small enough to score whole: the answer (a coarse exact grid, refined) is at
     least the whole grid's best at every α, and its candidates give that at once."""
     wp, _ = patterns
     s = Settings(**dict(SMALL, grid=20))
     grid = grid_bases(s.ranges["left"], s.grid)
-    full = optimize.Scorer(wp, s).parts(grid)
+    full = Scorer(wp, s).parts(grid)
     stages = []
     r = optimize.answer_arm("left", wp, s, progress=lambda p: stages.append(p.label))
     assert not r.surrogates and r.optimum is None and r.regressors == {} and r.random is None
     assert r.contour["predicted"] is None and r.contour["exact"].shape == (12, 12)
     assert r.to_dict()["surrogates"] is False
-    again = optimize.Scorer(wp, s)(np.array([[r.refined.x, r.refined.y, np.radians(r.refined.theta_deg)]]))
+    again = Scorer(wp, s)(np.array([[r.refined.x, r.refined.y, np.radians(r.refined.theta_deg)]]))
     assert again[0] == pytest.approx(r.refined.exact, rel=1e-12)
     for a in (0.0, 0.25, 0.5, 0.75, 1.0):
         best = (full[:, 0] + a * full[:, 1]).max()
@@ -326,11 +332,12 @@ def test_the_answer_is_the_exact_optimum_without_surrogates_at_every_alpha(patte
     assert r.refined.exact >= (full[:, 0] + s.alpha * full[:, 1]).max() - 1e-9
     # The candidates' parts are the exact scores of those bases.
     pick = np.random.default_rng(0).choice(len(r.candidates), 50, replace=False)
-    np.testing.assert_allclose(optimize.Scorer(wp, s).parts(r.candidates[pick]), r.candidate_parts[pick],
+    np.testing.assert_allclose(Scorer(wp, s).parts(r.candidates[pick]), r.candidate_parts[pick],
                                rtol=1e-12, atol=1e-9)
     assert {"left: answer grid", "left: answer refinement"} <= set(stages)
 
 
+@pytest.mark.slow
 def test_the_surrogates_keep_the_answer_unless_they_beat_it(patterns):
     from dataclasses import replace
 
@@ -346,7 +353,7 @@ def test_the_surrogates_keep_the_answer_unless_they_beat_it(patterns):
         assert r.refined.exact == pytest.approx(own.refined.exact, rel=1e-12)
     # An answer far from the optimum (the range's corner) is replaced by the better base.
     corner = np.array(s.ranges["left"].lower)
-    at_corner = float(optimize.Scorer(wp, s)(corner[None])[0])
+    at_corner = float(Scorer(wp, s)(corner[None])[0])
     poor = replace(answer, refined=ScoredBase(BasePose.from_array(corner), at_corner, start="exact 12³ grid"))
     better = optimize.optimize_arm("left", wp, s, wpt, answer=poor)
     assert better.refined.exact > poor.refined.exact + optimize.ANSWER_KEPT_WITHIN
@@ -357,6 +364,7 @@ def test_the_surrogates_keep_the_answer_unless_they_beat_it(patterns):
         assert r.grid_optimum(a).exact >= answer.grid_optimum(a).exact
 
 
+@pytest.mark.slow
 def test_the_pipeline_gives_the_answer_first_then_the_surrogates(patterns):
     from app import pipeline
 
@@ -377,6 +385,7 @@ def test_the_pipeline_gives_the_answer_first_then_the_surrogates(patterns):
     assert only.arms["left"].refined == pytest.approx(seen[0].arms["left"].refined)
 
 
+@pytest.mark.slow
 def test_time_weighting_scores_each_pose_by_its_share_of_the_recording():
     rec = logs.load(SAMPLE_LOGS / "operator_b" / "train")
     tr = rec.arm("left")
@@ -389,6 +398,6 @@ def test_time_weighting_scores_each_pose_by_its_share_of_the_recording():
         parts = scoring.score_poses(r.refined.base.to_array(), wp.rep_positions, wp.rep_rotations, voxel.base_z)
         assert parts.final(wp.rep_visited, voxel.alpha, weights) == pytest.approx(r.refined.exact, rel=1e-9)
     # each optimum is the better one under its own weighting
-    assert optimize.Scorer(wp, timed)(b.refined.base.to_array()[None])[0] >= \
-        optimize.Scorer(wp, timed)(a.refined.base.to_array()[None])[0] - 1e-9
+    assert Scorer(wp, timed)(b.refined.base.to_array()[None])[0] >= \
+        Scorer(wp, timed)(a.refined.base.to_array()[None])[0] - 1e-9
     assert b.to_dict()["refined"] != a.to_dict()["refined"]

@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from app.dashboard import readouts, state
+from app.dashboard import readouts, state, views
 
 
 @pytest.fixture(scope="module")
@@ -59,21 +59,22 @@ def test_an_answer_still_running_and_a_result_of_another_recording_are_said(opti
 
 
 def test_the_pair_at_the_views_alpha_is_its_own_at_its_alpha_else_the_one_placed_again(optimum):
-    assert state.pair_at_view_alpha(optimum, optimum.view, None) is None  # one arm: no pair
+    assert views.pair_at_view_alpha(optimum, optimum.view, None) is None  # one arm: no pair
     mark = object()
     with_pair = dataclasses.replace(optimum, pair=mark)
-    assert state.pair_at_view_alpha(with_pair, optimum.view, None) is mark
+    assert views.pair_at_view_alpha(with_pair, optimum.view, None) is mark
     elsewhere = dataclasses.replace(optimum.view, alpha=0.9)
-    assert state.pair_at_view_alpha(with_pair, elsewhere, None) is None  # not placed again yet
+    assert views.pair_at_view_alpha(with_pair, elsewhere, None) is None  # not placed again yet
     placed = type("PairView", (), {"optimum_pair": "again"})()
-    assert state.pair_at_view_alpha(with_pair, elsewhere, placed) == "again"
+    assert views.pair_at_view_alpha(with_pair, elsewhere, placed) == "again"
 
 
+@pytest.mark.slow
 def test_the_answer_only_budget_runs_no_surrogates_and_says_so():
     session = state.Session()
     view = dataclasses.replace(state.default_view(session, "operator_d"), arms=("left",))
     seen = []
-    opt = session.compute_optimum((view, state.ANSWER_ONLY), lambda: False, lambda label, f: seen.append((label, f)))
+    opt = session.compute_optimum((view, views.ANSWER_ONLY), lambda: False, lambda label, f: seen.append((label, f)))
     r = opt.arms["left"]
     assert opt.complete and not r.surrogates and r.regressors == {} and r.optimum is None
     text = readouts.optimum_text(opt, opt.view, running=False, pair_here=None)

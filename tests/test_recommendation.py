@@ -71,7 +71,7 @@ def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_all
     import json
 
     from app.files import json_default
-    from app.pair import PairResult
+    from app.pair_result import PairResult
 
     back = PairResult.from_dict(json.loads(json.dumps(placed.pair.to_dict(), default=json_default)))
     again = recommendation.recommend(placed.arms, back, s)
@@ -83,7 +83,7 @@ def test_the_default_recommendation_has_room_for_the_cart_error_or_says_what_all
 
 
 def test_where_no_pair_is_robust_it_says_which_constraint_to_relax_and_by_how_much():
-    from app.pair import PairResult, RobustPair
+    from app.pair_result import PairResult, RobustPair
     from app.settings import Settings
 
     s = Settings()  # 1 cm and ±5° of cart error, ports ≥ 8 cm apart, clearance 1 cm
@@ -104,7 +104,7 @@ def test_where_no_pair_is_robust_it_says_which_constraint_to_relax_and_by_how_mu
 
 def test_the_recommendation_names_the_arm_and_instrument_of_each_placement():
     from app.arm_model import ArmModel
-    from app.pair import PairResult
+    from app.pair_result import PairResult
     from app.settings import Settings
 
     bases = {"left": np.array([0.0, 0.045, 0.0]), "right": np.array([0.0, -0.04, 3.1])}

@@ -6,10 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from app import cli, logs, optimize, pattern, robust
+from app import cli, logs, pattern, robust
 from app.cart_error import CartError
 from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import BaseRange, Settings
 
 RANGE = BaseRange(x=(-0.04, 0.04), y=(-0.04, 0.04), theta_deg=(-20.0, 20.0))
@@ -58,6 +59,7 @@ def test_bad_cart_errors_are_refused(radius, theta, message):
         CartError(radius, theta)
 
 
+@pytest.mark.slow
 def test_robust_1cm_5deg_on_a_sample_operator_holds_up_on_50_points_of_the_set(tmp_path, capsys):
     """The issue's check: the robust base's worst over 50 points of the error set is at least the
     nominal optimum's over the same points."""
@@ -72,7 +74,7 @@ def test_robust_1cm_5deg_on_a_sample_operator_holds_up_on_50_points_of_the_set(t
     assert (s.robust_radius, s.robust_theta_deg) == (0.01, 5.0)
     r = data["arms"]["right"]["robust"]
     tr = logs.load(SAMPLE_LOGS / "operator_b" / "train").arm("right")
-    score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
+    score = Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
     # 50 points of the set's edge (where a worst lies), none of them among the points it was found on:
     # 25 angles, at ±5°. Points drawn inside the set miss the worst on a landscape this flat.
     a = np.radians(7.3 + np.arange(25) * 14.4)
@@ -133,7 +135,7 @@ def test_the_robust_pair_keeps_every_constraint_over_both_arms_cart_errors_where
     report = CartError(0.01, 5.0).offsets(robust.REPORT_RING, robust.REPORT_RINGS, robust.REPORT_THETAS)
     for arm in ("left", "right"):  # every reported score reproduces
         tr = rec.arm(arm)
-        score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
+        score = Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
         assert r["bases"][arm]["exact"] == pytest.approx(float(score(bases[arm][None])[0]), rel=1e-9)
         assert r["bases"][arm]["worst"] == pytest.approx(float(robust.worst(score, bases[arm], report)[0]), rel=1e-9)
         assert r["nominal"]["bases"][arm]["worst"] == pytest.approx(

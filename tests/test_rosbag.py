@@ -5,14 +5,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from app import bagwrite, logs, replay
 from app import kinematics as kin
-from app import logs, replay
 from app.arm_model import ArmModel
 from app.base_pose import base_transform
 from app.dashboard.viser_adapter import node
-from app.logs import bagwrite, rosbag
+from app.logs import rosbag
 from app.logs.recording import Trajectory
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 
 #: The synthetic set-up: each arm's RCM at (X, Y, Θ, height), the ports 6 cm apart along world y.
 PLACEMENTS = {"left": (-0.02, 0.03, np.radians(-30.0), 0.13), "right": (-0.02, -0.03, np.radians(210.0), 0.13)}
@@ -285,7 +286,7 @@ def test_a_move_is_said_in_cm_and_degrees_from_the_recorded_set_up():
 def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_budget):
     import socket
 
-    from app.dashboard import server, state
+    from app.dashboard import export, server, state, views
 
     path = SAMPLE_LOGS / "rosbag" / "pick_place_setup"
     session = state.Session([path])
@@ -317,7 +318,7 @@ def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_bud
         import json
         import zipfile
 
-        with zipfile.ZipFile(io.BytesIO(state.export_zip(d.optimum, d.read_view()))) as z:
+        with zipfile.ZipFile(io.BytesIO(export.export_zip(d.optimum, d.read_view()))) as z:
             result, page = json.loads(z.read("result.json")), z.read("report.html").decode()
         rec = result["recommendation"]
         assert set(rec["move"]) == {"left", "right"} and "notice" not in result
@@ -328,7 +329,7 @@ def test_the_dashboard_starts_at_the_recorded_set_up_and_shows_the_move(tiny_bud
         assert rec["instructions"][0].split(".")[0] in page.replace("&#x27;", "'")
         c.g_robots_at.value = "range centre"
         assert d.wait_idle(60)
-        for arm, centre in state.range_centres().items():
+        for arm, centre in views.range_centres().items():
             assert d.view.bases[arm] == pytest.approx(centre, abs=1e-9)
     finally:
         d.stop()
@@ -402,12 +403,13 @@ def test_a_topics_csv_without_the_topics_or_with_holes_is_refused_by_line(tmp_pa
     assert len(logs.load(holes, on_bad_row="drop").arms) == 2
 
 
+@pytest.mark.slow
 def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_path, operator, capsys):
     """The left arm's RCM tilted 12° (about its y axis, then 8° about x): the recorded tilt comes
     back, the motion replayed on that mount gives back the bag's joint values, the CLI scores
     it there, and the dashboard draws the robot where those joint values put the tool."""
-    from app import cli, move, optimize, pattern
-    from app.dashboard import state
+    from app import cli, move, pattern
+    from app.dashboard import state, views
     from app.settings import Settings
 
     tilt = Rotation.from_euler("YX", [12.0, 8.0], degrees=True).as_matrix()  # intrinsic: heading 0
@@ -432,7 +434,7 @@ def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_pa
     s = move.with_recorded_tilts(Settings(), p).replace(base_z=p["left"]["height_m"])
     wp = pattern.analyze(rec.arm("left").positions, rec.arm("left").rotations, s.workspace,
                          durations=rec.arm("left").durations())
-    score = float(optimize.Scorer(wp, s, "left")(np.array(base)[None])[0])
+    score = float(Scorer(wp, s, "left")(np.array(base)[None])[0])
     assert f"score (α = 0.5): {score:.3f}" in out
     # The dashboard: the robot's frame, as the server set it, composed with fk of the joint values
     # the scores give, puts the tool on the representative poses.
@@ -458,7 +460,7 @@ def test_a_tilted_set_up_is_scored_replayed_and_drawn_on_its_tilted_mount(tmp_pa
         np.testing.assert_allclose(tool[:, :3, 3], av.pattern.rep_positions[reps], atol=1e-9)
         np.testing.assert_allclose(tool[:, :3, :3], av.pattern.rep_rotations[reps], atol=1e-9)
         # The optimisation scores on the same mount, and its ghost stands on it.
-        d.controls.g_budget.value = state.ANSWER_ONLY
+        d.controls.g_budget.value = views.ANSWER_ONLY
         d.controls.g_robust.value = (0.0, 0.0)  # the mount is the subject: no cart error (seconds less)
         d.submit_optimum()
         assert d.opt.wait_idle(120) and d.optimum is not None
@@ -725,7 +727,7 @@ def test_an_s_instrument_on_a_classic_arm_is_told_by_tool_type_and_by_its_motion
 
 
 def test_an_si_arm_beyond_the_classic_limits_is_scored_and_replayed_as_an_si(tmp_path):
-    from app import optimize, pattern
+    from app import pattern
     from app.settings import Settings
 
     si = ArmModel.si()
@@ -750,8 +752,8 @@ def test_an_si_arm_beyond_the_classic_limits_is_scored_and_replayed_as_an_si(tmp
     wp = pattern.analyze(traj.positions, traj.rotations, settings.workspace, durations=traj.durations())
     p = rec.placements["left"]
     at = np.array([[p["x"], p["y"], np.radians(p["theta_deg"])]])
-    on_model = optimize.Scorer(wp, settings.replace(base_z=p["height_m"]), "left").reachability(at[0])
-    on_classic = optimize.Scorer(wp, Settings(base_z=p["height_m"]), "left").reachability(at[0])
+    on_model = Scorer(wp, settings.replace(base_z=p["height_m"]), "left").reachability(at[0])
+    on_classic = Scorer(wp, Settings(base_z=p["height_m"]), "left").reachability(at[0])
     assert on_model > on_classic
     # Read as a Classic arm, the motion is said not to be reachable on it.
     classic = logs.load(path, arm_models={"left": ArmModel.classic("420006")})

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from app import capsules, scoring
 from app import kinematics as kin
-from app import scoring
 from app.arm_model import ArmModel
+from app.scorer import Scorer
 from tests.helpers import T_world_base as _T_world_base
 from tests.helpers import scoring_scene as _scene
 
@@ -206,7 +207,7 @@ def test_validation_messages(mutate, message):
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
 def test_kernel_atan2_matches_numpy():
-    from app import _kernels
+    from app import _score_kernels as _kernels
 
     rng = np.random.default_rng(8)
     y = rng.normal(size=2000) * rng.choice([1e-6, 1.0, 1e6], 2000)
@@ -222,7 +223,7 @@ def test_kernel_atan2_matches_numpy():
 @pytest.mark.parametrize("eigs", [(1.0, 2e-3, 2e-3 + 1e-10), (1.0, 1.0, 1e-4), (1.0, 1.0 - 1e-9, 0.3),
                                   (1.0, 1.0, 1.0), (2.0, 0.5, 0.1), (1.0, 1e-14, 0.0), (5.0, 5.0, 0.0)])
 def test_kernel_inverse_condition_is_accurate_near_repeated_eigenvalues(eigs):
-    from app import _kernels
+    from app import _score_kernels as _kernels
 
     for seed in range(20):
         Q = Rotation.random(random_state=seed).as_matrix()
@@ -314,21 +315,24 @@ def test_waiting_for_the_kernels_says_so_and_can_be_cancelled(monkeypatch):
 def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     """The cold compile stays in seconds only while each kernel has one signature: a caller
     passing another layout or dtype would compile it again (and the warm-up would miss it)."""
-    from app import _kernels
+    from app import _score_kernels as _kernels
 
     scoring.wait_for_kernels()
     bases, p, R, visited = _scene(n_poses=300, n_bases=7, seed=3)
     scoring.score_bases(bases, p, R, visited, 0.3, 0.15)
     scoring.score_poses(bases[0], p, R, 0.15)
-    from app import clearance
 
-    model = clearance.model()
+    model = capsules.model()
     q = np.zeros((5, 6))
     q[:, 2] = 0.1
     model.segments(q, bases[0], 0.15)
     model.segments(q, bases[:5], 0.15, jaw=0.3)
-    for name in ("score_parts", "pose_terms", "pair_clearance", "sample_clearance", "capsule_segments"):
-        assert len(getattr(_kernels, name).signatures) == 1, (name, getattr(_kernels, name).signatures)
+    from app import _clearance_kernels
+
+    for module, names in ((_kernels, ("score_parts", "pose_terms")),
+                          (_clearance_kernels, ("pair_clearance", "sample_clearance", "capsule_segments"))):
+        for name in names:
+            assert len(getattr(module, name).signatures) == 1, (name, getattr(module, name).signatures)
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
@@ -375,7 +379,7 @@ def test_bad_pose_weights_are_refused(weights, message):
 
 
 def test_a_settings_tilt_round_trips_and_bad_ones_are_refused_naming_the_arm():
-    from app import optimize, pattern
+    from app import pattern
     from app.settings import Settings
 
     s = Settings(base_tilt={"left": TILT.tolist()})
@@ -390,4 +394,4 @@ def test_a_settings_tilt_round_trips_and_bad_ones_are_refused_naming_the_arm():
     _, p, R, _ = _scene(n_poses=20, n_bases=1)
     wp = pattern.analyze(p, R, s.workspace)
     with pytest.raises(ValueError, match="say which arm"):  # a tilted arm's score is never guessed upright
-        optimize.Scorer(wp, s)
+        Scorer(wp, s)

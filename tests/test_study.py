@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from app import cli, pipeline, study
+from app import cli, pipeline, study, study_manifest, study_report
 from app.dashboard.viser_adapter import node, scene_nodes
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
@@ -31,7 +31,7 @@ def _manifest(tmp_path, operators, arms=("left", "right"), alphas=(0.3, 0.7), se
             lines.append(f"test = {json.dumps([str(test)])}")
     path = tmp_path / "study.toml"
     path.write_text("\n".join(lines) + "\n")
-    return study.Manifest.load(path)
+    return study_manifest.Manifest.load(path)
 
 
 def _samples(names="abcd"):
@@ -113,12 +113,12 @@ def test_job_keys_follow_what_the_result_depends_on(tmp_path):
     assert len(set(keys.values())) == len(keys)  # every job its own file
     again = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(manifest)}
     assert again == keys  # … and the same one next time
-    other = study.Manifest(manifest.name, manifest.operators, manifest.units, manifest.alphas,
+    other = study_manifest.Manifest(manifest.name, manifest.operators, manifest.units, manifest.alphas,
                            manifest.settings.replace(samples=301))
     changed = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(other)}
     assert all(changed[k] != keys[k] for k in keys)
     # Another arm and instrument is another result: another key (its settings name the model).
-    si = study.Manifest(manifest.name, manifest.operators, manifest.units, manifest.alphas,
+    si = study_manifest.Manifest(manifest.name, manifest.operators, manifest.units, manifest.alphas,
                         manifest.settings.replace(arm_models={"left": {"arm": "si", "instrument": "420006"}}))
     on_si = {(j.operator, j.unit, j.alpha): j.key for j in study.make_jobs(si)}
     assert all(on_si[k] != keys[k] for k in keys if k[1] == "left")
@@ -155,13 +155,13 @@ def test_manifest_errors_name_the_problem(tmp_path):
         p = tmp_path / "m.toml"
         p.write_text(text)
         with pytest.raises(ValueError, match=msg):
-            study.Manifest.load(p)
+            study_manifest.Manifest.load(p)
     assert cli.main(["study", str(tmp_path / "missing.toml")]) == 2
     assert cli.main(["serve", "--study", str(tmp_path)]) == 2  # not a study folder: said, no server
 
 
 def test_the_bundled_manifest_names_the_sample_operators():
-    m = study.Manifest.load(SAMPLE_LOGS / "study.toml")
+    m = study_manifest.Manifest.load(SAMPLE_LOGS / "study.toml")
     assert [o.name for o in m.operators] == ["operator_a", "operator_b", "operator_c", "operator_d"]
     assert all(p.is_dir() for o in m.operators for p in o.train + o.test)
     assert m.units == ("left", "right", "pair") and m.alphas == (0.25, 0.75)
@@ -177,7 +177,7 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
     manifest = _manifest(tmp_path, _samples("ab"), arms=("pair",), alphas=(0.5,), team=True)
     run = study.run_study(manifest, tmp_path / "out", serial=True)
     assert run.ran == 3 and run.failed == 0  # two pairs, and the team's pair
-    results = study.load_results(tmp_path / "out")
+    results = study_report.load_results(tmp_path / "out")
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
@@ -213,7 +213,7 @@ def test_the_dashboard_opens_a_study_and_draws_every_operators_optimum(tmp_path)
 def test_a_team_of_operators_on_other_arms_or_instruments_is_a_failed_job_that_says_so():
     from app.arm_model import ArmModel
 
-    manifest = study.Manifest("m", (), ("left", "right"), (0.5,), Settings(), team="worst")
+    manifest = study_manifest.Manifest("m", (), ("left", "right"), (0.5,), Settings(), team="worst")
     pats = {"left": (None, None), "right": (None, None)}
     inputs = {"a": (pats, {}, {}, {}), "b": (pats, {}, {}, {"left": ArmModel.si()})}
     jobs = {j.unit: j for j in study._team_jobs(manifest, inputs)}
@@ -223,13 +223,14 @@ def test_a_team_of_operators_on_other_arms_or_instruments_is_a_failed_job_that_s
     assert "arms or instruments differ" not in (jobs["right"].error or "")  # the right arms are alike
 
 
+@pytest.mark.slow
 def test_a_team_job_gives_the_team_placement_of_the_operators_answers(tmp_path):
     from app import logs, optimize, pattern, team
 
     manifest = _manifest(tmp_path, _samples("ab"), arms=("left",), alphas=(0.5,), team="mean")
     run = study.run_study(manifest, tmp_path / "out", serial=True)
     assert run.ran == 3 and run.failed == 0
-    row = run.table[run.table["operator"] == study.TEAM].iloc[0]
+    row = run.table[run.table["operator"] == study_manifest.TEAM].iloc[0]
     assert row["unit"] == "left" and row["team_objective"] == "mean"
     settings = Settings(**QUICK, alpha=0.5, pair=False)
     pats, answers = {}, {}

@@ -22,6 +22,7 @@ def test_lasso_and_svr_pass_check_estimator(estimator):
     check_estimator(estimator)
 
 
+@pytest.mark.slow
 def test_the_mlp_passes_the_checks_that_apply_to_it():
     # Enough epochs for check_regressors_train's R² > 0.5 on its small problems.
     results = check_estimator(surrogates.TorchMLPRegressor(hidden=(16, 16), epochs=300, batch=64),

@@ -6,10 +6,11 @@ import json
 import numpy as np
 import pytest
 
-from app import cli, logs, optimize, pattern, team
+from app import cli, logs, pattern, team
 from app.cart_error import CartError
 from app.grid import grid_bases
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import BaseRange, Settings
 
 RANGE = BaseRange(x=(-0.05, 0.05), y=(-0.05, 0.05), theta_deg=(-30.0, 30.0))
@@ -84,7 +85,7 @@ def test_compare_team_reports_each_operators_loss_and_score_reproduces_it(tmp_pa
     robust_base = np.array([rb["x"], rb["y"], np.radians(rb["theta_deg"])])
     for op in ops:
         tr = logs.load(SAMPLE_LOGS / op / "train").arm("left")
-        score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
+        score = Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace), s)
         row = t["operators"][op]
         assert row["exact"] == pytest.approx(float(score(base[None])[0]), rel=1e-9)
         assert t["robust"]["operators"][op]["exact"] == pytest.approx(float(score(robust_base[None])[0]), rel=1e-9)
@@ -125,7 +126,7 @@ def test_compare_team_places_both_arms_keeping_the_clearance_over_every_operator
                                                                                   abs=1e-9)
         for arm in ("left", "right"):
             tr = rec.arm(arm)
-            score = optimize.Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace,
+            score = Scorer(pattern.analyze(tr.positions, tr.rotations, s.workspace,
                                                     durations=tr.durations()), s)
             row = p["operators"][arm][op]
             assert row["exact"] == pytest.approx(float(score(bases[arm][None])[0]), rel=1e-9)

@@ -6,8 +6,9 @@ import pytest
 
 from app import logs, optimize, pattern
 from app import tolerance as tol
-from app.optimize import ArmResult
+from app.arm_result import ArmResult
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 from app.settings import Settings
 
 BASE = np.array([0.01, -0.02, 0.3])
@@ -72,12 +73,13 @@ def test_bad_levels_are_refused(level):
         Settings(tolerance_levels=(level,))
 
 
+@pytest.mark.slow
 def test_the_answer_reports_a_tolerance_that_the_exact_scorer_confirms():
     s = Settings(grid=12, contour_resolution=10, tolerance_levels=(0.01, 0.02))
     tr = logs.load(SAMPLE_LOGS / "operator_c" / "train").arm("right")
     wp = pattern.analyze(tr.positions, tr.rotations, s.workspace)
     r = optimize.answer_arm("right", wp, s)
-    score = optimize.Scorer(wp, s)
+    score = Scorer(wp, s)
     assert [t.level for t in r.tolerance] == [0.01, 0.02]
     inner, outer = r.tolerance
     assert 0 < inner.radius_m <= outer.radius_m

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from conftest import TINY_BUDGET
 
-from app.dashboard import state
+from app import maps
+from app.dashboard import cache, export, recordings, state, views
 from app.dashboard.worker import Worker
 from app.errors import Cancelled
 from app.resources import SAMPLE_LOGS
@@ -136,17 +137,17 @@ def test_session_lists_sample_operators_and_computes_a_view(session):
     res = session.compute_view(view, lambda: False, lambda s, f: None)
     assert set(res.arms) == {"left", "right"}
     av = res.arms["left"]
-    assert av.contour.shape == (state.CONTOUR_RESOLUTION, state.CONTOUR_RESOLUTION)
+    assert av.contour.shape == (maps.CONTOUR_RESOLUTION, maps.CONTOUR_RESOLUTION)
     assert np.isfinite(av.contour).all() and av.contour.max() > av.contour.min()
     assert av.parts.reachable.mean() > 0.9  # the default base is the middle of the range
     # the α slider changes the map
-    res2 = session.compute_view(state.View(**{**view.__dict__, "alpha": 0.0}), lambda: False, lambda s, f: None)
+    res2 = session.compute_view(views.View(**{**view.__dict__, "alpha": 0.0}), lambda: False, lambda s, f: None)
     assert not np.allclose(res2.arms["left"].contour, av.contour)
 
 
 def test_bad_workspace_gives_a_clear_error(session):
     view = state.default_view(session)
-    bad = state.View(**{**view.__dict__, "voxel": 0.005, "workspace_size": (0.4, 0.4, 0.4)})
+    bad = views.View(**{**view.__dict__, "voxel": 0.005, "workspace_size": (0.4, 0.4, 0.4)})
     with pytest.raises(ValueError, match="maximum is 100000"):
         session.compute_view(bad, lambda: False, lambda s, f: None)
 
@@ -161,7 +162,7 @@ def test_upload_accepts_good_and_rejects_bad_files(session):
     with pytest.raises(LogFormatError, match="bad.csv"):
         session.add_upload("bad.csv", b"t,arm,x,y,z,qx,qy,qz,qw\n0,left,1,2,oops,0,0,0,1\n")
     with pytest.raises(LogFormatError, match="upload limit"):
-        session.add_upload("huge.csv", b"0" * (state.MAX_UPLOAD_BYTES + 1))
+        session.add_upload("huge.csv", b"0" * (recordings.MAX_UPLOAD_BYTES + 1))
 
 
 def test_each_test_recording_is_in_its_own_training_recordings_frame(tmp_path):
@@ -191,10 +192,10 @@ def test_quick_optimisation_and_export(session, tiny_budget):
     import zipfile
 
     view = state.default_view(session, "operator_d")
-    view = state.View(**{**view.__dict__, "arms": ("left",)})
+    view = views.View(**{**view.__dict__, "arms": ("left",)})
     opt = session.compute_optimum((view, tiny_budget), lambda: False, lambda s, f: None)
     assert set(opt.arms) == {"left"} and opt.arms["left"].random is not None
-    z = zipfile.ZipFile(io.BytesIO(state.export_zip(opt)))
+    z = zipfile.ZipFile(io.BytesIO(export.export_zip(opt)))
     assert set(z.namelist()) == {"result.json", "contour_left.png", "report.html"}
     assert json.loads(z.read("result.json"))["settings"]["samples"] == TINY_BUDGET["samples"]
 
@@ -231,17 +232,17 @@ def test_an_alpha_change_never_rescores_and_a_base_change_scores_only_the_base(s
 
 
 def test_live_maps_stay_within_a_second_on_huge_patterns():
-    assert state.map_resolution(700) == state.CONTOUR_RESOLUTION
-    r = state.map_resolution(46_000)  # 5 mm voxels
-    assert 20 <= r < 30 and r * r * 46_000 <= state.MAP_MAX_EVALUATIONS
-    assert state.map_resolution(10**9) == 20
+    assert maps.map_resolution(700) == maps.CONTOUR_RESOLUTION
+    r = maps.map_resolution(46_000)  # 5 mm voxels
+    assert 20 <= r < 30 and r * r * 46_000 <= maps.MAP_MAX_EVALUATIONS
+    assert maps.map_resolution(10**9) == 20
 
 
 def test_a_view_is_immutable_and_hashable_so_it_can_key_a_cache(session):
     import dataclasses
 
     view = state.default_view(session, "operator_a")
-    twin = state.View(**{**view.__dict__, "bases": dict(view.bases)})  # a plain dict becomes an ArmMap
+    twin = views.View(**{**view.__dict__, "bases": dict(view.bases)})  # a plain dict becomes an ArmMap
     assert twin == view and hash(twin) == hash(view) and {view: 1}[twin] == 1
     moved = dataclasses.replace(view, bases={**view.bases, "left": (0.01, 0.02, -20.0)})
     assert moved != view and moved.bases["left"] == (0.01, 0.02, -20.0) and moved.bases["right"] == view.bases["right"]
@@ -280,19 +281,19 @@ def test_a_users_mistake_is_one_log_line_and_a_bug_a_traceback(caplog):
 
 def test_caches_keep_to_their_byte_budget_and_count_each_array_once(monkeypatch):
     a = np.zeros(1000)
-    assert state.nbytes({"a": a, "view": a[10:20], "again": (a,), "n": 3, "s": "xy"}) == 8000 + 2
-    monkeypatch.setattr(state, "CACHE_BYTES", 100_000)
-    cache = state._Cache("patterns", limit=8)  # 35 % of 100 kB
+    assert cache.nbytes({"a": a, "view": a[10:20], "again": (a,), "n": 3, "s": "xy"}) == 8000 + 2
+    monkeypatch.setattr(cache, "CACHE_BYTES", 100_000)
+    held = cache.Cache("patterns", limit=8)  # 35 % of 100 kB
     for k in range(4):
-        cache.put(k, np.zeros(2000))  # 16 kB each: two fit
-    assert list(cache.entries) == [2, 3] and cache.bytes == 32_000
-    cache.put("big", np.zeros(10_000))  # over the budget alone: kept, it is what is on screen
-    assert list(cache.entries) == ["big"] and cache.bytes == 80_000
+        held.put(k, np.zeros(2000))  # 16 kB each: two fit
+    assert list(held.entries) == [2, 3] and held.bytes == 32_000
+    held.put("big", np.zeros(10_000))  # over the budget alone: kept, it is what is on screen
+    assert list(held.entries) == ["big"] and held.bytes == 80_000
 
 
 def test_the_session_reports_what_its_caches_hold(session):
     view = state.default_view(session, "operator_b")
     session.compute_view(view, lambda: False, lambda s, f: None)
     held = session.cache_bytes()
-    assert set(held) == set(state.CACHE_SHARES) and held["placed"] > 1_000_000 and held["patterns"] > 10_000
-    assert sum(held.values()) <= state.CACHE_BYTES
+    assert set(held) == set(cache.CACHE_SHARES) and held["placed"] > 1_000_000 and held["patterns"] > 10_000
+    assert sum(held.values()) <= cache.CACHE_BYTES

@@ -16,7 +16,7 @@ import functools
 import numpy as np
 import trimesh
 
-from app import clearance, ports
+from app import capsules, clearance, ports
 
 RED = (225, 35, 35)
 CIRCLE_SEGMENTS = 72
@@ -75,7 +75,7 @@ class ClearancePanel:
             self.g_closest = gui.add_button("Show the closest moment", disabled=True)
             self.g_readout = gui.add_markdown("Both arms on screen: the clearance shows here.")
         # The capsules' radii are every arm model's (only their lengths follow the model).
-        self.radius = clearance.model().radius
+        self.radius = capsules.model().radius
         self._red: dict[str, dict] = {"robots": {}, "ghosts": {}}  # group → {(arm, capsule): (handle, length)}
         self._lines: dict = {}
         self._floor: dict = {}
@@ -111,7 +111,7 @@ class ClearancePanel:
 
     def draw(self, res, pv, ghosts_are_pairs: bool) -> None:
         """Floor drawings, collision colouring and the readout for a view result and its
-        state.PairView (None: one arm, or not computed yet), from the contacts the clearance
+        app.dashboard.views.PairView (None: one arm, or not computed yet), from the contacts the clearance
         worker computed; ghosts_are_pairs: the ghosts drawn are pv's (their contacts apply)."""
         view = res.view
         if pv is None:  # nothing of an older view stays on screen
@@ -131,13 +131,11 @@ class ClearancePanel:
         g = pv.contacts.get("ghosts") if ghosts_are_pairs else None
         ghosts = self.show_contacts("ghosts", None if g is None else g.at(0))
         sm = pv.summary
-        sep = ports.port_separation(bases["left"], bases["right"])
-        sep_ok = s.port_separation <= 0 or sep >= s.port_separation
-        inside = {arm: bool(s.port_region(arm).contains(np.array(bases[arm][:2])[None])[0]) for arm in bases}
-        lines = [f"**Current bases**: ports {sep * 100:.1f} cm apart "
-                 + ("✓" if sep_ok else f"⚠ under the minimum {s.port_separation * 100:.1f} cm")
+        checked = pv.ports
+        lines = [f"**Current bases**: ports {checked['separation_m'] * 100:.1f} cm apart "
+                 + ("✓" if checked["separation_ok"] else f"⚠ under the minimum {s.port_separation * 100:.1f} cm")
                  + "; " + ", ".join(f"{arm} port {'inside' if ok else '⚠ outside'} its region"
-                                    for arm, ok in inside.items())]
+                                    for arm, ok in checked["inside"].items())]
         if threshold is None:
             lines.append(f"Clearance not checked; over the recording {clearance.closest_words(sm)}.")
         else:

@@ -11,7 +11,8 @@ import numpy as np
 import viser
 
 from app import logs
-from app.dashboard.state import AS_LOADED, BUDGETS, MAX_UPLOAD_BYTES, View
+from app.dashboard.recordings import AS_LOADED, MAX_UPLOAD_BYTES
+from app.dashboard.views import BUDGETS, View
 from app.pattern import WEIGHTINGS
 from app.settings import Settings
 

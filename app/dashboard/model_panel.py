@@ -9,8 +9,9 @@ from __future__ import annotations
 import json
 import logging
 
-from app import arm_model, logs
-from app.arm_model import ArmModel, ModelError
+from app import arm_model, dvrk_catalogue, logs
+from app.arm_model import ArmModel
+from app.dvrk_catalogue import ModelError
 
 log = logging.getLogger("baseplace.dashboard")
 
@@ -19,14 +20,14 @@ FROM_FILES = "the uploaded dVRK files"
 MAX_JSON_BYTES = 1 << 20  # a dVRK kinematic or tool file is a few kB
 
 
-def instrument_label(tool: arm_model.Instrument) -> str:
+def instrument_label(tool: dvrk_catalogue.Instrument) -> str:
     """A dropdown entry: "420006 LARGE_NEEDLE_DRIVER (S/Si)"."""
     return f"{tool.model} {tool.names[0]} ({tool.family})"
 
 
 def instrument_options(arm_type: str, uploaded: bool = False) -> tuple[str, ...]:
     """The standard-wrist instruments that fit an arm type ("classic", "si"), and the uploaded files."""
-    arms, tools = arm_model.catalogue()
+    arms, tools = dvrk_catalogue.catalogue()
     out = tuple(instrument_label(t) for t in tools if t.wrist == "standard" and t.generation in arms[arm_type].fits)
     return out + ((FROM_FILES,) if uploaded else ())
 
@@ -64,7 +65,7 @@ class ModelPanel:
     @staticmethod
     def _label(m: ArmModel) -> str:
         try:
-            return instrument_label(arm_model.find_instrument(m.instrument))
+            return instrument_label(dvrk_catalogue.find_instrument(m.instrument))
         except ModelError:
             return FROM_FILES
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from app import report
-from app.dashboard.state import OptimumResult, View
+from app.dashboard.views import OptimumResult, View
 
 
 def recommendation_text(opt: OptimumResult, view: View, running: bool) -> str:
@@ -39,28 +39,6 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
     each arm's placement and figures, what the ghosts show at the view's α, the pair, the
     warnings, and how the optimum's settings differ from the view's. running: the
     surrogates are still running; pair_here: :func:`~app.dashboard.state.pair_at_view_alpha`."""
-    lines = []
-    for arm, r in opt.arms.items():
-        f, o = r.refined, r.optimum
-        where = f"**{arm} arm**: X {f.x * 100:.1f} cm, Y {f.y * 100:.1f} cm, Θ {f.theta_deg:.1f}°  \n"
-        if r.robust is not None:
-            where += f"{r.robust.sentence(arm)}  \n"
-        if not r.surrogates:
-            lines.append(where + f"exact {f.exact:.1f} (from the {f.start}, refined) · "
-                                 f"reachable {r.reachability:.0%}")
-            continue
-        lines.append(
-            where + f"predicted {o.predicted:.1f} · exact {o.exact:.1f} · refined {f.exact:.1f} · "
-            f"grid best {r.grid_exact_best.exact:.1f}  \n"
-            + (
-                f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
-                f" ({r.random['improvement_pct']:+.1f} %)  \n"
-                if r.random
-                else ""
-            )
-            + "RMSE "
-            + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items())
-        )
     head = f"Optimum for **{opt.recording}** (α = {opt.view.alpha:.2f}, base height {opt.view.base_z:.3f} m):"
     if not opt.complete:
         head += ("  \n⏳ The exact answer. The paper's surrogates (Table I, the surrogate optimum, the test-task "
@@ -114,7 +92,34 @@ def optimum_text(opt: OptimumResult, view: View, running: bool, pair_here) -> st
         where = ("not the recording on screen: no ghosts drawn" if view.recording != opt.recording
                  else "the ghosts show that optimum, not one for the settings on screen")
         head += "  \n⚠ Computed with " + "; ".join(diff) + f" — {where}. Optimise again for the current view."
-    return head + "\n\n" + "\n\n".join(lines)
+    return head + "\n\n" + "\n\n".join(_arm_lines(opt))
+
+
+def _arm_lines(opt: OptimumResult) -> list[str]:
+    """Each arm's placement and figures: the exact answer's, or the paper's (Table I, test tasks)."""
+    lines = []
+    for arm, r in opt.arms.items():
+        f, o = r.refined, r.optimum
+        where = f"**{arm} arm**: X {f.x * 100:.1f} cm, Y {f.y * 100:.1f} cm, Θ {f.theta_deg:.1f}°  \n"
+        if r.robust is not None:
+            where += f"{r.robust.sentence(arm)}  \n"
+        if not r.surrogates:
+            lines.append(where + f"exact {f.exact:.1f} (from the {f.start}, refined) · "
+                                 f"reachable {r.reachability:.0%}")
+            continue
+        lines.append(
+            where + f"predicted {o.predicted:.1f} · exact {o.exact:.1f} · refined {f.exact:.1f} · "
+            f"grid best {r.grid_exact_best.exact:.1f}  \n"
+            + (
+                f"test: {r.random['optimum_exact']:.1f} vs random {r.random['mean']:.1f} ± {r.random['sd']:.1f}"
+                f" ({r.random['improvement_pct']:+.1f} %)  \n"
+                if r.random
+                else ""
+            )
+            + "RMSE "
+            + ", ".join(f"{k} {v['rmse']:.2f}" for k, v in r.regressors.items())
+        )
+    return lines
 
 
 def tolerance_text(tolerances: dict) -> str:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app import clearance
+from app import capsules
 
 USUAL_FOV_RAD = np.radians(50.0)  # viser's default field of view
 SETUP_FOV_RAD = np.radians(8.0)  # a narrow field from far above: close to orthographic
@@ -78,7 +78,7 @@ class SetupViewPanel:
         client.camera.look_at = tuple(target)
 
     def draw(self, ghosts: dict, tolerances: dict, moves: dict, stale: list | None = None) -> None:
-        """Inside the dashboard's redraw. ghosts: arm → state.Ghost as drawn; tolerances: arm →
+        """Inside the dashboard's redraw. ghosts: arm → app.dashboard.views.Ghost as drawn; tolerances: arm →
         [app.tolerance.Tolerance] of those ghosts; moves: app.move.setup_moves to them; stale: how
         the controls differ from what the recommendation was computed for (a warning label). Each label
         goes to the nearest place around its port where its box (:func:`label_size`) covers no
@@ -186,7 +186,7 @@ def obstacles(ghosts: dict, moves: dict, heading_m: float) -> tuple[np.ndarray, 
     arrow, the move arrows and the recorded ports' rings."""
     segs, radii = [], []
     for g in ghosts.values():
-        m = clearance.model(g.model)
+        m = capsules.model(g.model)
         segs.append(m.segments(np.asarray(g.q, dtype=float)[None], g.base.to_array(), g.base_z, tilt=g.tilt)[0])
         radii.append(m.radius)
         port = np.array([g.base.x, g.base.y, g.base_z])

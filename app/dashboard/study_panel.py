@@ -16,12 +16,13 @@ import threading
 import numpy as np
 from viser.extras import ViserUrdf
 
-from app import robot, scoring
+from app import live, robot
 from app.base_pose import BasePose
-from app.dashboard.state import Ghost, OptimumResult, View, shown_pose
+from app.dashboard.views import Ghost, OptimumResult, View
 from app.dashboard.worker import Worker
 from app.errors import Cancelled
-from app.study import OPERATOR_COLOURS, TEAM, StudyResults
+from app.study_manifest import TEAM
+from app.study_report import OPERATOR_COLOURS, StudyResults
 
 TEAM_COLOUR = "#222222"
 
@@ -112,10 +113,7 @@ class StudyPanel:
                 paired = pair is not None and pair.feasible
                 base = BasePose.from_array(pair.bases[arm]) if paired else r.refined.base
                 wp = self.dash.session.pattern(op.name, arm, settings.workspace)
-                tilt, model = settings.tilt(arm), settings.arm_model(arm)
-                parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z,
-                                            tilt=tilt, model=model)
-                out[(op.name, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank, model)[0], tilt, model)
+                out[(op.name, arm)] = _ghost(wp, settings, arm, base, rank)
             if cancel():
                 raise Cancelled("superseded")
         team = self.results.team(alpha) if on else {}
@@ -126,10 +124,7 @@ class StudyPanel:
                 continue
             base = BasePose.from_dict(both[1]["bases"][arm] if paired else t["base"])
             wp = self.dash.session.pattern(recording, arm, settings.workspace)
-            tilt, model = settings.tilt(arm), settings.arm_model(arm)
-            parts = scoring.score_poses(base.to_array(), wp.rep_positions, wp.rep_rotations, settings.base_z,
-                                        tilt=tilt, model=model)
-            out[(TEAM, arm)] = Ghost(base, settings.base_z, shown_pose(wp, parts, rank, model)[0], tilt, model)
+            out[(TEAM, arm)] = _ghost(wp, settings, arm, base, rank)
         objectives = sorted({t["objective"] for _, t in team.values()})
         return out, f"Team placement ({', '.join(objectives)})"
 
@@ -170,3 +165,9 @@ class StudyPanel:
                                  f"α = {self.alpha:g}: " + " ".join(
                                      f"<span style='color:{self.colours[n]}'>■ {label(n)}</span>" for n in shown)
                                  + "</div>")
+
+
+def _ghost(wp, settings, arm: str, base: BasePose, rank: int) -> Ghost:
+    """A study optimum's ghost at ``base``, posed in the ranked pose of its pattern."""
+    q = live.posed(wp, settings, arm, base.to_array(), rank)
+    return Ghost(base, settings.base_z, q, settings.tilt(arm), settings.arm_model(arm))

@@ -34,7 +34,7 @@ The package: :mod:`~app.logs.recording` (the types), one reader module per forma
 reader's parts: :mod:`~app.logs.bagfile` (the containers, streamed), :mod:`~app.logs.rosmsg`
 (the messages, decoded many at a time), :mod:`~app.logs.timeline` (each topic's faults, the
 topics onto the arm's samples), :mod:`~app.logs.instruments` (``tool_type``);
-:mod:`~app.logs.bagwrite` writes bags (tests, benchmarks, the bundled example).
+:mod:`app.bagwrite` (beside its users: the simulator, tests and benchmarks) writes bags.
 """
 
 from app.logs.baseplace_csv import write as write_baseplace_csv

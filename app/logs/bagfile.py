@@ -14,7 +14,6 @@ bag without its index, a chunk cut off) is read up to its last whole message, an
 from __future__ import annotations
 
 import bz2
-import sqlite3
 import struct
 import zlib
 from collections.abc import Callable, Iterator
@@ -23,46 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
+from app.logs.bag_blocks import Block, Channel, Damage, sqlite_blocks
 from app.logs.recording import LogFormatError
 
 SUFFIXES = (".bag", ".mcap", ".db3")
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 BLOCK_BYTES = 8 * 2**20  # read this much of a file at a time
-SQL_BATCH = 50_000  # rows of a sqlite3 bag fetched at a time
 BATCH_MESSAGES = 65_536  # messages handed on at a time: their numbers are decoded together
-
-
-@dataclass(frozen=True)
-class Channel:
-    """A topic as the bag declares it: name, message type (``pkg/msg/Type``) and whether its
-    messages are ROS 1 serialised (else CDR)."""
-
-    topic: str
-    msgtype: str
-    ros1: bool
-
-
-@dataclass
-class Block:
-    """Messages of one part of a bag, in file order: channel (n,) (keys of BagFile.channels),
-    receive time t_ns (n,) [ns], and each message's bytes, ``buf[start:start + size]``."""
-
-    channel: np.ndarray
-    t_ns: np.ndarray
-    buf: np.ndarray
-    start: np.ndarray
-    size: np.ndarray
-
-
-@dataclass
-class Damage:
-    """Where a storage file stops being readable: the file, why, and at which byte."""
-
-    file: Path
-    why: str
-    at_byte: int
-    size: int
 
 
 @dataclass
@@ -106,7 +73,7 @@ class BagFile:
         done = 0
         for f in self.files:
             size = f.stat().st_size
-            reader = {".mcap": _mcap_blocks, ".db3": _sqlite_blocks, ".bag": _ros1_blocks}[_suffix(f)]
+            reader = {".mcap": _mcap_blocks, ".db3": sqlite_blocks, ".bag": _ros1_blocks}[_suffix(f)]
             for block, at in reader(self, f, wanted):
                 self._done_bytes = done + min(at, size)
                 if len(block.t_ns):
@@ -503,48 +470,3 @@ def _ros1_chunk(bag, path, buf, hs, hl, ds, dl, wanted, partial: bool = False) -
         _ros1_connection(bag, path, chunk, int(chs[k]), int(chl[k]), int(cds[k]), int(cdl[k]), wanted)
     m = op == _R1_MESSAGE
     return _ros1_messages(bag, path, chunk, conn[m], t_ns[m], cds[m], cdl[m]) if m.any() else _empty(chunk)
-
-
-def _sqlite_blocks(bag: BagFile, path: Path, wanted) -> Iterator[tuple[Block, int]]:
-    """A ROS 2 sqlite3 storage file: its topics table, then its messages table in batches."""
-    try:
-        with path.open("rb") as f:
-            head = f.read(16)
-    except OSError as exc:
-        raise LogFormatError(f"{path}: cannot read ({exc})") from None
-    if head != b"SQLite format 3\x00":
-        why = "it is empty" if not head else "its first bytes are not sqlite's"
-        raise LogFormatError(f"{path}: not a sqlite3 file ({why})")
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
-    size = path.stat().st_size
-    try:
-        try:
-            topics = con.execute("SELECT id, name, type, serialization_format FROM topics").fetchall()
-            total = con.execute("SELECT COUNT(*) FROM messages").fetchone()[0] or 1
-        except sqlite3.DatabaseError as exc:
-            raise LogFormatError(f"{path}: not a ROS 2 sqlite3 bag ({exc})") from None
-        for tid, topic, msgtype, fmt in topics:
-            bag.channel(path, tid, Channel(topic, msgtype, fmt == "ros1"), wanted)
-        ids = [tid for tid, *_ in topics if bag.keys(path, np.array([tid]))[0] >= 0]
-        if not ids:
-            return
-        cursor = con.execute(f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN "
-                             f"({','.join('?' * len(ids))}) ORDER BY id", ids)
-        done = 0
-        while True:
-            try:
-                rows = cursor.fetchmany(SQL_BATCH)
-            except sqlite3.DatabaseError as exc:  # a damaged file: what came before stands
-                bag.damage.append(Damage(path, f"sqlite: {exc}", int(size * done / total), size))
-                return
-            if not rows:
-                return
-            done += len(rows)
-            tid, t_ns, data = zip(*rows)
-            sizes = np.fromiter(map(len, data), np.int64, len(data))
-            t = np.asarray(t_ns, dtype=np.int64)
-            bag.seen(t)
-            yield Block(bag.keys(path, np.asarray(tid, dtype=np.int64)), t, np.frombuffer(b"".join(data), np.uint8),
-                        np.cumsum(sizes) - sizes, sizes), int(size * done / total)
-    finally:
-        con.close()

@@ -14,9 +14,10 @@ import re
 
 import numpy as np
 
-from app import arm_model
+from app import arm_model, dvrk_catalogue
 from app import kinematics as kin
-from app.arm_model import ArmModel, ModelError
+from app.arm_model import ArmModel
+from app.dvrk_catalogue import ModelError
 
 #: The model check: fk(measured_js) and local/measured_cp agree to this (99th percentile).
 MODEL_TOLERANCE_M = 0.001
@@ -103,7 +104,7 @@ def choose(arm: str, tools: list, q: np.ndarray | None, T_local: np.ndarray | No
     if tools:
         number = model_number(tools[0][1])
         try:
-            named = arm_model.find_instrument(number) if number else None
+            named = dvrk_catalogue.find_instrument(number) if number else None
         except ModelError:
             named = None
         if named is None:
@@ -112,13 +113,13 @@ def choose(arm: str, tools: list, q: np.ndarray | None, T_local: np.ndarray | No
         elif named.refusal():
             warnings.append(f"{arm} arm: {named.refusal()}; it is scored as a standard-wrist instrument of the "
                             "same shaft, which its wrist is not")
-            named = arm_model.find_instrument("420006" if named.generation != "Classic" else "400006")
+            named = dvrk_catalogue.find_instrument("420006" if named.generation != "Classic" else "400006")
     fits = None if q is None or T_local is None else {m: fit(q, T_local, m) for m in _candidates(arm_types, named)}
     if forced is not None:
         model, why = forced, "as given"
     elif named is not None:
         options = [ArmModel.of(a, named.model) for a in arm_types
-                   if named.generation in arm_model.catalogue()[0][a].fits]
+                   if named.generation in dvrk_catalogue.catalogue()[0][a].fits]
         if not options:  # a Classic instrument with joint values only the Si reaches
             options = [ArmModel.classic(named.model)]
             warnings.append(f"{arm} arm: {named.label} is a Classic instrument, which does not fit the Si arm, "
@@ -167,7 +168,8 @@ def for_segment(arm: str, tools: list, model: ArmModel) -> tuple[ArmModel, list[
     segment's instrument (its first tool_type), or the recording's model where that names none of
     the list, or one that does not fit the arm; and a note saying which."""
     try:
-        tool = arm_model.find_instrument(model_number(tools[0][1])) if tools and model_number(tools[0][1]) else None
+        number = model_number(tools[0][1]) if tools else None
+        tool = dvrk_catalogue.find_instrument(number) if number else None
     except ModelError:
         tool = None
     if tool is None or tool.model == model.instrument or not model.generation:
@@ -182,7 +184,7 @@ def for_segment(arm: str, tools: list, model: ArmModel) -> tuple[ArmModel, list[
 def _candidates(arm_types, named) -> list[ArmModel]:
     """The models a fit compares: the named instrument on each arm it fits, else one per distinct
     catalogue geometry of those arms."""
-    arms = arm_model.catalogue()[0]
+    arms = dvrk_catalogue.catalogue()[0]
     if named is not None:
         out = [ArmModel.of(a, named.model) for a in arm_types if named.generation in arms[a].fits]
         return out + [m for m in arm_model.candidates() if m.geometry() not in {o.geometry() for o in out}]

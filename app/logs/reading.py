@@ -77,35 +77,8 @@ def read(
     if on_bad_row not in ("error", "drop"):
         raise LogFormatError(f"on_bad_row must be 'error' or 'drop', got {on_bad_row!r}")
     offset = tool_point_offset(tool_point)
-    path = Path(path)
-    bag = None
-    if format == "rosbag" or (format is None and rosbag.is_bag(path)):
-        if not path.exists():
-            raise LogFormatError(f"{path}: no such file or folder")
-        if units != "m":
-            raise LogFormatError(f"{path}: ROS bags are in metres (REP 103); drop units={units!r}")
-        bag = rosbag.read(path, arm_map=arm_map, progress=progress, arm_models=arm_models)
-        files, source, parts = [path], str(path), [bag]
-    elif path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.is_file() and _looks_like_log(p))
-        if not files:
-            raise LogFormatError(f"{path}: folder holds no .csv, .csv.gz or .txt recordings")
-        source = str(path)
-    elif path.is_file():
-        files, source = [path], str(path)
-    else:
-        raise LogFormatError(f"{path}: no such file or folder")
-
-    if bag is None:
-        parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters, arm_models) for f in files]
-        topics = [f for f, p in zip(files, parts) if isinstance(p, rosbag.BagRead)]
-        if topics and len(files) > 1:  # its frame and set-up are its own: one recording, not a part of one
-            raise LogFormatError(f"{source}: {topics[0].name} is a topics CSV (a bag's export); read it on its own, "
-                                 "not in a folder with other recordings")
-        if topics:
-            if units != "m":
-                raise LogFormatError(f"{source}: ROS topics are in metres (REP 103); drop units={units!r}")
-            bag = parts[0]
+    parts, source, bag = _read_parts(Path(path), format, units, on_bad_row, arm_map, allow_masters, progress,
+                                     arm_models)
     arms: dict[str, list] = {}
     for part in parts:
         for name, traj in part.arms.items():
@@ -144,6 +117,40 @@ def read(
         samples=bag.samples if bag is not None else {},
         models=bag.models if bag is not None else {},
     )
+
+
+def _read_parts(path: Path, format, units, on_bad_row, arm_map, allow_masters, progress, arm_models):
+    """The parts of a recording as read, each in its own frame: (parts, the source in words, the
+    bag's BagRead or None): a bag, a topics CSV, or the log files of a file or folder."""
+    bag = None
+    if format == "rosbag" or (format is None and rosbag.is_bag(path)):
+        if not path.exists():
+            raise LogFormatError(f"{path}: no such file or folder")
+        if units != "m":
+            raise LogFormatError(f"{path}: ROS bags are in metres (REP 103); drop units={units!r}")
+        bag = rosbag.read(path, arm_map=arm_map, progress=progress, arm_models=arm_models)
+        files, source, parts = [path], str(path), [bag]
+    elif path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and _looks_like_log(p))
+        if not files:
+            raise LogFormatError(f"{path}: folder holds no .csv, .csv.gz or .txt recordings")
+        source = str(path)
+    elif path.is_file():
+        files, source = [path], str(path)
+    else:
+        raise LogFormatError(f"{path}: no such file or folder")
+
+    if bag is None:
+        parts = [_read_file(f, format, on_bad_row, arm_map, allow_masters, arm_models) for f in files]
+        topics = [f for f, p in zip(files, parts) if isinstance(p, rosbag.BagRead)]
+        if topics and len(files) > 1:  # its frame and set-up are its own: one recording, not a part of one
+            raise LogFormatError(f"{source}: {topics[0].name} is a topics CSV (a bag's export); read it on its own, "
+                                 "not in a folder with other recordings")
+        if topics:
+            if units != "m":
+                raise LogFormatError(f"{source}: ROS topics are in metres (REP 103); drop units={units!r}")
+            bag = parts[0]
+    return parts, source, bag
 
 
 def _looks_like_log(p: Path) -> bool:

@@ -28,7 +28,7 @@ What :func:`read` gives, in the log frame (the camera's, or the cart's with set-
 the tool poses of each arm, the RCM of each arm where the bag says where it is (``T_log_rcm``,
 :class:`~app.logs.recording.Recording`), world up where the bag fixes it, which source fixed
 it, and each arm's instruments over time, for :func:`app.logs.placement.place`. Writing bags
-(tests, benchmarks, the bundled example) is :mod:`app.logs.bagwrite`.
+(tests, benchmarks, the bundled example) is :mod:`app.bagwrite`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app import kinematics as kin
-from app.logs import bagfile, instruments, rosmsg, segments, timeline
+from app.logs import bag_blocks, bagfile, instruments, rosmsg, segments, timeline
 from app.logs._table import FileRead
 from app.logs.recording import ARMS, LogFormatError, Trajectory
 from app.logs.timeline import MATCH_TOLERANCE_S, Series
@@ -128,7 +128,7 @@ def read(path: Path, arm_map: dict | None = None, progress=None, arm_models: dic
     topics: dict[int, _Topic] = {}  # channel key → its messages so far
     skipped: list[str] = []
 
-    def wanted(ch: bagfile.Channel) -> bool:
+    def wanted(ch: bag_blocks.Channel) -> bool:
         fed = feed(ch.topic, arm_map)
         if fed is not None and fed[1] == TOOL and ch.msgtype != rosmsg.STRING:  # the instrument is a nicety
             skipped.append(f"{ch.topic} is {ch.msgtype}, not std_msgs/String: the instrument is not read from it")
@@ -162,7 +162,7 @@ def read(path: Path, arm_map: dict | None = None, progress=None, arm_models: dic
     return out
 
 
-def _decode(path: Path, ch: bagfile.Channel, block: bagfile.Block, m: np.ndarray, like) -> rosmsg.Decoded:
+def _decode(path: Path, ch: bag_blocks.Channel, block: bag_blocks.Block, m: np.ndarray, like) -> rosmsg.Decoded:
     if ch.msgtype not in rosmsg.POSE_TYPES and ch.msgtype not in (rosmsg.JOINT_STATE, rosmsg.STRING):
         raise LogFormatError(f"{path}: {ch.topic} is {ch.msgtype}, expected geometry_msgs PoseStamped or "
                              "TransformStamped (poses), sensor_msgs JointState (joint values), std_msgs String "
@@ -176,7 +176,7 @@ class _Topic:
     decoder could not read (a JointState naming other joints than the topic's first message
     too) are dropped as they come, and counted."""
 
-    def __init__(self, channel: bagfile.Channel):
+    def __init__(self, channel: bag_blocks.Channel):
         self.channel = channel
         self.like: rosmsg.Decoded | None = None  # the first block with the topic's joint names
         self.n = 0
