@@ -129,6 +129,7 @@ def test_the_workspace_centre_moves_the_box_not_the_data(tmp_path, capsys):
     assert re.search(r"in box: 0,", capsys.readouterr().out)
 
 
+@pytest.mark.slow
 def test_progress_in_a_log_is_a_line_per_stage(tmp_path, capsys):
     tiny = tmp_path / "tiny.json"
     tiny.write_text(json.dumps(Settings(**TINY).to_dict()))

@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from app import capsules, clearance, live, resources
 from app.dashboard import (
@@ -282,6 +283,7 @@ def test_the_weighting_control_weighs_the_live_scores_and_maps_by_time(dash):
         assert not np.allclose(av.contour, voxel.arms[arm].contour)
 
 
+@pytest.mark.slow
 def test_the_arm_and_instrument_panel_rescores_and_redraws_each_arm(dash):
     from app.arm_model import ArmModel
     from app.dashboard.model_panel import instrument_label
@@ -308,6 +310,7 @@ def test_the_arm_and_instrument_panel_rescores_and_redraws_each_arm(dash):
     assert m.g_tool["left"].options == tuple(o for o in m.g_tool["left"].options if "(S/Si)" in o)  # the Si's only
 
 
+@pytest.mark.slow
 def test_the_labs_own_dvrk_files_uploaded_one_after_the_other_choose_the_arm(dash, monkeypatch):
     import json
 
@@ -338,6 +341,7 @@ def test_the_labs_own_dvrk_files_uploaded_one_after_the_other_choose_the_arm(das
     assert dash.wait_idle(60) and dash.last_result.view.model("left") == got
 
 
+@pytest.mark.slow
 def test_a_bag_sets_the_arm_and_instrument_it_says(dash, tmp_path, motion50):
     """A Classic arm with an S/Si large needle driver (tool_type says so): chosen, the panel shows
     it, the robots are drawn with the longer shaft and scored with it."""
@@ -1008,7 +1012,7 @@ def test_the_replay_path_never_bridges_a_break_and_a_gap_holds_the_arm(dash):
     traj = r._trajectory("left")
     assert len(traj.breaks) == 8
     segs = node(dash.server, "/replay/path/left").points  # (k, 2, 3) float32
-    sample = lambda p: np.argmin(np.linalg.norm(traj.positions[:, None] - p[None], axis=2), axis=0)  # noqa: E731
+    sample = lambda p: cKDTree(traj.positions).query(p)[1]  # noqa: E731  (each end's recorded sample)
     piece = np.searchsorted(traj.breaks, np.column_stack([sample(segs[:, 0]), sample(segs[:, 1])]), side="right")
     assert len(segs) > 100 and np.all(piece[:, 0] == piece[:, 1])  # each segment within one recording
     cur, _ = r.replays["left"]

@@ -71,7 +71,8 @@ def test_auto_removes_any_camera_pose_and_finds_the_sides(world, op):
         assert _angle_deg(est.up_log @ R_cam, [0, 0, 1]) < 45
 
 
-@pytest.mark.parametrize("op", OPERATORS)
+# One operator in the quick check, every one in the whole suite.
+@pytest.mark.parametrize("op", [OPERATORS[0], *(pytest.param(op, marks=pytest.mark.slow) for op in OPERATORS[1:])])
 def test_camera_frame_files_give_the_same_world_frame_as_auto(world, op, tmp_path):
     """A camera-frame copy written to disk: loaded with the default (auto) it lands exactly where
     auto puts the world-frame file; forced to --frame world it prints the camera-frame warning."""

@@ -19,6 +19,7 @@ def _where(pose) -> str:
     return f"X {pose.x * 100:.1f} cm, Y {pose.y * 100:.1f} cm, Θ {pose.theta_deg:.1f}°"
 
 
+@pytest.mark.slow
 def test_at_its_own_alpha_the_panel_gives_the_refined_placement_and_table_one(optimum):
     text = readouts.optimum_text(optimum, optimum.view, running=False, pair_here=None)
     r = optimum.arms["left"]
@@ -27,6 +28,7 @@ def test_at_its_own_alpha_the_panel_gives_the_refined_placement_and_table_one(op
     assert "ghosts follow" not in text and "⚠ Computed with" not in text and "⏳" not in text
 
 
+@pytest.mark.slow
 def test_at_another_alpha_the_details_give_each_arms_exact_optimum_there_and_the_box_says_it_differs(optimum):
     view = dataclasses.replace(optimum.view, alpha=0.9)
     text = readouts.optimum_text(optimum, view, running=False, pair_here=None)
@@ -37,6 +39,7 @@ def test_at_another_alpha_the_details_give_each_arms_exact_optimum_there_and_the
     assert f"are at α = {optimum.view.alpha:.2f}" in text
 
 
+@pytest.mark.slow
 def test_the_box_names_the_model_and_says_when_the_one_on_screen_differs(optimum):
     from app.arm_model import ArmModel
 
@@ -49,6 +52,7 @@ def test_the_box_names_the_model_and_says_when_the_one_on_screen_differs(optimum
             "(on screen: Si PSM + LARGE_NEEDLE_DRIVER 420006)") in box
 
 
+@pytest.mark.slow
 def test_an_answer_still_running_and_a_result_of_another_recording_are_said(optimum):
     answer = dataclasses.replace(optimum, complete=False)
     assert "⏳ The exact answer." in readouts.optimum_text(answer, optimum.view, running=True, pair_here=None)
@@ -58,6 +62,7 @@ def test_an_answer_still_running_and_a_result_of_another_recording_are_said(opti
     assert "not the recording on screen: no ghosts drawn" in text and "recording operator_d" in text
 
 
+@pytest.mark.slow
 def test_the_pair_at_the_views_alpha_is_its_own_at_its_alpha_else_the_one_placed_again(optimum):
     assert views.pair_at_view_alpha(optimum, optimum.view, None) is None  # one arm: no pair
     mark = object()

@@ -286,12 +286,11 @@ def test_parts_serve_every_alpha_from_one_pass(backend):
     bases, p, R, visited = _scene(n_poses=80, n_bases=30, seed=12)
     parts = scoring.score_bases(bases, p, R, visited, 0.0, 0.15, parts=True, backend=backend)
     assert parts.shape == (30, 2)
-    for alpha in (0.0, 0.3, 1.0):
-        ref = _loop_reference(bases, p, R, visited, alpha, 0.15)
+    refs = {alpha: _loop_reference(bases, p, R, visited, alpha, 0.15) for alpha in (0.0, 0.3, 1.0)}
+    for alpha, ref in refs.items():
         assert np.abs(scoring.combine(parts, alpha) - ref).max() < 1e-9
         assert np.abs(scoring.score_bases(bases, p, R, visited, alpha, 0.15, backend=backend) - ref).max() < 1e-9
-    only_visited = _loop_reference(bases, p, R, visited, 0.0, 0.15)
-    assert np.abs(parts[:, 0] - only_visited).max() < 1e-9 and parts[:, 1].max() > 0
+    assert np.abs(parts[:, 0] - refs[0.0]).max() < 1e-9 and parts[:, 1].max() > 0  # α = 0: the visited part alone
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")

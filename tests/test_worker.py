@@ -186,6 +186,7 @@ def test_each_test_recording_is_in_its_own_training_recordings_frame(tmp_path):
         assert dist < 0.02, (name, dist)
 
 
+@pytest.mark.slow
 def test_quick_optimisation_and_export(session, tiny_budget):
     import io
     import json
