@@ -4,7 +4,8 @@ From recordings to patterns (:func:`recorded_settings`, :func:`working_patterns`
 take the recorded set-up's tilted mounts and the recorded arm models; each arm's training
 recordings are laid end to end and analysed, with its test recordings. After the optimisation,
 :func:`replays` and :func:`recorded_moves` give the recorded motion at the placement and the
-moves from the recorded set-up to it.
+moves from the recorded set-up to it. For a team (app.team), :func:`team_setup` refuses operators
+whose mounts or arm models differ and :func:`team` places the team's bases (and pair).
 
 :func:`optimize` places the arms of an operator's working patterns:
 
@@ -31,6 +32,7 @@ import numpy as np
 from app import logs, move, pattern, recommendation, replay, robust_pair
 from app import optimize as opt
 from app import pair as pair_search
+from app import team as team_
 from app.arm_result import ArmResult
 from app.pair_result import PairResult
 from app.progress import DONE, Progress
@@ -171,3 +173,33 @@ def recorded_moves(placement: Placement, patterns: dict, train, settings: Settin
     recorded = train.placements
     return move.recommended_moves(recorded, rec.bases, rec.scores, {arm: p[0] for arm, p in patterns.items()},
                                   {arm: train.arm(arm) for arm in rec.bases if arm in recorded}, settings)
+
+
+def team_setup(settings: dict) -> Settings:
+    """The one set-up a team placement is for, from each operator's settings (operator → Settings):
+    ValueError, naming each operator's, where their mounts are tilted differently or their arms
+    or instruments differ (one placement serves one mount and one arm model)."""
+    mounts = {op: s.base_tilt for op, s in settings.items()}
+    if len({repr(sorted(m.items())) for m in mounts.values()}) > 1:
+        raise ValueError("the operators' recordings stand on differently tilted mounts (" + "; ".join(
+            f"{op}: {', '.join(m) or 'upright'}" for op, m in mounts.items()) + "); one team placement needs one mount")
+    models = {op: s.models() for op, s in settings.items()}
+    if len({tuple(sorted(m.items())) for m in models.values()}) > 1:
+        raise ValueError("the operators' arms or instruments differ (" + "; ".join(
+            f"{op}: " + ", ".join(f"{a} {m.label}" for a, m in ms.items()) for op, ms in models.items())
+            + "); one team placement is for one arm model")
+    return next(iter(settings.values()))
+
+
+def team(results: dict, patterns: dict, trajectories: dict, settings: Settings, objective: str,
+         pair: bool = True) -> tuple[dict, object]:
+    """(arm → app.team.TeamResult for every arm all the operators have, the team pair
+    (app.team.TeamPair) where those are both arms and ``pair``, else None) from each operator's
+    results (operator → arm → ArmResult, e.g. the answers), training patterns (operator → arm →
+    WorkingPattern) and trajectories (operator → arm → Trajectory; needed for the pair only)."""
+    arms = [a for a in ("left", "right") if all(a in r for r in results.values())]
+    teams = {arm: team_.from_answers(arm, {op: r[arm] for op, r in results.items()},
+                                     {op: patterns[op][arm] for op in results}, settings, objective) for arm in arms}
+    if not (pair and set(teams) == {"left", "right"}):
+        return teams, None
+    return teams, team_.team_pair(teams, patterns, trajectories, settings)

@@ -15,6 +15,7 @@ points along +y. The right range mirrors the left about y = 0 (Θ → 180° − 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -92,8 +93,24 @@ DEFAULT_RANGES = {
 }
 
 
+def _number(name: str, v) -> float:
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _integer(name: str, v, lo: int) -> int:
+    if not isinstance(v, int) or isinstance(v, bool) or v < lo:
+        raise ValueError(f"{name} must be an integer ≥ {lo}, got {v!r}")
+    return v
+
+
 @dataclass(frozen=True)
-class Settings:
+class Problem:
+    """What is placed and how it is scored: each arm's base range, the base height, α, the
+    workspace and its voxels, the safety distance, the weighting of visited poses, the arms'
+    tilted mounts and their arm models."""
+
     ranges: dict = field(default_factory=lambda: dict(DEFAULT_RANGES))
     base_z: float = 0.13  # RCM height above the world origin [m]
     alpha: float = 0.5
@@ -101,46 +118,6 @@ class Settings:
     workspace_size: tuple[float, float, float] = (0.2, 0.1, 0.1)
     voxel: float = 0.02
     min_shaft_distance: float = 0.045
-    samples: int = 20_000
-    holdout_fraction: float = 0.2
-    grid: int = 80  # grid points per axis: grid³ candidate bases
-    lasso_alpha: float = 0.5
-    svr_c: float = 100.0
-    svr_epsilon: float = 0.01  # on standardised scores
-    svr_max_train: int = 2_000  # SVR training cost is quadratic; it sees a random subset (two models: both parts)
-    mlp_hidden: tuple[int, ...] = (48, 96, 192)
-    mlp_lr: float = 1e-2
-    mlp_epochs: int = 250
-    mlp_batch: int = 256
-    n_random: int = 1_000
-    contour_resolution: int = 100
-    seed: int = 0
-    # How the recordings are put into the world frame (app.frames, logs.load); at most one
-    # of frame, rotate, transform. frame None: "world" for files marked '# frame: world',
-    # else "auto".
-    frame: str | None = None
-    rotate: str | None = None  # rotations about world axes, e.g. "x=-90,z=90"
-    transform: tuple | None = None  # a 4 × 4 log → world matrix (rows)
-    tool_point: str | float = "dvrk"  # the logged point: "dvrk" (measured_cp), "jaw-tip", or an offset [m]
-    # Both arms together (app.pair, README "Two arms"): optimise the pair when both arms are
-    # present, with at least `clearance` [m] between the arms outside the patient over the
-    # recording (null: not checked), ports at least `port_separation` [m] apart (0: not
-    # checked) and each port inside its polygon of port_regions (arm → [[x, y], …] [m];
-    # an arm without one: its base range). clearance_inside: measure the arms below the
-    # port plane too (app.clearance).
-    pair: bool = True
-    clearance: float | None = CLEARANCE
-    clearance_inside: bool = False
-    port_separation: float = PORT_SEPARATION
-    port_regions: dict = field(default_factory=dict)
-    # How far off a placement may be (app.tolerance): the region where the exact score stays
-    # within each of these fractions of the optimum.
-    tolerance_levels: tuple[float, ...] = TOLERANCE_LEVELS
-    # The cart error (app.robust): robust_radius [m] and ±robust_theta_deg [°] (both 0: none). With
-    # one, the recommendation is the placement whose every constraint holds over it, its worst
-    # exact score highest (issue 34: nobody places a cart exactly, so the default has room).
-    robust_radius: float = 0.01
-    robust_theta_deg: float = 5.0
     # How a visited representative pose counts (app.pattern.WorkingPattern.weights): "voxel"
     # (the paper: 1 each) or "time" (by its share of the recording's time).
     weighting: str = "voxel"
@@ -161,94 +138,19 @@ class Settings:
                 raise ValueError(f"ranges: unknown arm {arm!r} (expected left, right)")
             ranges[arm] = r if isinstance(r, BaseRange) else BaseRange(**r)
         object.__setattr__(self, "ranges", ranges)
-        for name in ("base_z", "alpha", "voxel", "min_shaft_distance", "holdout_fraction", "lasso_alpha",
-                     "svr_c", "svr_epsilon", "mlp_lr"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        if self.clearance is not None:
-            if isinstance(self.clearance, bool) or not isinstance(self.clearance, (int, float)) \
-                    or not math.isfinite(self.clearance) or not -0.5 <= self.clearance <= 0.5:
-                raise ValueError(f"clearance must be a number of metres in [-0.5, 0.5] or null, got {self.clearance!r}")
-            object.__setattr__(self, "clearance", float(self.clearance))
-        for name in ("pair", "clearance_inside"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if isinstance(self.port_separation, bool) or not isinstance(self.port_separation, (int, float)) \
-                or not 0.0 <= self.port_separation <= 1.0:
-            raise ValueError(f"port_separation must be a number of metres in [0, 1], got {self.port_separation!r}")
-        object.__setattr__(self, "port_separation", float(self.port_separation))
-        self._check_port_regions()
-        levels = self.tolerance_levels
-        if isinstance(levels, (int, float)):
-            levels = (levels,)
-        if not isinstance(levels, (list, tuple)) or not 1 <= len(levels) <= 4:
-            raise ValueError(f"tolerance_levels must be 1 to 4 fractions, e.g. [0.01, 0.02], got {levels!r}")
-        try:
-            levels = tuple(sorted({check_level(v) for v in levels}))
-        except ValueError as exc:
-            raise ValueError(f"tolerance_levels: {exc}") from None
-        object.__setattr__(self, "tolerance_levels", levels)
-        for name in ("robust_radius", "robust_theta_deg"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a number ≥ 0, got {v!r}")
-            object.__setattr__(self, name, float(v))
+        for name in ("base_z", "alpha", "voxel", "min_shaft_distance"):
+            object.__setattr__(self, name, _number(name, getattr(self, name)))
         if self.weighting not in WEIGHTINGS:
             raise ValueError(f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}, got {self.weighting!r}")
         self._check_base_tilt()
         self._check_arm_models()
-        self.cart_error  # noqa: B018 - raises on an error beyond what robust placement handles
         if not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
-        if not 0.05 <= self.holdout_fraction <= 0.5:
-            raise ValueError(f"holdout_fraction must be in [0.05, 0.5], got {self.holdout_fraction}")
-        for name, lo in (("samples", 50), ("grid", 2), ("svr_max_train", 10), ("mlp_epochs", 1),
-                         ("mlp_batch", 1), ("n_random", 1), ("contour_resolution", 10)):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-                raise ValueError(f"{name} must be an integer ≥ {lo}, got {v!r}")
-        if self.grid > 200:
-            raise ValueError(f"grid must be at most 200 points per axis (8,000,000 bases), got {self.grid}")
-        if (
-            self.lasso_alpha < 0
-            or self.svr_c <= 0
-            or self.svr_epsilon < 0
-            or self.mlp_lr <= 0
-            or self.min_shaft_distance < 0
-        ):
+        if self.min_shaft_distance < 0:
             raise ValueError("lasso_alpha, svr_epsilon, min_shaft_distance must be ≥ 0; svr_c, mlp_lr > 0")
-        hidden = tuple(self.mlp_hidden)
-        if not hidden or any(not isinstance(h, int) or h < 1 for h in hidden):
-            raise ValueError(f"mlp_hidden must be positive integers, got {self.mlp_hidden!r}")
-        object.__setattr__(self, "mlp_hidden", hidden)
         object.__setattr__(self, "workspace_center", tuple(float(v) for v in self.workspace_center))
         object.__setattr__(self, "workspace_size", tuple(float(v) for v in self.workspace_size))
         Workspace(self.workspace_center, self.workspace_size, self.voxel)  # raises on an impossible box
-        self._check_frame()
-
-    def _check_frame(self) -> None:
-        given = [k for k in ("frame", "rotate", "transform") if getattr(self, k) is not None]
-        if len(given) > 1:
-            raise ValueError(f"settings: give one of frame, rotate, transform, not {' and '.join(given)}")
-        if self.frame is not None and self.frame not in frames.FRAMES:
-            raise ValueError(f"frame must be one of {', '.join(frames.FRAMES)} (or null), got {self.frame!r}")
-        if self.rotate is not None:
-            frames.parse_rotations(self.rotate)
-        if self.transform is not None:
-            T = frames.check_rigid(self.transform, "settings transform")
-            object.__setattr__(self, "transform", tuple(tuple(float(v) for v in row) for row in T))
-        logs.tool_point_offset(self.tool_point)
-
-    def _check_port_regions(self) -> None:
-        def region(arm, vertices):
-            try:
-                return tuple(tuple(v) for v in PortRegion(vertices).to_list())
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"port_regions.{arm}: {exc}") from None
-
-        object.__setattr__(self, "port_regions", _per_arm("port_regions", self.port_regions, "[[x, y], …]", region))
 
     def _check_base_tilt(self) -> None:
         def tilt(arm, R):
@@ -268,6 +170,188 @@ class Settings:
                 raise ValueError(f"arm_models.{arm}: {exc}") from None
 
         object.__setattr__(self, "arm_models", _per_arm("arm_models", self.arm_models, "arm model", model))
+
+
+@dataclass(frozen=True)
+class Surrogates:
+    """The paper's pipeline: the sampled dataset, the three surrogates' hyper-parameters, the grid
+    the best one is searched on, the random placements of the test tasks, the contour and the seed."""
+
+    samples: int = 20_000
+    holdout_fraction: float = 0.2
+    grid: int = 80  # grid points per axis: grid³ candidate bases
+    lasso_alpha: float = 0.5
+    svr_c: float = 100.0
+    svr_epsilon: float = 0.01  # on standardised scores
+    svr_max_train: int = 2_000  # SVR training cost is quadratic; it sees a random subset (two models: both parts)
+    mlp_hidden: tuple[int, ...] = (48, 96, 192)
+    mlp_lr: float = 1e-2
+    mlp_epochs: int = 250
+    mlp_batch: int = 256
+    n_random: int = 1_000
+    contour_resolution: int = 100
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("holdout_fraction", "lasso_alpha", "svr_c", "svr_epsilon", "mlp_lr"):
+            object.__setattr__(self, name, _number(name, getattr(self, name)))
+        if not 0.05 <= self.holdout_fraction <= 0.5:
+            raise ValueError(f"holdout_fraction must be in [0.05, 0.5], got {self.holdout_fraction}")
+        for name, lo in (("samples", 50), ("grid", 2), ("svr_max_train", 10), ("mlp_epochs", 1),
+                         ("mlp_batch", 1), ("n_random", 1), ("contour_resolution", 10)):
+            _integer(name, getattr(self, name), lo)
+        if self.grid > 200:
+            raise ValueError(f"grid must be at most 200 points per axis (8,000,000 bases), got {self.grid}")
+        if self.lasso_alpha < 0 or self.svr_c <= 0 or self.svr_epsilon < 0 or self.mlp_lr <= 0:
+            raise ValueError("lasso_alpha, svr_epsilon, min_shaft_distance must be ≥ 0; svr_c, mlp_lr > 0")
+        hidden = tuple(self.mlp_hidden)
+        if not hidden or any(not isinstance(h, int) or h < 1 for h in hidden):
+            raise ValueError(f"mlp_hidden must be positive integers, got {self.mlp_hidden!r}")
+        object.__setattr__(self, "mlp_hidden", hidden)
+
+
+@dataclass(frozen=True)
+class Frames:
+    """How the recordings are put into the world frame (app.frames, logs.load): at most one of
+    frame, rotate, transform; frame None: "world" for files marked '# frame: world', else "auto"."""
+
+    frame: str | None = None
+    rotate: str | None = None  # rotations about world axes, e.g. "x=-90,z=90"
+    transform: tuple | None = None  # a 4 × 4 log → world matrix (rows)
+    tool_point: str | float = "dvrk"  # the logged point: "dvrk" (measured_cp), "jaw-tip", or an offset [m]
+
+    def __post_init__(self):
+        given = [k for k in ("frame", "rotate", "transform") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"settings: give one of frame, rotate, transform, not {' and '.join(given)}")
+        if self.frame is not None and self.frame not in frames.FRAMES:
+            raise ValueError(f"frame must be one of {', '.join(frames.FRAMES)} (or null), got {self.frame!r}")
+        if self.rotate is not None:
+            frames.parse_rotations(self.rotate)
+        if self.transform is not None:
+            T = frames.check_rigid(self.transform, "settings transform")
+            object.__setattr__(self, "transform", tuple(tuple(float(v) for v in row) for row in T))
+        logs.tool_point_offset(self.tool_point)
+
+
+@dataclass(frozen=True)
+class TwoArms:
+    """Both arms together (app.pair, README "Two arms"): optimise the pair when both arms are
+    present, with at least ``clearance`` [m] between the arms outside the patient over the
+    recording (None: not checked), ports at least ``port_separation`` [m] apart (0: not checked)
+    and each port inside its polygon of ``port_regions`` (arm → [[x, y], …] [m]; an arm without
+    one: its base range). clearance_inside: measure the arms below the port plane too."""
+
+    pair: bool = True
+    clearance: float | None = CLEARANCE
+    clearance_inside: bool = False
+    port_separation: float = PORT_SEPARATION
+    port_regions: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.clearance is not None:
+            if isinstance(self.clearance, bool) or not isinstance(self.clearance, (int, float)) \
+                    or not math.isfinite(self.clearance) or not -0.5 <= self.clearance <= 0.5:
+                raise ValueError(f"clearance must be a number of metres in [-0.5, 0.5] or null, got {self.clearance!r}")
+            object.__setattr__(self, "clearance", float(self.clearance))
+        for name in ("pair", "clearance_inside"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if isinstance(self.port_separation, bool) or not isinstance(self.port_separation, (int, float)) \
+                or not 0.0 <= self.port_separation <= 1.0:
+            raise ValueError(f"port_separation must be a number of metres in [0, 1], got {self.port_separation!r}")
+        object.__setattr__(self, "port_separation", float(self.port_separation))
+
+        def region(arm, vertices):
+            try:
+                return tuple(tuple(v) for v in PortRegion(vertices).to_list())
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"port_regions.{arm}: {exc}") from None
+
+        object.__setattr__(self, "port_regions", _per_arm("port_regions", self.port_regions, "[[x, y], …]", region))
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """How far off a placement may be (app.tolerance): the region where the exact score stays
+    within each of ``tolerance_levels`` of the optimum; and the cart error (app.robust):
+    robust_radius [m] and ±robust_theta_deg [°] (both 0: none). With one, the recommendation is
+    the placement whose every constraint holds over it, its worst exact score highest (issue 34:
+    nobody places a cart exactly, so the default has room)."""
+
+    tolerance_levels: tuple[float, ...] = TOLERANCE_LEVELS
+    robust_radius: float = 0.01
+    robust_theta_deg: float = 5.0
+
+    def __post_init__(self):
+        levels = self.tolerance_levels
+        if isinstance(levels, (int, float)):
+            levels = (levels,)
+        if not isinstance(levels, (list, tuple)) or not 1 <= len(levels) <= 4:
+            raise ValueError(f"tolerance_levels must be 1 to 4 fractions, e.g. [0.01, 0.02], got {levels!r}")
+        try:
+            levels = tuple(sorted({check_level(v) for v in levels}))
+        except ValueError as exc:
+            raise ValueError(f"tolerance_levels: {exc}") from None
+        object.__setattr__(self, "tolerance_levels", levels)
+        for name in ("robust_radius", "robust_theta_deg"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a number ≥ 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        self.cart_error  # noqa: B018 - raises on an error beyond what robust placement handles
+
+    @property
+    def cart_error(self):
+        """The robust optimum's app.cart_error.CartError, or None (robust_radius and robust_theta_deg 0)."""
+        if self.robust_radius == 0 and self.robust_theta_deg == 0:
+            return None
+        return CartError(self.robust_radius, self.robust_theta_deg)
+
+
+#: Settings' parts, by the attribute that holds each; every field belongs to one.
+PARTS = {"problem": Problem, "surrogates": Surrogates, "frames": Frames, "two_arms": TwoArms, "tolerance": Tolerances}
+#: field → the part that holds it, in the order today's JSON writes them.
+FIELDS = {f.name: part for part, cls in PARTS.items() for f in fields(cls)}
+_JSON_ORDER = ("ranges", "base_z", "alpha", "workspace_center", "workspace_size", "voxel", "min_shaft_distance",
+               "samples", "holdout_fraction", "grid", "lasso_alpha", "svr_c", "svr_epsilon", "svr_max_train",
+               "mlp_hidden", "mlp_lr", "mlp_epochs", "mlp_batch", "n_random", "contour_resolution", "seed", "frame",
+               "rotate", "transform", "tool_point", "pair", "clearance", "clearance_inside", "port_separation",
+               "port_regions", "tolerance_levels", "robust_radius", "robust_theta_deg", "weighting", "base_tilt",
+               "arm_models")
+
+
+@dataclass(frozen=True, init=False)
+class Settings:
+    """All settings of an optimisation, in five frozen parts (``problem``, ``surrogates``,
+    ``frames``, ``two_arms``, ``tolerance``), each validated on its own. Built from the flat
+    fields (``Settings(alpha=0.3, samples=3000)``) or from parts, and read flat too
+    (``settings.alpha`` is ``settings.problem.alpha``); the JSON is flat, as every earlier
+    version wrote it, and a grouped object ({"problem": {...}, ...}) loads as well."""
+
+    problem: Problem
+    surrogates: Surrogates
+    frames: Frames
+    two_arms: TwoArms
+    tolerance: Tolerances
+
+    def __init__(self, **values):
+        unknown = sorted(set(values) - set(FIELDS) - set(PARTS))
+        if unknown:
+            raise TypeError(f"Settings got unexpected keyword argument(s) {', '.join(unknown)}")
+        for part, cls in PARTS.items():
+            given = values.get(part)
+            if given is not None and not isinstance(given, cls):
+                raise TypeError(f"Settings: {part} must be a {cls.__name__}")
+            own = {k: v for k, v in values.items() if FIELDS.get(k) == part}
+            base = given if given is not None else cls()
+            object.__setattr__(self, part, dataclasses.replace(base, **own) if own else base)
+
+    def __getattr__(self, name: str):
+        part = FIELDS.get(name)
+        if part is None:
+            raise AttributeError(f"Settings has no {name!r}")
+        return getattr(object.__getattribute__(self, part), name)
 
     def arm_model(self, arm: str | None):
         """The arm's app.arm_model.ArmModel (default: Classic + 400006; arm None: the default)."""
@@ -294,10 +378,7 @@ class Settings:
     @property
     def cart_error(self):
         """The robust optimum's app.cart_error.CartError, or None (robust_radius and robust_theta_deg 0)."""
-
-        if self.robust_radius == 0 and self.robust_theta_deg == 0:
-            return None
-        return CartError(self.robust_radius, self.robust_theta_deg)
+        return self.tolerance.cart_error
 
     @property
     def workspace(self) -> Workspace:
@@ -315,7 +396,10 @@ class Settings:
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        flat = {}
+        for part in PARTS:
+            flat.update(asdict(getattr(self, part)))
+        d = {k: flat[k] for k in _JSON_ORDER}
         d["ranges"] = {arm: asdict(r) for arm, r in self.ranges.items()}
         d["arm_models"] = {arm: m.to_dict() for arm, m in self.arm_models.items()}
         return json.loads(json.dumps(d))  # tuples → lists, plain JSON types
@@ -324,11 +408,13 @@ class Settings:
     def from_dict(cls, d) -> Settings:
         if not isinstance(d, dict):
             raise ValueError(f"settings must be a JSON object, got {type(d).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
+        d = dict(d)
+        for part in PARTS:  # the grouped form: its parts' fields, flat
+            if isinstance(d.get(part), dict):
+                d.update(d.pop(part))
+        unknown = sorted(set(d) - set(FIELDS))
         if unknown:
             raise ValueError(f"settings: unknown key(s) {', '.join(unknown)}")
-        d = dict(d)
         if "ranges" in d:
             if not isinstance(d["ranges"], dict):
                 raise ValueError("settings: ranges must be an object {arm: {x, y, theta_deg}}")

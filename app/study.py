@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app import logs, optimize, pipeline, team
+from app import logs, optimize, pipeline
 from app.files import json_default, read_json, write_atomic
 from app.settings import Settings
 from app.study_manifest import TEAM, Job, Manifest, baseplace_version
@@ -195,16 +195,12 @@ def _run_team_job(payload: dict, settings: Settings, t0: float) -> dict:
     for "pair" {"left": …, "right": …, "pair": the TeamPair JSON}."""
     unit, patterns = payload["unit"], payload["patterns"]
     arms = ("left", "right") if unit == "pair" else (unit,)
-    teams = {}
-    for arm in arms:
-        answers = {op: optimize.answer_arm(arm, by_arm[arm], settings) for op, by_arm in patterns.items()}
-        teams[arm] = team.from_answers(arm, answers, {op: by_arm[arm] for op, by_arm in patterns.items()}, settings,
-                                       payload["team"])
-    if unit == "pair":
-        both = team.team_pair(teams, patterns, payload["trajectories"], settings)
-        record = {arm: t.to_dict() for arm, t in teams.items()} | {"pair": both.to_dict()}
-    else:
-        record = teams[unit].to_dict()
+    answers = {op: {arm: optimize.answer_arm(arm, by_arm[arm], settings) for arm in arms}
+               for op, by_arm in patterns.items()}
+    teams, both = pipeline.team(answers, patterns, payload["trajectories"], settings, payload["team"],
+                                pair=unit == "pair")
+    record = teams[unit].to_dict() if unit != "pair" else ({arm: t.to_dict() for arm, t in teams.items()}
+                                                             | {"pair": both.to_dict()})
     return {"status": "done", "operator": TEAM, "unit": unit, "alpha": settings.alpha, "settings": payload["settings"],
             "team": record, "seconds": time.perf_counter() - t0,
             "worker": {"host": os.uname().nodename, "pid": os.getpid()}}

@@ -12,7 +12,6 @@ Run: python bench/bench_optimize.py [operator_a] [--robust 0,0]
 
 import argparse
 import time
-from dataclasses import replace
 
 from app import logs, pattern, pipeline, scoring
 from app.cli import options as cli_options
@@ -30,7 +29,7 @@ def main() -> None:
     op = args.operator
     settings = Settings()
     if args.robust is not None:
-        settings = replace(settings, robust_radius=args.robust[0] / 100, robust_theta_deg=args.robust[1])
+        settings = settings.replace(robust_radius=args.robust[0] / 100, robust_theta_deg=args.robust[1])
     scoring.wait_for_kernels()  # compiled before timing: bench_coldstart measures that
     t_all = time.perf_counter()
     t0 = time.perf_counter()

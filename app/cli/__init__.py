@@ -41,7 +41,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"baseplace {args.command}: interrupted", file=sys.stderr)
         return 130
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

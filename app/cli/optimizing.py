@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 
 from tqdm import tqdm
 
-from app import pipeline, report, team
+from app import pipeline, report
 from app.cli.loading import load_logs
 from app.cli.options import CliError, arms_of, settings_from_args, warn
 from app.cli.progress import ProgressBars, wait_for_kernels
@@ -121,7 +121,7 @@ def cmd_compare(args) -> None:
     finally:
         bar.close()
     lines = compare_lines(rows, pairs)
-    team, team_pair = _team(team_inputs, settings, args.team) if args.team else ({}, None)
+    team, team_pair = _team(team_inputs, args.team) if args.team else ({}, None)
     lines += team_lines(team, team_pair, args.team)
     for w in team_pair.pair.warnings() if team_pair is not None else ():
         warn(args, f"team pair: {w}")
@@ -137,27 +137,14 @@ def cmd_compare(args) -> None:
     print(f"wrote {args.out / 'compare.txt'}, {args.out / 'compare.json'}")
 
 
-def _team(inputs: dict, settings, objective: str) -> tuple[dict, object]:
-    """(arm → app.team.TeamResult over the operators of ``inputs`` (name → (ArmResult by arm,
-    patterns by arm, trajectories by arm, the settings used)), for the arms every operator has;
-    the team pair (app.team.TeamPair) when those are both arms and the settings place the pair,
-    else None). One placement serves one mount and one arm model: operators recorded on differently
-    tilted mounts, or whose arms or instruments differ, are refused."""
-    mounts = {op: s.base_tilt for op, (_, _, _, s) in inputs.items()}
-    if len({repr(sorted(m.items())) for m in mounts.values()}) > 1:
-        raise CliError("--team: the operators' recordings stand on differently tilted mounts (" + "; ".join(
-            f"{op}: {', '.join(m) or 'upright'}" for op, m in mounts.items()) + "); one team placement needs one mount")
-    models = {op: s.models() for op, (_, _, _, s) in inputs.items()}
-    if len({tuple(sorted(m.items())) for m in models.values()}) > 1:
-        raise CliError("--team: the operators' arms or instruments differ (" + "; ".join(
-            f"{op}: " + ", ".join(f"{a} {m.label}" for a, m in ms.items()) for op, ms in models.items())
-            + "); one team placement is for one arm model")
-    settings = next(iter(inputs.values()))[3]
-    arms = set.intersection(*(set(results) for results, _, _, _ in inputs.values()))
+def _team(inputs: dict, objective: str) -> tuple[dict, object]:
+    """compare --team: app.pipeline.team over the operators of ``inputs`` (name → (ArmResult by
+    arm, patterns by arm, trajectories by arm, the settings used)), refused (app.pipeline.team_setup)
+    where their mounts or arm models differ."""
+    try:
+        settings = pipeline.team_setup({op: s for op, (_, _, _, s) in inputs.items()})
+    except ValueError as exc:
+        raise CliError(f"--team: {exc}") from None
     patterns = {op: {arm: p[0] for arm, p in pats.items()} for op, (_, pats, _, _) in inputs.items()}
-    teams = {arm: team.from_answers(arm, {op: results[arm] for op, (results, _, _, _) in inputs.items()},
-                                    {op: patterns[op][arm] for op in inputs}, settings, objective)
-             for arm in ("left", "right") if arm in arms}
-    if not (settings.pair and set(teams) == {"left", "right"}):
-        return teams, None
-    return teams, team.team_pair(teams, patterns, {op: trajs for op, (_, _, trajs, _) in inputs.items()}, settings)
+    return pipeline.team({op: results for op, (results, _, _, _) in inputs.items()}, patterns,
+                         {op: trajs for op, (_, _, trajs, _) in inputs.items()}, settings, objective, settings.pair)

@@ -27,7 +27,7 @@ from app.base_pose import BasePose
 from app.dashboard.recordings import AS_LOADED
 from app.ports import CLEARANCE, PORT_SEPARATION
 from app.progress import DONE
-from app.settings import Settings
+from app.settings import Settings, Tolerances
 
 #: Optimisation budgets offered in the GUI: "quick" for a live demonstration, "paper" = defaults.
 #: Optimise's budgets: the settings each changes. ANSWER_ONLY runs no surrogates at all.
@@ -93,7 +93,7 @@ class View:
     pose_rank: int = 0  # the representative pose the robots and ghosts are drawn in (0: the most visited)
     # The cart error the recommendation is robust to (radius [m], Θ [°]; (0, 0): none): an
     # optimisation setting only.
-    cart_error: tuple = (Settings.robust_radius, Settings.robust_theta_deg)
+    cart_error: tuple = (Tolerances.robust_radius, Tolerances.robust_theta_deg)
     weighting: str = "voxel"  # how a visited representative pose counts (app.pattern.WEIGHTINGS)
     # The arms' tilted mounts, ((arm, R_tilt rows), …): a recorded set-up's (Session.mount); () upright.
     base_tilt: tuple = ()
