@@ -29,13 +29,9 @@ from app.dvrk_catalogue import ModelError, catalogue, find_instrument
 
 #: The usual tooltip_offset (a rotation, no translation): tool z runs down the jaws.
 R_6_TOOL = ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0), (-1.0, 0.0, 0.0))
-
-
 #: The standard chain's alpha and fixed θ (theta + offset of the revolute joints) [rad].
 _ALPHA = (math.pi / 2, -math.pi / 2, math.pi / 2, 0.0, -math.pi / 2, -math.pi / 2)
 _THETA = (math.pi / 2, -math.pi / 2, 0.0, 0.0, -math.pi / 2, -math.pi / 2)
-
-
 _TYPES = ("revolute", "revolute", "prismatic", "revolute", "revolute", "revolute")
 # The dVRK's files write π/2 as 1.5708 (3.7e-6 rad short): such angles are read as multiples
 # of π/2, so that the chain is exactly the one the closed form solves.

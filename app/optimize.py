@@ -39,8 +39,6 @@ from app.settings import BaseRange, Settings
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
 MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLPs train in child processes
-
-
 #: The stages of the exact answer (answer_arm): the first ones of STAGE_WEIGHTS.
 ANSWER_STAGES = ("answer grid", "answer refinement", "tolerance", "robust optimum")
 #: The stages :func:`optimize_arm` reports through ``progress``, in order, with their rough
@@ -66,8 +64,6 @@ EXACT_FULL_GRID = 65_536
 #: Beyond it: for each of these α, the surrogate's best bases …
 EXACT_ALPHAS = np.linspace(0.0, 1.0, 11)
 EXACT_TOP = 4_096
-
-
 #: … plus every k-th grid point along each axis, so that a surrogate wrong somewhere
 #: cannot hide a region from the exact check.
 EXACT_COARSE = 20
@@ -99,8 +95,6 @@ def exact_candidates(pred_parts: np.ndarray, grid: int, i_opt: int) -> np.ndarra
 #: one at each of ANSWER_ALPHAS, so that the exact optimum at any α is at hand (grid_optimum).
 ANSWER_STARTS = 4
 ANSWER_ALPHAS = (0.0, 0.25, 0.5, 0.75, 1.0)
-
-
 #: The surrogate stage replaces the answer only with a base better by more than this (score;
 #: results are reported to 0.1): the placement a user saw first does not move a millimetre for
 #: nothing, nor does the pair search run again.

@@ -42,8 +42,6 @@ from app.settings import Settings
 
 PAIR_TOP = 200  # candidates per arm by score …
 PAIR_CELLS = (8, 8, 4)  # … plus the best in each cell of the range (X, Y, Θ): the top ones cluster at the optimum
-
-
 FOOTPRINT_MOMENTS = 40
 
 

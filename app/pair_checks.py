@@ -13,8 +13,6 @@ SEARCH_SAMPLES = 400  # recording samples in the search set (half closest, half 
 BATCH = 256  # pairs per kernel call
 REFINE_ROUNDS = 3  # the pair search's refinement (app.pair), whose candidates the arms make room for …
 REFINE_POINTS = 5  # … per axis and round, around the current base
-
-
 # The pair's tolerance (pair_tolerance): both arms off their marks at once, each at this many
 # points of its disk's edge and at its Θ interval's ends, every combination …
 TOLERANCE_DIRECTIONS = 8

@@ -1,6 +1,7 @@
 """One optimisation for the CLI, the dashboard and studies: the answer first, the paper after.
 
-From recordings to patterns (:func:`recorded_settings`, :func:`working_patterns`): the settings
+From files to recordings (:func:`load`: the first placed in the world frame, the others in its
+frame), then to patterns (:func:`recorded_settings`, :func:`working_patterns`): the settings
 take the recorded set-up's tilted mounts and the recorded arm models; each arm's training
 recordings are laid end to end and analysed, with its test recordings. After the optimisation,
 :func:`replays` and :func:`recorded_moves` give the recorded motion at the placement and the
@@ -114,6 +115,31 @@ def _moved(answer: ArmResult, result: ArmResult) -> bool:
     """Whether the surrogate stage found a better base than the answer's."""
     a, b = answer.refined, result.refined
     return b.exact > a.exact and not np.allclose(a.to_array(), b.to_array())
+
+
+def load(paths, read: dict, place: dict, frame_of=None, split: bool = False, on_loaded=None) -> list:
+    """The recordings of ``paths`` in one world frame: the first placed by ``place`` (app.logs.place
+    keyword arguments: frame, rotate, transform) or into ``frame_of``'s frame, the others into the
+    first one's; read with ``read`` (app.logs.read keyword arguments). With ``split`` each set-up
+    of a recording is a recording of its own (app.logs.split). on_loaded(recording, parts): called
+    for each path, for what the caller says of it (its set-ups, dropped rows, warnings)."""
+    recs = []
+    for path in paths:
+        rec = logs.load(path, **read, **({"frame_of": frame_of} if frame_of is not None else place))
+        parts = logs.split(rec) if split else [rec]
+        if on_loaded is not None:
+            on_loaded(rec, parts)
+        frame_of = frame_of or rec
+        recs += parts
+    return recs
+
+
+def provenance(train: list, test: list) -> dict:
+    """What result.json records of where the data came from: each recording's source, frame and
+    warnings (app.report.result_dict's ``provenance``)."""
+    return {"sources": {"train": [r.source for r in train], "test": [r.source for r in test]},
+            "frames": {"train": [r.frame_info() for r in train], "test": [r.frame_info() for r in test]},
+            "warnings": [w for r in list(train) + list(test) for w in r.warnings]}
 
 
 def recorded_settings(settings: Settings, train: list, test: list = ()) -> Settings:

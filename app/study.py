@@ -84,8 +84,8 @@ def make_jobs(manifest: Manifest) -> list[Job]:
             opts = settings.frame_options()
             read = {"tool_point": opts["tool_point"], "arm_models": settings.arm_models}
             place = {k: opts[k] for k in ("frame", "rotate", "transform")}
-            train = [logs.load(p, **read, **place) for p in op.train]
-            test = [logs.load(p, **read, frame_of=train[0]) for p in op.test]
+            train = pipeline.load(op.train, read, place)  # the first placed, the others in its frame
+            test = pipeline.load(op.test, read, place, frame_of=train[0])
             settings = pipeline.recorded_settings(settings, train, test)
             arms = [arm for arm in logs.ARMS if any(arm in r.arms for r in train)]
             pats, trajs = pipeline.working_patterns(train, test, arms, settings)

@@ -13,8 +13,6 @@ from app.team import OBJECTIVES
 
 UNITS = ("left", "right", "pair")
 FRAME_KEYS = ("frame", "rotate", "transform", "tool_point")
-
-
 TEAM = "team"  # the operator name of a team job: one base per arm for every operator (app.team)
 
 

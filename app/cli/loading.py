@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from app import logs, pipeline
+from app import pipeline
 from app.cli.options import CliError, read_options, warn
 
 
@@ -16,12 +16,8 @@ def load_logs(paths, args, options: dict, frame_of=None, models=None):
     read = read_options(args, options["tool_point"])
     if models is not None:
         read["arm_models"] = dict(models)
-    recs = []
-    for path in paths:
-        place = {"frame_of": frame_of} if frame_of is not None else {k: options[k] for k in ("frame", "rotate",
-                                                                                            "transform")}
-        rec = logs.load(path, **read, **place)
-        parts = logs.split(rec) if getattr(args, "split_at_setup_change", False) else [rec]
+
+    def said(rec, parts):
         if len(parts) > 1:
             print(f"{rec.source}: {len(parts)} set-ups, read as " + ", ".join(r.source for r in parts),
                   file=sys.stderr)
@@ -31,9 +27,9 @@ def load_logs(paths, args, options: dict, frame_of=None, models=None):
         for r in parts:
             for w in r.warnings:
                 warn(args, w)
-        frame_of = frame_of or rec
-        recs += parts
-    return recs
+
+    place = {k: options[k] for k in ("frame", "rotate", "transform")}
+    return pipeline.load(paths, read, place, frame_of, getattr(args, "split_at_setup_change", False), said)
 
 
 def setup_groups(recs, args) -> list[list]:

@@ -36,11 +36,7 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     placement = pipeline.optimize(patterns, trajs, settings,
                                   progress=progress, cancel=cancel, on_answer=on_answer,
                                   surrogates=not getattr(args, "answer_only", False))
-    provenance = {
-        "sources": {"train": [r.source for r in recs], "test": [r.source for r in test_recs]},
-        "frames": {"train": [r.frame_info() for r in recs], "test": [r.frame_info() for r in test_recs]},
-        "warnings": [w for r in recs + test_recs for w in r.warnings],
-    }
+    provenance = pipeline.provenance(recs, test_recs)
     moves = pipeline.recorded_moves(placement, patterns, recs[0], settings) if len(recs) == 1 else None
     if moves is not None:  # the recording says where the arms were: how to get from there
         provenance["move"] = moves

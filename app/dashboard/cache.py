@@ -12,8 +12,6 @@ import numpy as np
 #: entries dropped first. BASEPLACE_CACHE_MB sets it; the server's whole footprint is about
 #: 0.65 GB at start (Python, torch, numba) plus this plus one optimisation's working memory.
 CACHE_BYTES = int(float(os.environ.get("BASEPLACE_CACHE_MB", "400")) * 2**20)
-
-
 CACHE_SHARES = {"placed": 0.25, "patterns": 0.35, "maps": 0.05, "poses": 0.05, "pairs": 0.15,
                 "collision_maps": 0.05, "pair_optima": 0.10}
 

@@ -12,21 +12,13 @@ from pathlib import Path, PureWindowsPath
 
 import numpy as np
 
-from app import (
-    frames,
-    logs,
-    move,
-)
+from app import frames, logs, move, pipeline
 from app.dashboard.cache import Cache
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
 
 AS_LOADED = "as loaded"  # the frame the recording was opened with (file mark, or the CLI's options)
-
-
 MAX_UPLOAD_BYTES = 20 * 2**20
-
-
 MAX_UPLOADS = 8  # uploads kept in memory; the oldest is dropped (with a notification)
 
 
@@ -52,10 +44,9 @@ class Placed:
 
     def provenance(self, name: str) -> dict:
         """What report.result_dict records of where the data came from."""
-        recs = {"train": [self.train], "test": [self.test] if self.test is not None else []}
-        return {"sources": {"recording": name, **{k: [r.source for r in v] for k, v in recs.items()}},
-                "frames": {k: [r.frame_info() for r in v] for k, v in recs.items()},
-                "warnings": list(self.warnings)}
+        out = pipeline.provenance([self.train], [self.test] if self.test is not None else [])
+        out["sources"] = {"recording": name, **out["sources"]}
+        return out
 
 
 def frame_options(frame: str, as_loaded: dict) -> dict:

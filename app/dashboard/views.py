@@ -34,8 +34,6 @@ from app.settings import Settings, Tolerances
 # The times in the names are measured in headless Chromium on the 2-core machine CI runs on
 # (docs/screenshots.py, operator_a, both arms, 2026-12-20): until "Optimum found".
 ANSWER_ONLY = "answer only (exact, ≈30 s)"
-
-
 BUDGETS = {
     "quick (≈45 s)": dict(samples=3000, grid=30, mlp_epochs=60, svr_max_train=1500, n_random=300),
     "paper (20,000 samples, 80³ grid)": {},
