@@ -152,27 +152,35 @@ def recorded_settings(settings: Settings, train: list, test: list = ()) -> Setti
 
 
 def arm_trajectory(recordings: list, arm: str):
-    """The arm's motion over several recordings laid end to end (app.logs.concatenate), or None
-    where none has the arm."""
+    """The arm's motion over several recordings laid end to end (app.logs.concatenate), the one
+    recording's as it is, or None where none has the arm."""
     have = [r.arm(arm) for r in recordings if arm in r.arms]
+    if len(have) == 1:  # one recording: its own times, which the other arm's are aligned with
+        return have[0]
     return logs.concatenate(have) if have else None
 
 
-def working_patterns(train: list, test: list, arms, settings: Settings, progress=None) -> tuple[dict, dict]:
+def _analyze(trajectory, workspace, arm: str, test: bool):
+    return pattern.analyze(trajectory.positions, trajectory.rotations, workspace, durations=trajectory.durations())
+
+
+def working_patterns(train: list, test: list, arms, settings: Settings, progress=None,
+                     analyze=_analyze) -> tuple[dict, dict]:
     """(arm → (training WorkingPattern, test pattern or None), arm → training Trajectory) of the
     recordings; progress gets Progress(arm, "working pattern", 0 then 1). ValueError names an arm
-    no training recording has."""
+    no training recording has. analyze(trajectory, workspace, arm, test): the analysis (default
+    app.pattern.analyze; the dashboard's session passes its cached one)."""
     patterns, trajectories = {}, {}
     for arm in arms:
         traj = arm_trajectory(train, arm)
         if traj is None:
-            raise ValueError(f"no recording has a {arm} arm (use --arm to pick another)")
+            raise ValueError(f"no training recording has a {arm} arm")
         if progress is not None:
             progress(Progress(arm, "working pattern", 0.0))
         trajectories[arm] = traj
         tt = arm_trajectory(test, arm)
-        patterns[arm] = tuple(None if t is None else pattern.analyze(t.positions, t.rotations, settings.workspace,
-                                                                     durations=t.durations()) for t in (traj, tt))
+        patterns[arm] = tuple(None if t is None else analyze(t, settings.workspace, arm, is_test)
+                              for t, is_test in ((traj, False), (tt, True)))
         if progress is not None:
             progress(Progress(arm, "working pattern", 1.0))
     return patterns, trajectories

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 from tqdm import tqdm
 
 from app import pipeline, report
-from app.cli.loading import load_logs
+from app.cli.loading import load_logs, trajectory_of
 from app.cli.options import CliError, arms_of, settings_from_args, warn
 from app.cli.progress import ProgressBars, wait_for_kernels
 from app.cli.tables import answer_lines, compare_lines, print_pair, print_result, team_lines
@@ -31,6 +31,8 @@ def run_optimization(train_paths, test_paths, arms, settings, args, progress=Non
     test_recs = (load_logs(test_paths, args, settings.frame_options(), frame_of=recs[0], models=settings.arm_models)
                  if test_paths else [])
     settings = pipeline.recorded_settings(settings, recs, test_recs)
+    for arm in arms:
+        trajectory_of(recs, arm)  # an arm no recording has: said with the option that picks another
     patterns, trajs = pipeline.working_patterns(recs, test_recs, arms, settings, progress)
     wait_for_kernels(args)
     placement = pipeline.optimize(patterns, trajs, settings,

@@ -207,15 +207,10 @@ class Session(Recordings):
         both = settings.pair and set(view.arms) == {"left", "right"}
         surrogates = budget != ANSWER_ONLY
         track = OptimisationProgress(view.arms, progress, pair=both, surrogates=surrogates)
-        patterns = {}
-        for arm in view.arms:
-            track(arm, "working pattern", 0.0)
-            wp = self.pattern(view.recording, arm, settings.workspace, frame=view.frame)
-            wpt = None
-            if placed.test is not None and arm in placed.test.arms:
-                wpt = self.pattern(view.recording, arm, settings.workspace, test=True, frame=view.frame)
-            track(arm, "working pattern", 1.0)
-            patterns[arm] = (wp, wpt)
+        step = lambda p: track(p.task, p.stage, p.fraction)  # noqa: E731
+        patterns, trajectories = pipeline.working_patterns(
+            [placed.train], [placed.test] if placed.test is not None else [], view.arms, settings, step,
+            analyze=lambda traj, ws, arm, test: self.pattern(view.recording, arm, ws, test=test, frame=view.frame))
 
         def result(placement) -> OptimumResult:
             provenance = dict(placed.provenance(view.recording))
@@ -226,8 +221,7 @@ class Session(Recordings):
                                  placement.pair, provenance, complete=placement.complete)
 
         placement = pipeline.optimize(
-            patterns, {arm: placed.train.arm(arm) for arm in patterns}, settings, cancel=cancel,
-            progress=lambda p: track(p.task, p.stage, p.fraction), surrogates=surrogates,
+            patterns, trajectories, settings, cancel=cancel, progress=step, surrogates=surrogates,
             on_answer=None if on_answer is None else (lambda p: on_answer(result(p))))
         return result(placement)
 
