@@ -4,7 +4,7 @@ Each measurement runs in a child process with ``NUMBA_CACHE_DIR`` set to a new e
 as on a fresh install. Prints:
 
     cold first score: N s        (import + the first score_bases call, compile included)
-    cold all kernels: N s        (every kernel of app._kernels compiled, one call each)
+    cold all kernels: N s        (every kernel of app._score_kernels and app._clearance_kernels compiled, one call each)
     warm score_bases: N M evaluations/s
 
 Run: python bench/bench_coldstart.py
@@ -19,7 +19,7 @@ CHILD = r"""
 import time
 t0 = time.perf_counter()
 import numpy as np
-from app import scoring, _kernels
+from app import scoring, _score_kernels
 from app.kinematics import fk
 import sys
 sys.path.insert(0, "bench")

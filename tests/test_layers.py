@@ -122,3 +122,25 @@ def test_files_functions_and_classes_of_one_job():
             elif isinstance(node, ast.ClassDef) and size > 300:
                 too_long.append(f"{where}:{node.lineno} class {node.name}: {size} lines")
     assert not too_long, too_long
+
+
+def test_the_benches_and_docs_scripts_import_what_app_has():
+    """bench/ and docs/ scripts run by hand, not in the suite: each name they import from app (also
+    in the code they hand a child process) must exist, so that a split or a rename cannot leave
+    one broken unnoticed."""
+    import importlib.util
+
+    root = APP.parent
+    missing = []
+    for path in sorted((root / "bench").glob("*.py")) + sorted((root / "docs").glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        trees = [tree] + [ast.parse(n.value) for n in ast.walk(tree) if isinstance(n, ast.Constant)
+                          and isinstance(n.value, str) and "\nfrom app" in n.value]
+        for node in (n for t in trees for n in ast.walk(t)):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "app":
+                module = importlib.import_module(node.module)
+                for alias in node.names:
+                    name = f"{node.module}.{alias.name}"
+                    if not hasattr(module, alias.name) and importlib.util.find_spec(name) is None:
+                        missing.append(f"{path.name}: {name}")
+    assert not missing, missing
