@@ -49,11 +49,6 @@ def posed(wp: WorkingPattern, settings: Settings, arm: str, base, rank: int) -> 
     return shown_pose(wp, pose_scores(wp, settings, arm, base), rank, settings.arm_model(arm))[0]
 
 
-def threshold(settings: Settings) -> float:
-    """The minimum clearance [m] the settings ask for (the default where they leave it unset)."""
-    return settings.clearance if settings.clearance is not None else ports.CLEARANCE
-
-
 def port_checks(bases: dict, settings: Settings) -> dict:
     """The port constraints at ``bases`` (arm → (3,)): {separation_m, separation_ok, inside: arm →
     whether its port lies in its allowed region}."""
@@ -66,7 +61,7 @@ def port_checks(bases: dict, settings: Settings) -> dict:
 def pair_clearance(trajectories: dict, bases: dict, settings: Settings) -> clearance.PairReplay:
     """Both arms' clearance over their recordings (arm → Trajectory) at ``bases`` (arm → (3,))."""
     return clearance.pair_replay(trajectories["left"], trajectories["right"], bases["left"], bases["right"],
-                                 settings.base_z, threshold(settings), inside=settings.clearance_inside,
+                                 settings.base_z, settings.replay_threshold, inside=settings.clearance_inside,
                                  min_shaft_distance=settings.min_shaft_distance,
                                  tilts={arm: settings.tilt(arm) for arm in ("left", "right")},
                                  models=settings.models())

@@ -177,7 +177,7 @@ class Search:
         """The clearance of a pair on every aligned sample."""
         s = self.s
         return clearance.pair_replay(self.left.traj, self.right.traj, bl, br, s.base_z,
-                                     s.clearance if s.clearance is not None else ports.CLEARANCE,
+                                     s.replay_threshold,
                                      inside=s.clearance_inside, min_shaft_distance=s.min_shaft_distance,
                                      tilts={"left": self.left.tilt, "right": self.right.tilt},
                                      models={"left": self.left.model, "right": self.right.model})

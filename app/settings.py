@@ -381,6 +381,12 @@ class Settings:
         return self.tolerance.cart_error
 
     @property
+    def replay_threshold(self) -> float:
+        """The clearance [m] a pair replay reports the time below: the minimum clearance, or where
+        it is not checked (None) the default one."""
+        return self.clearance if self.clearance is not None else CLEARANCE
+
+    @property
     def workspace(self) -> Workspace:
         return Workspace(self.workspace_center, self.workspace_size, self.voxel)
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app import clearance, ports, scoring
+from app import clearance, scoring
 from app import pair as pair_search
 from app.base_pose import BasePose
 from app.cart_error import CartError
@@ -199,9 +199,8 @@ def team_pair(teams: dict, patterns: dict, trajectories: dict, settings, progres
                                      lost_in_words=lost_in_words, optima="The team's bases of the two arms")
     scores = {arm: {op: float(Scorer(patterns[op][arm], settings, arm)(result.bases[arm][None])[0])
                     for op in ops} for arm in ("left", "right")}
-    threshold = settings.clearance if settings.clearance is not None else ports.CLEARANCE
     by_op = {op: clearance.pair_replay(trajectories[op]["left"], trajectories[op]["right"], result.bases["left"],
-                                       result.bases["right"], settings.base_z, threshold,
+                                       result.bases["right"], settings.base_z, settings.replay_threshold,
                                        inside=settings.clearance_inside, min_shaft_distance=settings.min_shaft_distance,
                                        tilts={arm: settings.tilt(arm) for arm in ("left", "right")},
                                        models=settings.models()).summary()

@@ -159,7 +159,7 @@ class Session(Recordings):
         key = (placed.digest, view.bases["left"], view.bases["right"], z, settings.min_shaft_distance, inside,
                models["left"], models["right"])
         # the mounts follow the recording (placed.digest)
-        rep = self._cached(self._pairs, key + (live.threshold(settings),),
+        rep = self._cached(self._pairs, key + (settings.replay_threshold,),
                            lambda: live.pair_clearance(trajs, bases, settings))
         il, ir = clearance.align(trajs["left"].t, trajs["right"].t)
         # Moments spread over the recording, the same whatever the bases: each map then depends
