@@ -159,7 +159,7 @@ def capsule_segments(values, bases, base_z, tilt, parent, kind, T_pj, axis, link
 
 def warm_up(launch) -> None:
     """Compile (or load from numba's cache) every clearance kernel on tiny inputs of the exact
-    types the callers pass (launch: as :func:`app._score_kernels.warm_up`'s)."""
+    types the callers pass (launch: as :func:`app._score_kernels.warm_up_bases`'s)."""
     seg = np.zeros((1, 1, 1, 7))
     store = seg.astype(np.float32)  # the pair search keeps its segments in float32 (app.pair)
     radius = np.zeros(1)

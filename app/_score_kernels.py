@@ -8,7 +8,7 @@ polynomials instead of libm calls, in four stages over blocks of poses, so LLVM 
 each stage's loop (AVX2/AVX-512 lanes process several poses at once) and compiles every
 helper once: a cold compile takes seconds (``bench/bench_coldstart.py``). Results agree
 with the numpy backend to about 1e-13; ``tests/test_scoring.py`` checks it.
-:func:`warm_up` compiles everything ahead of use (``scoring.compile_in_background``).
+:func:`warm_up_bases` and :func:`warm_up_poses` compile them ahead of use (``scoring.compile_in_background``).
 """
 
 from __future__ import annotations
@@ -365,16 +365,23 @@ def pose_terms(base, base_z, tilt, P, R, r_min, w, K, q, ok, jm, lm, am):
 # --------------------------------------------------------------------------- compile
 
 
-def warm_up(launch) -> None:
-    """Compile (or load from numba's cache) the scoring kernels, on tiny inputs of the exact
-    types the callers pass, so that later calls start at once. launch(kernel, *args): how the
-    callers launch them (scoring.launch: one thread, one kernel at a time)."""
+def _tiny_inputs():
+    """One pose, its tilt, joint weights and model, of the exact types the callers pass."""
     P = np.zeros((3, 1))
     P[2, 0] = -0.1
-    R = np.eye(3).reshape(9, 1).copy()
-    w = np.full(6, 1.0 / 6.0)
-    tilt = np.eye(3).ravel()
-    K = arm_model.default().kernel
+    return P, np.eye(3).reshape(9, 1).copy(), np.full(6, 1.0 / 6.0), np.eye(3).ravel(), arm_model.default().kernel
+
+
+def warm_up_bases(launch) -> None:
+    """Compile (or load from numba's cache) :func:`score_parts` on tiny inputs of the exact
+    types the callers pass, so that later calls start at once. launch(kernel, *args): how the
+    callers launch it (scoring.launch: one thread, one kernel at a time)."""
+    P, R, w, tilt, K = _tiny_inputs()
     launch(score_parts, np.zeros((1, 3)), 0.0, tilt, P, R, np.ones(1), 1, 0.0, w, K, np.zeros((1, 2)))
+
+
+def warm_up_poses(launch) -> None:
+    """The same for :func:`pose_terms`."""
+    P, R, w, tilt, K = _tiny_inputs()
     launch(pose_terms, np.zeros(3), 0.0, tilt, P, R, 0.0, w, K, np.zeros((1, 6)), np.zeros(1, dtype=np.bool_),
            np.zeros(1), np.zeros(1), np.zeros(1))

@@ -26,7 +26,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
-from app import checks, maps, robust, scoring, surrogates
+from app import checks, maps, robust, scoring
 from app import tolerance as tol
 from app.arm_result import ArmResult
 from app.base_pose import BasePose, ScoredBase
@@ -252,6 +252,8 @@ def _dataset(run: _Stages, score: Scorer, rng_: BaseRange, rng, settings: Settin
 def _fit_surrogates(run: _Stages, settings: Settings, X, Y, y, hold, train, mlp_subprocess: bool):
     """LASSO, SVR and the MLP fitted on the training part, and Table I (held-out RMSE and SD at
     the settings' α): (table, the best model's name, name → fitted model)."""
+    from app import surrogates  # here, not at the top: sklearn's estimators and torch cost 3 s to import
+
     models = {
         "lasso": surrogates.lasso(settings.lasso_alpha),
         "svr": surrogates.SubsampledSVR(C=settings.svr_c, epsilon=settings.svr_epsilon,

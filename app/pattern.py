@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from sklearn.metrics.pairwise import euclidean_distances
 
 from app.validation import validate_poses
 
@@ -232,7 +231,7 @@ def cluster_orientations(
     rng = np.random.default_rng(seed)
     fit_idx = np.sort(rng.choice(n, max_samples, replace=False)) if n > max_samples else np.arange(n)
     X = local[fit_idx]
-    D = euclidean_distances(X)  # one distance matrix serves every bandwidth's silhouette
+    D = distances(X)  # one distance matrix serves every bandwidth's silhouette
     best = None
     for bw in bandwidths:
         labels = mean_shift(X, bw)
@@ -311,6 +310,12 @@ def mean_shift(X: np.ndarray, bandwidth: float, min_bin_freq: int = MIN_BIN_FREQ
             unique[((centres - centres[i]) ** 2).sum(axis=1) <= r2] = False
             unique[i] = True
     return _nearest(X, centres[unique])
+
+
+def distances(X: np.ndarray) -> np.ndarray:
+    """(n, n) Euclidean distances between the rows of X (n, d): differences, not the
+    |x|² + |y|² − 2x·y expansion, so a point's distance to itself is exactly 0."""
+    return np.sqrt(((X[:, None, :] - X[None]) ** 2).sum(axis=2))
 
 
 def silhouette(D: np.ndarray, labels: np.ndarray) -> float:

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from app import logs, move, pattern, recommendation, replay, robust_pair
+from app import logs, move, pattern_cache, recommendation, replay, robust_pair
 from app import optimize as opt
 from app import pair as pair_search
 from app import team as team_
@@ -161,7 +161,7 @@ def arm_trajectory(recordings: list, arm: str):
 
 
 def _analyze(trajectory, workspace, arm: str, test: bool):
-    return pattern.analyze(trajectory.positions, trajectory.rotations, workspace, durations=trajectory.durations())
+    return pattern_cache.analyze(trajectory, workspace)
 
 
 def working_patterns(train: list, test: list, arms, settings: Settings, progress=None,
@@ -169,7 +169,7 @@ def working_patterns(train: list, test: list, arms, settings: Settings, progress
     """(arm → (training WorkingPattern, test pattern or None), arm → training Trajectory) of the
     recordings; progress gets Progress(arm, "working pattern", 0 then 1). ValueError names an arm
     no training recording has. analyze(trajectory, workspace, arm, test): the analysis (default
-    app.pattern.analyze; the dashboard's session passes its cached one)."""
+    app.pattern_cache.analyze; the dashboard's session passes its cached one)."""
     patterns, trajectories = {}, {}
     for arm in arms:
         traj = arm_trajectory(train, arm)

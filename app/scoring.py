@@ -7,8 +7,8 @@ IK; a reachable pose scores ``joint_margin + lm + am`` (0 … 3), an unreachable
 The final score sums pose scores with weight 1 for visited voxels and α for unvisited ones.
 
 Two backends compute the same numbers: a vectorised numba kernel (:mod:`app._score_kernels`, the
-default when numba imports; it compiles in the background from :func:`compile_in_background`
-and runs on a thread of its own, :func:`launch`) and a pure-numpy path built on
+default when numba imports; it compiles in the background from :func:`compile_in_background`,
+only the kernel sets a caller asks for, and runs on a thread of its own, :func:`launch`) and a pure-numpy path built on
 :mod:`app.kinematics` (``backend="numpy"``).
 """
 
@@ -170,54 +170,84 @@ def _pick_backend(backend: str) -> str:
 # the scoring kernels and 6.5 s for all of them (bench/bench_coldstart.py); a slower CPU takes
 # up to about twice that.
 COMPILE_NOTE = "Compiling the scoring kernels (first run after install, about 10 s)"
-_compile_lock = threading.Lock()
-_compiled = threading.Event()  # the scoring kernels are ready (the clearance ones follow in the same thread)
-_compile_thread: threading.Thread | None = None
-_compile_error: BaseException | None = None
+#: The kernel sets a caller can have compiled (or loaded from numba's cache) ahead of use:
+#: the scores of many bases (score_bases), the parts at one base (score_poses), the arm-pair
+#: clearances (app.clearance, app.pair). A command asks for the ones it runs and waits for
+#: them, so that each one it compiles is also cached before it exits.
+KERNEL_SETS = ("bases", "poses", "clearance")
+SCORING_KERNELS = ("bases", "poses")
 
 
-def _compile() -> None:
-    global _compile_error
-    try:
-        _kernels.warm_up(launch)
-        _compiled.set()  # a first score need not wait for the clearance kernels (their callers wait on numba's lock)
-        _clearance_kernels.warm_up(launch)
-    except BaseException as exc:  # re-raised in the waiting thread
-        if not _compiled.is_set():  # a clearance kernel's failure shows where it is called
-            _compile_error = exc
-    finally:
-        _compiled.set()
+class _Compiler:
+    """Compiles the kernel sets asked for, in the order asked, on one daemon thread."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.ready = {name: threading.Event() for name in KERNEL_SETS}
+        self.errors: dict[str, BaseException] = {}
+        self.asked: list[str] = []
+        self.thread: threading.Thread | None = None
+
+    def ask(self, names) -> None:
+        unknown = set(names) - set(KERNEL_SETS)
+        if unknown:
+            raise ValueError(f"unknown kernel sets {sorted(unknown)}; the sets are {', '.join(KERNEL_SETS)}")
+        with self.lock:
+            if _kernels is None:  # nothing to compile: the numpy backend
+                for name in names:
+                    self.ready[name].set()
+                return
+            self.asked += [n for n in names if n not in self.asked]
+            if self.thread is None and not all(self.ready[n].is_set() for n in names):
+                self.thread = threading.Thread(target=self._run, name="baseplace-compile", daemon=True)
+                self.thread.start()
+
+    def _run(self) -> None:
+        while True:
+            with self.lock:
+                todo = [n for n in self.asked if not self.ready[n].is_set()]
+                if not todo:
+                    self.thread = None
+                    return
+            try:
+                _WARM_UPS[todo[0]](launch)
+            except BaseException as exc:  # re-raised in the waiting thread
+                self.errors[todo[0]] = exc
+            finally:
+                self.ready[todo[0]].set()
 
 
-def compile_in_background() -> None:
-    """Start compiling (or loading from numba's cache) every kernel in a daemon thread, once
-    per process, so that the first score does not wait for it. Without numba: nothing to do."""
-    global _compile_thread
-    with _compile_lock:
-        if _kernels is None:
-            _compiled.set()
-        if _compile_thread is None and not _compiled.is_set():
-            _compile_thread = threading.Thread(target=_compile, name="baseplace-compile", daemon=True)
-            _compile_thread.start()
+_compiler = _Compiler()
+_WARM_UPS = {} if _kernels is None else {
+    "bases": _kernels.warm_up_bases, "poses": _kernels.warm_up_poses, "clearance": _clearance_kernels.warm_up}
 
 
-def wait_for_kernels(note=None, cancel=None, poll_s: float = 0.25) -> None:
-    """Block until the scoring kernels are compiled (the clearance kernels compile after them,
-    in the same background thread), starting the compile if it has not started.
+def compile_in_background(kernels=KERNEL_SETS) -> None:
+    """Start compiling (or loading from numba's cache) the kernel sets named (KERNEL_SETS) in a
+    daemon thread, each once per process, so that the first score does not wait for it.
+    Without numba: nothing to do."""
+    _compiler.ask(kernels)
+
+
+def wait_for_kernels(note=None, cancel=None, poll_s: float = 0.25, kernels=SCORING_KERNELS) -> None:
+    """Block until the kernel sets named (default: the scoring ones) are compiled, starting
+    their compile if it has not started.
 
     While it waits, ``note(COMPILE_NOTE, seconds waited)`` is called every poll_s (a warm
     numba cache loads within the first poll: then never); cancel() returning True raises
     :class:`Cancelled`. A failed compile raises its error here.
     """
-    compile_in_background()
+    _compiler.ask(kernels)
     t0 = time.perf_counter()
-    while not _compiled.wait(poll_s):
-        if cancel is not None and cancel():
-            raise Cancelled("cancelled while compiling")
-        if note is not None:
-            note(COMPILE_NOTE, time.perf_counter() - t0)
-    if _compile_error is not None:
-        raise RuntimeError(f"compiling the scoring kernels failed: {_compile_error}") from _compile_error
+    for name in kernels:
+        while not _compiler.ready[name].wait(poll_s):
+            if cancel is not None and cancel():
+                raise Cancelled("cancelled while compiling")
+            if note is not None:
+                note(COMPILE_NOTE, time.perf_counter() - t0)
+        if name in _compiler.errors:
+            raise RuntimeError(f"compiling the scoring kernels failed: {_compiler.errors[name]}") \
+                from _compiler.errors[name]
 
 
 # --------------------------------------------------------------------------- public API

@@ -30,7 +30,7 @@ def main() -> None:
     settings = Settings()
     if args.robust is not None:
         settings = settings.replace(robust_radius=args.robust[0] / 100, robust_theta_deg=args.robust[1])
-    scoring.wait_for_kernels()  # compiled before timing: bench_coldstart measures that
+    scoring.wait_for_kernels(kernels=scoring.KERNEL_SETS)  # compiled before timing: bench_coldstart measures that
     t_all = time.perf_counter()
     t0 = time.perf_counter()
     train = logs.load(SAMPLE_LOGS / op / "train")

@@ -10,10 +10,19 @@ TINY_BUDGET = dict(samples=300, grid=8, mlp_epochs=3, svr_max_train=100, n_rando
 
 
 @pytest.fixture(scope="session", autouse=True)
+def pattern_cache_folder(tmp_path_factory):
+    """The disk cache of working patterns (app.pattern_cache) in a folder of this run's, never
+    the user's: every run starts empty, and its child processes inherit the variable."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("BASEPLACE_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+@pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
     """Every numba kernel compiled (or loaded from numba's cache) before the first test: a first
     run after install compiles for seconds, and no test's wait should have to absorb that."""
-    scoring.wait_for_kernels()
+    scoring.wait_for_kernels(kernels=scoring.KERNEL_SETS)
 
 
 @pytest.fixture(scope="module")

@@ -792,11 +792,16 @@ def compile_held(monkeypatch):
     """The kernels as on a first run after install: not ready until the test releases them."""
     from app import scoring
 
-    done = threading.Event()
-    monkeypatch.setattr(scoring, "_compiled", done)
-    monkeypatch.setattr(scoring, "_compile_thread", threading.current_thread())  # nothing starts a compile
-    yield done
-    done.set()
+    held = scoring._Compiler()
+    held.thread = threading.current_thread()  # nothing starts a compile
+    monkeypatch.setattr(scoring, "_compiler", held)
+
+    def release():
+        for ready in held.ready.values():
+            ready.set()
+
+    yield release
+    release()
 
 
 def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, compile_held):
@@ -813,7 +818,7 @@ def test_the_first_view_draws_the_pattern_while_the_kernels_compile(session, com
         assert d.scene.heat is not None and len(d.scene.heat.batched_positions) > 20
         assert d.last_result is None and not _nodes(d, "/reach/")
         assert "working pattern drawn" in d.controls.g_scene.content
-        compile_held.set()
+        compile_held()
         assert d.live.wait_idle(120)
         assert d.controls.g_status.content.startswith("Up to date"), d.controls.g_status.content
         assert d.last_result is not None and _nodes(d, "/reach/")

@@ -68,6 +68,23 @@ def test_settings_and_logs_load_no_kernels():
     assert out.returncode == 0, out.stderr
 
 
+def test_a_score_and_the_dashboard_load_no_torch_sklearn_dask_or_matplotlib():
+    """What ``baseplace score`` runs, and what ``serve`` imports, load none of the heavy libraries
+    (seconds of a first run): the surrogates, studies and figures import them when they run."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from app.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "    assert main(['score', '--arm', 'left']) == 0\n"
+        "assert 'score (α = 0.5)' in out.getvalue(), out.getvalue()\n"
+        "import app.cli.serving, app.dashboard.server\n"
+        "heavy = [m for m in ('torch', 'sklearn', 'dask', 'matplotlib') if m in sys.modules]\n"
+        "assert not heavy, f'loaded: {heavy}'\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+
+
 def _calls(path: Path) -> list[tuple[int, str]]:
     out = []
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):

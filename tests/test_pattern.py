@@ -196,7 +196,7 @@ def _local_chart(R):
 @pytest.mark.parametrize("case", range(12))
 def test_vectorised_mean_shift_matches_scikit_learn(case):
     """The reference stays scikit-learn's MeanShift: same labels, same silhouette."""
-    from sklearn.metrics import silhouette_score
+    from sklearn.metrics import euclidean_distances, silhouette_score
 
     rng = np.random.default_rng(case)
     if case < 4:  # random blobs of rotation vectors, 3 to 120 samples
@@ -209,7 +209,8 @@ def test_vectorised_mean_shift_matches_scikit_learn(case):
         R0 = Rotation.from_rotvec([0, 0, np.pi]).as_matrix()
         R1 = Rotation.from_rotvec([np.pi * 0.7, 0.4, 0]).as_matrix()
         X = _local_chart(np.concatenate([_around(R0, 60, 0.05, case), _around(R1, 30, 0.08, case + 50)]))
-    D = pattern.euclidean_distances(X)
+    D = pattern.distances(X)
+    np.testing.assert_allclose(D, euclidean_distances(X), rtol=0, atol=1e-12)
     for bw in pattern.DEFAULT_BANDWIDTHS:
         ref, got = _sklearn_mean_shift(X, bw), pattern.mean_shift(X, bw)
         assert (ref is None) == (got is None)

@@ -1,5 +1,8 @@
 """Exact scores: a hand-checked case, a per-pose loop reference, α, invariance, validation."""
 
+import os
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -295,19 +298,43 @@ def test_parts_serve_every_alpha_from_one_pass(backend):
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
 def test_waiting_for_the_kernels_says_so_and_can_be_cancelled(monkeypatch):
-    done = threading.Event()
-    monkeypatch.setattr(scoring, "_compiled", done)
-    monkeypatch.setattr(scoring, "_compile_thread", threading.current_thread())  # nothing starts a compile
+    held = scoring._Compiler()
+    held.thread = threading.current_thread()  # nothing starts a compile
+    monkeypatch.setattr(scoring, "_compiler", held)
     notes = []
     with pytest.raises(scoring.Cancelled):
         scoring.wait_for_kernels(lambda text, waited: notes.append((text, waited)), cancel=lambda: len(notes) >= 2,
                                  poll_s=0.01)
     assert [n[0] for n in notes] == [scoring.COMPILE_NOTE] * 2 and notes[1][1] >= notes[0][1] >= 0
-    threading.Timer(0.05, done.set).start()
+    assert held.asked == ["bases", "poses"]  # the scoring sets, unless the caller names others
+    held.ready["poses"].set()
+    threading.Timer(0.05, held.ready["bases"].set).start()
     scoring.wait_for_kernels(poll_s=0.01)  # returns once the compile is done
-    monkeypatch.setattr(scoring, "_compile_error", RuntimeError("LLVM failed"))
+    held.errors["poses"] = RuntimeError("LLVM failed")
     with pytest.raises(RuntimeError, match="compiling the scoring kernels failed: LLVM failed"):
         scoring.wait_for_kernels()
+    scoring.wait_for_kernels(kernels=("bases",))  # another set's failure is not this one's
+    with pytest.raises(ValueError, match="unknown kernel sets.*'tables'"):
+        scoring.wait_for_kernels(kernels=("tables",))
+
+
+@pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+def test_a_command_compiles_and_caches_only_the_kernels_it_asks_for(tmp_path):
+    """A first ``score`` compiles the per-pose kernel alone; asked again in a new process with the
+    same cache, it loads: numba compiles nothing (the second run after install starts at once)."""
+    child = (
+        "import sys, numba; from app import scoring, _score_kernels as k, _clearance_kernels as c\n"
+        "scoring.wait_for_kernels(kernels=('poses',))\n"
+        "print(len(k.pose_terms.signatures), len(k.score_parts.signatures), len(c.pair_clearance.signatures),"
+        " sum(k.pose_terms.stats.cache_misses.values()), sum(k.pose_terms.stats.cache_hits.values()))\n"
+    )
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, text=True, timeout=300)
+            for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
+    first, second = ([int(v) for v in r.stdout.split()] for r in runs)
+    assert first == [1, 0, 0, 1, 0]  # compiled pose_terms only, a cache miss
+    assert second == [1, 0, 0, 0, 1]  # loaded from the cache the first run wrote
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
@@ -316,7 +343,7 @@ def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     passing another layout or dtype would compile it again (and the warm-up would miss it)."""
     from app import _score_kernels as _kernels
 
-    scoring.wait_for_kernels()
+    scoring.wait_for_kernels(kernels=scoring.KERNEL_SETS)
     bases, p, R, visited = _scene(n_poses=300, n_bases=7, seed=3)
     scoring.score_bases(bases, p, R, visited, 0.3, 0.15)
     scoring.score_poses(bases[0], p, R, 0.15)

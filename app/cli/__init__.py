@@ -13,10 +13,7 @@ import importlib
 import sys
 
 from app.cli.options import CliError
-from app.cli.parsers import COMMANDS, add_parsers
-
-# Commands that score: they start compiling the kernels at once, beside reading the logs.
-_SCORING_COMMANDS = ("score", "optimize", "compare", "replay")
+from app.cli.parsers import COMMANDS, KERNELS, add_parsers
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,8 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         # The command's own stages only (importlib: the modules are what this function dispatches on);
         # a command that scores starts compiling the kernels first, beside the rest of the imports.
-        if args.command in _SCORING_COMMANDS:
-            importlib.import_module("app.scoring").compile_in_background()
+        if args.command in KERNELS:
+            importlib.import_module("app.scoring").compile_in_background(KERNELS[args.command])
         commands = importlib.import_module(f"app.cli.{COMMANDS[args.command]}")
         getattr(commands, f"cmd_{args.command}")(args)
     except (CliError, ValueError, OSError) as exc:

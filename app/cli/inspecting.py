@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from app import dvrk_catalogue, move, pattern, pipeline, robot, scoring, simulate
+from app import dvrk_catalogue, move, pattern_cache, pipeline, robot, scoring, simulate
 from app.cli.loading import load_logs, recorded_setup, setup_groups, trajectory_of
 from app.cli.options import (
     arms_of,
@@ -15,7 +15,6 @@ from app.cli.options import (
     warn,
     workspace_of,
 )
-from app.cli.progress import wait_for_kernels
 from app.files import write_atomic
 from app.resources import SAMPLE_LOGS
 from app.settings import Settings
@@ -77,10 +76,11 @@ def _score(recs, args, settings) -> None:
                 warn(args, f"{arm} arm: base {name} = {v:g} {unit} is outside the arm's range {lo:g} … {hi:g} {unit}")
         base = np.array([x, y, np.radians(theta_deg)])
         traj = trajectory_of(recs, arm)
-        wp = pattern.analyze(traj.positions, traj.rotations, workspace_of(args), durations=traj.durations())
-        wait_for_kernels(args)
+        wp = pattern_cache.analyze(traj, workspace_of(args))
+        # One base: numpy's path takes milliseconds where a first run after install would wait
+        # seconds for the compiled kernel (the two agree to 1e-13, tests/test_scoring.py).
         parts = scoring.score_poses(base, wp.rep_positions, wp.rep_rotations, height, tilt=settings.tilt(arm),
-                                    model=settings.arm_model(arm))
+                                    model=settings.arm_model(arm), backend="numpy")
         total = parts.final(wp.rep_visited, settings.alpha, wp.weights(settings.weighting))
         r = parts.reachable
         print(f"[{arm} arm] {settings.arm_model(arm).label}: {len(r)} representative poses "
@@ -104,7 +104,7 @@ def cmd_analyze(args) -> None:
     out = {}
     for arm in arms_of(args):
         traj = trajectory_of(recs, arm)
-        wp = pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations())
+        wp = pattern_cache.analyze(traj, ws)
         print(f"\n[{arm} arm]\n{wp.summary()}")
         out[arm] = wp.to_dict()
     if args.json:

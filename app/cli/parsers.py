@@ -24,6 +24,15 @@ COMMANDS = {
     "study": "serving",
     "serve": "serving",
 }
+#: The kernel sets (app.scoring.KERNEL_SETS) of the commands that score many bases or samples:
+#: they start compiling at once, beside the imports and the reading, and wait for all of them
+#: before their first score, so that a first run caches every kernel it compiled and a second
+#: compiles none. ``score`` (one base) needs none.
+KERNELS = {
+    "optimize": ("bases", "poses", "clearance"),
+    "compare": ("bases", "poses", "clearance"),
+    "replay": ("poses", "clearance"),
+}
 
 
 def add_parsers(sub) -> None:

@@ -10,6 +10,7 @@ import time
 from tqdm import tqdm
 
 from app import scoring
+from app.cli.parsers import KERNELS
 from app.progress import Progress
 
 
@@ -86,6 +87,6 @@ def wait_for_kernels(args) -> None:
             tqdm.write(f"baseplace {args.command}: {text} …", file=sys.stderr)
             said.append(True)
 
-    scoring.wait_for_kernels(note)
+    scoring.wait_for_kernels(note, kernels=KERNELS[args.command])
     if said:
         tqdm.write(f"baseplace {args.command}: compiled in {time.perf_counter() - t0:.1f} s", file=sys.stderr)

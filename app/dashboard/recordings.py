@@ -89,10 +89,7 @@ def digest(*recordings) -> str:
             h.update(b"-")
             continue
         for arm in sorted(rec.arms):
-            traj = rec.arms[arm]
-            h.update(arm.encode())
-            h.update(np.ascontiguousarray(traj.positions).tobytes())
-            h.update(np.ascontiguousarray(traj.rotations).tobytes())
+            h.update(f"{arm}:{rec.arms[arm].digest()}".encode())
     return h.hexdigest()
 
 

@@ -19,6 +19,7 @@ from app import (
     maps,
     pair,
     pattern,
+    pattern_cache,
     pipeline,
     scoring,
 )
@@ -65,7 +66,7 @@ class Session(Recordings):
             raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
         return self._cached(self._patterns, (p.digest, arm, ws, test),
-                            lambda: pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations()))
+                            lambda: pattern_cache.analyze(traj, ws))
 
     def cache_bytes(self) -> dict[str, int]:
         """Bytes each cache holds now (its arrays), by name."""

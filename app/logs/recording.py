@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +38,16 @@ class Trajectory:
     def durations(self) -> np.ndarray:
         """(n,) the time each sample stands for [s] (:func:`sample_weights`)."""
         return sample_weights(self.t, self.breaks)
+
+    def digest(self) -> str:
+        """SHA-256 (hex) of everything the trajectory holds: what caches of its analyses are keyed
+        by (the dashboard's session, app.pattern_cache), content and never a file name."""
+        h = hashlib.sha256()
+        for a in (self.t, self.positions, self.rotations, self.breaks):
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+        return h.hexdigest()
 
 
 def sample_weights(t, breaks=()) -> np.ndarray:
