@@ -41,7 +41,9 @@ _prefer_512_bit_lanes()
 # q_max (6), q_mid (6), half range (6)]), never a global: numba freezes globals into its cache,
 # which would then go stale when the model changes, and one compile serves every model.
 _FM = {"contract", "arcp", "nsz", "reassoc"}  # no NaN/inf assumptions: masks rely on them
-_OPTS = dict(cache=True, fastmath=_FM, error_model="numpy")
+# nogil: a kernel runs without the GIL, so that the other arm's thread (app.side_by_side) and the
+# dashboard's UI go on in Python meanwhile.
+_OPTS = dict(cache=True, fastmath=_FM, error_model="numpy", nogil=True)
 _PI = np.pi
 _HALF_PI = np.pi / 2
 

@@ -20,9 +20,7 @@ work between chunks with :class:`app.errors.Cancelled`.
 
 from __future__ import annotations
 
-import threading
 import time
-from concurrent.futures import ThreadPoolExecutor, wait
 
 import numpy as np
 
@@ -36,6 +34,7 @@ from app.pattern import WorkingPattern
 from app.progress import DONE, Progress
 from app.scorer import Scorer
 from app.settings import BaseRange, Settings
+from app.side_by_side import per_arm
 
 GRID_CHUNK = 65_536  # bases per surrogate evaluation chunk
 MLP_SUBPROCESS_WORK = 1_000_000  # epochs × samples from which side-by-side MLPs train in child processes
@@ -413,39 +412,22 @@ def optimize_arms(
     pattern, test pattern or None); returns arm → ArmResult, in the order given. answers:
     arm → :func:`answer_arm` result, passed on to each arm's optimize_arm.
 
-    The arms run in ``workers`` threads. Their single-threaded stages (the SVR in
-    scikit-learn's libsvm, which releases the GIL; the MLP, in a child process each) then
+    The arms run in ``workers`` threads (app.side_by_side). Their single-threaded stages (the SVR
+    in scikit-learn's libsvm, which releases the GIL; the MLP, in a child process each) then
     use a core each, while the scoring kernels, which use every core, take turns (see
     ``scoring.launch``). ``progress`` is called from the worker threads and must be
     thread-safe. A failure in one arm cancels the others and is raised.
     """
-    failed = threading.Event()
-
-    def stop() -> bool:
-        return failed.is_set() or (cancel is not None and cancel())
-
-    def run(arm):
-        wp, wpt = patterns[arm]
-        try:
-            return optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=stop,
-                                mlp_subprocess=side_by_side_mlp, answer=(answers or {}).get(arm))
-        except BaseException:
-            failed.set()
-            raise
-
     side_by_side = workers > 1 and len(patterns) > 1
     # A child process costs ~1 s to start (torch): worth it for long trainings only.
     side_by_side_mlp = side_by_side and settings.mlp_epochs * settings.samples >= MLP_SUBPROCESS_WORK
-    if not side_by_side:
-        return {arm: run(arm) for arm in patterns}
-    with ThreadPoolExecutor(max_workers=min(workers, len(patterns)), thread_name_prefix="baseplace-arm") as pool:
-        futures = {arm: pool.submit(run, arm) for arm in patterns}
-        wait(futures.values())
-    errors = [f.exception() for f in futures.values() if f.exception() is not None]
-    real = [e for e in errors if not isinstance(e, Cancelled)]
-    if real or errors:
-        raise (real or errors)[0]
-    return {arm: f.result() for arm, f in futures.items()}
+
+    def run(arm, stop):
+        wp, wpt = patterns[arm]
+        return optimize_arm(arm, wp, settings, wpt, progress=progress, cancel=stop,
+                            mlp_subprocess=side_by_side_mlp, answer=(answers or {}).get(arm))
+
+    return per_arm(run, patterns, workers, cancel)
 
 
 def validate(base, test_pattern: WorkingPattern, settings: Settings, arm: str, rng) -> dict:

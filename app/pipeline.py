@@ -38,6 +38,7 @@ from app.arm_result import ArmResult
 from app.pair_result import PairResult
 from app.progress import DONE, Progress
 from app.settings import Settings
+from app.side_by_side import per_arm
 
 
 @dataclass
@@ -60,11 +61,13 @@ def optimize(patterns: dict, trajectories: dict, settings: Settings, progress=No
     clearance replays it; needed only when both arms are placed together). progress gets
     :class:`app.progress.Progress` events of tasks "<arm>" and "pair"; cancel() returning True stops
     with :class:`app.errors.Cancelled`. on_answer(Placement) is called with the answer
-    before the surrogates start. workers: arms optimised side by side in the surrogate stage.
+    before the surrogates start. workers: arms answered and optimised side by side
+    (app.side_by_side; 1: one after the other, with the same results).
     """
     t0 = time.perf_counter()
     both = settings.pair and set(patterns) == {"left", "right"}
-    answers = {arm: opt.answer_arm(arm, wp, settings, progress, cancel) for arm, (wp, _) in patterns.items()}
+    answers = per_arm(lambda arm, stop: opt.answer_arm(arm, patterns[arm][0], settings, progress, stop),
+                      patterns, workers, cancel)
     t_arms = time.perf_counter()
     pair = _pair(answers, patterns, trajectories, settings, progress, cancel) if both else None
     timings = {"answer_arms": t_arms - t0, "answer_pair": time.perf_counter() - t_arms}
@@ -165,25 +168,30 @@ def _analyze(trajectory, workspace, arm: str, test: bool):
 
 
 def working_patterns(train: list, test: list, arms, settings: Settings, progress=None,
-                     analyze=_analyze) -> tuple[dict, dict]:
+                     analyze=_analyze, workers: int = 2) -> tuple[dict, dict]:
     """(arm → (training WorkingPattern, test pattern or None), arm → training Trajectory) of the
     recordings; progress gets Progress(arm, "working pattern", 0 then 1). ValueError names an arm
     no training recording has. analyze(trajectory, workspace, arm, test): the analysis (default
-    app.pattern_cache.analyze; the dashboard's session passes its cached one)."""
-    patterns, trajectories = {}, {}
+    app.pattern_cache.analyze; the dashboard's session passes its cached one; it is called from
+    ``workers`` threads, one per arm)."""
+    trajectories = {}
     for arm in arms:
         traj = arm_trajectory(train, arm)
         if traj is None:
             raise ValueError(f"no training recording has a {arm} arm")
+        trajectories[arm] = traj
+
+    def both(arm, stop):
         if progress is not None:
             progress(Progress(arm, "working pattern", 0.0))
-        trajectories[arm] = traj
         tt = arm_trajectory(test, arm)
-        patterns[arm] = tuple(None if t is None else analyze(t, settings.workspace, arm, is_test)
-                              for t, is_test in ((traj, False), (tt, True)))
+        out = tuple(None if t is None else analyze(t, settings.workspace, arm, is_test)
+                    for t, is_test in ((trajectories[arm], False), (tt, True)))
         if progress is not None:
             progress(Progress(arm, "working pattern", 1.0))
-    return patterns, trajectories
+        return out
+
+    return per_arm(both, trajectories, workers), trajectories
 
 
 def replays(placement: Placement, trajectories: dict, settings: Settings) -> dict:

@@ -183,7 +183,7 @@ class Surrogates:
     lasso_alpha: float = 0.5
     svr_c: float = 100.0
     svr_epsilon: float = 0.01  # on standardised scores
-    svr_max_train: int = 2_000  # SVR training cost is quadratic; it sees a random subset (two models: both parts)
+    svr_max_train: int = 1_800  # SVR training cost is quadratic; it sees a random subset (two models: both parts)
     mlp_hidden: tuple[int, ...] = (48, 96, 192)
     mlp_lr: float = 1e-2
     mlp_epochs: int = 250

@@ -40,14 +40,17 @@ class SubsampledSVR(RegressorMixin, BaseEstimator):
     """RBF-kernel SVR, one per target column, on standardised targets and on a random subset
     of at most ``max_train`` samples.
 
-    tol: libsvm's stopping tolerance. 1e-2 instead of its default 1e-3 takes a third of the
-    iterations (4.4 s instead of 6.2 s for both parts on operator_a's left arm) for the
-    same held-out RMSE (1.709 against 1.706; right arm 2.225 against 2.233).
+    tol: libsvm's stopping tolerance, and max_train, chosen by measurement (both parts, the
+    held-out RMSE of operator_a's left arm): libsvm's default 1e-3 on 2,000 samples took 6.2 s
+    for 1.706, 1e-2 5.5 s for 1.708; 5e-2 on 1,800 samples takes 2.9 s for 1.78 (the subset size,
+    not the tolerance, sets the RMSE: 1,500 samples gave 1.795 at 1e-2 and at 5e-2). Over the
+    four sample operators' eight arms the RMSE is 1–5 % above 2,000 samples' at 1e-2, for a fit
+    2–3× as fast (README, Table I).
 
     Fitted: ``model_`` (the TransformedTargetRegressor), ``n_features_in_``.
     """
 
-    def __init__(self, C=100.0, epsilon=0.01, tol=1e-2, max_train=2_000, random_state=0):
+    def __init__(self, C=100.0, epsilon=0.01, tol=5e-2, max_train=1_800, random_state=0):
         self.C, self.epsilon, self.tol, self.max_train, self.random_state = C, epsilon, tol, max_train, random_state
 
     def fit(self, X, y):

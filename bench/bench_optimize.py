@@ -3,14 +3,16 @@ the dashboard run it (app.pipeline.optimize): the answer first (both arms exact,
 under the constraints, then the pair robust to the cart error), then the paper's
 surrogates. Time per stage, accuracy, and a check of the exact search against the whole exact grid.
 
-The arms' surrogate stages run at the same time (optimize.optimize_arms), so per-arm stage
-times overlap; the totals are wall times. With a cart error (the default 1 cm and ±5°, or
+The arms run side by side (app.side_by_side: their patterns, answers and surrogate stages), so
+per-arm stage times overlap; the totals are wall times, and "cores used" is each stage's CPU time
+over its wall time. With a cart error (the default 1 cm and ±5°, or
 --robust R_CM,THETA_DEG as the CLI's; 0,0 for none) each arm's answer also finds the base robust
 to it, and the extra time of tolerance + robust is printed per arm.
 Run: python bench/bench_optimize.py [operator_a] [--robust 0,0]
 """
 
 import argparse
+import os
 import time
 
 from app import logs, pattern, pipeline, scoring
@@ -31,27 +33,37 @@ def main() -> None:
     if args.robust is not None:
         settings = settings.replace(robust_radius=args.robust[0] / 100, robust_theta_deg=args.robust[1])
     scoring.wait_for_kernels(kernels=scoring.KERNEL_SETS)  # compiled before timing: bench_coldstart measures that
-    t_all = time.perf_counter()
-    t0 = time.perf_counter()
+    def cpu() -> float:  # this process and its finished children (the MLPs' child processes)
+        t = os.times()
+        return t.user + t.system + t.children_user + t.children_system
+
+    marks = [("start", time.perf_counter(), cpu())]
+
+    def mark(name):
+        marks.append((name, time.perf_counter(), cpu()))
+
+    t_all = marks[0][1]
     train = logs.load(SAMPLE_LOGS / op / "train")
     test = logs.load(SAMPLE_LOGS / op / "test", frame_of=train)
-    print(f"load logs: {time.perf_counter() - t0:.2f} s")
-    patterns = {}
-    for arm in ("left", "right"):
-        t0 = time.perf_counter()
-        tr, te = train.arm(arm), test.arm(arm)
-        patterns[arm] = (pattern.analyze(tr.positions, tr.rotations, settings.workspace),
-                         pattern.analyze(te.positions, te.rotations, settings.workspace))
-        print(f"{arm}: working patterns (train + test): {time.perf_counter() - t0:.2f} s, "
-              f"{len(patterns[arm][0].rep_visited)} representative poses")
+    mark("load logs")
+    print(f"load logs: {marks[-1][1] - t_all:.2f} s")
+
+    def analyze(traj, ws, arm, is_test):  # computed, not read from app.pattern_cache: a first run's
+        return pattern.analyze(traj.positions, traj.rotations, ws, durations=traj.durations())
+
+    patterns, trajectories = pipeline.working_patterns([train], [test], ("left", "right"), settings, analyze=analyze)
+    mark("working patterns")
+    print(f"working patterns (train + test, both arms): {marks[-1][1] - marks[-2][1]:.2f} s, "
+          f"{', '.join(f'{arm} {len(p[0].rep_visited)}' for arm, p in patterns.items())} representative poses")
     answered = {}
 
     def on_answer(placement):
-        answered["at"] = time.perf_counter() - t_all
-        answered["placement"] = placement
+        mark("answer" if "placement" not in answered else "robust pair")
+        answered.setdefault("at", time.perf_counter() - t_all)
+        answered.setdefault("placement", placement)
 
-    trajectories = {arm: train.arm(arm) for arm in patterns}
     done = pipeline.optimize(patterns, trajectories, settings, on_answer=on_answer)
+    mark("surrogates")
     total = time.perf_counter() - t_all
     answer = answered["placement"]
     for arm, r in answer.arms.items():
@@ -84,6 +96,9 @@ def main() -> None:
             print(f"robust pair (after the answer): {done.timings_s['robust_pair']:.2f} s, "
                   f"{done.pair.robust.pair.pairs_checked} pairs checked")
             print(f"both arms: {done.pair.robust.sentence()}")
+    # Cores used: CPU time over wall time per stage (2.0 on this 2-core machine: both busy).
+    print("cores used: " + ", ".join(f"{name} {(c1 - c0) / max(t1 - t0, 1e-9):.2f} ({t1 - t0:.1f} s)"
+                                     for (_, t0, c0), (name, t1, c1) in zip(marks, marks[1:])))
     print(f"answer, two arms: {answered['at']:.1f} s")
     print(f"total, two arms: {total:.1f} s")
     # Not timed: the whole exact grid, to check that the candidates held its optimum at every α.

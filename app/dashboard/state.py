@@ -42,6 +42,7 @@ from app.dashboard.views import (
 from app.errors import Cancelled
 from app.scorer import Scorer
 from app.settings import Settings
+from app.side_by_side import per_arm
 
 
 class Session(Recordings):
@@ -100,22 +101,24 @@ class Session(Recordings):
         t0 = time.perf_counter()
         settings = view.settings()
         ws, z, r_min = settings.workspace, settings.base_z, settings.min_shaft_distance
-        out = {}
         placed = self.placed(view.recording, view.frame)
-        patterns = {}
-        for k, arm in enumerate(view.arms):
-            progress(f"{arm}: working pattern", 0.5 * k / len(view.arms))
-            patterns[arm] = self.pattern(view.recording, arm, ws, frame=view.frame)
-            if cancel():
-                raise Cancelled("superseded")
+
+        def pattern_of(arm, stop):
+            progress(f"{arm}: working pattern", 0.0)
+            return self.pattern(view.recording, arm, ws, frame=view.frame)
+
+        patterns = per_arm(pattern_of, view.arms)  # both arms at once (app.side_by_side)
+        if cancel():
+            raise Cancelled("superseded")
         if on_patterns is not None:
             on_patterns(patterns)
         scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), cancel)
-        for k, arm in enumerate(view.arms):
+
+        def arm_view(arm, stop):
             wp = patterns[arm]
             rng_ = settings.ranges[arm]
             theta_deg = float(view.contour_theta_deg[arm])
-            progress(f"{arm}: score map", 0.5 + 0.5 * k / len(view.arms))
+            progress(f"{arm}: score map", 0.5)
             res = maps.map_resolution(len(wp.rep_positions))
             model = view.model(arm)
             score = Scorer(wp, settings, arm)
@@ -123,14 +126,15 @@ class Session(Recordings):
             theta = np.radians(theta_deg)
             xs, ys, map_parts = self._cached(
                 self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y), view.weighting),
-                lambda score=score, rng_=rng_, theta=theta, res=res: maps.score_map(score, rng_, theta, res, cancel))
+                lambda: maps.score_map(score, rng_, theta, res, stop))
             bx, by, bt = view.bases[arm]
             base = np.array([bx, by, np.radians(bt)])
-            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min),
-                                 lambda score=score, base=base: score.poses(base))
-            out[arm] = ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
-                               (bx, by, bt), parts.final(wp.rep_visited, view.alpha, score.weights), parts,
-                               *live.shown_pose(wp, parts, view.pose_rank, model))
+            parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda: score.poses(base))
+            return ArmView(wp, xs, ys, scoring.combine(map_parts, view.alpha), map_parts, theta_deg,
+                           (bx, by, bt), parts.final(wp.rep_visited, view.alpha, score.weights), parts,
+                           *live.shown_pose(wp, parts, view.pose_rank, model))
+
+        out = per_arm(arm_view, view.arms, cancel=cancel)
         ghosts = self.ghosts(optimum, view)
         progress("done", 1.0)
         recorded = {a: p for a, p in placed.train.placements.items() if a in view.arms} if placed.train.rcm else {}
