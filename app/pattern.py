@@ -9,111 +9,22 @@ global representative orientations. The flattened ``rep_*`` arrays feed
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from app import _pattern_kernels
 from app.validation import validate_poses
+from app.workspace import MAX_VOXELS, WEIGHTINGS, Workspace  # noqa: F401 (app.pattern.Workspace, as before)
 
-MAX_VOXELS = 100_000
 DEFAULT_BANDWIDTHS = (0.2, 0.35, 0.6)  # rad, in the local rotation-vector chart
 MIN_SILHOUETTE = 0.25  # below this, several clusters are not better than one
 MIN_CLUSTER_FRACTION = 0.05  # smaller clusters are folded into their nearest neighbour
 MAX_CLUSTER_SAMPLES = 120  # per voxel; the rest are assigned to the nearest cluster
 MAX_GLOBAL_SAMPLES = 600
 MIN_BIN_FREQ = 3  # a mean-shift seed bin needs this many samples: lone samples seed nothing
-WEIGHTINGS = ("voxel", "time")  # how a visited representative pose counts (WorkingPattern.weights)
-
-
-@dataclass(frozen=True)
-class Workspace:
-    """Axis-aligned box in the world frame, divided into cubic voxels.
-
-    center (3,) [m], size (3,) [m], voxel edge [m]. Voxel ids run x fastest, then y, then z.
-    """
-
-    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    size: tuple[float, float, float] = (0.2, 0.1, 0.1)
-    voxel: float = 0.02
-
-    def __post_init__(self):
-        c = np.asarray(self.center, dtype=float)
-        s = np.asarray(self.size, dtype=float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"workspace centre must be 3 finite numbers [m], got {self.center}")
-        if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
-            raise ValueError(f"workspace size must be 3 positive numbers [m], got {self.size}")
-        if not math.isfinite(self.voxel) or self.voxel <= 0:
-            raise ValueError(f"voxel size must be a positive number [m], got {self.voxel}")
-        size_text = " × ".join(f"{v:g}" for v in s)
-        if np.any(s < self.voxel * (1 - 1e-9)):
-            raise ValueError(f"voxel size {self.voxel:g} m is larger than the workspace ({size_text} m): no voxel fits")
-        n = self._counts(s)
-        if int(np.prod(n)) > MAX_VOXELS:
-            raise ValueError(
-                f"workspace {size_text} m with {self.voxel:g} m voxels has {int(np.prod(n))} voxels; "
-                f"the maximum is {MAX_VOXELS}: use larger voxels or a smaller box"
-            )
-        object.__setattr__(self, "center", tuple(float(v) for v in c))
-        object.__setattr__(self, "size", tuple(float(v) for v in s))
-        object.__setattr__(self, "voxel", float(self.voxel))
-
-    def _counts(self, size) -> np.ndarray:
-        ratio = np.asarray(size) / self.voxel
-        # 0.1 / 0.02 is 5.000000000000001 in floating point: round near-integers.
-        return np.where(np.abs(ratio - np.round(ratio)) < 1e-6, np.round(ratio), np.ceil(ratio)).astype(int)
-
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        return tuple(int(v) for v in self._counts(self.size))
-
-    @property
-    def n_voxels(self) -> int:
-        return int(np.prod(self.shape))
-
-    @property
-    def lower(self) -> np.ndarray:
-        """Corner of the voxel grid [m]; the grid is centred on ``center``."""
-        return np.asarray(self.center) - 0.5 * self.voxel * np.asarray(self.shape)
-
-    def voxel_centers(self) -> np.ndarray:
-        nx, ny, nz = self.shape
-        iz, iy, ix = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-        idx = np.column_stack([ix.ravel(), iy.ravel(), iz.ravel()])
-        return self.lower + (idx + 0.5) * self.voxel
-
-    def voxel_ids(self, points: np.ndarray) -> np.ndarray:
-        """Voxel id of each point (n,), -1 outside the box."""
-        ijk = np.floor((np.asarray(points) - self.lower) / self.voxel).astype(np.int64)
-        shape = np.array(self.shape)
-        inside = np.all((ijk >= 0) & (ijk < shape), axis=1)
-        ids = ijk[:, 0] + shape[0] * (ijk[:, 1] + shape[1] * ijk[:, 2])
-        return np.where(inside, ids, -1)
-
-    def to_dict(self) -> dict:
-        return {"center": list(self.center), "size": list(self.size), "voxel": self.voxel}
-
-    def first_hit(self, origin, direction, voxel_ids) -> int | None:
-        """The first of ``voxel_ids`` that the ray origin + t·direction (t ≥ 0) enters, or None."""
-        ids = np.asarray(voxel_ids, dtype=int)
-        if ids.size == 0:
-            return None
-        d = np.asarray(direction, dtype=float)
-        d = d / np.linalg.norm(d)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = np.where(d != 0.0, 1.0 / d, np.inf)
-        c = self.voxel_centers()[ids]
-        lo = (c - 0.5 * self.voxel - origin) * inv
-        hi = (c + 0.5 * self.voxel - origin) * inv
-        t_in = np.nanmax(np.minimum(lo, hi), axis=1)
-        t_out = np.nanmin(np.maximum(lo, hi), axis=1)
-        hit = (t_out >= np.maximum(t_in, 0.0))
-        if not hit.any():
-            return None
-        return int(ids[hit][np.argmin(t_in[hit])])
 
 
 @dataclass
@@ -271,45 +182,15 @@ def mean_shift(X: np.ndarray, bandwidth: float, min_bin_freq: int = MIN_BIN_FREQ
     min_bin_freq, cluster_all=True)``, step for step (seeds at the centres of bins holding
     at least ``min_bin_freq`` points, each climbed until it moves less than 1e-3 of the
     bandwidth, near-duplicate centres dropped in order of how many points they hold, each
-    point labelled with its nearest centre), but all seeds at once in a few array
-    operations instead of a neighbour-tree query per seed and step: the same clusters,
-    about 30× faster on a voxel's ≤ 120 samples. ``tests/test_pattern.py`` compares both.
+    point labelled with its nearest centre), compiled (:mod:`app._pattern_kernels`) instead of
+    a neighbour-tree query per seed and step: the same clusters, hundreds of times faster on a
+    voxel's ≤ 120 samples. ``tests/test_pattern.py`` compares both.
     """
-    X = np.asarray(X, dtype=np.float64)
-    bins, first, counts = np.unique(np.round(X / bandwidth), axis=0, return_index=True, return_counts=True)
-    keep = counts >= min_bin_freq
-    if not keep.any():
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    labels = np.zeros(len(X), dtype=np.int64)
+    if not _pattern_kernels.mean_shift(X, float(bandwidth), int(min_bin_freq), int(max_iter), labels):
         return None
-    # scikit-learn's seeds: float32 bin centres, in the order the bins first occur.
-    order = np.argsort(first[keep], kind="stable")
-    means = (bins[keep][order].astype(np.float32) * bandwidth).astype(np.float64)
-    r2, stop = bandwidth * bandwidth, 1e-3 * bandwidth
-    counts = np.zeros(len(means), dtype=np.int64)
-    active = np.ones(len(means), dtype=bool)
-    for it in range(max_iter + 1):
-        idx = np.flatnonzero(active)
-        if len(idx) == 0:
-            break
-        within = ((means[idx, None, :] - X[None]) ** 2).sum(axis=2) <= r2
-        n_in = within.sum(axis=1)
-        new = (within @ X) / np.maximum(n_in, 1)[:, None]
-        done = (np.linalg.norm(new - means[idx], axis=1) <= stop) | (it == max_iter)
-        means[idx] = np.where(n_in[:, None] > 0, new, means[idx])  # a seed with no point stays, intensity 0
-        counts[idx] = n_in
-        active[idx[done | (n_in == 0)]] = False
-    found = counts > 0
-    centres, counts = means[found], counts[found]
-    # By intensity, then by the centre's coordinates, both descending (scikit-learn's order);
-    # seeds that reached the very same centre count once.
-    order = sorted(range(len(centres)), key=lambda i: (counts[i], tuple(centres[i])), reverse=True)
-    centres = centres[order]
-    centres = centres[np.sort(np.unique(centres, axis=0, return_index=True)[1])]
-    unique = np.ones(len(centres), dtype=bool)
-    for i in range(len(centres)):
-        if unique[i]:
-            unique[((centres - centres[i]) ** 2).sum(axis=1) <= r2] = False
-            unique[i] = True
-    return _nearest(X, centres[unique])
+    return labels
 
 
 def distances(X: np.ndarray) -> np.ndarray:
@@ -386,17 +267,22 @@ def analyze(
             means, sizes, bw = cluster_orientations(R_v, bandwidths, MAX_CLUSTER_SAMPLES, seed + int(v))
             clusters.append(VoxelClusters(int(v), means, sizes, bw))
 
-    rep_p, rep_R, rep_vis, rep_vox, rep_cnt, rep_t = [], [], [], [], [], []
-    by_voxel = {c.voxel: c for c in clusters}
-    for v in range(workspace.n_voxels):
-        c = by_voxel.get(v)
-        R = c.rotations if c else g_rot
-        rep_p.append(np.repeat(centers[v][None], len(R), axis=0))
-        rep_R.append(R)
-        rep_vis.append(np.full(len(R), c is not None))
-        rep_vox.append(np.full(len(R), v))
-        rep_cnt.append(c.sizes if c else np.zeros(len(R), dtype=int))
-        rep_t.append(voxel_time[v] * c.sizes / c.sizes.sum() if c else np.zeros(len(R)))
+    # Representatives voxel by voxel (x fastest): a visited voxel's clusters, else the global
+    # orientations; built as whole arrays, the loop only over the visited voxels.
+    per_voxel = np.full(workspace.n_voxels, len(g_rot))
+    per_voxel[[c.voxel for c in clusters]] = [len(c.sizes) for c in clusters]
+    starts = np.cumsum(per_voxel) - per_voxel
+    rep_voxel = np.repeat(np.arange(workspace.n_voxels), per_voxel)
+    rep_visited = counts[rep_voxel] > 0
+    rank = np.arange(len(rep_voxel)) - starts[rep_voxel]  # the pose's place in its voxel
+    rep_rotations = np.empty((len(rep_voxel), 3, 3))
+    rep_rotations[~rep_visited] = g_rot[rank[~rep_visited]]
+    rep_count = np.zeros(len(rep_voxel), dtype=int)
+    rep_time = np.zeros(len(rep_voxel))
+    for c in clusters:
+        at = slice(starts[c.voxel], starts[c.voxel] + len(c.sizes))
+        rep_rotations[at], rep_count[at] = c.rotations, c.sizes
+        rep_time[at] = voxel_time[c.voxel] * c.sizes / c.sizes.sum()
     return WorkingPattern(
         workspace=workspace,
         voxel_centers=centers,
@@ -406,10 +292,10 @@ def analyze(
         clusters=clusters,
         global_rotations=g_rot,
         global_sizes=g_sizes,
-        rep_positions=np.concatenate(rep_p),
-        rep_rotations=np.concatenate(rep_R),
-        rep_visited=np.concatenate(rep_vis),
-        rep_voxel=np.concatenate(rep_vox),
-        rep_count=np.concatenate(rep_cnt).astype(int),
-        rep_time=np.concatenate(rep_t),
+        rep_positions=centers[rep_voxel],
+        rep_rotations=rep_rotations,
+        rep_visited=rep_visited,
+        rep_voxel=rep_voxel,
+        rep_count=rep_count,
+        rep_time=rep_time,
     )

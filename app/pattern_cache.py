@@ -3,8 +3,9 @@ dashboard start on the same recording skips the mean-shift (a second or more per
 
 An entry is keyed by the trajectory's content (:meth:`app.logs.Trajectory.digest`, the digest
 the dashboard's session caches by), the workspace, and what the analysis is: the source of
-:mod:`app.pattern` and the numpy and scipy versions. A change to any of them is a miss, never a
-stale pattern. Entries are ``.npz`` files written atomically under the user's cache folder
+:mod:`app.pattern`, its kernel and :mod:`app.workspace`, and the numpy and scipy versions. A
+change to any of them is a miss, never a stale pattern. Entries are ``.npz`` files written
+atomically under the user's cache folder
 (``$BASEPLACE_CACHE_DIR``, else ``$XDG_CACHE_HOME/baseplace``, else ``~/.cache/baseplace``);
 the oldest go beyond :data:`MAX_ENTRIES`. A folder that cannot be written, or an entry that
 cannot be read, only costs the analysis: the pattern is computed as without a cache.
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-from app import pattern
+from app import _pattern_kernels, pattern, workspace
 from app.files import write_atomic
 from app.logs import Trajectory
 
@@ -41,8 +42,10 @@ def cache_dir() -> Path:
 
 @lru_cache(maxsize=1)
 def _analysis_version() -> str:
-    source = Path(pattern.__file__).read_bytes()
-    return hashlib.sha256(source + f"|{np.__version__}|{scipy.__version__}".encode()).hexdigest()
+    h = hashlib.sha256(f"{np.__version__}|{scipy.__version__}".encode())
+    for module in (pattern, _pattern_kernels, workspace):  # the analysis, its kernel and its voxels
+        h.update(Path(module.__file__).read_bytes())
+    return h.hexdigest()
 
 
 def key(trajectory: Trajectory, workspace: pattern.Workspace) -> str:

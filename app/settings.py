@@ -29,10 +29,10 @@ from app.arm_model import ArmModel
 from app.cart_error import CartError
 from app.dvrk_catalogue import ModelError
 from app.files import read_json
-from app.pattern import WEIGHTINGS, Workspace
 from app.ports import CLEARANCE, PORT_SEPARATION, PortRegion
 from app.tolerance import LEVELS as TOLERANCE_LEVELS
 from app.tolerance import check_level
+from app.workspace import WEIGHTINGS, Workspace
 
 
 def _pair(name: str, v) -> tuple[float, float]:

@@ -9,8 +9,8 @@ from pathlib import Path
 from app import frames, logs
 from app.arm_model import ArmModel
 from app.logs import ARMS
-from app.pattern import Workspace
 from app.settings import Settings
+from app.workspace import Workspace
 
 
 class CliError(Exception):

@@ -13,8 +13,8 @@ import viser
 from app import logs
 from app.dashboard.recordings import AS_LOADED, MAX_UPLOAD_BYTES
 from app.dashboard.views import BUDGETS, View
-from app.pattern import WEIGHTINGS
 from app.settings import Settings
+from app.workspace import WEIGHTINGS
 
 FRAME_CHOICES = (AS_LOADED, "world", "camera", "auto", "custom")
 ROBOTS_AT = ("recorded set-up", "range centre", "custom")
