@@ -193,6 +193,12 @@ def mean_shift(X: np.ndarray, bandwidth: float, min_bin_freq: int = MIN_BIN_FREQ
     return labels
 
 
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the mean-shift kernel ahead of the first analysis, on
+    input of the types :func:`mean_shift` passes (the dashboard starts it beside reading the logs)."""
+    mean_shift(np.zeros((3, 3)), DEFAULT_BANDWIDTHS[0])
+
+
 def distances(X: np.ndarray) -> np.ndarray:
     """(n, n) Euclidean distances between the rows of X (n, d): differences, not the
     |x|² + |y|² − 2x·y expansion, so a point's distance to itself is exactly 0."""

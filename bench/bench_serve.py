@@ -1,7 +1,7 @@
 """A new user's first minute: ``baseplace serve`` on the sample logs, opened in a real browser
 (Debian's headless Chromium through Playwright), timed until the status says "Up to date".
 
-Cold (an empty numba cache, as on a fresh install), warm (the cache the cold run wrote), and
+Cold (empty numba and pattern caches, as on a fresh install), warm (the caches the cold run wrote), and
 warm with the page opened only once the server is idle (what loading the page itself takes).
 Prints, per run, the seconds from starting the server to its URL, and from opening the page
 (at once) to the working pattern drawn and to "Up to date".
@@ -34,7 +34,11 @@ def _free_port() -> int:
 def run(label: str, cache: str, browser, settle_s: float = 0.0) -> None:
     port = _free_port()
     with tempfile.TemporaryDirectory() as cwd, open(Path(cwd) / "serve.log", "w+") as log:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        # numba's kernels and the working patterns (app.pattern_cache), both empty on the cold run
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(cache, "numba"),
+                   BASEPLACE_CACHE_DIR=os.path.join(cache, "baseplace"),
+                   PYTHONPATH=os.pathsep.join(filter(None, [str(Path(__file__).resolve().parent.parent),
+                                                           os.environ.get("PYTHONPATH")])))
         t0 = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], cwd=cwd, env=env,
                                 stdout=log, stderr=subprocess.STDOUT, text=True)

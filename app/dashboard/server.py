@@ -17,7 +17,7 @@ import numpy as np
 import viser
 from scipy.spatial.transform import Rotation
 
-from app import scoring, study_report
+from app import pattern, scoring, study_report
 from app.dashboard import views, viser_adapter
 from app.dashboard.clearance_panel import ClearancePanel
 from app.dashboard.controls import Controls, NumberGuard, base_to_controls
@@ -354,7 +354,10 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
     study_dir: a study folder (baseplace study) whose operators and optima to show instead;
     data_dir: a folder whose recordings the page may open (app.datafolder)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    scoring.compile_in_background()  # beside reading the logs
+    # Beside reading the logs: the mean-shift kernel first (the first view draws the patterns
+    # while the scoring kernels compile), then those.
+    threading.Thread(target=pattern.warm_up, name="baseplace-compile-patterns", daemon=True).start()
+    scoring.compile_in_background()
     data = DataFolder(data_dir) if data_dir is not None else None
     results = None
     if study_dir is not None:
