@@ -18,6 +18,8 @@ import os
 import numba
 import numpy as np
 from llvmlite import binding as _llvm
+from numba.core import types
+from numba.extending import overload
 
 from app import arm_model
 
@@ -48,6 +50,41 @@ _PI = np.pi
 _HALF_PI = np.pi / 2
 
 
+# One source serves float64 (every score reported) and float32 (the screens, app.scoring's
+# ``dtype``): numba specialises each kernel on its arrays' dtype, and a float literal, a
+# float64 to numba, would widen float32 arithmetic; literals are written _lit(value, x), value
+# in x's type (a constant after inlining). Where the two types need other bounds, _bounds says.
+def _lit(value, like):
+    return value
+
+
+@overload(_lit, inline="always")
+def _lit_typed(value, like):
+    as_like = like
+
+    def impl(value, like):
+        return as_like(value)
+
+    return impl
+
+
+def _bounds(like):
+    return 1e-30, 1e30, 1e-150
+
+
+@overload(_bounds, inline="always")
+def _bounds_typed(like):
+    """(atan2's smallest unscaled argument, its scale below that, the inverse condition number's
+    smallest p): D⁵ ~ |arg|¹⁰ and p³ must stay normal in the type (float32: from 1e-38)."""
+    small, scale, p_min = (1e-4, 1e4, 1e-12) if like == types.float32 else (1e-30, 1e30, 1e-150)
+
+    def impl(like):
+        return as_type(small), as_type(scale), as_type(p_min)
+
+    as_type = like
+    return impl
+
+
 @numba.njit(inline="always", **_OPTS)
 def _atan2(y, x):
     """atan2(y, x) with one division (Cephes' rational atan on [0, 1], |error| < 1e-15).
@@ -55,30 +92,33 @@ def _atan2(y, x):
     The reduced argument t = n/d (n/d = min/max, or (min − max)/(min + max) above tan(33.4°))
     is never formed: with N = n², D = d², atan t = t + t·z·P(z)/Q(z) (z = t²) is
     n·(Q̃ + N·P̃) / (d·Q̃), where P̃ = D⁴P(N/D) and Q̃ = D⁵Q(N/D) are homogeneous in N, D.
-    Arguments up to 1e30 in magnitude and down to 1e-60 (scaled up first) keep D⁵ in range;
-    the kernels pass components of unit vectors.
+    Arguments up to 1e30 in magnitude and down to 1e-60 (scaled up first) keep D⁵ in range
+    (float32: down to 1e-8, _bounds); the kernels pass components of unit vectors.
     """
     ax, ay = abs(x), abs(y)
     hi, lo = max(ax, ay), min(ax, ay)
-    scale = 1e30 if hi < 1e-30 else 1.0
+    small, big, _ = _bounds(x)
+    scale = big if hi < small else _lit(1.0, x)
     hi, lo = hi * scale, lo * scale
-    mid = lo > 0.66 * hi
+    mid = lo > _lit(0.66, x) * hi
     n = lo - hi if mid else lo
     d = lo + hi if mid else hi
     N, D = n * n, d * d
     D2 = D * D
     D3 = D2 * D
     D4 = D2 * D2
-    P = ((((-8.750608600031904122785e-1 * N - 1.615753718733365076637e1 * D) * N - 7.500855792314704667340e1 * D2) * N
-          - 1.228866684490136173410e2 * D3) * N - 6.485021904942025371773e1 * D4)
-    Q = (((((N + 2.485846490142306297962e1 * D) * N + 1.650270098316988542046e2 * D2) * N
-           + 4.328810604912902668951e2 * D3) * N + 4.853903996359136964868e2 * D4) * N
-         + 1.945506571482613964425e2 * D4 * D)
+    P = ((((-_lit(8.750608600031904122785e-1, x) * N - _lit(1.615753718733365076637e1, x) * D) * N
+            - _lit(7.500855792314704667340e1, x) * D2) * N
+          - _lit(1.228866684490136173410e2, x) * D3) * N - _lit(6.485021904942025371773e1, x) * D4)
+    Q = (((((N + _lit(2.485846490142306297962e1, x) * D) * N + _lit(1.650270098316988542046e2, x) * D2) * N
+           + _lit(4.328810604912902668951e2, x) * D3) * N + _lit(4.853903996359136964868e2, x) * D4) * N
+         + _lit(1.945506571482613964425e2, x) * D4 * D)
     den = d * Q
-    t = n * (Q + N * P) / den if den > 0.0 else 0.0
-    a = (0.7853981633974483 if mid else 0.0) + (t + (3.061616997868383e-17 if mid else 0.0))
-    a = _HALF_PI - a if ay > ax else a
-    a = _PI - a if x < 0.0 else a
+    zero = _lit(0.0, x)
+    t = n * (Q + N * P) / den if den > 0.0 else zero
+    a = (_lit(0.7853981633974483, x) if mid else zero) + (t + (_lit(3.061616997868383e-17, x) if mid else zero))
+    a = _lit(_HALF_PI, x) - a if ay > ax else a
+    a = _lit(_PI, x) - a if x < 0.0 else a
     return -a if y < 0.0 else a
 
 
@@ -103,19 +143,20 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
     they coincide. v and the plane's basis u, t = v × u are left unnormalised: e, f and g² are
     carried multiplied by D = |u|² |v|², which cancels in the ratio.
     """
-    m = (a00 + a11 + a22) * (1.0 / 3.0)
+    one, two = _lit(1.0, a00), _lit(2.0, a00)
+    m = (a00 + a11 + a22) * _lit(1.0 / 3.0, a00)
     b00, b11, b22 = a00 - m, a11 - m, a22 - m
-    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)
-    q = p2 * (1.0 / 6.0)
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + two * (a01 * a01 + a02 * a02 + a12 * a12)
+    q = p2 * _lit(1.0 / 6.0, a00)
     p = np.sqrt(q)
     detb = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
-    r = detb / (2.0 * p * q) if p > 1e-150 else 0.0
-    u_ = 2.0 * min(1.0, abs(r)) - 1.0
-    c = _COS_THIRD[18]
+    r = detb / (two * p * q) if p > _bounds(a00)[2] else _lit(0.0, a00)
+    u_ = two * min(one, abs(r)) - one
+    c = _lit(_COS_THIRD[18], a00)
     for j in range(17, -1, -1):
-        c = c * u_ + _COS_THIRD[j]
+        c = c * u_ + _lit(_COS_THIRD[j], a00)
     high = r >= 0.0  # the largest eigenvalue is the isolated one
-    lam = m + 2.0 * p * c if high else m - 2.0 * p * c
+    lam = m + two * p * c if high else m - two * p * c
     # Eigenvector of lam: the longest cross product of two rows of A - lam I.
     c00, c11, c22 = a00 - lam, a11 - lam, a22 - lam
     x0, x1, x2 = a01 * a12 - a02 * c11, a02 * a01 - c00 * a12, c00 * c11 - a01 * a01
@@ -128,8 +169,9 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
     v1 = x1 if use_x else (y1 if use_y else w1)
     v2 = x2 if use_x else (y2 if use_y else w2)
     nv = nx if use_x else (ny if use_y else nw)
-    first = v0 * v0 < 0.81 * nv
-    u0, u1, u2 = (0.0, v2, -v1) if first else (-v2, 0.0, v0)
+    first = v0 * v0 < _lit(0.81, a00) * nv
+    zero = _lit(0.0, a00)
+    u0, u1, u2 = (zero, v2, -v1) if first else (-v2, zero, v0)
     t0, t1, t2 = v1 * u2 - v2 * u1, v2 * u0 - v0 * u2, v0 * u1 - v1 * u0
     Au0, Au1, Au2 = a00 * u0 + a01 * u1 + a02 * u2, a01 * u0 + a11 * u1 + a12 * u2, a02 * u0 + a12 * u1 + a22 * u2
     At0, At1, At2 = a00 * t0 + a01 * t1 + a02 * t2, a01 * t0 + a11 * t1 + a12 * t2, a02 * t0 + a12 * t1 + a22 * t2
@@ -137,12 +179,12 @@ def _inv_cond(a00, a01, a02, a11, a12, a22):
     f = t0 * At0 + t1 * At1 + t2 * At2
     g = u0 * At0 + u1 * At1 + u2 * At2
     D = (u0 * u0 + u1 * u1 + u2 * u2) * nv
-    mid, rad = 0.5 * (e + f), np.sqrt(0.25 * (e - f) * (e - f) + g * g * nv)
+    mid, rad = _lit(0.5, a00) * (e + f), np.sqrt(_lit(0.25, a00) * (e - f) * (e - f) + g * g * nv)
     num = mid - rad if high else lam * D
     den = lam * D if high else mid + rad
-    degenerate = (nv <= 0.0) | (p2 <= 1e-30 * (m * m))  # (nearly) a multiple of I
-    ratio = num / den if den > 0.0 else 0.0
-    ratio = 1.0 if degenerate else min(1.0, max(0.0, ratio))
+    degenerate = (nv <= 0.0) | (p2 <= _lit(1e-30, a00) * (m * m))  # (nearly) a multiple of I
+    ratio = num / den if den > 0.0 else zero
+    ratio = one if degenerate else min(one, max(zero, ratio))
     return np.sqrt(ratio)
 
 
@@ -185,6 +227,7 @@ def _geometry(C, bx, by, bz, P, R, start, n, r_min, K, S):
     scratch S."""
     B = _B
     L, shaft = K[0], K[1]  # scalars before the loop: loads from K might alias S inside it
+    one, zero = _lit(1.0, L), _lit(0.0, L)
     c00, c01, c02, c10, c11, c12, c20, c21, c22 = C
     for k in range(n):
         i = start + k
@@ -205,14 +248,14 @@ def _geometry(C, bx, by, bz, P, R, start, n, r_min, K, S):
         jx, jy, jz = px - dot * r00, py - dot * r10, pz - dot * r20
         nj = np.sqrt(jx * jx + jy * jy + jz * jz)
         good = nj > L
-        inv = 1.0 / nj if good else 0.0
+        inv = one / nj if good else zero
         x50, x51, x52 = jx * inv, jy * inv, jz * inv
         wx, wy, wz = px - L * x50, py - L * x51, pz - L * x52
         H = np.sqrt(wx * wx + wz * wz)
         r = np.sqrt(H * H + wy * wy)
         S[_OK * B + k] = 1.0 if good & (r >= r_min) & (H > 0.0) else 0.0
         S[_Q3 * B + k] = r + shaft
-        inv = 1.0 / (r * H) if H > 0.0 else 0.0  # one division for 1/r and 1/H
+        inv = one / (r * H) if H > 0.0 else zero  # one division for 1/r and 1/H
         inv_r, inv_H = H * inv, r * inv
         z30, z31, z32 = wx * inv_r, wy * inv_r, wz * inv_r
         h = H * inv_r
@@ -232,7 +275,7 @@ def _geometry(C, bx, by, bz, P, R, start, n, r_min, K, S):
         S[(_Y + 4) * B + k], S[(_X + 4) * B + k] = -t21, t22  # q6
         # Jacobian columns in base coordinates. Axes: z1 = (0, -1, 0), z2 = (b0, 0, b2),
         # z3 = z4 (shaft), z5 = -s4 a + c4 b, z6 = -x_tool; joints 4 and 5 sit at the wrist point.
-        inv = 1.0 / hc5 if hc5 > 0.0 else 0.0
+        inv = one / hc5 if hc5 > 0.0 else zero
         c4, s4 = -t00 * inv, -t10 * inv
         z50, z51, z52 = -s4 * a0 + c4 * b0, -s4 * a1, -s4 * a2 + c4 * b2
         z60, z61, z62 = -r00, -r10, -r20
@@ -288,7 +331,8 @@ def _joints(w, K, n, S):
     lo = (K[2], K[3], K[4], K[5], K[6], K[7])
     hi = (K[8], K[9], K[10], K[11], K[12], K[13])
     mid = (K[14], K[15], K[16], K[17], K[18], K[19])
-    inv = (1.0 / K[20], 1.0 / K[21], 1.0 / K[22], 1.0 / K[23], 1.0 / K[24], 1.0 / K[25])  # 1 / half range
+    one = _lit(1.0, K[0])
+    inv = (one / K[20], one / K[21], one / K[22], one / K[23], one / K[24], one / K[25])  # 1 / half range
     for k in range(n):
         q1, q2, q3 = S[_ANG * B + k], -S[(_ANG + 1) * B + k], S[_Q3 * B + k]
         q4, q5, q6 = S[(_ANG + 2) * B + k], S[(_ANG + 3) * B + k], S[(_ANG + 4) * B + k]
@@ -297,9 +341,9 @@ def _joints(w, K, n, S):
                   & (lo[4] <= q5) & (q5 <= hi[4]) & (lo[5] <= q6) & (q6 <= hi[5]))
         S[_OK * B + k] = S[_OK * B + k] if inside else 0.0
         S[_JM * B + k] = (
-            w[0] * (1.0 - abs(q1 - mid[0]) * inv[0]) + w[1] * (1.0 - abs(q2 - mid[1]) * inv[1])
-            + w[2] * (1.0 - abs(q3 - mid[2]) * inv[2]) + w[3] * (1.0 - abs(q4 - mid[3]) * inv[3])
-            + w[4] * (1.0 - abs(q5 - mid[4]) * inv[4]) + w[5] * (1.0 - abs(q6 - mid[5]) * inv[5]))
+            w[0] * (one - abs(q1 - mid[0]) * inv[0]) + w[1] * (one - abs(q2 - mid[1]) * inv[1])
+            + w[2] * (one - abs(q3 - mid[2]) * inv[2]) + w[3] * (one - abs(q4 - mid[3]) * inv[3])
+            + w[4] * (one - abs(q5 - mid[4]) * inv[4]) + w[5] * (one - abs(q6 - mid[5]) * inv[5]))
         S[_Q * B + k], S[(_Q + 1) * B + k], S[(_Q + 2) * B + k] = q1, q2, q3
         S[(_Q + 3) * B + k], S[(_Q + 4) * B + k], S[(_Q + 5) * B + k] = q4, q5, q6
 
@@ -329,7 +373,7 @@ def score_parts(bases, base_z, tilt, P, R, weights, n_first, r_min, w, K, out):
     # Bases in groups of _GROUP per parallel iteration, with one scratch per group: zeroing
     # 39 kB per base would cost as much as a tenth of its work.
     for g in numba.prange((M + _GROUP - 1) // _GROUP):
-        S = np.zeros(_ROWS * B)  # per group, so per thread
+        S = np.zeros(_ROWS * B, dtype=P.dtype)  # per group, so per thread; the poses' type
         for m in range(g * _GROUP, min(M, (g + 1) * _GROUP)):
             C = _base_rotation(bases[m, 2], tilt)
             first = 0.0
@@ -367,19 +411,25 @@ def pose_terms(base, base_z, tilt, P, R, r_min, w, K, q, ok, jm, lm, am):
 # --------------------------------------------------------------------------- compile
 
 
-def _tiny_inputs():
+def _tiny_inputs(dtype=np.float64):
     """One pose, its tilt, joint weights and model, of the exact types the callers pass."""
-    P = np.zeros((3, 1))
+    P = np.zeros((3, 1), dtype=dtype)
     P[2, 0] = -0.1
-    return P, np.eye(3).reshape(9, 1).copy(), np.full(6, 1.0 / 6.0), np.eye(3).ravel(), arm_model.default().kernel
+    c = np.dtype(dtype).type
+    K = arm_model.default().kernel  # read-only, as callers pass it in float64; a float32 copy is not
+    return (P, np.eye(3, dtype=dtype).reshape(9, 1).copy(), np.full(6, c(1.0 / 6.0)), np.eye(3, dtype=dtype).ravel(),
+            K if K.dtype == dtype else K.astype(dtype))
 
 
-def warm_up_bases(launch) -> None:
-    """Compile (or load from numba's cache) :func:`score_parts` on tiny inputs of the exact
-    types the callers pass, so that later calls start at once. launch(kernel, *args): how the
-    callers launch it (scoring.launch: one thread, one kernel at a time)."""
-    P, R, w, tilt, K = _tiny_inputs()
-    launch(score_parts, np.zeros((1, 3)), 0.0, tilt, P, R, np.ones(1), 1, 0.0, w, K, np.zeros((1, 2)))
+def warm_up_bases(launch, dtype=np.float64) -> None:
+    """Compile (or load from numba's cache) :func:`score_parts` for poses of ``dtype`` (float64, or
+    float32: the screens) on tiny inputs of the exact types the callers pass, so that later calls
+    start at once. launch(kernel, *args): how the callers launch it (scoring.launch: one thread, one
+    kernel at a time)."""
+    P, R, w, tilt, K = _tiny_inputs(dtype)
+    c = np.dtype(dtype).type
+    launch(score_parts, np.zeros((1, 3), dtype=dtype), c(0.0), tilt, P, R, np.ones(1, dtype=dtype), 1, c(0.0), w, K,
+           np.zeros((1, 2)))
 
 
 def warm_up_poses(launch) -> None:

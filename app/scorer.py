@@ -3,6 +3,8 @@ ghost scores with (its pattern, α, base height, safety distance, weighting, mou
 
 from __future__ import annotations
 
+import numpy as np
+
 from app import scoring
 from app.pattern import WorkingPattern
 from app.settings import Settings
@@ -23,11 +25,13 @@ class Scorer:
         self.tilt = None if arm is None else settings.tilt(arm)
         self.model = settings.arm_model(arm)
 
-    def parts(self, bases, progress=None, cancel=None):
+    def parts(self, bases, progress=None, cancel=None, dtype=np.float64):
+        """(M, 2) both parts of the score of each base; dtype np.float32: a screen's
+        (app.scoring.score_bases)."""
         s = self.settings
         return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
                                    min_shaft_distance=s.min_shaft_distance, weights=self.weights,
-                                   progress=progress, cancel=cancel, tilt=self.tilt, model=self.model)
+                                   progress=progress, cancel=cancel, tilt=self.tilt, model=self.model, dtype=dtype)
 
     def __call__(self, bases, progress=None, cancel=None):
         return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)

@@ -103,6 +103,16 @@ def _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights):
     return w / w.sum()
 
 
+def _validate_visited(visited, weights, n: int):
+    visited = np.asarray(visited)
+    if visited.shape != (n,) or visited.dtype != bool:
+        raise ValueError(f"visited must be a bool array of shape ({n},), got {visited.dtype} {visited.shape}")
+    weights = np.ones(n) if weights is None else np.asarray(weights, dtype=float)
+    if weights.shape != (n,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        raise ValueError(f"weights must be {n} finite numbers ≥ 0, one per pose")
+    return visited, weights
+
+
 # --------------------------------------------------------------------------- numpy backend
 
 
@@ -172,9 +182,10 @@ def _pick_backend(backend: str) -> str:
 COMPILE_NOTE = "Compiling the scoring kernels (first run after install, about 10 s)"
 #: The kernel sets a caller can have compiled (or loaded from numba's cache) ahead of use:
 #: the scores of many bases (score_bases), the parts at one base (score_poses), the arm-pair
-#: clearances (app.clearance, app.pair). A command asks for the ones it runs and waits for
+#: clearances (app.clearance, app.pair), the float32 scores of many bases (score_bases'
+#: ``dtype=np.float32``: the dashboard's maps, app.maps.score_map). A command asks for the ones it runs and waits for
 #: them, so that each one it compiles is also cached before it exits.
-KERNEL_SETS = ("bases", "poses", "clearance")
+KERNEL_SETS = ("bases", "poses", "clearance", "screen")
 SCORING_KERNELS = ("bases", "poses")
 
 
@@ -219,7 +230,8 @@ class _Compiler:
 
 _compiler = _Compiler()
 _WARM_UPS = {} if _kernels is None else {
-    "bases": _kernels.warm_up_bases, "poses": _kernels.warm_up_poses, "clearance": _clearance_kernels.warm_up}
+    "bases": _kernels.warm_up_bases, "poses": _kernels.warm_up_poses, "clearance": _clearance_kernels.warm_up,
+    "screen": lambda launch: _kernels.warm_up_bases(launch, np.float32)}
 
 
 def compile_in_background(kernels=KERNEL_SETS) -> None:
@@ -270,6 +282,7 @@ def score_bases(
     cancel=None,
     tilt=None,
     model: ArmModel | None = None,
+    dtype=np.float64,
 ) -> np.ndarray:
     """Final score of each base pose, or both of its parts.
 
@@ -282,17 +295,16 @@ def score_bases(
     its part (default 1; WorkingPattern.weights). progress(fraction) is called between
     chunks; cancel() returning True raises :class:`Cancelled`. tilt (3, 3): the mount's R_tilt
     (None: upright). model: the arm and instrument (app.arm_model.ArmModel; None: Classic + 400006).
+    dtype: np.float32 evaluates each pose in float32 (the numba kernel only; the numpy path is
+    always float64), about twice as fast and within ~3e-5 of float64 on a score of hundreds (each
+    base's sum is float64): for screens that re-score in float64 whatever they report
+    (app.maps.score_map); everything reported is float64.
     """
+    if np.dtype(dtype) not in (np.float64, np.float32):
+        raise ValueError(f"dtype must be float64 or float32, got {np.dtype(dtype)}")
     bases = validate_bases(bases)
     positions, rotations = validate_poses(positions, rotations)
-    visited = np.asarray(visited)
-    if visited.shape != (len(positions),) or visited.dtype != bool:
-        raise ValueError(
-            f"visited must be a bool array of shape ({len(positions)},), got {visited.dtype} {visited.shape}"
-        )
-    weights = np.ones(len(positions)) if weights is None else np.asarray(weights, dtype=float)
-    if weights.shape != (len(positions),) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
-        raise ValueError(f"weights must be {len(positions)} finite numbers ≥ 0, one per pose")
+    visited, weights = _validate_visited(visited, weights, len(positions))
     w = _validate_scalars(alpha, base_z, min_shaft_distance, joint_weights)
     tilt = validate_tilt(tilt)
     model = validate_model(model)
@@ -306,7 +318,9 @@ def score_bases(
         weights = np.ascontiguousarray(weights[order])
         if backend == "numba":
             step = max(1, min(_NUMBA_CHUNK_BASES, _NUMBA_CHUNK_EVALS // N))
-            P_cols, R_cols = _columns(positions, rotations)
+            dt = np.dtype(dtype).type
+            P_cols, R_cols = (a.astype(dt, copy=False) for a in _columns(positions, rotations))
+            typed = tuple(np.ascontiguousarray(a, dtype=dt) for a in (tilt, weights, w, model.kernel))
         else:
             step = max(1, _NUMPY_CHUNK_EVALS // N)
             split = np.zeros((N, 2))
@@ -316,8 +330,9 @@ def score_bases(
                 raise Cancelled("scoring cancelled")
             chunk = bases[start : start + step]
             if backend == "numba":
-                launch(_kernels.score_parts, chunk, float(base_z), tilt, P_cols, R_cols, weights, n_visited,
-                       float(min_shaft_distance), w, model.kernel, out[start : start + step])
+                tilt_, weights_, w_, K = typed
+                launch(_kernels.score_parts, np.ascontiguousarray(chunk, dtype=dt), dt(base_z), tilt_, P_cols, R_cols,
+                       weights_, n_visited, dt(min_shaft_distance), w_, K, out[start : start + step])
             else:
                 T = _world_to_base(chunk, positions, rotations, base_z, tilt)
                 _, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w, model)

@@ -32,9 +32,9 @@ def scene(n_poses: int, n_bases: int, seed: int = 0):
     return bases, T[:, :3, 3], T[:, :3, :3], rng.random(n_poses) < 0.6
 
 
-def rate(backend: str, bases, p, R, v) -> tuple[float, np.ndarray]:
+def rate(backend: str, bases, p, R, v, dtype=np.float64) -> tuple[float, np.ndarray]:
     t0 = time.perf_counter()
-    s = scoring.score_bases(bases, p, R, v, 0.5, 0.15, backend=backend)
+    s = scoring.score_bases(bases, p, R, v, 0.5, 0.15, backend=backend, dtype=dtype)
     return len(bases) * len(p) / (time.perf_counter() - t0), s
 
 
@@ -55,6 +55,11 @@ def main() -> None:
     print(f"numpy reference (4x4 DH products, np.linalg eigenvalues): {slow / 1e6:.2f} M evaluations/s")
     print(f"ratio: {fast / slow:.1f}x")
     print(f"max |difference| on shared bases: {np.abs(s_fast[:4_000] - s_slow).max():.2e}")
+    scoring.score_bases(bases[:8], p, R, v, 0.5, 0.15, dtype=np.float32)
+    screen, s_screen = max((rate("auto", bases, p, R, v, np.float32) for _ in range(2)), key=lambda r: r[0])
+    fast = max(fast, rate("auto", bases, p, R, v)[0])  # the same process, alternated
+    print(f"score_bases in float32 (the screens): {screen / 1e6:.1f} M evaluations/s ({screen / fast:.2f}x float64's "
+          f"{fast / 1e6:.1f} M/s), max |difference| {np.abs(s_screen - s_fast).max():.2e}")
 
     grid, p, R, v = scene(args.poses, args.grid_bases, seed=1)
     tracemalloc.start()

@@ -318,23 +318,34 @@ def test_waiting_for_the_kernels_says_so_and_can_be_cancelled(monkeypatch):
         scoring.wait_for_kernels(kernels=("tables",))
 
 
+def test_float32_is_asked_for_by_name_and_the_numpy_path_stays_float64():
+    bases, p, R, visited = _scene(n_poses=60, n_bases=5, seed=4)
+    with pytest.raises(ValueError, match="dtype must be float64 or float32, got float16"):
+        scoring.score_bases(bases, p, R, visited, 0.3, 0.15, dtype=np.float16)
+    exact = scoring.score_bases(bases, p, R, visited, 0.3, 0.15, backend="numpy")
+    np.testing.assert_allclose(scoring.score_bases(bases, p, R, visited, 0.3, 0.15, backend="numpy",
+                                                   dtype=np.float32), exact, rtol=0, atol=1e-12)
+
+
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
 def test_a_command_compiles_and_caches_only_the_kernels_it_asks_for(tmp_path):
-    """A first ``score`` compiles the per-pose kernel alone; asked again in a new process with the
-    same cache, it loads: numba compiles nothing (the second run after install starts at once)."""
+    """Asked for the per-pose kernel and the float32 screen, a first run compiles those two alone;
+    asked again in a new process with the same cache, they load: numba compiles nothing (the
+    second run after install starts at once)."""
     child = (
         "import sys, numba; from app import scoring, _score_kernels as k, _clearance_kernels as c\n"
-        "scoring.wait_for_kernels(kernels=('poses',))\n"
+        "scoring.wait_for_kernels(kernels=('poses', 'screen'))\n"
         "print(len(k.pose_terms.signatures), len(k.score_parts.signatures), len(c.pair_clearance.signatures),"
-        " sum(k.pose_terms.stats.cache_misses.values()), sum(k.pose_terms.stats.cache_hits.values()))\n"
+        " sum(k.pose_terms.stats.cache_misses.values()) + sum(k.score_parts.stats.cache_misses.values()),"
+        " sum(k.pose_terms.stats.cache_hits.values()) + sum(k.score_parts.stats.cache_hits.values()))\n"
     )
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
     runs = [subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, text=True, timeout=300)
             for _ in range(2)]
     assert all(r.returncode == 0 for r in runs), [r.stderr for r in runs]
     first, second = ([int(v) for v in r.stdout.split()] for r in runs)
-    assert first == [1, 0, 0, 1, 0]  # compiled pose_terms only, a cache miss
-    assert second == [1, 0, 0, 0, 1]  # loaded from the cache the first run wrote
+    assert first == [1, 1, 0, 2, 0]  # compiled pose_terms and float32 score_parts only: cache misses
+    assert second == [1, 1, 0, 0, 2]  # loaded from the cache the first run wrote
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
@@ -355,10 +366,13 @@ def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     model.segments(q, bases[:5], 0.15, jaw=0.3)
     from app import _clearance_kernels
 
-    for module, names in ((_kernels, ("score_parts", "pose_terms")),
+    scoring.score_bases(bases, p, R, visited, 0.3, 0.15, dtype=np.float32)
+    for module, names in ((_kernels, ("pose_terms",)),
                           (_clearance_kernels, ("pair_clearance", "sample_clearance", "capsule_segments"))):
         for name in names:
             assert len(getattr(module, name).signatures) == 1, (name, getattr(module, name).signatures)
+    # score_parts: one signature per precision (float64, the screens' float32)
+    assert len(_kernels.score_parts.signatures) == 2, _kernels.score_parts.signatures
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")

@@ -28,7 +28,7 @@ from app.dashboard.optimising import Optimising
 from app.dashboard.replay_panel import ReplayPanel
 from app.dashboard.scene import ARM_COLOURS, Scene
 from app.dashboard.setup_view import SetupViewPanel
-from app.dashboard.state import Session, default_view
+from app.dashboard.state import DASHBOARD_KERNELS, Session, default_view
 from app.dashboard.study_panel import StudyPanel
 from app.dashboard.transfers import Transfers
 from app.dashboard.views import OptimumResult, View, ViewResult
@@ -60,7 +60,7 @@ class Dashboard(Drawing, Optimising, Transfers):
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080, study=None, data=None):
         """study: an app.study_report.StudyResults to browse (``serve --study``), or None; data: an
         app.datafolder.DataFolder whose recordings to offer (``serve --data``), or None."""
-        scoring.compile_in_background()  # a first run after install compiles while the page loads
+        scoring.compile_in_background(DASHBOARD_KERNELS)  # a first run after install compiles while the page loads
         self.session = session
         self.server = viser.ViserServer(host=host, port=port, label="baseplace")
         self.view: View = default_view(session)
@@ -357,7 +357,7 @@ def main(train_paths=(), test_paths=(), host: str = "127.0.0.1", port: int = 808
     # Beside reading the logs: the mean-shift kernel first (the first view draws the patterns
     # while the scoring kernels compile), then those.
     threading.Thread(target=pattern.warm_up, name="baseplace-compile-patterns", daemon=True).start()
-    scoring.compile_in_background()
+    scoring.compile_in_background(DASHBOARD_KERNELS)
     data = DataFolder(data_dir) if data_dir is not None else None
     results = None
     if study_dir is not None:

@@ -44,6 +44,11 @@ from app.scorer import Scorer
 from app.settings import Settings
 from app.side_by_side import per_arm
 
+#: What a live view scores with (the per-pose parts, the maps' float32 screen): compiled first.
+FIRST_VIEW_KERNELS = ("poses", "screen")
+#: Every kernel set the dashboard runs, in the order a first start compiles them.
+DASHBOARD_KERNELS = FIRST_VIEW_KERNELS + ("bases", "clearance")
+
 
 class Session(Recordings):
     """The recordings (:class:`Recordings`) and what the workers compute of them: the live view, both
@@ -112,7 +117,8 @@ class Session(Recordings):
             raise Cancelled("superseded")
         if on_patterns is not None:
             on_patterns(patterns)
-        scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), cancel)
+        scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), cancel,
+                                 kernels=FIRST_VIEW_KERNELS)
 
         def arm_view(arm, stop):
             wp = patterns[arm]
