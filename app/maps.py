@@ -42,16 +42,18 @@ def xy_bases(rng_: BaseRange, theta: float, resolution: int) -> tuple[np.ndarray
     return xs, ys, np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
 
 
-def score_map(score: Scorer, rng_: BaseRange, theta: float, resolution: int, cancel=None):
+def score_map(score: Scorer, rng_: BaseRange, theta: float, resolution: int, cancel=None, screen: bool = True):
     """Both parts of the score over the map: (xs, ys, parts (R, R, 2)); any α is
     ``scoring.combine(parts, α)``.
 
-    Screened: every base in float32 (app.scoring.score_bases' dtype: twice as fast, within
+    screen: every base in float32 (app.scoring.score_bases' dtype: twice as fast, within
     ~3e-5 of float64), then in float64 every one within SCREEN_MARGIN of the map's best at any
     α (SCREEN_ALPHAS): the map's top, where a user reads a best placement off it, is exact;
-    elsewhere its values are float32's, drawn and never reported.
+    elsewhere its values are float32's, drawn and never reported. False: all in float64.
     """
     xs, ys, bases = xy_bases(rng_, theta, resolution)
+    if not screen:
+        return xs, ys, score.parts(bases, cancel=cancel).reshape(len(ys), len(xs), 2)
     parts = score.parts(bases, cancel=cancel, dtype=np.float32)
     totals = parts[:, :1] + parts[:, 1:] * SCREEN_ALPHAS  # (M, len(SCREEN_ALPHAS)): S = S_visited + α S_unvisited
     near_top = np.flatnonzero((totals >= totals.max(axis=0) - SCREEN_MARGIN).any(axis=1))

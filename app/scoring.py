@@ -241,6 +241,11 @@ def compile_in_background(kernels=KERNEL_SETS) -> None:
     _compiler.ask(kernels)
 
 
+def ready(kernels) -> bool:
+    """Whether the kernel sets named are compiled (or loaded) and usable now, without waiting."""
+    return all(_compiler.ready[name].is_set() and name not in _compiler.errors for name in kernels)
+
+
 def wait_for_kernels(note=None, cancel=None, poll_s: float = 0.25, kernels=SCORING_KERNELS) -> None:
     """Block until the kernel sets named (default: the scoring ones) are compiled, starting
     their compile if it has not started.

@@ -55,6 +55,7 @@ def timed(session, view, label: str):
 
 
 def main() -> None:
+    scoring.wait_for_kernels(kernels=state.DASHBOARD_KERNELS)  # as a served dashboard has them
     session = state.Session()
     view = state.default_view(session)
     timed(session, view, "first view (working patterns of both arms + maps)")

@@ -49,6 +49,7 @@ def test_a_screened_map_is_exact_at_its_top_for_every_alpha(scorers):
         assert parts.shape == (40, 40, 2) and np.array_equal(xs, np.linspace(*rng_.x, 40))
         exact_cells = np.all(np.abs(parts - exact) < 1e-9, axis=2)
         assert 0 < exact_cells.sum() < exact_cells.size, name  # a top re-scored, the rest screened
+        np.testing.assert_allclose(maps.score_map(score, rng_, theta, 40, screen=False)[2], exact, rtol=0, atol=1e-9)
         assert np.abs(parts - exact).max() < maps.SCREEN_MARGIN, name
         for alpha in (*maps.SCREEN_ALPHAS, 0.33):
             S, S_exact = parts[..., 0] + alpha * parts[..., 1], exact[..., 0] + alpha * exact[..., 1]

@@ -307,10 +307,13 @@ def test_waiting_for_the_kernels_says_so_and_can_be_cancelled(monkeypatch):
                                  poll_s=0.01)
     assert [n[0] for n in notes] == [scoring.COMPILE_NOTE] * 2 and notes[1][1] >= notes[0][1] >= 0
     assert held.asked == ["bases", "poses"]  # the scoring sets, unless the caller names others
+    assert not scoring.ready(("poses",))
     held.ready["poses"].set()
+    assert scoring.ready(("poses",)) and not scoring.ready(("poses", "bases"))
     threading.Timer(0.05, held.ready["bases"].set).start()
     scoring.wait_for_kernels(poll_s=0.01)  # returns once the compile is done
     held.errors["poses"] = RuntimeError("LLVM failed")
+    assert not scoring.ready(("poses",))  # compiled, but failed: not usable
     with pytest.raises(RuntimeError, match="compiling the scoring kernels failed: LLVM failed"):
         scoring.wait_for_kernels()
     scoring.wait_for_kernels(kernels=("bases",))  # another set's failure is not this one's

@@ -44,10 +44,12 @@ from app.scorer import Scorer
 from app.settings import Settings
 from app.side_by_side import per_arm
 
-#: What a live view scores with (the per-pose parts, the maps' float32 screen): compiled first.
-FIRST_VIEW_KERNELS = ("poses", "screen")
-#: Every kernel set the dashboard runs, in the order a first start compiles them.
-DASHBOARD_KERNELS = FIRST_VIEW_KERNELS + ("bases", "clearance")
+#: What a live view scores with (the per-pose parts, the maps), compiled first; the maps' float32
+#: screen once it is compiled too (until then, on a first start, they are float64 throughout).
+FIRST_VIEW_KERNELS = ("poses", "bases")
+#: Every kernel set the dashboard runs, in the order a first start compiles them (the clearance
+#: before the screen: the first view's clearance follows it at once).
+DASHBOARD_KERNELS = FIRST_VIEW_KERNELS + ("clearance", "screen")
 
 
 class Session(Recordings):
@@ -132,7 +134,7 @@ class Session(Recordings):
             theta = np.radians(theta_deg)
             xs, ys, map_parts = self._cached(
                 self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y), view.weighting),
-                lambda: maps.score_map(score, rng_, theta, res, stop))
+                lambda: maps.score_map(score, rng_, theta, res, stop, screen=scoring.ready(("screen",))))
             bx, by, bt = view.bases[arm]
             base = np.array([bx, by, np.radians(bt)])
             parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda: score.poses(base))
