@@ -8,8 +8,8 @@ The final score sums pose scores with weight 1 for visited voxels and α for unv
 
 Two backends compute the same numbers: a vectorised numba kernel (:mod:`app._score_kernels`, the
 default when numba imports; it compiles in the background from :func:`compile_in_background`,
-only the kernel sets a caller asks for, and runs on a thread of its own, :func:`launch`) and a pure-numpy path built on
-:mod:`app.kinematics` (``backend="numpy"``).
+only the kernel sets a caller asks for, and runs on a thread of its own, :func:`launch`) and a
+pure-numpy path built on :mod:`app.kinematics` (``backend="numpy"``).
 """
 
 from __future__ import annotations
@@ -183,8 +183,8 @@ COMPILE_NOTE = "Compiling the scoring kernels (first run after install, about 10
 #: The kernel sets a caller can have compiled (or loaded from numba's cache) ahead of use:
 #: the scores of many bases (score_bases), the parts at one base (score_poses), the arm-pair
 #: clearances (app.clearance, app.pair), the float32 scores of many bases (score_bases'
-#: ``dtype=np.float32``: the dashboard's maps, app.maps.score_map). A command asks for the ones it runs and waits for
-#: them, so that each one it compiles is also cached before it exits.
+#: ``dtype=np.float32``: the dashboard's maps, app.maps.score_map). A command asks for the ones
+#: it runs and waits for them, so that each one it compiles is also cached before it exits.
 KERNEL_SETS = ("bases", "poses", "clearance", "screen")
 SCORING_KERNELS = ("bases", "poses")
 
