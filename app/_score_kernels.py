@@ -77,11 +77,11 @@ def _bounds_typed(like):
     """(atan2's smallest unscaled argument, its scale below that, the inverse condition number's
     smallest p): D⁵ ~ |arg|¹⁰ and p³ must stay normal in the type (float32: from 1e-38)."""
     small, scale, p_min = (1e-4, 1e4, 1e-12) if like == types.float32 else (1e-30, 1e30, 1e-150)
+    as_like = like
 
     def impl(like):
-        return as_type(small), as_type(scale), as_type(p_min)
+        return as_like(small), as_like(scale), as_like(p_min)
 
-    as_type = like
     return impl
 
 
