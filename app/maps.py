@@ -8,6 +8,8 @@ from here, and their collision shading (app.pair.collision_map) is laid out by :
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from app import scoring
@@ -42,23 +44,112 @@ def xy_bases(rng_: BaseRange, theta: float, resolution: int) -> tuple[np.ndarray
     return xs, ys, np.column_stack([XX.ravel(), YY.ravel(), np.full(XX.size, theta)])
 
 
-def score_map(score: Scorer, rng_: BaseRange, theta: float, resolution: int, cancel=None, screen: bool = True):
-    """Both parts of the score over the map: (xs, ys, parts (R, R, 2)); any α is
-    ``scoring.combine(parts, α)``.
+@dataclass(frozen=True)
+class ScoreMap:
+    """A live score map (:func:`score_map`): axes xs, ys (R,) [m]; parts (R, R, 2), both parts of the
+    score at each base (any α is ``scoring.combine(parts, α)``); exact (R, R) bool, the bases whose
+    parts are float64's (the others a float32 screen's, drawn and never reported); and the scorer
+    it sums the poses of, from which a map of another box is updated."""
 
-    screen: every base in float32 (app.scoring.score_bases' dtype: twice as fast, within
-    ~3e-5 of float64), then in float64 every one within SCREEN_MARGIN of the map's best at any
-    α (SCREEN_ALPHAS): the map's top, where a user reads a best placement off it, is exact;
-    elsewhere its values are float32's, drawn and never reported. False: all in float64.
+    xs: np.ndarray
+    ys: np.ndarray
+    parts: np.ndarray
+    exact: np.ndarray
+    score: Scorer
+
+
+def score_map(score: Scorer, rng_: BaseRange, theta: float, resolution: int, cancel=None, screen: bool = True,
+              previous: ScoreMap | None = None) -> ScoreMap:
+    """Both parts of the score over the map.
+
+    screen: every base in float32 (app.scoring.score_bases' dtype: twice as fast, within ~3e-5 of
+    float64), then in float64 every one within SCREEN_MARGIN of the map's best at any α
+    (SCREEN_ALPHAS): the map's top, where a user reads a best placement off it, is exact. False:
+    all in float64.
+
+    previous: the same map of another box (the same bases, settings and recording; the pattern's
+    clusters reused: app.pattern.analyze's reuse). A score is a sum over poses: where the two
+    patterns share most poses (:func:`pose_change`), the map is the previous one less the poses
+    that left and plus those that entered (in float64), its top then re-checked as above.
     """
     xs, ys, bases = xy_bases(rng_, theta, resolution)
-    if not screen:
-        return xs, ys, score.parts(bases, cancel=cancel).reshape(len(ys), len(xs), 2)
-    parts = score.parts(bases, cancel=cancel, dtype=np.float32)
-    totals = parts[:, :1] + parts[:, 1:] * SCREEN_ALPHAS  # (M, len(SCREEN_ALPHAS)): S = S_visited + α S_unvisited
-    near_top = np.flatnonzero((totals >= totals.max(axis=0) - SCREEN_MARGIN).any(axis=1))
-    parts[near_top] = score.parts(bases[near_top], cancel=cancel)
-    return xs, ys, parts.reshape(len(ys), len(xs), 2)
+    change = None
+    if previous is not None and np.array_equal(previous.xs, xs) and np.array_equal(previous.ys, ys):
+        change = pose_change(previous.score, score)
+    if change is None:
+        parts = score.parts(bases, cancel=cancel, dtype=np.float32 if screen else np.float64)
+        exact = np.full(len(bases), not screen)
+    else:
+        left, entered, scale = change
+        parts = previous.parts.reshape(-1, 2) - _parts(previous.score, left, bases, cancel)
+        parts[:, 0] *= scale
+        parts += _parts(score, entered, bases, cancel)
+        exact = previous.exact.ravel().copy()
+    if not exact.all():
+        totals = parts[:, :1] + parts[:, 1:] * SCREEN_ALPHAS  # (M, len(SCREEN_ALPHAS)): S = S_visited + α S_unvisited
+        near_top = (totals >= totals.max(axis=0) - SCREEN_MARGIN).any(axis=1) & ~exact
+        parts[near_top] = score.parts(bases[near_top], cancel=cancel)
+        exact |= near_top
+    shape = (len(ys), len(xs))
+    return ScoreMap(xs, ys, parts.reshape(*shape, 2), exact.reshape(shape), score)
+
+
+def _parts(score: Scorer, poses: np.ndarray, bases: np.ndarray, cancel) -> np.ndarray:
+    """(M, 2) float64: the parts of the score of ``bases`` over the poses ``poses`` (indices) alone."""
+    if len(poses) == 0:
+        return np.zeros((len(bases), 2))
+    return score.only(poses).parts(bases, cancel=cancel)
+
+
+def pose_change(before: Scorer, after: Scorer):
+    """How the poses of ``after`` differ from those of ``before``: (left (K,) indices into before's
+    poses, entered (L,) into after's, scale: the factor of the visited weights they share), or None
+    where a map of ``before`` is no start for one of ``after``: other clusters, samples, settings
+    or weights, or more than half the poses changed (scoring them would cost the whole screen).
+
+    A pose is its voxel's lattice index and its place among the voxel's poses: with the same
+    clusters (WorkingPattern.clusters_of) that is the same position and rotation in any box.
+    """
+    a, b = before.pattern, after.pattern
+    if a is None or b is None or not a.clusters_of or a.clusters_of != b.clusters_of:
+        return None
+    s, t = before.settings, after.settings  # what Scorer.parts scores with, besides the poses and weights
+    if (s.base_z, s.min_shaft_distance) != (t.base_z, t.min_shaft_distance) or before.model != after.model or not _same(
+            before.tilt, after.tilt) or not all(
+            np.all(np.diff(p.rep_voxel) >= 0) for p in (a, b)):  # the poses voxel by voxel, as analyze lays them
+        return None
+    key_a, key_b = _pose_keys(a), _pose_keys(b)
+    _, in_a, in_b = np.intersect1d(key_a, key_b, assume_unique=True, return_indices=True)
+    left = np.setdiff1d(np.arange(len(key_a)), in_a)
+    entered = np.setdiff1d(np.arange(len(key_b)), in_b)
+    if 2 * (len(left) + len(entered)) >= len(key_b):
+        return None
+    if not (np.array_equal(a.rep_visited[in_a], b.rep_visited[in_b]) and np.array_equal(a.rep_positions[in_a],
+                                                                                          b.rep_positions[in_b])
+            and np.array_equal(a.rep_rotations[in_a], b.rep_rotations[in_b])):
+        return None  # guards the construction: shared poses are the very same
+    wa, wb, visited = before.weights[in_a], after.weights[in_b], a.rep_visited[in_a]
+    scale = float(wb[visited][0] / wa[visited][0]) if visited.any() and wa[visited][0] > 0 else 1.0
+    if not (np.allclose(wb[visited], scale * wa[visited], rtol=1e-12, atol=0)
+            and np.array_equal(wb[~visited], wa[~visited])):
+        return None
+    return left, entered, scale
+
+
+def _same(a, b) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+
+_KEY_OFFSET, _KEY_SPAN, _KEY_RANKS = 2**15, 2**16, 2**12
+
+
+def _pose_keys(wp) -> np.ndarray:
+    """(N,) int64, one per representative pose: its voxel's lattice index and its rank in the voxel."""
+    ijk = wp.workspace.lattice_index()[wp.rep_voxel] + _KEY_OFFSET
+    rank = np.arange(len(wp.rep_voxel)) - np.searchsorted(wp.rep_voxel, wp.rep_voxel)  # rep_voxel is sorted
+    if ijk.min(initial=0) < 0 or ijk.max(initial=0) >= _KEY_SPAN or rank.max(initial=0) >= _KEY_RANKS:
+        raise ValueError("a voxel's lattice index or pose rank is beyond the pose keys' range")
+    return ((ijk[:, 0] * _KEY_SPAN + ijk[:, 1]) * _KEY_SPAN + ijk[:, 2]) * _KEY_RANKS + rank
 
 
 def contour(score: Scorer, surrogate, rng_: BaseRange, theta: float, resolution: int) -> dict:

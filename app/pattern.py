@@ -9,6 +9,7 @@ global representative orientations. The flattened ``rep_*`` arrays feed
 
 from __future__ import annotations
 
+import hashlib
 import warnings
 from dataclasses import dataclass
 
@@ -53,6 +54,9 @@ class WorkingPattern:
     rep_voxel: np.ndarray  # (N,) int
     rep_count: np.ndarray  # (N,) int, samples in the cluster; 0 for unvisited voxels
     rep_time: np.ndarray  # (N,) [s] recording time in the cluster's voxel, shared by cluster size; 0 unvisited
+    # What the clusters were computed from (the samples, the bandwidths, the seed, the voxel size):
+    # analyze(reuse=) takes them from a pattern with the same.
+    clusters_of: str = ""
 
     def weights(self, weighting: str = "voxel") -> np.ndarray:
         """(N,) weight of each representative pose in its part of the score.
@@ -236,11 +240,16 @@ def analyze(
     durations=None,
     bandwidths=DEFAULT_BANDWIDTHS,
     seed: int = 0,
+    reuse: WorkingPattern | None = None,
 ) -> WorkingPattern:
     """Working pattern of one arm's tool poses: positions (n, 3) [m], rotations (n, 3, 3).
 
     durations (n,) [s]: the time each sample stands for (``Trajectory.durations()``), which
     gives ``rep_time``; without it every sample counts one second.
+    reuse: an earlier pattern, in any box: where it was analysed from the same samples,
+    bandwidths, seed and voxel size (``clusters_of``), the clusters of the voxels it shares with
+    this box, and the global orientations, are its own (a voxel's clusters depend on its samples
+    and its lattice seed alone: :meth:`Workspace.voxel_seeds`); only the other voxels are clustered.
     """
     workspace = workspace or Workspace()
     positions, rotations = validate_poses(positions, rotations, name="recorded poses")
@@ -256,22 +265,16 @@ def analyze(
     counts = np.bincount(ids[inside], minlength=workspace.n_voxels)
     voxel_time = np.bincount(ids[inside], weights=durations[inside], minlength=workspace.n_voxels)
     centers = workspace.voxel_centers()
-
+    clusters_of = _clusters_of(positions, rotations, bandwidths, seed, workspace.voxel)
+    if reuse is not None and reuse.clusters_of != clusters_of:
+        reuse = None
     with warnings.catch_warnings():  # scipy warns on nearly antipodal quaternion means only
         warnings.simplefilter("ignore", UserWarning)
-        g_idx = np.arange(len(rotations))
-        if len(g_idx) > MAX_GLOBAL_SAMPLES * 4:
-            g_idx = np.sort(np.random.default_rng(seed).choice(len(g_idx), MAX_GLOBAL_SAMPLES * 4, replace=False))
-        g_rot, g_sizes, _ = cluster_orientations(rotations[g_idx], bandwidths, MAX_GLOBAL_SAMPLES, seed)
-        order = np.argsort(ids[inside], kind="stable")
-        sorted_ids = ids[inside][order]
-        sorted_rots = rotations[inside][order]
-        bounds = np.searchsorted(sorted_ids, np.arange(workspace.n_voxels + 1))
-        clusters = []
-        for v in np.flatnonzero(counts):
-            R_v = sorted_rots[bounds[v] : bounds[v + 1]]
-            means, sizes, bw = cluster_orientations(R_v, bandwidths, MAX_CLUSTER_SAMPLES, seed + int(v))
-            clusters.append(VoxelClusters(int(v), means, sizes, bw))
+        if reuse is not None:
+            g_rot, g_sizes = reuse.global_rotations, reuse.global_sizes
+        else:
+            g_rot, g_sizes = _global_orientations(rotations, bandwidths, seed)
+        clusters = _voxel_clusters(workspace, ids, rotations, bandwidths, seed, reuse)
 
     # Representatives voxel by voxel (x fastest): a visited voxel's clusters, else the global
     # orientations; built as whole arrays, the loop only over the visited voxels.
@@ -304,4 +307,48 @@ def analyze(
         rep_voxel=rep_voxel,
         rep_count=rep_count,
         rep_time=rep_time,
+        clusters_of=clusters_of,
     )
+
+
+def _voxel_clusters(workspace: Workspace, ids, rotations, bandwidths, seed: int, reuse: WorkingPattern | None):
+    """The clusters of each visited voxel, in voxel order: ``reuse``'s where it has the voxel
+    (the same lattice cell), else computed from the voxel's samples (``ids``: each sample's voxel)."""
+    known = {}  # lattice index → the reused pattern's clusters there
+    if reuse is not None:
+        at = reuse.workspace.lattice_index()
+        known = {tuple(at[c.voxel]): c for c in reuse.clusters}
+    lattice, seeds = workspace.lattice_index(), workspace.voxel_seeds(seed)
+    inside = ids >= 0
+    order = np.argsort(ids[inside], kind="stable")  # a voxel's samples in recording order, in any box
+    sorted_ids = ids[inside][order]
+    sorted_rots = rotations[inside][order]
+    bounds = np.searchsorted(sorted_ids, np.arange(workspace.n_voxels + 1))
+    clusters = []
+    for v in np.flatnonzero(np.diff(bounds)):
+        c = known.get(tuple(lattice[v]))
+        if c is None:
+            R_v = sorted_rots[bounds[v] : bounds[v + 1]]
+            c = VoxelClusters(int(v), *cluster_orientations(R_v, bandwidths, MAX_CLUSTER_SAMPLES, int(seeds[v])))
+        elif c.voxel != v:  # the same cell under this box's id
+            c = VoxelClusters(int(v), c.rotations, c.sizes, c.bandwidth)
+        clusters.append(c)
+    return clusters
+
+
+def _global_orientations(rotations: np.ndarray, bandwidths, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The arm's representative orientations over all its samples (the unvisited voxels' poses)."""
+    g_idx = np.arange(len(rotations))
+    if len(g_idx) > MAX_GLOBAL_SAMPLES * 4:
+        g_idx = np.sort(np.random.default_rng(seed).choice(len(g_idx), MAX_GLOBAL_SAMPLES * 4, replace=False))
+    g_rot, g_sizes, _ = cluster_orientations(rotations[g_idx], bandwidths, MAX_GLOBAL_SAMPLES, seed)
+    return g_rot, g_sizes
+
+
+def _clusters_of(positions, rotations, bandwidths, seed: int, voxel: float) -> str:
+    """A digest of what a pattern's clusters are computed from (WorkingPattern.clusters_of)."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (positions, rotations, np.asarray(bandwidths, dtype=float)):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).data)
+    h.update(f"{seed}|{float(voxel)!r}|{MAX_CLUSTER_SAMPLES}|{MAX_GLOBAL_SAMPLES}".encode())
+    return h.hexdigest()

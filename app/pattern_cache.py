@@ -54,15 +54,17 @@ def key(trajectory: Trajectory, workspace: pattern.Workspace) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def analyze(trajectory: Trajectory, workspace: pattern.Workspace) -> pattern.WorkingPattern:
+def analyze(trajectory: Trajectory, workspace: pattern.Workspace,
+            reuse: pattern.WorkingPattern | None = None) -> pattern.WorkingPattern:
     """:func:`app.pattern.analyze` of the trajectory (its durations included), from the disk
-    cache where an entry exists, else computed and stored."""
+    cache where an entry exists, else computed (reusing ``reuse``'s clusters as it can) and stored."""
     path = cache_dir() / f"{key(trajectory, workspace)}.npz"
     try:
         return _read(path, workspace)
     except (OSError, ValueError, KeyError, zipfile.BadZipFile):  # no entry, or a damaged one
         pass
-    wp = pattern.analyze(trajectory.positions, trajectory.rotations, workspace, durations=trajectory.durations())
+    wp = pattern.analyze(trajectory.positions, trajectory.rotations, workspace, durations=trajectory.durations(),
+                         reuse=reuse)
     try:
         _write(path, wp)
         _prune(path.parent)
@@ -75,7 +77,7 @@ def _write(path: Path, wp: pattern.WorkingPattern) -> None:
     c = wp.clusters
     buf = io.BytesIO()
     np.savez(buf, **{name: getattr(wp, name) for name in _ARRAYS},
-             counts=np.array([wp.n_samples, wp.n_outside]),
+             counts=np.array([wp.n_samples, wp.n_outside]), clusters_of=np.array(wp.clusters_of),
              cluster_voxel=np.array([x.voxel for x in c], dtype=np.int64),
              cluster_k=np.array([len(x.sizes) for x in c], dtype=np.int64),
              cluster_bandwidth=np.array([np.nan if x.bandwidth is None else x.bandwidth for x in c]),
@@ -95,7 +97,8 @@ def _read(path: Path, workspace: pattern.Workspace) -> pattern.WorkingPattern:
         raise ValueError(f"{path}: not this workspace's pattern")
     os.utime(path)  # recently used: pruned last
     return pattern.WorkingPattern(workspace=workspace, n_samples=int(a["counts"][0]), n_outside=int(a["counts"][1]),
-                                  clusters=clusters, **{name: a[name] for name in _ARRAYS})
+                                  clusters=clusters, clusters_of=str(a["clusters_of"]),
+                                  **{name: a[name] for name in _ARRAYS})
 
 
 def _prune(folder: Path) -> None:

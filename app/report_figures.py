@@ -66,7 +66,7 @@ def placement_figure(settings: Settings, pair):
 
     fig = Figure(figsize=(10.0, 4.8), dpi=100)
     wide, close = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1.0]})
-    ws_c, ws_s = np.array(settings.workspace_center), np.array(settings.workspace_size)
+    ws_c, ws_s = settings.workspace.box_center, settings.workspace.box_size
     d = pair.to_dict()
     for ax in (wide, close):
         ax.add_patch(Rectangle(ws_c[:2] - ws_s[:2] / 2, ws_s[0], ws_s[1], fill=False, lw=1.2, ls="-", color="#555",
@@ -192,7 +192,7 @@ def move_figure(settings: Settings, moves: dict):
 
     fig = Figure(figsize=(6.4, 4.8), dpi=100)
     ax = fig.subplots()
-    ws_c, ws_s = np.array(settings.workspace_center), np.array(settings.workspace_size)
+    ws_c, ws_s = settings.workspace.box_center, settings.workspace.box_size
     ax.add_patch(Rectangle((ws_c[:2] - ws_s[:2] / 2) * 100, ws_s[0] * 100, ws_s[1] * 100, fill=False, lw=1.0,
                            color="#555", label="workspace box"))
     for arm, m in moves.items():
@@ -228,7 +228,7 @@ def setup_figure(settings: Settings, placements: dict, moves: dict | None = None
 
     fig = Figure(figsize=(7.0, 5.6), dpi=110)
     ax = fig.subplots()
-    ws_c, ws_s = np.array(settings.workspace_center) * 100, np.array(settings.workspace_size) * 100
+    ws_c, ws_s = settings.workspace.box_center * 100, settings.workspace.box_size * 100
     ax.add_patch(Rectangle(ws_c[:2] - ws_s[:2] / 2, ws_s[0], ws_s[1], fill=False, lw=1.2, color="#555"))
     ax.text(ws_c[0] - ws_s[0] / 2 + 0.5, ws_c[1] + ws_s[1] / 2 - 0.5, "workspace", ha="left", va="top", fontsize=10,
             color="#555")

@@ -3,6 +3,8 @@ ghost scores with (its pattern, α, base height, safety distance, weighting, mou
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from app import scoring
@@ -19,6 +21,7 @@ class Scorer:
     def __init__(self, pattern: WorkingPattern, settings: Settings, arm: str | None = None):
         if arm is None and (settings.base_tilt or settings.arm_models):
             raise ValueError("Scorer: the settings tilt an arm's mount or set an arm's model: say which arm this is")
+        self.pattern = pattern
         self.p, self.R, self.vis = pattern.rep_positions, pattern.rep_rotations, pattern.rep_visited
         self.weights = pattern.weights(settings.weighting)
         self.settings = settings
@@ -32,6 +35,14 @@ class Scorer:
         return scoring.score_bases(bases, self.p, self.R, self.vis, s.alpha, s.base_z, parts=True,
                                    min_shaft_distance=s.min_shaft_distance, weights=self.weights,
                                    progress=progress, cancel=cancel, tilt=self.tilt, model=self.model, dtype=dtype)
+
+    def only(self, poses: np.ndarray) -> Scorer:
+        """This scorer over the representative poses ``poses`` (K,) (indices) alone, with their
+        weights as they are here: a score is a sum over poses, so a part of one."""
+        part = copy.copy(self)
+        part.pattern = None  # not a pattern's poses any more
+        part.p, part.R, part.vis, part.weights = self.p[poses], self.R[poses], self.vis[poses], self.weights[poses]
+        return part
 
     def __call__(self, bases, progress=None, cancel=None):
         return scoring.combine(self.parts(bases, progress, cancel), self.settings.alpha)

@@ -10,6 +10,14 @@ import numpy as np
 
 MAX_VOXELS = 100_000
 WEIGHTINGS = ("voxel", "time")  # how a visited representative pose counts (WorkingPattern.weights)
+#: The voxel lattice's corner [m], world frame: the default box's (centre 0, 0.2 × 0.1 × 0.1 m).
+#: Every box's voxels are cells of this lattice at its voxel size, so that moving or resizing a box
+#: by whole voxels keeps each voxel's samples (app.pattern reuses their clusters), and the default
+#: box, like any box whose faces lie on the lattice, keeps the voxels it always had.
+LATTICE_ANCHOR = (-0.1, -0.05, -0.05)
+#: The default box's voxel counts per unit voxel edge (x, y): a voxel's seed is its id in the
+#: default box's numbering (x fastest) carried over the whole lattice (:meth:`Workspace.voxel_seeds`).
+_SEED_STRIDES_M = (0.2, 0.1)
 
 
 @dataclass(frozen=True)
@@ -17,6 +25,9 @@ class Workspace:
     """Axis-aligned box in the world frame, divided into cubic voxels.
 
     center (3,) [m], size (3,) [m], voxel edge [m]. Voxel ids run x fastest, then y, then z.
+    The voxels are cells of the world lattice at LATTICE_ANCHOR: ``shape`` of them per axis
+    (the size in voxels, rounded up), the box centred on ``center`` and then moved to the
+    nearest lattice cells (by less than half a voxel; :attr:`box_center` is where it is).
     """
 
     center: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -59,19 +70,47 @@ class Workspace:
         return int(np.prod(self.shape))
 
     @property
-    def lower(self) -> np.ndarray:
-        """Corner of the voxel grid [m]; the grid is centred on ``center``."""
-        return np.asarray(self.center) - 0.5 * self.voxel * np.asarray(self.shape)
+    def origin_index(self) -> np.ndarray:
+        """(3,) int: the lattice index of the box's first voxel (the lattice's cell at LATTICE_ANCHOR is 0)."""
+        centred = np.asarray(self.center) - 0.5 * self.voxel * np.asarray(self.shape)
+        return np.floor((centred - LATTICE_ANCHOR) / self.voxel + 0.5 + 1e-6).astype(np.int64)
 
-    def voxel_centers(self) -> np.ndarray:
+    @property
+    def lower(self) -> np.ndarray:
+        """Corner of the voxel grid [m], on the lattice."""
+        return LATTICE_ANCHOR + self.origin_index * self.voxel
+
+    @property
+    def box_center(self) -> np.ndarray:
+        """(3,) [m] the centre of the voxels analysed: ``center`` moved onto the lattice."""
+        return self.lower + 0.5 * self.voxel * np.asarray(self.shape)
+
+    @property
+    def box_size(self) -> np.ndarray:
+        """(3,) [m] the size of the voxels analysed: ``size`` rounded up to whole voxels."""
+        return self.voxel * np.asarray(self.shape, dtype=float)
+
+    def lattice_index(self) -> np.ndarray:
+        """(V, 3) int: each voxel's lattice index, in voxel id order (the same voxel of the world
+        has the same index in every box of this voxel size)."""
         nx, ny, nz = self.shape
         iz, iy, ix = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-        idx = np.column_stack([ix.ravel(), iy.ravel(), iz.ravel()])
-        return self.lower + (idx + 0.5) * self.voxel
+        return np.column_stack([ix.ravel(), iy.ravel(), iz.ravel()]) + self.origin_index
+
+    def voxel_centers(self) -> np.ndarray:
+        """(V, 3) [m]; computed from the lattice index, so equal in every box that holds the voxel."""
+        return LATTICE_ANCHOR + (self.lattice_index() + 0.5) * self.voxel
+
+    def voxel_seeds(self, seed: int) -> np.ndarray:
+        """(V,) int: each voxel's random seed, ``seed`` plus its id in the default box's numbering
+        carried over the lattice; independent of the box, so a voxel's clusters are too."""
+        strides = [int(v) for v in self._counts(_SEED_STRIDES_M)]
+        i, j, k = self.lattice_index().T
+        return (seed + i + strides[0] * (j + strides[1] * k)) % 2**32
 
     def voxel_ids(self, points: np.ndarray) -> np.ndarray:
         """Voxel id of each point (n,), -1 outside the box."""
-        ijk = np.floor((np.asarray(points) - self.lower) / self.voxel).astype(np.int64)
+        ijk = np.floor((np.asarray(points) - LATTICE_ANCHOR) / self.voxel).astype(np.int64) - self.origin_index
         shape = np.array(self.shape)
         inside = np.all((ijk >= 0) & (ijk < shape), axis=1)
         ids = ijk[:, 0] + shape[0] * (ijk[:, 1] + shape[1] * ijk[:, 2])

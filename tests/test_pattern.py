@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from app import logs, pattern, simulate
+from app import logs, pattern, simulate, workspace
 from app.pattern import Workspace
 from app.resources import SAMPLE_LOGS
 
@@ -20,6 +20,34 @@ def test_workspace_grid_and_ids():
     np.testing.assert_allclose(c[50], [-0.09, -0.04, -0.02])  # then z
     np.testing.assert_array_equal(ws.voxel_ids(c), np.arange(250))
     assert ws.voxel_ids(np.array([[0.2, 0, 0], [0, 0, -0.051]])).tolist() == [-1, -1]
+
+
+def test_every_box_is_cells_of_one_lattice():
+    default = Workspace()
+    np.testing.assert_allclose(default.lower, workspace.LATTICE_ANCHOR, atol=1e-15)
+    np.testing.assert_allclose(default.box_center, default.center, atol=1e-15)
+    points = np.random.default_rng(3).uniform(-0.15, 0.15, (2000, 3))
+    home = default.lattice_index()
+    for ws in (Workspace(size=(0.22, 0.1, 0.1)), Workspace(size=(0.24, 0.12, 0.06)),
+               Workspace(center=(0.04, -0.02, 0.02)), Workspace(center=(0.013, 0.0, -0.004), size=(0.21, 0.1, 0.1))):
+        # the box lies on the lattice, less than half a voxel from where it was asked, whole voxels big
+        on = (ws.lower - default.lower) / ws.voxel
+        np.testing.assert_allclose(on, np.round(on), atol=1e-9)
+        assert np.all(np.abs(ws.box_center - ws.center) <= ws.voxel / 2 + 1e-12), ws
+        np.testing.assert_allclose(ws.box_size, np.array(ws.shape) * ws.voxel)
+        assert np.all(ws.box_size >= np.array(ws.size) - 1e-12)
+        # a voxel of the world is the same voxel in every box: its centre to the bit, its points
+        index = ws.lattice_index()
+        shared = {tuple(i): v for v, i in enumerate(index)}
+        pairs = [(v, shared[tuple(i)]) for v, i in enumerate(home) if tuple(i) in shared]
+        assert pairs, ws
+        a, b = np.array(pairs).T
+        assert np.array_equal(default.voxel_centers()[a], ws.voxel_centers()[b])
+        ids_home, ids = default.voxel_ids(points), ws.voxel_ids(points)
+        both = (ids_home >= 0) & (ids >= 0)
+        assert np.array_equal(home[ids_home[both]], index[ids[both]])
+        assert np.array_equal(default.voxel_seeds(0)[a], ws.voxel_seeds(0)[b])  # and its seed
+    np.testing.assert_array_equal(default.voxel_seeds(7), 7 + np.arange(250))  # the default box's as before
 
 
 @pytest.mark.parametrize(
@@ -219,3 +247,30 @@ def test_vectorised_mean_shift_matches_scikit_learn(case):
         np.testing.assert_array_equal(got, ref)
         if 1 < len(np.unique(ref)) < len(X):
             assert pattern.silhouette(D, got) == pytest.approx(silhouette_score(X, ref), abs=1e-12)
+
+
+def test_a_box_moved_or_resized_reuses_the_clusters_of_the_voxels_it_keeps(monkeypatch):
+    tr = logs.load(SAMPLE_LOGS / "operator_c" / "train").arm("right")
+    first = pattern.analyze(tr.positions, tr.rotations, Workspace(), durations=tr.durations())
+    real, calls = pattern.cluster_orientations, []
+    monkeypatch.setattr(pattern, "cluster_orientations", lambda *a, **k: calls.append(1) or real(*a, **k))
+    for ws in (Workspace(size=(0.24, 0.1, 0.1)), Workspace(center=(0.0, -0.02, 0.02)),
+               Workspace(center=(0.01, 0.0, 0.0), size=(0.22, 0.12, 0.1))):
+        calls.clear()
+        reused = pattern.analyze(tr.positions, tr.rotations, ws, durations=tr.durations(), reuse=first)
+        n_new = len(calls)
+        fresh = pattern.analyze(tr.positions, tr.rotations, ws, durations=tr.durations())
+        assert len(calls) - n_new == len(fresh.clusters) + 1  # whole: every visited voxel and the global
+        kept = set(map(tuple, first.workspace.lattice_index()[first.visited_voxels]))
+        entered = [v for v in fresh.visited_voxels if tuple(ws.lattice_index()[v]) not in kept]
+        assert n_new == len(entered) < len(fresh.clusters), ws  # only the voxels that entered
+        for name in ("rep_positions", "rep_rotations", "rep_visited", "rep_count", "rep_time", "visit_counts"):
+            assert np.array_equal(getattr(reused, name), getattr(fresh, name)), (ws, name)
+        assert reused.clusters_of == fresh.clusters_of == first.clusters_of
+    # another recording's pattern, or another seed's, is no source of clusters: all computed afresh
+    other = logs.load(SAMPLE_LOGS / "operator_d" / "train").arm("right")
+    for source in (pattern.analyze(other.positions, other.rotations, Workspace()),
+                   pattern.analyze(tr.positions, tr.rotations, Workspace(), seed=5)):
+        calls.clear()
+        p = pattern.analyze(tr.positions, tr.rotations, Workspace(size=(0.24, 0.1, 0.1)), reuse=source)
+        assert len(calls) == len(p.clusters) + 1

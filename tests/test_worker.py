@@ -12,6 +12,7 @@ from app.dashboard import cache, export, recordings, state, views
 from app.dashboard.worker import Worker
 from app.errors import Cancelled
 from app.resources import SAMPLE_LOGS
+from app.scorer import Scorer
 
 
 class Recorder:
@@ -230,6 +231,41 @@ def test_an_alpha_change_never_rescores_and_a_base_change_scores_only_the_base(s
     # two arms' clearance (app.clearance.arm_q), never the score maps.
     rep = first.arms["right"].pattern.rep_positions
     assert sum(len(p) == len(rep) and np.array_equal(p, rep) for p in poses) == 1
+
+
+def test_a_workspace_change_clusters_and_scores_only_the_voxels_that_entered_or_left(session, monkeypatch):
+    from dataclasses import replace
+
+    from app import pattern, scoring
+
+    view = state.default_view(session, "operator_b")
+    first = session.compute_view(view, lambda: False, lambda s, f: None)
+    clustered, scored = [], []
+    real_cluster, real_score = pattern.cluster_orientations, scoring.score_bases
+    monkeypatch.setattr(pattern, "cluster_orientations", lambda *a, **k: clustered.append(1) or real_cluster(*a, **k))
+    monkeypatch.setattr(scoring, "score_bases", lambda bases, positions, *a, **k: scored.append(
+        (len(bases), len(positions))) or real_score(bases, positions, *a, **k))
+    grown = replace(view, workspace_size=(0.22, 0.1, 0.1))
+    res = session.compute_view(grown, lambda: False, lambda s, f: None)
+    n_new = {arm: len(av.pattern.rep_visited) for arm, av in res.arms.items()}
+    # only the visited voxels that entered were clustered (none or few in the column the box grew by)
+    assert len(clustered) < 5, clustered
+    for arm, av in res.arms.items():
+        t = session.placed("operator_b").train.arm(arm)
+        fresh = pattern.analyze(t.positions, t.rotations, grown.workspace)
+        assert np.array_equal(av.pattern.rep_rotations, fresh.rep_rotations)
+        assert len(av.pattern.rep_visited) > len(first.arms[arm].pattern.rep_visited)
+    # the maps: the entered poses over the whole map, then the map's top over every pose
+    res_full = max(n_new.values())
+    whole_maps = [m for m in scored if m[0] >= 100 * 100 and m[1] >= min(n_new.values())]
+    assert whole_maps == [] and any(m[0] == 100 * 100 and m[1] < res_full / 2 for m in scored), scored
+    for arm, av in res.arms.items():  # and the map's best at any α is the map scored whole's
+        settings = grown.settings()
+        _, _, bases = maps.xy_bases(settings.ranges[arm], np.radians(av.theta_deg), len(av.contour_x))
+        exact = Scorer(av.pattern, settings, arm).parts(bases).reshape(av.contour_parts.shape)
+        for alpha in (0.0, 0.5, 1.0):
+            S = av.contour_parts[..., 0] + alpha * av.contour_parts[..., 1]
+            assert S.max() == pytest.approx((exact[..., 0] + alpha * exact[..., 1]).max(), abs=1e-9)
 
 
 def test_live_maps_stay_within_a_second_on_huge_patterns():

@@ -57,3 +57,10 @@ class Cache:
         self.bytes += size
         while len(self.entries) > 1 and (len(self.entries) > self.limit or self.bytes > self.budget):
             self.bytes -= self.entries.popitem(last=False)[1][1]
+
+    def newest(self, match):
+        """The most recently used value whose key ``match(key)`` accepts, or None (no reordering)."""
+        for key in reversed(self.entries):
+            if match(key):
+                return self.entries[key][0]
+        return None

@@ -15,8 +15,9 @@ class Drawing:
 
     def _draw_workspace(self, view: View, patterns: dict) -> None:
         """The workspace box and the working pattern (inside the draw lock and server.atomic())."""
-        self.scene.workspace_box.dimensions = view.workspace_size
-        self.scene.workspace_box.position = view.workspace_center
+        box = view.workspace  # where its voxels are: on the lattice, whole voxels
+        self.scene.workspace_box.dimensions = tuple(box.box_size)
+        self.scene.workspace_box.position = tuple(box.box_center)
         c = self.controls
         legend = self.scene.draw_patterns(patterns, bool(c.g_show_unvisited.value), bool(c.g_show_arrows.value))
         if legend is not None:

@@ -103,8 +103,9 @@ class Scene:
         sc.add_light_hemisphere("/lights/fill", sky_color=(255, 255, 255), ground_color=(110, 110, 120),
                                 intensity=1.5)
         sc.add_grid("/floor", width=1.6, height=1.6, cell_size=0.05, section_size=0.25, position=(0.0, 0.0, TABLE_Z))
-        self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=view.workspace_size,
-                                        wireframe=True, position=view.workspace_center)
+        box = view.workspace  # its voxels, on the lattice
+        self.workspace_box = sc.add_box("/workspace", color=(90, 90, 90), dimensions=tuple(box.box_size),
+                                        wireframe=True, position=tuple(box.box_center))
         # Parents of the working pattern and the reach dots, so that the Set-up view hides them at once.
         self.pattern_frames = [sc.add_frame(name, show_axes=False) for name in ("/pattern", "/reach")]
         self.heat = None

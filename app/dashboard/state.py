@@ -73,8 +73,17 @@ class Session(Recordings):
         if rec is None:
             raise ValueError(f"{name} has no test recording")
         traj = rec.arm(arm)
-        return self._cached(self._patterns, (p.digest, arm, ws, test),
-                            lambda: pattern_cache.analyze(traj, ws))
+
+        def analyze():  # from the newest box of this voxel size: its voxels' clusters are reused
+            reuse = self._newest(self._patterns, lambda k: k[:2] == (p.digest, arm) and k[3] == test
+                                 and k[2].voxel == ws.voxel)
+            return pattern_cache.analyze(traj, ws, reuse)
+
+        return self._cached(self._patterns, (p.digest, arm, ws, test), analyze)
+
+    def _newest(self, cache: Cache, match):
+        with self._lock:
+            return cache.newest(match)
 
     def cache_bytes(self) -> dict[str, int]:
         """Bytes each cache holds now (its arrays), by name."""
@@ -132,9 +141,16 @@ class Session(Recordings):
             score = Scorer(wp, settings, arm)
             key = (placed.digest, arm, ws, model)
             theta = np.radians(theta_deg)
-            xs, ys, map_parts = self._cached(
-                self._maps, key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y), view.weighting),
-                lambda: maps.score_map(score, rng_, theta, res, stop, screen=scoring.ready(("screen",))))
+            map_key = key + (theta_deg, z, r_min, tuple(rng_.x), tuple(rng_.y), view.weighting)
+
+            def score_map():  # updated from this map in the newest other box, where it can be
+                previous = self._newest(self._maps, lambda k: k[:2] + k[3:] == map_key[:2] + map_key[3:]
+                                        and k[2].voxel == ws.voxel)
+                return maps.score_map(score, rng_, theta, res, stop, screen=scoring.ready(("screen",)),
+                                      previous=previous)
+
+            score_map = self._cached(self._maps, map_key, score_map)
+            xs, ys, map_parts = score_map.xs, score_map.ys, score_map.parts
             bx, by, bt = view.bases[arm]
             base = np.array([bx, by, np.radians(bt)])
             parts = self._cached(self._poses, key + ((bx, by, bt), z, r_min), lambda: score.poses(base))

@@ -28,6 +28,7 @@ from app.dashboard.recordings import AS_LOADED
 from app.ports import CLEARANCE, PORT_SEPARATION
 from app.progress import DONE
 from app.settings import Settings, Tolerances
+from app.workspace import Workspace
 
 #: Optimisation budgets offered in the GUI: "quick" for a live demonstration, "paper" = defaults.
 #: Optimise's budgets: the settings each changes. ANSWER_ONLY runs no surrogates at all.
@@ -122,6 +123,11 @@ class View:
             base_tilt={arm: [list(row) for row in R] for arm, R in self.base_tilt},
             arm_models=dict(self.arm_models), **changes,
         )
+
+    @property
+    def workspace(self) -> Workspace:
+        """The view's box (its voxels: Workspace.box_center and box_size are where they lie)."""
+        return Workspace(self.workspace_center, self.workspace_size, self.voxel)
 
     def model(self, arm: str):
         """The arm's app.arm_model.ArmModel on screen."""
