@@ -129,7 +129,8 @@ def cluster_orientations(
     max_samples: int = MAX_CLUSTER_SAMPLES,
     seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray, float | None]:
-    """Mean-shift clusters of rotations (n, 3, 3) → (means (k, 3, 3), sizes (k,), bandwidth).
+    """Mean-shift clusters of rotations (n, 3, 3), or a scipy Rotation of n, → (means (k, 3, 3),
+    sizes (k,), bandwidth).
 
     Rotation vectors wrap at |ω| = π, so the rotations are first expressed relative to
     their mean (a chart where the data sits near the origin). The bandwidth with the best
@@ -137,12 +138,12 @@ def cluster_orientations(
     ``MIN_SILHOUETTE``, the result is one cluster. Cluster means are proper rotation
     means (scipy's quaternion mean), not averaged vectors. Deterministic for a given seed.
     """
-    rots = Rotation.from_matrix(rotations)
+    rots = rotations if isinstance(rotations, Rotation) else Rotation.from_matrix(rotations)
     n = len(rots)
     center = rots.mean()
-    local = (center.inv() * rots).as_rotvec()
     if n < 3:
         return center.as_matrix()[None], np.array([n]), None
+    local = (center.inv() * rots).as_rotvec()
     rng = np.random.default_rng(seed)
     fit_idx = np.sort(rng.choice(n, max_samples, replace=False)) if n > max_samples else np.arange(n)
     X = local[fit_idx]
@@ -322,7 +323,7 @@ def _voxel_clusters(workspace: Workspace, ids, rotations, bandwidths, seed: int,
     inside = ids >= 0
     order = np.argsort(ids[inside], kind="stable")  # a voxel's samples in recording order, in any box
     sorted_ids = ids[inside][order]
-    sorted_rots = rotations[inside][order]
+    sorted_rots = Rotation.from_matrix(rotations[inside][order])  # once: a voxel's are a slice of it
     bounds = np.searchsorted(sorted_ids, np.arange(workspace.n_voxels + 1))
     clusters = []
     for v in np.flatnonzero(np.diff(bounds)):

@@ -1,7 +1,7 @@
 """Live-update latency of the dashboard: what follows each kind of control change, no browser.
 
 Prints the time of the live view computation (both arms, exact 100 × 100 score maps and the
-current scores) after an α change, a "what if" base change of one arm and a workspace change,
+current scores) after an α change, a "what if" base change of one arm, a workspace change and move,
 with the caches as the dashboard has them, the time to draw one score-map image, and the
 clearance of both arms that its own worker computes after the view (the pair over the whole
 recording and the maps' collision shading).
@@ -16,9 +16,11 @@ frame interval before and during Replay (its own animation-frame clock).
 Run: python bench/bench_dashboard.py
 """
 
+import os
 import re
 import socket
 import statistics
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -55,6 +57,8 @@ def timed(session, view, label: str):
 
 
 def main() -> None:
+    # Patterns computed, not read from an earlier run's disk cache (app.pattern_cache): a box the user has not had.
+    os.environ["BASEPLACE_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-dashboard-")
     scoring.wait_for_kernels(kernels=state.DASHBOARD_KERNELS)  # as a served dashboard has them
     session = state.Session()
     view = state.default_view(session)
@@ -65,6 +69,7 @@ def main() -> None:
     timed(session, moved, "base change (one arm)")
     ws = replace(view, alpha=0.2, workspace_size=(0.22, 0.1, 0.1))
     res = timed(session, ws, "workspace change (both arms)")
+    timed(session, replace(ws, workspace_center=(0.02, 0.0, 0.0)), "workspace moved 2 cm (both arms)")
     timed(session, replace(ws, voxel=0.005, workspace_size=(0.2, 0.1, 0.1)), "voxel 5 mm (both arms)")
     figures.contour_image(res.arms["left"], None, "left")  # first use loads fonts
     t0 = time.perf_counter()
