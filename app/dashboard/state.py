@@ -8,6 +8,7 @@ the live worker runs :meth:`Session.compute_view`, the optimisation worker
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -119,20 +120,27 @@ class Session(Recordings):
         ws, z, r_min = settings.workspace, settings.base_z, settings.min_shaft_distance
         placed = self.placed(view.recording, view.frame)
 
+        patterns, analysing, drawn = {}, threading.Lock(), threading.Lock()
+
         def pattern_of(arm, stop):
             progress(f"{arm}: working pattern", 0.0)
-            return self.pattern(view.recording, arm, ws, frame=view.frame)
+            # One analysis at a time: most of one holds the GIL, so two side by side only take turns
+            # (5 mm voxels: 1.4 s each); one after the other, the first arm's map (numba, no GIL) is
+            # scored beside the second arm's analysis.
+            with analysing:
+                wp = self.pattern(view.recording, arm, ws, frame=view.frame)
+            with drawn:
+                patterns[arm] = wp
+                if len(patterns) == len(view.arms) and on_patterns is not None and not stop():
+                    on_patterns({a: patterns[a] for a in view.arms})
+            if stop():
+                raise Cancelled("superseded")
+            scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), stop,
+                                     kernels=FIRST_VIEW_KERNELS)
+            return wp
 
-        patterns = per_arm(pattern_of, view.arms)  # both arms at once (app.side_by_side)
-        if cancel():
-            raise Cancelled("superseded")
-        if on_patterns is not None:
-            on_patterns(patterns)
-        scoring.wait_for_kernels(lambda note, waited: progress(note, min(0.9, waited / 10.0)), cancel,
-                                 kernels=FIRST_VIEW_KERNELS)
-
-        def arm_view(arm, stop):
-            wp = patterns[arm]
+        def arm_view(arm, stop):  # both arms at once (app.side_by_side), each its pattern, then its map
+            wp = pattern_of(arm, stop)
             rng_ = settings.ranges[arm]
             theta_deg = float(view.contour_theta_deg[arm])
             progress(f"{arm}: score map", 0.5)
