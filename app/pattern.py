@@ -89,7 +89,8 @@ class WorkingPattern:
         lines = [
             f"samples: {self.n_samples}, in box: {self.n_samples - self.n_outside}, outside: {self.n_outside}",
             f"voxels: {self.workspace.n_voxels} ({'×'.join(map(str, self.workspace.shape))} of "
-            f"{self.workspace.voxel * 100:.1f} cm), visited: {n_vis}",
+            f"{self.workspace.voxel * 100:.1f} cm, the box centred at "
+            f"({', '.join(f'{v * 100:.1f}' for v in self.workspace.box_center)}) cm), visited: {n_vis}",
             f"orientation clusters in visited voxels: {n_clusters}; global orientations: {len(self.global_sizes)}",
             f"representative poses: {len(self.rep_visited)} ({int(self.rep_visited.sum())} visited)",
             "top voxels by visits: " + ", ".join(f"#{i}: {n}" for i, n in self.top_voxels()),
