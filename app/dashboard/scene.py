@@ -231,7 +231,8 @@ class Scene:
             ring = np.column_stack([m["from"]["x"] + 0.015 * np.cos(a), m["from"]["y"] + 0.015 * np.sin(a),
                                     np.full(len(a), z[arm])])
             self.recorded_ports[arm] = self.server.scene.add_line_segments(
-                f"/recorded_ports/{arm}", np.stack([ring[:-1], ring[1:]], axis=1), RECORDED_RGB, line_width=4.0)
+                f"/recorded_ports/{arm}", np.stack([ring[:-1], ring[1:]], axis=1), RECORDED_RGB, thickness=4.0,
+                thickness_units="screen")
 
     def draw_tolerance(self, tolerances: dict) -> None:
         """Under each ghost, on the floor: its tolerance disk at the first level (filled, faint) and
