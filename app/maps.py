@@ -113,20 +113,15 @@ def pose_change(before: Scorer, after: Scorer):
     a, b = before.pattern, after.pattern
     if a is None or b is None or not a.clusters_of or a.clusters_of != b.clusters_of:
         return None
-    s, t = before.settings, after.settings  # what Scorer.parts scores with, besides the poses and weights
-    if (s.base_z, s.min_shaft_distance) != (t.base_z, t.min_shaft_distance) or before.model != after.model or not _same(
-            before.tilt, after.tilt) or not all(
-            np.all(np.diff(p.rep_voxel) >= 0) for p in (a, b)):  # the poses voxel by voxel, as analyze lays them
+    if not _scored_alike(before, after):
         return None
-    key_a, key_b = _pose_keys(a), _pose_keys(b)
-    _, in_a, in_b = np.intersect1d(key_a, key_b, assume_unique=True, return_indices=True)
-    left = np.setdiff1d(np.arange(len(key_a)), in_a)
-    entered = np.setdiff1d(np.arange(len(key_b)), in_b)
-    if 2 * (len(left) + len(entered)) >= len(key_b):
+    _, in_a, in_b = np.intersect1d(_pose_keys(a), _pose_keys(b), assume_unique=True, return_indices=True)
+    left = np.setdiff1d(np.arange(len(a.rep_voxel)), in_a)
+    entered = np.setdiff1d(np.arange(len(b.rep_voxel)), in_b)
+    if 2 * (len(left) + len(entered)) >= len(b.rep_voxel):
         return None
-    if not (np.array_equal(a.rep_visited[in_a], b.rep_visited[in_b]) and np.array_equal(a.rep_positions[in_a],
-                                                                                          b.rep_positions[in_b])
-            and np.array_equal(a.rep_rotations[in_a], b.rep_rotations[in_b])):
+    if not all(np.array_equal(getattr(a, name)[in_a], getattr(b, name)[in_b])
+               for name in ("rep_visited", "rep_positions", "rep_rotations")):
         return None  # guards the construction: shared poses are the very same
     wa, wb, visited = before.weights[in_a], after.weights[in_b], a.rep_visited[in_a]
     scale = float(wb[visited][0] / wa[visited][0]) if visited.any() and wa[visited][0] > 0 else 1.0
@@ -136,20 +131,22 @@ def pose_change(before: Scorer, after: Scorer):
     return left, entered, scale
 
 
-def _same(a, b) -> bool:
-    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
-
-
-_KEY_OFFSET, _KEY_SPAN, _KEY_RANKS = 2**15, 2**16, 2**12
+def _scored_alike(before: Scorer, after: Scorer) -> bool:
+    """Whether the two score a pose alike (what Scorer.parts scores with besides the poses and their
+    weights), and lay their poses voxel by voxel, as analyze does."""
+    s, t = before.settings, after.settings
+    tilts = (before.tilt is None and after.tilt is None) or (
+        before.tilt is not None and after.tilt is not None and np.array_equal(before.tilt, after.tilt))
+    return ((s.base_z, s.min_shaft_distance) == (t.base_z, t.min_shaft_distance) and before.model == after.model
+            and tilts and all(np.all(np.diff(p.rep_voxel) >= 0) for p in (before.pattern, after.pattern)))
 
 
 def _pose_keys(wp) -> np.ndarray:
-    """(N,) int64, one per representative pose: its voxel's lattice index and its rank in the voxel."""
-    ijk = wp.workspace.lattice_index()[wp.rep_voxel] + _KEY_OFFSET
-    rank = np.arange(len(wp.rep_voxel)) - np.searchsorted(wp.rep_voxel, wp.rep_voxel)  # rep_voxel is sorted
-    if ijk.min(initial=0) < 0 or ijk.max(initial=0) >= _KEY_SPAN or rank.max(initial=0) >= _KEY_RANKS:
-        raise ValueError("a voxel's lattice index or pose rank is beyond the pose keys' range")
-    return ((ijk[:, 0] * _KEY_SPAN + ijk[:, 1]) * _KEY_SPAN + ijk[:, 2]) * _KEY_RANKS + rank
+    """(N,) one per representative pose, comparable and sortable: its voxel's lattice index and its
+    rank among the voxel's poses (rep_voxel is sorted)."""
+    rank = np.arange(len(wp.rep_voxel)) - np.searchsorted(wp.rep_voxel, wp.rep_voxel)
+    rows = np.column_stack([wp.workspace.lattice_index()[wp.rep_voxel], rank]).astype(np.int64)
+    return rows.view([(f"f{i}", np.int64) for i in range(4)]).ravel()
 
 
 def contour(score: Scorer, surrogate, rng_: BaseRange, theta: float, resolution: int) -> dict:
