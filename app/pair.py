@@ -179,7 +179,9 @@ def _ranked_pairs(search: Search, left: Arm, right: Arm) -> np.ndarray:
     """(P, 2) candidate index pairs that keep the separation and the regions, best summed score first."""
     i_left, j_right = np.meshgrid(np.arange(len(left.bases)), np.arange(len(right.bases)), indexing="ij")
     i_left, j_right = i_left.ravel(), j_right.ravel()
-    keep = search.static_ok(left.bases[i_left], right.bases[j_right])
+    # The regions per candidate, the separation per pair: (K + L) region checks instead of 2 K L.
+    keep = (search.in_region("left", left.bases)[i_left] & search.in_region("right", right.bases)[j_right]
+            & search.separated(left.bases[i_left], right.bases[j_right]))
     i_left, j_right = i_left[keep], j_right[keep]
     ranked = np.argsort(-(left.scores[i_left] + right.scores[j_right]), kind="stable")
     return np.column_stack([i_left[ranked], j_right[ranked]])

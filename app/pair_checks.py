@@ -110,19 +110,23 @@ class Search:
     def static_ok(self, bl: np.ndarray, br: np.ndarray) -> np.ndarray:
         """Separation and regions, for arrays of bases (k, 3); with a cart error, for every
         point of both error sets (the ports may then come 2R closer)."""
+        return self.in_region("left", bl) & self.in_region("right", br) & self.separated(bl, br)
+
+    def in_region(self, arm: str, bases: np.ndarray) -> np.ndarray:
+        """(k,) bool: the arm's port region holds each of ``bases`` (k, 3), over the cart error's
+        points where there is one."""
         if self.error is None:
-            ok = self.regions["left"].contains(bl[:, :2]) & self.regions["right"].contains(br[:, :2])
-            spare = 0.0
-        else:
-            xy = self.error.offsets(TOLERANCE_DIRECTIONS, thetas=1)[:, :2]
-            ok = np.ones(len(bl), dtype=bool)
-            for arm, b in (("left", bl), ("right", br)):
-                inside = self.regions[arm].contains((b[:, None, :2] + xy[None]).reshape(-1, 2))
-                ok &= inside.reshape(len(b), len(xy)).all(axis=1)
-            spare = 2.0 * self.error.radius_m
-        if self.s.port_separation > 0:
-            ok &= np.hypot(bl[:, 0] - br[:, 0], bl[:, 1] - br[:, 1]) >= self.s.port_separation + spare
-        return ok
+            return self.regions[arm].contains(bases[:, :2])
+        xy = self.error.offsets(TOLERANCE_DIRECTIONS, thetas=1)[:, :2]
+        inside = self.regions[arm].contains((bases[:, None, :2] + xy[None]).reshape(-1, 2))
+        return inside.reshape(len(bases), len(xy)).all(axis=1)
+
+    def separated(self, bl: np.ndarray, br: np.ndarray) -> np.ndarray:
+        """(k,) bool: the ports of each pair of bases (k, 3) keep the separation, 2R more with a cart error."""
+        if self.s.port_separation <= 0:
+            return np.ones(len(bl), dtype=bool)
+        spare = 0.0 if self.error is None else 2.0 * self.error.radius_m
+        return np.hypot(bl[:, 0] - br[:, 0], bl[:, 1] - br[:, 1]) >= self.s.port_separation + spare
 
     def holds_under_error(self, bl, br, verify: bool = True) -> bool:
         """Whether the clearance holds at every combination of both arms' error points on the

@@ -44,13 +44,16 @@ class PortRegion:
 
         xy = np.atleast_2d(np.asarray(xy, dtype=float))[:, :2]
         inside = MplPath(self.vertices, closed=False).contains_points(xy)
-        # On an edge counts as inside: matplotlib leaves boundary points to rounding.
+        # On an edge counts as inside: matplotlib leaves boundary points to rounding. Only the
+        # points it puts outside are measured (most are inside: the pair search asks of many).
+        out = np.flatnonzero(~inside)
         a = self.vertices
         d = np.roll(a, -1, axis=0) - a  # (k, 2) edges
-        rel = xy[:, None] - a[None]  # (n, k, 2)
+        rel = xy[out, None] - a[None]  # (n_out, k, 2)
         t = np.clip(np.einsum("nki,ki->nk", rel, d) / np.einsum("ki,ki->k", d, d), 0.0, 1.0)
         edge = np.linalg.norm(rel - t[..., None] * d, axis=-1).min(axis=1)
-        return inside | (edge <= tol)
+        inside[out] = edge <= tol
+        return inside
 
     def to_list(self) -> list[list[float]]:
         return self.vertices.tolist()
