@@ -157,6 +157,25 @@ def capsule_segments(values, bases, base_z, tilt, parent, kind, T_pj, axis, link
                 out[i, k, 1, r] = T[r, 0] * b[k, 0] + T[r, 1] * b[k, 1] + T[r, 2] * b[k, 2] + T[r, 3]
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")  # no fastmath: the same numbers as the numpy path
+def port_rows(seg, base_z, out):
+    """out[i, c] = [a, b, keep] (n, C, 7), the rows pair_clearance takes, of the segments seg
+    (n, C, 2, 3) cut at the port plane z = base_z: clearance.outside then clearance.packed, without
+    their temporaries (the pair search cuts every capsule of every candidate on every sample)."""
+    for i in range(seg.shape[0]):
+        for c in range(seg.shape[1]):
+            za, zb = seg[i, c, 0, 2] - base_z, seg[i, c, 1, 2] - base_z
+            keep = za >= 0.0 or zb >= 0.0
+            cut_a, cut_b = keep and za < 0.0, keep and zb < 0.0  # at most one end is below the plane
+            t = za / (za - zb) if cut_a or cut_b else 0.0
+            for k in range(3):
+                a, b = seg[i, c, 0, k], seg[i, c, 1, k]
+                cross = a + t * (b - a)
+                out[i, c, k] = cross if cut_a else a
+                out[i, c, 3 + k] = cross if cut_b else b
+            out[i, c, 6] = 1.0 if keep else 0.0
+
+
 def warm_up(launch) -> None:
     """Compile (or load from numba's cache) every clearance kernel on tiny inputs of the exact
     types the callers pass (launch: as :func:`app._score_kernels.warm_up_bases`'s)."""
@@ -169,3 +188,4 @@ def warm_up(launch) -> None:
     one = np.zeros(1, dtype=np.int64)
     launch(capsule_segments, np.zeros((1, 1)), np.zeros((1, 3)), 0.0, tilt, one, one, np.eye(4)[None], np.eye(3)[:1],
            one, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 1, 2, 3)))
+    launch(port_rows, np.zeros((1, 1, 2, 3)), 0.0, np.zeros((1, 1, 7)))

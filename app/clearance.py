@@ -135,10 +135,27 @@ def flagged(m: CapsuleModel, q, base, base_z: float, inside: bool, tilt=None) ->
     return _measured(m.segments(q, base, base_z, tilt=tilt), base_z, inside)
 
 
+def flagged_rows(m: CapsuleModel, q, base, base_z: float, inside: bool, tilt=None) -> np.ndarray:
+    """:func:`flagged` as the compiled kernels take it: (n, C, 7) rows [a, b, keep] (:func:`packed`)."""
+    seg = m.segments(q, base, base_z, tilt=tilt)
+    return packed(seg, np.ones(seg.shape[:2], dtype=bool)) if inside else _cut_rows(seg, base_z)
+
+
 def _measured(seg: np.ndarray, base_z: float, inside: bool) -> tuple[np.ndarray, np.ndarray]:
     if inside:
         return seg, np.ones(seg.shape[:2], dtype=bool)
-    return outside(seg, base_z)
+    rows = _cut_rows(seg, base_z)
+    return rows[..., :6].reshape(seg.shape), rows[..., 6] > 0
+
+
+def _cut_rows(seg: np.ndarray, base_z: float) -> np.ndarray:
+    """packed(*outside(seg, base_z)), compiled where numba is: the pair search cuts every capsule
+    of every candidate on every sample, and the numpy temporaries cost 20 times the kernel."""
+    if not scoring.HAVE_NUMBA:
+        return packed(*outside(seg, base_z))
+    out = np.empty(seg.shape[:-2] + (7,))
+    _clearance_kernels.port_rows(np.ascontiguousarray(seg, dtype=float), float(base_z), out)
+    return out
 
 
 def packed(seg: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -282,11 +299,18 @@ def arm_q(trajectory, base, base_z: float, index=None,
     """Joint values (k, 6) of an arm (its model: None, Classic + 400006) at ``base`` (on a mount
     tilted by ``tilt`` where given) following ``trajectory`` (at samples ``index``): ik, held at
     the joint limits where a pose is out of reach (where the arm would stop)."""
+    return arm_qs(trajectory, np.asarray(base, dtype=float)[None], base_z, index, min_shaft_distance, tilt, model)[0]
+
+
+def arm_qs(trajectory, bases, base_z: float, index=None,
+           min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, tilt=None, model: ArmModel | None = None
+           ) -> np.ndarray:
+    """:func:`arm_q` at each of ``bases`` (m, 3): (m, k, 6)."""
     model = scoring.validate_model(model)
     idx = slice(None) if index is None else index
-    parts = scoring.score_poses(np.asarray(base, dtype=float), trajectory.positions[idx], trajectory.rotations[idx],
-                                base_z, min_shaft_distance=min_shaft_distance, tilt=tilt, model=model)
-    return np.clip(parts.q, model.q_min, model.q_max)
+    each = scoring.score_poses_each(bases, trajectory.positions[idx], trajectory.rotations[idx], base_z,
+                                    min_shaft_distance=min_shaft_distance, tilt=tilt, model=model)
+    return np.stack([np.clip(parts.q, model.q_min, model.q_max) for parts in each])
 
 
 @dataclass(frozen=True)

@@ -64,10 +64,10 @@ class Arm:
     def packed(self, bases, samples) -> np.ndarray:
         """(k, T, C, 7) kernel rows of the arm at each of ``bases`` (k, 3) on aligned ``samples`` (T,)."""
         s, at = self.settings, self.index[samples]
-        q = np.concatenate([self.q(b, at) for b in bases])
-        seg, keep = clearance.flagged(self.capsules, q, np.repeat(bases, len(at), axis=0), s.base_z,
+        q = clearance.arm_qs(self.traj, bases, s.base_z, at, s.min_shaft_distance, self.tilt, self.model).reshape(-1, 6)
+        rows = clearance.flagged_rows(self.capsules, q, np.repeat(bases, len(at), axis=0), s.base_z,
                                       s.clearance_inside, self.tilt)
-        return clearance.packed(seg, keep).reshape(len(bases), len(at), -1, 7)
+        return rows.reshape(len(bases), len(at), -1, 7)
 
     def q(self, base, samples) -> np.ndarray:
         s = self.settings

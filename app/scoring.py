@@ -370,28 +370,39 @@ def score_poses(
     base = validate_bases(base)
     if len(base) != 1:
         raise ValueError(f"score_poses takes one base, got {len(base)}")
+    return score_poses_each(base, positions, rotations, base_z, min_shaft_distance=min_shaft_distance,
+                            joint_weights=joint_weights, backend=backend, tilt=tilt, model=model)[0]
+
+
+def score_poses_each(bases, positions, rotations, base_z: float, *,
+                     min_shaft_distance: float = kin.DEFAULT_MIN_SHAFT_DISTANCE, joint_weights=None,
+                     backend: str = "auto", tilt=None, model: ArmModel | None = None) -> list[PoseScores]:
+    """:func:`score_poses` from each of ``bases`` (k, 3), the poses checked once: the pair search
+    replays a recording from thousands of candidate bases, where checking its poses at each cost
+    three times the kinematics."""
+    bases = validate_bases(bases)
     positions, rotations = validate_poses(positions, rotations)
     w = _validate_scalars(0.0, base_z, min_shaft_distance, joint_weights)
     tilt = validate_tilt(tilt)
     model = validate_model(model)
     N = len(positions)
-    if _pick_backend(backend) == "numba":
-        q = np.zeros((N, 6))
-        ok = np.zeros(N, dtype=bool)
-        jm, lm, am = np.zeros(N), np.zeros(N), np.zeros(N)
-        _kernels.pose_terms(base[0], float(base_z), tilt, *_columns(positions, rotations),
-                            float(min_shaft_distance), w, model.kernel, q, ok, jm, lm, am)
-    else:
-        T = _world_to_base(base, positions, rotations, base_z, tilt)
-        q, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w, model)
-    zero = ~ok
-    return PoseScores(
-        joint_margin=np.where(zero, 0.0, jm),
-        lm=np.where(zero, 0.0, lm),
-        am=np.where(zero, 0.0, am),
-        reachable=ok,
-        q=q,
-    )
+    numba_ = _pick_backend(backend) == "numba"
+    cols = _columns(positions, rotations) if numba_ else None
+    out = []
+    for base in bases:
+        if numba_:
+            q = np.zeros((N, 6))
+            ok = np.zeros(N, dtype=bool)
+            jm, lm, am = np.zeros(N), np.zeros(N), np.zeros(N)
+            _kernels.pose_terms(base, float(base_z), tilt, *cols, float(min_shaft_distance), w, model.kernel,
+                                q, ok, jm, lm, am)
+        else:
+            T = _world_to_base(base[None], positions, rotations, base_z, tilt)
+            q, ok, jm, lm, am = _pose_terms_numpy(T, min_shaft_distance, w, model)
+        zero = ~ok
+        out.append(PoseScores(joint_margin=np.where(zero, 0.0, jm), lm=np.where(zero, 0.0, lm),
+                              am=np.where(zero, 0.0, am), reachable=ok, q=q))
+    return out
 
 
 def reachability(base, positions, rotations, base_z: float, **kwargs) -> float:

@@ -223,6 +223,30 @@ def test_cutting_at_the_port_plane_keeps_what_is_above():
     np.testing.assert_allclose(cut[2], seg[2])
 
 
+def test_the_compiled_cut_matches_the_numpy_path():
+    """Every capsule of random configurations at several base heights, many crossing the port
+    plane, some wholly below it and one end exactly on it: the compiled cut gives the ends and keep
+    flags of the numpy one (clearance.outside)."""
+    m = capsules.model()
+    q = _random_q(np.random.default_rng(11), 200)
+    base = (0.0, 0.04, -0.3)
+    z = m.segments(q, base, 0.0)[..., 2]  # heights above the base frame
+    on_plane = -z[3, 2, 0]
+    for base_z in (0.13, -np.quantile(z, 0.25), -np.median(z), on_plane):
+        seg = m.segments(q, base, base_z)
+        got = clearance.flagged_rows(m, q, base, base_z, False)
+        reference = clearance.packed(*clearance.outside(seg, base_z))
+        kept = got[..., 6] > 0
+        crossing = (seg[..., 0, 2] < base_z) != (seg[..., 1, 2] < base_z)
+        assert kept.any() and not kept.all() and (crossing & kept).sum() > 10  # cut, not only kept or dropped
+        np.testing.assert_array_equal(got[..., 6], reference[..., 6])
+        np.testing.assert_allclose(got, reference, rtol=0, atol=1e-15)
+        assert np.all(got[kept][:, [2, 5]] >= base_z - 1e-15)  # what is kept lies above the plane
+        cut, keep = clearance.flagged(m, q, base, base_z, False)
+        np.testing.assert_array_equal(keep, kept)
+        np.testing.assert_allclose(cut, got[..., :6].reshape(seg.shape), rtol=0, atol=0)
+
+
 def test_pair_kernel_matches_the_numpy_path(monkeypatch):
     rng = np.random.default_rng(5)
     m = capsules.model()

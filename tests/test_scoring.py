@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from app import capsules, scoring
+from app import capsules, clearance, scoring
 from app import kinematics as kin
 from app.arm_model import ArmModel
 from app.scorer import Scorer
@@ -352,6 +352,23 @@ def test_a_command_compiles_and_caches_only_the_kernels_it_asks_for(tmp_path):
 
 
 @pytest.mark.skipif(not scoring.HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_scoring_poses_from_many_bases_is_scoring_them_from_each(backend):
+    bases, p, R, _ = _scene(seed=6, n_bases=4)
+    each = scoring.score_poses_each(bases, p, R, 0.15, backend=backend, tilt=TILT)
+    assert len(each) == len(bases)
+    for b, got in zip(bases, each):
+        one = scoring.score_poses(b, p, R, 0.15, backend=backend, tilt=TILT)
+        for name in ("joint_margin", "lm", "am", "q"):
+            np.testing.assert_allclose(getattr(got, name), getattr(one, name), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(got.reachable, one.reachable)
+    assert 0 < each[0].reachable.sum() < len(p) or 0 < each[1].reachable.sum() < len(p)
+    with pytest.raises(ValueError, match="rotation 2 is not orthonormal"):
+        bad = R.copy()
+        bad[2] *= 2.0
+        scoring.score_poses_each(bases, p, bad, 0.15, backend=backend)
+
+
 def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     """The cold compile stays in seconds only while each kernel has one signature: a caller
     passing another layout or dtype would compile it again (and the warm-up would miss it)."""
@@ -367,11 +384,14 @@ def test_every_kernel_compiles_once_for_the_types_its_callers_pass():
     q[:, 2] = 0.1
     model.segments(q, bases[0], 0.15)
     model.segments(q, bases[:5], 0.15, jaw=0.3)
+    clearance.flagged_rows(model, q, bases[0], 0.15, False)
+    clearance.flagged(model, q, bases[:5], 0.15, False)
     from app import _clearance_kernels
 
     scoring.score_bases(bases, p, R, visited, 0.3, 0.15, dtype=np.float32)
     for module, names in ((_kernels, ("pose_terms",)),
-                          (_clearance_kernels, ("pair_clearance", "sample_clearance", "capsule_segments"))):
+                          (_clearance_kernels, ("pair_clearance", "sample_clearance", "capsule_segments",
+                                                "port_rows"))):
         for name in names:
             assert len(getattr(module, name).signatures) == 1, (name, getattr(module, name).signatures)
     # score_parts: one signature per precision (float64, the screens' float32)
