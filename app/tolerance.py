@@ -31,6 +31,7 @@ RADIAL_STEP_M = 0.002  # the first scan along each ray, then bisection
 MAX_THETA_DEG = 45.0
 THETA_STEP_DEG = 0.5
 BISECTIONS = 8  # 2 mm / 2⁸ < 0.01 mm; 0.5° / 2⁸ < 0.002°
+SCAN_CHUNK = 8  # scan steps scored at a time (_first_failure)
 DISK_CHECK_RINGS = (1.0, 0.8, 0.6, 0.4, 0.2)  # fractions of the radius …
 DISK_CHECK_POINTS = 360  # … at this many angles each: the disk check …
 DISK_MARGIN = 0.97  # … and the radius reported is this much of the one that passed it: between
@@ -177,12 +178,20 @@ def _first_failure(ok, base, directions: np.ndarray, limit: float, step: float):
     (k,) distances and (k,) bool (reached the limit)."""
     t = np.arange(1, int(np.ceil(limit / step)) + 1) * step
     t[-1] = limit
-    k = len(directions)
-    pts = base + t[None, :, None] * directions[:, None, :]
-    good = ok(pts.reshape(-1, 3)).reshape(k, len(t))
-    failed = ~good
-    capped = ~failed.any(axis=1)
-    first = np.where(capped, len(t), np.argmax(failed, axis=1))
+    first = np.full(len(directions), len(t))  # each direction's first failing step (len(t): none)
+    todo = np.arange(len(directions))
+    # SCAN_CHUNK steps at a time, on the directions still holding: a region of a few centimetres
+    # ends within the first chunks, and the rest of a 10 cm scan is never scored.
+    for start in range(0, len(t), SCAN_CHUNK):
+        steps = t[start : start + SCAN_CHUNK]
+        pts = base + steps[None, :, None] * directions[todo, None, :]
+        failed = ~ok(pts.reshape(-1, 3)).reshape(len(todo), len(steps))
+        hit = failed.any(axis=1)
+        first[todo[hit]] = start + np.argmax(failed[hit], axis=1)
+        todo = todo[~hit]
+        if not len(todo):
+            break
+    capped = first == len(t)
     lo = np.where(first == 0, 0.0, t[np.maximum(first - 1, 0)])  # last good (0: the base itself)
     hi = np.where(capped, limit, t[np.minimum(first, len(t) - 1)])  # first bad
     for _ in range(BISECTIONS):

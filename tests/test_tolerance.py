@@ -41,6 +41,22 @@ def test_an_elliptic_region_gives_its_inner_radius_its_theta_interval_and_its_el
     assert back.radius_m == pytest.approx(t.radius_m) and back.ellipse.semi_axes_m == pytest.approx(e.semi_axes_m)
 
 
+def test_the_scan_stops_where_the_region_ends_and_finds_what_a_whole_scan_finds(monkeypatch):
+    reach = []
+
+    def recording(bases):
+        reach.append(np.hypot(*(bases[:, :2] - BASE[:2]).T).max())
+        return _elliptic(bases)
+
+    t = tol.tolerance(recording, BASE, 0.01)
+    assert max(reach) <= A + tol.SCAN_CHUNK * tol.RADIAL_STEP_M + 1e-12 < tol.MAX_RADIUS_M  # not out to the limit
+    monkeypatch.setattr(tol, "SCAN_CHUNK", 10**6)  # every step of every ray at once
+    whole = tol.tolerance(_elliptic, BASE, 0.01)
+    assert t.radius_m == pytest.approx(whole.radius_m, abs=1e-12)
+    np.testing.assert_allclose(t.theta_rad, whole.theta_rad, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(t.ellipse.semi_axes_m, whole.ellipse.semi_axes_m, rtol=0, atol=1e-12)
+
+
 def test_a_notch_between_the_rays_shrinks_the_disk_to_what_holds():
     """A thin wedge (2.4° wide, between two rays 5° apart) fails beyond 1 cm: the rays miss it, the disk check
     (every 1°) does not."""
