@@ -41,11 +41,13 @@ def grid_bases(rng_: BaseRange, n: int) -> np.ndarray:
     return np.stack(np.meshgrid(*ax, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
-def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4, points: int = 9):
+def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4, points: int = 9,
+           floor: bool = False):
     """Local exact refinement: a points³ grid around the best pose, shrinking each round.
 
     Starts at one grid step of the global grid; never leaves the range; never returns a
-    pose worse than ``start``.
+    pose worse than ``start``. floor: score takes the best value so far, ``score(bases, best)``,
+    and may give a base that does not reach it any value below it (app.robust.WorstCase).
     """
     lo, hi = np.array(rng_.lower), np.array(rng_.upper)
     step = (hi - lo) / (grid - 1)
@@ -54,7 +56,7 @@ def refine(score, start: np.ndarray, rng_: BaseRange, grid: int, rounds: int = 4
     for _ in range(rounds):
         axes = [np.clip(np.linspace(b - s, b + s, points), a, z) for b, s, a, z in zip(best, step, lo, hi)]
         cand = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        sc = score(cand)
+        sc = score(cand, best_score) if floor else score(cand)
         i = int(np.argmax(sc))
         if sc[i] > best_score:
             best, best_score = cand[i], float(sc[i])

@@ -27,6 +27,7 @@ STARTS = 2  # local maxima of the filtered grid refined exactly, and the nominal
 REFINE_ROUNDS = 3
 REFINE_POINTS = 5
 SEARCH_RING = 12  # the refinement's error set: the centre and 12 points of the disk's edge, × 3 Θ
+LEAD_OFFSETS = 4  # of them, scored first against the refinement's best so far (WorstCase)
 REPORT_RINGS = (1 / 3, 2 / 3, 1.0)  # the reported worst: the centre and 3 rings of 24 points, × 7 Θ
 REPORT_RING = 24
 REPORT_THETAS = 7
@@ -72,11 +73,42 @@ def worst(score, bases: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return s.reshape(len(bases), len(offsets)).min(axis=1)
 
 
-def worst_case(score, error: CartError):
+class WorstCase:
     """The function (M, 3) bases → (M,) worst exact score over the error's search set (SEARCH_RING)
-    that the refinements maximise."""
-    search = error.offsets(SEARCH_RING)
-    return lambda bases: worst(score, bases, search)
+    that the refinements maximise.
+
+    With a ``floor`` (app.grid.refine's best so far) a base is first scored at the LEAD_OFFSETS
+    where the best base so far was worst, and at the others only while it stays at or above the
+    floor: a base below it gets a value below it (the lowest seen), never its worst, and nothing
+    that maximises above the floor can tell. Near an optimum about 70 % of a refinement's bases
+    fall below it within those few offsets.
+    """
+
+    def __init__(self, score, error: CartError):
+        self.score, self.offsets = score, error.offsets(SEARCH_RING)
+        self.lead = np.arange(LEAD_OFFSETS)
+
+    def __call__(self, bases, floor: float = -np.inf) -> np.ndarray:
+        bases = np.asarray(bases, dtype=float).reshape(-1, 3)
+        if not floor > -np.inf:
+            return worst(self.score, bases, self.offsets)
+        rest = np.setdiff1d(np.arange(len(self.offsets)), self.lead)
+        lead = self._scores(bases, self.lead)
+        low = lead.min(axis=1)
+        alive = np.flatnonzero(low >= floor)
+        if len(alive):
+            more = self._scores(bases[alive], rest)
+            low[alive] = np.minimum(low[alive], more.min(axis=1))
+            k = int(np.argmax(low[alive]))
+            if low[alive[k]] >= floor:  # a new best: the next lead is where it is worst
+                values = np.concatenate([lead[alive[k]], more[k]])
+                self.lead = np.concatenate([self.lead, rest])[np.argsort(values, kind="stable")[:LEAD_OFFSETS]]
+        return low
+
+    def _scores(self, bases, which) -> np.ndarray:
+        """(M, K) the exact score of each of bases (M, 3) plus each of the offsets ``which`` (K,)."""
+        off = self.offsets[which]
+        return self.score((bases[:, None, :] + off[None]).reshape(-1, 3)).reshape(len(bases), len(off))
 
 
 def filtered_worst(values: np.ndarray, shape: tuple, rng_, error: CartError) -> np.ndarray:
@@ -105,11 +137,11 @@ def robust_optimum(score, grid: np.ndarray, values: np.ndarray, shape: tuple, rn
     ``values`` (n³,), laid out as ``shape`` (X slowest, Θ fastest: app.grid.grid_bases);
     rng_: the arm's BaseRange; nominal: (3,) the nominal optimum."""
     starts = local_maxima(filtered_worst(values, shape, rng_, error), shape, STARTS)
-    robust_score = worst_case(score, error)
+    robust_score = WorstCase(score, error)
     nominal = np.asarray(nominal, dtype=float)
     best, best_worst = None, -np.inf
     for start in [grid[i] for i in starts] + [nominal]:
-        b, w = refine(robust_score, start, rng_, shape[0], rounds=REFINE_ROUNDS, points=REFINE_POINTS)
+        b, w = refine(robust_score, start, rng_, shape[0], rounds=REFINE_ROUNDS, points=REFINE_POINTS, floor=True)
         if w > best_worst:
             best, best_worst = b, w
     report = error.offsets(REPORT_RING, REPORT_RINGS, REPORT_THETAS)

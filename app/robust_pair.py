@@ -36,7 +36,7 @@ def robust_pair(results: dict, patterns: dict, trajectories: dict, settings: Set
         known = r.candidates is not None and len(r.candidates) >= len(grid) and np.array_equal(r.candidates[:len(grid)],
                                                                                               grid)
         total = scoring.combine(r.candidate_parts[:len(grid)], s.alpha) if known else score(grid)
-        value = robust.worst_case(score, error)
+        value = robust.WorstCase(score, error)
         start = (r.robust.base.to_array() if r.robust is not None and r.robust.error == error
                  else robust.robust_optimum(score, grid, total, (n,) * 3, s.ranges[arm], error,
                                             r.optimum_at(s.alpha).to_array()).base.to_array())

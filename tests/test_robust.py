@@ -8,7 +8,7 @@ import pytest
 
 from app import cli, logs, pattern, robust
 from app.cart_error import CartError
-from app.grid import grid_bases
+from app.grid import grid_bases, refine
 from app.resources import SAMPLE_LOGS
 from app.scorer import Scorer
 from app.settings import BaseRange, Settings
@@ -43,6 +43,34 @@ def test_the_robust_base_beats_every_grid_base_on_its_worst_score():
     assert d["gives_up"] == pytest.approx(res.nominal_exact - res.exact) and d["gains"] > 50
     back = robust.RobustResult.from_dict(json.loads(json.dumps(d)))
     assert back.worst == pytest.approx(res.worst) and back.base.x == pytest.approx(res.base.x)
+
+
+def test_a_floor_skips_only_bases_below_it_and_the_refinement_finds_the_same_base(monkeypatch):
+    error = CartError(0.01, 5.0)
+    asked = []
+
+    def counted(b):
+        asked.append(len(b))
+        return _landscape(b)
+
+    value = robust.WorstCase(counted, error)
+    bases = grid_bases(RANGE, 9)
+    exact = robust.worst(_landscape, bases, error.offsets(robust.SEARCH_RING))
+    floor = float(np.quantile(exact, 0.8))
+    value(PLATEAU[None], floor)  # a best so far: its worst offsets lead
+    asked.clear()
+    got = value(bases, floor)
+    above = exact >= floor
+    assert 0 < above.sum() < len(bases)
+    np.testing.assert_allclose(got[above], exact[above], rtol=0, atol=1e-12)  # exact where it can matter
+    assert np.all(got[~above] < floor) and np.all(got >= exact - 1e-12)  # below the floor: below it, ≥ the worst
+    assert sum(asked) < 0.6 * len(bases) * len(error.offsets(robust.SEARCH_RING))  # most skipped early
+    np.testing.assert_allclose(value(bases), exact, rtol=0, atol=1e-12)  # no floor: every worst
+    for start in (SPIKE, PLATEAU, np.array([0.0, 0.03, -0.2])):
+        bounded = refine(robust.WorstCase(_landscape, error), start, RANGE, 17, rounds=3, points=5, floor=True)
+        whole = refine(robust.WorstCase(_landscape, error), start, RANGE, 17, rounds=3, points=5)
+        np.testing.assert_allclose(bounded[0], whole[0], rtol=0, atol=1e-12)
+        assert bounded[1] == pytest.approx(whole[1], abs=1e-12)
 
 
 def test_the_footprint_is_the_error_set_on_the_grid():
