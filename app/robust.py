@@ -68,9 +68,13 @@ class RobustResult:
 
 def worst(score, bases: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(M,) the smallest exact score over ``bases`` (M, 3) + each of ``offsets`` (K, 3)."""
+    return _offset_scores(score, bases, offsets).min(axis=1)
+
+
+def _offset_scores(score, bases, offsets: np.ndarray) -> np.ndarray:
+    """(M, K) the exact score of each of ``bases`` (M, 3) plus each of ``offsets`` (K, 3)."""
     bases = np.asarray(bases, dtype=float).reshape(-1, 3)
-    s = score((bases[:, None, :] + offsets[None]).reshape(-1, 3))
-    return s.reshape(len(bases), len(offsets)).min(axis=1)
+    return score((bases[:, None, :] + offsets[None]).reshape(-1, 3)).reshape(len(bases), len(offsets))
 
 
 class WorstCase:
@@ -93,22 +97,17 @@ class WorstCase:
         if not floor > -np.inf:
             return worst(self.score, bases, self.offsets)
         rest = np.setdiff1d(np.arange(len(self.offsets)), self.lead)
-        lead = self._scores(bases, self.lead)
+        lead = _offset_scores(self.score, bases, self.offsets[self.lead])
         low = lead.min(axis=1)
         alive = np.flatnonzero(low >= floor)
         if len(alive):
-            more = self._scores(bases[alive], rest)
+            more = _offset_scores(self.score, bases[alive], self.offsets[rest])
             low[alive] = np.minimum(low[alive], more.min(axis=1))
             k = int(np.argmax(low[alive]))
             if low[alive[k]] >= floor:  # a new best: the next lead is where it is worst
                 values = np.concatenate([lead[alive[k]], more[k]])
                 self.lead = np.concatenate([self.lead, rest])[np.argsort(values, kind="stable")[:LEAD_OFFSETS]]
         return low
-
-    def _scores(self, bases, which) -> np.ndarray:
-        """(M, K) the exact score of each of bases (M, 3) plus each of the offsets ``which`` (K,)."""
-        off = self.offsets[which]
-        return self.score((bases[:, None, :] + off[None]).reshape(-1, 3)).reshape(len(bases), len(off))
 
 
 def filtered_worst(values: np.ndarray, shape: tuple, rng_, error: CartError) -> np.ndarray:
